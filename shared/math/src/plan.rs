@@ -1,0 +1,448 @@
+//! The whole leveling computation for one sample: slopes, non-slip foot, method, altitude and
+//! stroke, predicted slip (report section 4.4.2, Figure 13); slip limits and splitting a
+//! maneuver into steps under a maximum slip (section 6).
+
+use crate::altitude::{self, Altitude, StrokeError};
+use crate::geometry::{Attitude, Geometry, Stance};
+use crate::methods::{self, Method, MethodError};
+use crate::nonslip::{self, Choice, NonSlipError, Strategy, Traction};
+use crate::slip;
+use crate::slopes::{FootSlope, SlopeContext, SlopeSource, foot_slopes};
+use crate::{LegBuf, MAX_LEGS};
+
+/// Solver settings (from the rig file's `[solver]` table).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolverConfig {
+    /// Leveling method.
+    pub method: Method,
+    /// Non-slip foot strategy.
+    pub strategy: Strategy,
+    /// Traction model for [`Strategy::MaxTraction`].
+    pub traction: Traction,
+    /// Preferred slope estimate.
+    pub slope_source: SlopeSource,
+    /// Horizontal separation below which Eq 9 / 31 count as dividing by zero, metres.
+    pub degenerate_tol_m: f64,
+    /// Nominal leg length for the altitude step; `None` = mid-stroke (Eq 49).
+    pub nominal_length_m: Option<f64>,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::Msza,
+            strategy: Strategy::MaxForceTrimmed,
+            traction: Traction::default(),
+            slope_source: SlopeSource::FootPositions,
+            degenerate_tol_m: 0.01,
+            nominal_length_m: None,
+        }
+    }
+}
+
+/// Why a maneuver could not be planned.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// The stance has a different number of legs than the geometry.
+    #[error("stance has {got} legs, the walker {want}")]
+    LegCount {
+        /// Legs in the stance.
+        got: usize,
+        /// Legs of the walker.
+        want: usize,
+    },
+    /// A leg length is not a finite positive number.
+    #[error("leg {leg}: length {value} m is not a finite positive number")]
+    BadLength {
+        /// Leg index.
+        leg: usize,
+        /// Offending value.
+        value: f64,
+    },
+    /// A normal force is not finite.
+    #[error("leg {leg}: normal force {value} N is not finite")]
+    BadForce {
+        /// Leg index.
+        leg: usize,
+        /// Offending value.
+        value: f64,
+    },
+    /// An attitude is not finite or outside (-90 deg, 90 deg].
+    #[error("{which} attitude (pitch {pitch_deg} deg, roll {roll_deg} deg) is outside (-90, 90] deg or not finite")]
+    BadAttitude {
+        /// "current" or "target".
+        which: &'static str,
+        /// Pitch, degrees.
+        pitch_deg: f64,
+        /// Roll, degrees.
+        roll_deg: f64,
+    },
+    /// A requested non-slip foot does not exist.
+    #[error("non-slip foot {foot} does not exist (the walker has {legs} legs)")]
+    NoSuchFoot {
+        /// Requested index.
+        foot: usize,
+        /// Legs of the walker.
+        legs: usize,
+    },
+    /// A requested non-slip foot is not on the ground.
+    #[error("non-slip foot {foot} is not in ground contact")]
+    FootInAir {
+        /// Requested index.
+        foot: usize,
+    },
+    /// The slip limit is not a finite positive number.
+    #[error("slip limit {value} m is not a finite positive number")]
+    BadSlipLimit {
+        /// Offending value.
+        value: f64,
+    },
+    /// More than [`MAX_STEPS`] steps would be needed to stay under the slip limit.
+    #[error("more than {max} steps would be needed to keep every step's slip under {limit_m} m")]
+    TooManySteps {
+        /// Largest step count.
+        max: usize,
+        /// The limit, metres.
+        limit_m: f64,
+    },
+    /// The method failed.
+    #[error(transparent)]
+    Method(#[from] MethodError),
+    /// No non-slip foot.
+    #[error(transparent)]
+    NonSlip(#[from] NonSlipError),
+    /// Stroke or joint limits.
+    #[error(transparent)]
+    Stroke(#[from] StrokeError),
+}
+
+/// A planned maneuver: what to command and what it is predicted to do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plan {
+    /// Method used.
+    pub method: Method,
+    /// Number of legs.
+    pub n: usize,
+    /// Foot presumed not to slip.
+    pub non_slip_foot: usize,
+    /// The non-slip strategy used its fall-back (see [`Choice::fallback`]).
+    pub nonslip_fallback: bool,
+    /// Attitude at the start.
+    pub start_attitude: Attitude,
+    /// Commanded attitude.
+    pub target_attitude: Attitude,
+    /// Leg lengths at the start, metres.
+    pub start_m: LegBuf,
+    /// Commanded leg lengths, metres.
+    pub target_m: LegBuf,
+    /// Predicted slip magnitude per foot, metres.
+    pub predicted_slip_m: LegBuf,
+    /// Signed normal displacement the method asks of each foot, metres.
+    pub off_terrain_m: LegBuf,
+    /// Slope used at each foot.
+    pub slopes: [FootSlope; MAX_LEGS],
+    /// Altitude step (minimum-slip methods only).
+    pub altitude: Option<Altitude>,
+}
+
+impl Plan {
+    /// Commanded change of leg `i`, metres.
+    pub fn delta_m(&self, i: usize) -> f64 {
+        self.target_m[i] - self.start_m[i]
+    }
+
+    /// Largest predicted slip, metres.
+    pub fn max_slip_m(&self) -> f64 {
+        self.predicted_slip_m[..self.n].iter().fold(0.0, |a, b| a.max(*b))
+    }
+}
+
+fn validate(g: &Geometry, stance: &Stance, target: Attitude) -> Result<(), PlanError> {
+    if stance.n != g.len() {
+        return Err(PlanError::LegCount { got: stance.n, want: g.len() });
+    }
+    for i in 0..stance.n {
+        let l = stance.length_m[i];
+        if !(l.is_finite() && l > 0.0) {
+            return Err(PlanError::BadLength { leg: i, value: l });
+        }
+        if !stance.normal_force_n[i].is_finite() {
+            return Err(PlanError::BadForce { leg: i, value: stance.normal_force_n[i] });
+        }
+    }
+    for (which, a) in [("current", stance.attitude), ("target", target)] {
+        if !a.is_valid() {
+            return Err(PlanError::BadAttitude {
+                which,
+                pitch_deg: a.pitch_rad.to_degrees(),
+                roll_deg: a.roll_rad.to_degrees(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Picks the non-slip foot: the override when given (checked), else the strategy.
+pub fn non_slip_foot(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    cfg: &SolverConfig,
+    ctx: &SlopeContext<'_>,
+    non_slip: Option<usize>,
+) -> Result<Choice, PlanError> {
+    if let Some(foot) = non_slip {
+        if foot >= stance.n {
+            return Err(PlanError::NoSuchFoot { foot, legs: stance.n });
+        }
+        if !stance.contact[foot] {
+            return Err(PlanError::FootInAir { foot });
+        }
+        return Ok(Choice { foot, fallback: false });
+    }
+    let mut pre = [FootSlope::default(); MAX_LEGS];
+    if cfg.strategy == Strategy::MaxTraction {
+        // Slopes independent of the (unknown) non-slip foot: map or least-squares plane.
+        foot_slopes(g, stance, usize::MAX, ctx, &mut pre);
+    }
+    Ok(nonslip::choose(g, stance, cfg.strategy, cfg.traction, &pre, target)?)
+}
+
+/// Length changes of `method` with `dl_j = 0` for minimum-slip methods.
+fn deltas(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    method: Method,
+    j: usize,
+    slopes: &[FootSlope; MAX_LEGS],
+    dl: &mut LegBuf,
+) -> Result<(), MethodError> {
+    match method {
+        Method::Sza => {
+            methods::sza(g, stance, target, dl);
+            Ok(())
+        }
+        Method::Iaza => methods::iaza(g, stance, target, dl),
+        Method::Msza => methods::msza(g, stance, target, j, slopes, dl),
+        Method::MszaExact => methods::msza_exact(g, stance, target, j, slopes, dl),
+    }
+}
+
+/// Plans one maneuver from `stance` to the absolute attitude `target` (Figure 13): slopes,
+/// non-slip foot (`non_slip` overrides the strategy), length changes, altitude and stroke,
+/// predicted slip. Allocation-free.
+pub fn solve(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    cfg: &SolverConfig,
+    ctx: &SlopeContext<'_>,
+    non_slip: Option<usize>,
+) -> Result<Plan, PlanError> {
+    validate(g, stance, target)?;
+    let choice = non_slip_foot(g, stance, target, cfg, ctx, non_slip)?;
+    let j = choice.foot;
+    let mut plan = Plan {
+        method: cfg.method,
+        n: stance.n,
+        non_slip_foot: j,
+        nonslip_fallback: choice.fallback,
+        start_attitude: stance.attitude,
+        target_attitude: target,
+        start_m: stance.length_m,
+        target_m: [0.0; MAX_LEGS],
+        predicted_slip_m: [0.0; MAX_LEGS],
+        off_terrain_m: [0.0; MAX_LEGS],
+        slopes: [FootSlope::default(); MAX_LEGS],
+        altitude: None,
+    };
+    foot_slopes(g, stance, j, ctx, &mut plan.slopes);
+    let mut dl = [0.0; MAX_LEGS];
+    deltas(g, stance, target, cfg.method, j, &plan.slopes, &mut dl)?;
+    for i in 0..stance.n {
+        plan.target_m[i] = stance.length_m[i] + dl[i];
+    }
+    if cfg.method.is_minimum_slip() {
+        plan.altitude = Some(altitude::select(g, stance.n, &mut plan.target_m, cfg.nominal_length_m)?);
+    } else {
+        altitude::check(g, stance.n, &plan.target_m)?;
+    }
+    slip::predicted(
+        g,
+        stance.n,
+        j,
+        stance.attitude,
+        &stance.length_m,
+        target,
+        &plan.target_m,
+        &plan.slopes,
+        &mut plan.predicted_slip_m,
+        &mut plan.off_terrain_m,
+    );
+    Ok(plan)
+}
+
+/// Largest predicted slip of the method from `stance` to `target` with foot `j` fixed,
+/// ignoring the altitude step (a common shift does not change relative foot motion).
+/// Infinite when the method cannot reach `target`.
+fn max_slip_to(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    cfg: &SolverConfig,
+    ctx: &SlopeContext<'_>,
+    j: usize,
+) -> f64 {
+    let mut slopes = [FootSlope::default(); MAX_LEGS];
+    foot_slopes(g, stance, j, ctx, &mut slopes);
+    let mut dl = [0.0; MAX_LEGS];
+    if deltas(g, stance, target, cfg.method, j, &slopes, &mut dl).is_err() {
+        return f64::INFINITY;
+    }
+    let mut l2 = stance.length_m;
+    for i in 0..stance.n {
+        l2[i] += dl[i];
+    }
+    let (mut s, mut o) = ([0.0; MAX_LEGS], [0.0; MAX_LEGS]);
+    slip::predicted(g, stance.n, j, stance.attitude, &stance.length_m, target, &l2, &slopes, &mut s, &mut o);
+    s[..stance.n].iter().fold(0.0, |a, b| a.max(*b))
+}
+
+/// Largest fraction `s` of the way from the stance's attitude towards `target` (up to
+/// `s_max`) whose predicted slip stays within `c`; `None` if even `s_max` stays within.
+#[allow(clippy::too_many_arguments)]
+fn largest_fraction(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    cfg: &SolverConfig,
+    ctx: &SlopeContext<'_>,
+    j: usize,
+    c: f64,
+    s_max: f64,
+) -> Option<f64> {
+    let f = |s: f64| max_slip_to(g, stance, stance.attitude.lerp(target, s), cfg, ctx, j);
+    // Scan for the first crossing, then bisect it.
+    const SCAN: usize = 64;
+    let mut lo = 0.0;
+    let mut hi = None;
+    for k in 1..=SCAN {
+        let s = s_max * k as f64 / SCAN as f64;
+        if f(s) > c {
+            hi = Some(s);
+            break;
+        }
+        lo = s;
+    }
+    let mut hi = hi?;
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if f(mid) > c { hi = mid } else { lo = mid }
+    }
+    Some(lo)
+}
+
+/// The largest tilt change (radians, along the maneuver's direction) whose predicted slip
+/// stays under `c`: the report's small-angle bound (Eq 58/59) and the exact one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlipLimits {
+    /// Eq 58/59: `c / max |l_i - l_j|`; `None` when all lengths equal (Eq 58 divides by zero).
+    pub small_angle_rad: Option<f64>,
+    /// Exact: from the method's own slip along the maneuver; `None` if no attitude within
+    /// (-90 deg, 90 deg) along that direction reaches the limit.
+    pub exact_rad: Option<f64>,
+}
+
+/// Slip limits for the maneuver from `stance` towards `target` with foot `j` fixed.
+pub fn slip_limits(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    cfg: &SolverConfig,
+    ctx: &SlopeContext<'_>,
+    j: usize,
+    c: f64,
+) -> Result<SlipLimits, PlanError> {
+    validate(g, stance, target)?;
+    if !(c.is_finite() && c > 0.0) {
+        return Err(PlanError::BadSlipLimit { value: c });
+    }
+    let lj = stance.length_m[j];
+    let small = (0..stance.n)
+        .filter(|&i| i != j)
+        .filter_map(|i| slip::small_angle_bound(c, lj, stance.length_m[i]))
+        .fold(None, |a: Option<f64>, b| Some(a.map_or(b, |a| a.min(b))));
+    let dp = target.pitch_rad - stance.attitude.pitch_rad;
+    let dr = target.roll_rad - stance.attitude.roll_rad;
+    let mag = dp.hypot(dr);
+    if mag < 1e-12 {
+        return Ok(SlipLimits { small_angle_rad: small, exact_rad: None });
+    }
+    // Go along the direction until an angle would leave (-89.9 deg, 89.9 deg).
+    let lim = 89.9f64.to_radians();
+    let reach = |a: f64, d: f64| if d.abs() < 1e-15 { f64::INFINITY } else { ((lim * d.signum()) - a) / d };
+    let s_max = reach(stance.attitude.pitch_rad, dp).min(reach(stance.attitude.roll_rad, dr));
+    let exact = largest_fraction(g, stance, target, cfg, ctx, j, c, s_max).map(|s| s * mag);
+    Ok(SlipLimits { small_angle_rad: small, exact_rad: exact })
+}
+
+/// Most steps a maneuver may be split into.
+pub const MAX_STEPS: usize = 64;
+
+/// A maneuver split into steps that each stay under a slip limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Steps {
+    /// Number of steps (1 when the whole maneuver stays under the limit).
+    pub count: usize,
+    /// Attitude at the end of each step; the last is the target.
+    pub end: [Attitude; MAX_STEPS],
+    /// Predicted largest slip of each step, metres.
+    pub max_slip_m: [f64; MAX_STEPS],
+    /// Commanded lengths at the end of the last step, metres.
+    pub final_m: LegBuf,
+}
+
+/// Splits the maneuver into the fewest steps, greedily taking the largest step whose
+/// predicted slip stays within `c` from where the previous step ends. The non-slip foot is
+/// chosen once, on the initial stance (or given).
+pub fn split(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    cfg: &SolverConfig,
+    ctx: &SlopeContext<'_>,
+    non_slip: Option<usize>,
+    c: f64,
+) -> Result<Steps, PlanError> {
+    validate(g, stance, target)?;
+    if !(c.is_finite() && c > 0.0) {
+        return Err(PlanError::BadSlipLimit { value: c });
+    }
+    let j = non_slip_foot(g, stance, target, cfg, ctx, non_slip)?.foot;
+    let mut steps = Steps { count: 0, end: [Attitude::default(); MAX_STEPS], max_slip_m: [0.0; MAX_STEPS], final_m: [0.0; MAX_LEGS] };
+    let mut cur = *stance;
+    while steps.count < MAX_STEPS {
+        let full = solve(g, &cur, target, cfg, ctx, Some(j))?;
+        let (end, plan) = if full.max_slip_m() <= c {
+            (target, full)
+        } else {
+            let s = largest_fraction(g, &cur, target, cfg, ctx, j, c, 1.0).unwrap_or(1.0);
+            if s <= 1e-9 {
+                return Err(PlanError::TooManySteps { max: MAX_STEPS, limit_m: c });
+            }
+            let end = cur.attitude.lerp(target, s);
+            (end, solve(g, &cur, end, cfg, ctx, Some(j))?)
+        };
+        steps.end[steps.count] = end;
+        steps.max_slip_m[steps.count] = plan.max_slip_m();
+        steps.count += 1;
+        cur.length_m = plan.target_m;
+        cur.attitude = end;
+        if end == target {
+            steps.final_m = plan.target_m;
+            return Ok(steps);
+        }
+    }
+    Err(PlanError::TooManySteps { max: MAX_STEPS, limit_m: c })
+}
