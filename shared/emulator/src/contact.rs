@@ -12,6 +12,10 @@ pub(crate) struct Params {
     pub k_t: f64,
     pub mu: LegBuf,
     pub threshold_n: f64,
+    /// Viscoplastic regularization `beta`: a sliding foot's force is
+    /// `mu N + beta (k_t s - mu N)`, `s` the trial offset. It gives sliding a small tangential
+    /// stiffness `beta k_t`, so the static pose stays unique when several feet slide at once.
+    pub beta: f64,
 }
 
 const _: () = assert!(MAX_LEGS >= 16);
@@ -106,9 +110,11 @@ pub(crate) fn force(p: &Params, i: usize, q: &Vector3<f64>, plane: &Plane, st: &
                 trial
             } else {
                 let u = e / s;
-                // F_t = mu N u: dN/dq = -k_n n^T, du/dq = -(P - u u^T) / s.
-                k += -p.mu[i] * p.k_n * u * n.transpose() - (cap / s) * (proj - u * u.transpose());
-                cap * u
+                let mag = cap + p.beta * (p.k_t * s - cap);
+                // F_t = mag u with dN/dq = -k_n n^T, ds/dq = -u^T, du/dq = -(P - u u^T) / s.
+                k += u * (-(1.0 - p.beta) * p.mu[i] * p.k_n * n.transpose() - p.beta * p.k_t * u.transpose())
+                    - (mag / s) * (proj - u * u.transpose());
+                mag * u
             }
         }
     };
@@ -141,7 +147,7 @@ pub(crate) fn return_map(p: &Params, i: usize, q: &Vector3<f64>, plane: &Plane, 
         st.sliding = false;
         return 0.0;
     }
-    let keep = cap / p.k_t;
+    let keep = (cap + p.beta * (p.k_t * s - cap)) / p.k_t;
     let moved = s - keep;
     st.anchor = Some(foot_on_plane + e * (keep / s));
     st.slip_path_m += moved;

@@ -155,6 +155,7 @@ impl Emulator {
             k_t: rig.contact.tangential_stiffness_n_per_m,
             mu,
             threshold_n: rig.contact.contact_threshold_n,
+            beta: rig.contact.slip_regularization,
         };
         let weight = rig.body.mass_kg * GRAVITY;
         // Start a little sunk in, so the feet carry the weight from the first iteration.

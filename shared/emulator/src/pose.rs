@@ -5,7 +5,7 @@ use crate::contact::{self, ContactForce};
 use crate::{Emulator, EmulatorError, GRAVITY};
 use minslip_math::MAX_LEGS;
 use minslip_rig::PlanarMode;
-use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Rotation3, SVector, Vector3, Vector6};
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
@@ -72,22 +72,48 @@ impl Emulator {
         }
     }
 
-    /// Newton step `(dp, dphi)` for the residual, restricted to the planar variables.
-    fn step(&self, res: &Vector6<f64>, j: &Matrix6<f64>) -> Option<Vector6<f64>> {
-        let idx: [usize; 3] = match self.planar {
-            None => return j.lu().solve(&(-res)),
-            Some(PlanarMode::Yz) => [1, 2, 3],
-            Some(PlanarMode::Xz) => [0, 2, 4],
-        };
-        let mut a = SMatrix::<f64, 3, 3>::zeros();
-        let mut b = SVector::<f64, 3>::zeros();
+    /// The pose variables in use: all six, or the three of the planar mode.
+    fn vars(&self) -> &'static [usize] {
+        match self.planar {
+            None => &[0, 1, 2, 3, 4, 5],
+            Some(PlanarMode::Yz) => &[1, 2, 3],
+            Some(PlanarMode::Xz) => &[0, 2, 4],
+        }
+    }
+
+    /// Step `(dp, dphi)`: Newton's (`lambda = None`), or Levenberg-Marquardt's
+    /// `(J^T J + lambda diag(J^T J)) dx = -J^T r`, in the variables in use.
+    fn step(&self, res: &Vector6<f64>, j: &Matrix6<f64>, lambda: Option<f64>) -> Option<Vector6<f64>> {
+        let idx = self.vars();
+        let k = idx.len();
+        let mut a = Matrix6::<f64>::identity();
+        let mut b = Vector6::<f64>::zeros();
         for (r, &ri) in idx.iter().enumerate() {
             b[r] = -res[ri];
             for (c, &ci) in idx.iter().enumerate() {
                 a[(r, c)] = j[(ri, ci)];
             }
         }
-        let x = a.lu().solve(&b)?;
+        if let Some(lambda) = lambda {
+            let mut jtj = a.transpose() * a;
+            let jtb = a.transpose() * b;
+            for d in 0..k {
+                jtj[(d, d)] += lambda * jtj[(d, d)].max(1e-12);
+            }
+            for d in k..6 {
+                jtj[(d, d)] = 1.0;
+            }
+            a = jtj;
+            b = jtb;
+        }
+        let x = if k == 6 {
+            a.lu().solve(&b)?
+        } else {
+            let a3 = a.fixed_view::<3, 3>(0, 0).into_owned();
+            let b3 = SVector::<f64, 3>::new(b[0], b[1], b[2]);
+            let x3: SVector<f64, 3> = a3.lu().solve(&b3)?;
+            Vector6::new(x3[0], x3[1], x3[2], 0.0, 0.0, 0.0)
+        };
         let mut out = Vector6::zeros();
         for (r, &ri) in idx.iter().enumerate() {
             out[ri] = x[r];
@@ -110,7 +136,7 @@ impl Emulator {
         let mut it = 0;
         while size > self.tolerance && it < max_it {
             it += 1;
-            let Some(dx) = self.step(&res, &jac) else {
+            let Some(dx) = self.step(&res, &jac, None) else {
                 if touching == 0 {
                     // Nothing touches: drop towards the ground until a foot does.
                     p.z -= 0.001;
@@ -120,26 +146,40 @@ impl Emulator {
                 }
                 break;
             };
-            // Backtracking line search on the residual size.
-            let mut alpha = 1.0;
-            let mut accepted = false;
-            for _ in 0..16 {
-                let dp = Vector3::new(dx[0], dx[1], dx[2]) * alpha;
-                let dphi = Vector3::new(dx[3], dx[4], dx[5]) * alpha;
-                let np = p + dp;
-                let nr = Rotation3::new(dphi).into_inner() * r;
+            let try_step = |dx: &Vector6<f64>, alpha: f64, forces: &mut [ContactForce; MAX_LEGS]| {
+                let np = p + Vector3::new(dx[0], dx[1], dx[2]) * alpha;
+                let nr = Rotation3::new(Vector3::new(dx[3], dx[4], dx[5]) * alpha).into_inner() * r;
                 let (nres, njac, nt) = self.residual(&np, &nr, forces, bilateral);
-                let nsize = self.size(&nres);
-                if nsize < size {
-                    (p, r, res, jac, touching, size) = (np, nr, nres, njac, nt, nsize);
-                    accepted = true;
+                (np, nr, nres, njac, nt, self.size(&nres))
+            };
+            // Backtracking line search on the residual size ...
+            let mut next = None;
+            let mut alpha = 1.0;
+            for _ in 0..8 {
+                let cand = try_step(&dx, alpha, forces);
+                if cand.5 < size {
+                    next = Some(cand);
                     break;
                 }
                 alpha *= 0.5;
             }
-            if !accepted {
-                break;
+            // ... else Levenberg-Marquardt steps of growing damping (the contact model is only
+            // piecewise smooth: stick/slide and lift-off switch the Jacobian).
+            if next.is_none() {
+                let mut lambda = 1e-6;
+                for _ in 0..12 {
+                    if let Some(dx) = self.step(&res, &jac, Some(lambda)) {
+                        let cand = try_step(&dx, 1.0, forces);
+                        if cand.5 < size {
+                            next = Some(cand);
+                            break;
+                        }
+                    }
+                    lambda *= 10.0;
+                }
             }
+            let Some(cand) = next else { break };
+            (p, r, res, jac, touching, size) = cand;
         }
         (p, r, size, it, touching)
     }
@@ -165,6 +205,14 @@ impl Emulator {
             self.contacts[i].force = forces[i];
         }
         let it = it1 + it2;
+        if size > self.tolerance && std::env::var("EMU_DEBUG").is_ok() {
+            let (res, _, _) = self.residual(&p, &r, &mut forces, false);
+            eprintln!("fail size {size:e} res {res:?}");
+            for i in 0..self.n {
+                let c = &self.contacts[i];
+                eprintln!("  foot {i}: N {:.3} Ft {:?} anchor {:?} foot {:?} mu {}", forces[i].normal_n, forces[i].tangential, c.anchor, self.foot(i), self.contact_params.mu[i]);
+            }
+        }
         if size > self.tolerance {
             if touching < 2 {
                 return Err(EmulatorError::Unsupported { contacts: touching });

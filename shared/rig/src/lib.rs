@@ -84,6 +84,8 @@ pub struct Contact {
     pub mu: Vec<f64>,
     /// Normal force above which a foot reports contact, N.
     pub contact_threshold_n: f64,
+    /// Viscoplastic friction regularization (0 = pure Coulomb; see the emulator).
+    pub slip_regularization: f64,
 }
 
 /// Actuator parameters.
@@ -519,6 +521,13 @@ impl Rig {
             tangential_stiffness_n_per_m: c.positive("contact.tangential_stiffness_n_per_m", raw.contact.tangential_stiffness_n_per_m)?,
             mu,
             contact_threshold_n: c.non_negative("contact.contact_threshold_n", raw.contact.contact_threshold_n)?,
+            slip_regularization: {
+                let b = c.non_negative("contact.slip_regularization", raw.contact.slip_regularization)?;
+                if b >= 0.5 {
+                    return Err(c.err("contact.slip_regularization", b, "must be below 0.5"));
+                }
+                b
+            },
         };
         let actuators = Actuators {
             v_max_mps: vmax,

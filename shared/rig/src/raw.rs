@@ -102,6 +102,11 @@ pub(crate) struct RawContact {
     pub mu: f64,
     #[serde(default = "d_thr")]
     pub contact_threshold_n: f64,
+    #[serde(default = "d_beta")]
+    pub slip_regularization: f64,
+}
+fn d_beta() -> f64 {
+    1e-3
 }
 fn d_kn() -> f64 {
     2.0e6
@@ -117,7 +122,7 @@ fn d_thr() -> f64 {
 }
 impl Default for RawContact {
     fn default() -> Self {
-        Self { normal_stiffness_n_per_m: d_kn(), tangential_stiffness_n_per_m: d_kt(), mu: d_mu(), contact_threshold_n: d_thr() }
+        Self { normal_stiffness_n_per_m: d_kn(), tangential_stiffness_n_per_m: d_kt(), mu: d_mu(), contact_threshold_n: d_thr(), slip_regularization: d_beta() }
     }
 }
 
