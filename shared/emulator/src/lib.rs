@@ -309,6 +309,23 @@ impl Emulator {
         Ok(TickInfo { iterations, residual, stroke_stops })
     }
 
+    /// The true stance (no sensor noise): lengths, contacts, normal forces, attitude.
+    pub fn true_stance(&self) -> minslip_math::Stance {
+        let mut st = minslip_math::Stance {
+            n: self.n,
+            length_m: self.length,
+            contact: [false; MAX_LEGS],
+            normal_force_n: [0.0; MAX_LEGS],
+            attitude: self.attitude(),
+        };
+        for i in 0..self.n {
+            let nf = self.contacts[i].force.normal_n;
+            st.normal_force_n[i] = nf;
+            st.contact[i] = nf > self.contact_params.threshold_n;
+        }
+        st
+    }
+
     /// Reads the sensors: `None` when a dropped-frame fault swallows the frame.
     pub fn frame(&mut self) -> Option<Frame> {
         let s = self.sensors;

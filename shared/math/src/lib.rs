@@ -36,7 +36,7 @@ pub mod trajectory;
 pub use geometry::{Attitude, Geometry, GeometryError, Leg, Stance, rotation};
 pub use methods::Method;
 pub use nonslip::Strategy;
-pub use plan::{Plan, PlanError, SolverConfig, solve};
+pub use plan::{Plan, PlanError, SolverConfig, solve, solve_given};
 pub use slopes::SlopeSource;
 pub use terrain::{Terrain, TerrainError};
 pub use trajectory::{Profile, Trajectory, TrajectoryError};

@@ -242,7 +242,26 @@ pub fn solve(
 ) -> Result<Plan, PlanError> {
     validate(g, stance, target)?;
     let choice = non_slip_foot(g, stance, target, cfg, ctx, non_slip)?;
+    let mut slopes = [FootSlope::default(); MAX_LEGS];
+    foot_slopes(g, stance, choice.foot, ctx, &mut slopes);
+    solve_given(g, stance, target, cfg, choice, &slopes)
+}
+
+/// [`solve`] with the non-slip foot and the slopes already estimated (by the foot-estimator
+/// service): length changes, altitude and stroke, predicted slip. Allocation-free.
+pub fn solve_given(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    cfg: &SolverConfig,
+    choice: Choice,
+    slopes: &[FootSlope; MAX_LEGS],
+) -> Result<Plan, PlanError> {
+    validate(g, stance, target)?;
     let j = choice.foot;
+    if j >= stance.n {
+        return Err(PlanError::NoSuchFoot { foot: j, legs: stance.n });
+    }
     let mut plan = Plan {
         method: cfg.method,
         n: stance.n,
@@ -254,10 +273,9 @@ pub fn solve(
         target_m: [0.0; MAX_LEGS],
         predicted_slip_m: [0.0; MAX_LEGS],
         off_terrain_m: [0.0; MAX_LEGS],
-        slopes: [FootSlope::default(); MAX_LEGS],
+        slopes: *slopes,
         altitude: None,
     };
-    foot_slopes(g, stance, j, ctx, &mut plan.slopes);
     let mut dl = [0.0; MAX_LEGS];
     deltas(g, stance, target, cfg.method, j, &plan.slopes, &mut dl)?;
     for i in 0..stance.n {

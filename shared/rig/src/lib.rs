@@ -184,6 +184,8 @@ pub struct Loop {
     pub transport: Transport,
     /// Oldest sensor sample the solver acts on, microseconds.
     pub max_sample_age_us: f64,
+    /// Cut-off of ingest's load-cell low-pass filter, Hz.
+    pub force_filter_hz: f64,
 }
 
 impl Loop {
@@ -603,7 +605,9 @@ impl Rig {
             "uds" => Transport::Uds,
             o => return Err(c.err("loop.transport", format!("\"{o}\""), "expected \"iceoryx2\" or \"uds\"")),
         };
-        let control_loop = Loop { rate_hz, deadline_us, transport, max_sample_age_us: c.positive("loop.max_sample_age_us", lp.max_sample_age_us)? };
+        let control_loop = Loop { rate_hz, deadline_us, transport, max_sample_age_us: c.positive("loop.max_sample_age_us", lp.max_sample_age_us)?,
+            force_filter_hz: c.positive("loop.force_filter_hz", lp.force_filter_hz)?,
+        };
         let processes = processes(&c, &raw.processes)?;
         Ok(Rig {
             name: raw.name,

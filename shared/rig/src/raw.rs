@@ -264,6 +264,11 @@ pub(crate) struct RawLoop {
     pub transport: String,
     #[serde(default = "d_age")]
     pub max_sample_age_us: f64,
+    #[serde(default = "d_filter")]
+    pub force_filter_hz: f64,
+}
+fn d_filter() -> f64 {
+    50.0
 }
 fn d_rate() -> f64 {
     1000.0
@@ -276,7 +281,7 @@ fn d_age() -> f64 {
 }
 impl Default for RawLoop {
     fn default() -> Self {
-        Self { rate_hz: d_rate(), deadline_us: None, transport: d_transport(), max_sample_age_us: d_age() }
+        Self { rate_hz: d_rate(), deadline_us: None, transport: d_transport(), max_sample_age_us: d_age(), force_filter_hz: d_filter() }
     }
 }
 

@@ -1,1 +1,100 @@
-//! placeholder
+//! Transport helpers for minslip's services: the [`Transport`] trait the service loops are
+//! generic over, its iceoryx2 implementation ([`iox::Iox`], zero-copy shared memory, generic
+//! over the iceoryx2 service type so tests can run a whole group in one process), the clock the
+//! loops are generic over ([`Clock`]), the absolute periodic tick timer ([`timer::TickTimer`]),
+//! a small epoll wrapper ([`poll::Poller`]), real-time scheduling ([`rt`]) and stale resource
+//! clean-up ([`cleanup`]).
+#![warn(missing_docs)]
+
+pub mod cleanup;
+pub mod clock;
+pub mod convert;
+pub mod iox;
+pub mod poll;
+pub mod rt;
+pub mod service;
+pub mod timer;
+
+pub use clock::{Clock, ManualClock, Monotonic};
+pub use minslip_messages::Topic;
+use std::os::fd::RawFd;
+use std::time::Duration;
+
+/// Why a transport operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// Creating the node failed.
+    #[error("cannot create node '{node}': {reason}")]
+    Node {
+        /// Node name.
+        node: String,
+        /// Cause.
+        reason: String,
+    },
+    /// Opening or creating a service (or a port on it) failed.
+    #[error("cannot open {what} for '{service}': {reason}")]
+    Open {
+        /// Which port or service.
+        what: &'static str,
+        /// Service name.
+        service: &'static str,
+        /// Cause.
+        reason: String,
+    },
+    /// Sending, receiving or waiting failed.
+    #[error("{what} on '{service}' failed: {reason}")]
+    Io {
+        /// Which operation.
+        what: &'static str,
+        /// Service name.
+        service: &'static str,
+        /// Cause.
+        reason: String,
+    },
+}
+
+/// Publishes samples of one topic (and wakes its subscribers).
+pub trait Publish<T: Topic> {
+    /// Loans a sample, lets `fill` write it in place (it starts as `T::default()`), sends it
+    /// and notifies the listeners.
+    fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError>;
+
+    /// Publishes a copy of `value`.
+    fn publish(&mut self, value: &T) -> Result<(), TransportError> {
+        self.publish_with(|s| *s = *value)
+    }
+}
+
+/// Receives samples of one topic.
+pub trait Subscribe<T: Topic> {
+    /// Reads the oldest pending sample in place with `read`; `None` when there is none.
+    fn recv_with<R>(&mut self, read: impl FnOnce(&T) -> R) -> Result<Option<R>, TransportError>;
+
+    /// A copy of the oldest pending sample.
+    fn try_recv(&mut self) -> Result<Option<T>, TransportError> {
+        self.recv_with(|s| *s)
+    }
+
+    /// Blocks until notified or `timeout`; true when notified. Consumes the notifications.
+    fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError>;
+
+    /// Consumes pending notifications without blocking (after an external poll woke us).
+    fn drain_notifications(&mut self) -> Result<(), TransportError>;
+
+    /// File descriptor that becomes readable on notification, for an own epoll.
+    fn raw_fd(&self) -> RawFd;
+}
+
+/// A way of carrying topics between the services.
+pub trait Transport {
+    /// Publisher of topic `T`.
+    type Publisher<T: Topic>: Publish<T>;
+    /// Subscriber of topic `T`.
+    type Subscriber<T: Topic>: Subscribe<T>;
+
+    /// Opens (or creates) a publisher of `T`.
+    fn publisher<T: Topic>(&self) -> Result<Self::Publisher<T>, TransportError>;
+
+    /// Opens (or creates) a subscriber of `T`.
+    fn subscriber<T: Topic>(&self) -> Result<Self::Subscriber<T>, TransportError>;
+}

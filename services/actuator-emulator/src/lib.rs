@@ -1,0 +1,316 @@
+//! Actuator emulator: owns the loop's tick. An absolute periodic timerfd fires at the rig's
+//! rate; each tick applies the setpoints that arrived in time for the previous tick to the
+//! walker physics (or holds), advances the physics and publishes the raw hardware frame.
+//!
+//! It closes the loop, so it is where the loop is measured: from the stamps every setpoint
+//! carries it records each hop's latency, the end-to-end latency (tick due -> setpoints here)
+//! and the tick jitter, and counts deadline misses, held ticks and lost samples.
+//! Safe hold: a deadline miss keeps the last setpoints; from the second miss in a row, or when
+//! the setpoints say hold, the actuators hold their current lengths.
+
+use hdrhistogram::Histogram;
+use minslip_emulator::Emulator;
+use minslip_math::MAX_LEGS;
+use minslip_messages::HOPS;
+use minslip_messages::control::{Control, command};
+use minslip_messages::raw_frame::RawFrame;
+use minslip_messages::setpoints::Setpoints;
+use minslip_messages::status::state;
+use minslip_rig::Rig;
+use minslip_transport::poll::Poller;
+use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
+use minslip_transport::timer::TickTimer;
+use minslip_transport::{Clock, Publish, Subscribe, Transport};
+
+const TIMER: u64 = 0;
+const SETPOINTS: u64 = 1;
+const CONTROL: u64 = 2;
+
+/// Consecutive deadline misses after which the actuators hold their current lengths.
+pub const SAFE_HOLD_AFTER: u32 = 2;
+
+/// Loop accounting.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Ticks whose deadline was checked: every timer period after the first (overrun periods
+    /// included); each is either on time or a deadline miss.
+    pub ticks: u64,
+    /// Ticks whose setpoints arrived before the deadline.
+    pub on_time: u64,
+    /// Ticks whose setpoints did not arrive before the deadline.
+    pub deadline_misses: u64,
+    /// Ticks the actuators held for want of timely setpoints.
+    pub held_ticks: u64,
+    /// Ticks the setpoints themselves said hold.
+    pub hold_commanded: u64,
+    /// Setpoints that arrived after their deadline.
+    pub late_setpoints: u64,
+    /// Sequence gaps in the setpoints received.
+    pub setpoint_gaps: u64,
+    /// Timer periods that passed without a wake-up (overruns).
+    pub overruns: u64,
+    /// Frames swallowed by the dropped-frame fault.
+    pub dropped_frames: u64,
+    /// Physics ticks that failed (the pose is kept).
+    pub physics_failures: u64,
+}
+
+/// The loop's measurements.
+#[derive(Debug)]
+pub struct Measurements {
+    /// End to end: tick due -> its setpoints received here, ns.
+    pub e2e: Histogram<u64>,
+    /// Per hop, in [`HOPS`] order, ns.
+    pub hops: [Histogram<u64>; 5],
+    /// Timer wake-up lateness, ns.
+    pub jitter: Histogram<u64>,
+    /// Physics tick duration, ns.
+    pub physics: Histogram<u64>,
+}
+
+impl Measurements {
+    fn new() -> Self {
+        Self {
+            e2e: new_histogram(),
+            hops: [new_histogram(), new_histogram(), new_histogram(), new_histogram(), new_histogram()],
+            jitter: new_histogram(),
+            physics: new_histogram(),
+        }
+    }
+}
+
+/// The emulator side of the loop, without transport: what to do with setpoints and ticks.
+#[derive(Debug)]
+pub struct Actuators {
+    emu: Emulator,
+    n: usize,
+    deadline_ns: u64,
+    last_published: Option<(u64, u64)>,
+    pending: Option<Setpoints>,
+    last_setpoint_seq: Option<u64>,
+    misses_in_row: u32,
+    /// Counters.
+    pub counters: Counters,
+    /// Histograms.
+    pub measurements: Measurements,
+    /// Peak internal force, N.
+    pub internal_force_max_n: f64,
+}
+
+impl Actuators {
+    /// Builds the physics for `rig`.
+    pub fn new(rig: &Rig) -> Result<Self, ServiceError> {
+        let emu = Emulator::new(rig).map_err(|e| ServiceError::Setup(format!("emulator: {e}")))?;
+        Ok(Self {
+            n: rig.legs(),
+            emu,
+            deadline_ns: (rig.control_loop.deadline_us * 1e3) as u64,
+            last_published: None,
+            pending: None,
+            last_setpoint_seq: None,
+            misses_in_row: 0,
+            counters: Counters::default(),
+            measurements: Measurements::new(),
+            internal_force_max_n: 0.0,
+        })
+    }
+
+    /// The physics.
+    pub fn emulator(&self) -> &Emulator {
+        &self.emu
+    }
+
+    /// The physics, mutable (fault hooks).
+    pub fn emulator_mut(&mut self) -> &mut Emulator {
+        &mut self.emu
+    }
+
+    /// Setpoints `sp` received at `now_ns`.
+    pub fn on_setpoints(&mut self, sp: &Setpoints, now_ns: u64) {
+        if let Some(last) = self.last_setpoint_seq
+            && sp.seq > last + 1
+        {
+            self.counters.setpoint_gaps += sp.seq - last - 1;
+        }
+        self.last_setpoint_seq = Some(sp.seq);
+        let m = &mut self.measurements;
+        if sp.stamps.tick_ns > 0 && now_ns >= sp.stamps.tick_ns {
+            let _ = m.e2e.record((now_ns - sp.stamps.tick_ns).max(1));
+        }
+        for (h, v) in m.hops.iter_mut().zip(sp.stamps.hops(now_ns)) {
+            if let Some(v) = v {
+                let _ = h.record(v.max(1));
+            }
+        }
+        match self.last_published {
+            Some((seq, due)) if sp.seq == seq && now_ns <= due + self.deadline_ns => self.pending = Some(*sp),
+            _ => self.counters.late_setpoints += 1,
+        }
+    }
+
+    /// Tick `k` (due at `due_ns`, woken at `now_ns`, `expirations` timer periods since the
+    /// last wake): applies setpoints or holds, runs the physics, and fills the frame to
+    /// publish (`None` when the dropped-frame fault swallows it).
+    pub fn on_tick(&mut self, k: u64, due_ns: u64, now_ns: u64, expirations: u64, clock: &impl Clock, out: &mut RawFrame) -> bool {
+        let missed = expirations.saturating_sub(1);
+        self.counters.overruns += missed;
+        if self.last_published.is_some() {
+            self.counters.ticks += expirations;
+        } else {
+            self.counters.ticks += missed;
+        }
+        let _ = self.measurements.jitter.record(now_ns.saturating_sub(due_ns).max(1));
+        let mut held = false;
+        if self.last_published.is_some() {
+            match self.pending.take() {
+                Some(sp) => {
+                    self.counters.on_time += 1;
+                    self.misses_in_row = 0;
+                    if sp.valid != 0 && sp.n_legs as usize == self.n {
+                        let mut buf = [0.0; MAX_LEGS];
+                        buf[..self.n].copy_from_slice(&sp.length_m[..self.n]);
+                        self.emu.set_setpoints(&buf);
+                    } else {
+                        self.counters.hold_commanded += 1;
+                        self.emu.hold();
+                    }
+                }
+                None => {
+                    self.counters.deadline_misses += 1;
+                    self.counters.held_ticks += 1;
+                    self.misses_in_row += 1;
+                    held = true;
+                    if self.misses_in_row >= SAFE_HOLD_AFTER {
+                        self.emu.hold();
+                    }
+                }
+            }
+        }
+        // Overrun periods are ticks too: they had no setpoints in time.
+        self.counters.deadline_misses += missed;
+        self.counters.held_ticks += missed;
+        for _ in 0..expirations.max(1) {
+            let t0 = clock.now_ns();
+            if self.emu.tick().is_err() {
+                self.counters.physics_failures += 1;
+            }
+            let _ = self.measurements.physics.record(clock.now_ns().saturating_sub(t0).max(1));
+        }
+        self.internal_force_max_n = self.internal_force_max_n.max(self.emu.internal_force_n());
+        self.last_published = Some((k, due_ns));
+        let Some(f) = self.emu.frame() else {
+            self.counters.dropped_frames += 1;
+            return false;
+        };
+        *out = RawFrame { seq: k, n_legs: self.n as u32, held: u8::from(held), ..RawFrame::default() };
+        out.stamps.tick_ns = due_ns;
+        for i in 0..self.n {
+            out.length_m[i] = f.length_m[i];
+            out.normal_force_n[i] = f.normal_force_n[i];
+            out.contact[i] = u8::from(f.contact[i]);
+        }
+        out.pitch_rad = f.pitch_rad;
+        out.roll_rad = f.roll_rad;
+        true
+    }
+
+    /// Statistics for the launcher.
+    pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
+        let mut st = ServiceStats { service: "actuator-emulator".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+        let c = &self.counters;
+        for (k, v) in [
+            ("ticks", c.ticks),
+            ("on_time", c.on_time),
+            ("deadline_misses", c.deadline_misses),
+            ("held_ticks", c.held_ticks),
+            ("hold_commanded", c.hold_commanded),
+            ("late_setpoints", c.late_setpoints),
+            ("setpoint_gaps", c.setpoint_gaps),
+            ("overruns", c.overruns),
+            ("dropped_frames", c.dropped_frames),
+            ("physics_failures", c.physics_failures),
+        ] {
+            st.counters.insert(k.into(), v);
+        }
+        let m = &self.measurements;
+        st.add_histogram("e2e", &m.e2e);
+        for (name, h) in HOPS.iter().zip(&m.hops) {
+            st.add_histogram(&format!("hop.{name}"), h);
+        }
+        st.add_histogram("jitter", &m.jitter);
+        st.add_histogram("physics", &m.physics);
+        let a = self.emu.attitude();
+        st.values.insert("final_pitch_rad".into(), a.pitch_rad);
+        st.values.insert("final_roll_rad".into(), a.roll_rad);
+        st.values.insert("internal_force_n_max".into(), self.internal_force_max_n);
+        st.values.insert("duration_s".into(), self.emu.ticks() as f64 * self.emu.dt_s());
+        st.arrays.insert("slip_m".into(), (0..self.n).map(|i| self.emu.contact(i).slip_net_m()).collect());
+        st.arrays.insert("slip_path_m".into(), (0..self.n).map(|i| self.emu.contact(i).slip_path_m).collect());
+        st.arrays.insert("length_m".into(), self.emu.lengths()[..self.n].to_vec());
+        st
+    }
+}
+
+/// Runs the emulator service until stopped: waits for the launcher's START, then ticks.
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+    let mut frames = t.publisher::<RawFrame>()?;
+    let mut setpoints = t.subscriber::<Setpoints>()?;
+    let mut control = t.subscriber::<Control>()?;
+    let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut act = Actuators::new(rig)?;
+    let os = |what| move |source| ServiceError::Os { what, source };
+    let mut poller = Poller::new().map_err(os("epoll"))?;
+    poller.add(setpoints.raw_fd(), SETPOINTS).map_err(os("epoll add setpoints"))?;
+    poller.add(control.raw_fd(), CONTROL).map_err(os("epoll add control"))?;
+    hb.ready(clock)?;
+    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
+    let mut timer: Option<TickTimer> = None;
+    let mut k: u64 = 0;
+    let mut frame = RawFrame::default();
+    let period = rig.control_loop.period_ns();
+    while !ctx.stopping() {
+        let (mut tick, mut sp, mut ctl) = (false, false, false);
+        poller
+            .wait(20, |tok| match tok {
+                TIMER => tick = true,
+                SETPOINTS => sp = true,
+                _ => ctl = true,
+            })
+            .map_err(os("epoll wait"))?;
+        if ctl {
+            control.drain_notifications()?;
+        }
+        if timer.is_none() {
+            // The START command has history: a late subscriber still sees it.
+            while let Some(c) = control.try_recv()? {
+                if c.command == command::START {
+                    let tt = TickTimer::new(c.at_ns.max(clock.now_ns()), period).map_err(os("timerfd"))?;
+                    poller.add(tt.raw_fd(), TIMER).map_err(os("epoll add timer"))?;
+                    timer = Some(tt);
+                }
+            }
+        }
+        if sp {
+            setpoints.drain_notifications()?;
+            while setpoints.recv_with(|s| act.on_setpoints(s, clock.now_ns()))?.is_some() {}
+        }
+        if tick && let Some(tt) = &timer {
+            let exp = tt.wait().map_err(os("timerfd read"))?;
+            let now = clock.now_ns();
+            let kk = k + exp.saturating_sub(1);
+            if act.on_tick(kk, tt.due_ns(kk), now, exp, clock, &mut frame) {
+                frames.publish_with(|f| {
+                    *f = frame;
+                    f.stamps.emulator_pub_ns = clock.now_ns();
+                })?;
+            }
+            k = kk + 1;
+        }
+        let now = clock.now_ns();
+        if now >= next_beat {
+            hb.beat(clock, state::RUNNING, act.counters.ticks, k)?;
+            next_beat = now + HEARTBEAT_NS;
+        }
+    }
+    Ok(act.stats(ctx))
+}

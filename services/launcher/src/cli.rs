@@ -1,0 +1,108 @@
+//! The command line: subcommands, flags and their documentation (`minslip --help`).
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// minslip: minimum-slip body leveling for legged walkers (Nagy 1992), as a HIL rig.
+#[derive(Debug, Parser)]
+#[command(name = "minslip", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do (default: `run` on the default rig).
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the five-process HIL loop on a rig and report leveling and latency.
+    Run(RunArgs),
+    /// Plan one leveling maneuver and show the commanded lengths and predicted slip.
+    Solve(SolveArgs),
+    /// Plan a maneuver and drive it through the emulator in-process; compare slips.
+    Evaluate(EvaluateArgs),
+    /// Run one service of the group (used by `run`; also the entry point for onboard units).
+    #[command(hide = true)]
+    Service(ServiceArgs),
+}
+
+/// `minslip run`.
+#[derive(Debug, Args, Default, Clone)]
+pub struct RunArgs {
+    /// Rig file, or the name of a shipped rig (dante, planar2, planar3-slope, ambler).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Scenario file, or a shipped scenario name (level-then-tilt, table1).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Run length in seconds (default: the scenario's, else 20).
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Where to write the report (default: minslip-reports/run-<time>-<pid>).
+    #[arg(long)]
+    pub report_dir: Option<PathBuf>,
+    /// Print the JSON report on stdout instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Maneuver selection shared by `solve` and `evaluate`.
+#[derive(Debug, Args, Clone)]
+pub struct ManeuverArgs {
+    /// Rig file, or the name of a shipped rig.
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// Leveling method: sza, iaza, msza, msza-exact (default: the rig's).
+    #[arg(long)]
+    pub method: Option<String>,
+    /// Target pitch (absolute), degrees.
+    #[arg(long, allow_hyphen_values = true)]
+    pub pitch_deg: f64,
+    /// Target roll (absolute), degrees.
+    #[arg(long, allow_hyphen_values = true)]
+    pub roll_deg: f64,
+    /// Non-slip foot strategy: closest-to-mean, max-force-trimmed, max-traction, tilt-axis.
+    #[arg(long)]
+    pub strategy: Option<String>,
+    /// Presume this foot (leg index) does not slip, overriding the strategy.
+    #[arg(long)]
+    pub non_slip_foot: Option<usize>,
+    /// Maximum predicted slip per step, m: splits the maneuver into steps under it.
+    #[arg(long)]
+    pub max_slip_m: Option<f64>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `minslip solve`.
+#[derive(Debug, Args, Clone)]
+pub struct SolveArgs {
+    /// The maneuver.
+    #[command(flatten)]
+    pub maneuver: ManeuverArgs,
+}
+
+/// `minslip evaluate`.
+#[derive(Debug, Args, Clone)]
+pub struct EvaluateArgs {
+    /// The maneuver.
+    #[command(flatten)]
+    pub maneuver: ManeuverArgs,
+}
+
+/// `minslip service` (internal).
+#[derive(Debug, Args, Clone)]
+pub struct ServiceArgs {
+    /// Which service.
+    pub name: String,
+    /// Rig file or shipped rig name.
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// iceoryx2 prefix of the run.
+    #[arg(long)]
+    pub prefix: String,
+    /// Run directory for the statistics.
+    #[arg(long)]
+    pub report_dir: PathBuf,
+}

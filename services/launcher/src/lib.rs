@@ -1,0 +1,26 @@
+//! The `minslip` command-line tool and launcher: `run` starts, pins, supervises and stops the
+//! five-process loop and writes its report; `solve` and `evaluate` use the math core and the
+//! emulator in-process; `service` is how each process of the group is started.
+
+pub mod cli;
+pub mod host;
+pub mod maneuver;
+pub mod report;
+pub mod run;
+
+use anyhow::Result;
+use cli::{Cli, Command};
+
+/// Exit code for a maneuver that was computed but is infeasible.
+pub const EXIT_INFEASIBLE: u8 = 3;
+
+/// Runs the command; returns the process exit code.
+pub fn dispatch(cli: Cli) -> Result<u8> {
+    match cli.command {
+        None => run::main(&cli::RunArgs::default()),
+        Some(Command::Run(a)) => run::main(&a),
+        Some(Command::Solve(a)) => maneuver::solve_main(&a),
+        Some(Command::Evaluate(a)) => maneuver::evaluate_main(&a),
+        Some(Command::Service(a)) => host::main(&a),
+    }
+}

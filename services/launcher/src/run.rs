@@ -1,0 +1,549 @@
+//! `minslip run`: the launcher. Starts the five services as separate processes (each pins
+//! itself and takes its scheduling from the rig), waits until all are ready, starts the loop
+//! and plays the scenario, shows progress, stops everything on time or on Ctrl-C, gathers the
+//! services' statistics and writes the report (JSON, `.hgrm` files, SVG plot).
+
+use crate::cli::RunArgs;
+use crate::report::{Percentiles, plot, write_hgrm};
+use anyhow::{Context, Result, anyhow, bail};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::ipc;
+use minslip_messages::HOPS;
+use minslip_messages::attitude_command::AttitudeCommand;
+use minslip_messages::control::{Control, command};
+use minslip_messages::status::{Status, state};
+use minslip_rig::scenario::Scenario;
+use minslip_rig::{Rig, SERVICES};
+use minslip_transport::cleanup;
+use minslip_transport::clock::monotonic_ns;
+use minslip_transport::iox::Iox;
+use minslip_transport::service::ServiceStats;
+use minslip_transport::{Publish, Subscribe, Transport};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Tag of every run's iceoryx2 prefix.
+pub const PREFIX_TAG: &str = "minslip";
+
+/// How long the services get to become ready.
+pub const READY_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// One foot's leveling result.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FootReport {
+    /// Leg index.
+    pub index: usize,
+    /// Leg name.
+    pub name: String,
+    /// Emulated net slip, m.
+    pub slip_m: f64,
+    /// Emulated slip along the path, m.
+    pub slip_path_m: f64,
+    /// Predicted slip summed over the plans, m.
+    pub predicted_slip_m: f64,
+}
+
+/// Files the run wrote.
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct Files {
+    /// Report directory.
+    pub dir: String,
+    /// The JSON report.
+    pub report_json: String,
+    /// The SVG plot.
+    pub plot_svg: String,
+    /// Percentile distributions.
+    pub hgrm: Vec<String>,
+    /// Service logs.
+    pub logs: Vec<String>,
+}
+
+/// The JSON report of a run (keys documented in README.md, stable).
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct RunReport {
+    /// Rig name.
+    pub rig: String,
+    /// Scenario name.
+    pub scenario: String,
+    /// Requested run length, s.
+    pub duration_s: f64,
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
+    /// Ticks elapsed.
+    pub ticks: u64,
+    /// Ticks whose setpoints arrived before the deadline.
+    pub on_time: u64,
+    /// Deadline, us.
+    pub deadline_us: f64,
+    /// Ticks whose setpoints missed the deadline.
+    pub deadline_misses: u64,
+    /// Ticks the actuators held.
+    pub held_ticks: u64,
+    /// Samples lost in transport (sequence gaps not explained by injected drops or overruns).
+    pub lost_samples: u64,
+    /// End-to-end latency: tick due -> its setpoints at the emulator.
+    pub e2e_us: Percentiles,
+    /// Per-hop latency, by topic.
+    pub hops: BTreeMap<String, Percentiles>,
+    /// Tick wake-up lateness.
+    pub jitter_us: Percentiles,
+    /// Per-service processing time per sample.
+    pub busy_us: BTreeMap<String, Percentiles>,
+    /// Final body pitch, deg.
+    pub final_pitch_deg: f64,
+    /// Final body roll, deg.
+    pub final_roll_deg: f64,
+    /// Last commanded pitch, deg.
+    pub target_pitch_deg: f64,
+    /// Last commanded roll, deg.
+    pub target_roll_deg: f64,
+    /// Final attitude error, deg.
+    pub final_attitude_error_deg: f64,
+    /// Per-foot slip.
+    pub feet: Vec<FootReport>,
+    /// Peak internal force, N.
+    pub internal_force_n_max: f64,
+    /// CPUs each service ran on.
+    pub cpus: BTreeMap<String, Vec<usize>>,
+    /// Scheduling policy each service ran with.
+    pub sched: BTreeMap<String, String>,
+    /// SCHED_FIFO priority each service ran with (0: not FIFO).
+    pub priority: BTreeMap<String, i32>,
+    /// Placement warnings and fall-backs.
+    pub warnings: Vec<String>,
+    /// Every service's counters.
+    pub counters: BTreeMap<String, BTreeMap<String, u64>>,
+    /// Notes from the services (planning errors, ...).
+    pub notes: Vec<String>,
+    /// Whether the run was stopped early by Ctrl-C.
+    pub interrupted: bool,
+    /// Files written.
+    pub files: Files,
+}
+
+fn report_dir(a: &RunArgs) -> PathBuf {
+    a.report_dir.clone().unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        PathBuf::from("minslip-reports").join(format!("run-{secs}-{}", std::process::id()))
+    })
+}
+
+fn rig_arg(rig: &Rig) -> String {
+    match rig.source.strip_prefix("<embedded>") {
+        Ok(p) => p.to_string_lossy().trim_end_matches(".toml").to_string(),
+        Err(_) => std::fs::canonicalize(&rig.source).unwrap_or_else(|_| rig.source.clone()).to_string_lossy().into_owned(),
+    }
+}
+
+struct Group {
+    children: Vec<(&'static str, Child)>,
+}
+
+impl Group {
+    fn signal(&self, name: &str, sig: i32) {
+        for (n, c) in &self.children {
+            if *n == name {
+                // SAFETY: sending a signal to our own child.
+                unsafe { libc::kill(c.id() as libc::pid_t, sig) };
+            }
+        }
+    }
+
+    /// Stops the emulator first (no new ticks), lets the chain drain, then the rest.
+    fn stop(&mut self) {
+        self.signal("actuator-emulator", libc::SIGTERM);
+        std::thread::sleep(Duration::from_millis(30));
+        for (n, _) in &self.children {
+            if *n != "actuator-emulator" {
+                self.signal(n, libc::SIGTERM);
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(5);
+        for (_, c) in self.children.iter_mut() {
+            loop {
+                if matches!(c.try_wait(), Ok(Some(_))) {
+                    break;
+                }
+                if Instant::now() > deadline {
+                    let _ = c.kill();
+                    let _ = c.wait();
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+    }
+
+    fn exited(&mut self) -> Option<(&'static str, String)> {
+        for (n, c) in self.children.iter_mut() {
+            if let Ok(Some(st)) = c.try_wait() {
+                return Some((n, st.to_string()));
+            }
+        }
+        None
+    }
+}
+
+impl Drop for Group {
+    fn drop(&mut self) {
+        for (_, c) in self.children.iter_mut() {
+            if matches!(c.try_wait(), Ok(None)) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+fn log_tail(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(5)..].join(" | ")
+}
+
+/// Options of one run, checked.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The rig.
+    pub rig: Rig,
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Run length, s.
+    pub duration_s: f64,
+    /// Report directory.
+    pub report_dir: PathBuf,
+}
+
+impl RunOptions {
+    /// Checks the flags.
+    pub fn from_args(a: &RunArgs) -> Result<Self> {
+        let rig = match &a.rig {
+            Some(p) => Rig::load(p)?,
+            None => Rig::default_rig()?,
+        };
+        let scenario = match &a.scenario {
+            Some(p) => Scenario::load(p)?,
+            None if rig.name == minslip_rig::DEFAULT_RIG => Scenario::load(Path::new("level-then-tilt"))?,
+            None => Scenario::level(),
+        };
+        let duration_s = a.duration_s.or(scenario.duration_s).unwrap_or(20.0);
+        if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
+            bail!("--duration-s {duration_s}: must be a finite number of seconds in (0, 86400]");
+        }
+        Ok(Self { rig, scenario, duration_s, report_dir: report_dir(a) })
+    }
+}
+
+/// `minslip run`.
+pub fn main(a: &RunArgs) -> Result<u8> {
+    let opts = RunOptions::from_args(a)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
+    let report = run(&opts, &stop, true)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+    } else {
+        summary(&mut out, &report)?;
+    }
+    Ok(0)
+}
+
+fn progress(w: &mut impl Write, tty: bool, elapsed: f64, total: f64, status: &[Status; 5]) -> std::io::Result<()> {
+    let ticks = status[0].processed;
+    let alive: Vec<&str> = SERVICES.iter().zip(status).map(|(_, s)| if s.state == state::RUNNING { "+" } else { "." }).collect();
+    let line = format!("[{elapsed:6.1} / {total:.1} s] ticks {ticks:>7}  services {}", alive.join(""));
+    if tty { write!(w, "\r{line}") } else { writeln!(w, "{line}") }?;
+    w.flush()
+}
+
+/// Runs the group; `stop` ends it early. Writes the report files and returns the report.
+pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<RunReport> {
+    let dir = &opts.report_dir;
+    std::fs::create_dir_all(dir.join("logs")).with_context(|| format!("creating {}", dir.display()))?;
+    for (_, svc) in SERVICES.iter().enumerate() {
+        let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
+    }
+    let stale = cleanup::remove_stale_runs(PREFIX_TAG);
+    let mut err = std::io::stderr().lock();
+    if !stale.is_empty() {
+        writeln!(err, "minslip run: removed stale shared memory of {} dead run(s)", stale.len())?;
+    }
+    let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
+    let result = run_group(opts, stop, show_progress, &prefix, &mut err);
+    // Whatever happened, the run's shared memory goes (the processes are gone by now).
+    let _ = cleanup::remove_dead_nodes(&prefix);
+    cleanup::remove_shm_files(&prefix);
+    result
+}
+
+fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: &str, err: &mut impl Write) -> Result<RunReport> {
+    let rig = &opts.rig;
+    let dir = &opts.report_dir;
+    let exe = std::env::current_exe().context("locating the minslip executable")?;
+    let t = Iox::<ipc::Service>::new("minslip-launcher", prefix)?;
+    let mut status_sub = t.subscriber::<Status>()?;
+    let mut commands = t.publisher::<AttitudeCommand>()?;
+    let mut control = t.publisher::<Control>()?;
+    let mut group = Group { children: Vec::new() };
+    let mut logs = Vec::new();
+    for name in SERVICES {
+        let log = dir.join("logs").join(format!("{name}.log"));
+        let file = std::fs::File::create(&log).with_context(|| format!("{}", log.display()))?;
+        let child = Command::new(&exe)
+            .args(["service", name, "--rig", &rig_arg(rig), "--prefix", prefix, "--report-dir"])
+            .arg(dir)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(file))
+            .spawn()
+            .with_context(|| format!("starting service {name}"))?;
+        group.children.push((name, child));
+        logs.push(log);
+    }
+    // Wait until every service says READY.
+    let t0 = Instant::now();
+    let mut status = [Status::default(); 5];
+    let mut ready = [false; 5];
+    while !ready.iter().all(|r| *r) {
+        if let Some((name, how)) = group.exited() {
+            let i = SERVICES.iter().position(|s| *s == name).unwrap_or(0);
+            bail!("service {name} exited before it was ready ({how}): {}", log_tail(&logs[i]));
+        }
+        if t0.elapsed() > READY_TIMEOUT {
+            let missing: Vec<&str> = SERVICES.iter().zip(ready).filter(|(_, r)| !r).map(|(s, _)| *s).collect();
+            bail!("services not ready after {} s: {}", READY_TIMEOUT.as_secs(), missing.join(", "));
+        }
+        if stop.load(Ordering::SeqCst) {
+            bail!("interrupted while starting");
+        }
+        status_sub.wait(Duration::from_millis(10))?;
+        while let Some(s) = status_sub.try_recv()? {
+            if let Some(i) = (s.service as usize).checked_sub(0).filter(|i| *i < 5) {
+                status[i] = s;
+                ready[i] = true;
+            }
+        }
+    }
+    // Start the loop 20 ms from now; play the scenario against the same origin.
+    let start_ns = monotonic_ns() + 20_000_000;
+    control.publish(&Control { command: command::START, _pad: 0, at_ns: start_ns })?;
+    let tty = show_progress && {
+        // SAFETY: isatty on our own stderr.
+        unsafe { libc::isatty(2) == 1 }
+    };
+    let total = opts.duration_s;
+    let mut next_cmd = 0;
+    let mut target = (rig.initial.attitude.pitch_rad, rig.initial.attitude.roll_rad);
+    let mut last_progress = 0.0;
+    let mut interrupted = false;
+    let mut failure = None;
+    loop {
+        let now = monotonic_ns();
+        let elapsed = now.saturating_sub(start_ns) as f64 / 1e9;
+        if now >= start_ns && elapsed >= total {
+            break;
+        }
+        if stop.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
+        if let Some((name, how)) = group.exited() {
+            failure = Some(format!("service {name} exited during the run ({how})"));
+            break;
+        }
+        while next_cmd < opts.scenario.commands.len() && opts.scenario.commands[next_cmd].at_s <= elapsed {
+            let c = opts.scenario.commands[next_cmd];
+            commands.publish(&AttitudeCommand { command_id: next_cmd as u64 + 1, issued_ns: now, pitch_rad: c.pitch_rad, roll_rad: c.roll_rad })?;
+            target = (c.pitch_rad, c.roll_rad);
+            next_cmd += 1;
+        }
+        while let Some(s) = status_sub.try_recv()? {
+            if (s.service as usize) < 5 {
+                status[s.service as usize] = s;
+            }
+        }
+        if show_progress && elapsed - last_progress >= if tty { 0.25 } else { 5.0 } {
+            progress(err, tty, elapsed.max(0.0), total, &status)?;
+            last_progress = elapsed;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    if tty {
+        writeln!(err)?;
+    }
+    group.stop();
+    if let Some(f) = failure {
+        let logs: Vec<String> = SERVICES.iter().zip(&logs).map(|(s, l)| format!("{s}: {}", log_tail(l))).collect();
+        return Err(anyhow!("{f}; logs: {}", logs.join("; ")));
+    }
+    let mut stats = BTreeMap::new();
+    for (name, log) in SERVICES.iter().zip(&logs) {
+        let s = ServiceStats::read(dir, name).map_err(|e| anyhow!("service {name} left no statistics ({e}); log: {}", log_tail(log)))?;
+        stats.insert(name.to_string(), s);
+    }
+    let mut report = build_report(opts, &stats, target, interrupted)?;
+    report.files.logs = logs.iter().map(|l| l.display().to_string()).collect();
+    write_files(opts, &stats, &mut report)?;
+    Ok(report)
+}
+
+fn counter(stats: &BTreeMap<String, ServiceStats>, svc: &str, key: &str) -> u64 {
+    stats.get(svc).and_then(|s| s.counters.get(key)).copied().unwrap_or(0)
+}
+
+fn build_report(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, target: (f64, f64), interrupted: bool) -> Result<RunReport> {
+    let rig = &opts.rig;
+    let emu = stats.get("actuator-emulator").context("no emulator statistics")?;
+    let solver = stats.get("msza-solver").context("no solver statistics")?;
+    let h = |name: &str| emu.histogram(name).map(|h| Percentiles::of(&h)).unwrap_or_default();
+    let mut r = RunReport {
+        rig: rig.name.clone(),
+        scenario: opts.scenario.name.clone(),
+        duration_s: opts.duration_s,
+        rate_hz: rig.control_loop.rate_hz,
+        ticks: counter(stats, "actuator-emulator", "ticks"),
+        on_time: counter(stats, "actuator-emulator", "on_time"),
+        deadline_us: rig.control_loop.deadline_us,
+        deadline_misses: counter(stats, "actuator-emulator", "deadline_misses"),
+        held_ticks: counter(stats, "actuator-emulator", "held_ticks"),
+        lost_samples: counter(stats, "actuator-emulator", "setpoint_gaps")
+            .saturating_sub(counter(stats, "actuator-emulator", "dropped_frames"))
+            .saturating_sub(counter(stats, "actuator-emulator", "overruns")),
+        e2e_us: h("e2e"),
+        jitter_us: h("jitter"),
+        interrupted,
+        ..Default::default()
+    };
+    for name in HOPS {
+        r.hops.insert(name.to_string(), h(&format!("hop.{name}")));
+    }
+    for (name, s) in stats {
+        if let Some(b) = s.histogram("busy") {
+            r.busy_us.insert(name.clone(), Percentiles::of(&b));
+        }
+        r.cpus.insert(name.clone(), s.placement.cpus.clone());
+        r.sched.insert(name.clone(), s.placement.sched.clone());
+        r.priority.insert(name.clone(), s.placement.priority);
+        r.warnings.extend(s.placement.warnings.iter().map(|w| format!("{name}: {w}")));
+        r.counters.insert(name.clone(), s.counters.clone());
+        r.notes.extend(s.notes.iter().map(|n| format!("{name}: {n}")));
+    }
+    if let Some(b) = emu.histogram("physics") {
+        r.busy_us.insert("actuator-emulator".into(), Percentiles::of(&b));
+    }
+    let v = |k: &str| emu.values.get(k).copied().unwrap_or(f64::NAN);
+    let (fp, fr) = (v("final_pitch_rad"), v("final_roll_rad"));
+    r.final_pitch_deg = fp.to_degrees();
+    r.final_roll_deg = fr.to_degrees();
+    r.target_pitch_deg = target.0.to_degrees();
+    r.target_roll_deg = target.1.to_degrees();
+    r.final_attitude_error_deg = (fp - target.0).hypot(fr - target.1).to_degrees();
+    r.internal_force_n_max = v("internal_force_n_max");
+    let empty = Vec::new();
+    let slip = emu.arrays.get("slip_m").unwrap_or(&empty);
+    let path = emu.arrays.get("slip_path_m").unwrap_or(&empty);
+    let pred = solver.arrays.get("predicted_slip_m").unwrap_or(&empty);
+    r.feet = (0..rig.legs())
+        .map(|i| FootReport {
+            index: i,
+            name: rig.geometry.name(i).to_string(),
+            slip_m: slip.get(i).copied().unwrap_or(f64::NAN),
+            slip_path_m: path.get(i).copied().unwrap_or(f64::NAN),
+            predicted_slip_m: pred.get(i).copied().unwrap_or(f64::NAN),
+        })
+        .collect();
+    Ok(r)
+}
+
+fn write_files(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, r: &mut RunReport) -> Result<()> {
+    let dir = &opts.report_dir;
+    let mut curves = BTreeMap::new();
+    if let Some(emu) = stats.get("actuator-emulator") {
+        for (name, key) in std::iter::once(("e2e".to_string(), "e2e".to_string()))
+            .chain(HOPS.iter().map(|h| (format!("hop-{h}"), format!("hop.{h}"))))
+            .chain(std::iter::once(("jitter".to_string(), "jitter".to_string())))
+        {
+            if let Some(h) = emu.histogram(&key) {
+                let path = dir.join(format!("{name}.hgrm"));
+                write_hgrm(&path, &h)?;
+                r.files.hgrm.push(path.display().to_string());
+                curves.insert(name, h);
+            }
+        }
+    }
+    let svg = dir.join("latency.svg");
+    let title = format!("minslip {} on {}: loop latency, {} ticks at {} Hz", r.scenario, r.rig, r.ticks, r.rate_hz);
+    let curves: BTreeMap<String, Histogram<u64>> = curves;
+    plot(&svg, &title, &curves, r.deadline_us).with_context(|| format!("plotting {}", svg.display()))?;
+    r.files.plot_svg = svg.display().to_string();
+    let json = dir.join("report.json");
+    r.files.report_json = json.display().to_string();
+    r.files.dir = dir.display().to_string();
+    let text = serde_json::to_string_pretty(r)?;
+    std::fs::write(&json, text + "\n").with_context(|| format!("{}", json.display()))?;
+    Ok(())
+}
+
+fn row(w: &mut impl Write, name: &str, p: &Percentiles) -> std::io::Result<()> {
+    writeln!(w, "  {name:<16} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}", p.p50, p.p90, p.p99, p.p999, p.p9999, p.max, p.count)
+}
+
+/// Prints the human summary of a run.
+pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    writeln!(w, "minslip run: rig {}, scenario {}, {:.1} s at {} Hz{}", r.rig, r.scenario, r.duration_s, r.rate_hz, if r.interrupted { " (interrupted)" } else { "" })?;
+    writeln!(w)?;
+    writeln!(w, "leveling: final pitch {:.3} deg, roll {:.3} deg (command {:.3}, {:.3}); error {:.4} deg", r.final_pitch_deg, r.final_roll_deg, r.target_pitch_deg, r.target_roll_deg, r.final_attitude_error_deg)?;
+    writeln!(w, "  {:>3} {:<10} {:>12} {:>14} {:>17}", "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m")?;
+    for f in &r.feet {
+        writeln!(w, "  {:>3} {:<10} {:>12.5} {:>14.5} {:>17.5}", f.index, f.name, f.slip_m, f.slip_path_m, f.predicted_slip_m)?;
+    }
+    writeln!(w, "  peak internal force {:.1} N", r.internal_force_n_max)?;
+    writeln!(w)?;
+    writeln!(w, "latency (us)         {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count")?;
+    row(w, "end-to-end", &r.e2e_us)?;
+    for name in HOPS {
+        if let Some(p) = r.hops.get(name) {
+            row(w, name, p)?;
+        }
+    }
+    row(w, "tick jitter", &r.jitter_us)?;
+    writeln!(w)?;
+    let accounted = r.on_time + r.deadline_misses;
+    writeln!(
+        w,
+        "ticks {} (on time {}, deadline misses {}: {}), deadline {:.0} us, held ticks {}, lost samples {}",
+        r.ticks,
+        r.on_time,
+        r.deadline_misses,
+        if accounted == r.ticks { "all accounted" } else { "NOT all accounted" },
+        r.deadline_us,
+        r.held_ticks,
+        r.lost_samples
+    )?;
+    for svc in SERVICES {
+        writeln!(
+            w,
+            "  {svc:<18} cpus {:?} sched {} prio {}",
+            r.cpus.get(svc).cloned().unwrap_or_default(),
+            r.sched.get(svc).cloned().unwrap_or_default(),
+            r.priority.get(svc).copied().unwrap_or(0)
+        )?;
+    }
+    for wn in &r.warnings {
+        writeln!(w, "  warning: {wn}")?;
+    }
+    for n in &r.notes {
+        writeln!(w, "  note: {n}")?;
+    }
+    writeln!(w, "report: {} (plot {}, {} .hgrm files)", r.files.report_json, r.files.plot_svg, r.files.hgrm.len())?;
+    Ok(())
+}

@@ -1,0 +1,243 @@
+//! Sensor ingest: the first hop after the hardware. Validates each raw frame (leg count, NaN,
+//! physical ranges, sequence gaps, age), converts it (contact flags, units) and filters the
+//! load cells (first-order low-pass), then publishes the sensor sample.
+
+use minslip_messages::MAX_LEGS;
+use minslip_messages::raw_frame::RawFrame;
+use minslip_messages::sensor_sample::{SensorSample, reject};
+use minslip_rig::Rig;
+use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
+use minslip_transport::{Clock, Publish, Subscribe, Transport};
+use std::time::Duration;
+
+/// Counts of rejected frames, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rejects {
+    /// NaN or infinite values.
+    pub not_finite: u64,
+    /// Out of physical range.
+    pub out_of_range: u64,
+    /// Older than the age limit.
+    pub too_old: u64,
+    /// Wrong leg count.
+    pub leg_count: u64,
+}
+
+/// The ingest logic, without transport.
+#[derive(Debug, Clone)]
+pub struct Ingest {
+    n: usize,
+    l_lo: [f64; MAX_LEGS],
+    l_hi: [f64; MAX_LEGS],
+    force_max_n: f64,
+    contact_threshold_n: f64,
+    max_age_ns: u64,
+    alpha: f64,
+    filtered: [f64; MAX_LEGS],
+    primed: bool,
+    last_seq: Option<u64>,
+    /// Frames lost (sequence gaps).
+    pub lost: u64,
+    /// Frames rejected, by reason.
+    pub rejects: Rejects,
+    /// Frames seen.
+    pub frames: u64,
+}
+
+impl Ingest {
+    /// Ingest for `rig`.
+    pub fn new(rig: &Rig) -> Self {
+        let n = rig.legs();
+        let (mut l_lo, mut l_hi) = ([0.0; MAX_LEGS], [0.0; MAX_LEGS]);
+        for (i, leg) in rig.geometry.legs().iter().enumerate() {
+            // Encoders may read a little past the stroke ends; more than 5 % is a fault.
+            let margin = 0.05 * (leg.l_max_m - leg.l_min_m);
+            l_lo[i] = leg.l_min_m - margin;
+            l_hi[i] = leg.l_max_m + margin;
+        }
+        let dt = 1.0 / rig.control_loop.rate_hz;
+        let tau = 1.0 / (2.0 * std::f64::consts::PI * rig.control_loop.force_filter_hz);
+        Self {
+            n,
+            l_lo,
+            l_hi,
+            force_max_n: 20.0 * rig.body.mass_kg * 9.81,
+            contact_threshold_n: rig.contact.contact_threshold_n,
+            max_age_ns: (rig.control_loop.max_sample_age_us * 1e3) as u64,
+            alpha: dt / (tau + dt),
+            filtered: [0.0; MAX_LEGS],
+            primed: false,
+            last_seq: None,
+            lost: 0,
+            rejects: Rejects::default(),
+            frames: 0,
+        }
+    }
+
+    /// Validates and converts `f`, received at `now_ns`, into `out`.
+    pub fn on_frame(&mut self, f: &RawFrame, now_ns: u64, out: &mut SensorSample) {
+        self.frames += 1;
+        let mut why = 0;
+        let mut lost = 0;
+        if let Some(last) = self.last_seq
+            && f.seq > last + 1
+        {
+            lost = f.seq - last - 1;
+            why |= reject::SEQUENCE_GAP;
+        }
+        self.last_seq = Some(f.seq);
+        self.lost += lost;
+        if f.n_legs as usize != self.n {
+            why |= reject::LEG_COUNT;
+        }
+        let n = (f.n_legs as usize).min(self.n);
+        let finite = f.pitch_rad.is_finite()
+            && f.roll_rad.is_finite()
+            && f.length_m[..n].iter().chain(&f.normal_force_n[..n]).all(|v| v.is_finite());
+        if !finite {
+            why |= reject::NOT_FINITE;
+        } else {
+            let lim = 80f64.to_radians();
+            let in_range = f.pitch_rad.abs() < lim
+                && f.roll_rad.abs() < lim
+                && (0..n).all(|i| {
+                    f.length_m[i] >= self.l_lo[i]
+                        && f.length_m[i] <= self.l_hi[i]
+                        && f.normal_force_n[i] >= 0.0
+                        && f.normal_force_n[i] <= self.force_max_n
+                });
+            if !in_range {
+                why |= reject::OUT_OF_RANGE;
+            }
+        }
+        if f.stamps.tick_ns > 0 && now_ns.saturating_sub(f.stamps.tick_ns) > self.max_age_ns {
+            why |= reject::TOO_OLD;
+        }
+        let invalid = why & !reject::SEQUENCE_GAP;
+        if invalid & reject::NOT_FINITE != 0 {
+            self.rejects.not_finite += 1;
+        }
+        if invalid & reject::OUT_OF_RANGE != 0 {
+            self.rejects.out_of_range += 1;
+        }
+        if invalid & reject::TOO_OLD != 0 {
+            self.rejects.too_old += 1;
+        }
+        if invalid & reject::LEG_COUNT != 0 {
+            self.rejects.leg_count += 1;
+        }
+        out.seq = f.seq;
+        out.stamps = f.stamps;
+        out.stamps.ingest_recv_ns = now_ns;
+        out.n_legs = self.n as u32;
+        out.valid = u8::from(invalid == 0);
+        out.reject = why;
+        out.lost = lost as u32;
+        out.pitch_rad = f.pitch_rad;
+        out.roll_rad = f.roll_rad;
+        out.length_m[..n].copy_from_slice(&f.length_m[..n]);
+        if invalid == 0 {
+            for i in 0..n {
+                let raw = f.normal_force_n[i];
+                self.filtered[i] = if self.primed { self.filtered[i] + self.alpha * (raw - self.filtered[i]) } else { raw };
+                // Contact from the switch, confirmed by the (unfiltered) load cell.
+                out.contact[i] = u8::from(f.contact[i] != 0 && raw > self.contact_threshold_n);
+            }
+            self.primed = true;
+        }
+        out.normal_force_n[..n].copy_from_slice(&self.filtered[..n]);
+    }
+}
+
+/// Runs the ingest service until stopped.
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+    let mut sub = t.subscriber::<RawFrame>()?;
+    let mut publ = t.publisher::<SensorSample>()?;
+    let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut ingest = Ingest::new(rig);
+    let mut busy = new_histogram();
+    hb.ready(clock)?;
+    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
+    let mut out = SensorSample::default();
+    let mut last_seq = 0;
+    while !ctx.stopping() {
+        sub.wait(Duration::from_millis(20))?;
+        while sub.recv_with(|f| ingest.on_frame(f, clock.now_ns(), &mut out))?.is_some() {
+            publ.publish_with(|s| {
+                *s = out;
+                s.stamps.ingest_pub_ns = clock.now_ns();
+            })?;
+            let _ = busy.record(clock.now_ns().saturating_sub(out.stamps.ingest_recv_ns).max(1));
+            last_seq = out.seq;
+        }
+        let now = clock.now_ns();
+        if now >= next_beat {
+            hb.beat(clock, minslip_messages::status::state::RUNNING, ingest.frames, last_seq)?;
+            next_beat = now + HEARTBEAT_NS;
+        }
+    }
+    let mut st = ServiceStats { service: "sensor-ingest".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+    st.counters.insert("frames".into(), ingest.frames);
+    st.counters.insert("lost_samples".into(), ingest.lost);
+    st.counters.insert("rejected_not_finite".into(), ingest.rejects.not_finite);
+    st.counters.insert("rejected_out_of_range".into(), ingest.rejects.out_of_range);
+    st.counters.insert("rejected_too_old".into(), ingest.rejects.too_old);
+    st.counters.insert("rejected_leg_count".into(), ingest.rejects.leg_count);
+    st.add_histogram("busy", &busy);
+    Ok(st)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(rig: &Rig, seq: u64) -> RawFrame {
+        let mut f = RawFrame { seq, n_legs: rig.legs() as u32, ..Default::default() };
+        f.stamps.tick_ns = 1_000_000;
+        for i in 0..rig.legs() {
+            f.length_m[i] = rig.initial.lengths_m[i];
+            f.normal_force_n[i] = 500.0;
+            f.contact[i] = 1;
+        }
+        f
+    }
+
+    fn check(name: &str, edit: impl Fn(&mut RawFrame), now_ns: u64, valid: bool, flags: u32) {
+        let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let mut ing = Ingest::new(&rig);
+        let mut out = SensorSample::default();
+        ing.on_frame(&frame(&rig, 1), 1_100_000, &mut out);
+        let mut f = frame(&rig, 2);
+        edit(&mut f);
+        ing.on_frame(&f, now_ns, &mut out);
+        assert_eq!((out.valid == 1, out.reject), (valid, flags), "{name}");
+    }
+
+    #[test]
+    fn frames_are_validated() {
+        check("good", |_| {}, 1_200_000, true, 0);
+        check("nan length", |f| f.length_m[3] = f64::NAN, 1_200_000, false, reject::NOT_FINITE);
+        check("inf pitch", |f| f.pitch_rad = f64::INFINITY, 1_200_000, false, reject::NOT_FINITE);
+        check("negative force", |f| f.normal_force_n[0] = -5.0, 1_200_000, false, reject::OUT_OF_RANGE);
+        check("leg past stroke", |f| f.length_m[0] = 5.0, 1_200_000, false, reject::OUT_OF_RANGE);
+        check("roll 85 deg", |f| f.roll_rad = 85f64.to_radians(), 1_200_000, false, reject::OUT_OF_RANGE);
+        check("too old", |_| {}, 1_000_000 + 6_000_000, false, reject::TOO_OLD);
+        check("gap", |f| f.seq = 5, 1_200_000, true, reject::SEQUENCE_GAP);
+        check("leg count", |f| f.n_legs = 3, 1_200_000, false, reject::LEG_COUNT);
+    }
+
+    #[test]
+    fn gaps_are_counted_and_forces_filtered() {
+        let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let mut ing = Ingest::new(&rig);
+        let mut out = SensorSample::default();
+        ing.on_frame(&frame(&rig, 1), 1_000_000, &mut out);
+        let mut f = frame(&rig, 4);
+        f.normal_force_n[0] = 1500.0;
+        ing.on_frame(&f, 1_000_000, &mut out);
+        assert_eq!((ing.lost, out.lost), (2, 2));
+        // First-order filter: moves part of the way from 500 N towards 1500 N.
+        assert!(out.normal_force_n[0] > 500.0 && out.normal_force_n[0] < 1500.0);
+        assert_eq!(out.normal_force_n[1], 500.0);
+    }
+}

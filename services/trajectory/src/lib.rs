@@ -1,0 +1,151 @@
+//! Trajectory: turns the maneuver in force (leg targets) into this tick's actuator setpoints,
+//! all legs synchronized (report end of section 4.4.2): a new plan starts from the last
+//! setpoints sent, so the commanded motion never jumps. Invalid targets give "hold" setpoints.
+
+use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
+use minslip_messages::leg_targets::LegTargets;
+use minslip_messages::setpoints::Setpoints;
+use minslip_rig::Rig;
+use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
+use minslip_transport::{Clock, Publish, Subscribe, Transport};
+use std::time::Duration;
+
+/// The trajectory logic, without transport.
+#[derive(Debug, Clone)]
+pub struct Generator {
+    n: usize,
+    v_mps: f64,
+    profile: Profile,
+    period_s: f64,
+    current: Option<(u64, u64, Trajectory)>,
+    last: Option<LegBuf>,
+    /// Plans started.
+    pub trajectories: u64,
+    /// Ticks answered with hold.
+    pub holds: u64,
+    /// Trajectories that could not be built.
+    pub failures: u64,
+}
+
+impl Generator {
+    /// A generator for `rig`.
+    pub fn new(rig: &Rig) -> Self {
+        Self {
+            n: rig.legs(),
+            v_mps: rig.actuators.v_sync_mps(),
+            profile: rig.actuators.profile(),
+            period_s: 1.0 / rig.control_loop.rate_hz,
+            current: None,
+            last: None,
+            trajectories: 0,
+            holds: 0,
+            failures: 0,
+        }
+    }
+
+    /// Setpoints answering the leg targets of one tick.
+    pub fn on_targets(&mut self, t: &LegTargets, now_ns: u64, out: &mut Setpoints) {
+        out.seq = t.seq;
+        out.stamps = t.stamps;
+        out.stamps.trajectory_recv_ns = now_ns;
+        out.n_legs = self.n as u32;
+        out.valid = 0;
+        if t.valid == 0 || t.plan_id == 0 || t.n_legs as usize != self.n {
+            // Hold: and resynchronize from the last setpoints when targets come back.
+            self.current = None;
+            self.holds += 1;
+            return;
+        }
+        if self.current.as_ref().is_none_or(|(id, _, _)| *id != t.plan_id) {
+            let mut start = [0.0; MAX_LEGS];
+            let mut end = [0.0; MAX_LEGS];
+            start[..self.n].copy_from_slice(&t.start_m[..self.n]);
+            end[..self.n].copy_from_slice(&t.target_m[..self.n]);
+            if let Some(last) = &self.last {
+                start = *last;
+            }
+            match Trajectory::new(self.n, &start, &end, self.v_mps, self.profile) {
+                Ok(tr) => {
+                    self.current = Some((t.plan_id, t.seq, tr));
+                    self.trajectories += 1;
+                }
+                Err(_) => {
+                    self.failures += 1;
+                    self.holds += 1;
+                    return;
+                }
+            }
+        }
+        let Some((_, start_seq, tr)) = &self.current else { return };
+        // These setpoints are applied at the next tick: one period after this one.
+        let t_s = (t.seq.saturating_sub(*start_seq) + 1) as f64 * self.period_s;
+        let mut sp = [0.0; MAX_LEGS];
+        tr.setpoints_at(t_s, &mut sp);
+        out.length_m[..self.n].copy_from_slice(&sp[..self.n]);
+        out.valid = 1;
+        self.last = Some(sp);
+    }
+}
+
+/// Runs the trajectory service until stopped.
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+    let mut sub = t.subscriber::<LegTargets>()?;
+    let mut publ = t.publisher::<Setpoints>()?;
+    let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut generator = Generator::new(rig);
+    let mut busy = new_histogram();
+    hb.ready(clock)?;
+    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
+    let mut out = Setpoints::default();
+    let (mut processed, mut last_seq) = (0u64, 0u64);
+    while !ctx.stopping() {
+        sub.wait(Duration::from_millis(20))?;
+        while sub.recv_with(|l| generator.on_targets(l, clock.now_ns(), &mut out))?.is_some() {
+            publ.publish_with(|s| {
+                *s = out;
+                s.stamps.trajectory_pub_ns = clock.now_ns();
+            })?;
+            let _ = busy.record(clock.now_ns().saturating_sub(out.stamps.trajectory_recv_ns).max(1));
+            processed += 1;
+            last_seq = out.seq;
+        }
+        let now = clock.now_ns();
+        if now >= next_beat {
+            hb.beat(clock, minslip_messages::status::state::RUNNING, processed, last_seq)?;
+            next_beat = now + HEARTBEAT_NS;
+        }
+    }
+    let mut st = ServiceStats { service: "trajectory".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+    st.counters.insert("targets".into(), processed);
+    st.counters.insert("trajectories".into(), generator.trajectories);
+    st.counters.insert("holds".into(), generator.holds);
+    st.counters.insert("failures".into(), generator.failures);
+    st.add_histogram("busy", &busy);
+    Ok(st)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn synchronized_setpoints_and_holds() {
+        let rig = Rig::embedded("planar2").unwrap_or_else(|e| panic!("{e}"));
+        let mut g = Generator::new(&rig);
+        let mut t = LegTargets { seq: 10, n_legs: 2, valid: 1, plan_id: 1, ..Default::default() };
+        t.start_m[..2].copy_from_slice(&[0.5, 0.5]);
+        t.target_m[..2].copy_from_slice(&[0.45, 0.6]);
+        let mut out = Setpoints::default();
+        g.on_targets(&t, 0, &mut out);
+        // First setpoint: one tick at 0.05 m/s along the largest change (0.1 m on leg 1).
+        assert_eq!(out.valid, 1);
+        assert!((out.length_m[1] - (0.5 + 0.05e-3)).abs() < 1e-12);
+        assert!((out.length_m[0] - (0.5 - 0.025e-3)).abs() < 1e-12);
+        t.seq = 10 + 5000;
+        g.on_targets(&t, 0, &mut out);
+        assert_eq!(&out.length_m[..2], &[0.45, 0.6]);
+        t.valid = 0;
+        g.on_targets(&t, 0, &mut out);
+        assert_eq!((out.valid, g.holds), (0, 1));
+    }
+}

@@ -1,0 +1,87 @@
+//! Stale shared memory: what dead processes of a run left behind, and the run's own files.
+
+use iceoryx2::node::{Node, NodeState};
+use iceoryx2::prelude::*;
+use std::path::Path;
+
+/// Removes the resources of every dead node under `prefix` (iceoryx2 detects death by file
+/// locks, so SIGKILLed processes count). Returns how many dead nodes were cleaned.
+pub fn remove_dead_nodes(prefix: &str) -> Result<usize, crate::TransportError> {
+    let cfg = crate::iox::config(prefix)?;
+    let mut dead = Vec::new();
+    Node::<ipc::Service>::list(&cfg, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| crate::TransportError::Node { node: prefix.into(), reason: e.to_string() })?;
+    let n = dead.len();
+    for view in dead {
+        let _ = view.try_remove_stale_resources();
+    }
+    Ok(n)
+}
+
+/// Files in `/dev/shm` whose names start with `prefix`.
+pub fn shm_files(prefix: &str) -> Vec<String> {
+    shm_files_in(Path::new("/dev/shm"), prefix)
+}
+
+fn shm_files_in(dir: &Path, prefix: &str) -> Vec<String> {
+    let Ok(rd) = std::fs::read_dir(dir) else { return Vec::new() };
+    let mut out: Vec<String> = rd
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(prefix))
+        .collect();
+    out.sort();
+    out
+}
+
+/// Removes every `/dev/shm` file of the run's prefix (after all its processes are gone: the
+/// prefix's `global_mgmt` file outlives even a clean exit). Returns the names removed.
+pub fn remove_shm_files(prefix: &str) -> Vec<String> {
+    let files = shm_files(prefix);
+    for f in &files {
+        let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
+    }
+    files
+}
+
+/// Whether process `pid` exists.
+pub fn pid_alive(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks for existence and permission.
+    let rc = unsafe { libc::kill(pid as libc::pid_t, 0) };
+    rc == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
+}
+
+/// The run prefix for a launcher: `<tag>_<pid>_<nonce>_`.
+pub fn run_prefix(tag: &str, pid: u32, nonce: u64) -> String {
+    format!("{tag}_{pid}_{nonce}_")
+}
+
+/// Removes what runs of dead launchers left (prefixes `<tag>_<pid>_<nonce>_` whose pid is
+/// gone): their dead nodes' resources, then their `/dev/shm` files. Returns the prefixes
+/// cleaned.
+pub fn remove_stale_runs(tag: &str) -> Vec<String> {
+    let mut prefixes: Vec<String> = Vec::new();
+    for name in shm_files(&format!("{tag}_")) {
+        let rest = &name[tag.len() + 1..];
+        let mut parts = rest.splitn(3, '_');
+        let (Some(pid), Some(nonce)) = (parts.next(), parts.next()) else { continue };
+        let Ok(pid) = pid.parse::<u32>() else { continue };
+        if nonce.parse::<u64>().is_err() || pid_alive(pid) {
+            continue;
+        }
+        let prefix = format!("{tag}_{pid}_{nonce}_");
+        if !prefixes.contains(&prefix) {
+            prefixes.push(prefix);
+        }
+    }
+    for p in &prefixes {
+        let _ = remove_dead_nodes(p);
+        remove_shm_files(p);
+    }
+    prefixes
+}

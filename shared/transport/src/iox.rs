@@ -1,0 +1,193 @@
+//! The iceoryx2 transport: each topic is a publish-subscribe service (zero-copy: samples are
+//! loaned, written and read in place in shared memory) paired with an event service of the
+//! same name to wake the subscribers. Generic over the iceoryx2 service type: `ipc::Service`
+//! between processes, `local::Service` for a whole group in one test process.
+
+use crate::{Publish, Subscribe, Topic, Transport, TransportError};
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::Service as IoxService;
+use std::fmt::Display;
+use std::os::fd::RawFd;
+use std::time::Duration;
+
+/// Sizing of every topic's services (opening asks for at least these).
+pub mod sizing {
+    /// Samples a subscriber buffers (a stalled consumer loses the oldest: count sequence gaps).
+    pub const BUFFER: usize = 16;
+    /// Publishers per topic.
+    pub const PUBLISHERS: usize = 8;
+    /// Subscribers per topic (loop consumers, recorder, monitors).
+    pub const SUBSCRIBERS: usize = 8;
+    /// Nodes per service.
+    pub const NODES: usize = 24;
+    /// Late joiners get the last sample (commands, restarted services).
+    pub const HISTORY: usize = 1;
+}
+
+fn open_err(what: &'static str, service: &'static str, e: impl Display) -> TransportError {
+    TransportError::Open { what, service, reason: e.to_string() }
+}
+
+/// The iceoryx2 configuration for a run prefix (a file-name-safe string).
+pub fn config(prefix: &str) -> Result<Config, TransportError> {
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(prefix.as_bytes())
+        .map_err(|e| TransportError::Node { node: prefix.to_string(), reason: format!("bad prefix: {e:?}") })?;
+    Ok(cfg)
+}
+
+/// One process's (or thread's) iceoryx2 node, isolated by the run's prefix.
+#[derive(Debug)]
+pub struct Iox<S: IoxService> {
+    node: Node<S>,
+}
+
+impl<S: IoxService> Iox<S> {
+    /// Creates a node called `name` under `prefix`. Signal handling is left to the caller.
+    pub fn new(name: &str, prefix: &str) -> Result<Self, TransportError> {
+        let cfg = config(prefix)?;
+        let node_name = NodeName::new(name).map_err(|e| TransportError::Node { node: name.into(), reason: format!("{e:?}") })?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<S>()
+            .map_err(|e| TransportError::Node { node: name.into(), reason: e.to_string() })?;
+        Ok(Self { node })
+    }
+
+    /// The underlying node.
+    pub fn node(&self) -> &Node<S> {
+        &self.node
+    }
+
+    fn service_name<T: Topic>() -> Result<ServiceName, TransportError> {
+        ServiceName::new(T::SERVICE).map_err(|e| open_err("service name", T::SERVICE, format!("{e:?}")))
+    }
+}
+
+/// Publisher + notifier of one topic.
+#[derive(Debug)]
+pub struct IoxPublisher<S: IoxService, T: Topic> {
+    publisher: Publisher<S, T, ()>,
+    notifier: Notifier<S>,
+}
+
+/// Subscriber + listener of one topic.
+#[derive(Debug)]
+pub struct IoxSubscriber<S: IoxService, T: Topic> {
+    subscriber: Subscriber<S, T, ()>,
+    listener: Listener<S>,
+}
+
+impl<S: IoxService> Transport for Iox<S>
+where
+    Listener<S>: FileDescriptorBased,
+{
+    type Publisher<T: Topic> = IoxPublisher<S, T>;
+    type Subscriber<T: Topic> = IoxSubscriber<S, T>;
+
+    fn publisher<T: Topic>(&self) -> Result<IoxPublisher<S, T>, TransportError> {
+        let name = Self::service_name::<T>()?;
+        let ps = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(sizing::BUFFER)
+            .history_size(sizing::HISTORY)
+            .max_publishers(sizing::PUBLISHERS)
+            .max_subscribers(sizing::SUBSCRIBERS)
+            .max_nodes(sizing::NODES)
+            .open_or_create()
+            .map_err(|e| open_err("publish-subscribe service", T::SERVICE, e))?;
+        let publisher = ps.publisher_builder().create().map_err(|e| open_err("publisher", T::SERVICE, e))?;
+        let ev = self
+            .node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(sizing::PUBLISHERS)
+            .max_listeners(sizing::SUBSCRIBERS)
+            .max_nodes(sizing::NODES)
+            .open_or_create()
+            .map_err(|e| open_err("event service", T::SERVICE, e))?;
+        let notifier = ev.notifier_builder().create().map_err(|e| open_err("notifier", T::SERVICE, e))?;
+        Ok(IoxPublisher { publisher, notifier })
+    }
+
+    fn subscriber<T: Topic>(&self) -> Result<IoxSubscriber<S, T>, TransportError> {
+        let name = Self::service_name::<T>()?;
+        let ps = self
+            .node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(sizing::BUFFER)
+            .history_size(sizing::HISTORY)
+            .max_publishers(sizing::PUBLISHERS)
+            .max_subscribers(sizing::SUBSCRIBERS)
+            .max_nodes(sizing::NODES)
+            .open_or_create()
+            .map_err(|e| open_err("publish-subscribe service", T::SERVICE, e))?;
+        let subscriber = ps.subscriber_builder().create().map_err(|e| open_err("subscriber", T::SERVICE, e))?;
+        let ev = self
+            .node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(sizing::PUBLISHERS)
+            .max_listeners(sizing::SUBSCRIBERS)
+            .max_nodes(sizing::NODES)
+            .open_or_create()
+            .map_err(|e| open_err("event service", T::SERVICE, e))?;
+        let listener = ev.listener_builder().create().map_err(|e| open_err("listener", T::SERVICE, e))?;
+        Ok(IoxSubscriber { subscriber, listener })
+    }
+}
+
+impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
+    fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError> {
+        let io = |what, e: &dyn Display| TransportError::Io { what, service: T::SERVICE, reason: e.to_string() };
+        let mut sample = self.publisher.loan_uninit().map_err(|e| io("loan", &e))?.write_payload(T::default());
+        fill(sample.payload_mut());
+        sample.send().map_err(|e| io("send", &e))?;
+        self.notifier.notify().map_err(|e| io("notify", &e))?;
+        Ok(())
+    }
+}
+
+impl<S: IoxService, T: Topic> Subscribe<T> for IoxSubscriber<S, T>
+where
+    Listener<S>: FileDescriptorBased,
+{
+    fn recv_with<R>(&mut self, read: impl FnOnce(&T) -> R) -> Result<Option<R>, TransportError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(read(sample.payload()))),
+            Ok(None) => Ok(None),
+            Err(e) => Err(TransportError::Io { what: "receive", service: T::SERVICE, reason: e.to_string() }),
+        }
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(n) => Ok(n > 0),
+            // A signal (e.g. the SIGTERM that stops us) is a wake-up, not a failure.
+            Err(ListenerWaitError::InterruptSignal) => Ok(false),
+            Err(e) => Err(TransportError::Io { what: "wait", service: T::SERVICE, reason: e.to_string() }),
+        }
+    }
+
+    fn drain_notifications(&mut self) -> Result<(), TransportError> {
+        match self.listener.try_wait(|_| {}) {
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+            Err(e) => Err(TransportError::Io { what: "wait", service: T::SERVICE, reason: e.to_string() }),
+        }
+    }
+
+    fn raw_fd(&self) -> RawFd {
+        // SAFETY: the descriptor stays owned by the listener; we only poll it.
+        unsafe { self.listener.file_descriptor().native_handle() }
+    }
+}

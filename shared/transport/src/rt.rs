@@ -1,0 +1,61 @@
+//! Real-time placement of a process: CPU affinity, SCHED_FIFO priority, locked memory.
+//! Each call reports failure instead of aborting, so a caller without the privilege can warn
+//! and fall back.
+
+use std::io;
+
+/// Pins the calling process (all its threads created later) to `cpus`; empty means no change.
+pub fn set_affinity(cpus: &[usize]) -> io::Result<()> {
+    if cpus.is_empty() {
+        return Ok(());
+    }
+    // SAFETY: cpu_set_t is plain data; CPU_SET bounds are checked below.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for &c in cpus {
+            if c >= libc::CPU_SETSIZE as usize {
+                return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("cpu {c} out of range")));
+            }
+            libc::CPU_SET(c, &mut set);
+        }
+        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+            return Err(io::Error::last_os_error());
+        }
+    }
+    Ok(())
+}
+
+/// Switches the calling process to SCHED_FIFO at `priority` (1-99).
+pub fn set_fifo(priority: i32) -> io::Result<()> {
+    let p = libc::sched_param { sched_priority: priority };
+    // SAFETY: valid sched_param.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// Locks current and future memory (no page faults in the loop).
+pub fn lock_memory() -> io::Result<()> {
+    // SAFETY: plain syscall.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// The scheduling policy in force ("fifo", "other", ...).
+pub fn current_policy() -> &'static str {
+    // SAFETY: plain syscall.
+    match unsafe { libc::sched_getscheduler(0) } {
+        libc::SCHED_FIFO => "fifo",
+        libc::SCHED_RR => "rr",
+        libc::SCHED_OTHER => "other",
+        _ => "unknown",
+    }
+}
+
+/// Number of CPUs online.
+pub fn cpus_online() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

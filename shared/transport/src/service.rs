@@ -1,0 +1,230 @@
+//! What every service process shares: the stop flag, real-time placement with a warning and
+//! fall-back when not permitted, the heartbeat, and the statistics file each writes at stop.
+
+use crate::{Clock, Publish, Transport, TransportError, rt};
+use hdrhistogram::Histogram;
+use hdrhistogram::serialization::{Deserializer, Serializer, V2Serializer};
+use minslip_messages::status::{self, Status};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// A stop flag set by SIGINT/SIGTERM (installed once per process).
+pub fn stop_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    // A second install (e.g. several services in one test process) is not an error here: the
+    // caller's flag then only moves by hand.
+    let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+    flag
+}
+
+/// What placement a process actually got.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    /// CPUs it is pinned to (empty: any).
+    pub cpus: Vec<usize>,
+    /// Scheduling policy in force ("fifo" or "other").
+    pub sched: String,
+    /// SCHED_FIFO priority (0 when not FIFO).
+    pub priority: i32,
+    /// Whether memory is locked.
+    pub mlocked: bool,
+    /// What could not be applied, and the fall-back taken.
+    pub warnings: Vec<String>,
+}
+
+/// Pins to `cpus` (those this machine has), switches to SCHED_FIFO at `fifo_priority` if
+/// given, locks memory; anything not permitted becomes a warning and a fall-back.
+pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>) -> Placement {
+    let mut p = Placement::default();
+    let online = rt::cpus_online();
+    let usable: Vec<usize> = cpus.iter().copied().filter(|c| *c < online).collect();
+    if usable.len() < cpus.len() {
+        p.warnings.push(format!("cpus {cpus:?} asked, this machine has {online}: using {usable:?}"));
+    }
+    match rt::set_affinity(&usable) {
+        Ok(()) => p.cpus = usable,
+        Err(e) => p.warnings.push(format!("cannot pin to cpus {usable:?} ({e}): running on any cpu")),
+    }
+    if let Some(prio) = fifo_priority {
+        match rt::set_fifo(prio) {
+            Ok(()) => p.priority = prio,
+            Err(e) => p.warnings.push(format!("cannot use SCHED_FIFO priority {prio} ({e}): falling back to SCHED_OTHER")),
+        }
+    }
+    p.sched = rt::current_policy().to_string();
+    match rt::lock_memory() {
+        Ok(()) => p.mlocked = true,
+        Err(e) => p.warnings.push(format!("cannot lock memory ({e}): page faults may add latency")),
+    }
+    p
+}
+
+/// Publishes the service's heartbeat.
+#[derive(Debug)]
+pub struct Heartbeat<P> {
+    publisher: P,
+    index: u32,
+    beats: u64,
+}
+
+impl<P: Publish<Status>> Heartbeat<P> {
+    /// A heartbeat for service `index`.
+    pub fn new<T: Transport<Publisher<Status> = P>>(t: &T, index: u32) -> Result<Self, TransportError> {
+        Ok(Self { publisher: t.publisher::<Status>()?, index, beats: 0 })
+    }
+
+    /// Sends one beat.
+    pub fn beat(&mut self, clock: &impl Clock, state: u32, processed: u64, last_seq: u64) -> Result<(), TransportError> {
+        self.beats += 1;
+        let (index, beats) = (self.index, self.beats);
+        let now = clock.now_ns();
+        self.publisher.publish_with(|s| {
+            *s = Status { service: index, state, pid: std::process::id(), _pad: 0, heartbeat: beats, now_ns: now, processed, last_seq };
+        })
+    }
+
+    /// Sends the READY beat.
+    pub fn ready(&mut self, clock: &impl Clock) -> Result<(), TransportError> {
+        self.beat(clock, status::state::READY, 0, 0)
+    }
+}
+
+/// Why statistics could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum StatsError {
+    /// File IO.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Encoding or decoding.
+    #[error("{path}: {reason}")]
+    Format {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        reason: String,
+    },
+}
+
+/// Latency histograms in microseconds-resolution nanoseconds: 1 ns to 10 s, 3 digits.
+pub fn new_histogram() -> Histogram<u64> {
+    // The bounds are constants that hdrhistogram accepts; fall back to auto-resize otherwise.
+    Histogram::new_with_bounds(1, 10_000_000_000, 3).unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable_hist()))
+}
+
+fn unreachable_hist() -> Histogram<u64> {
+    // hdrhistogram only refuses sigfig > 5; 3 is always accepted.
+    Histogram::new_with_max(10_000_000_000, 2).unwrap_or_else(|_| std::process::abort())
+}
+
+/// Everything one service reports at stop.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ServiceStats {
+    /// Service name.
+    pub service: String,
+    /// Process id.
+    pub pid: u32,
+    /// Placement it ran with.
+    pub placement: Placement,
+    /// Counters.
+    pub counters: BTreeMap<String, u64>,
+    /// Scalar values.
+    pub values: BTreeMap<String, f64>,
+    /// Per-leg or other arrays.
+    pub arrays: BTreeMap<String, Vec<f64>>,
+    /// Histograms, V2-serialized.
+    pub histograms: BTreeMap<String, Vec<u8>>,
+    /// Free-text notes (last errors, fall-backs).
+    pub notes: Vec<String>,
+}
+
+impl ServiceStats {
+    /// Adds a histogram.
+    pub fn add_histogram(&mut self, name: &str, h: &Histogram<u64>) {
+        let mut buf = Vec::new();
+        if V2Serializer::new().serialize(h, &mut buf).is_ok() {
+            self.histograms.insert(name.to_string(), buf);
+        }
+    }
+
+    /// Decodes a histogram.
+    pub fn histogram(&self, name: &str) -> Option<Histogram<u64>> {
+        let bytes = self.histograms.get(name)?;
+        Deserializer::new().deserialize(&mut bytes.as_slice()).ok()
+    }
+
+    /// File name of a service's statistics in the run directory.
+    pub fn path(dir: &Path, service: &str) -> PathBuf {
+        dir.join(format!("{service}.stats"))
+    }
+
+    /// Writes to `<dir>/<service>.stats` (atomically: temp file then rename).
+    pub fn write(&self, dir: &Path) -> Result<PathBuf, StatsError> {
+        let path = Self::path(dir, &self.service);
+        let bytes = bincode::serde::encode_to_vec(self, bincode::config::standard())
+            .map_err(|e| StatsError::Format { path: path.clone(), reason: e.to_string() })?;
+        let tmp = path.with_extension("stats.tmp");
+        std::fs::write(&tmp, bytes).map_err(|source| StatsError::Io { path: tmp.clone(), source })?;
+        std::fs::rename(&tmp, &path).map_err(|source| StatsError::Io { path: path.clone(), source })?;
+        Ok(path)
+    }
+
+    /// Reads `<dir>/<service>.stats`.
+    pub fn read(dir: &Path, service: &str) -> Result<Self, StatsError> {
+        let path = Self::path(dir, service);
+        let bytes = std::fs::read(&path).map_err(|source| StatsError::Io { path: path.clone(), source })?;
+        let (s, _) = bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
+            .map_err(|e| StatsError::Format { path: path.clone(), reason: e.to_string() })?;
+        Ok(s)
+    }
+}
+
+/// How a service process is run: its index in the group, the stop flag, where it reports.
+#[derive(Debug, Clone)]
+pub struct ServiceCtx {
+    /// Index in [`minslip_messages`]' service list order (the launcher's).
+    pub index: u32,
+    /// Set to stop the loop.
+    pub stop: Arc<AtomicBool>,
+    /// Run directory for statistics.
+    pub report_dir: PathBuf,
+    /// Placement applied (reported in the statistics).
+    pub placement: Placement,
+}
+
+impl ServiceCtx {
+    /// Whether the service should stop.
+    pub fn stopping(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}
+
+/// Why a service stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// Transport failure.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// OS call failure.
+    #[error("{what}: {source}")]
+    Os {
+        /// What was attempted.
+        what: &'static str,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Set-up failure (emulator, histogram, ...).
+    #[error("{0}")]
+    Setup(String),
+}
+
+/// Heartbeat period, ns.
+pub const HEARTBEAT_NS: u64 = 100_000_000;
