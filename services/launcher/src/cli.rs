@@ -36,7 +36,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Run length in seconds (default: the scenario's, else 20).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub duration_s: Option<f64>,
     /// Where to write the report (default: minslip-reports/run-<time>-<pid>).
     #[arg(long)]
@@ -68,7 +68,7 @@ pub struct ManeuverArgs {
     #[arg(long)]
     pub non_slip_foot: Option<usize>,
     /// Maximum predicted slip per step, m: splits the maneuver into steps under it.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub max_slip_m: Option<f64>,
     /// Print one JSON object instead of the table.
     #[arg(long)]

@@ -12,6 +12,9 @@ use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, apply_p
 use minslip_transport::{Clock, Monotonic, Transport};
 use std::io::Write;
 
+/// Test hook: a service whose name this variable holds fails at start.
+pub const FAIL_START_ENV: &str = "MINSLIP_FAIL_START";
+
 /// Index of a service by name.
 pub fn index(name: &str) -> Option<usize> {
     SERVICES.iter().position(|s| *s == name)
@@ -35,6 +38,9 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
     let Some(i) = index(&a.name) else {
         bail!("no service named '{}' (expected one of {})", a.name, SERVICES.join(", "));
     };
+    if std::env::var(FAIL_START_ENV).is_ok_and(|v| v == a.name) {
+        bail!("service {}: start failure injected by {FAIL_START_ENV}", a.name);
+    }
     let rig = Rig::load(&a.rig)?;
     let stop = stop_flag();
     let p = &rig.processes.list[i];

@@ -123,6 +123,8 @@ pub struct RunReport {
     pub notes: Vec<String>,
     /// Whether the run was stopped early by Ctrl-C.
     pub interrupted: bool,
+    /// The run's iceoryx2 prefix (its `/dev/shm` files start with it; none remain after stop).
+    pub prefix: String,
     /// Files written.
     pub files: Files,
 }
@@ -391,6 +393,7 @@ fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: 
         stats.insert(name.to_string(), s);
     }
     let mut report = build_report(opts, &stats, target, interrupted)?;
+    report.prefix = prefix.to_string();
     report.files.logs = logs.iter().map(|l| l.display().to_string()).collect();
     write_files(opts, &stats, &mut report)?;
     Ok(report)

@@ -1,0 +1,117 @@
+//! The real five-process group, end to end (issue 4's must-show list).
+
+use anyhow::{Context, Result, ensure};
+use minslip_tests::{json, minslip, num, scratch, shm_left};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
+    let dir = scratch(name)?;
+    let dir_s = dir.to_string_lossy().into_owned();
+    let mut all = vec!["run", "--report-dir", &dir_s];
+    all.extend_from_slice(args);
+    let out = Command::new(minslip()?).args(&all).output()?;
+    ensure!(out.status.success(), "minslip {} failed: {}", all.join(" "), String::from_utf8_lossy(&out.stderr));
+    let r = json(&dir.join("report.json"))?;
+    // Every tick accounted: each is on time or a deadline miss.
+    let ticks = num(&r, "/ticks")?;
+    ensure!(ticks > 0.0, "no ticks");
+    ensure!(num(&r, "/on_time")? + num(&r, "/deadline_misses")? == ticks, "ticks not accounted: {r}");
+    ensure!(num(&r, "/lost_samples")? == 0.0, "lost samples: {}", r["lost_samples"]);
+    for key in ["e2e_us", "jitter_us"] {
+        ensure!(num(&r, &format!("/{key}/count"))? > 0.0, "{key} empty");
+    }
+    for hop in ["raw_frame", "sensor_sample", "foot_estimate", "leg_targets", "setpoints"] {
+        ensure!(num(&r, &format!("/hops/{hop}/p50"))? > 0.0, "hop {hop} empty");
+    }
+    for f in ["report_json", "plot_svg"] {
+        let p = r["files"][f].as_str().context("file path")?;
+        ensure!(std::path::Path::new(p).exists(), "{p} missing");
+    }
+    ensure!(r["files"]["hgrm"].as_array().is_some_and(|a| a.len() == 7), "hgrm files");
+    let prefix = r["prefix"].as_str().context("prefix")?;
+    ensure!(shm_left(prefix).is_empty(), "shared memory left: {:?}", shm_left(prefix));
+    Ok(r)
+}
+
+#[test]
+fn default_rig_levels_from_its_initial_tilt() -> Result<()> {
+    let r = run_group("default", &["--duration-s", "5"])?;
+    ensure!(r["rig"] == "dante" && r["scenario"] == "level-then-tilt");
+    let err = num(&r, "/final_attitude_error_deg")?;
+    ensure!(err < 0.1, "final attitude error {err} deg");
+    Ok(())
+}
+
+#[test]
+fn planar2_table1_maneuver_slips_as_predicted() -> Result<()> {
+    let r = run_group("planar2", &["--rig", "planar2", "--scenario", "table1", "--duration-s", "3"])?;
+    ensure!((num(&r, "/final_pitch_deg")? - 15.0).abs() < 0.1, "pitch {}", r["final_pitch_deg"]);
+    // Foot 1 is anchored (the report's premise); foot 2 slides by Table 1's 1.76 cm.
+    let slip = num(&r, "/feet/1/slip_m")?;
+    let pred = num(&r, "/feet/1/predicted_slip_m")?;
+    ensure!((pred * 100.0 - 1.76).abs() < 0.01, "predicted {pred}");
+    ensure!((slip - pred).abs() <= 0.1 * pred, "emulated {slip} vs predicted {pred}");
+    ensure!(num(&r, "/feet/0/slip_m")? < 1e-4);
+    Ok(())
+}
+
+#[test]
+fn ctrl_c_stops_everything_and_leaves_no_shared_memory() -> Result<()> {
+    use std::os::unix::process::CommandExt;
+    let dir = scratch("ctrlc")?;
+    let mut child = Command::new(minslip()?)
+        .args(["run", "--duration-s", "60", "--report-dir"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .process_group(0)
+        .spawn()?;
+    // Wait until the loop runs (services write their logs at start), then Ctrl-C the group.
+    std::thread::sleep(Duration::from_secs(3));
+    let pgid = child.id() as i32;
+    // SAFETY: signalling the process group we created.
+    unsafe { libc::kill(-pgid, libc::SIGINT) };
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait()? {
+            break s;
+        }
+        ensure!(t0.elapsed() < Duration::from_secs(15), "launcher did not stop after Ctrl-C");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    ensure!(status.success(), "exit {status}");
+    let r = json(&dir.join("report.json"))?;
+    ensure!(r["interrupted"] == true);
+    ensure!(num(&r, "/ticks")? > 500.0);
+    let prefix = r["prefix"].as_str().context("prefix")?;
+    ensure!(shm_left(prefix).is_empty(), "left: {:?}", shm_left(prefix));
+    // No process of the group survives.
+    // SAFETY: probing the (now empty) process group.
+    let alive = unsafe { libc::kill(-pgid, 0) } == 0;
+    ensure!(!alive, "processes of the group still alive");
+    Ok(())
+}
+
+#[test]
+fn a_service_that_fails_to_start_is_named() -> Result<()> {
+    let dir = scratch("failstart")?;
+    let t0 = Instant::now();
+    let child = Command::new(minslip()?)
+        .args(["run", "--duration-s", "5", "--report-dir"])
+        .arg(&dir)
+        .env("MINSLIP_FAIL_START", "foot-estimator")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let pid = child.id();
+    let out = child.wait_with_output()?;
+    ensure!(t0.elapsed() < Duration::from_secs(20), "took {:?}", t0.elapsed());
+    ensure!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(err.contains("service foot-estimator exited before it was ready"), "{err}");
+    ensure!(err.contains("start failure injected"), "{err}");
+    let prefix = format!("minslip_{pid}_");
+    ensure!(shm_left(&prefix).is_empty(), "left: {:?}", shm_left(&prefix));
+    Ok(())
+}
