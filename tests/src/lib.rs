@@ -8,10 +8,16 @@ use std::process::{Command, Output};
 /// The `minslip` binary next to the test executable (`target/<profile>/minslip`).
 pub fn minslip() -> Result<PathBuf> {
     let exe = std::env::current_exe()?;
-    let dir = exe.parent().and_then(Path::parent).context("test executable has no target dir")?;
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .context("test executable has no target dir")?;
     let bin = dir.join("minslip");
     if !bin.exists() {
-        bail!("{} not found: run the tests with `cargo test --release --workspace` (it builds the binary)", bin.display());
+        bail!(
+            "{} not found: run the tests with `cargo test --release --workspace` (it builds the binary)",
+            bin.display()
+        );
     }
     Ok(bin)
 }
@@ -26,7 +32,10 @@ pub fn scratch(name: &str) -> Result<PathBuf> {
 
 /// Runs `minslip ARGS`, returning its output.
 pub fn run(args: &[&str]) -> Result<Output> {
-    Command::new(minslip()?).args(args).output().with_context(|| format!("running minslip {}", args.join(" ")))
+    Command::new(minslip()?)
+        .args(args)
+        .output()
+        .with_context(|| format!("running minslip {}", args.join(" ")))
 }
 
 /// Reads a JSON file.
@@ -38,11 +47,18 @@ pub fn json(path: &Path) -> Result<serde_json::Value> {
 /// `/dev/shm` entries starting with `prefix`.
 pub fn shm_left(prefix: &str) -> Vec<String> {
     std::fs::read_dir("/dev/shm")
-        .map(|rd| rd.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with(prefix)).collect())
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(prefix))
+                .collect()
+        })
         .unwrap_or_default()
 }
 
 /// A number from a JSON value by pointer, or an error naming the pointer.
 pub fn num(v: &serde_json::Value, ptr: &str) -> Result<f64> {
-    v.pointer(ptr).and_then(serde_json::Value::as_f64).with_context(|| format!("no number at {ptr} in {v}"))
+    v.pointer(ptr)
+        .and_then(serde_json::Value::as_f64)
+        .with_context(|| format!("no number at {ptr} in {v}"))
 }

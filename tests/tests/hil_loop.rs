@@ -11,26 +11,54 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
     let mut all = vec!["run", "--report-dir", &dir_s];
     all.extend_from_slice(args);
     let out = Command::new(minslip()?).args(&all).output()?;
-    ensure!(out.status.success(), "minslip {} failed: {}", all.join(" "), String::from_utf8_lossy(&out.stderr));
+    ensure!(
+        out.status.success(),
+        "minslip {} failed: {}",
+        all.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
     let r = json(&dir.join("report.json"))?;
     // Every tick accounted: each is on time or a deadline miss.
     let ticks = num(&r, "/ticks")?;
     ensure!(ticks > 0.0, "no ticks");
-    ensure!(num(&r, "/on_time")? + num(&r, "/deadline_misses")? == ticks, "ticks not accounted: {r}");
-    ensure!(num(&r, "/lost_samples")? == 0.0, "lost samples: {}", r["lost_samples"]);
+    ensure!(
+        num(&r, "/on_time")? + num(&r, "/deadline_misses")? == ticks,
+        "ticks not accounted: {r}"
+    );
+    ensure!(
+        num(&r, "/lost_samples")? == 0.0,
+        "lost samples: {}",
+        r["lost_samples"]
+    );
     for key in ["e2e_us", "jitter_us"] {
         ensure!(num(&r, &format!("/{key}/count"))? > 0.0, "{key} empty");
     }
-    for hop in ["raw_frame", "sensor_sample", "foot_estimate", "leg_targets", "setpoints"] {
-        ensure!(num(&r, &format!("/hops/{hop}/p50"))? > 0.0, "hop {hop} empty");
+    for hop in [
+        "raw_frame",
+        "sensor_sample",
+        "foot_estimate",
+        "leg_targets",
+        "setpoints",
+    ] {
+        ensure!(
+            num(&r, &format!("/hops/{hop}/p50"))? > 0.0,
+            "hop {hop} empty"
+        );
     }
     for f in ["report_json", "plot_svg"] {
         let p = r["files"][f].as_str().context("file path")?;
         ensure!(std::path::Path::new(p).exists(), "{p} missing");
     }
-    ensure!(r["files"]["hgrm"].as_array().is_some_and(|a| a.len() == 7), "hgrm files");
+    ensure!(
+        r["files"]["hgrm"].as_array().is_some_and(|a| a.len() == 7),
+        "hgrm files"
+    );
     let prefix = r["prefix"].as_str().context("prefix")?;
-    ensure!(shm_left(prefix).is_empty(), "shared memory left: {:?}", shm_left(prefix));
+    ensure!(
+        shm_left(prefix).is_empty(),
+        "shared memory left: {:?}",
+        shm_left(prefix)
+    );
     Ok(r)
 }
 
@@ -45,13 +73,30 @@ fn default_rig_levels_from_its_initial_tilt() -> Result<()> {
 
 #[test]
 fn planar2_table1_maneuver_slips_as_predicted() -> Result<()> {
-    let r = run_group("planar2", &["--rig", "planar2", "--scenario", "table1", "--duration-s", "3"])?;
-    ensure!((num(&r, "/final_pitch_deg")? - 15.0).abs() < 0.1, "pitch {}", r["final_pitch_deg"]);
+    let r = run_group(
+        "planar2",
+        &[
+            "--rig",
+            "planar2",
+            "--scenario",
+            "table1",
+            "--duration-s",
+            "3",
+        ],
+    )?;
+    ensure!(
+        (num(&r, "/final_pitch_deg")? - 15.0).abs() < 0.1,
+        "pitch {}",
+        r["final_pitch_deg"]
+    );
     // Foot 1 is anchored (the report's premise); foot 2 slides by Table 1's 1.76 cm.
     let slip = num(&r, "/feet/1/slip_m")?;
     let pred = num(&r, "/feet/1/predicted_slip_m")?;
     ensure!((pred * 100.0 - 1.76).abs() < 0.01, "predicted {pred}");
-    ensure!((slip - pred).abs() <= 0.1 * pred, "emulated {slip} vs predicted {pred}");
+    ensure!(
+        (slip - pred).abs() <= 0.1 * pred,
+        "emulated {slip} vs predicted {pred}"
+    );
     ensure!(num(&r, "/feet/0/slip_m")? < 1e-4);
     Ok(())
 }
@@ -77,7 +122,10 @@ fn ctrl_c_stops_everything_and_leaves_no_shared_memory() -> Result<()> {
         if let Some(s) = child.try_wait()? {
             break s;
         }
-        ensure!(t0.elapsed() < Duration::from_secs(15), "launcher did not stop after Ctrl-C");
+        ensure!(
+            t0.elapsed() < Duration::from_secs(15),
+            "launcher did not stop after Ctrl-C"
+        );
         std::thread::sleep(Duration::from_millis(50));
     };
     ensure!(status.success(), "exit {status}");
@@ -106,12 +154,23 @@ fn a_service_that_fails_to_start_is_named() -> Result<()> {
         .spawn()?;
     let pid = child.id();
     let out = child.wait_with_output()?;
-    ensure!(t0.elapsed() < Duration::from_secs(20), "took {:?}", t0.elapsed());
+    ensure!(
+        t0.elapsed() < Duration::from_secs(20),
+        "took {:?}",
+        t0.elapsed()
+    );
     ensure!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    ensure!(err.contains("service foot-estimator exited before it was ready"), "{err}");
+    ensure!(
+        err.contains("service foot-estimator exited before it was ready"),
+        "{err}"
+    );
     ensure!(err.contains("start failure injected"), "{err}");
     let prefix = format!("minslip_{pid}_");
-    ensure!(shm_left(&prefix).is_empty(), "left: {:?}", shm_left(&prefix));
+    ensure!(
+        shm_left(&prefix).is_empty(),
+        "left: {:?}",
+        shm_left(&prefix)
+    );
     Ok(())
 }

@@ -18,7 +18,9 @@ use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_rig::Rig;
 use minslip_transport::poll::Poller;
-use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
+use minslip_transport::service::{
+    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+};
 use minslip_transport::timer::TickTimer;
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
 
@@ -72,7 +74,13 @@ impl Measurements {
     fn new() -> Self {
         Self {
             e2e: new_histogram(),
-            hops: [new_histogram(), new_histogram(), new_histogram(), new_histogram(), new_histogram()],
+            hops: [
+                new_histogram(),
+                new_histogram(),
+                new_histogram(),
+                new_histogram(),
+                new_histogram(),
+            ],
             jitter: new_histogram(),
             physics: new_histogram(),
         }
@@ -143,7 +151,9 @@ impl Actuators {
             }
         }
         match self.last_published {
-            Some((seq, due)) if sp.seq == seq && now_ns <= due + self.deadline_ns => self.pending = Some(*sp),
+            Some((seq, due)) if sp.seq == seq && now_ns <= due + self.deadline_ns => {
+                self.pending = Some(*sp)
+            }
             _ => self.counters.late_setpoints += 1,
         }
     }
@@ -151,7 +161,15 @@ impl Actuators {
     /// Tick `k` (due at `due_ns`, woken at `now_ns`, `expirations` timer periods since the
     /// last wake): applies setpoints or holds, runs the physics, and fills the frame to
     /// publish (`None` when the dropped-frame fault swallows it).
-    pub fn on_tick(&mut self, k: u64, due_ns: u64, now_ns: u64, expirations: u64, clock: &impl Clock, out: &mut RawFrame) -> bool {
+    pub fn on_tick(
+        &mut self,
+        k: u64,
+        due_ns: u64,
+        now_ns: u64,
+        expirations: u64,
+        clock: &impl Clock,
+        out: &mut RawFrame,
+    ) -> bool {
         let missed = expirations.saturating_sub(1);
         self.counters.overruns += missed;
         if self.last_published.is_some() {
@@ -159,7 +177,10 @@ impl Actuators {
         } else {
             self.counters.ticks += missed;
         }
-        let _ = self.measurements.jitter.record(now_ns.saturating_sub(due_ns).max(1));
+        let _ = self
+            .measurements
+            .jitter
+            .record(now_ns.saturating_sub(due_ns).max(1));
         let mut held = false;
         if self.last_published.is_some() {
             match self.pending.take() {
@@ -194,7 +215,10 @@ impl Actuators {
             if self.emu.tick().is_err() {
                 self.counters.physics_failures += 1;
             }
-            let _ = self.measurements.physics.record(clock.now_ns().saturating_sub(t0).max(1));
+            let _ = self
+                .measurements
+                .physics
+                .record(clock.now_ns().saturating_sub(t0).max(1));
         }
         self.internal_force_max_n = self.internal_force_max_n.max(self.emu.internal_force_n());
         self.last_published = Some((k, due_ns));
@@ -202,7 +226,12 @@ impl Actuators {
             self.counters.dropped_frames += 1;
             return false;
         };
-        *out = RawFrame { seq: k, n_legs: self.n as u32, held: u8::from(held), ..RawFrame::default() };
+        *out = RawFrame {
+            seq: k,
+            n_legs: self.n as u32,
+            held: u8::from(held),
+            ..RawFrame::default()
+        };
         out.stamps.tick_ns = due_ns;
         for i in 0..self.n {
             out.length_m[i] = f.length_m[i];
@@ -216,7 +245,12 @@ impl Actuators {
 
     /// Statistics for the launcher.
     pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
-        let mut st = ServiceStats { service: "actuator-emulator".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+        let mut st = ServiceStats {
+            service: "actuator-emulator".into(),
+            pid: std::process::id(),
+            placement: ctx.placement.clone(),
+            ..Default::default()
+        };
         let c = &self.counters;
         for (k, v) in [
             ("ticks", c.ticks),
@@ -242,17 +276,37 @@ impl Actuators {
         let a = self.emu.attitude();
         st.values.insert("final_pitch_rad".into(), a.pitch_rad);
         st.values.insert("final_roll_rad".into(), a.roll_rad);
-        st.values.insert("internal_force_n_max".into(), self.internal_force_max_n);
-        st.values.insert("duration_s".into(), self.emu.ticks() as f64 * self.emu.dt_s());
-        st.arrays.insert("slip_m".into(), (0..self.n).map(|i| self.emu.contact(i).slip_net_m()).collect());
-        st.arrays.insert("slip_path_m".into(), (0..self.n).map(|i| self.emu.contact(i).slip_path_m).collect());
-        st.arrays.insert("length_m".into(), self.emu.lengths()[..self.n].to_vec());
+        st.values
+            .insert("internal_force_n_max".into(), self.internal_force_max_n);
+        st.values.insert(
+            "duration_s".into(),
+            self.emu.ticks() as f64 * self.emu.dt_s(),
+        );
+        st.arrays.insert(
+            "slip_m".into(),
+            (0..self.n)
+                .map(|i| self.emu.contact(i).slip_net_m())
+                .collect(),
+        );
+        st.arrays.insert(
+            "slip_path_m".into(),
+            (0..self.n)
+                .map(|i| self.emu.contact(i).slip_path_m)
+                .collect(),
+        );
+        st.arrays
+            .insert("length_m".into(), self.emu.lengths()[..self.n].to_vec());
         st
     }
 }
 
 /// Runs the emulator service until stopped: waits for the launcher's START, then ticks.
-pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(
+    t: &T,
+    clock: &C,
+    rig: &Rig,
+    ctx: &ServiceCtx,
+) -> Result<ServiceStats, ServiceError> {
     let mut frames = t.publisher::<RawFrame>()?;
     let mut setpoints = t.subscriber::<Setpoints>()?;
     let mut control = t.subscriber::<Control>()?;
@@ -260,8 +314,12 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let mut act = Actuators::new(rig)?;
     let os = |what| move |source| ServiceError::Os { what, source };
     let mut poller = Poller::new().map_err(os("epoll"))?;
-    poller.add(setpoints.raw_fd(), SETPOINTS).map_err(os("epoll add setpoints"))?;
-    poller.add(control.raw_fd(), CONTROL).map_err(os("epoll add control"))?;
+    poller
+        .add(setpoints.raw_fd(), SETPOINTS)
+        .map_err(os("epoll add setpoints"))?;
+    poller
+        .add(control.raw_fd(), CONTROL)
+        .map_err(os("epoll add control"))?;
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut timer: Option<TickTimer> = None;
@@ -284,15 +342,21 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             // The START command has history: a late subscriber still sees it.
             while let Some(c) = control.try_recv()? {
                 if c.command == command::START {
-                    let tt = TickTimer::new(c.at_ns.max(clock.now_ns()), period).map_err(os("timerfd"))?;
-                    poller.add(tt.raw_fd(), TIMER).map_err(os("epoll add timer"))?;
+                    let tt = TickTimer::new(c.at_ns.max(clock.now_ns()), period)
+                        .map_err(os("timerfd"))?;
+                    poller
+                        .add(tt.raw_fd(), TIMER)
+                        .map_err(os("epoll add timer"))?;
                     timer = Some(tt);
                 }
             }
         }
         if sp {
             setpoints.drain_notifications()?;
-            while setpoints.recv_with(|s| act.on_setpoints(s, clock.now_ns()))?.is_some() {}
+            while setpoints
+                .recv_with(|s| act.on_setpoints(s, clock.now_ns()))?
+                .is_some()
+            {}
         }
         if tick && let Some(tt) = &timer {
             let exp = tt.wait().map_err(os("timerfd read"))?;

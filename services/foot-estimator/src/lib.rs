@@ -10,7 +10,9 @@ use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_rig::Rig;
-use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
+use minslip_transport::service::{
+    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+};
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
 use std::time::Duration;
 
@@ -41,7 +43,10 @@ impl Estimator {
 
     /// The latest attitude command (for the tilt-axis strategy).
     pub fn set_target(&mut self, c: &AttitudeCommand) {
-        self.target = Attitude { pitch_rad: c.pitch_rad, roll_rad: c.roll_rad };
+        self.target = Attitude {
+            pitch_rad: c.pitch_rad,
+            roll_rad: c.roll_rad,
+        };
     }
 
     fn ctx(&self) -> SlopeContext<'_> {
@@ -65,7 +70,14 @@ impl Estimator {
             return;
         }
         let st = stance(s);
-        let choice: Choice = match non_slip_foot(&self.rig.geometry, &st, self.target, &self.cfg, &self.ctx(), None) {
+        let choice: Choice = match non_slip_foot(
+            &self.rig.geometry,
+            &st,
+            self.target,
+            &self.cfg,
+            &self.ctx(),
+            None,
+        ) {
             Ok(c) => c,
             Err(_) => {
                 self.failures += 1;
@@ -73,7 +85,13 @@ impl Estimator {
             }
         };
         let mut slopes = self.slopes;
-        foot_slopes(&self.rig.geometry, &st, choice.foot, &self.ctx(), &mut slopes);
+        foot_slopes(
+            &self.rig.geometry,
+            &st,
+            choice.foot,
+            &self.ctx(),
+            &mut slopes,
+        );
         self.slopes = slopes;
         for i in 0..st.n {
             out.pitch_slope_rad[i] = self.slopes[i].pitch.angle();
@@ -86,7 +104,12 @@ impl Estimator {
 }
 
 /// Runs the estimator service until stopped.
-pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(
+    t: &T,
+    clock: &C,
+    rig: &Rig,
+    ctx: &ServiceCtx,
+) -> Result<ServiceStats, ServiceError> {
     let mut sub = t.subscriber::<SensorSample>()?;
     let mut cmd = t.subscriber::<AttitudeCommand>()?;
     let mut publ = t.publisher::<FootEstimate>()?;
@@ -100,22 +123,40 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     while !ctx.stopping() {
         sub.wait(Duration::from_millis(20))?;
         while cmd.recv_with(|c| est.set_target(c))?.is_some() {}
-        while sub.recv_with(|s| est.on_sample(s, clock.now_ns(), &mut out))?.is_some() {
+        while sub
+            .recv_with(|s| est.on_sample(s, clock.now_ns(), &mut out))?
+            .is_some()
+        {
             publ.publish_with(|e| {
                 *e = out;
                 e.stamps.estimator_pub_ns = clock.now_ns();
             })?;
-            let _ = busy.record(clock.now_ns().saturating_sub(out.stamps.estimator_recv_ns).max(1));
+            let _ = busy.record(
+                clock
+                    .now_ns()
+                    .saturating_sub(out.stamps.estimator_recv_ns)
+                    .max(1),
+            );
             processed += 1;
             last_seq = out.seq;
         }
         let now = clock.now_ns();
         if now >= next_beat {
-            hb.beat(clock, minslip_messages::status::state::RUNNING, processed, last_seq)?;
+            hb.beat(
+                clock,
+                minslip_messages::status::state::RUNNING,
+                processed,
+                last_seq,
+            )?;
             next_beat = now + HEARTBEAT_NS;
         }
     }
-    let mut st = ServiceStats { service: "foot-estimator".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+    let mut st = ServiceStats {
+        service: "foot-estimator".into(),
+        pid: std::process::id(),
+        placement: ctx.placement.clone(),
+        ..Default::default()
+    };
     st.counters.insert("samples".into(), processed);
     st.counters.insert("estimate_failures".into(), est.failures);
     st.add_histogram("busy", &busy);
@@ -130,7 +171,12 @@ mod tests {
     fn estimates_from_a_sample() {
         let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
         let mut est = Estimator::new(&rig);
-        let mut s = SensorSample { seq: 9, n_legs: 8, valid: 1, ..Default::default() };
+        let mut s = SensorSample {
+            seq: 9,
+            n_legs: 8,
+            valid: 1,
+            ..Default::default()
+        };
         s.pitch_rad = rig.initial.attitude.pitch_rad;
         s.roll_rad = rig.initial.attitude.roll_rad;
         for i in 0..8 {
@@ -140,9 +186,16 @@ mod tests {
         }
         let mut out = FootEstimate::default();
         est.on_sample(&s, 5, &mut out);
-        assert_eq!((out.valid, out.seq, out.stamps.estimator_recv_ns), (1, 9, 5));
+        assert_eq!(
+            (out.valid, out.seq, out.stamps.estimator_recv_ns),
+            (1, 9, 5)
+        );
         assert!(out.non_slip_foot < 8);
-        assert!(out.pitch_slope_rad[..8].iter().all(|v| v.is_finite() && v.abs() < 1.0));
+        assert!(
+            out.pitch_slope_rad[..8]
+                .iter()
+                .all(|v| v.is_finite() && v.abs() < 1.0)
+        );
         s.valid = 0;
         est.on_sample(&s, 6, &mut out);
         assert_eq!((out.valid, est.failures), (0, 1));

@@ -8,7 +8,9 @@ use anyhow::{Context, Result, bail};
 use iceoryx2::prelude::ipc;
 use minslip_rig::{Rig, SERVICES, Sched};
 use minslip_transport::iox::Iox;
-use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, apply_placement, stop_flag};
+use minslip_transport::service::{
+    ServiceCtx, ServiceError, ServiceStats, apply_placement, stop_flag,
+};
 use minslip_transport::{Clock, Monotonic, Transport};
 use std::io::Write;
 
@@ -22,7 +24,13 @@ pub fn index(name: &str) -> Option<usize> {
 
 /// Runs service `name` on transport `t` (any transport, any clock): the common entry point
 /// for processes and in-process tests.
-pub fn run_service<T: Transport, C: Clock>(name: &str, t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+pub fn run_service<T: Transport, C: Clock>(
+    name: &str,
+    t: &T,
+    clock: &C,
+    rig: &Rig,
+    ctx: &ServiceCtx,
+) -> Result<ServiceStats, ServiceError> {
     match name {
         "actuator-emulator" => minslip_actuator_emulator::run(t, clock, rig, ctx),
         "sensor-ingest" => minslip_sensor_ingest::run(t, clock, rig, ctx),
@@ -36,24 +44,43 @@ pub fn run_service<T: Transport, C: Clock>(name: &str, t: &T, clock: &C, rig: &R
 /// `minslip service`.
 pub fn main(a: &ServiceArgs) -> Result<u8> {
     let Some(i) = index(&a.name) else {
-        bail!("no service named '{}' (expected one of {})", a.name, SERVICES.join(", "));
+        bail!(
+            "no service named '{}' (expected one of {})",
+            a.name,
+            SERVICES.join(", ")
+        );
     };
     if std::env::var(FAIL_START_ENV).is_ok_and(|v| v == a.name) {
-        bail!("service {}: start failure injected by {FAIL_START_ENV}", a.name);
+        bail!(
+            "service {}: start failure injected by {FAIL_START_ENV}",
+            a.name
+        );
     }
     let rig = Rig::load(&a.rig)?;
     let stop = stop_flag();
     let p = &rig.processes.list[i];
-    let placement = apply_placement(&p.cpus, (rig.processes.sched == Sched::Fifo).then_some(p.priority));
+    let placement = apply_placement(
+        &p.cpus,
+        (rig.processes.sched == Sched::Fifo).then_some(p.priority),
+    );
     {
         let mut err = std::io::stderr().lock();
         for w in &placement.warnings {
             writeln!(err, "minslip service {}: warning: {w}", a.name)?;
         }
     }
-    let t = Iox::<ipc::Service>::new(&format!("minslip-{}", a.name), &a.prefix).with_context(|| format!("service {}", a.name))?;
-    let ctx = ServiceCtx { index: i as u32, stop, report_dir: a.report_dir.clone(), placement };
-    let stats = run_service(&a.name, &t, &Monotonic, &rig, &ctx).with_context(|| format!("service {}", a.name))?;
-    stats.write(&a.report_dir).with_context(|| format!("service {}: writing statistics", a.name))?;
+    let t = Iox::<ipc::Service>::new(&format!("minslip-{}", a.name), &a.prefix)
+        .with_context(|| format!("service {}", a.name))?;
+    let ctx = ServiceCtx {
+        index: i as u32,
+        stop,
+        report_dir: a.report_dir.clone(),
+        placement,
+    };
+    let stats = run_service(&a.name, &t, &Monotonic, &rig, &ctx)
+        .with_context(|| format!("service {}", a.name))?;
+    stats
+        .write(&a.report_dir)
+        .with_context(|| format!("service {}: writing statistics", a.name))?;
     Ok(0)
 }

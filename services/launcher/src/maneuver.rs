@@ -41,24 +41,40 @@ pub fn parse(a: &ManeuverArgs) -> Result<Maneuver> {
     let rig = Rig::load(&a.rig)?;
     let mut config = rig.solver.config;
     if let Some(m) = &a.method {
-        config.method = Method::parse(m).with_context(|| format!("--method '{m}': expected one of sza, iaza, msza, msza-exact"))?;
+        config.method = Method::parse(m).with_context(|| {
+            format!("--method '{m}': expected one of sza, iaza, msza, msza-exact")
+        })?;
     }
     if let Some(s) = &a.strategy {
         config.strategy = Strategy::parse(s)
             .with_context(|| format!("--strategy '{s}': expected one of closest-to-mean, max-force-trimmed, max-traction, tilt-axis"))?;
     }
-    let target = Attitude::from_deg(angle_flag("--pitch-deg", a.pitch_deg)?, angle_flag("--roll-deg", a.roll_deg)?);
+    let target = Attitude::from_deg(
+        angle_flag("--pitch-deg", a.pitch_deg)?,
+        angle_flag("--roll-deg", a.roll_deg)?,
+    );
     if let Some(j) = a.non_slip_foot
         && j >= rig.legs()
     {
-        bail!("--non-slip-foot {j}: the rig '{}' has {} legs (0 to {})", rig.name, rig.legs(), rig.legs() - 1);
+        bail!(
+            "--non-slip-foot {j}: the rig '{}' has {} legs (0 to {})",
+            rig.name,
+            rig.legs(),
+            rig.legs() - 1
+        );
     }
     if let Some(c) = a.max_slip_m
         && !(c.is_finite() && c > 0.0)
     {
         bail!("--max-slip-m {c}: must be a finite number of metres > 0");
     }
-    Ok(Maneuver { max_slip_m: a.max_slip_m.or(rig.solver.max_slip_m), config, target, non_slip_foot: a.non_slip_foot, rig })
+    Ok(Maneuver {
+        max_slip_m: a.max_slip_m.or(rig.solver.max_slip_m),
+        config,
+        target,
+        non_slip_foot: a.non_slip_foot,
+        rig,
+    })
 }
 
 fn leg(g: &Geometry, i: usize) -> String {
@@ -68,18 +84,38 @@ fn leg(g: &Geometry, i: usize) -> String {
 /// A planning error in words that name the legs.
 pub fn explain(e: &PlanError, g: &Geometry) -> String {
     match e {
-        PlanError::Stroke(StrokeError::SpanExceedsStroke { low, low_m, high, high_m, span_m, stroke_m }) => format!(
+        PlanError::Stroke(StrokeError::SpanExceedsStroke {
+            low,
+            low_m,
+            high,
+            high_m,
+            span_m,
+            stroke_m,
+        }) => format!(
             "{} at {low_m:.4} m and {} at {high_m:.4} m span {span_m:.4} m, more than the stroke {stroke_m:.4} m: infeasible at any altitude",
             leg(g, *low),
             leg(g, *high)
         ),
-        PlanError::Stroke(StrokeError::OutOfStroke { leg: i, length_m, l_min_m, l_max_m }) => {
-            format!("{}: commanded length {length_m:.4} m is outside its stroke [{l_min_m}, {l_max_m}] m", leg(g, *i))
+        PlanError::Stroke(StrokeError::OutOfStroke {
+            leg: i,
+            length_m,
+            l_min_m,
+            l_max_m,
+        }) => {
+            format!(
+                "{}: commanded length {length_m:.4} m is outside its stroke [{l_min_m}, {l_max_m}] m",
+                leg(g, *i)
+            )
         }
         PlanError::Method(MethodError::TiltTooSteep { leg: i, cos }) => {
-            format!("{}: the target is about 90 deg from the local slope (cos {cos:.2e})", leg(g, *i))
+            format!(
+                "{}: the target is about 90 deg from the local slope (cos {cos:.2e})",
+                leg(g, *i)
+            )
         }
-        PlanError::FootInAir { foot } => format!("non-slip foot {} is not in ground contact", leg(g, *foot)),
+        PlanError::FootInAir { foot } => {
+            format!("non-slip foot {} is not in ground contact", leg(g, *foot))
+        }
         other => other.to_string(),
     }
 }
@@ -92,7 +128,10 @@ struct AngleOut {
 
 impl From<Attitude> for AngleOut {
     fn from(a: Attitude) -> Self {
-        Self { pitch_deg: a.pitch_rad.to_degrees(), roll_deg: a.roll_rad.to_degrees() }
+        Self {
+            pitch_deg: a.pitch_rad.to_degrees(),
+            roll_deg: a.roll_rad.to_degrees(),
+        }
     }
 }
 
@@ -181,7 +220,10 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         (Some(c), Some(j)) => slip_limits(g, &stance, m.target, &m.config, &ctx, j, c).ok(),
         _ => None,
     };
-    let limits = limits.unwrap_or(SlipLimits { small_angle_rad: None, exact_rad: None });
+    let limits = limits.unwrap_or(SlipLimits {
+        small_angle_rad: None,
+        exact_rad: None,
+    });
     let steps = match (m.max_slip_m, j) {
         (Some(c), Some(j)) => match split(g, &stance, m.target, &m.config, &ctx, Some(j), c) {
             Ok(s) => Some(
@@ -199,9 +241,15 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         _ => None,
     };
     let duration_s = plan.and_then(|p| {
-        minslip_math::Trajectory::new(p.n, &p.start_m, &p.target_m, rig.actuators.v_sync_mps(), rig.actuators.profile())
-            .ok()
-            .map(|t| t.duration_s())
+        minslip_math::Trajectory::new(
+            p.n,
+            &p.start_m,
+            &p.target_m,
+            rig.actuators.v_sync_mps(),
+            rig.actuators.profile(),
+        )
+        .ok()
+        .map(|t| t.duration_s())
     });
     SolveOut {
         rig: rig.name.clone(),
@@ -216,7 +264,11 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         start: stance.attitude.into(),
         target: m.target.into(),
         legs,
-        altitude: plan.and_then(|p| p.altitude).map(|a| AltitudeOut { nominal_m: a.nominal_m, shift_m: a.shift_m, limited: a.limited }),
+        altitude: plan.and_then(|p| p.altitude).map(|a| AltitudeOut {
+            nominal_m: a.nominal_m,
+            shift_m: a.shift_m,
+            limited: a.limited,
+        }),
         slip_limit_deg: SlipLimitOut {
             max_slip_m: m.max_slip_m,
             small_angle: limits.small_angle_rad.map(f64::to_degrees),
@@ -240,17 +292,37 @@ pub fn solve_main(a: &SolveArgs) -> Result<u8> {
         serde_json::to_writer_pretty(&mut w, &out)?;
         writeln!(w)?;
     } else {
-        writeln!(w, "rig {} ({} legs), method {}, strategy {}, slopes {}", out.rig, out.legs.len(), out.method, out.strategy, out.slopes)?;
+        writeln!(
+            w,
+            "rig {} ({} legs), method {}, strategy {}, slopes {}",
+            out.rig,
+            out.legs.len(),
+            out.method,
+            out.strategy,
+            out.slopes
+        )?;
         writeln!(
             w,
             "attitude: pitch {:.3} -> {:.3} deg, roll {:.3} -> {:.3} deg",
             out.start.pitch_deg, out.target.pitch_deg, out.start.roll_deg, out.target.roll_deg
         )?;
         match (&out.non_slip_foot, &out.non_slip_foot_name) {
-            (Some(j), Some(n)) => writeln!(w, "non-slip foot: {j} ({n}){}", if out.non_slip_fallback { " [strategy fall-back]" } else { "" })?,
+            (Some(j), Some(n)) => writeln!(
+                w,
+                "non-slip foot: {j} ({n}){}",
+                if out.non_slip_fallback {
+                    " [strategy fall-back]"
+                } else {
+                    ""
+                }
+            )?,
             _ => writeln!(w, "non-slip foot: -")?,
         }
-        writeln!(w, "{:>3}  {:<10} {:>10} {:>13} {:>10} {:>17} {:>10}", "#", "leg", "length_m", "new_length_m", "delta_m", "predicted_slip_m", "slope_deg")?;
+        writeln!(
+            w,
+            "{:>3}  {:<10} {:>10} {:>13} {:>10} {:>17} {:>10}",
+            "#", "leg", "length_m", "new_length_m", "delta_m", "predicted_slip_m", "slope_deg"
+        )?;
         for l in &out.legs {
             writeln!(
                 w,
@@ -265,14 +337,29 @@ pub fn solve_main(a: &SolveArgs) -> Result<u8> {
             )?;
         }
         if let Some(a) = &out.altitude {
-            writeln!(w, "altitude: nominal {:.4} m, shift {:+.4} m{}", a.nominal_m, a.shift_m, if a.limited { " (moved inside the strokes)" } else { "" })?;
+            writeln!(
+                w,
+                "altitude: nominal {:.4} m, shift {:+.4} m{}",
+                a.nominal_m,
+                a.shift_m,
+                if a.limited {
+                    " (moved inside the strokes)"
+                } else {
+                    ""
+                }
+            )?;
         }
         if let Some(d) = out.duration_s {
             writeln!(w, "duration at the speed limit: {d:.3} s")?;
         }
         let sl = &out.slip_limit_deg;
         match sl.max_slip_m {
-            Some(c) => writeln!(w, "slip limit {c} m: small-angle bound {} deg, exact bound {} deg", opt(sl.small_angle, 3), opt(sl.exact, 3))?,
+            Some(c) => writeln!(
+                w,
+                "slip limit {c} m: small-angle bound {} deg, exact bound {} deg",
+                opt(sl.small_angle, 3),
+                opt(sl.exact, 3)
+            )?,
             None => writeln!(w, "slip limit: none (give --max-slip-m)")?,
         }
         if let Some(steps) = &out.steps
@@ -280,7 +367,14 @@ pub fn solve_main(a: &SolveArgs) -> Result<u8> {
         {
             writeln!(w, "split into {} steps:", steps.len())?;
             for s in steps {
-                writeln!(w, "  step {}: to pitch {:.3}, roll {:.3} deg, max predicted slip {:.5} m", s.index + 1, s.pitch_deg, s.roll_deg, s.max_predicted_slip_m)?;
+                writeln!(
+                    w,
+                    "  step {}: to pitch {:.3}, roll {:.3} deg, max predicted slip {:.5} m",
+                    s.index + 1,
+                    s.pitch_deg,
+                    s.roll_deg,
+                    s.max_predicted_slip_m
+                )?;
             }
         }
         if let Some(r) = &out.reason {
@@ -318,12 +412,22 @@ struct EvaluateOut {
 /// `minslip evaluate`.
 pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
     let m = parse(&a.maneuver)?;
-    let req = Request { config: m.config, target: m.target, non_slip_foot: m.non_slip_foot, max_slip_m: m.max_slip_m, settle_s: 0.5 };
+    let req = Request {
+        config: m.config,
+        target: m.target,
+        non_slip_foot: m.non_slip_foot,
+        max_slip_m: m.max_slip_m,
+        settle_s: 0.5,
+    };
     let e = match evaluate::evaluate(&m.rig, &req) {
         Ok(e) => e,
         Err(evaluate::EvaluateError::Plan(p)) => {
             let mut w = std::io::stderr().lock();
-            writeln!(w, "minslip evaluate: infeasible: {}", explain(&p, &m.rig.geometry))?;
+            writeln!(
+                w,
+                "minslip evaluate: infeasible: {}",
+                explain(&p, &m.rig.geometry)
+            )?;
             return Ok(EXIT_INFEASIBLE);
         }
         Err(e) => return Err(e.into()),
@@ -337,7 +441,17 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
         final_pitch_deg: e.final_attitude.pitch_rad.to_degrees(),
         final_roll_deg: e.final_attitude.roll_rad.to_degrees(),
         attitude_error_deg: e.attitude_error_deg,
-        feet: e.feet.iter().map(|f| FootOut { index: f.index, name: f.name.clone(), slip_m: f.slip_m, slip_path_m: f.slip_path_m, predicted_slip_m: f.predicted_slip_m }).collect(),
+        feet: e
+            .feet
+            .iter()
+            .map(|f| FootOut {
+                index: f.index,
+                name: f.name.clone(),
+                slip_m: f.slip_m,
+                slip_path_m: f.slip_path_m,
+                predicted_slip_m: f.predicted_slip_m,
+            })
+            .collect(),
         internal_force_n_max: e.internal_force_n_max,
         duration_s: e.duration_s,
         ticks: e.ticks,
@@ -347,16 +461,32 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
         serde_json::to_writer_pretty(&mut w, &out)?;
         writeln!(w)?;
     } else {
-        writeln!(w, "rig {}, method {}, non-slip foot {}, {} step(s), {:.3} s emulated ({} ticks)", out.rig, out.method, out.non_slip_foot, out.steps, out.duration_s, out.ticks)?;
+        writeln!(
+            w,
+            "rig {}, method {}, non-slip foot {}, {} step(s), {:.3} s emulated ({} ticks)",
+            out.rig, out.method, out.non_slip_foot, out.steps, out.duration_s, out.ticks
+        )?;
         writeln!(
             w,
             "final attitude: pitch {:.4} deg (target {:.4}), roll {:.4} deg (target {:.4}); error {:.4} deg",
-            out.final_pitch_deg, out.target.pitch_deg, out.final_roll_deg, out.target.roll_deg, out.attitude_error_deg
+            out.final_pitch_deg,
+            out.target.pitch_deg,
+            out.final_roll_deg,
+            out.target.roll_deg,
+            out.attitude_error_deg
         )?;
         writeln!(w, "peak internal force {:.1} N", out.internal_force_n_max)?;
-        writeln!(w, "{:>3}  {:<10} {:>12} {:>14} {:>17}", "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m")?;
+        writeln!(
+            w,
+            "{:>3}  {:<10} {:>12} {:>14} {:>17}",
+            "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m"
+        )?;
         for f in &out.feet {
-            writeln!(w, "{:>3}  {:<10} {:>12.5} {:>14.5} {:>17.5}", f.index, f.name, f.slip_m, f.slip_path_m, f.predicted_slip_m)?;
+            writeln!(
+                w,
+                "{:>3}  {:<10} {:>12.5} {:>14.5} {:>17.5}",
+                f.index, f.name, f.slip_m, f.slip_path_m, f.predicted_slip_m
+            )?;
         }
     }
     Ok(0)

@@ -49,25 +49,52 @@ impl Percentiles {
 
 /// Writes HdrHistogram's percentile-distribution text (values in microseconds).
 pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("{}", path.display()))?);
-    writeln!(f, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)")?;
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("{}", path.display()))?,
+    );
+    writeln!(
+        f,
+        "{:>12} {:>14} {:>10} {:>14}\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    )?;
     if !h.is_empty() {
         for v in h.iter_quantiles(5) {
             let q = v.quantile_iterated_to();
-            let inv = if q < 1.0 { format!("{:14.2}", 1.0 / (1.0 - q)) } else { format!("{:>14}", "") };
-            writeln!(f, "{:12.3} {:14.12} {:10} {}", v.value_iterated_to() as f64 / 1e3, q, v.count_since_last_iteration(), inv)?;
+            let inv = if q < 1.0 {
+                format!("{:14.2}", 1.0 / (1.0 - q))
+            } else {
+                format!("{:>14}", "")
+            };
+            writeln!(
+                f,
+                "{:12.3} {:14.12} {:10} {}",
+                v.value_iterated_to() as f64 / 1e3,
+                q,
+                v.count_since_last_iteration(),
+                inv
+            )?;
         }
     }
     let mean = h.mean() / 1e3;
     let sd = h.stdev() / 1e3;
     writeln!(f, "#[Mean    = {mean:12.3}, StdDeviation   = {sd:12.3}]")?;
-    writeln!(f, "#[Max     = {:12.3}, Total count    = {:12}]", h.max() as f64 / 1e3, h.len())?;
+    writeln!(
+        f,
+        "#[Max     = {:12.3}, Total count    = {:12}]",
+        h.max() as f64 / 1e3,
+        h.len()
+    )?;
     f.flush()?;
     Ok(())
 }
 
 /// Plots percentile curves (x: 1/(1-p), log; y: latency in us, log) with the deadline line.
-pub fn plot(path: &Path, title: &str, curves: &BTreeMap<String, Histogram<u64>>, deadline_us: f64) -> Result<()> {
+pub fn plot(
+    path: &Path,
+    title: &str,
+    curves: &BTreeMap<String, Histogram<u64>>,
+    deadline_us: f64,
+) -> Result<()> {
     let root = SVGBackend::new(path, (1000, 640)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut y_max = deadline_us * 2.0;
@@ -87,7 +114,15 @@ pub fn plot(path: &Path, title: &str, curves: &BTreeMap<String, Histogram<u64>>,
         .x_desc("percentile (1/(1-p): 10 = p90, 100 = p99, 1000 = p99.9)")
         .y_desc("latency (us)")
         .draw()?;
-    let palette = [&BLUE, &GREEN, &MAGENTA, &CYAN, &BLACK, &RGBColor(200, 120, 0), &RGBColor(120, 60, 160)];
+    let palette = [
+        &BLUE,
+        &GREEN,
+        &MAGENTA,
+        &CYAN,
+        &BLACK,
+        &RGBColor(200, 120, 0),
+        &RGBColor(120, 60, 160),
+    ];
     for (k, (name, h)) in curves.iter().enumerate() {
         if h.is_empty() {
             continue;
@@ -96,19 +131,34 @@ pub fn plot(path: &Path, title: &str, curves: &BTreeMap<String, Histogram<u64>>,
         let pts: Vec<(f64, f64)> = h
             .iter_quantiles(4)
             .filter(|v| v.quantile_iterated_to() < 1.0)
-            .map(|v| (1.0 / (1.0 - v.quantile_iterated_to()), (v.value_iterated_to() as f64 / 1e3).max(0.5)))
+            .map(|v| {
+                (
+                    1.0 / (1.0 - v.quantile_iterated_to()),
+                    (v.value_iterated_to() as f64 / 1e3).max(0.5),
+                )
+            })
             .filter(|(x, _)| *x <= 1e6)
             .collect();
         chart
             .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
             .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
     }
     chart
-        .draw_series(LineSeries::new(vec![(1.0, deadline_us), (1e6, deadline_us)], RED.stroke_width(2)))?
+        .draw_series(LineSeries::new(
+            vec![(1.0, deadline_us), (1e6, deadline_us)],
+            RED.stroke_width(2),
+        ))?
         .label(format!("deadline {deadline_us:.0} us"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).position(SeriesLabelPosition::UpperLeft).draw()?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
     root.present()?;
     Ok(())
 }

@@ -131,7 +131,9 @@ pub struct RunReport {
 
 fn report_dir(a: &RunArgs) -> PathBuf {
     a.report_dir.clone().unwrap_or_else(|| {
-        let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
         PathBuf::from("minslip-reports").join(format!("run-{secs}-{}", std::process::id()))
     })
 }
@@ -139,7 +141,10 @@ fn report_dir(a: &RunArgs) -> PathBuf {
 fn rig_arg(rig: &Rig) -> String {
     match rig.source.strip_prefix("<embedded>") {
         Ok(p) => p.to_string_lossy().trim_end_matches(".toml").to_string(),
-        Err(_) => std::fs::canonicalize(&rig.source).unwrap_or_else(|_| rig.source.clone()).to_string_lossy().into_owned(),
+        Err(_) => std::fs::canonicalize(&rig.source)
+            .unwrap_or_else(|_| rig.source.clone())
+            .to_string_lossy()
+            .into_owned(),
     }
 }
 
@@ -231,14 +236,21 @@ impl RunOptions {
         };
         let scenario = match &a.scenario {
             Some(p) => Scenario::load(p)?,
-            None if rig.name == minslip_rig::DEFAULT_RIG => Scenario::load(Path::new("level-then-tilt"))?,
+            None if rig.name == minslip_rig::DEFAULT_RIG => {
+                Scenario::load(Path::new("level-then-tilt"))?
+            }
             None => Scenario::level(),
         };
         let duration_s = a.duration_s.or(scenario.duration_s).unwrap_or(20.0);
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
             bail!("--duration-s {duration_s}: must be a finite number of seconds in (0, 86400]");
         }
-        Ok(Self { rig, scenario, duration_s, report_dir: report_dir(a) })
+        Ok(Self {
+            rig,
+            scenario,
+            duration_s,
+            report_dir: report_dir(a),
+        })
     }
 }
 
@@ -247,7 +259,8 @@ pub fn main(a: &RunArgs) -> Result<u8> {
     let opts = RunOptions::from_args(a)?;
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
-    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
+    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))
+        .context("installing the Ctrl-C handler")?;
     let report = run(&opts, &stop, true)?;
     let mut out = std::io::stdout().lock();
     if a.json {
@@ -259,25 +272,47 @@ pub fn main(a: &RunArgs) -> Result<u8> {
     Ok(0)
 }
 
-fn progress(w: &mut impl Write, tty: bool, elapsed: f64, total: f64, status: &[Status; 5]) -> std::io::Result<()> {
+fn progress(
+    w: &mut impl Write,
+    tty: bool,
+    elapsed: f64,
+    total: f64,
+    status: &[Status; 5],
+) -> std::io::Result<()> {
     let ticks = status[0].processed;
-    let alive: Vec<&str> = SERVICES.iter().zip(status).map(|(_, s)| if s.state == state::RUNNING { "+" } else { "." }).collect();
-    let line = format!("[{elapsed:6.1} / {total:.1} s] ticks {ticks:>7}  services {}", alive.join(""));
-    if tty { write!(w, "\r{line}") } else { writeln!(w, "{line}") }?;
+    let alive: Vec<&str> = SERVICES
+        .iter()
+        .zip(status)
+        .map(|(_, s)| if s.state == state::RUNNING { "+" } else { "." })
+        .collect();
+    let line = format!(
+        "[{elapsed:6.1} / {total:.1} s] ticks {ticks:>7}  services {}",
+        alive.join("")
+    );
+    if tty {
+        write!(w, "\r{line}")
+    } else {
+        writeln!(w, "{line}")
+    }?;
     w.flush()
 }
 
 /// Runs the group; `stop` ends it early. Writes the report files and returns the report.
 pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<RunReport> {
     let dir = &opts.report_dir;
-    std::fs::create_dir_all(dir.join("logs")).with_context(|| format!("creating {}", dir.display()))?;
-    for (_, svc) in SERVICES.iter().enumerate() {
+    std::fs::create_dir_all(dir.join("logs"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    for svc in SERVICES {
         let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
     }
     let stale = cleanup::remove_stale_runs(PREFIX_TAG);
     let mut err = std::io::stderr().lock();
     if !stale.is_empty() {
-        writeln!(err, "minslip run: removed stale shared memory of {} dead run(s)", stale.len())?;
+        writeln!(
+            err,
+            "minslip run: removed stale shared memory of {} dead run(s)",
+            stale.len()
+        )?;
     }
     let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
     let result = run_group(opts, stop, show_progress, &prefix, &mut err);
@@ -287,7 +322,13 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     result
 }
 
-fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: &str, err: &mut impl Write) -> Result<RunReport> {
+fn run_group(
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    show_progress: bool,
+    prefix: &str,
+    err: &mut impl Write,
+) -> Result<RunReport> {
     let rig = &opts.rig;
     let dir = &opts.report_dir;
     let exe = std::env::current_exe().context("locating the minslip executable")?;
@@ -295,13 +336,23 @@ fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: 
     let mut status_sub = t.subscriber::<Status>()?;
     let mut commands = t.publisher::<AttitudeCommand>()?;
     let mut control = t.publisher::<Control>()?;
-    let mut group = Group { children: Vec::new() };
+    let mut group = Group {
+        children: Vec::new(),
+    };
     let mut logs = Vec::new();
     for name in SERVICES {
         let log = dir.join("logs").join(format!("{name}.log"));
         let file = std::fs::File::create(&log).with_context(|| format!("{}", log.display()))?;
         let child = Command::new(&exe)
-            .args(["service", name, "--rig", &rig_arg(rig), "--prefix", prefix, "--report-dir"])
+            .args([
+                "service",
+                name,
+                "--rig",
+                &rig_arg(rig),
+                "--prefix",
+                prefix,
+                "--report-dir",
+            ])
             .arg(dir)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -318,11 +369,23 @@ fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: 
     while !ready.iter().all(|r| *r) {
         if let Some((name, how)) = group.exited() {
             let i = SERVICES.iter().position(|s| *s == name).unwrap_or(0);
-            bail!("service {name} exited before it was ready ({how}): {}", log_tail(&logs[i]));
+            bail!(
+                "service {name} exited before it was ready ({how}): {}",
+                log_tail(&logs[i])
+            );
         }
         if t0.elapsed() > READY_TIMEOUT {
-            let missing: Vec<&str> = SERVICES.iter().zip(ready).filter(|(_, r)| !r).map(|(s, _)| *s).collect();
-            bail!("services not ready after {} s: {}", READY_TIMEOUT.as_secs(), missing.join(", "));
+            let missing: Vec<&str> = SERVICES
+                .iter()
+                .zip(ready)
+                .filter(|(_, r)| !r)
+                .map(|(s, _)| *s)
+                .collect();
+            bail!(
+                "services not ready after {} s: {}",
+                READY_TIMEOUT.as_secs(),
+                missing.join(", ")
+            );
         }
         if stop.load(Ordering::SeqCst) {
             bail!("interrupted while starting");
@@ -337,14 +400,21 @@ fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: 
     }
     // Start the loop 20 ms from now; play the scenario against the same origin.
     let start_ns = monotonic_ns() + 20_000_000;
-    control.publish(&Control { command: command::START, _pad: 0, at_ns: start_ns })?;
+    control.publish(&Control {
+        command: command::START,
+        _pad: 0,
+        at_ns: start_ns,
+    })?;
     let tty = show_progress && {
         // SAFETY: isatty on our own stderr.
         unsafe { libc::isatty(2) == 1 }
     };
     let total = opts.duration_s;
     let mut next_cmd = 0;
-    let mut target = (rig.initial.attitude.pitch_rad, rig.initial.attitude.roll_rad);
+    let mut target = (
+        rig.initial.attitude.pitch_rad,
+        rig.initial.attitude.roll_rad,
+    );
     let mut last_progress = 0.0;
     let mut interrupted = false;
     let mut failure = None;
@@ -362,9 +432,16 @@ fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: 
             failure = Some(format!("service {name} exited during the run ({how})"));
             break;
         }
-        while next_cmd < opts.scenario.commands.len() && opts.scenario.commands[next_cmd].at_s <= elapsed {
+        while next_cmd < opts.scenario.commands.len()
+            && opts.scenario.commands[next_cmd].at_s <= elapsed
+        {
             let c = opts.scenario.commands[next_cmd];
-            commands.publish(&AttitudeCommand { command_id: next_cmd as u64 + 1, issued_ns: now, pitch_rad: c.pitch_rad, roll_rad: c.roll_rad })?;
+            commands.publish(&AttitudeCommand {
+                command_id: next_cmd as u64 + 1,
+                issued_ns: now,
+                pitch_rad: c.pitch_rad,
+                roll_rad: c.roll_rad,
+            })?;
             target = (c.pitch_rad, c.roll_rad);
             next_cmd += 1;
         }
@@ -384,12 +461,21 @@ fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: 
     }
     group.stop();
     if let Some(f) = failure {
-        let logs: Vec<String> = SERVICES.iter().zip(&logs).map(|(s, l)| format!("{s}: {}", log_tail(l))).collect();
+        let logs: Vec<String> = SERVICES
+            .iter()
+            .zip(&logs)
+            .map(|(s, l)| format!("{s}: {}", log_tail(l)))
+            .collect();
         return Err(anyhow!("{f}; logs: {}", logs.join("; ")));
     }
     let mut stats = BTreeMap::new();
     for (name, log) in SERVICES.iter().zip(&logs) {
-        let s = ServiceStats::read(dir, name).map_err(|e| anyhow!("service {name} left no statistics ({e}); log: {}", log_tail(log)))?;
+        let s = ServiceStats::read(dir, name).map_err(|e| {
+            anyhow!(
+                "service {name} left no statistics ({e}); log: {}",
+                log_tail(log)
+            )
+        })?;
         stats.insert(name.to_string(), s);
     }
     let mut report = build_report(opts, &stats, target, interrupted)?;
@@ -400,14 +486,29 @@ fn run_group(opts: &RunOptions, stop: &AtomicBool, show_progress: bool, prefix: 
 }
 
 fn counter(stats: &BTreeMap<String, ServiceStats>, svc: &str, key: &str) -> u64 {
-    stats.get(svc).and_then(|s| s.counters.get(key)).copied().unwrap_or(0)
+    stats
+        .get(svc)
+        .and_then(|s| s.counters.get(key))
+        .copied()
+        .unwrap_or(0)
 }
 
-fn build_report(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, target: (f64, f64), interrupted: bool) -> Result<RunReport> {
+fn build_report(
+    opts: &RunOptions,
+    stats: &BTreeMap<String, ServiceStats>,
+    target: (f64, f64),
+    interrupted: bool,
+) -> Result<RunReport> {
     let rig = &opts.rig;
-    let emu = stats.get("actuator-emulator").context("no emulator statistics")?;
+    let emu = stats
+        .get("actuator-emulator")
+        .context("no emulator statistics")?;
     let solver = stats.get("msza-solver").context("no solver statistics")?;
-    let h = |name: &str| emu.histogram(name).map(|h| Percentiles::of(&h)).unwrap_or_default();
+    let h = |name: &str| {
+        emu.histogram(name)
+            .map(|h| Percentiles::of(&h))
+            .unwrap_or_default()
+    };
     let mut r = RunReport {
         rig: rig.name.clone(),
         scenario: opts.scenario.name.clone(),
@@ -436,12 +537,15 @@ fn build_report(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, targe
         r.cpus.insert(name.clone(), s.placement.cpus.clone());
         r.sched.insert(name.clone(), s.placement.sched.clone());
         r.priority.insert(name.clone(), s.placement.priority);
-        r.warnings.extend(s.placement.warnings.iter().map(|w| format!("{name}: {w}")));
+        r.warnings
+            .extend(s.placement.warnings.iter().map(|w| format!("{name}: {w}")));
         r.counters.insert(name.clone(), s.counters.clone());
-        r.notes.extend(s.notes.iter().map(|n| format!("{name}: {n}")));
+        r.notes
+            .extend(s.notes.iter().map(|n| format!("{name}: {n}")));
     }
     if let Some(b) = emu.histogram("physics") {
-        r.busy_us.insert("actuator-emulator".into(), Percentiles::of(&b));
+        r.busy_us
+            .insert("actuator-emulator".into(), Percentiles::of(&b));
     }
     let v = |k: &str| emu.values.get(k).copied().unwrap_or(f64::NAN);
     let (fp, fr) = (v("final_pitch_rad"), v("final_roll_rad"));
@@ -467,13 +571,23 @@ fn build_report(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, targe
     Ok(r)
 }
 
-fn write_files(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, r: &mut RunReport) -> Result<()> {
+fn write_files(
+    opts: &RunOptions,
+    stats: &BTreeMap<String, ServiceStats>,
+    r: &mut RunReport,
+) -> Result<()> {
     let dir = &opts.report_dir;
     let mut curves = BTreeMap::new();
     if let Some(emu) = stats.get("actuator-emulator") {
         for (name, key) in std::iter::once(("e2e".to_string(), "e2e".to_string()))
-            .chain(HOPS.iter().map(|h| (format!("hop-{h}"), format!("hop.{h}"))))
-            .chain(std::iter::once(("jitter".to_string(), "jitter".to_string())))
+            .chain(
+                HOPS.iter()
+                    .map(|h| (format!("hop-{h}"), format!("hop.{h}"))),
+            )
+            .chain(std::iter::once((
+                "jitter".to_string(),
+                "jitter".to_string(),
+            )))
         {
             if let Some(h) = emu.histogram(&key) {
                 let path = dir.join(format!("{name}.hgrm"));
@@ -484,9 +598,13 @@ fn write_files(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, r: &mu
         }
     }
     let svg = dir.join("latency.svg");
-    let title = format!("minslip {} on {}: loop latency, {} ticks at {} Hz", r.scenario, r.rig, r.ticks, r.rate_hz);
+    let title = format!(
+        "minslip {} on {}: loop latency, {} ticks at {} Hz",
+        r.scenario, r.rig, r.ticks, r.rate_hz
+    );
     let curves: BTreeMap<String, Histogram<u64>> = curves;
-    plot(&svg, &title, &curves, r.deadline_us).with_context(|| format!("plotting {}", svg.display()))?;
+    plot(&svg, &title, &curves, r.deadline_us)
+        .with_context(|| format!("plotting {}", svg.display()))?;
     r.files.plot_svg = svg.display().to_string();
     let json = dir.join("report.json");
     r.files.report_json = json.display().to_string();
@@ -497,21 +615,53 @@ fn write_files(opts: &RunOptions, stats: &BTreeMap<String, ServiceStats>, r: &mu
 }
 
 fn row(w: &mut impl Write, name: &str, p: &Percentiles) -> std::io::Result<()> {
-    writeln!(w, "  {name:<16} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}", p.p50, p.p90, p.p99, p.p999, p.p9999, p.max, p.count)
+    writeln!(
+        w,
+        "  {name:<16} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
+        p.p50, p.p90, p.p99, p.p999, p.p9999, p.max, p.count
+    )
 }
 
 /// Prints the human summary of a run.
 pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
-    writeln!(w, "minslip run: rig {}, scenario {}, {:.1} s at {} Hz{}", r.rig, r.scenario, r.duration_s, r.rate_hz, if r.interrupted { " (interrupted)" } else { "" })?;
+    writeln!(
+        w,
+        "minslip run: rig {}, scenario {}, {:.1} s at {} Hz{}",
+        r.rig,
+        r.scenario,
+        r.duration_s,
+        r.rate_hz,
+        if r.interrupted { " (interrupted)" } else { "" }
+    )?;
     writeln!(w)?;
-    writeln!(w, "leveling: final pitch {:.3} deg, roll {:.3} deg (command {:.3}, {:.3}); error {:.4} deg", r.final_pitch_deg, r.final_roll_deg, r.target_pitch_deg, r.target_roll_deg, r.final_attitude_error_deg)?;
-    writeln!(w, "  {:>3} {:<10} {:>12} {:>14} {:>17}", "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m")?;
+    writeln!(
+        w,
+        "leveling: final pitch {:.3} deg, roll {:.3} deg (command {:.3}, {:.3}); error {:.4} deg",
+        r.final_pitch_deg,
+        r.final_roll_deg,
+        r.target_pitch_deg,
+        r.target_roll_deg,
+        r.final_attitude_error_deg
+    )?;
+    writeln!(
+        w,
+        "  {:>3} {:<10} {:>12} {:>14} {:>17}",
+        "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m"
+    )?;
     for f in &r.feet {
-        writeln!(w, "  {:>3} {:<10} {:>12.5} {:>14.5} {:>17.5}", f.index, f.name, f.slip_m, f.slip_path_m, f.predicted_slip_m)?;
+        writeln!(
+            w,
+            "  {:>3} {:<10} {:>12.5} {:>14.5} {:>17.5}",
+            f.index, f.name, f.slip_m, f.slip_path_m, f.predicted_slip_m
+        )?;
     }
     writeln!(w, "  peak internal force {:.1} N", r.internal_force_n_max)?;
     writeln!(w)?;
-    writeln!(w, "latency (us)         {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count")?;
+    writeln!(
+        w,
+        "latency (us)         {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
+    )?;
     row(w, "end-to-end", &r.e2e_us)?;
     for name in HOPS {
         if let Some(p) = r.hops.get(name) {
@@ -527,7 +677,11 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         r.ticks,
         r.on_time,
         r.deadline_misses,
-        if accounted == r.ticks { "all accounted" } else { "NOT all accounted" },
+        if accounted == r.ticks {
+            "all accounted"
+        } else {
+            "NOT all accounted"
+        },
         r.deadline_us,
         r.held_ticks,
         r.lost_samples
@@ -547,6 +701,12 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     for n in &r.notes {
         writeln!(w, "  note: {n}")?;
     }
-    writeln!(w, "report: {} (plot {}, {} .hgrm files)", r.files.report_json, r.files.plot_svg, r.files.hgrm.len())?;
+    writeln!(
+        w,
+        "report: {} (plot {}, {} .hgrm files)",
+        r.files.report_json,
+        r.files.plot_svg,
+        r.files.hgrm.len()
+    )?;
     Ok(())
 }

@@ -5,8 +5,14 @@ use anyhow::{Context, Result, ensure};
 use std::process::Command;
 
 fn minslip(args: &[&str]) -> Result<(i32, String, String)> {
-    let out = Command::new(env!("CARGO_BIN_EXE_minslip")).args(args).output()?;
-    Ok((out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned()))
+    let out = Command::new(env!("CARGO_BIN_EXE_minslip"))
+        .args(args)
+        .output()?;
+    Ok((
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    ))
 }
 
 fn json(args: &[&str]) -> Result<(i32, serde_json::Value)> {
@@ -16,34 +22,73 @@ fn json(args: &[&str]) -> Result<(i32, serde_json::Value)> {
 }
 
 fn f(v: &serde_json::Value, ptr: &str) -> Result<f64> {
-    v.pointer(ptr).and_then(serde_json::Value::as_f64).with_context(|| format!("{ptr} missing in {v}"))
+    v.pointer(ptr)
+        .and_then(serde_json::Value::as_f64)
+        .with_context(|| format!("{ptr} missing in {v}"))
 }
 
 #[test]
 fn solve_json_has_the_documented_keys_and_table1_values() -> Result<()> {
-    let (code, v) = json(&["solve", "--rig", "planar2", "--method", "sza", "--pitch-deg", "15", "--roll-deg", "0", "--non-slip-foot", "0", "--json"])?;
+    let (code, v) = json(&[
+        "solve",
+        "--rig",
+        "planar2",
+        "--method",
+        "sza",
+        "--pitch-deg",
+        "15",
+        "--roll-deg",
+        "0",
+        "--non-slip-foot",
+        "0",
+        "--json",
+    ])?;
     ensure!(code == 0);
     ensure!(v["method"] == "sza" && v["non_slip_foot"] == 0 && v["feasible"] == true);
     ensure!(v["reason"].is_null());
     let legs = v["legs"].as_array().context("legs")?;
     ensure!(legs.len() == 2);
-    for key in ["index", "name", "length_m", "new_length_m", "delta_m", "predicted_slip_m"] {
+    for key in [
+        "index",
+        "name",
+        "length_m",
+        "new_length_m",
+        "delta_m",
+        "predicted_slip_m",
+    ] {
         ensure!(legs.iter().all(|l| !l[key].is_null()), "legs[].{key}");
     }
     // SZA: dl = y sin(15 deg) at y = -0.25 / +0.25; foot 2 slips 1.65 cm (Table 1).
     ensure!((f(&v, "/legs/1/delta_m")? - 0.25 * 15f64.to_radians().sin()).abs() < 1e-9);
     ensure!((f(&v, "/legs/1/predicted_slip_m")? * 100.0 - 1.65).abs() < 0.01);
-    ensure!(v["slip_limit_deg"].get("small_angle").is_some() && v["slip_limit_deg"].get("exact").is_some());
+    ensure!(
+        v["slip_limit_deg"].get("small_angle").is_some()
+            && v["slip_limit_deg"].get("exact").is_some()
+    );
     Ok(())
 }
 
 #[test]
 fn solve_with_a_slip_limit_reports_bounds_and_steps() -> Result<()> {
-    let (code, v) = json(&["solve", "--rig", "dante", "--pitch-deg", "0", "--roll-deg", "0", "--max-slip-m", "0.005", "--json"])?;
+    let (code, v) = json(&[
+        "solve",
+        "--rig",
+        "dante",
+        "--pitch-deg",
+        "0",
+        "--roll-deg",
+        "0",
+        "--max-slip-m",
+        "0.005",
+        "--json",
+    ])?;
     ensure!(code == 0);
     let small = f(&v, "/slip_limit_deg/small_angle")?;
     let exact = f(&v, "/slip_limit_deg/exact")?;
-    ensure!(small > 0.1 && small < 10.0 && exact > 0.1 && exact < 10.0, "{small} {exact}");
+    ensure!(
+        small > 0.1 && small < 10.0 && exact > 0.1 && exact < 10.0,
+        "{small} {exact}"
+    );
     let steps = v["steps"].as_array().context("steps")?;
     ensure!(steps.len() >= 2, "{steps:?}");
     for s in steps {
@@ -55,19 +100,48 @@ fn solve_with_a_slip_limit_reports_bounds_and_steps() -> Result<()> {
 
 #[test]
 fn infeasible_maneuver_names_the_legs_and_exits_3() -> Result<()> {
-    let (code, v) = json(&["solve", "--rig", "dante", "--pitch-deg", "45", "--roll-deg", "0", "--json"])?;
+    let (code, v) = json(&[
+        "solve",
+        "--rig",
+        "dante",
+        "--pitch-deg",
+        "45",
+        "--roll-deg",
+        "0",
+        "--json",
+    ])?;
     ensure!(code == 3, "exit {code}");
     ensure!(v["feasible"] == false);
     let reason = v["reason"].as_str().context("reason")?;
-    ensure!(reason.contains("infeasible at any altitude") && reason.contains("leg ") && reason.contains("("), "{reason}");
+    ensure!(
+        reason.contains("infeasible at any altitude")
+            && reason.contains("leg ")
+            && reason.contains("("),
+        "{reason}"
+    );
     Ok(())
 }
 
 #[test]
 fn evaluate_json_has_the_documented_keys() -> Result<()> {
-    let (code, v) = json(&["evaluate", "--rig", "planar2", "--pitch-deg", "15", "--roll-deg", "0", "--json"])?;
+    let (code, v) = json(&[
+        "evaluate",
+        "--rig",
+        "planar2",
+        "--pitch-deg",
+        "15",
+        "--roll-deg",
+        "0",
+        "--json",
+    ])?;
     ensure!(code == 0);
-    for key in ["final_pitch_deg", "final_roll_deg", "attitude_error_deg", "internal_force_n_max", "duration_s"] {
+    for key in [
+        "final_pitch_deg",
+        "final_roll_deg",
+        "attitude_error_deg",
+        "internal_force_n_max",
+        "duration_s",
+    ] {
         ensure!(v[key].is_number(), "{key}");
     }
     ensure!((f(&v, "/final_pitch_deg")? - 15.0).abs() < 0.02);
@@ -84,31 +158,124 @@ fn bad_input_gives_clear_errors() -> Result<()> {
     let dir = std::env::temp_dir().join(format!("minslip-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let bad_rig = dir.join("bad.toml");
-    std::fs::write(&bad_rig, "name = \"x\"\n[body]\nmass_kg = -3.0\n[[legs]]\nname = \"a\"\nhip_m = [0.0, 0.0]\nstroke_m = [0.1, 1.0]\n[terrain]\nkind = \"plane\"\n")?;
+    std::fs::write(
+        &bad_rig,
+        "name = \"x\"\n[body]\nmass_kg = -3.0\n[[legs]]\nname = \"a\"\nhip_m = [0.0, 0.0]\nstroke_m = [0.1, 1.0]\n[terrain]\nkind = \"plane\"\n",
+    )?;
     let bad_rig = bad_rig.to_string_lossy().into_owned();
     let bad_scn = dir.join("bad.scenario.toml");
-    std::fs::write(&bad_scn, "name = \"s\"\n[[commands]]\nat_s = 1.0\npitch_deg = 70.0\nroll_deg = 0.0\n")?;
+    std::fs::write(
+        &bad_scn,
+        "name = \"s\"\n[[commands]]\nat_s = 1.0\npitch_deg = 70.0\nroll_deg = 0.0\n",
+    )?;
     let bad_scn = bad_scn.to_string_lossy().into_owned();
     let base = ["solve", "--rig", "dante", "--roll-deg", "0"];
     let cases: Vec<(Vec<&str>, i32, &str)> = vec![
-        ([&base[..], &["--pitch-deg", "nan"]].concat(), 1, "--pitch-deg NaN: must be a finite angle"),
-        ([&base[..], &["--pitch-deg", "95"]].concat(), 1, "--pitch-deg 95: must be a finite angle in (-90, 90]"),
-        ([&base[..], &["--pitch-deg", "1", "--method", "magic"]].concat(), 1, "--method 'magic': expected one of"),
-        ([&base[..], &["--pitch-deg", "1", "--strategy", "coin"]].concat(), 1, "--strategy 'coin'"),
-        ([&base[..], &["--pitch-deg", "1", "--non-slip-foot", "8"]].concat(), 1, "--non-slip-foot 8: the rig 'dante' has 8 legs (0 to 7)"),
-        ([&base[..], &["--pitch-deg", "1", "--max-slip-m", "-1"]].concat(), 1, "--max-slip-m -1: must be"),
-        (vec!["solve", "--rig", "/no/such/rig.toml", "--pitch-deg", "0", "--roll-deg", "0"], 1, "/no/such/rig.toml: cannot read"),
-        (vec!["solve", "--rig", &bad_rig, "--pitch-deg", "0", "--roll-deg", "0"], 1, "bad.toml: body.mass_kg = -3: must be a finite number > 0"),
-        (vec!["solve", "--rig", "dante", "--pitch-deg", "x", "--roll-deg", "0"], 2, "invalid value 'x' for '--pitch-deg"),
-        (vec!["run", "--duration-s", "-4"], 1, "--duration-s -4: must be"),
-        (vec!["run", "--scenario", &bad_scn], 1, "bad.scenario.toml: commands[0].pitch_deg = 70"),
-        (vec!["evaluate", "--rig", "planar2", "--pitch-deg", "0", "--roll-deg", "inf"], 1, "--roll-deg inf"),
-        (vec!["frobnicate"], 2, "unrecognized subcommand 'frobnicate'"),
+        (
+            [&base[..], &["--pitch-deg", "nan"]].concat(),
+            1,
+            "--pitch-deg NaN: must be a finite angle",
+        ),
+        (
+            [&base[..], &["--pitch-deg", "95"]].concat(),
+            1,
+            "--pitch-deg 95: must be a finite angle in (-90, 90]",
+        ),
+        (
+            [&base[..], &["--pitch-deg", "1", "--method", "magic"]].concat(),
+            1,
+            "--method 'magic': expected one of",
+        ),
+        (
+            [&base[..], &["--pitch-deg", "1", "--strategy", "coin"]].concat(),
+            1,
+            "--strategy 'coin'",
+        ),
+        (
+            [&base[..], &["--pitch-deg", "1", "--non-slip-foot", "8"]].concat(),
+            1,
+            "--non-slip-foot 8: the rig 'dante' has 8 legs (0 to 7)",
+        ),
+        (
+            [&base[..], &["--pitch-deg", "1", "--max-slip-m", "-1"]].concat(),
+            1,
+            "--max-slip-m -1: must be",
+        ),
+        (
+            vec![
+                "solve",
+                "--rig",
+                "/no/such/rig.toml",
+                "--pitch-deg",
+                "0",
+                "--roll-deg",
+                "0",
+            ],
+            1,
+            "/no/such/rig.toml: cannot read",
+        ),
+        (
+            vec![
+                "solve",
+                "--rig",
+                &bad_rig,
+                "--pitch-deg",
+                "0",
+                "--roll-deg",
+                "0",
+            ],
+            1,
+            "bad.toml: body.mass_kg = -3: must be a finite number > 0",
+        ),
+        (
+            vec![
+                "solve",
+                "--rig",
+                "dante",
+                "--pitch-deg",
+                "x",
+                "--roll-deg",
+                "0",
+            ],
+            2,
+            "invalid value 'x' for '--pitch-deg",
+        ),
+        (
+            vec!["run", "--duration-s", "-4"],
+            1,
+            "--duration-s -4: must be",
+        ),
+        (
+            vec!["run", "--scenario", &bad_scn],
+            1,
+            "bad.scenario.toml: commands[0].pitch_deg = 70",
+        ),
+        (
+            vec![
+                "evaluate",
+                "--rig",
+                "planar2",
+                "--pitch-deg",
+                "0",
+                "--roll-deg",
+                "inf",
+            ],
+            1,
+            "--roll-deg inf",
+        ),
+        (
+            vec!["frobnicate"],
+            2,
+            "unrecognized subcommand 'frobnicate'",
+        ),
     ];
     for (args, want_code, want) in cases {
         let (code, _, err) = minslip(&args)?;
         ensure!(code == want_code, "{args:?}: exit {code}, stderr {err}");
-        ensure!(err.contains(want), "{args:?}: stderr '{err}' lacks '{want}'");
+        ensure!(
+            err.contains(want),
+            "{args:?}: stderr '{err}' lacks '{want}'"
+        );
     }
     Ok(())
 }

@@ -16,8 +16,10 @@ use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_rig::Rig;
-use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
 use minslip_transport::convert::stance;
+use minslip_transport::service::{
+    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+};
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
 use std::time::Duration;
 
@@ -125,11 +127,20 @@ impl Solver {
     }
 
     fn target(&self) -> Attitude {
-        Attitude { pitch_rad: self.command.pitch_rad, roll_rad: self.command.roll_rad }
+        Attitude {
+            pitch_rad: self.command.pitch_rad,
+            roll_rad: self.command.roll_rad,
+        }
     }
 
     /// Plans towards `end` from the current sample with the estimate's foot and slopes.
-    fn plan(&mut self, e: &FootEstimate, end: Attitude, command_id: u64, replans: u32) -> Result<(), PlanError> {
+    fn plan(
+        &mut self,
+        e: &FootEstimate,
+        end: Attitude,
+        command_id: u64,
+        replans: u32,
+    ) -> Result<(), PlanError> {
         let st = stance(&self.sample);
         let mut slopes = [FootSlope::default(); MAX_LEGS];
         for (i, s) in slopes.iter_mut().enumerate().take(st.n) {
@@ -138,10 +149,29 @@ impl Solver {
             s.pitch = Dir { cos: pc, sin: ps };
             s.roll = Dir { cos: rc, sin: rs };
         }
-        let choice = Choice { foot: e.non_slip_foot as usize, fallback: e.fallback != 0 };
-        let plan = solve_given(&self.rig.geometry, &st, end, &self.rig.solver.config, choice, &slopes)?;
-        let traj = Trajectory::new(st.n, &plan.start_m, &plan.target_m, self.rig.actuators.v_sync_mps(), self.rig.actuators.profile())
-            .map_err(|_| PlanError::BadLength { leg: 0, value: f64::NAN })?;
+        let choice = Choice {
+            foot: e.non_slip_foot as usize,
+            fallback: e.fallback != 0,
+        };
+        let plan = solve_given(
+            &self.rig.geometry,
+            &st,
+            end,
+            &self.rig.solver.config,
+            choice,
+            &slopes,
+        )?;
+        let traj = Trajectory::new(
+            st.n,
+            &plan.start_m,
+            &plan.target_m,
+            self.rig.actuators.v_sync_mps(),
+            self.rig.actuators.profile(),
+        )
+        .map_err(|_| PlanError::BadLength {
+            leg: 0,
+            value: f64::NAN,
+        })?;
         let ticks = (traj.duration_s() / self.period_s).ceil() as u64;
         for i in 0..st.n {
             self.predicted_slip_m[i] += plan.predicted_slip_m[i];
@@ -164,7 +194,15 @@ impl Solver {
         self.steps = None;
         if let Some(c) = self.rig.solver.max_slip_m {
             let st = stance(&self.sample);
-            let steps = split(&self.rig.geometry, &st, target, &self.rig.solver.config, &self.ctx(), Some(e.non_slip_foot as usize), c)?;
+            let steps = split(
+                &self.rig.geometry,
+                &st,
+                target,
+                &self.rig.solver.config,
+                &self.ctx(),
+                Some(e.non_slip_foot as usize),
+                c,
+            )?;
             if steps.count > 1 {
                 let first = steps.end[0];
                 self.steps = Some((steps, 1));
@@ -183,7 +221,8 @@ impl Solver {
             r.invalid_sample += 1;
         } else if e.valid == 0 {
             r.invalid_estimate += 1;
-        } else if e.stamps.tick_ns > 0 && now_ns.saturating_sub(e.stamps.tick_ns) > self.max_age_ns {
+        } else if e.stamps.tick_ns > 0 && now_ns.saturating_sub(e.stamps.tick_ns) > self.max_age_ns
+        {
             r.stale += 1;
         } else if self.command.command_id == 0 {
             r.no_command += 1;
@@ -219,7 +258,8 @@ impl Solver {
                     }
                 } else {
                     let t = self.target();
-                    let err = (self.sample.pitch_rad - t.pitch_rad).hypot(self.sample.roll_rad - t.roll_rad);
+                    let err = (self.sample.pitch_rad - t.pitch_rad)
+                        .hypot(self.sample.roll_rad - t.roll_rad);
                     if err > self.rig.solver.replan_tolerance_rad && a.replans < MAX_REPLANS {
                         self.replans += 1;
                         self.plan(e, t, cmd, a.replans + 1)
@@ -249,7 +289,12 @@ impl Solver {
 }
 
 /// Runs the solver service until stopped.
-pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(
+    t: &T,
+    clock: &C,
+    rig: &Rig,
+    ctx: &ServiceCtx,
+) -> Result<ServiceStats, ServiceError> {
     let mut samples = t.subscriber::<SensorSample>()?;
     let mut estimates = t.subscriber::<FootEstimate>()?;
     let mut commands = t.subscriber::<AttitudeCommand>()?;
@@ -267,34 +312,64 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         loop {
             // The sample of a tick is published before its estimate: read samples first.
             while samples.recv_with(|s| solver.on_sample(s))?.is_some() {}
-            if estimates.recv_with(|e| solver.on_estimate(e, clock.now_ns(), &mut out))?.is_none() {
+            if estimates
+                .recv_with(|e| solver.on_estimate(e, clock.now_ns(), &mut out))?
+                .is_none()
+            {
                 break;
             }
             publ.publish_with(|l| {
                 *l = out;
                 l.stamps.solver_pub_ns = clock.now_ns();
             })?;
-            let _ = busy.record(clock.now_ns().saturating_sub(out.stamps.solver_recv_ns).max(1));
+            let _ = busy.record(
+                clock
+                    .now_ns()
+                    .saturating_sub(out.stamps.solver_recv_ns)
+                    .max(1),
+            );
             processed += 1;
             last_seq = out.seq;
         }
         let now = clock.now_ns();
         if now >= next_beat {
-            hb.beat(clock, minslip_messages::status::state::RUNNING, processed, last_seq)?;
+            hb.beat(
+                clock,
+                minslip_messages::status::state::RUNNING,
+                processed,
+                last_seq,
+            )?;
             next_beat = now + HEARTBEAT_NS;
         }
     }
-    let mut st = ServiceStats { service: "msza-solver".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+    let mut st = ServiceStats {
+        service: "msza-solver".into(),
+        pid: std::process::id(),
+        placement: ctx.placement.clone(),
+        ..Default::default()
+    };
     st.counters.insert("estimates".into(), processed);
     st.counters.insert("plans".into(), solver.plans);
     st.counters.insert("replans".into(), solver.replans);
     st.counters.insert("infeasible".into(), solver.infeasible);
-    st.counters.insert("refused_no_sample".into(), solver.refusals.no_sample);
-    st.counters.insert("refused_invalid_sample".into(), solver.refusals.invalid_sample);
-    st.counters.insert("refused_invalid_estimate".into(), solver.refusals.invalid_estimate);
-    st.counters.insert("refused_stale".into(), solver.refusals.stale);
-    st.counters.insert("refused_no_command".into(), solver.refusals.no_command);
-    st.arrays.insert("predicted_slip_m".into(), solver.predicted_slip_m[..rig.legs()].to_vec());
+    st.counters
+        .insert("refused_no_sample".into(), solver.refusals.no_sample);
+    st.counters.insert(
+        "refused_invalid_sample".into(),
+        solver.refusals.invalid_sample,
+    );
+    st.counters.insert(
+        "refused_invalid_estimate".into(),
+        solver.refusals.invalid_estimate,
+    );
+    st.counters
+        .insert("refused_stale".into(), solver.refusals.stale);
+    st.counters
+        .insert("refused_no_command".into(), solver.refusals.no_command);
+    st.arrays.insert(
+        "predicted_slip_m".into(),
+        solver.predicted_slip_m[..rig.legs()].to_vec(),
+    );
     if let Some(e) = solver.last_error {
         st.notes.push(format!("last planning error: {e}"));
     }

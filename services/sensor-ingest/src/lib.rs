@@ -6,7 +6,9 @@ use minslip_messages::MAX_LEGS;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_rig::Rig;
-use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
+use minslip_transport::service::{
+    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+};
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
 use std::time::Duration;
 
@@ -93,7 +95,10 @@ impl Ingest {
         let n = (f.n_legs as usize).min(self.n);
         let finite = f.pitch_rad.is_finite()
             && f.roll_rad.is_finite()
-            && f.length_m[..n].iter().chain(&f.normal_force_n[..n]).all(|v| v.is_finite());
+            && f.length_m[..n]
+                .iter()
+                .chain(&f.normal_force_n[..n])
+                .all(|v| v.is_finite());
         if !finite {
             why |= reject::NOT_FINITE;
         } else {
@@ -139,7 +144,11 @@ impl Ingest {
         if invalid == 0 {
             for i in 0..n {
                 let raw = f.normal_force_n[i];
-                self.filtered[i] = if self.primed { self.filtered[i] + self.alpha * (raw - self.filtered[i]) } else { raw };
+                self.filtered[i] = if self.primed {
+                    self.filtered[i] + self.alpha * (raw - self.filtered[i])
+                } else {
+                    raw
+                };
                 // Contact from the switch, confirmed by the (unfiltered) load cell.
                 out.contact[i] = u8::from(f.contact[i] != 0 && raw > self.contact_threshold_n);
             }
@@ -150,7 +159,12 @@ impl Ingest {
 }
 
 /// Runs the ingest service until stopped.
-pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(
+    t: &T,
+    clock: &C,
+    rig: &Rig,
+    ctx: &ServiceCtx,
+) -> Result<ServiceStats, ServiceError> {
     let mut sub = t.subscriber::<RawFrame>()?;
     let mut publ = t.publisher::<SensorSample>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
@@ -162,27 +176,49 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let mut last_seq = 0;
     while !ctx.stopping() {
         sub.wait(Duration::from_millis(20))?;
-        while sub.recv_with(|f| ingest.on_frame(f, clock.now_ns(), &mut out))?.is_some() {
+        while sub
+            .recv_with(|f| ingest.on_frame(f, clock.now_ns(), &mut out))?
+            .is_some()
+        {
             publ.publish_with(|s| {
                 *s = out;
                 s.stamps.ingest_pub_ns = clock.now_ns();
             })?;
-            let _ = busy.record(clock.now_ns().saturating_sub(out.stamps.ingest_recv_ns).max(1));
+            let _ = busy.record(
+                clock
+                    .now_ns()
+                    .saturating_sub(out.stamps.ingest_recv_ns)
+                    .max(1),
+            );
             last_seq = out.seq;
         }
         let now = clock.now_ns();
         if now >= next_beat {
-            hb.beat(clock, minslip_messages::status::state::RUNNING, ingest.frames, last_seq)?;
+            hb.beat(
+                clock,
+                minslip_messages::status::state::RUNNING,
+                ingest.frames,
+                last_seq,
+            )?;
             next_beat = now + HEARTBEAT_NS;
         }
     }
-    let mut st = ServiceStats { service: "sensor-ingest".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+    let mut st = ServiceStats {
+        service: "sensor-ingest".into(),
+        pid: std::process::id(),
+        placement: ctx.placement.clone(),
+        ..Default::default()
+    };
     st.counters.insert("frames".into(), ingest.frames);
     st.counters.insert("lost_samples".into(), ingest.lost);
-    st.counters.insert("rejected_not_finite".into(), ingest.rejects.not_finite);
-    st.counters.insert("rejected_out_of_range".into(), ingest.rejects.out_of_range);
-    st.counters.insert("rejected_too_old".into(), ingest.rejects.too_old);
-    st.counters.insert("rejected_leg_count".into(), ingest.rejects.leg_count);
+    st.counters
+        .insert("rejected_not_finite".into(), ingest.rejects.not_finite);
+    st.counters
+        .insert("rejected_out_of_range".into(), ingest.rejects.out_of_range);
+    st.counters
+        .insert("rejected_too_old".into(), ingest.rejects.too_old);
+    st.counters
+        .insert("rejected_leg_count".into(), ingest.rejects.leg_count);
     st.add_histogram("busy", &busy);
     Ok(st)
 }
@@ -192,7 +228,11 @@ mod tests {
     use super::*;
 
     fn frame(rig: &Rig, seq: u64) -> RawFrame {
-        let mut f = RawFrame { seq, n_legs: rig.legs() as u32, ..Default::default() };
+        let mut f = RawFrame {
+            seq,
+            n_legs: rig.legs() as u32,
+            ..Default::default()
+        };
         f.stamps.tick_ns = 1_000_000;
         for i in 0..rig.legs() {
             f.length_m[i] = rig.initial.lengths_m[i];
@@ -216,14 +256,56 @@ mod tests {
     #[test]
     fn frames_are_validated() {
         check("good", |_| {}, 1_200_000, true, 0);
-        check("nan length", |f| f.length_m[3] = f64::NAN, 1_200_000, false, reject::NOT_FINITE);
-        check("inf pitch", |f| f.pitch_rad = f64::INFINITY, 1_200_000, false, reject::NOT_FINITE);
-        check("negative force", |f| f.normal_force_n[0] = -5.0, 1_200_000, false, reject::OUT_OF_RANGE);
-        check("leg past stroke", |f| f.length_m[0] = 5.0, 1_200_000, false, reject::OUT_OF_RANGE);
-        check("roll 85 deg", |f| f.roll_rad = 85f64.to_radians(), 1_200_000, false, reject::OUT_OF_RANGE);
-        check("too old", |_| {}, 1_000_000 + 6_000_000, false, reject::TOO_OLD);
+        check(
+            "nan length",
+            |f| f.length_m[3] = f64::NAN,
+            1_200_000,
+            false,
+            reject::NOT_FINITE,
+        );
+        check(
+            "inf pitch",
+            |f| f.pitch_rad = f64::INFINITY,
+            1_200_000,
+            false,
+            reject::NOT_FINITE,
+        );
+        check(
+            "negative force",
+            |f| f.normal_force_n[0] = -5.0,
+            1_200_000,
+            false,
+            reject::OUT_OF_RANGE,
+        );
+        check(
+            "leg past stroke",
+            |f| f.length_m[0] = 5.0,
+            1_200_000,
+            false,
+            reject::OUT_OF_RANGE,
+        );
+        check(
+            "roll 85 deg",
+            |f| f.roll_rad = 85f64.to_radians(),
+            1_200_000,
+            false,
+            reject::OUT_OF_RANGE,
+        );
+        check(
+            "too old",
+            |_| {},
+            1_000_000 + 6_000_000,
+            false,
+            reject::TOO_OLD,
+        );
         check("gap", |f| f.seq = 5, 1_200_000, true, reject::SEQUENCE_GAP);
-        check("leg count", |f| f.n_legs = 3, 1_200_000, false, reject::LEG_COUNT);
+        check(
+            "leg count",
+            |f| f.n_legs = 3,
+            1_200_000,
+            false,
+            reject::LEG_COUNT,
+        );
     }
 
     #[test]

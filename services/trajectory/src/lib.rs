@@ -6,7 +6,9 @@ use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::setpoints::Setpoints;
 use minslip_rig::Rig;
-use minslip_transport::service::{HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram};
+use minslip_transport::service::{
+    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+};
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
 use std::time::Duration;
 
@@ -56,7 +58,11 @@ impl Generator {
             self.holds += 1;
             return;
         }
-        if self.current.as_ref().is_none_or(|(id, _, _)| *id != t.plan_id) {
+        if self
+            .current
+            .as_ref()
+            .is_none_or(|(id, _, _)| *id != t.plan_id)
+        {
             let mut start = [0.0; MAX_LEGS];
             let mut end = [0.0; MAX_LEGS];
             start[..self.n].copy_from_slice(&t.start_m[..self.n]);
@@ -76,7 +82,9 @@ impl Generator {
                 }
             }
         }
-        let Some((_, start_seq, tr)) = &self.current else { return };
+        let Some((_, start_seq, tr)) = &self.current else {
+            return;
+        };
         // These setpoints are applied at the next tick: one period after this one.
         let t_s = (t.seq.saturating_sub(*start_seq) + 1) as f64 * self.period_s;
         let mut sp = [0.0; MAX_LEGS];
@@ -88,7 +96,12 @@ impl Generator {
 }
 
 /// Runs the trajectory service until stopped.
-pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(
+    t: &T,
+    clock: &C,
+    rig: &Rig,
+    ctx: &ServiceCtx,
+) -> Result<ServiceStats, ServiceError> {
     let mut sub = t.subscriber::<LegTargets>()?;
     let mut publ = t.publisher::<Setpoints>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
@@ -100,24 +113,43 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let (mut processed, mut last_seq) = (0u64, 0u64);
     while !ctx.stopping() {
         sub.wait(Duration::from_millis(20))?;
-        while sub.recv_with(|l| generator.on_targets(l, clock.now_ns(), &mut out))?.is_some() {
+        while sub
+            .recv_with(|l| generator.on_targets(l, clock.now_ns(), &mut out))?
+            .is_some()
+        {
             publ.publish_with(|s| {
                 *s = out;
                 s.stamps.trajectory_pub_ns = clock.now_ns();
             })?;
-            let _ = busy.record(clock.now_ns().saturating_sub(out.stamps.trajectory_recv_ns).max(1));
+            let _ = busy.record(
+                clock
+                    .now_ns()
+                    .saturating_sub(out.stamps.trajectory_recv_ns)
+                    .max(1),
+            );
             processed += 1;
             last_seq = out.seq;
         }
         let now = clock.now_ns();
         if now >= next_beat {
-            hb.beat(clock, minslip_messages::status::state::RUNNING, processed, last_seq)?;
+            hb.beat(
+                clock,
+                minslip_messages::status::state::RUNNING,
+                processed,
+                last_seq,
+            )?;
             next_beat = now + HEARTBEAT_NS;
         }
     }
-    let mut st = ServiceStats { service: "trajectory".into(), pid: std::process::id(), placement: ctx.placement.clone(), ..Default::default() };
+    let mut st = ServiceStats {
+        service: "trajectory".into(),
+        pid: std::process::id(),
+        placement: ctx.placement.clone(),
+        ..Default::default()
+    };
     st.counters.insert("targets".into(), processed);
-    st.counters.insert("trajectories".into(), generator.trajectories);
+    st.counters
+        .insert("trajectories".into(), generator.trajectories);
     st.counters.insert("holds".into(), generator.holds);
     st.counters.insert("failures".into(), generator.failures);
     st.add_histogram("busy", &busy);
@@ -132,7 +164,13 @@ mod tests {
     fn synchronized_setpoints_and_holds() {
         let rig = Rig::embedded("planar2").unwrap_or_else(|e| panic!("{e}"));
         let mut g = Generator::new(&rig);
-        let mut t = LegTargets { seq: 10, n_legs: 2, valid: 1, plan_id: 1, ..Default::default() };
+        let mut t = LegTargets {
+            seq: 10,
+            n_legs: 2,
+            valid: 1,
+            plan_id: 1,
+            ..Default::default()
+        };
         t.start_m[..2].copy_from_slice(&[0.5, 0.5]);
         t.target_m[..2].copy_from_slice(&[0.45, 0.6]);
         let mut out = Setpoints::default();

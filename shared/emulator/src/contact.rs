@@ -81,7 +81,14 @@ impl ContactState {
 /// With `bilateral`, a foot that has an anchor (it was down at the last solved pose) keeps
 /// its springs even when lifted, tension included: the predictor phase of the pose solve,
 /// which keeps the previous contact set so Newton starts from a nearly linear problem.
-pub(crate) fn force(p: &Params, i: usize, q: &Vector3<f64>, plane: &Plane, st: &ContactState, bilateral: bool) -> (ContactForce, Matrix3<f64>) {
+pub(crate) fn force(
+    p: &Params,
+    i: usize,
+    q: &Vector3<f64>,
+    plane: &Plane,
+    st: &ContactState,
+    bilateral: bool,
+) -> (ContactForce, Matrix3<f64>) {
     let n = plane.normal;
     let depth = n.dot(&(plane.point - q));
     if bilateral && st.anchor.is_some() {
@@ -89,10 +96,24 @@ pub(crate) fn force(p: &Params, i: usize, q: &Vector3<f64>, plane: &Plane, st: &
         let proj = Matrix3::identity() - nn;
         let tangential = p.k_t * (proj * (st.anchor.unwrap_or(*q) - q));
         let k = -p.k_n * nn - p.k_t * proj;
-        return (ContactForce { normal_n: p.k_n * depth, normal: n, tangential }, k);
+        return (
+            ContactForce {
+                normal_n: p.k_n * depth,
+                normal: n,
+                tangential,
+            },
+            k,
+        );
     }
     if depth <= 0.0 {
-        return (ContactForce { normal_n: 0.0, normal: n, tangential: Vector3::zeros() }, Matrix3::zeros());
+        return (
+            ContactForce {
+                normal_n: 0.0,
+                normal: n,
+                tangential: Vector3::zeros(),
+            },
+            Matrix3::zeros(),
+        );
     }
     let normal_n = p.k_n * depth;
     let nn = n * n.transpose();
@@ -112,18 +133,33 @@ pub(crate) fn force(p: &Params, i: usize, q: &Vector3<f64>, plane: &Plane, st: &
                 let u = e / s;
                 let mag = cap + p.beta * (p.k_t * s - cap);
                 // F_t = mag u with dN/dq = -k_n n^T, ds/dq = -u^T, du/dq = -(P - u u^T) / s.
-                k += u * (-(1.0 - p.beta) * p.mu[i] * p.k_n * n.transpose() - p.beta * p.k_t * u.transpose())
+                k += u
+                    * (-(1.0 - p.beta) * p.mu[i] * p.k_n * n.transpose()
+                        - p.beta * p.k_t * u.transpose())
                     - (mag / s) * (proj - u * u.transpose());
                 mag * u
             }
         }
     };
-    (ContactForce { normal_n, normal: n, tangential }, k)
+    (
+        ContactForce {
+            normal_n,
+            normal: n,
+            tangential,
+        },
+        k,
+    )
 }
 
 /// Return mapping after a solved tick: moves the anchor so the spring force sits on the
 /// friction cap; returns the distance moved (slip this tick).
-pub(crate) fn return_map(p: &Params, i: usize, q: &Vector3<f64>, plane: &Plane, st: &mut ContactState) -> f64 {
+pub(crate) fn return_map(
+    p: &Params,
+    i: usize,
+    q: &Vector3<f64>,
+    plane: &Plane,
+    st: &mut ContactState,
+) -> f64 {
     let n = plane.normal;
     let depth = n.dot(&(plane.point - q));
     if depth <= 0.0 {

@@ -4,7 +4,9 @@
 use crate::{Emulator, EmulatorError, Frame};
 use minslip_math::plan::{PlanError, split};
 use minslip_math::slopes::SlopeContext;
-use minslip_math::{Attitude, MAX_LEGS, Plan, SolverConfig, Stance, Trajectory, TrajectoryError, solve};
+use minslip_math::{
+    Attitude, MAX_LEGS, Plan, SolverConfig, Stance, Trajectory, TrajectoryError, solve,
+};
 use minslip_rig::Rig;
 
 /// Why an evaluation failed.
@@ -84,7 +86,10 @@ pub fn stance_from_frame(f: &Frame) -> Stance {
         length_m: f.length_m,
         contact: f.contact,
         normal_force_n: f.normal_force_n,
-        attitude: Attitude { pitch_rad: f.pitch_rad, roll_rad: f.roll_rad },
+        attitude: Attitude {
+            pitch_rad: f.pitch_rad,
+            roll_rad: f.roll_rad,
+        },
     }
 }
 
@@ -104,11 +109,26 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     let ctx = slope_context(rig, &req.config);
     let first = emu.frame().ok_or(EvaluateError::NoFrame)?;
     let stance = stance_from_frame(&first);
-    let first_plan = solve(&rig.geometry, &stance, req.target, &req.config, &ctx, req.non_slip_foot)?;
+    let first_plan = solve(
+        &rig.geometry,
+        &stance,
+        req.target,
+        &req.config,
+        &ctx,
+        req.non_slip_foot,
+    )?;
     let j = first_plan.non_slip_foot;
     let ends = match req.max_slip_m {
         Some(c) => {
-            let s = split(&rig.geometry, &stance, req.target, &req.config, &ctx, Some(j), c)?;
+            let s = split(
+                &rig.geometry,
+                &stance,
+                req.target,
+                &req.config,
+                &ctx,
+                Some(j),
+                c,
+            )?;
             s.end[..s.count].to_vec()
         }
         None => vec![req.target],
@@ -120,13 +140,26 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     for end in &ends {
         // Closed loop between steps: plan from what the sensors say now.
         let f = emu.frame().ok_or(EvaluateError::NoFrame)?;
-        let plan = solve(&rig.geometry, &stance_from_frame(&f), *end, &req.config, &ctx, Some(j))?;
+        let plan = solve(
+            &rig.geometry,
+            &stance_from_frame(&f),
+            *end,
+            &req.config,
+            &ctx,
+            Some(j),
+        )?;
         for (p, s) in predicted.iter_mut().zip(plan.predicted_slip_m.iter()) {
             *p += s;
         }
         // Start from the commanded lengths (setpoints), not the noisy encoder readings.
         let start = *emu.lengths();
-        let traj = Trajectory::new(rig.legs(), &start, &plan.target_m, rig.actuators.v_sync_mps(), rig.actuators.profile())?;
+        let traj = Trajectory::new(
+            rig.legs(),
+            &start,
+            &plan.target_m,
+            rig.actuators.v_sync_mps(),
+            rig.actuators.profile(),
+        )?;
         let ticks = (traj.duration_s() / emu.dt_s()).ceil() as u64 + 1;
         for k in 1..=ticks {
             traj.setpoints_at(k as f64 * emu.dt_s(), &mut sp);
@@ -143,7 +176,9 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
         internal_max = internal_max.max(emu.internal_force_n());
     }
     let fin = emu.attitude();
-    let err = (fin.pitch_rad - req.target.pitch_rad).hypot(fin.roll_rad - req.target.roll_rad).to_degrees();
+    let err = (fin.pitch_rad - req.target.pitch_rad)
+        .hypot(fin.roll_rad - req.target.roll_rad)
+        .to_degrees();
     let feet = (0..rig.legs())
         .map(|i| FootResult {
             index: i,

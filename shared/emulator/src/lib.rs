@@ -32,7 +32,9 @@ pub const GRAVITY: f64 = 9.80665;
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum EmulatorError {
     /// Newton's method did not reach the force tolerance.
-    #[error("static pose did not converge in {iterations} iterations (residual {residual:.3e} of the weight)")]
+    #[error(
+        "static pose did not converge in {iterations} iterations (residual {residual:.3e} of the weight)"
+    )]
     NotConverged {
         /// Iterations used.
         iterations: u32,
@@ -262,12 +264,18 @@ impl Emulator {
 
     /// Sum of |tangential force| over the feet (the report's internal link force), N.
     pub fn internal_force_n(&self) -> f64 {
-        self.contacts[..self.n].iter().map(|c| c.force.tangential.norm()).sum()
+        self.contacts[..self.n]
+            .iter()
+            .map(|c| c.force.tangential.norm())
+            .sum()
     }
 
     /// Total contact force, N (balances the weight at every solved tick).
     pub fn total_contact_force(&self) -> Vector3<f64> {
-        self.contacts[..self.n].iter().map(|c| c.force.total()).sum()
+        self.contacts[..self.n]
+            .iter()
+            .map(|c| c.force.total())
+            .sum()
     }
 
     /// Body weight, N.
@@ -287,7 +295,11 @@ impl Emulator {
                 continue;
             }
             let err = self.setpoint[i] - self.length[i];
-            let want = if self.lag_s > 0.0 { err * (1.0 - (-self.dt_s / self.lag_s).exp()) } else { err };
+            let want = if self.lag_s > 0.0 {
+                err * (1.0 - (-self.dt_s / self.lag_s).exp())
+            } else {
+                err
+            };
             let step = self.v_max[i] * self.dt_s;
             let mut l = self.length[i] + want.clamp(-step, step);
             if l < self.l_min[i] || l > self.l_max[i] {
@@ -306,7 +318,11 @@ impl Emulator {
         let (iterations, residual) = self.solve_pose()?;
         self.update_anchors();
         self.tick += 1;
-        Ok(TickInfo { iterations, residual, stroke_stops })
+        Ok(TickInfo {
+            iterations,
+            residual,
+            stroke_stops,
+        })
     }
 
     /// The true stance (no sensor noise): lengths, contacts, normal forces, attitude.
@@ -341,12 +357,28 @@ impl Emulator {
         };
         for i in 0..self.n {
             let nf = self.contacts[i].force.normal_n;
-            f.length_m[i] = sense(&mut self.rng, self.length[i], s.length_noise_m, s.length_quantum_m);
-            f.normal_force_n[i] = sense(&mut self.rng, nf, s.force_noise_n, s.force_quantum_n).max(0.0);
+            f.length_m[i] = sense(
+                &mut self.rng,
+                self.length[i],
+                s.length_noise_m,
+                s.length_quantum_m,
+            );
+            f.normal_force_n[i] =
+                sense(&mut self.rng, nf, s.force_noise_n, s.force_quantum_n).max(0.0);
             f.contact[i] = nf > self.contact_params.threshold_n;
         }
-        f.pitch_rad = sense(&mut self.rng, att.pitch_rad, s.attitude_noise_rad, s.attitude_quantum_rad);
-        f.roll_rad = sense(&mut self.rng, att.roll_rad, s.attitude_noise_rad, s.attitude_quantum_rad);
+        f.pitch_rad = sense(
+            &mut self.rng,
+            att.pitch_rad,
+            s.attitude_noise_rad,
+            s.attitude_quantum_rad,
+        );
+        f.roll_rad = sense(
+            &mut self.rng,
+            att.roll_rad,
+            s.attitude_noise_rad,
+            s.attitude_quantum_rad,
+        );
         if self.faults.drop_frames > 0 {
             self.faults.drop_frames -= 1;
             return None;

@@ -35,7 +35,14 @@ impl Emulator {
             let rho = r * (self.hips[i] - Vector3::new(0.0, 0.0, self.length[i]));
             let q = p + rho;
             let plane = self.plane(i, &q);
-            let (cf, k) = contact::force(&self.contact_params, i, &q, &plane, &self.contacts[i], bilateral);
+            let (cf, k) = contact::force(
+                &self.contact_params,
+                i,
+                &q,
+                &plane,
+                &self.contacts[i],
+                bilateral,
+            );
             forces[i] = cf;
             if cf.normal_n == 0.0 && k == Matrix3::zeros() {
                 continue;
@@ -51,10 +58,22 @@ impl Emulator {
             let df_dphi = -k * sr;
             let dm_dp = se * k;
             let dm_dphi = skew(&f) * se - se * k * sr;
-            { let mut v = j.fixed_view_mut::<3, 3>(0, 0); v += df_dp; }
-            { let mut v = j.fixed_view_mut::<3, 3>(0, 3); v += df_dphi; }
-            { let mut v = j.fixed_view_mut::<3, 3>(3, 0); v += dm_dp; }
-            { let mut v = j.fixed_view_mut::<3, 3>(3, 3); v += dm_dphi; }
+            {
+                let mut v = j.fixed_view_mut::<3, 3>(0, 0);
+                v += df_dp;
+            }
+            {
+                let mut v = j.fixed_view_mut::<3, 3>(0, 3);
+                v += df_dphi;
+            }
+            {
+                let mut v = j.fixed_view_mut::<3, 3>(3, 0);
+                v += dm_dp;
+            }
+            {
+                let mut v = j.fixed_view_mut::<3, 3>(3, 3);
+                v += dm_dphi;
+            }
         }
         let mut res = Vector6::zeros();
         res.fixed_rows_mut::<3>(0).copy_from(&f_sum);
@@ -83,7 +102,12 @@ impl Emulator {
 
     /// Step `(dp, dphi)`: Newton's (`lambda = None`), or Levenberg-Marquardt's
     /// `(J^T J + lambda diag(J^T J)) dx = -J^T r`, in the variables in use.
-    fn step(&self, res: &Vector6<f64>, j: &Matrix6<f64>, lambda: Option<f64>) -> Option<Vector6<f64>> {
+    fn step(
+        &self,
+        res: &Vector6<f64>,
+        j: &Matrix6<f64>,
+        lambda: Option<f64>,
+    ) -> Option<Vector6<f64>> {
         let idx = self.vars();
         let k = idx.len();
         let mut a = Matrix6::<f64>::identity();
@@ -146,7 +170,9 @@ impl Emulator {
                 }
                 break;
             };
-            let try_step = |dx: &Vector6<f64>, alpha: f64, forces: &mut [ContactForce; MAX_LEGS]| {
+            let try_step = |dx: &Vector6<f64>,
+                            alpha: f64,
+                            forces: &mut [ContactForce; MAX_LEGS]| {
                 let np = p + Vector3::new(dx[0], dx[1], dx[2]) * alpha;
                 let nr = Rotation3::new(Vector3::new(dx[3], dx[4], dx[5]) * alpha).into_inner() * r;
                 let (nres, njac, nt) = self.residual(&np, &nr, forces, bilateral);
@@ -196,7 +222,8 @@ impl Emulator {
         } else {
             (p0, r0, 0.0, 0, 0)
         };
-        let (p, r, size, it2, touching) = self.newton(p1, r1, false, self.max_iterations, &mut forces);
+        let (p, r, size, it2, touching) =
+            self.newton(p1, r1, false, self.max_iterations, &mut forces);
         let mut rot = Rotation3::from_matrix_unchecked(r);
         rot.renormalize();
         self.position = p;
@@ -205,19 +232,14 @@ impl Emulator {
             self.contacts[i].force = forces[i];
         }
         let it = it1 + it2;
-        if size > self.tolerance && std::env::var("EMU_DEBUG").is_ok() {
-            let (res, _, _) = self.residual(&p, &r, &mut forces, false);
-            eprintln!("fail size {size:e} res {res:?}");
-            for i in 0..self.n {
-                let c = &self.contacts[i];
-                eprintln!("  foot {i}: N {:.3} Ft {:?} anchor {:?} foot {:?} mu {}", forces[i].normal_n, forces[i].tangential, c.anchor, self.foot(i), self.contact_params.mu[i]);
-            }
-        }
         if size > self.tolerance {
             if touching < 2 {
                 return Err(EmulatorError::Unsupported { contacts: touching });
             }
-            return Err(EmulatorError::NotConverged { iterations: it, residual: size });
+            return Err(EmulatorError::NotConverged {
+                iterations: it,
+                residual: size,
+            });
         }
         Ok((it, size))
     }

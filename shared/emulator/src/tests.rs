@@ -18,7 +18,11 @@ fn drive(e: &mut Emulator, target: &LegBuf, check_balance: bool) {
             let f = e.total_contact_force();
             let w = e.weight_n();
             let rel = (f - Vector3::new(0.0, 0.0, w)).norm() / w;
-            assert!(rel < 1e-6, "force balance off by {rel:e} at tick {}", e.ticks());
+            assert!(
+                rel < 1e-6,
+                "force balance off by {rel:e} at tick {}",
+                e.ticks()
+            );
         }
     }
 }
@@ -26,9 +30,21 @@ fn drive(e: &mut Emulator, target: &LegBuf, check_balance: bool) {
 fn table1_lengths(method: Method, deg: f64) -> LegBuf {
     let r = rig("planar2");
     let st = Stance::uniform(&r.initial.lengths_m, Attitude::default());
-    let cfg = SolverConfig { method, ..SolverConfig::default() };
+    let cfg = SolverConfig {
+        method,
+        ..SolverConfig::default()
+    };
     let ctx = evaluate::slope_context(&r, &cfg);
-    solve(&r.geometry, &st, Attitude::from_deg(deg, 0.0), &cfg, &ctx, Some(0)).unwrap_or_else(|e| panic!("{e}")).target_m
+    solve(
+        &r.geometry,
+        &st,
+        Attitude::from_deg(deg, 0.0),
+        &cfg,
+        &ctx,
+        Some(0),
+    )
+    .unwrap_or_else(|e| panic!("{e}"))
+    .target_m
 }
 
 #[test]
@@ -49,11 +65,26 @@ fn table1_through_the_emulator() {
         let pitch = e.attitude().pitch_rad.to_degrees();
         let slip = e.contact(1).slip_net_m() * 100.0;
         // The exact rigid figures (the table rounds to 0.01).
-        let o = planar_outcome(0.5, 0.5, 0.5, l[0], l[1], 0.0).unwrap_or_else(|| panic!("no outcome"));
-        assert!((pitch - o.t2_rad.to_degrees()).abs() < 0.02, "{method:?} {deg}: tilt {pitch} vs rigid {}", o.t2_rad.to_degrees());
-        assert!((slip - o.slip_m * 100.0).abs() < 0.02, "{method:?} {deg}: slip {slip} cm vs rigid {}", o.slip_m * 100.0);
-        assert!((pitch - tilt).abs() < 0.02, "{method:?} {deg}: tilt {pitch} vs table {tilt}");
-        assert!((slip - slip_cm).abs() < 0.02, "{method:?} {deg}: slip {slip} vs table {slip_cm}");
+        let o =
+            planar_outcome(0.5, 0.5, 0.5, l[0], l[1], 0.0).unwrap_or_else(|| panic!("no outcome"));
+        assert!(
+            (pitch - o.t2_rad.to_degrees()).abs() < 0.02,
+            "{method:?} {deg}: tilt {pitch} vs rigid {}",
+            o.t2_rad.to_degrees()
+        );
+        assert!(
+            (slip - o.slip_m * 100.0).abs() < 0.02,
+            "{method:?} {deg}: slip {slip} cm vs rigid {}",
+            o.slip_m * 100.0
+        );
+        assert!(
+            (pitch - tilt).abs() < 0.02,
+            "{method:?} {deg}: tilt {pitch} vs table {tilt}"
+        );
+        assert!(
+            (slip - slip_cm).abs() < 0.02,
+            "{method:?} {deg}: slip {slip} vs table {slip_cm}"
+        );
         assert!(e.contact(0).slip_net_m() < 1e-6, "anchored foot slipped");
     }
 }
@@ -69,7 +100,11 @@ fn no_drift_standing_still() {
             e.tick().unwrap_or_else(|err| panic!("{name}: {err}"));
         }
         for i in 0..e.legs() {
-            assert!(e.contact(i).slip_path_m < 1e-6, "{name}: foot {i} drifted {}", e.contact(i).slip_path_m);
+            assert!(
+                e.contact(i).slip_path_m < 1e-6,
+                "{name}: foot {i} drifted {}",
+                e.contact(i).slip_path_m
+            );
         }
         assert!((e.position() - start).norm() < 1e-6, "{name}: body drifted");
     }
@@ -103,7 +138,12 @@ fn relative_displacement_does_not_depend_on_which_foot_holds() {
         assert!(e.contact(held).slip_net_m() < 1e-5 && e.contact(slid).slip_net_m() > 0.01);
         rel.push(after - before);
     }
-    assert!((rel[0] - rel[1]).norm() < 2e-5, "{:?} vs {:?}", rel[0], rel[1]);
+    assert!(
+        (rel[0] - rel[1]).norm() < 2e-5,
+        "{:?} vs {:?}",
+        rel[0],
+        rel[1]
+    );
 }
 
 #[test]
@@ -179,4 +219,3 @@ fn actuators_respect_speed_and_stroke() {
     assert_eq!(e.lengths()[0], 0.75);
     assert!(stops > 0);
 }
-

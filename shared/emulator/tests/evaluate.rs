@@ -15,7 +15,10 @@ use minslip_rig::Rig;
 
 fn run(rig: &Rig, method: Method, target: Attitude) -> Result<Evaluation> {
     let req = Request {
-        config: SolverConfig { method, ..rig.solver.config },
+        config: SolverConfig {
+            method,
+            ..rig.solver.config
+        },
         target,
         non_slip_foot: None,
         max_slip_m: None,
@@ -27,7 +30,9 @@ fn run(rig: &Rig, method: Method, target: Attitude) -> Result<Evaluation> {
 /// Total emulated slip per degree of rotation achieved, m/deg.
 fn slip_per_deg(rig: &Rig, e: &Evaluation) -> f64 {
     let a0 = rig.initial.attitude;
-    let turned = (e.final_attitude.pitch_rad - a0.pitch_rad).hypot(e.final_attitude.roll_rad - a0.roll_rad).to_degrees();
+    let turned = (e.final_attitude.pitch_rad - a0.pitch_rad)
+        .hypot(e.final_attitude.roll_rad - a0.roll_rad)
+        .to_degrees();
     e.feet.iter().map(|f| f.slip_path_m).sum::<f64>() / turned
 }
 
@@ -39,23 +44,53 @@ fn methods_on_sloped_rigs() -> Result<()> {
         ("dante", Attitude::default()),
     ] {
         let rig = Rig::embedded(name)?;
-        let r: Vec<Evaluation> = Method::ALL.iter().map(|m| run(&rig, *m, target)).collect::<Result<_>>()?;
+        let r: Vec<Evaluation> = Method::ALL
+            .iter()
+            .map(|m| run(&rig, *m, target))
+            .collect::<Result<_>>()?;
         let per: Vec<f64> = r.iter().map(|e| slip_per_deg(&rig, e)).collect();
-        eprintln!("{name}: slip/deg sza {:.6} iaza {:.6} msza {:.6} exact {:.6}", per[0], per[1], per[2], per[3]);
+        eprintln!(
+            "{name}: slip/deg sza {:.6} iaza {:.6} msza {:.6} exact {:.6}",
+            per[0], per[1], per[2], per[3]
+        );
         let conventional = per[0].min(per[1]);
-        ensure!(per[3] <= conventional * 1.05, "{name}: msza-exact slips {} per deg, conventional {conventional}", per[3]);
-        ensure!(per[2] <= conventional * 1.10, "{name}: msza slips {} per deg, conventional {conventional}", per[2]);
+        ensure!(
+            per[3] <= conventional * 1.05,
+            "{name}: msza-exact slips {} per deg, conventional {conventional}",
+            per[3]
+        );
+        ensure!(
+            per[2] <= conventional * 1.10,
+            "{name}: msza slips {} per deg, conventional {conventional}",
+            per[2]
+        );
         for e in &r {
-            ensure!(e.residual_max < 1e-6, "{name}: force residual {}", e.residual_max);
-            ensure!(e.attitude_error_deg < 0.2, "{name}: error {}", e.attitude_error_deg);
+            ensure!(
+                e.residual_max < 1e-6,
+                "{name}: force residual {}",
+                e.residual_max
+            );
+            ensure!(
+                e.attitude_error_deg < 0.2,
+                "{name}: error {}",
+                e.attitude_error_deg
+            );
         }
         if name == "planar3-slope" {
             // Constant slope, planar: both MSZA forms land on the command, SZA and IAZA miss.
             for e in &r[2..] {
-                ensure!(e.attitude_error_deg < 0.01, "msza error {}", e.attitude_error_deg);
+                ensure!(
+                    e.attitude_error_deg < 0.01,
+                    "msza error {}",
+                    e.attitude_error_deg
+                );
             }
             for e in &r[..2] {
-                ensure!(e.attitude_error_deg > 0.05, "conventional error {}", e.attitude_error_deg);
+                ensure!(
+                    e.attitude_error_deg > 0.05,
+                    "conventional error {}",
+                    e.attitude_error_deg
+                );
             }
         }
     }
@@ -76,10 +111,20 @@ fn table1_evaluation_matches_prediction_on_planar2() -> Result<()> {
         },
     )?;
     ensure!(e.plan.non_slip_foot == 0 || e.plan.non_slip_foot == 1);
-    ensure!(e.attitude_error_deg < 0.02, "error {}", e.attitude_error_deg);
+    ensure!(
+        e.attitude_error_deg < 0.02,
+        "error {}",
+        e.attitude_error_deg
+    );
     let slipping = &e.feet[1];
-    ensure!((slipping.slip_m - slipping.predicted_slip_m).abs() < 0.0002, "{slipping:?}");
-    ensure!((slipping.slip_m * 100.0 - 1.76).abs() < 0.02, "{slipping:?}");
+    ensure!(
+        (slipping.slip_m - slipping.predicted_slip_m).abs() < 0.0002,
+        "{slipping:?}"
+    );
+    ensure!(
+        (slipping.slip_m * 100.0 - 1.76).abs() < 0.02,
+        "{slipping:?}"
+    );
     Ok(())
 }
 
@@ -97,6 +142,10 @@ fn slip_limit_splits_the_maneuver_and_each_step_stays_under() -> Result<()> {
         },
     )?;
     ensure!(e.steps >= 2, "steps {}", e.steps);
-    ensure!(e.attitude_error_deg < 0.02, "error {}", e.attitude_error_deg);
+    ensure!(
+        e.attitude_error_deg < 0.02,
+        "error {}",
+        e.attitude_error_deg
+    );
     Ok(())
 }

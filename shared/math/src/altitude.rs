@@ -1,7 +1,7 @@
 //! Body altitude selection and stroke checks (report section 5, Eq 46-53).
 
-use crate::geometry::Geometry;
 use crate::LegBuf;
+use crate::geometry::Geometry;
 
 /// Why a set of lengths cannot be commanded.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -25,7 +25,9 @@ pub enum StrokeError {
         stroke_m: f64,
     },
     /// A commanded length is outside its leg's stroke.
-    #[error("leg {leg}: commanded length {length_m:.4} m is outside its stroke [{l_min_m:.4}, {l_max_m:.4}] m")]
+    #[error(
+        "leg {leg}: commanded length {length_m:.4} m is outside its stroke [{l_min_m:.4}, {l_max_m:.4}] m"
+    )]
     OutOfStroke {
         /// Leg index.
         leg: usize,
@@ -58,7 +60,12 @@ pub fn increment(l_nom: f64, l_low: f64, l_high: f64) -> f64 {
 /// Sections 5 (Eq 48-50): `xi` holds `l_i^xi = l_i + dl_i` computed with `dl_j = 0`; shifts
 /// them in place so the shortest and longest are equally far from `nominal_m` (default Eq 49,
 /// mid-stroke), then checks every leg's stroke.
-pub fn select(g: &Geometry, n: usize, xi: &mut LegBuf, nominal_m: Option<f64>) -> Result<Altitude, StrokeError> {
+pub fn select(
+    g: &Geometry,
+    n: usize,
+    xi: &mut LegBuf,
+    nominal_m: Option<f64>,
+) -> Result<Altitude, StrokeError> {
     let legs = g.legs();
     let (mut low, mut high) = (0, 0);
     // Feasible common shifts: [max(l_min - xi), min(l_max - xi)].
@@ -97,7 +104,11 @@ pub fn select(g: &Geometry, n: usize, xi: &mut LegBuf, nominal_m: Option<f64>) -
         *v += shift_m;
     }
     check(g, n, xi)?;
-    Ok(Altitude { nominal_m, shift_m, limited: shift_m != inc })
+    Ok(Altitude {
+        nominal_m,
+        shift_m,
+        limited: shift_m != inc,
+    })
 }
 
 /// Checks every commanded length against its leg's stroke (joint limits).
@@ -120,11 +131,17 @@ pub fn check(g: &Geometry, n: usize, lengths: &LegBuf) -> Result<(), StrokeError
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Leg;
     use crate::MAX_LEGS;
+    use crate::geometry::Leg;
 
     fn two(l_min_m: f64, l_max_m: f64) -> Geometry {
-        let leg = |name: &str| Leg { name: name.into(), x_m: 0.0, y_m: 0.0, l_min_m, l_max_m };
+        let leg = |name: &str| Leg {
+            name: name.into(),
+            x_m: 0.0,
+            y_m: 0.0,
+            l_min_m,
+            l_max_m,
+        };
         Geometry::new(vec![leg("a"), leg("b")]).unwrap_or_else(|e| panic!("{e}"))
     }
 
@@ -154,9 +171,22 @@ mod tests {
         xi[0] = 0.2;
         xi[1] = 0.6;
         let e = select(&g, 2, &mut xi, None);
-        assert!(matches!(e, Err(StrokeError::SpanExceedsStroke { low: 0, high: 1, .. })), "{e:?}");
+        assert!(
+            matches!(
+                e,
+                Err(StrokeError::SpanExceedsStroke {
+                    low: 0,
+                    high: 1,
+                    ..
+                })
+            ),
+            "{e:?}"
+        );
         let msg = e.map(|_| String::new()).unwrap_or_else(|e| e.to_string());
-        assert!(msg.contains("span 0.4000 m, more than the stroke 0.3000 m"), "{msg}");
+        assert!(
+            msg.contains("span 0.4000 m, more than the stroke 0.3000 m"),
+            "{msg}"
+        );
     }
 
     #[test]

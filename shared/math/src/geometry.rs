@@ -41,7 +41,9 @@ pub enum GeometryError {
         value: f64,
     },
     /// Stroke bounds are not `0 < l_min < l_max`.
-    #[error("leg {leg}: stroke must satisfy 0 < l_min < l_max, got l_min {l_min_m} m, l_max {l_max_m} m")]
+    #[error(
+        "leg {leg}: stroke must satisfy 0 < l_min < l_max, got l_min {l_min_m} m, l_max {l_max_m} m"
+    )]
     Stroke {
         /// Leg index.
         leg: usize,
@@ -62,7 +64,10 @@ impl Geometry {
     /// Checks and wraps the legs.
     pub fn new(legs: Vec<Leg>) -> Result<Self, GeometryError> {
         if legs.is_empty() || legs.len() > MAX_LEGS {
-            return Err(GeometryError::LegCount { got: legs.len(), max: MAX_LEGS });
+            return Err(GeometryError::LegCount {
+                got: legs.len(),
+                max: MAX_LEGS,
+            });
         }
         for (i, leg) in legs.iter().enumerate() {
             for (field, value) in [
@@ -72,11 +77,19 @@ impl Geometry {
                 ("l_max_m", leg.l_max_m),
             ] {
                 if !value.is_finite() {
-                    return Err(GeometryError::NotFinite { leg: i, field, value });
+                    return Err(GeometryError::NotFinite {
+                        leg: i,
+                        field,
+                        value,
+                    });
                 }
             }
             if !(leg.l_min_m > 0.0 && leg.l_min_m < leg.l_max_m) {
-                return Err(GeometryError::Stroke { leg: i, l_min_m: leg.l_min_m, l_max_m: leg.l_max_m });
+                return Err(GeometryError::Stroke {
+                    leg: i,
+                    l_min_m: leg.l_min_m,
+                    l_max_m: leg.l_max_m,
+                });
             }
         }
         Ok(Self { legs })
@@ -105,7 +118,11 @@ impl Geometry {
 
     /// Default nominal length, Eq 49: mid-stroke, averaged over the legs.
     pub fn mid_stroke_m(&self) -> f64 {
-        self.legs.iter().map(|l| 0.5 * (l.l_min_m + l.l_max_m)).sum::<f64>() / self.legs.len() as f64
+        self.legs
+            .iter()
+            .map(|l| 0.5 * (l.l_min_m + l.l_max_m))
+            .sum::<f64>()
+            / self.legs.len() as f64
     }
 
     /// Name of leg `i`, or `"?"` when out of range.
@@ -126,7 +143,10 @@ pub struct Attitude {
 impl Attitude {
     /// From degrees.
     pub fn from_deg(pitch_deg: f64, roll_deg: f64) -> Self {
-        Self { pitch_rad: pitch_deg.to_radians(), roll_rad: roll_deg.to_radians() }
+        Self {
+            pitch_rad: pitch_deg.to_radians(),
+            roll_rad: roll_deg.to_radians(),
+        }
     }
 
     /// `self + s * (other - self)`.
@@ -139,7 +159,9 @@ impl Attitude {
 
     /// Both angles finite and inside the report's range (-90 deg, 90 deg].
     pub fn is_valid(self) -> bool {
-        let ok = |a: f64| a.is_finite() && a > -std::f64::consts::FRAC_PI_2 && a <= std::f64::consts::FRAC_PI_2;
+        let ok = |a: f64| {
+            a.is_finite() && a > -std::f64::consts::FRAC_PI_2 && a <= std::f64::consts::FRAC_PI_2
+        };
         ok(self.pitch_rad) && ok(self.roll_rad)
     }
 
@@ -148,7 +170,10 @@ impl Attitude {
     pub fn from_matrix(r: &Matrix3<f64>) -> Self {
         let pitch = r[(2, 1)].clamp(-1.0, 1.0).asin();
         let roll = (-r[(2, 0)]).atan2(r[(2, 2)]);
-        Self { pitch_rad: pitch, roll_rad: roll }
+        Self {
+            pitch_rad: pitch,
+            roll_rad: roll,
+        }
     }
 }
 
@@ -231,17 +256,36 @@ mod tests {
         let r = rotation(Attitude::from_deg(10.0, 0.0));
         assert!((r * Vector3::new(0.0, 1.0, 0.0)).z > 0.0);
         let r = rotation(Attitude::from_deg(0.0, 10.0));
-        assert!((r * Vector3::new(1.0, 0.0, 0.0)).z < 0.0, "positive roll lowers the front");
+        assert!(
+            (r * Vector3::new(1.0, 0.0, 0.0)).z < 0.0,
+            "positive roll lowers the front"
+        );
     }
 
     #[test]
     fn geometry_rejects_bad_legs() {
-        let leg = |l_min_m, l_max_m| Leg { name: "a".into(), x_m: 0.0, y_m: 0.0, l_min_m, l_max_m };
-        assert!(matches!(Geometry::new(vec![]), Err(GeometryError::LegCount { got: 0, .. })));
-        assert!(matches!(Geometry::new(vec![leg(0.5, 0.5)]), Err(GeometryError::Stroke { leg: 0, .. })));
+        let leg = |l_min_m, l_max_m| Leg {
+            name: "a".into(),
+            x_m: 0.0,
+            y_m: 0.0,
+            l_min_m,
+            l_max_m,
+        };
+        assert!(matches!(
+            Geometry::new(vec![]),
+            Err(GeometryError::LegCount { got: 0, .. })
+        ));
+        assert!(matches!(
+            Geometry::new(vec![leg(0.5, 0.5)]),
+            Err(GeometryError::Stroke { leg: 0, .. })
+        ));
         assert!(matches!(
             Geometry::new(vec![leg(0.2, 0.9), leg(f64::NAN, 1.0)]),
-            Err(GeometryError::NotFinite { leg: 1, field: "l_min_m", .. })
+            Err(GeometryError::NotFinite {
+                leg: 1,
+                field: "l_min_m",
+                ..
+            })
         ));
         assert!(Geometry::new(vec![leg(0.2, 0.9)]).is_ok());
     }

@@ -53,7 +53,9 @@ impl Method {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum MethodError {
     /// The final body attitude is ~90 deg from the local slope at a foot (cos t2 ~ 0).
-    #[error("leg {leg}: the target attitude is about 90 deg from the local slope (cos = {cos:.2e})")]
+    #[error(
+        "leg {leg}: the target attitude is about 90 deg from the local slope (cos = {cos:.2e})"
+    )]
     TiltTooSteep {
         /// Leg index.
         leg: usize,
@@ -74,14 +76,22 @@ pub fn sza(g: &Geometry, stance: &Stance, target: Attitude, out: &mut LegBuf) {
 
 /// IAZA, Eq 6-8, with `z_1i = -l_i` (the foot's body-frame z, negative) and `dl_i = -dz_i`
 /// (leveling-math.md §3 fixes the report's mixed sign conventions).
-pub fn iaza(g: &Geometry, stance: &Stance, target: Attitude, out: &mut LegBuf) -> Result<(), MethodError> {
+pub fn iaza(
+    g: &Geometry,
+    stance: &Stance,
+    target: Attitude,
+    out: &mut LegBuf,
+) -> Result<(), MethodError> {
     let (s1, c1) = stance.attitude.pitch_rad.sin_cos();
     let (s2, c2) = target.pitch_rad.sin_cos();
     let (sg1, cg1) = stance.attitude.roll_rad.sin_cos();
     let (sg2, cg2) = target.roll_rad.sin_cos();
     for (i, leg) in g.legs().iter().enumerate().take(stance.n) {
         if c2 < MIN_COS || cg2 < MIN_COS {
-            return Err(MethodError::TiltTooSteep { leg: i, cos: c2.min(cg2) });
+            return Err(MethodError::TiltTooSteep {
+                leg: i,
+                cos: c2.min(cg2),
+            });
         }
         let z1 = -stance.length_m[i];
         // Eq 6 (pitch) and Eq 7 (roll), superposed by Eq 8.
@@ -132,7 +142,10 @@ pub fn msza(
         let (t1, t2) = (relative(s1, c1, sl.pitch), relative(s2, c2, sl.pitch));
         let (g1, g2) = (relative(sg1, cg1, sl.roll), relative(sg2, cg2, sl.roll));
         if t2.1 < MIN_COS || g2.1 < MIN_COS {
-            return Err(MethodError::TiltTooSteep { leg: i, cos: t2.1.min(g2.1) });
+            return Err(MethodError::TiltTooSteep {
+                leg: i,
+                cos: t2.1.min(g2.1),
+            });
         }
         let lp = lambda_planar(hi.y - hj.y, lj, li, t1, t2, 1.0);
         let lr = lambda_planar(hi.x - hj.x, lj, li, g1, g2, -1.0);
@@ -190,8 +203,15 @@ mod tests {
     use crate::geometry::Leg;
 
     fn planar2() -> Geometry {
-        let leg = |name: &str, y_m| Leg { name: name.into(), x_m: 0.0, y_m, l_min_m: 0.1, l_max_m: 1.0 };
-        Geometry::new(vec![leg("left", 0.25), leg("right", -0.25)]).unwrap_or_else(|e| panic!("{e}"))
+        let leg = |name: &str, y_m| Leg {
+            name: name.into(),
+            x_m: 0.0,
+            y_m,
+            l_min_m: 0.1,
+            l_max_m: 1.0,
+        };
+        Geometry::new(vec![leg("left", 0.25), leg("right", -0.25)])
+            .unwrap_or_else(|e| panic!("{e}"))
     }
 
     #[test]
@@ -214,9 +234,20 @@ mod tests {
 
     #[test]
     fn msza_exact_keeps_every_foot_on_its_plane() {
-        let leg = |x_m, y_m| Leg { name: format!("{x_m},{y_m}"), x_m, y_m, l_min_m: 0.1, l_max_m: 2.0 };
-        let g = Geometry::new(vec![leg(0.6, 0.4), leg(0.6, -0.4), leg(-0.6, 0.4), leg(-0.6, -0.4)])
-            .unwrap_or_else(|e| panic!("{e}"));
+        let leg = |x_m, y_m| Leg {
+            name: format!("{x_m},{y_m}"),
+            x_m,
+            y_m,
+            l_min_m: 0.1,
+            l_max_m: 2.0,
+        };
+        let g = Geometry::new(vec![
+            leg(0.6, 0.4),
+            leg(0.6, -0.4),
+            leg(-0.6, 0.4),
+            leg(-0.6, -0.4),
+        ])
+        .unwrap_or_else(|e| panic!("{e}"));
         let st = Stance::uniform(&[0.9, 1.0, 1.1, 0.95], Attitude::from_deg(4.0, -3.0));
         let mut slopes = [FootSlope::default(); MAX_LEGS];
         for (i, s) in slopes.iter_mut().enumerate().take(4) {
@@ -233,7 +264,10 @@ mod tests {
         for i in 0..4 {
             let before = relative_foot(&g, st.attitude, &st.length_m, i, 1);
             let after = relative_foot(&g, target, &l2, i, 1);
-            assert!(slopes[i].normal().dot(&(after - before)).abs() < 1e-12, "foot {i} left its plane");
+            assert!(
+                slopes[i].normal().dot(&(after - before)).abs() < 1e-12,
+                "foot {i} left its plane"
+            );
         }
     }
 
@@ -244,7 +278,17 @@ mod tests {
         let mut slopes = [FootSlope::default(); MAX_LEGS];
         slopes[1].pitch = Dir::from_tan(-1e9);
         let mut dl = [0.0; MAX_LEGS];
-        let r = msza(&g, &st, Attitude { pitch_rad: std::f64::consts::FRAC_PI_2, roll_rad: 0.0 }, 0, &slopes, &mut dl);
+        let r = msza(
+            &g,
+            &st,
+            Attitude {
+                pitch_rad: std::f64::consts::FRAC_PI_2,
+                roll_rad: 0.0,
+            },
+            0,
+            &slopes,
+            &mut dl,
+        );
         assert!(matches!(r, Err(MethodError::TiltTooSteep { leg: 1, .. })));
     }
 }

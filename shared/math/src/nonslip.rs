@@ -3,9 +3,9 @@
 //! Each strategy is a pure function of one stance. Feet out of ground contact are never
 //! chosen; ties break on the lowest leg index (costs equal within [`TIE`]).
 
+use crate::MAX_LEGS;
 use crate::geometry::{Attitude, Geometry, Stance};
 use crate::slopes::FootSlope;
-use crate::MAX_LEGS;
 
 /// Costs closer than this count as a tie.
 pub const TIE: f64 = 1e-12;
@@ -27,8 +27,12 @@ pub enum Strategy {
 
 impl Strategy {
     /// All strategies.
-    pub const ALL: [Strategy; 4] =
-        [Strategy::ClosestToMean, Strategy::MaxForceTrimmed, Strategy::MaxTraction, Strategy::TiltAxis];
+    pub const ALL: [Strategy; 4] = [
+        Strategy::ClosestToMean,
+        Strategy::MaxForceTrimmed,
+        Strategy::MaxTraction,
+        Strategy::TiltAxis,
+    ];
 
     /// The CLI / rig-file name.
     pub fn as_str(self) -> &'static str {
@@ -57,7 +61,10 @@ pub struct Traction {
 
 impl Default for Traction {
     fn default() -> Self {
-        Self { mu: 0.6, slope_coeff: 1.0 }
+        Self {
+            mu: 0.6,
+            slope_coeff: 1.0,
+        }
     }
 }
 
@@ -98,12 +105,22 @@ fn argmin(stance: &Stance, mut cost: impl FnMut(usize) -> Option<f64>) -> Option
 
 fn closest_to_mean(stance: &Stance) -> Option<usize> {
     let k = stance.contacts() as f64;
-    let mean = (0..stance.n).filter(|&i| stance.contact[i]).map(|i| stance.length_m[i]).sum::<f64>() / k;
+    let mean = (0..stance.n)
+        .filter(|&i| stance.contact[i])
+        .map(|i| stance.length_m[i])
+        .sum::<f64>()
+        / k;
     argmin(stance, |i| Some((stance.length_m[i] - mean).abs()))
 }
 
 fn max_force(stance: &Stance, skip: [Option<usize>; 2]) -> Option<usize> {
-    argmin(stance, |i| if skip.contains(&Some(i)) { None } else { Some(-stance.normal_force_n[i]) })
+    argmin(stance, |i| {
+        if skip.contains(&Some(i)) {
+            None
+        } else {
+            Some(-stance.normal_force_n[i])
+        }
+    })
 }
 
 /// Predicts the non-slipping foot.
@@ -122,7 +139,10 @@ pub fn choose(
     if contacts == 0 {
         return Err(NonSlipError::NoContact);
     }
-    let done = |foot: Option<usize>, fallback| foot.map(|foot| Choice { foot, fallback }).ok_or(NonSlipError::NoContact);
+    let done = |foot: Option<usize>, fallback| {
+        foot.map(|foot| Choice { foot, fallback })
+            .ok_or(NonSlipError::NoContact)
+    };
     match strategy {
         Strategy::ClosestToMean => done(closest_to_mean(stance), false),
         Strategy::MaxForceTrimmed => {
@@ -174,9 +194,21 @@ mod tests {
     use crate::slopes::Dir;
 
     fn square() -> Geometry {
-        let leg = |x_m, y_m| Leg { name: format!("{x_m},{y_m}"), x_m, y_m, l_min_m: 0.1, l_max_m: 2.0 };
-        Geometry::new(vec![leg(0.5, 0.5), leg(0.5, -0.5), leg(-0.5, 0.5), leg(-0.5, -0.5), leg(0.0, 0.0)])
-            .unwrap_or_else(|e| panic!("{e}"))
+        let leg = |x_m, y_m| Leg {
+            name: format!("{x_m},{y_m}"),
+            x_m,
+            y_m,
+            l_min_m: 0.1,
+            l_max_m: 2.0,
+        };
+        Geometry::new(vec![
+            leg(0.5, 0.5),
+            leg(0.5, -0.5),
+            leg(-0.5, 0.5),
+            leg(-0.5, -0.5),
+            leg(0.0, 0.0),
+        ])
+        .unwrap_or_else(|e| panic!("{e}"))
     }
 
     struct Case {
@@ -199,8 +231,20 @@ mod tests {
         for (s, t) in slopes.iter_mut().zip(c.slopes) {
             s.pitch = Dir::from_tan(t);
         }
-        let got = choose(&g, &st, c.strategy, Traction::default(), &slopes, Attitude::from_deg(c.target.0, c.target.1));
-        assert_eq!(got.map(|ch| (ch.foot, ch.fallback)), c.want, "case {}", c.name);
+        let got = choose(
+            &g,
+            &st,
+            c.strategy,
+            Traction::default(),
+            &slopes,
+            Attitude::from_deg(c.target.0, c.target.1),
+        );
+        assert_eq!(
+            got.map(|ch| (ch.foot, ch.fallback)),
+            c.want,
+            "case {}",
+            c.name
+        );
     }
 
     const ALL_IN: [bool; 5] = [true; 5];
@@ -209,20 +253,146 @@ mod tests {
     #[test]
     fn strategies_on_crafted_samples() {
         let cases = [
-            Case { name: "mean: leg 4 is the mean", strategy: Strategy::ClosestToMean, lengths: [0.8, 1.2, 0.9, 1.1, 1.0], forces: [1.0; 5], contact: ALL_IN, target: (5.0, 0.0), slopes: FLAT, want: Ok((4, false)) },
-            Case { name: "mean: mean leg in the air is skipped", strategy: Strategy::ClosestToMean, lengths: [0.8, 1.2, 0.95, 1.1, 1.0], forces: [1.0; 5], contact: [true, true, true, true, false], target: (5.0, 0.0), slopes: FLAT, want: Ok((2, false)) },
-            Case { name: "mean: tie breaks low", strategy: Strategy::ClosestToMean, lengths: [0.9, 1.1, 0.9, 1.1, 5.0], forces: [1.0; 5], contact: [true, true, true, true, false], target: (5.0, 0.0), slopes: FLAT, want: Ok((0, false)) },
-            Case { name: "trimmed: heaviest is the longest, dropped", strategy: Strategy::MaxForceTrimmed, lengths: [0.8, 1.2, 0.9, 1.1, 1.0], forces: [100.0, 500.0, 200.0, 300.0, 250.0], contact: ALL_IN, target: (5.0, 0.0), slopes: FLAT, want: Ok((3, false)) },
-            Case { name: "trimmed: shortest dropped too", strategy: Strategy::MaxForceTrimmed, lengths: [0.8, 1.2, 0.9, 1.1, 1.0], forces: [900.0, 500.0, 200.0, 300.0, 250.0], contact: ALL_IN, target: (5.0, 0.0), slopes: FLAT, want: Ok((3, false)) },
-            Case { name: "trimmed: two contacts fall back to max force", strategy: Strategy::MaxForceTrimmed, lengths: [0.8, 1.2, 0.9, 1.1, 1.0], forces: [100.0, 500.0, 900.0, 300.0, 250.0], contact: [true, true, false, false, false], target: (5.0, 0.0), slopes: FLAT, want: Ok((1, true)) },
-            Case { name: "trimmed: one contact", strategy: Strategy::MaxForceTrimmed, lengths: [0.8, 1.2, 0.9, 1.1, 1.0], forces: [100.0, 500.0, 900.0, 300.0, 250.0], contact: [false, false, false, true, false], target: (5.0, 0.0), slopes: FLAT, want: Ok((3, true)) },
-            Case { name: "trimmed: no contact", strategy: Strategy::MaxForceTrimmed, lengths: [1.0; 5], forces: [1.0; 5], contact: [false; 5], target: (5.0, 0.0), slopes: FLAT, want: Err(NonSlipError::NoContact) },
-            Case { name: "trimmed: equal force ties low", strategy: Strategy::MaxForceTrimmed, lengths: [0.8, 1.2, 0.9, 1.1, 1.0], forces: [1.0; 5], contact: ALL_IN, target: (5.0, 0.0), slopes: FLAT, want: Ok((2, false)) },
-            Case { name: "traction: steep heavy foot loses to a flat lighter one", strategy: Strategy::MaxTraction, lengths: [1.0; 5], forces: [300.0, 250.0, 100.0, 100.0, 100.0], contact: ALL_IN, target: (5.0, 0.0), slopes: [0.5, 0.0, 0.0, 0.0, 0.0], want: Ok((1, false)) },
-            Case { name: "traction: air foot never chosen", strategy: Strategy::MaxTraction, lengths: [1.0; 5], forces: [300.0, 250.0, 100.0, 100.0, 900.0], contact: [true, true, true, true, false], target: (5.0, 0.0), slopes: FLAT, want: Ok((0, false)) },
-            Case { name: "tilt-axis: pitch turns about the x axis through the middle", strategy: Strategy::TiltAxis, lengths: [1.0; 5], forces: [1.0; 5], contact: ALL_IN, target: (5.0, 0.0), slopes: FLAT, want: Ok((4, false)) },
-            Case { name: "tilt-axis: centre foot lifted, ties break low", strategy: Strategy::TiltAxis, lengths: [1.0; 5], forces: [1.0; 5], contact: [true, true, true, true, false], target: (0.0, 5.0), slopes: FLAT, want: Ok((0, false)) },
-            Case { name: "tilt-axis: no rotation falls back to closest-to-mean", strategy: Strategy::TiltAxis, lengths: [0.8, 1.2, 0.9, 1.1, 1.0], forces: [1.0; 5], contact: ALL_IN, target: (0.0, 0.0), slopes: FLAT, want: Ok((4, true)) },
+            Case {
+                name: "mean: leg 4 is the mean",
+                strategy: Strategy::ClosestToMean,
+                lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
+                forces: [1.0; 5],
+                contact: ALL_IN,
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((4, false)),
+            },
+            Case {
+                name: "mean: mean leg in the air is skipped",
+                strategy: Strategy::ClosestToMean,
+                lengths: [0.8, 1.2, 0.95, 1.1, 1.0],
+                forces: [1.0; 5],
+                contact: [true, true, true, true, false],
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((2, false)),
+            },
+            Case {
+                name: "mean: tie breaks low",
+                strategy: Strategy::ClosestToMean,
+                lengths: [0.9, 1.1, 0.9, 1.1, 5.0],
+                forces: [1.0; 5],
+                contact: [true, true, true, true, false],
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((0, false)),
+            },
+            Case {
+                name: "trimmed: heaviest is the longest, dropped",
+                strategy: Strategy::MaxForceTrimmed,
+                lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
+                forces: [100.0, 500.0, 200.0, 300.0, 250.0],
+                contact: ALL_IN,
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((3, false)),
+            },
+            Case {
+                name: "trimmed: shortest dropped too",
+                strategy: Strategy::MaxForceTrimmed,
+                lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
+                forces: [900.0, 500.0, 200.0, 300.0, 250.0],
+                contact: ALL_IN,
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((3, false)),
+            },
+            Case {
+                name: "trimmed: two contacts fall back to max force",
+                strategy: Strategy::MaxForceTrimmed,
+                lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
+                forces: [100.0, 500.0, 900.0, 300.0, 250.0],
+                contact: [true, true, false, false, false],
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((1, true)),
+            },
+            Case {
+                name: "trimmed: one contact",
+                strategy: Strategy::MaxForceTrimmed,
+                lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
+                forces: [100.0, 500.0, 900.0, 300.0, 250.0],
+                contact: [false, false, false, true, false],
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((3, true)),
+            },
+            Case {
+                name: "trimmed: no contact",
+                strategy: Strategy::MaxForceTrimmed,
+                lengths: [1.0; 5],
+                forces: [1.0; 5],
+                contact: [false; 5],
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Err(NonSlipError::NoContact),
+            },
+            Case {
+                name: "trimmed: equal force ties low",
+                strategy: Strategy::MaxForceTrimmed,
+                lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
+                forces: [1.0; 5],
+                contact: ALL_IN,
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((2, false)),
+            },
+            Case {
+                name: "traction: steep heavy foot loses to a flat lighter one",
+                strategy: Strategy::MaxTraction,
+                lengths: [1.0; 5],
+                forces: [300.0, 250.0, 100.0, 100.0, 100.0],
+                contact: ALL_IN,
+                target: (5.0, 0.0),
+                slopes: [0.5, 0.0, 0.0, 0.0, 0.0],
+                want: Ok((1, false)),
+            },
+            Case {
+                name: "traction: air foot never chosen",
+                strategy: Strategy::MaxTraction,
+                lengths: [1.0; 5],
+                forces: [300.0, 250.0, 100.0, 100.0, 900.0],
+                contact: [true, true, true, true, false],
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((0, false)),
+            },
+            Case {
+                name: "tilt-axis: pitch turns about the x axis through the middle",
+                strategy: Strategy::TiltAxis,
+                lengths: [1.0; 5],
+                forces: [1.0; 5],
+                contact: ALL_IN,
+                target: (5.0, 0.0),
+                slopes: FLAT,
+                want: Ok((4, false)),
+            },
+            Case {
+                name: "tilt-axis: centre foot lifted, ties break low",
+                strategy: Strategy::TiltAxis,
+                lengths: [1.0; 5],
+                forces: [1.0; 5],
+                contact: [true, true, true, true, false],
+                target: (0.0, 5.0),
+                slopes: FLAT,
+                want: Ok((0, false)),
+            },
+            Case {
+                name: "tilt-axis: no rotation falls back to closest-to-mean",
+                strategy: Strategy::TiltAxis,
+                lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
+                forces: [1.0; 5],
+                contact: ALL_IN,
+                target: (0.0, 0.0),
+                slopes: FLAT,
+                want: Ok((4, true)),
+            },
         ];
         for c in &cases {
             check(c);

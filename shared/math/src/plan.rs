@@ -68,7 +68,9 @@ pub enum PlanError {
         value: f64,
     },
     /// An attitude is not finite or outside (-90 deg, 90 deg].
-    #[error("{which} attitude (pitch {pitch_deg} deg, roll {roll_deg} deg) is outside (-90, 90] deg or not finite")]
+    #[error(
+        "{which} attitude (pitch {pitch_deg} deg, roll {roll_deg} deg) is outside (-90, 90] deg or not finite"
+    )]
     BadAttitude {
         /// "current" or "target".
         which: &'static str,
@@ -153,13 +155,18 @@ impl Plan {
 
     /// Largest predicted slip, metres.
     pub fn max_slip_m(&self) -> f64 {
-        self.predicted_slip_m[..self.n].iter().fold(0.0, |a, b| a.max(*b))
+        self.predicted_slip_m[..self.n]
+            .iter()
+            .fold(0.0, |a, b| a.max(*b))
     }
 }
 
 fn validate(g: &Geometry, stance: &Stance, target: Attitude) -> Result<(), PlanError> {
     if stance.n != g.len() {
-        return Err(PlanError::LegCount { got: stance.n, want: g.len() });
+        return Err(PlanError::LegCount {
+            got: stance.n,
+            want: g.len(),
+        });
     }
     for i in 0..stance.n {
         let l = stance.length_m[i];
@@ -167,7 +174,10 @@ fn validate(g: &Geometry, stance: &Stance, target: Attitude) -> Result<(), PlanE
             return Err(PlanError::BadLength { leg: i, value: l });
         }
         if !stance.normal_force_n[i].is_finite() {
-            return Err(PlanError::BadForce { leg: i, value: stance.normal_force_n[i] });
+            return Err(PlanError::BadForce {
+                leg: i,
+                value: stance.normal_force_n[i],
+            });
         }
     }
     for (which, a) in [("current", stance.attitude), ("target", target)] {
@@ -193,19 +203,32 @@ pub fn non_slip_foot(
 ) -> Result<Choice, PlanError> {
     if let Some(foot) = non_slip {
         if foot >= stance.n {
-            return Err(PlanError::NoSuchFoot { foot, legs: stance.n });
+            return Err(PlanError::NoSuchFoot {
+                foot,
+                legs: stance.n,
+            });
         }
         if !stance.contact[foot] {
             return Err(PlanError::FootInAir { foot });
         }
-        return Ok(Choice { foot, fallback: false });
+        return Ok(Choice {
+            foot,
+            fallback: false,
+        });
     }
     let mut pre = [FootSlope::default(); MAX_LEGS];
     if cfg.strategy == Strategy::MaxTraction {
         // Slopes independent of the (unknown) non-slip foot: map or least-squares plane.
         foot_slopes(g, stance, usize::MAX, ctx, &mut pre);
     }
-    Ok(nonslip::choose(g, stance, cfg.strategy, cfg.traction, &pre, target)?)
+    Ok(nonslip::choose(
+        g,
+        stance,
+        cfg.strategy,
+        cfg.traction,
+        &pre,
+        target,
+    )?)
 }
 
 /// Length changes of `method` with `dl_j = 0` for minimum-slip methods.
@@ -260,7 +283,10 @@ pub fn solve_given(
     validate(g, stance, target)?;
     let j = choice.foot;
     if j >= stance.n {
-        return Err(PlanError::NoSuchFoot { foot: j, legs: stance.n });
+        return Err(PlanError::NoSuchFoot {
+            foot: j,
+            legs: stance.n,
+        });
     }
     let mut plan = Plan {
         method: cfg.method,
@@ -282,7 +308,12 @@ pub fn solve_given(
         plan.target_m[i] = stance.length_m[i] + dl[i];
     }
     if cfg.method.is_minimum_slip() {
-        plan.altitude = Some(altitude::select(g, stance.n, &mut plan.target_m, cfg.nominal_length_m)?);
+        plan.altitude = Some(altitude::select(
+            g,
+            stance.n,
+            &mut plan.target_m,
+            cfg.nominal_length_m,
+        )?);
     } else {
         altitude::check(g, stance.n, &plan.target_m)?;
     }
@@ -323,7 +354,18 @@ fn max_slip_to(
         l2[i] += dl[i];
     }
     let (mut s, mut o) = ([0.0; MAX_LEGS], [0.0; MAX_LEGS]);
-    slip::predicted(g, stance.n, j, stance.attitude, &stance.length_m, target, &l2, &slopes, &mut s, &mut o);
+    slip::predicted(
+        g,
+        stance.n,
+        j,
+        stance.attitude,
+        &stance.length_m,
+        target,
+        &l2,
+        &slopes,
+        &mut s,
+        &mut o,
+    );
     s[..stance.n].iter().fold(0.0, |a, b| a.max(*b))
 }
 
@@ -395,14 +437,26 @@ pub fn slip_limits(
     let dr = target.roll_rad - stance.attitude.roll_rad;
     let mag = dp.hypot(dr);
     if mag < 1e-12 {
-        return Ok(SlipLimits { small_angle_rad: small, exact_rad: None });
+        return Ok(SlipLimits {
+            small_angle_rad: small,
+            exact_rad: None,
+        });
     }
     // Go along the direction until an angle would leave (-89.9 deg, 89.9 deg).
     let lim = 89.9f64.to_radians();
-    let reach = |a: f64, d: f64| if d.abs() < 1e-15 { f64::INFINITY } else { ((lim * d.signum()) - a) / d };
+    let reach = |a: f64, d: f64| {
+        if d.abs() < 1e-15 {
+            f64::INFINITY
+        } else {
+            ((lim * d.signum()) - a) / d
+        }
+    };
     let s_max = reach(stance.attitude.pitch_rad, dp).min(reach(stance.attitude.roll_rad, dr));
     let exact = largest_fraction(g, stance, target, cfg, ctx, j, c, s_max).map(|s| s * mag);
-    Ok(SlipLimits { small_angle_rad: small, exact_rad: exact })
+    Ok(SlipLimits {
+        small_angle_rad: small,
+        exact_rad: exact,
+    })
 }
 
 /// Most steps a maneuver may be split into.
@@ -438,7 +492,12 @@ pub fn split(
         return Err(PlanError::BadSlipLimit { value: c });
     }
     let j = non_slip_foot(g, stance, target, cfg, ctx, non_slip)?.foot;
-    let mut steps = Steps { count: 0, end: [Attitude::default(); MAX_STEPS], max_slip_m: [0.0; MAX_STEPS], final_m: [0.0; MAX_LEGS] };
+    let mut steps = Steps {
+        count: 0,
+        end: [Attitude::default(); MAX_STEPS],
+        max_slip_m: [0.0; MAX_STEPS],
+        final_m: [0.0; MAX_LEGS],
+    };
     let mut cur = *stance;
     while steps.count < MAX_STEPS {
         let full = solve(g, &cur, target, cfg, ctx, Some(j))?;
@@ -447,7 +506,10 @@ pub fn split(
         } else {
             let s = largest_fraction(g, &cur, target, cfg, ctx, j, c, 1.0).unwrap_or(1.0);
             if s <= 1e-9 {
-                return Err(PlanError::TooManySteps { max: MAX_STEPS, limit_m: c });
+                return Err(PlanError::TooManySteps {
+                    max: MAX_STEPS,
+                    limit_m: c,
+                });
             }
             let end = cur.attitude.lerp(target, s);
             (end, solve(g, &cur, end, cfg, ctx, Some(j))?)
@@ -462,5 +524,8 @@ pub fn split(
             return Ok(steps);
         }
     }
-    Err(PlanError::TooManySteps { max: MAX_STEPS, limit_m: c })
+    Err(PlanError::TooManySteps {
+        max: MAX_STEPS,
+        limit_m: c,
+    })
 }

@@ -68,7 +68,14 @@ pub struct PlanarOutcome {
 /// Solves `W sin t + (l_j' - l_i') cos t = z` with `z = W sin t1 + (l_j - l_i) cos t1` for the
 /// root nearest `t1`, and the slip `y' - y`, `y = W cos t - (l_j - l_i) sin t`.
 /// `None` when no body angle reaches the line (lengths incompatible with rigid kinematics).
-pub fn planar_outcome(w: f64, lj: f64, li: f64, lj2: f64, li2: f64, t1: f64) -> Option<PlanarOutcome> {
+pub fn planar_outcome(
+    w: f64,
+    lj: f64,
+    li: f64,
+    lj2: f64,
+    li2: f64,
+    t1: f64,
+) -> Option<PlanarOutcome> {
     let z = w * t1.sin() + (lj - li) * t1.cos();
     let b = lj2 - li2;
     let r = w.hypot(b);
@@ -80,10 +87,17 @@ pub fn planar_outcome(w: f64, lj: f64, li: f64, lj2: f64, li2: f64, t1: f64) -> 
     let wrap = |t: f64| (t + PI).rem_euclid(2.0 * PI) - PI;
     let c1 = wrap(base - phi);
     let c2 = wrap(PI - base - phi);
-    let t2 = if (c1 - t1).abs() <= (c2 - t1).abs() { c1 } else { c2 };
+    let t2 = if (c1 - t1).abs() <= (c2 - t1).abs() {
+        c1
+    } else {
+        c2
+    };
     let y1 = w * t1.cos() - (lj - li) * t1.sin();
     let y2 = w * t2.cos() - b * t2.sin();
-    Some(PlanarOutcome { t2_rad: t2, slip_m: y2 - y1 })
+    Some(PlanarOutcome {
+        t2_rad: t2,
+        slip_m: y2 - y1,
+    })
 }
 
 /// Eq 60: resulting tilt `atan((l_2' - l_1') / W)` of a level two-leg walker on flat ground.
@@ -104,7 +118,14 @@ pub fn small_angle_bound(c: f64, lj: f64, li: f64) -> Option<f64> {
 /// `t2 = atan2(z, A) +- acos(W / hypot(A, z))`, `A = y + c`, and return the smallest
 /// `|t2 - t1|` on the maneuver's side (`direction` > 0 for increasing angle). `None` when no
 /// angle within (-90 deg, 90 deg) reaches the limit.
-pub fn exact_bound_planar(w: f64, lj: f64, li: f64, t1: f64, c: f64, direction: f64) -> Option<f64> {
+pub fn exact_bound_planar(
+    w: f64,
+    lj: f64,
+    li: f64,
+    t1: f64,
+    c: f64,
+    direction: f64,
+) -> Option<f64> {
     let z = w * t1.sin() + (lj - li) * t1.cos();
     let y = w * t1.cos() - (lj - li) * t1.sin();
     let mut best: Option<f64> = None;
@@ -146,7 +167,10 @@ mod tests {
     fn planar_outcome_of_msza_lengths_is_the_command() {
         let t2 = 15f64.to_radians();
         let o = planar_outcome(0.5, 0.5, 0.5, 0.5, 0.5 + 0.5 * t2.tan(), 0.0);
-        let o = o.unwrap_or(PlanarOutcome { t2_rad: f64::NAN, slip_m: f64::NAN });
+        let o = o.unwrap_or(PlanarOutcome {
+            t2_rad: f64::NAN,
+            slip_m: f64::NAN,
+        });
         assert!((o.t2_rad - t2).abs() < 1e-12);
         assert!((o.slip_m - 0.5 * (1.0 / t2.cos() - 1.0)).abs() < 1e-12);
     }

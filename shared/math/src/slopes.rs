@@ -29,7 +29,10 @@ impl Dir {
         if h < EPS || !h.is_finite() {
             return Dir::LEVEL;
         }
-        Dir { cos: run / h, sin: rise / h }
+        Dir {
+            cos: run / h,
+            sin: rise / h,
+        }
     }
 
     /// The angle `atan(t)`.
@@ -123,7 +126,12 @@ pub struct FootSlope {
 
 impl Default for FootSlope {
     fn default() -> Self {
-        Self { pitch: Dir::LEVEL, roll: Dir::LEVEL, pitch_origin: SlopeOrigin::Level, roll_origin: SlopeOrigin::Level }
+        Self {
+            pitch: Dir::LEVEL,
+            roll: Dir::LEVEL,
+            pitch_origin: SlopeOrigin::Level,
+            roll_origin: SlopeOrigin::Level,
+        }
     }
 }
 
@@ -184,7 +192,7 @@ pub fn contact_plane(feet: &[Vector3<f64>; MAX_LEGS], stance: &Stance) -> Option
         }
     }
     let det = sxx * syy - sxy * sxy;
-    if !(det > 1e-6 * (sxx + syy) * (sxx + syy)) {
+    if det.is_nan() || det <= 1e-6 * (sxx + syy) * (sxx + syy) {
         return None;
     }
     Some(((sxz * syy - syz * sxy) / det, (syz * sxx - sxz * sxy) / det))
@@ -203,7 +211,13 @@ pub fn ground_feet(g: &Geometry, stance: &Stance, out: &mut [Vector3<f64>; MAX_L
 /// Feet out of contact, the non-slipping foot itself and the divide-by-zero cases of Eq 9 /
 /// Eq 31 (horizontal separation under `degenerate_tol_m`) take the fall-back: terrain map,
 /// else least-squares plane through the contacts, else level. Every value is finite.
-pub fn foot_slopes(g: &Geometry, stance: &Stance, j: usize, ctx: &SlopeContext<'_>, out: &mut [FootSlope; MAX_LEGS]) {
+pub fn foot_slopes(
+    g: &Geometry,
+    stance: &Stance,
+    j: usize,
+    ctx: &SlopeContext<'_>,
+    out: &mut [FootSlope; MAX_LEGS],
+) {
     let mut feet = [Vector3::zeros(); MAX_LEGS];
     ground_feet(g, stance, &mut feet);
     let plane = contact_plane(&feet, stance);
@@ -224,7 +238,11 @@ pub fn foot_slopes(g: &Geometry, stance: &Stance, j: usize, ctx: &SlopeContext<'
             SlopeSource::LeastSquares => lsq.or(from_map).unwrap_or_default(),
             SlopeSource::FootPositions => fallback,
         };
-        if ctx.source == SlopeSource::FootPositions && i != j && j < stance.n && stance.contact[i] && stance.contact[j]
+        if ctx.source == SlopeSource::FootPositions
+            && i != j
+            && j < stance.n
+            && stance.contact[i]
+            && stance.contact[j]
         {
             let d = feet[i] - feet[j];
             if d.y.abs() >= ctx.degenerate_tol_m {
@@ -252,13 +270,24 @@ mod tests {
         let legs = hips
             .iter()
             .enumerate()
-            .map(|(i, &(x, y))| Leg { name: format!("l{i}"), x_m: x, y_m: y, l_min_m: 0.1, l_max_m: 2.0 })
+            .map(|(i, &(x, y))| Leg {
+                name: format!("l{i}"),
+                x_m: x,
+                y_m: y,
+                l_min_m: 0.1,
+                l_max_m: 2.0,
+            })
             .collect();
         Geometry::new(legs).unwrap_or_else(|e| panic!("{e}"))
     }
 
     fn ctx(source: SlopeSource, terrain: Option<&Terrain>) -> SlopeContext<'_> {
-        SlopeContext { source, terrain, body_position_m: Vector3::zeros(), degenerate_tol_m: 0.01 }
+        SlopeContext {
+            source,
+            terrain,
+            body_position_m: Vector3::zeros(),
+            degenerate_tol_m: 0.01,
+        }
     }
 
     #[test]
@@ -283,9 +312,17 @@ mod tests {
         let g = geom(&[(0.0, 0.0), (0.5, 0.0)]);
         // Front foot lower (longer leg): the ground falls along +x, gamma_F > 0 by Eq 31.
         let st = Stance::uniform(&[0.5, 0.6], Attitude::default());
-        let map = Terrain::Plane(Plane::from_slopes(Vector3::zeros(), 0.2, 0.0).unwrap_or(crate::terrain::LEVEL));
+        let map = Terrain::Plane(
+            Plane::from_slopes(Vector3::zeros(), 0.2, 0.0).unwrap_or(crate::terrain::LEVEL),
+        );
         let mut out = [FootSlope::default(); MAX_LEGS];
-        foot_slopes(&g, &st, 0, &ctx(SlopeSource::FootPositions, Some(&map)), &mut out);
+        foot_slopes(
+            &g,
+            &st,
+            0,
+            &ctx(SlopeSource::FootPositions, Some(&map)),
+            &mut out,
+        );
         assert!((out[1].roll.angle() - (0.1f64 / 0.5).atan()).abs() < 1e-12);
         assert_eq!(out[1].pitch_origin, SlopeOrigin::TerrainMap);
         assert!((out[1].pitch.angle() - 0.2).abs() < 1e-12);
@@ -295,7 +332,11 @@ mod tests {
     fn least_squares_plane_recovers_a_constant_slope() {
         let g = geom(&[(0.5, 0.4), (0.5, -0.4), (-0.5, 0.4), (-0.5, -0.4)]);
         // Ground z = -0.1 x + 0.2 y; level body at height 1: l = 1 - z.
-        let ls: Vec<f64> = g.legs().iter().map(|l| 1.0 - (-0.1 * l.x_m + 0.2 * l.y_m)).collect();
+        let ls: Vec<f64> = g
+            .legs()
+            .iter()
+            .map(|l| 1.0 - (-0.1 * l.x_m + 0.2 * l.y_m))
+            .collect();
         let st = Stance::uniform(&ls, Attitude::default());
         let mut out = [FootSlope::default(); MAX_LEGS];
         foot_slopes(&g, &st, 0, &ctx(SlopeSource::LeastSquares, None), &mut out);

@@ -30,8 +30,15 @@ impl Plane {
 
     /// A plane through `point` with slopes: rising `pitch_slope_rad` along +y (the report's
     /// theta_F) and `roll_slope_rad` (gamma_F: the surface falls along +x for positive values).
-    pub fn from_slopes(point: Vector3<f64>, pitch_slope_rad: f64, roll_slope_rad: f64) -> Result<Self, TerrainError> {
-        Self::new(point, Vector3::new(roll_slope_rad.tan(), -pitch_slope_rad.tan(), 1.0))
+    pub fn from_slopes(
+        point: Vector3<f64>,
+        pitch_slope_rad: f64,
+        roll_slope_rad: f64,
+    ) -> Result<Self, TerrainError> {
+        Self::new(
+            point,
+            Vector3::new(roll_slope_rad.tan(), -pitch_slope_rad.tan(), 1.0),
+        )
     }
 
     /// Height of the plane above (x, y).
@@ -67,7 +74,9 @@ pub enum TerrainError {
         nz: f64,
     },
     /// Grid shape wrong.
-    #[error("height map needs nx >= 2, ny >= 2 and nx * ny heights, got nx {nx}, ny {ny}, {len} heights")]
+    #[error(
+        "height map needs nx >= 2, ny >= 2 and nx * ny heights, got nx {nx}, ny {ny}, {len} heights"
+    )]
     GridShape {
         /// Columns.
         nx: usize,
@@ -101,13 +110,28 @@ impl HeightMap {
         heights: Vec<f64>,
     ) -> Result<Self, TerrainError> {
         if nx < 2 || ny < 2 || heights.len() != nx * ny {
-            return Err(TerrainError::GridShape { nx, ny, len: heights.len() });
+            return Err(TerrainError::GridShape {
+                nx,
+                ny,
+                len: heights.len(),
+            });
         }
-        let finite = [origin_x, origin_y, dx, dy].iter().chain(heights.iter()).all(|v| v.is_finite());
+        let finite = [origin_x, origin_y, dx, dy]
+            .iter()
+            .chain(heights.iter())
+            .all(|v| v.is_finite());
         if !finite || dx <= 0.0 || dy <= 0.0 {
             return Err(TerrainError::GridValue);
         }
-        Ok(Self { origin_x, origin_y, dx, dy, nx, ny, heights })
+        Ok(Self {
+            origin_x,
+            origin_y,
+            dx,
+            dy,
+            nx,
+            ny,
+            heights,
+        })
     }
 
     fn cell(&self, x: f64, y: f64) -> (usize, usize, f64, f64) {
@@ -125,14 +149,24 @@ impl HeightMap {
     /// Bilinear height at (x, y).
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
         let (ix, iy, u, v) = self.cell(x, y);
-        let (h00, h10, h01, h11) = (self.h(ix, iy), self.h(ix + 1, iy), self.h(ix, iy + 1), self.h(ix + 1, iy + 1));
+        let (h00, h10, h01, h11) = (
+            self.h(ix, iy),
+            self.h(ix + 1, iy),
+            self.h(ix, iy + 1),
+            self.h(ix + 1, iy + 1),
+        );
         h00 * (1.0 - u) * (1.0 - v) + h10 * u * (1.0 - v) + h01 * (1.0 - u) * v + h11 * u * v
     }
 
     /// Unit upward normal of the bilinear patch at (x, y).
     pub fn normal_at(&self, x: f64, y: f64) -> Vector3<f64> {
         let (ix, iy, u, v) = self.cell(x, y);
-        let (h00, h10, h01, h11) = (self.h(ix, iy), self.h(ix + 1, iy), self.h(ix, iy + 1), self.h(ix + 1, iy + 1));
+        let (h00, h10, h01, h11) = (
+            self.h(ix, iy),
+            self.h(ix + 1, iy),
+            self.h(ix, iy + 1),
+            self.h(ix + 1, iy + 1),
+        );
         let dhdx = ((h10 - h00) * (1.0 - v) + (h11 - h01) * v) / self.dx;
         let dhdy = ((h01 - h00) * (1.0 - u) + (h11 - h10) * u) / self.dy;
         Vector3::new(-dhdx, -dhdy, 1.0).normalize()
@@ -156,9 +190,10 @@ impl Terrain {
         match self {
             Terrain::Plane(p) => *p,
             Terrain::PerFoot(ps) => ps.get(foot).or(ps.last()).copied().unwrap_or(LEVEL),
-            Terrain::HeightMap(m) => {
-                Plane { point: Vector3::new(x, y, m.height_at(x, y)), normal: m.normal_at(x, y) }
-            }
+            Terrain::HeightMap(m) => Plane {
+                point: Vector3::new(x, y, m.height_at(x, y)),
+                normal: m.normal_at(x, y),
+            },
         }
     }
 
@@ -178,7 +213,10 @@ impl Terrain {
     /// Checks that a per-foot terrain has one plane per leg.
     pub fn check_legs(&self, legs: usize) -> Result<(), TerrainError> {
         match self {
-            Terrain::PerFoot(ps) if ps.len() != legs => Err(TerrainError::PerFootCount { planes: ps.len(), legs }),
+            Terrain::PerFoot(ps) if ps.len() != legs => Err(TerrainError::PerFootCount {
+                planes: ps.len(),
+                legs,
+            }),
             _ => Ok(()),
         }
     }
@@ -224,8 +262,17 @@ mod tests {
 
     #[test]
     fn bad_terrain_is_refused() {
-        assert_eq!(Plane::new(Vector3::zeros(), Vector3::new(0.0, 0.0, -1.0)), Err(TerrainError::NormalNotUp { nz: -1.0 }));
-        assert!(matches!(HeightMap::new(0.0, 0.0, 1.0, 1.0, 2, 2, vec![0.0; 3]), Err(TerrainError::GridShape { .. })));
-        assert_eq!(HeightMap::new(0.0, 0.0, 0.0, 1.0, 2, 2, vec![0.0; 4]), Err(TerrainError::GridValue));
+        assert_eq!(
+            Plane::new(Vector3::zeros(), Vector3::new(0.0, 0.0, -1.0)),
+            Err(TerrainError::NormalNotUp { nz: -1.0 })
+        );
+        assert!(matches!(
+            HeightMap::new(0.0, 0.0, 1.0, 1.0, 2, 2, vec![0.0; 3]),
+            Err(TerrainError::GridShape { .. })
+        ));
+        assert_eq!(
+            HeightMap::new(0.0, 0.0, 0.0, 1.0, 2, 2, vec![0.0; 4]),
+            Err(TerrainError::GridValue)
+        );
     }
 }

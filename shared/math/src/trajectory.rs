@@ -51,10 +51,19 @@ pub struct Trajectory {
 
 impl Trajectory {
     /// Plans the move of the first `n` legs at speed limit `v_max_mps`.
-    pub fn new(n: usize, start: &LegBuf, end: &LegBuf, v_max_mps: f64, profile: Profile) -> Result<Self, TrajectoryError> {
+    pub fn new(
+        n: usize,
+        start: &LegBuf,
+        end: &LegBuf,
+        v_max_mps: f64,
+        profile: Profile,
+    ) -> Result<Self, TrajectoryError> {
         let n = n.min(MAX_LEGS);
         if !(v_max_mps.is_finite() && v_max_mps > 0.0) {
-            return Err(TrajectoryError::BadLimit { what: "speed", value: v_max_mps });
+            return Err(TrajectoryError::BadLimit {
+                what: "speed",
+                value: v_max_mps,
+            });
         }
         let mut d_max: f64 = 0.0;
         for i in 0..n {
@@ -69,7 +78,10 @@ impl Trajectory {
             Profile::ConstantSpeed => (d_max / v_max_mps, 0.0),
             Profile::Trapezoid { accel_mps2 } => {
                 if !(accel_mps2.is_finite() && accel_mps2 > 0.0) {
-                    return Err(TrajectoryError::BadLimit { what: "acceleration", value: accel_mps2 });
+                    return Err(TrajectoryError::BadLimit {
+                        what: "acceleration",
+                        value: accel_mps2,
+                    });
                 }
                 if d_max >= v_max_mps * v_max_mps / accel_mps2 {
                     let ramp = v_max_mps / accel_mps2;
@@ -80,7 +92,14 @@ impl Trajectory {
                 }
             }
         };
-        Ok(Self { n, start: *start, end: *end, duration_s, profile, ramp_s })
+        Ok(Self {
+            n,
+            start: *start,
+            end: *end,
+            duration_s,
+            profile,
+            ramp_s,
+        })
     }
 
     /// Total duration, seconds.
@@ -152,8 +171,14 @@ mod tests {
 
     #[test]
     fn constant_speed_is_synchronized() {
-        let t = Trajectory::new(3, &buf(&[0.5, 0.5, 0.5]), &buf(&[0.6, 0.3, 0.5]), 0.05, Profile::ConstantSpeed)
-            .unwrap_or_else(|e| panic!("{e}"));
+        let t = Trajectory::new(
+            3,
+            &buf(&[0.5, 0.5, 0.5]),
+            &buf(&[0.6, 0.3, 0.5]),
+            0.05,
+            Profile::ConstantSpeed,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         assert!((t.duration_s() - 4.0).abs() < 1e-12);
         let mut out = [0.0; MAX_LEGS];
         t.setpoints_at(1.0, &mut out);
@@ -170,8 +195,14 @@ mod tests {
     fn trapezoid_respects_limits_and_stays_synchronized() {
         let (v, a) = (0.05, 0.1);
         for d in [0.2, 0.01] {
-            let t = Trajectory::new(2, &buf(&[0.5, 0.5]), &buf(&[0.5 + d, 0.5 - d / 2.0]), v, Profile::Trapezoid { accel_mps2: a })
-                .unwrap_or_else(|e| panic!("{e}"));
+            let t = Trajectory::new(
+                2,
+                &buf(&[0.5, 0.5]),
+                &buf(&[0.5 + d, 0.5 - d / 2.0]),
+                v,
+                Profile::Trapezoid { accel_mps2: a },
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
             let dt = 1e-3;
             let (mut prev, mut prev_v) = (0.5, 0.0);
             let mut k = 0.0;
@@ -180,7 +211,10 @@ mod tests {
                 t.setpoints_at(k * dt, &mut out);
                 let vel = (out[0] - prev) / dt;
                 assert!(vel <= v * (1.0 + 1e-6) + 1e-9, "speed {vel}");
-                assert!(((vel - prev_v) / dt).abs() <= a * 1.01 + 1e-6 || k < 2.0, "accel");
+                assert!(
+                    ((vel - prev_v) / dt).abs() <= a * 1.01 + 1e-6 || k < 2.0,
+                    "accel"
+                );
                 // Synchronized: leg 1 is always at -1/2 of leg 0's progress.
                 assert!(((out[1] - 0.5) + (out[0] - 0.5) / 2.0).abs() < 1e-12);
                 prev = out[0];
@@ -194,10 +228,24 @@ mod tests {
     #[test]
     fn bad_limits_are_errors() {
         let b = buf(&[0.5]);
-        assert!(matches!(Trajectory::new(1, &b, &b, 0.0, Profile::ConstantSpeed), Err(TrajectoryError::BadLimit { what: "speed", .. })));
         assert!(matches!(
-            Trajectory::new(1, &b, &b, 1.0, Profile::Trapezoid { accel_mps2: f64::NAN }),
-            Err(TrajectoryError::BadLimit { what: "acceleration", .. })
+            Trajectory::new(1, &b, &b, 0.0, Profile::ConstantSpeed),
+            Err(TrajectoryError::BadLimit { what: "speed", .. })
+        ));
+        assert!(matches!(
+            Trajectory::new(
+                1,
+                &b,
+                &b,
+                1.0,
+                Profile::Trapezoid {
+                    accel_mps2: f64::NAN
+                }
+            ),
+            Err(TrajectoryError::BadLimit {
+                what: "acceleration",
+                ..
+            })
         ));
     }
 }

@@ -6,7 +6,10 @@ use minslip_math::geometry::Leg;
 use minslip_math::nonslip::Strategy;
 use minslip_math::slopes::SlopeContext;
 use minslip_math::terrain::{LEVEL, Plane};
-use minslip_math::{Attitude, Geometry, MAX_LEGS, Method, SlopeSource, SolverConfig, Stance, Terrain, rotation, solve};
+use minslip_math::{
+    Attitude, Geometry, MAX_LEGS, Method, SlopeSource, SolverConfig, Stance, Terrain, rotation,
+    solve,
+};
 use nalgebra::Vector3;
 use proptest::prelude::*;
 
@@ -14,7 +17,13 @@ fn geometry(hips: &[(f64, f64)]) -> Geometry {
     let legs = hips
         .iter()
         .enumerate()
-        .map(|(i, &(x, y))| Leg { name: format!("leg{i}"), x_m: x, y_m: y, l_min_m: 0.02, l_max_m: 6.0 })
+        .map(|(i, &(x, y))| Leg {
+            name: format!("leg{i}"),
+            x_m: x,
+            y_m: y,
+            l_min_m: 0.02,
+            l_max_m: 6.0,
+        })
         .collect();
     Geometry::new(legs).unwrap_or_else(|e| panic!("{e}"))
 }
@@ -26,15 +35,31 @@ fn lengths_on_plane(g: &Geometry, a: Attitude, plane: &Plane, l0: f64) -> Vec<f6
     let n = plane.normal;
     let down = (r * Vector3::z()).dot(&n);
     let c = (r * g.hip(0)).dot(&n) - l0 * down;
-    (0..g.len()).map(|i| ((r * g.hip(i)).dot(&n) - c) / down).collect()
+    (0..g.len())
+        .map(|i| ((r * g.hip(i)).dot(&n) - c) / down)
+        .collect()
 }
 
 fn ctx<'a>(source: SlopeSource, terrain: Option<&'a Terrain>) -> SlopeContext<'a> {
-    SlopeContext { source, terrain, body_position_m: Vector3::zeros(), degenerate_tol_m: 1e-3 }
+    SlopeContext {
+        source,
+        terrain,
+        body_position_m: Vector3::zeros(),
+        degenerate_tol_m: 1e-3,
+    }
 }
 
-fn targets(g: &Geometry, st: &Stance, to: Attitude, cfg: &SolverConfig, c: &SlopeContext<'_>, j: usize) -> Option<Vec<f64>> {
-    solve(g, st, to, cfg, c, Some(j)).ok().map(|p| p.target_m[..st.n].to_vec())
+fn targets(
+    g: &Geometry,
+    st: &Stance,
+    to: Attitude,
+    cfg: &SolverConfig,
+    c: &SlopeContext<'_>,
+    j: usize,
+) -> Option<Vec<f64>> {
+    solve(g, st, to, cfg, c, Some(j))
+        .ok()
+        .map(|p| p.target_m[..st.n].to_vec())
 }
 
 fn close(a: &[f64], b: &[f64], tol: f64) -> bool {
@@ -179,22 +204,50 @@ fn degenerate_equal_hip_y_gives_finite_sensible_lengths() {
     let g = geometry(&[(0.5, 0.0), (-0.5, 0.0), (0.0, 0.6)]);
     let st = Stance::uniform(&[1.0, 1.0, 1.0], Attitude::default());
     for method in Method::ALL {
-        let cfg = SolverConfig { method, ..SolverConfig::default() };
-        let p = solve(&g, &st, Attitude::from_deg(8.0, 0.0), &cfg, &ctx(SlopeSource::FootPositions, None), Some(0));
+        let cfg = SolverConfig {
+            method,
+            ..SolverConfig::default()
+        };
+        let p = solve(
+            &g,
+            &st,
+            Attitude::from_deg(8.0, 0.0),
+            &cfg,
+            &ctx(SlopeSource::FootPositions, None),
+            Some(0),
+        );
         let p = p.unwrap_or_else(|e| panic!("{}: {e}", method.as_str()));
         assert!(p.target_m[..3].iter().all(|l| l.is_finite()));
         // The two equal-y legs keep equal lengths; the left leg extends by about y tan(8 deg).
-        assert!((p.target_m[0] - p.target_m[1]).abs() < 1e-12, "{}", method.as_str());
+        assert!(
+            (p.target_m[0] - p.target_m[1]).abs() < 1e-12,
+            "{}",
+            method.as_str()
+        );
         let d = p.target_m[2] - p.target_m[0];
-        assert!((d - 0.6 * 8f64.to_radians().tan()).abs() < 0.6 * 0.02, "{}: {d}", method.as_str());
+        assert!(
+            (d - 0.6 * 8f64.to_radians().tan()).abs() < 0.6 * 0.02,
+            "{}: {d}",
+            method.as_str()
+        );
     }
     // A two-leg walker whose hips share y, asked to pitch: both legs stay equal, finite.
     let g = geometry(&[(0.5, 0.0), (-0.5, 0.0)]);
     let st = Stance::uniform(&[1.0, 1.0], Attitude::default());
     for method in Method::ALL {
-        let cfg = SolverConfig { method, ..SolverConfig::default() };
-        let p = solve(&g, &st, Attitude::from_deg(10.0, 0.0), &cfg, &ctx(SlopeSource::FootPositions, None), Some(0))
-            .unwrap_or_else(|e| panic!("{}: {e}", method.as_str()));
+        let cfg = SolverConfig {
+            method,
+            ..SolverConfig::default()
+        };
+        let p = solve(
+            &g,
+            &st,
+            Attitude::from_deg(10.0, 0.0),
+            &cfg,
+            &ctx(SlopeSource::FootPositions, None),
+            Some(0),
+        )
+        .unwrap_or_else(|e| panic!("{}: {e}", method.as_str()));
         assert!((p.target_m[0] - p.target_m[1]).abs() < 1e-12 && p.target_m[0].is_finite());
     }
 }

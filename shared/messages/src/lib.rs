@@ -57,13 +57,25 @@ pub struct Stamps {
 }
 
 /// The hops of the loop, in order: (topic name, sender's publish stamp, receiver's stamp).
-pub const HOPS: [&str; 5] = ["raw_frame", "sensor_sample", "foot_estimate", "leg_targets", "setpoints"];
+pub const HOPS: [&str; 5] = [
+    "raw_frame",
+    "sensor_sample",
+    "foot_estimate",
+    "leg_targets",
+    "setpoints",
+];
 
 impl Stamps {
     /// Latency of each hop in ns, given the emulator's receive time of the setpoints; `None`
     /// where a stamp is missing or out of order.
     pub fn hops(&self, emulator_recv_ns: u64) -> [Option<u64>; 5] {
-        let d = |from: u64, to: u64| if from > 0 && to >= from { Some(to - from) } else { None };
+        let d = |from: u64, to: u64| {
+            if from > 0 && to >= from {
+                Some(to - from)
+            } else {
+                None
+            }
+        };
         [
             d(self.emulator_pub_ns, self.ingest_recv_ns),
             d(self.ingest_pub_ns, self.estimator_recv_ns),
@@ -344,7 +356,14 @@ pub mod setpoints {
 
     impl Default for Setpoints {
         fn default() -> Self {
-            Self { seq: 0, stamps: Stamps::default(), n_legs: 0, valid: 0, _pad: [0; 3], length_m: [0.0; MAX_LEGS] }
+            Self {
+                seq: 0,
+                stamps: Stamps::default(),
+                n_legs: 0,
+                valid: 0,
+                _pad: [0; 3],
+                length_m: [0.0; MAX_LEGS],
+            }
         }
     }
 
@@ -471,7 +490,10 @@ mod tests {
             trajectory_recv_ns: 190,
             trajectory_pub_ns: 191,
         };
-        assert_eq!(s.hops(211), [Some(20), Some(15), Some(18), Some(15), Some(20)]);
+        assert_eq!(
+            s.hops(211),
+            [Some(20), Some(15), Some(18), Some(15), Some(20)]
+        );
         let mut broken = s;
         broken.ingest_recv_ns = 0;
         assert_eq!(broken.hops(211)[0], None);

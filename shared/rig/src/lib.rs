@@ -12,7 +12,9 @@ pub mod scenario;
 use minslip_math::geometry::Leg;
 use minslip_math::nonslip::Traction;
 use minslip_math::terrain::{HeightMap, Plane};
-use minslip_math::{Attitude, Geometry, Method, SlopeSource, SolverConfig, Strategy, Terrain, rotation};
+use minslip_math::{
+    Attitude, Geometry, Method, SlopeSource, SolverConfig, Strategy, Terrain, rotation,
+};
 use nalgebra::Vector3;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
@@ -22,10 +24,26 @@ pub const MAX_RIG_LEGS: usize = 16;
 
 /// The rigs shipped in `rigs/`, embedded: (name, file name, text).
 pub const EMBEDDED: [(&str, &str, &str); 4] = [
-    ("dante", "dante.toml", include_str!("../../../rigs/dante.toml")),
-    ("planar2", "planar2.toml", include_str!("../../../rigs/planar2.toml")),
-    ("planar3-slope", "planar3-slope.toml", include_str!("../../../rigs/planar3-slope.toml")),
-    ("ambler", "ambler.toml", include_str!("../../../rigs/ambler.toml")),
+    (
+        "dante",
+        "dante.toml",
+        include_str!("../../../rigs/dante.toml"),
+    ),
+    (
+        "planar2",
+        "planar2.toml",
+        include_str!("../../../rigs/planar2.toml"),
+    ),
+    (
+        "planar3-slope",
+        "planar3-slope.toml",
+        include_str!("../../../rigs/planar3-slope.toml"),
+    ),
+    (
+        "ambler",
+        "ambler.toml",
+        include_str!("../../../rigs/ambler.toml"),
+    ),
 ];
 
 /// The default rig (Dante-like, mixed slopes).
@@ -215,7 +233,13 @@ impl Sched {
 }
 
 /// The five services of the loop, in data-flow order.
-pub const SERVICES: [&str; 5] = ["actuator-emulator", "sensor-ingest", "foot-estimator", "msza-solver", "trajectory"];
+pub const SERVICES: [&str; 5] = [
+    "actuator-emulator",
+    "sensor-ingest",
+    "foot-estimator",
+    "msza-solver",
+    "trajectory",
+];
 
 /// Placement of one service.
 #[derive(Debug, Clone, PartialEq)]
@@ -286,20 +310,42 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    fn err(&self, key: impl Into<String>, value: impl Display, problem: impl Into<String>) -> RigError {
-        RigError::Invalid { file: self.file.to_path_buf(), key: key.into(), value: value.to_string(), problem: problem.into() }
+    fn err(
+        &self,
+        key: impl Into<String>,
+        value: impl Display,
+        problem: impl Into<String>,
+    ) -> RigError {
+        RigError::Invalid {
+            file: self.file.to_path_buf(),
+            key: key.into(),
+            value: value.to_string(),
+            problem: problem.into(),
+        }
     }
 
     fn finite(&self, key: &str, v: f64) -> Result<f64, RigError> {
-        if v.is_finite() { Ok(v) } else { Err(self.err(key, v, "must be a finite number")) }
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(self.err(key, v, "must be a finite number"))
+        }
     }
 
     fn positive(&self, key: &str, v: f64) -> Result<f64, RigError> {
-        if v.is_finite() && v > 0.0 { Ok(v) } else { Err(self.err(key, v, "must be a finite number > 0")) }
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, v, "must be a finite number > 0"))
+        }
     }
 
     fn non_negative(&self, key: &str, v: f64) -> Result<f64, RigError> {
-        if v.is_finite() && v >= 0.0 { Ok(v) } else { Err(self.err(key, v, "must be a finite number >= 0")) }
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(key, v, "must be a finite number >= 0"))
+        }
     }
 
     fn vec3(&self, key: &str, v: [f64; 3]) -> Result<Vector3<f64>, RigError> {
@@ -313,7 +359,11 @@ impl Ctx<'_> {
         if deg.is_finite() && deg.abs() < limit {
             Ok(deg.to_radians())
         } else {
-            Err(self.err(key, deg, format!("must be a finite angle with |angle| < {limit} deg")))
+            Err(self.err(
+                key,
+                deg,
+                format!("must be a finite angle with |angle| < {limit} deg"),
+            ))
         }
     }
 }
@@ -322,12 +372,19 @@ fn plane(c: &Ctx<'_>, key: &str, p: &raw::RawPlane) -> Result<Plane, RigError> {
     let point = c.vec3(&format!("{key}.point_m"), p.point_m)?;
     let ps = c.angle(&format!("{key}.pitch_slope_deg"), p.pitch_slope_deg, 80.0)?;
     let rs = c.angle(&format!("{key}.roll_slope_deg"), p.roll_slope_deg, 80.0)?;
-    Plane::from_slopes(point, ps, rs).map_err(|e| c.err(key, format!("{:?}", p.point_m), e.to_string()))
+    Plane::from_slopes(point, ps, rs)
+        .map_err(|e| c.err(key, format!("{:?}", p.point_m), e.to_string()))
 }
 
 fn read_csv(c: &Ctx<'_>, key: &str, name: &str) -> Result<Vec<f64>, RigError> {
     let path = c.file.parent().unwrap_or(Path::new(".")).join(name);
-    let text = std::fs::read_to_string(&path).map_err(|e| c.err(key, format!("\"{name}\""), format!("cannot read {}: {e}", path.display())))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        c.err(
+            key,
+            format!("\"{name}\""),
+            format!("cannot read {}: {e}", path.display()),
+        )
+    })?;
     let mut out = Vec::new();
     for (ln, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -336,10 +393,29 @@ fn read_csv(c: &Ctx<'_>, key: &str, name: &str) -> Result<Vec<f64>, RigError> {
         }
         for (col, cell) in line.split(',').enumerate() {
             let v: f64 = cell.trim().parse().map_err(|_| {
-                c.err(key, format!("\"{name}\""), format!("{}:{}:{}: '{}' is not a number", path.display(), ln + 1, col + 1, cell.trim()))
+                c.err(
+                    key,
+                    format!("\"{name}\""),
+                    format!(
+                        "{}:{}:{}: '{}' is not a number",
+                        path.display(),
+                        ln + 1,
+                        col + 1,
+                        cell.trim()
+                    ),
+                )
             })?;
             if !v.is_finite() {
-                return Err(c.err(key, format!("\"{name}\""), format!("{}:{}:{}: height {v} is not finite", path.display(), ln + 1, col + 1)));
+                return Err(c.err(
+                    key,
+                    format!("\"{name}\""),
+                    format!(
+                        "{}:{}:{}: height {v} is not finite",
+                        path.display(),
+                        ln + 1,
+                        col + 1
+                    ),
+                ));
             }
             out.push(v);
         }
@@ -352,9 +428,18 @@ fn terrain(c: &Ctx<'_>, t: &raw::RawTerrain, legs: usize) -> Result<Terrain, Rig
         raw::RawTerrain::Plane(p) => Terrain::Plane(plane(c, "terrain", p)?),
         raw::RawTerrain::PerFoot { feet } => {
             if feet.len() != legs {
-                return Err(c.err("terrain.feet", format!("{} planes", feet.len()), format!("needs one plane per leg ({legs})")));
+                return Err(c.err(
+                    "terrain.feet",
+                    format!("{} planes", feet.len()),
+                    format!("needs one plane per leg ({legs})"),
+                ));
             }
-            Terrain::PerFoot(feet.iter().enumerate().map(|(i, p)| plane(c, &format!("terrain.feet[{i}]"), p)).collect::<Result<_, _>>()?)
+            Terrain::PerFoot(
+                feet.iter()
+                    .enumerate()
+                    .map(|(i, p)| plane(c, &format!("terrain.feet[{i}]"), p))
+                    .collect::<Result<_, _>>()?,
+            )
         }
         raw::RawTerrain::HeightMap(m) => {
             let heights = match (&m.heights_m, &m.csv) {
@@ -365,15 +450,35 @@ fn terrain(c: &Ctx<'_>, t: &raw::RawTerrain, legs: usize) -> Result<Terrain, Rig
                     h.clone()
                 }
                 (None, Some(name)) => read_csv(c, "terrain.csv", name)?,
-                _ => return Err(c.err("terrain", "height-map", "give exactly one of heights_m and csv")),
+                _ => {
+                    return Err(c.err(
+                        "terrain",
+                        "height-map",
+                        "give exactly one of heights_m and csv",
+                    ));
+                }
             };
             c.positive("terrain.spacing_m[0]", m.spacing_m[0])?;
             c.positive("terrain.spacing_m[1]", m.spacing_m[1])?;
             c.finite("terrain.origin_m[0]", m.origin_m[0])?;
             c.finite("terrain.origin_m[1]", m.origin_m[1])?;
             let len = heights.len();
-            let hm = HeightMap::new(m.origin_m[0], m.origin_m[1], m.spacing_m[0], m.spacing_m[1], m.nx, m.ny, heights)
-                .map_err(|e| c.err("terrain.nx * terrain.ny", format!("{} * {} ({len} heights)", m.nx, m.ny), e.to_string()))?;
+            let hm = HeightMap::new(
+                m.origin_m[0],
+                m.origin_m[1],
+                m.spacing_m[0],
+                m.spacing_m[1],
+                m.nx,
+                m.ny,
+                heights,
+            )
+            .map_err(|e| {
+                c.err(
+                    "terrain.nx * terrain.ny",
+                    format!("{} * {} ({len} heights)", m.nx, m.ny),
+                    e.to_string(),
+                )
+            })?;
             Terrain::HeightMap(hm)
         }
     })
@@ -415,7 +520,10 @@ impl Rig {
                 let stem = stem.strip_prefix("rigs/").unwrap_or(stem);
                 match EMBEDDED.iter().find(|(n, _, _)| *n == stem) {
                     Some((_, file, text)) => Self::parse(text, &Path::new("<embedded>").join(file)),
-                    None => Err(RigError::Read { file: path.to_path_buf(), source: e }),
+                    None => Err(RigError::Read {
+                        file: path.to_path_buf(),
+                        source: e,
+                    }),
                 }
             }
         }
@@ -433,17 +541,26 @@ impl Rig {
 
     /// Parses and checks rig text; `file` names it in errors.
     pub fn parse(text: &str, file: &Path) -> Result<Self, RigError> {
-        let raw: raw::RawRig =
-            toml::from_str(text).map_err(|e| RigError::Parse { file: file.to_path_buf(), message: e.to_string().trim_end().replace('\n', " | ") })?;
+        let raw: raw::RawRig = toml::from_str(text).map_err(|e| RigError::Parse {
+            file: file.to_path_buf(),
+            message: e.to_string().trim_end().replace('\n', " | "),
+        })?;
         let c = Ctx { file };
         if raw.name.trim().is_empty() {
             return Err(c.err("name", "\"\"", "must not be empty"));
         }
         let n = raw.legs.len();
         if n == 0 || n > MAX_RIG_LEGS {
-            return Err(c.err("legs", format!("{n} legs"), format!("a rig needs 1 to {MAX_RIG_LEGS} legs")));
+            return Err(c.err(
+                "legs",
+                format!("{n} legs"),
+                format!("a rig needs 1 to {MAX_RIG_LEGS} legs"),
+            ));
         }
-        let body = Body { mass_kg: c.positive("body.mass_kg", raw.body.mass_kg)?, cog_m: c.vec3("body.cog_m", raw.body.cog_m)? };
+        let body = Body {
+            mass_kg: c.positive("body.mass_kg", raw.body.mass_kg)?,
+            cog_m: c.vec3("body.cog_m", raw.body.cog_m)?,
+        };
         let mut legs = Vec::with_capacity(n);
         let mut mu = Vec::with_capacity(n);
         let mut vmax = Vec::with_capacity(n);
@@ -455,7 +572,11 @@ impl Rig {
                 return Err(c.err(k("name"), "\"\"", "must not be empty"));
             }
             if let Some(j) = raw.legs[..i].iter().position(|o| o.name == l.name) {
-                return Err(c.err(k("name"), format!("\"{}\"", l.name), format!("duplicate leg name (also legs[{j}].name)")));
+                return Err(c.err(
+                    k("name"),
+                    format!("\"{}\"", l.name),
+                    format!("duplicate leg name (also legs[{j}].name)"),
+                ));
             }
             let x = c.finite(&format!("{}[0]", k("hip_m")), l.hip_m[0])?;
             let y = c.finite(&format!("{}[1]", k("hip_m")), l.hip_m[1])?;
@@ -463,12 +584,20 @@ impl Rig {
             c.positive(&format!("{}[0]", k("stroke_m")), lo)?;
             c.positive(&format!("{}[1]", k("stroke_m")), hi)?;
             if lo >= hi {
-                return Err(c.err(k("stroke_m"), format!("[{lo}, {hi}]"), "stroke min must be less than stroke max"));
+                return Err(c.err(
+                    k("stroke_m"),
+                    format!("[{lo}, {hi}]"),
+                    "stroke min must be less than stroke max",
+                ));
             }
             if let Some(len) = l.initial_length_m {
                 c.positive(&k("initial_length_m"), len)?;
                 if len < lo || len > hi {
-                    return Err(c.err(k("initial_length_m"), len, format!("outside the leg's stroke [{lo}, {hi}]")));
+                    return Err(c.err(
+                        k("initial_length_m"),
+                        len,
+                        format!("outside the leg's stroke [{lo}, {hi}]"),
+                    ));
                 }
             }
             mu.push(match l.mu {
@@ -479,9 +608,16 @@ impl Rig {
                 Some(v) => c.positive(&k("v_max_mps"), v)?,
                 None => act_v,
             });
-            legs.push(Leg { name: l.name.clone(), x_m: x, y_m: y, l_min_m: lo, l_max_m: hi });
+            legs.push(Leg {
+                name: l.name.clone(),
+                x_m: x,
+                y_m: y,
+                l_min_m: lo,
+                l_max_m: hi,
+            });
         }
-        let geometry = Geometry::new(legs).map_err(|e| c.err("legs", format!("{n} legs"), e.to_string()))?;
+        let geometry =
+            Geometry::new(legs).map_err(|e| c.err("legs", format!("{n} legs"), e.to_string()))?;
         let terrain = terrain(&c, &raw.terrain, n)?;
 
         let attitude = Attitude {
@@ -493,15 +629,33 @@ impl Rig {
         let given: Vec<Option<f64>> = raw.legs.iter().map(|l| l.initial_length_m).collect();
         let (lengths_m, body_position_m) = if given.iter().all(Option::is_some) {
             if raw.initial.body_height_m.is_some() {
-                return Err(c.err("initial.body_height_m", raw.initial.body_height_m.unwrap_or_default(), "give either body_height_m or every legs[].initial_length_m, not both"));
+                return Err(c.err(
+                    "initial.body_height_m",
+                    raw.initial.body_height_m.unwrap_or_default(),
+                    "give either body_height_m or every legs[].initial_length_m, not both",
+                ));
             }
             let ls: Vec<f64> = given.iter().map(|v| v.unwrap_or_default()).collect();
             // Body height from the mean of the heights each leg would need.
-            let z = (0..n).map(|i| ls[i] + terrain.height_at(i, bx + geometry.legs()[i].x_m, by + geometry.legs()[i].y_m)).sum::<f64>() / n as f64;
+            let z = (0..n)
+                .map(|i| {
+                    ls[i]
+                        + terrain.height_at(
+                            i,
+                            bx + geometry.legs()[i].x_m,
+                            by + geometry.legs()[i].y_m,
+                        )
+                })
+                .sum::<f64>()
+                / n as f64;
             (ls, Vector3::new(bx, by, z))
         } else if given.iter().any(Option::is_some) {
             let i = given.iter().position(Option::is_none).unwrap_or(0);
-            return Err(c.err(format!("legs[{i}].initial_length_m"), "(missing)", "give initial_length_m for every leg or for none"));
+            return Err(c.err(
+                format!("legs[{i}].initial_length_m"),
+                "(missing)",
+                "give initial_length_m for every leg or for none",
+            ));
         } else {
             let ground = terrain.height_at(0, bx, by);
             let h = match raw.initial.body_height_m {
@@ -509,7 +663,9 @@ impl Rig {
                 None => ground + geometry.mid_stroke_m(),
             };
             let p = Vector3::new(bx, by, h);
-            let ls: Vec<f64> = (0..n).map(|i| touching_length(&geometry, &terrain, i, p, attitude)).collect();
+            let ls: Vec<f64> = (0..n)
+                .map(|i| touching_length(&geometry, &terrain, i, p, attitude))
+                .collect();
             for (i, (l, leg)) in ls.iter().zip(geometry.legs()).enumerate() {
                 if !(l.is_finite() && *l >= leg.l_min_m && *l <= leg.l_max_m) {
                     return Err(c.err("initial.body_height_m", h, format!("leg {i} ({}) would need length {l:.4} m to touch the terrain, outside its stroke [{}, {}]", leg.name, leg.l_min_m, leg.l_max_m)));
@@ -519,12 +675,24 @@ impl Rig {
         };
 
         let contact = Contact {
-            normal_stiffness_n_per_m: c.positive("contact.normal_stiffness_n_per_m", raw.contact.normal_stiffness_n_per_m)?,
-            tangential_stiffness_n_per_m: c.positive("contact.tangential_stiffness_n_per_m", raw.contact.tangential_stiffness_n_per_m)?,
+            normal_stiffness_n_per_m: c.positive(
+                "contact.normal_stiffness_n_per_m",
+                raw.contact.normal_stiffness_n_per_m,
+            )?,
+            tangential_stiffness_n_per_m: c.positive(
+                "contact.tangential_stiffness_n_per_m",
+                raw.contact.tangential_stiffness_n_per_m,
+            )?,
             mu,
-            contact_threshold_n: c.non_negative("contact.contact_threshold_n", raw.contact.contact_threshold_n)?,
+            contact_threshold_n: c.non_negative(
+                "contact.contact_threshold_n",
+                raw.contact.contact_threshold_n,
+            )?,
             slip_regularization: {
-                let b = c.non_negative("contact.slip_regularization", raw.contact.slip_regularization)?;
+                let b = c.non_negative(
+                    "contact.slip_regularization",
+                    raw.contact.slip_regularization,
+                )?;
                 if b >= 0.5 {
                     return Err(c.err("contact.slip_regularization", b, "must be below 0.5"));
                 }
@@ -546,16 +714,35 @@ impl Rig {
             length_quantum_m: c.non_negative("sensors.length_quantum_m", s.length_quantum_m)?,
             force_noise_n: c.non_negative("sensors.force_noise_n", s.force_noise_n)?,
             force_quantum_n: c.non_negative("sensors.force_quantum_n", s.force_quantum_n)?,
-            attitude_noise_rad: c.non_negative("sensors.attitude_noise_deg", s.attitude_noise_deg)?.to_radians(),
-            attitude_quantum_rad: c.non_negative("sensors.attitude_quantum_deg", s.attitude_quantum_deg)?.to_radians(),
+            attitude_noise_rad: c
+                .non_negative("sensors.attitude_noise_deg", s.attitude_noise_deg)?
+                .to_radians(),
+            attitude_quantum_rad: c
+                .non_negative("sensors.attitude_quantum_deg", s.attitude_quantum_deg)?
+                .to_radians(),
         };
         let sv = &raw.solver;
-        let method = Method::parse(&sv.method).ok_or_else(|| c.err("solver.method", format!("\"{}\"", sv.method), "expected one of sza, iaza, msza, msza-exact"))?;
-        let strategy = Strategy::parse(&sv.strategy).ok_or_else(|| {
-            c.err("solver.strategy", format!("\"{}\"", sv.strategy), "expected one of closest-to-mean, max-force-trimmed, max-traction, tilt-axis")
+        let method = Method::parse(&sv.method).ok_or_else(|| {
+            c.err(
+                "solver.method",
+                format!("\"{}\"", sv.method),
+                "expected one of sza, iaza, msza, msza-exact",
+            )
         })?;
-        let slope_source = SlopeSource::parse(&sv.slopes)
-            .ok_or_else(|| c.err("solver.slopes", format!("\"{}\"", sv.slopes), "expected one of foot-positions, terrain-map, least-squares"))?;
+        let strategy = Strategy::parse(&sv.strategy).ok_or_else(|| {
+            c.err(
+                "solver.strategy",
+                format!("\"{}\"", sv.strategy),
+                "expected one of closest-to-mean, max-force-trimmed, max-traction, tilt-axis",
+            )
+        })?;
+        let slope_source = SlopeSource::parse(&sv.slopes).ok_or_else(|| {
+            c.err(
+                "solver.slopes",
+                format!("\"{}\"", sv.slopes),
+                "expected one of foot-positions, terrain-map, least-squares",
+            )
+        })?;
         if let Some(l) = sv.nominal_length_m {
             c.positive("solver.nominal_length_m", l)?;
         }
@@ -565,7 +752,8 @@ impl Rig {
                 strategy,
                 traction: Traction {
                     mu: c.non_negative("solver.traction_mu", sv.traction_mu)?,
-                    slope_coeff: c.non_negative("solver.traction_slope_coeff", sv.traction_slope_coeff)?,
+                    slope_coeff: c
+                        .non_negative("solver.traction_slope_coeff", sv.traction_slope_coeff)?,
                 },
                 slope_source,
                 degenerate_tol_m: c.positive("solver.degenerate_tol_m", sv.degenerate_tol_m)?,
@@ -575,13 +763,21 @@ impl Rig {
                 Some(v) => Some(c.positive("solver.max_slip_m", v)?),
                 None => None,
             },
-            replan_tolerance_rad: c.positive("solver.replan_tolerance_deg", sv.replan_tolerance_deg)?.to_radians(),
+            replan_tolerance_rad: c
+                .positive("solver.replan_tolerance_deg", sv.replan_tolerance_deg)?
+                .to_radians(),
         };
         let planar = match raw.emulator.planar.as_deref() {
             None => None,
             Some("yz") => Some(PlanarMode::Yz),
             Some("xz") => Some(PlanarMode::Xz),
-            Some(o) => return Err(c.err("emulator.planar", format!("\"{o}\""), "expected \"yz\" or \"xz\"")),
+            Some(o) => {
+                return Err(c.err(
+                    "emulator.planar",
+                    format!("\"{o}\""),
+                    "expected \"yz\" or \"xz\"",
+                ));
+            }
         };
         if raw.emulator.max_iterations == 0 {
             return Err(c.err("emulator.max_iterations", 0, "must be at least 1"));
@@ -589,7 +785,8 @@ impl Rig {
         let emulator = Emulator {
             planar,
             max_iterations: raw.emulator.max_iterations,
-            force_tolerance: c.positive("emulator.force_tolerance", raw.emulator.force_tolerance)?,
+            force_tolerance: c
+                .positive("emulator.force_tolerance", raw.emulator.force_tolerance)?,
         };
         let lp = &raw.control_loop;
         let rate_hz = c.positive("loop.rate_hz", lp.rate_hz)?;
@@ -603,9 +800,19 @@ impl Rig {
         let transport = match lp.transport.as_str() {
             "iceoryx2" => Transport::Iceoryx2,
             "uds" => Transport::Uds,
-            o => return Err(c.err("loop.transport", format!("\"{o}\""), "expected \"iceoryx2\" or \"uds\"")),
+            o => {
+                return Err(c.err(
+                    "loop.transport",
+                    format!("\"{o}\""),
+                    "expected \"iceoryx2\" or \"uds\"",
+                ));
+            }
         };
-        let control_loop = Loop { rate_hz, deadline_us, transport, max_sample_age_us: c.positive("loop.max_sample_age_us", lp.max_sample_age_us)?,
+        let control_loop = Loop {
+            rate_hz,
+            deadline_us,
+            transport,
+            max_sample_age_us: c.positive("loop.max_sample_age_us", lp.max_sample_age_us)?,
             force_filter_hz: c.positive("loop.force_filter_hz", lp.force_filter_hz)?,
         };
         let processes = processes(&c, &raw.processes)?;
@@ -615,7 +822,11 @@ impl Rig {
             source: file.to_path_buf(),
             geometry,
             body,
-            initial: Initial { attitude, lengths_m, body_position_m },
+            initial: Initial {
+                attitude,
+                lengths_m,
+                body_position_m,
+            },
             terrain,
             contact,
             actuators,
@@ -637,16 +848,32 @@ impl Rig {
 /// highest. See ARCHITECTURE.md for the measurements behind it.
 fn default_process(name: &'static str) -> Process {
     let priority = if name == "actuator-emulator" { 80 } else { 70 };
-    Process { name, cpus: vec![1], priority }
+    Process {
+        name,
+        cpus: vec![1],
+        priority,
+    }
 }
 
 fn processes(c: &Ctx<'_>, p: &raw::RawProcesses) -> Result<Processes, RigError> {
     let sched = match p.sched.as_deref() {
         None | Some("fifo") => Sched::Fifo,
         Some("other") => Sched::Other,
-        Some(o) => return Err(c.err("processes.sched", format!("\"{o}\""), "expected \"fifo\" or \"other\"")),
+        Some(o) => {
+            return Err(c.err(
+                "processes.sched",
+                format!("\"{o}\""),
+                "expected \"fifo\" or \"other\"",
+            ));
+        }
     };
-    let given = [&p.actuator_emulator, &p.sensor_ingest, &p.foot_estimator, &p.msza_solver, &p.trajectory];
+    let given = [
+        &p.actuator_emulator,
+        &p.sensor_ingest,
+        &p.foot_estimator,
+        &p.msza_solver,
+        &p.trajectory,
+    ];
     let mut list = Vec::new();
     for (name, g) in SERVICES.iter().zip(given) {
         let mut proc_ = default_process(name);
@@ -654,14 +881,22 @@ fn processes(c: &Ctx<'_>, p: &raw::RawProcesses) -> Result<Processes, RigError> 
             if let Some(cpus) = &g.cpus {
                 for cpu in cpus {
                     if *cpu >= 1024 {
-                        return Err(c.err(format!("processes.{name}.cpus"), format!("{cpus:?}"), "CPU numbers must be below 1024"));
+                        return Err(c.err(
+                            format!("processes.{name}.cpus"),
+                            format!("{cpus:?}"),
+                            "CPU numbers must be below 1024",
+                        ));
                     }
                 }
                 proc_.cpus = cpus.clone();
             }
             if let Some(prio) = g.priority {
                 if !(1..=99).contains(&prio) {
-                    return Err(c.err(format!("processes.{name}.priority"), prio, "SCHED_FIFO priority must be 1 to 99"));
+                    return Err(c.err(
+                        format!("processes.{name}.priority"),
+                        prio,
+                        "SCHED_FIFO priority must be 1 to 99",
+                    ));
                 }
                 proc_.priority = prio;
             }

@@ -122,7 +122,13 @@ fn d_thr() -> f64 {
 }
 impl Default for RawContact {
     fn default() -> Self {
-        Self { normal_stiffness_n_per_m: d_kn(), tangential_stiffness_n_per_m: d_kt(), mu: d_mu(), contact_threshold_n: d_thr(), slip_regularization: d_beta() }
+        Self {
+            normal_stiffness_n_per_m: d_kn(),
+            tangential_stiffness_n_per_m: d_kt(),
+            mu: d_mu(),
+            contact_threshold_n: d_thr(),
+            slip_regularization: d_beta(),
+        }
     }
 }
 
@@ -140,7 +146,11 @@ fn d_vmax() -> f64 {
 }
 impl Default for RawActuators {
     fn default() -> Self {
-        Self { v_max_mps: d_vmax(), accel_mps2: None, lag_s: 0.0 }
+        Self {
+            v_max_mps: d_vmax(),
+            accel_mps2: None,
+            lag_s: 0.0,
+        }
     }
 }
 
@@ -250,7 +260,11 @@ fn d_tol() -> f64 {
 }
 impl Default for RawEmulator {
     fn default() -> Self {
-        Self { planar: None, max_iterations: d_iter(), force_tolerance: d_tol() }
+        Self {
+            planar: None,
+            max_iterations: d_iter(),
+            force_tolerance: d_tol(),
+        }
     }
 }
 
@@ -281,7 +295,13 @@ fn d_age() -> f64 {
 }
 impl Default for RawLoop {
     fn default() -> Self {
-        Self { rate_hz: d_rate(), deadline_us: None, transport: d_transport(), max_sample_age_us: d_age(), force_filter_hz: d_filter() }
+        Self {
+            rate_hz: d_rate(),
+            deadline_us: None,
+            transport: d_transport(),
+            max_sample_age_us: d_age(),
+            force_filter_hz: d_filter(),
+        }
     }
 }
 

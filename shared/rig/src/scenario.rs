@@ -15,8 +15,16 @@ use std::path::{Path, PathBuf};
 
 /// The scenarios shipped in `rigs/`, embedded: (name, file name, text).
 pub const EMBEDDED: [(&str, &str, &str); 2] = [
-    ("level-then-tilt", "level-then-tilt.scenario.toml", include_str!("../../../rigs/level-then-tilt.scenario.toml")),
-    ("table1", "table1.scenario.toml", include_str!("../../../rigs/table1.scenario.toml")),
+    (
+        "level-then-tilt",
+        "level-then-tilt.scenario.toml",
+        include_str!("../../../rigs/level-then-tilt.scenario.toml"),
+    ),
+    (
+        "table1",
+        "table1.scenario.toml",
+        include_str!("../../../rigs/table1.scenario.toml"),
+    ),
 ];
 
 #[derive(Debug, Deserialize)]
@@ -75,7 +83,10 @@ impl Scenario {
                 let stem = stem.strip_prefix("rigs/").unwrap_or(stem);
                 match EMBEDDED.iter().find(|(n, _, _)| *n == stem) {
                     Some((_, file, text)) => Self::parse(text, &Path::new("<embedded>").join(file)),
-                    None => Err(RigError::Read { file: path.to_path_buf(), source: e }),
+                    None => Err(RigError::Read {
+                        file: path.to_path_buf(),
+                        source: e,
+                    }),
                 }
             }
         }
@@ -88,38 +99,75 @@ impl Scenario {
             description: "level the body".into(),
             source: PathBuf::from("<built-in>"),
             duration_s: None,
-            commands: vec![Command { at_s: 0.5, pitch_rad: 0.0, roll_rad: 0.0 }],
+            commands: vec![Command {
+                at_s: 0.5,
+                pitch_rad: 0.0,
+                roll_rad: 0.0,
+            }],
         }
     }
 
     /// Parses and checks scenario text.
     pub fn parse(text: &str, file: &Path) -> Result<Self, RigError> {
-        let raw: RawScenario =
-            toml::from_str(text).map_err(|e| RigError::Parse { file: file.to_path_buf(), message: e.to_string().trim_end().replace('\n', " | ") })?;
-        let bad = |key: String, value: String, problem: &str| RigError::Invalid { file: file.to_path_buf(), key, value, problem: problem.into() };
+        let raw: RawScenario = toml::from_str(text).map_err(|e| RigError::Parse {
+            file: file.to_path_buf(),
+            message: e.to_string().trim_end().replace('\n', " | "),
+        })?;
+        let bad = |key: String, value: String, problem: &str| RigError::Invalid {
+            file: file.to_path_buf(),
+            key,
+            value,
+            problem: problem.into(),
+        };
         if let Some(d) = raw.duration_s
             && !(d.is_finite() && d > 0.0)
         {
-            return Err(bad("duration_s".into(), d.to_string(), "must be a finite number > 0"));
+            return Err(bad(
+                "duration_s".into(),
+                d.to_string(),
+                "must be a finite number > 0",
+            ));
         }
         let mut commands = Vec::with_capacity(raw.commands.len());
         let mut last = f64::NEG_INFINITY;
         for (i, c) in raw.commands.iter().enumerate() {
             if !(c.at_s.is_finite() && c.at_s >= 0.0) {
-                return Err(bad(format!("commands[{i}].at_s"), c.at_s.to_string(), "must be a finite number >= 0"));
+                return Err(bad(
+                    format!("commands[{i}].at_s"),
+                    c.at_s.to_string(),
+                    "must be a finite number >= 0",
+                ));
             }
             if c.at_s < last {
-                return Err(bad(format!("commands[{i}].at_s"), c.at_s.to_string(), "commands must be in time order"));
+                return Err(bad(
+                    format!("commands[{i}].at_s"),
+                    c.at_s.to_string(),
+                    "commands must be in time order",
+                ));
             }
             last = c.at_s;
             for (k, v) in [("pitch_deg", c.pitch_deg), ("roll_deg", c.roll_deg)] {
                 if !(v.is_finite() && v.abs() < 60.0) {
-                    return Err(bad(format!("commands[{i}].{k}"), v.to_string(), "must be a finite angle with |angle| < 60 deg"));
+                    return Err(bad(
+                        format!("commands[{i}].{k}"),
+                        v.to_string(),
+                        "must be a finite angle with |angle| < 60 deg",
+                    ));
                 }
             }
-            commands.push(Command { at_s: c.at_s, pitch_rad: c.pitch_deg.to_radians(), roll_rad: c.roll_deg.to_radians() });
+            commands.push(Command {
+                at_s: c.at_s,
+                pitch_rad: c.pitch_deg.to_radians(),
+                roll_rad: c.roll_deg.to_radians(),
+            });
         }
-        Ok(Scenario { name: raw.name, description: raw.description, source: file.to_path_buf(), duration_s: raw.duration_s, commands })
+        Ok(Scenario {
+            name: raw.name,
+            description: raw.description,
+            source: file.to_path_buf(),
+            duration_s: raw.duration_s,
+            commands,
+        })
     }
 
     /// The command in force at time `t_s` (index into `commands`), if any.

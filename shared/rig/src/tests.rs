@@ -44,7 +44,8 @@ fn computed_initial_lengths_touch_the_terrain() {
     let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
     let r = rotation(rig.initial.attitude);
     for i in 0..rig.legs() {
-        let foot = rig.initial.body_position_m + r * (rig.geometry.hip(i) - Vector3::z() * rig.initial.lengths_m[i]);
+        let foot = rig.initial.body_position_m
+            + r * (rig.geometry.hip(i) - Vector3::z() * rig.initial.lengths_m[i]);
         let h = rig.terrain.height_at(i, foot.x, foot.y);
         assert!((foot.z - h).abs() < 1e-9, "leg {i}: {} vs {h}", foot.z);
     }
@@ -59,13 +60,22 @@ fn defaults_apply() {
     assert_eq!(rig.contact.mu, vec![0.6; 3]);
     assert_eq!(rig.processes.list.len(), 5);
     // Body height defaults to ground + mid-stroke: every leg at 0.6.
-    assert!(rig.initial.lengths_m.iter().all(|l| (l - 0.6).abs() < 1e-12));
+    assert!(
+        rig.initial
+            .lengths_m
+            .iter()
+            .all(|l| (l - 0.6).abs() < 1e-12)
+    );
 }
 
 /// Applies `edit` (a (from, to) text substitution, or an appended snippet) to GOOD and
 /// checks the error message contains every `want` fragment.
 fn check(name: &str, from: &str, to: &str, want: &[&str]) {
-    let text = if from.is_empty() { format!("{GOOD}{to}") } else { GOOD.replacen(from, to, 1) };
+    let text = if from.is_empty() {
+        format!("{GOOD}{to}")
+    } else {
+        GOOD.replacen(from, to, 1)
+    };
     assert_ne!(text, GOOD, "{name}: edit did nothing");
     let msg = match Rig::parse(&text, Path::new("rigs/bad.toml")) {
         Ok(_) => panic!("{name}: accepted"),
@@ -80,43 +90,228 @@ fn check(name: &str, from: &str, to: &str, want: &[&str]) {
 #[test]
 fn malformed_rigs_name_file_key_and_value() {
     let cases: &[(&str, &str, &str, &[&str])] = &[
-        ("negative length", "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"", "stroke_m = [-0.2, 1.0]\n[[legs]]\nname = \"b\"", &["legs[0].stroke_m[0] = -0.2", "> 0"]),
-        ("stroke min >= max", "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"", "stroke_m = [1.0, 1.0]\n[[legs]]\nname = \"b\"", &["legs[0].stroke_m = [1, 1]", "less than"]),
-        ("duplicate leg names", "name = \"b\"", "name = \"a\"", &["legs[1].name = \"a\"", "duplicate", "legs[0].name"]),
-        ("unknown key", "mass_kg = 10.0", "mass_kg = 10.0\ncolour = \"red\"", &["unknown field `colour`"]),
-        ("unknown top table", "", "\n[wheels]\ncount = 4\n", &["unknown field `wheels`"]),
-        ("NaN mass", "mass_kg = 10.0", "mass_kg = nan", &["body.mass_kg = NaN", "finite"]),
-        ("NaN hip", "hip_m = [0.5, 0.5]", "hip_m = [0.5, nan]", &["legs[0].hip_m[1] = NaN"]),
-        ("infinite stroke", "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"", "stroke_m = [0.2, inf]\n[[legs]]\nname = \"b\"", &["legs[0].stroke_m[1] = inf"]),
-        ("zero mass", "mass_kg = 10.0", "mass_kg = 0.0", &["body.mass_kg = 0"]),
-        ("empty leg name", "name = \"c\"", "name = \"\"", &["legs[2].name = \"\""]),
-        ("bad method", "", "[solver]\nmethod = \"magic\"\n", &["solver.method = \"magic\"", "msza-exact"]),
-        ("bad strategy", "", "[solver]\nstrategy = \"coin\"\n", &["solver.strategy = \"coin\""]),
-        ("bad slopes", "", "[solver]\nslopes = \"guess\"\n", &["solver.slopes = \"guess\""]),
-        ("bad planar", "", "[emulator]\nplanar = \"xy\"\n", &["emulator.planar = \"xy\""]),
-        ("zero rate", "", "[loop]\nrate_hz = 0.0\n", &["loop.rate_hz = 0"]),
-        ("huge rate", "", "[loop]\nrate_hz = 1e6\n", &["loop.rate_hz = 1000000"]),
-        ("bad transport", "", "[loop]\ntransport = \"carrier-pigeon\"\n", &["loop.transport = \"carrier-pigeon\""]),
-        ("bad priority", "", "[processes.msza-solver]\npriority = 150\n", &["processes.msza-solver.priority = 150"]),
-        ("bad sched", "", "[processes]\nsched = \"deadline\"\n", &["processes.sched = \"deadline\""]),
-        ("negative mu", "", "[contact]\nmu = -0.1\n", &["contact.mu = -0.1"]),
-        ("wrong type", "mass_kg = 10.0", "mass_kg = \"heavy\"", &["mass_kg", "invalid type"]),
-        ("bad terrain kind", "kind = \"plane\"", "kind = \"lava\"", &["lava"]),
-        ("steep plane", "kind = \"plane\"", "kind = \"plane\"\npitch_slope_deg = 85.0", &["terrain.pitch_slope_deg = 85"]),
-        ("per-foot count", "kind = \"plane\"", "kind = \"per-foot\"\n[[terrain.feet]]\npitch_slope_deg = 1.0", &["terrain.feet = 1 planes", "one plane per leg (3)"]),
-        ("height map shape", "kind = \"plane\"", "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0]", &["terrain.nx * terrain.ny = 2 * 2 (3 heights)"]),
-        ("height map both sources", "kind = \"plane\"", "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0, 0.0]\ncsv = \"x.csv\"", &["exactly one of heights_m and csv"]),
-        ("height map missing csv", "kind = \"plane\"", "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\ncsv = \"no-such.csv\"", &["terrain.csv = \"no-such.csv\"", "cannot read"]),
-        ("initial outside stroke", "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"", "stroke_m = [0.2, 1.0]\ninitial_length_m = 1.5\n[[legs]]\nname = \"b\"", &["legs[0].initial_length_m = 1.5", "outside"]),
-        ("initial lengths partial", "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"", "stroke_m = [0.2, 1.0]\ninitial_length_m = 0.5\n[[legs]]\nname = \"b\"", &["legs[1].initial_length_m = (missing)"]),
-        ("body too high", "", "[initial]\nbody_height_m = 3.0\n", &["initial.body_height_m = 3", "outside its stroke"]),
-        ("initial tilt", "", "[initial]\npitch_deg = 75.0\n", &["initial.pitch_deg = 75"]),
-        ("missing body", "[body]\nmass_kg = 10.0\n", "", &["missing field `body`"]),
-        ("zero speed", "", "[actuators]\nv_max_mps = 0.0\n", &["actuators.v_max_mps = 0"]),
-        ("negative lag", "", "[actuators]\nlag_s = -1.0\n", &["actuators.lag_s = -1"]),
-        ("negative noise", "", "[sensors]\nforce_noise_n = -2.0\n", &["sensors.force_noise_n = -2"]),
-        ("zero iterations", "", "[emulator]\nmax_iterations = 0\n", &["emulator.max_iterations = 0"]),
-        ("zero slip limit", "", "[solver]\nmax_slip_m = 0.0\n", &["solver.max_slip_m = 0"]),
+        (
+            "negative length",
+            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            "stroke_m = [-0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            &["legs[0].stroke_m[0] = -0.2", "> 0"],
+        ),
+        (
+            "stroke min >= max",
+            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            "stroke_m = [1.0, 1.0]\n[[legs]]\nname = \"b\"",
+            &["legs[0].stroke_m = [1, 1]", "less than"],
+        ),
+        (
+            "duplicate leg names",
+            "name = \"b\"",
+            "name = \"a\"",
+            &["legs[1].name = \"a\"", "duplicate", "legs[0].name"],
+        ),
+        (
+            "unknown key",
+            "mass_kg = 10.0",
+            "mass_kg = 10.0\ncolour = \"red\"",
+            &["unknown field `colour`"],
+        ),
+        (
+            "unknown top table",
+            "",
+            "\n[wheels]\ncount = 4\n",
+            &["unknown field `wheels`"],
+        ),
+        (
+            "NaN mass",
+            "mass_kg = 10.0",
+            "mass_kg = nan",
+            &["body.mass_kg = NaN", "finite"],
+        ),
+        (
+            "NaN hip",
+            "hip_m = [0.5, 0.5]",
+            "hip_m = [0.5, nan]",
+            &["legs[0].hip_m[1] = NaN"],
+        ),
+        (
+            "infinite stroke",
+            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            "stroke_m = [0.2, inf]\n[[legs]]\nname = \"b\"",
+            &["legs[0].stroke_m[1] = inf"],
+        ),
+        (
+            "zero mass",
+            "mass_kg = 10.0",
+            "mass_kg = 0.0",
+            &["body.mass_kg = 0"],
+        ),
+        (
+            "empty leg name",
+            "name = \"c\"",
+            "name = \"\"",
+            &["legs[2].name = \"\""],
+        ),
+        (
+            "bad method",
+            "",
+            "[solver]\nmethod = \"magic\"\n",
+            &["solver.method = \"magic\"", "msza-exact"],
+        ),
+        (
+            "bad strategy",
+            "",
+            "[solver]\nstrategy = \"coin\"\n",
+            &["solver.strategy = \"coin\""],
+        ),
+        (
+            "bad slopes",
+            "",
+            "[solver]\nslopes = \"guess\"\n",
+            &["solver.slopes = \"guess\""],
+        ),
+        (
+            "bad planar",
+            "",
+            "[emulator]\nplanar = \"xy\"\n",
+            &["emulator.planar = \"xy\""],
+        ),
+        (
+            "zero rate",
+            "",
+            "[loop]\nrate_hz = 0.0\n",
+            &["loop.rate_hz = 0"],
+        ),
+        (
+            "huge rate",
+            "",
+            "[loop]\nrate_hz = 1e6\n",
+            &["loop.rate_hz = 1000000"],
+        ),
+        (
+            "bad transport",
+            "",
+            "[loop]\ntransport = \"carrier-pigeon\"\n",
+            &["loop.transport = \"carrier-pigeon\""],
+        ),
+        (
+            "bad priority",
+            "",
+            "[processes.msza-solver]\npriority = 150\n",
+            &["processes.msza-solver.priority = 150"],
+        ),
+        (
+            "bad sched",
+            "",
+            "[processes]\nsched = \"deadline\"\n",
+            &["processes.sched = \"deadline\""],
+        ),
+        (
+            "negative mu",
+            "",
+            "[contact]\nmu = -0.1\n",
+            &["contact.mu = -0.1"],
+        ),
+        (
+            "wrong type",
+            "mass_kg = 10.0",
+            "mass_kg = \"heavy\"",
+            &["mass_kg", "invalid type"],
+        ),
+        (
+            "bad terrain kind",
+            "kind = \"plane\"",
+            "kind = \"lava\"",
+            &["lava"],
+        ),
+        (
+            "steep plane",
+            "kind = \"plane\"",
+            "kind = \"plane\"\npitch_slope_deg = 85.0",
+            &["terrain.pitch_slope_deg = 85"],
+        ),
+        (
+            "per-foot count",
+            "kind = \"plane\"",
+            "kind = \"per-foot\"\n[[terrain.feet]]\npitch_slope_deg = 1.0",
+            &["terrain.feet = 1 planes", "one plane per leg (3)"],
+        ),
+        (
+            "height map shape",
+            "kind = \"plane\"",
+            "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0]",
+            &["terrain.nx * terrain.ny = 2 * 2 (3 heights)"],
+        ),
+        (
+            "height map both sources",
+            "kind = \"plane\"",
+            "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0, 0.0]\ncsv = \"x.csv\"",
+            &["exactly one of heights_m and csv"],
+        ),
+        (
+            "height map missing csv",
+            "kind = \"plane\"",
+            "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\ncsv = \"no-such.csv\"",
+            &["terrain.csv = \"no-such.csv\"", "cannot read"],
+        ),
+        (
+            "initial outside stroke",
+            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            "stroke_m = [0.2, 1.0]\ninitial_length_m = 1.5\n[[legs]]\nname = \"b\"",
+            &["legs[0].initial_length_m = 1.5", "outside"],
+        ),
+        (
+            "initial lengths partial",
+            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            "stroke_m = [0.2, 1.0]\ninitial_length_m = 0.5\n[[legs]]\nname = \"b\"",
+            &["legs[1].initial_length_m = (missing)"],
+        ),
+        (
+            "body too high",
+            "",
+            "[initial]\nbody_height_m = 3.0\n",
+            &["initial.body_height_m = 3", "outside its stroke"],
+        ),
+        (
+            "initial tilt",
+            "",
+            "[initial]\npitch_deg = 75.0\n",
+            &["initial.pitch_deg = 75"],
+        ),
+        (
+            "missing body",
+            "[body]\nmass_kg = 10.0\n",
+            "",
+            &["missing field `body`"],
+        ),
+        (
+            "zero speed",
+            "",
+            "[actuators]\nv_max_mps = 0.0\n",
+            &["actuators.v_max_mps = 0"],
+        ),
+        (
+            "negative lag",
+            "",
+            "[actuators]\nlag_s = -1.0\n",
+            &["actuators.lag_s = -1"],
+        ),
+        (
+            "negative noise",
+            "",
+            "[sensors]\nforce_noise_n = -2.0\n",
+            &["sensors.force_noise_n = -2"],
+        ),
+        (
+            "zero iterations",
+            "",
+            "[emulator]\nmax_iterations = 0\n",
+            &["emulator.max_iterations = 0"],
+        ),
+        (
+            "zero slip limit",
+            "",
+            "[solver]\nmax_slip_m = 0.0\n",
+            &["solver.max_slip_m = 0"],
+        ),
     ];
     assert!(cases.len() >= 30);
     for (name, from, to, want) in cases {
@@ -126,18 +321,31 @@ fn malformed_rigs_name_file_key_and_value() {
 
 #[test]
 fn too_many_legs() {
-    let mut text = String::from("name = \"t\"\n[body]\nmass_kg = 1.0\n[terrain]\nkind = \"plane\"\n");
+    let mut text =
+        String::from("name = \"t\"\n[body]\nmass_kg = 1.0\n[terrain]\nkind = \"plane\"\n");
     for i in 0..17 {
-        text.push_str(&format!("[[legs]]\nname = \"l{i}\"\nhip_m = [{i}.0, 0.0]\nstroke_m = [0.1, 1.0]\n"));
+        text.push_str(&format!(
+            "[[legs]]\nname = \"l{i}\"\nhip_m = [{i}.0, 0.0]\nstroke_m = [0.1, 1.0]\n"
+        ));
     }
-    let msg = Rig::parse(&text, Path::new("big.toml")).map(|_| String::new()).unwrap_or_else(|e| e.to_string());
-    assert!(msg.contains("big.toml: legs = 17 legs: a rig needs 1 to 16 legs"), "{msg}");
+    let msg = Rig::parse(&text, Path::new("big.toml"))
+        .map(|_| String::new())
+        .unwrap_or_else(|e| e.to_string());
+    assert!(
+        msg.contains("big.toml: legs = 17 legs: a rig needs 1 to 16 legs"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn missing_file_names_the_file() {
-    let msg = Rig::load(Path::new("/nonexistent/rig.toml")).map(|_| String::new()).unwrap_or_else(|e| e.to_string());
-    assert!(msg.starts_with("/nonexistent/rig.toml: cannot read"), "{msg}");
+    let msg = Rig::load(Path::new("/nonexistent/rig.toml"))
+        .map(|_| String::new())
+        .unwrap_or_else(|e| e.to_string());
+    assert!(
+        msg.starts_with("/nonexistent/rig.toml: cannot read"),
+        "{msg}"
+    );
 }
 
 mod fuzz {

@@ -15,7 +15,10 @@ pub fn remove_dead_nodes(prefix: &str) -> Result<usize, crate::TransportError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| crate::TransportError::Node { node: prefix.into(), reason: e.to_string() })?;
+    .map_err(|e| crate::TransportError::Node {
+        node: prefix.into(),
+        reason: e.to_string(),
+    })?;
     let n = dead.len();
     for view in dead {
         let _ = view.try_remove_stale_resources();
@@ -29,7 +32,9 @@ pub fn shm_files(prefix: &str) -> Vec<String> {
 }
 
 fn shm_files_in(dir: &Path, prefix: &str) -> Vec<String> {
-    let Ok(rd) = std::fs::read_dir(dir) else { return Vec::new() };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
     let mut out: Vec<String> = rd
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
@@ -69,8 +74,12 @@ pub fn remove_stale_runs(tag: &str) -> Vec<String> {
     for name in shm_files(&format!("{tag}_")) {
         let rest = &name[tag.len() + 1..];
         let mut parts = rest.splitn(3, '_');
-        let (Some(pid), Some(nonce)) = (parts.next(), parts.next()) else { continue };
-        let Ok(pid) = pid.parse::<u32>() else { continue };
+        let (Some(pid), Some(nonce)) = (parts.next(), parts.next()) else {
+            continue;
+        };
+        let Ok(pid) = pid.parse::<u32>() else {
+            continue;
+        };
         if nonce.parse::<u64>().is_err() || pid_alive(pid) {
             continue;
         }

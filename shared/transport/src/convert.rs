@@ -11,7 +11,10 @@ pub fn stance(s: &SensorSample) -> Stance {
         length_m: [0.0; MAX_LEGS],
         contact: [false; MAX_LEGS],
         normal_force_n: [0.0; MAX_LEGS],
-        attitude: Attitude { pitch_rad: s.pitch_rad, roll_rad: s.roll_rad },
+        attitude: Attitude {
+            pitch_rad: s.pitch_rad,
+            roll_rad: s.roll_rad,
+        },
     };
     for i in 0..n {
         st.length_m[i] = s.length_m[i];

@@ -18,7 +18,7 @@ use std::time::Duration;
 /// Sizing of every topic's services (opening asks for at least these).
 pub mod sizing {
     /// Samples a subscriber buffers (a stalled consumer loses the oldest: count sequence gaps).
-    pub const BUFFER: usize = 16;
+    pub const BUFFER: usize = 64;
     /// Publishers per topic.
     pub const PUBLISHERS: usize = 8;
     /// Subscribers per topic (loop consumers, recorder, monitors).
@@ -30,14 +30,20 @@ pub mod sizing {
 }
 
 fn open_err(what: &'static str, service: &'static str, e: impl Display) -> TransportError {
-    TransportError::Open { what, service, reason: e.to_string() }
+    TransportError::Open {
+        what,
+        service,
+        reason: e.to_string(),
+    }
 }
 
 /// The iceoryx2 configuration for a run prefix (a file-name-safe string).
 pub fn config(prefix: &str) -> Result<Config, TransportError> {
     let mut cfg = Config::default();
-    cfg.global.prefix = FileName::new(prefix.as_bytes())
-        .map_err(|e| TransportError::Node { node: prefix.to_string(), reason: format!("bad prefix: {e:?}") })?;
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| TransportError::Node {
+        node: prefix.to_string(),
+        reason: format!("bad prefix: {e:?}"),
+    })?;
     Ok(cfg)
 }
 
@@ -51,13 +57,19 @@ impl<S: IoxService> Iox<S> {
     /// Creates a node called `name` under `prefix`. Signal handling is left to the caller.
     pub fn new(name: &str, prefix: &str) -> Result<Self, TransportError> {
         let cfg = config(prefix)?;
-        let node_name = NodeName::new(name).map_err(|e| TransportError::Node { node: name.into(), reason: format!("{e:?}") })?;
+        let node_name = NodeName::new(name).map_err(|e| TransportError::Node {
+            node: name.into(),
+            reason: format!("{e:?}"),
+        })?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&cfg)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<S>()
-            .map_err(|e| TransportError::Node { node: name.into(), reason: e.to_string() })?;
+            .map_err(|e| TransportError::Node {
+                node: name.into(),
+                reason: e.to_string(),
+            })?;
         Ok(Self { node })
     }
 
@@ -67,7 +79,8 @@ impl<S: IoxService> Iox<S> {
     }
 
     fn service_name<T: Topic>() -> Result<ServiceName, TransportError> {
-        ServiceName::new(T::SERVICE).map_err(|e| open_err("service name", T::SERVICE, format!("{e:?}")))
+        ServiceName::new(T::SERVICE)
+            .map_err(|e| open_err("service name", T::SERVICE, format!("{e:?}")))
     }
 }
 
@@ -105,7 +118,10 @@ where
             .max_nodes(sizing::NODES)
             .open_or_create()
             .map_err(|e| open_err("publish-subscribe service", T::SERVICE, e))?;
-        let publisher = ps.publisher_builder().create().map_err(|e| open_err("publisher", T::SERVICE, e))?;
+        let publisher = ps
+            .publisher_builder()
+            .create()
+            .map_err(|e| open_err("publisher", T::SERVICE, e))?;
         let ev = self
             .node
             .service_builder(&name)
@@ -115,8 +131,14 @@ where
             .max_nodes(sizing::NODES)
             .open_or_create()
             .map_err(|e| open_err("event service", T::SERVICE, e))?;
-        let notifier = ev.notifier_builder().create().map_err(|e| open_err("notifier", T::SERVICE, e))?;
-        Ok(IoxPublisher { publisher, notifier })
+        let notifier = ev
+            .notifier_builder()
+            .create()
+            .map_err(|e| open_err("notifier", T::SERVICE, e))?;
+        Ok(IoxPublisher {
+            publisher,
+            notifier,
+        })
     }
 
     fn subscriber<T: Topic>(&self) -> Result<IoxSubscriber<S, T>, TransportError> {
@@ -132,7 +154,10 @@ where
             .max_nodes(sizing::NODES)
             .open_or_create()
             .map_err(|e| open_err("publish-subscribe service", T::SERVICE, e))?;
-        let subscriber = ps.subscriber_builder().create().map_err(|e| open_err("subscriber", T::SERVICE, e))?;
+        let subscriber = ps
+            .subscriber_builder()
+            .create()
+            .map_err(|e| open_err("subscriber", T::SERVICE, e))?;
         let ev = self
             .node
             .service_builder(&name)
@@ -142,15 +167,29 @@ where
             .max_nodes(sizing::NODES)
             .open_or_create()
             .map_err(|e| open_err("event service", T::SERVICE, e))?;
-        let listener = ev.listener_builder().create().map_err(|e| open_err("listener", T::SERVICE, e))?;
-        Ok(IoxSubscriber { subscriber, listener })
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|e| open_err("listener", T::SERVICE, e))?;
+        Ok(IoxSubscriber {
+            subscriber,
+            listener,
+        })
     }
 }
 
 impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
     fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError> {
-        let io = |what, e: &dyn Display| TransportError::Io { what, service: T::SERVICE, reason: e.to_string() };
-        let mut sample = self.publisher.loan_uninit().map_err(|e| io("loan", &e))?.write_payload(T::default());
+        let io = |what, e: &dyn Display| TransportError::Io {
+            what,
+            service: T::SERVICE,
+            reason: e.to_string(),
+        };
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| io("loan", &e))?
+            .write_payload(T::default());
         fill(sample.payload_mut());
         sample.send().map_err(|e| io("send", &e))?;
         self.notifier.notify().map_err(|e| io("notify", &e))?;
@@ -166,7 +205,11 @@ where
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(read(sample.payload()))),
             Ok(None) => Ok(None),
-            Err(e) => Err(TransportError::Io { what: "receive", service: T::SERVICE, reason: e.to_string() }),
+            Err(e) => Err(TransportError::Io {
+                what: "receive",
+                service: T::SERVICE,
+                reason: e.to_string(),
+            }),
         }
     }
 
@@ -175,14 +218,22 @@ where
             Ok(n) => Ok(n > 0),
             // A signal (e.g. the SIGTERM that stops us) is a wake-up, not a failure.
             Err(ListenerWaitError::InterruptSignal) => Ok(false),
-            Err(e) => Err(TransportError::Io { what: "wait", service: T::SERVICE, reason: e.to_string() }),
+            Err(e) => Err(TransportError::Io {
+                what: "wait",
+                service: T::SERVICE,
+                reason: e.to_string(),
+            }),
         }
     }
 
     fn drain_notifications(&mut self) -> Result<(), TransportError> {
         match self.listener.try_wait(|_| {}) {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(TransportError::Io { what: "wait", service: T::SERVICE, reason: e.to_string() }),
+            Err(e) => Err(TransportError::Io {
+                what: "wait",
+                service: T::SERVICE,
+                reason: e.to_string(),
+            }),
         }
     }
 

@@ -23,24 +23,45 @@ impl Poller {
         }
         // SAFETY: fresh descriptor we own.
         let fd = unsafe { OwnedFd::from_raw_fd(raw) };
-        Ok(Self { fd, events: [libc::epoll_event { events: 0, u64: 0 }; MAX_FDS] })
+        Ok(Self {
+            fd,
+            events: [libc::epoll_event { events: 0, u64: 0 }; MAX_FDS],
+        })
     }
 
     /// Watches `fd` for readability, reported as `token`.
     pub fn add(&mut self, fd: RawFd, token: u64) -> io::Result<()> {
-        let mut ev = libc::epoll_event { events: libc::EPOLLIN as u32, u64: token };
+        let mut ev = libc::epoll_event {
+            events: libc::EPOLLIN as u32,
+            u64: token,
+        };
         // SAFETY: valid epoll and target descriptors, valid event struct.
         let rc = unsafe { libc::epoll_ctl(self.fd.as_raw_fd(), libc::EPOLL_CTL_ADD, fd, &mut ev) };
-        if rc < 0 { Err(io::Error::last_os_error()) } else { Ok(()) }
+        if rc < 0 {
+            Err(io::Error::last_os_error())
+        } else {
+            Ok(())
+        }
     }
 
     /// Waits up to `timeout_ms` (-1: forever); calls `ready` with each ready token.
     pub fn wait(&mut self, timeout_ms: i32, mut ready: impl FnMut(u64)) -> io::Result<usize> {
         // SAFETY: the events buffer holds MAX_FDS entries.
-        let n = unsafe { libc::epoll_wait(self.fd.as_raw_fd(), self.events.as_mut_ptr(), MAX_FDS as i32, timeout_ms) };
+        let n = unsafe {
+            libc::epoll_wait(
+                self.fd.as_raw_fd(),
+                self.events.as_mut_ptr(),
+                MAX_FDS as i32,
+                timeout_ms,
+            )
+        };
         if n < 0 {
             let e = io::Error::last_os_error();
-            return if e.kind() == io::ErrorKind::Interrupted { Ok(0) } else { Err(e) };
+            return if e.kind() == io::ErrorKind::Interrupted {
+                Ok(0)
+            } else {
+                Err(e)
+            };
         }
         for ev in &self.events[..n as usize] {
             ready(ev.u64);

@@ -14,7 +14,10 @@ pub fn set_affinity(cpus: &[usize]) -> io::Result<()> {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         for &c in cpus {
             if c >= libc::CPU_SETSIZE as usize {
-                return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("cpu {c} out of range")));
+                return Err(io::Error::new(
+                    io::ErrorKind::InvalidInput,
+                    format!("cpu {c} out of range"),
+                ));
             }
             libc::CPU_SET(c, &mut set);
         }
@@ -27,7 +30,9 @@ pub fn set_affinity(cpus: &[usize]) -> io::Result<()> {
 
 /// Switches the calling process to SCHED_FIFO at `priority` (1-99).
 pub fn set_fifo(priority: i32) -> io::Result<()> {
-    let p = libc::sched_param { sched_priority: priority };
+    let p = libc::sched_param {
+        sched_priority: priority,
+    };
     // SAFETY: valid sched_param.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) } != 0 {
         return Err(io::Error::last_os_error());

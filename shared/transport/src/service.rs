@@ -43,22 +43,30 @@ pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>) -> Placement 
     let online = rt::cpus_online();
     let usable: Vec<usize> = cpus.iter().copied().filter(|c| *c < online).collect();
     if usable.len() < cpus.len() {
-        p.warnings.push(format!("cpus {cpus:?} asked, this machine has {online}: using {usable:?}"));
+        p.warnings.push(format!(
+            "cpus {cpus:?} asked, this machine has {online}: using {usable:?}"
+        ));
     }
     match rt::set_affinity(&usable) {
         Ok(()) => p.cpus = usable,
-        Err(e) => p.warnings.push(format!("cannot pin to cpus {usable:?} ({e}): running on any cpu")),
+        Err(e) => p.warnings.push(format!(
+            "cannot pin to cpus {usable:?} ({e}): running on any cpu"
+        )),
     }
     if let Some(prio) = fifo_priority {
         match rt::set_fifo(prio) {
             Ok(()) => p.priority = prio,
-            Err(e) => p.warnings.push(format!("cannot use SCHED_FIFO priority {prio} ({e}): falling back to SCHED_OTHER")),
+            Err(e) => p.warnings.push(format!(
+                "cannot use SCHED_FIFO priority {prio} ({e}): falling back to SCHED_OTHER"
+            )),
         }
     }
     p.sched = rt::current_policy().to_string();
     match rt::lock_memory() {
         Ok(()) => p.mlocked = true,
-        Err(e) => p.warnings.push(format!("cannot lock memory ({e}): page faults may add latency")),
+        Err(e) => p.warnings.push(format!(
+            "cannot lock memory ({e}): page faults may add latency"
+        )),
     }
     p
 }
@@ -73,17 +81,39 @@ pub struct Heartbeat<P> {
 
 impl<P: Publish<Status>> Heartbeat<P> {
     /// A heartbeat for service `index`.
-    pub fn new<T: Transport<Publisher<Status> = P>>(t: &T, index: u32) -> Result<Self, TransportError> {
-        Ok(Self { publisher: t.publisher::<Status>()?, index, beats: 0 })
+    pub fn new<T: Transport<Publisher<Status> = P>>(
+        t: &T,
+        index: u32,
+    ) -> Result<Self, TransportError> {
+        Ok(Self {
+            publisher: t.publisher::<Status>()?,
+            index,
+            beats: 0,
+        })
     }
 
     /// Sends one beat.
-    pub fn beat(&mut self, clock: &impl Clock, state: u32, processed: u64, last_seq: u64) -> Result<(), TransportError> {
+    pub fn beat(
+        &mut self,
+        clock: &impl Clock,
+        state: u32,
+        processed: u64,
+        last_seq: u64,
+    ) -> Result<(), TransportError> {
         self.beats += 1;
         let (index, beats) = (self.index, self.beats);
         let now = clock.now_ns();
         self.publisher.publish_with(|s| {
-            *s = Status { service: index, state, pid: std::process::id(), _pad: 0, heartbeat: beats, now_ns: now, processed, last_seq };
+            *s = Status {
+                service: index,
+                state,
+                pid: std::process::id(),
+                _pad: 0,
+                heartbeat: beats,
+                now_ns: now,
+                processed,
+                last_seq,
+            };
         })
     }
 
@@ -117,7 +147,8 @@ pub enum StatsError {
 /// Latency histograms in microseconds-resolution nanoseconds: 1 ns to 10 s, 3 digits.
 pub fn new_histogram() -> Histogram<u64> {
     // The bounds are constants that hdrhistogram accepts; fall back to auto-resize otherwise.
-    Histogram::new_with_bounds(1, 10_000_000_000, 3).unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable_hist()))
+    Histogram::new_with_bounds(1, 10_000_000_000, 3)
+        .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable_hist()))
 }
 
 fn unreachable_hist() -> Histogram<u64> {
@@ -169,20 +200,37 @@ impl ServiceStats {
     /// Writes to `<dir>/<service>.stats` (atomically: temp file then rename).
     pub fn write(&self, dir: &Path) -> Result<PathBuf, StatsError> {
         let path = Self::path(dir, &self.service);
-        let bytes = bincode::serde::encode_to_vec(self, bincode::config::standard())
-            .map_err(|e| StatsError::Format { path: path.clone(), reason: e.to_string() })?;
+        let bytes =
+            bincode::serde::encode_to_vec(self, bincode::config::standard()).map_err(|e| {
+                StatsError::Format {
+                    path: path.clone(),
+                    reason: e.to_string(),
+                }
+            })?;
         let tmp = path.with_extension("stats.tmp");
-        std::fs::write(&tmp, bytes).map_err(|source| StatsError::Io { path: tmp.clone(), source })?;
-        std::fs::rename(&tmp, &path).map_err(|source| StatsError::Io { path: path.clone(), source })?;
+        std::fs::write(&tmp, bytes).map_err(|source| StatsError::Io {
+            path: tmp.clone(),
+            source,
+        })?;
+        std::fs::rename(&tmp, &path).map_err(|source| StatsError::Io {
+            path: path.clone(),
+            source,
+        })?;
         Ok(path)
     }
 
     /// Reads `<dir>/<service>.stats`.
     pub fn read(dir: &Path, service: &str) -> Result<Self, StatsError> {
         let path = Self::path(dir, service);
-        let bytes = std::fs::read(&path).map_err(|source| StatsError::Io { path: path.clone(), source })?;
+        let bytes = std::fs::read(&path).map_err(|source| StatsError::Io {
+            path: path.clone(),
+            source,
+        })?;
         let (s, _) = bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
-            .map_err(|e| StatsError::Format { path: path.clone(), reason: e.to_string() })?;
+            .map_err(|e| StatsError::Format {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
         Ok(s)
     }
 }

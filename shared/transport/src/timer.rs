@@ -14,7 +14,10 @@ pub struct TickTimer {
 }
 
 fn ts(ns: u64) -> libc::timespec {
-    libc::timespec { tv_sec: (ns / 1_000_000_000) as libc::time_t, tv_nsec: (ns % 1_000_000_000) as libc::c_long }
+    libc::timespec {
+        tv_sec: (ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (ns % 1_000_000_000) as libc::c_long,
+    }
 }
 
 impl TickTimer {
@@ -27,13 +30,27 @@ impl TickTimer {
         }
         // SAFETY: `raw` is a fresh descriptor we own.
         let fd = unsafe { OwnedFd::from_raw_fd(raw) };
-        let spec = libc::itimerspec { it_interval: ts(period_ns), it_value: ts(first_ns) };
+        let spec = libc::itimerspec {
+            it_interval: ts(period_ns),
+            it_value: ts(first_ns),
+        };
         // SAFETY: valid descriptor and itimerspec.
-        let rc = unsafe { libc::timerfd_settime(fd.as_raw_fd(), libc::TFD_TIMER_ABSTIME, &spec, std::ptr::null_mut()) };
+        let rc = unsafe {
+            libc::timerfd_settime(
+                fd.as_raw_fd(),
+                libc::TFD_TIMER_ABSTIME,
+                &spec,
+                std::ptr::null_mut(),
+            )
+        };
         if rc < 0 {
             return Err(io::Error::last_os_error());
         }
-        Ok(Self { fd, first_ns, period_ns })
+        Ok(Self {
+            fd,
+            first_ns,
+            period_ns,
+        })
     }
 
     /// Blocks until the next expiry; returns how many periods expired since the last read
