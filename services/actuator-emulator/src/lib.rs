@@ -71,19 +71,19 @@ pub struct Measurements {
 }
 
 impl Measurements {
-    fn new() -> Self {
-        Self {
-            e2e: new_histogram(),
+    fn new() -> Result<Self, ServiceError> {
+        Ok(Self {
+            e2e: new_histogram()?,
             hops: [
-                new_histogram(),
-                new_histogram(),
-                new_histogram(),
-                new_histogram(),
-                new_histogram(),
+                new_histogram()?,
+                new_histogram()?,
+                new_histogram()?,
+                new_histogram()?,
+                new_histogram()?,
             ],
-            jitter: new_histogram(),
-            physics: new_histogram(),
-        }
+            jitter: new_histogram()?,
+            physics: new_histogram()?,
+        })
     }
 }
 
@@ -118,7 +118,7 @@ impl Actuators {
             last_setpoint_seq: None,
             misses_in_row: 0,
             counters: Counters::default(),
-            measurements: Measurements::new(),
+            measurements: Measurements::new()?,
             internal_force_max_n: 0.0,
         })
     }

@@ -111,11 +111,11 @@ pub fn run<T: Transport, C: Clock>(
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
     let mut sub = t.subscriber::<SensorSample>()?;
-    let mut cmd = t.subscriber::<AttitudeCommand>()?;
+    let mut cmd = t.side_subscriber::<AttitudeCommand>()?;
     let mut publ = t.publisher::<FootEstimate>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
     let mut est = Estimator::new(rig);
-    let mut busy = new_histogram();
+    let mut busy = new_histogram()?;
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut out = FootEstimate::default();

@@ -295,13 +295,13 @@ pub fn run<T: Transport, C: Clock>(
     rig: &Rig,
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
-    let mut samples = t.subscriber::<SensorSample>()?;
+    let mut samples = t.side_subscriber::<SensorSample>()?;
     let mut estimates = t.subscriber::<FootEstimate>()?;
-    let mut commands = t.subscriber::<AttitudeCommand>()?;
+    let mut commands = t.side_subscriber::<AttitudeCommand>()?;
     let mut publ = t.publisher::<LegTargets>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
     let mut solver = Solver::new(rig);
-    let mut busy = new_histogram();
+    let mut busy = new_histogram()?;
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut out = LegTargets::default();

@@ -169,7 +169,7 @@ pub fn run<T: Transport, C: Clock>(
     let mut publ = t.publisher::<SensorSample>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
     let mut ingest = Ingest::new(rig);
-    let mut busy = new_histogram();
+    let mut busy = new_histogram()?;
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut out = SensorSample::default();

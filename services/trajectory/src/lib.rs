@@ -106,7 +106,7 @@ pub fn run<T: Transport, C: Clock>(
     let mut publ = t.publisher::<Setpoints>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
     let mut generator = Generator::new(rig);
-    let mut busy = new_histogram();
+    let mut busy = new_histogram()?;
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut out = Setpoints::default();

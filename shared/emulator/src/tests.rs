@@ -219,3 +219,55 @@ fn actuators_respect_speed_and_stroke() {
     assert_eq!(e.lengths()[0], 0.75);
     assert!(stops > 0);
 }
+
+#[test]
+fn first_order_lag_slows_the_approach() {
+    let mut r = rig("dante");
+    r.actuators.lag_s = 0.05;
+    let mut e = Emulator::new(&r).unwrap_or_else(|err| panic!("{err}"));
+    let start = e.lengths()[0];
+    let mut target = *e.lengths();
+    target[0] += 0.001; // small step: the lag, not the speed limit, governs
+    for _ in 0..50 {
+        e.set_setpoints(&target);
+        e.tick().unwrap_or_else(|err| panic!("{err}"));
+    }
+    // After one time constant (50 ticks of 1 ms) about 63 % of the step is done.
+    let frac = (e.lengths()[0] - start) / 0.001;
+    assert!((frac - (1.0 - (-1.0f64).exp())).abs() < 0.01, "{frac}");
+}
+
+#[test]
+fn height_map_terrain_holds_still_and_levels() {
+    let mut heights = Vec::new();
+    for iy in 0..9 {
+        for ix in 0..9 {
+            let (x, y) = (-4.0 + ix as f64, -4.0 + iy as f64);
+            heights.push(0.05 * x + 0.02 * y + 0.01 * (x * y).sin());
+        }
+    }
+    let list: Vec<String> = heights.iter().map(|h| format!("{h:.6}")).collect();
+    let text = minslip_rig::EMBEDDED[3].2;
+    let start = text.find("[terrain]").unwrap_or(0);
+    let end = text.find("[contact]").unwrap_or(text.len());
+    let terrain = format!(
+        "[terrain]\nkind = \"height-map\"\norigin_m = [-4.0, -4.0]\nspacing_m = [1.0, 1.0]\nnx = 9\nny = 9\nheights_m = [{}]\n\n",
+        list.join(", ")
+    );
+    let text = format!("{}{}{}", &text[..start], terrain, &text[end..]);
+    let r =
+        Rig::parse(&text, std::path::Path::new("hm-ambler.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(r.terrain, minslip_math::Terrain::HeightMap(_)));
+    let mut e = Emulator::new(&r).unwrap_or_else(|err| panic!("{err}"));
+    let hold = *e.lengths();
+    for _ in 0..2000 {
+        e.set_setpoints(&hold);
+        e.tick().unwrap_or_else(|err| panic!("{err}"));
+    }
+    for i in 0..6 {
+        assert!(e.contact(i).slip_path_m < 1e-6, "foot {i} drifted");
+        let f = e.foot(i);
+        // Feet sit on the map (up to the contact's static penetration).
+        assert!((f.z - r.terrain.height_at(i, f.x, f.y)).abs() < 5e-3);
+    }
+}

@@ -375,3 +375,39 @@ mod fuzz {
         }
     }
 }
+
+#[test]
+fn height_map_from_csv_next_to_the_rig() {
+    let dir = std::env::temp_dir().join(format!("minslip-rig-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+    // z = 0.1 x on a 3 x 3 grid from (-2, -2), 2 m spacing.
+    std::fs::write(
+        dir.join("hm.csv"),
+        "# heights, rows along y\n-0.2, 0.0, 0.2\n-0.2, 0.0, 0.2\n-0.2, 0.0, 0.2\n",
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let text = GOOD.replace(
+        "kind = \"plane\"",
+        "kind = \"height-map\"\norigin_m = [-2.0, -2.0]\nspacing_m = [2.0, 2.0]\nnx = 3\nny = 3\ncsv = \"hm.csv\"",
+    );
+    let path = dir.join("hm.toml");
+    std::fs::write(&path, &text).unwrap_or_else(|e| panic!("{e}"));
+    let rig = Rig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert!((rig.terrain.height_at(0, 1.0, 0.3) - 0.1).abs() < 1e-12);
+    // Feet touch the map: leg a at x = 0.5 stands 0.05 higher than the mid-stroke default.
+    assert!(
+        (rig.initial.lengths_m[0] - (0.6 - 0.05)).abs() < 1e-9,
+        "{:?}",
+        rig.initial.lengths_m
+    );
+    // A bad cell names the file, line and column.
+    std::fs::write(dir.join("hm.csv"), "0, 0, 0\n0, x, 0\n0, 0, 0\n")
+        .unwrap_or_else(|e| panic!("{e}"));
+    let msg = Rig::load(&path)
+        .map(|_| String::new())
+        .unwrap_or_else(|e| e.to_string());
+    assert!(
+        msg.contains("terrain.csv = \"hm.csv\"") && msg.contains("hm.csv:2:2: 'x' is not a number"),
+        "{msg}"
+    );
+}

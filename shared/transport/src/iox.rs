@@ -91,11 +91,11 @@ pub struct IoxPublisher<S: IoxService, T: Topic> {
     notifier: Notifier<S>,
 }
 
-/// Subscriber + listener of one topic.
+/// Subscriber (+ listener, unless a side input) of one topic.
 #[derive(Debug)]
 pub struct IoxSubscriber<S: IoxService, T: Topic> {
     subscriber: Subscriber<S, T, ()>,
-    listener: Listener<S>,
+    listener: Option<Listener<S>>,
 }
 
 impl<S: IoxService> Transport for Iox<S>
@@ -142,6 +142,19 @@ where
     }
 
     fn subscriber<T: Topic>(&self) -> Result<IoxSubscriber<S, T>, TransportError> {
+        self.open_subscriber(true)
+    }
+
+    fn side_subscriber<T: Topic>(&self) -> Result<IoxSubscriber<S, T>, TransportError> {
+        self.open_subscriber(false)
+    }
+}
+
+impl<S: IoxService> Iox<S> {
+    fn open_subscriber<T: Topic>(
+        &self,
+        listen: bool,
+    ) -> Result<IoxSubscriber<S, T>, TransportError> {
         let name = Self::service_name::<T>()?;
         let ps = self
             .node
@@ -158,6 +171,12 @@ where
             .subscriber_builder()
             .create()
             .map_err(|e| open_err("subscriber", T::SERVICE, e))?;
+        if !listen {
+            return Ok(IoxSubscriber {
+                subscriber,
+                listener: None,
+            });
+        }
         let ev = self
             .node
             .service_builder(&name)
@@ -173,7 +192,7 @@ where
             .map_err(|e| open_err("listener", T::SERVICE, e))?;
         Ok(IoxSubscriber {
             subscriber,
-            listener,
+            listener: Some(listener),
         })
     }
 }
@@ -214,7 +233,11 @@ where
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
-        match self.listener.timed_wait(|_| {}, timeout) {
+        let Some(listener) = &self.listener else {
+            std::thread::sleep(timeout);
+            return Ok(false);
+        };
+        match listener.timed_wait(|_| {}, timeout) {
             Ok(n) => Ok(n > 0),
             // A signal (e.g. the SIGTERM that stops us) is a wake-up, not a failure.
             Err(ListenerWaitError::InterruptSignal) => Ok(false),
@@ -227,7 +250,10 @@ where
     }
 
     fn drain_notifications(&mut self) -> Result<(), TransportError> {
-        match self.listener.try_wait(|_| {}) {
+        let Some(listener) = &self.listener else {
+            return Ok(());
+        };
+        match listener.try_wait(|_| {}) {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
             Err(e) => Err(TransportError::Io {
                 what: "wait",
@@ -238,7 +264,10 @@ where
     }
 
     fn raw_fd(&self) -> RawFd {
-        // SAFETY: the descriptor stays owned by the listener; we only poll it.
-        unsafe { self.listener.file_descriptor().native_handle() }
+        match &self.listener {
+            // SAFETY: the descriptor stays owned by the listener; we only poll it.
+            Some(l) => unsafe { l.file_descriptor().native_handle() },
+            None => -1,
+        }
     }
 }

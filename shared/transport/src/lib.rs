@@ -95,6 +95,11 @@ pub trait Transport {
     /// Opens (or creates) a publisher of `T`.
     fn publisher<T: Topic>(&self) -> Result<Self::Publisher<T>, TransportError>;
 
-    /// Opens (or creates) a subscriber of `T`.
+    /// Opens (or creates) a subscriber of `T` that can wait for notifications.
     fn subscriber<T: Topic>(&self) -> Result<Self::Subscriber<T>, TransportError>;
+
+    /// Opens a subscriber of `T` for a side input that is only polled (latest command, a
+    /// tick's sample): no listener, so publishers do not signal it and it never needs
+    /// draining. Its `wait` only sleeps.
+    fn side_subscriber<T: Topic>(&self) -> Result<Self::Subscriber<T>, TransportError>;
 }

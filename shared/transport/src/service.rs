@@ -144,16 +144,11 @@ pub enum StatsError {
     },
 }
 
-/// Latency histograms in microseconds-resolution nanoseconds: 1 ns to 10 s, 3 digits.
-pub fn new_histogram() -> Histogram<u64> {
-    // The bounds are constants that hdrhistogram accepts; fall back to auto-resize otherwise.
+/// A latency histogram of nanoseconds: 1 ns to 10 s at 3 significant digits, allocated once
+/// at start-up (recording never allocates).
+pub fn new_histogram() -> Result<Histogram<u64>, ServiceError> {
     Histogram::new_with_bounds(1, 10_000_000_000, 3)
-        .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable_hist()))
-}
-
-fn unreachable_hist() -> Histogram<u64> {
-    // hdrhistogram only refuses sigfig > 5; 3 is always accepted.
-    Histogram::new_with_max(10_000_000_000, 2).unwrap_or_else(|_| std::process::abort())
+        .map_err(|e| ServiceError::Setup(format!("histogram: {e}")))
 }
 
 /// Everything one service reports at stop.

@@ -1,0 +1,74 @@
+//! The iceoryx2 transport in one process: zero-copy publish/receive with notification, for
+//! both iceoryx2 service types, and nothing left in /dev/shm after clean-up.
+
+use anyhow::{Result, ensure};
+use iceoryx2::prelude::{ipc, local};
+use iceoryx2::service::Service;
+use minslip_messages::setpoints::Setpoints;
+use minslip_transport::iox::Iox;
+use minslip_transport::{Publish, Subscribe, Transport, cleanup};
+use std::time::Duration;
+
+fn round_trip<S: Service>(prefix: &str) -> Result<()>
+where
+    iceoryx2::port::listener::Listener<S>: iceoryx2::prelude::FileDescriptorBased,
+{
+    let a = Iox::<S>::new("pub", prefix)?;
+    let b = Iox::<S>::new("sub", prefix)?;
+    let mut p = a.publisher::<Setpoints>()?;
+    let mut s = b.subscriber::<Setpoints>()?;
+    let mut side = b.side_subscriber::<Setpoints>()?;
+    ensure!(s.raw_fd() >= 0 && side.raw_fd() == -1);
+    for k in 1..=3u64 {
+        p.publish_with(|x| {
+            x.seq = k;
+            x.length_m[2] = k as f64 * 0.5;
+        })?;
+    }
+    ensure!(s.wait(Duration::from_secs(2))?, "no notification");
+    let mut got = Vec::new();
+    while let Some(v) = s.recv_with(|x| (x.seq, x.length_m[2]))? {
+        got.push(v);
+    }
+    ensure!(got == vec![(1, 0.5), (2, 1.0), (3, 1.5)], "{got:?}");
+    ensure!(side.try_recv()?.map(|x| x.seq) == Some(1));
+    // No more notifications pending once drained: a short wait times out.
+    s.drain_notifications()?;
+    ensure!(!s.wait(Duration::from_millis(20))?);
+    Ok(())
+}
+
+#[test]
+fn ipc_round_trip_and_cleanup() -> Result<()> {
+    let prefix = cleanup::run_prefix("minsliptest", std::process::id(), 1);
+    round_trip::<ipc::Service>(&prefix)?;
+    cleanup::remove_dead_nodes(&prefix)?;
+    cleanup::remove_shm_files(&prefix);
+    ensure!(
+        cleanup::shm_files(&prefix).is_empty(),
+        "{:?}",
+        cleanup::shm_files(&prefix)
+    );
+    Ok(())
+}
+
+#[test]
+fn local_round_trip() -> Result<()> {
+    round_trip::<local::Service>(&cleanup::run_prefix(
+        "minsliptestlocal",
+        std::process::id(),
+        2,
+    ))
+}
+
+#[test]
+fn stale_runs_of_dead_launchers_are_removed() -> Result<()> {
+    // A fake leftover of a launcher pid that cannot exist.
+    let prefix = cleanup::run_prefix("minsliptest", 4_000_000, 7);
+    let f = std::path::Path::new("/dev/shm").join(format!("{prefix}fake_global_mgmt"));
+    std::fs::write(&f, b"0123456789abcdef")?;
+    let removed = cleanup::remove_stale_runs("minsliptest");
+    ensure!(removed.contains(&prefix), "{removed:?}");
+    ensure!(!f.exists());
+    Ok(())
+}
