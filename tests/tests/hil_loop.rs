@@ -30,7 +30,7 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
         "lost samples: {}",
         r["lost_samples"]
     );
-    for key in ["e2e_us", "jitter_us"] {
+    for key in ["e2e_us", "chain_us", "jitter_us"] {
         ensure!(num(&r, &format!("/{key}/count"))? > 0.0, "{key} empty");
     }
     for hop in [
@@ -50,7 +50,7 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
         ensure!(std::path::Path::new(p).exists(), "{p} missing");
     }
     ensure!(
-        r["files"]["hgrm"].as_array().is_some_and(|a| a.len() == 7),
+        r["files"]["hgrm"].as_array().is_some_and(|a| a.len() == 8),
         "hgrm files"
     );
     let prefix = r["prefix"].as_str().context("prefix")?;

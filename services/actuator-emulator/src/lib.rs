@@ -62,6 +62,9 @@ pub struct Counters {
 pub struct Measurements {
     /// End to end: tick due -> its setpoints received here, ns.
     pub e2e: Histogram<u64>,
+    /// The chain alone: the raw frame's publish -> its setpoints received here, ns (the
+    /// end-to-end latency without the tick's own wake-up lateness).
+    pub chain: Histogram<u64>,
     /// Per hop, in [`HOPS`] order, ns.
     pub hops: [Histogram<u64>; 5],
     /// Timer wake-up lateness, ns.
@@ -74,6 +77,7 @@ impl Measurements {
     fn new() -> Result<Self, ServiceError> {
         Ok(Self {
             e2e: new_histogram()?,
+            chain: new_histogram()?,
             hops: [
                 new_histogram()?,
                 new_histogram()?,
@@ -144,6 +148,9 @@ impl Actuators {
         let m = &mut self.measurements;
         if sp.stamps.tick_ns > 0 && now_ns >= sp.stamps.tick_ns {
             let _ = m.e2e.record((now_ns - sp.stamps.tick_ns).max(1));
+        }
+        if sp.stamps.emulator_pub_ns > 0 && now_ns >= sp.stamps.emulator_pub_ns {
+            let _ = m.chain.record((now_ns - sp.stamps.emulator_pub_ns).max(1));
         }
         for (h, v) in m.hops.iter_mut().zip(sp.stamps.hops(now_ns)) {
             if let Some(v) = v {
@@ -268,6 +275,7 @@ impl Actuators {
         }
         let m = &self.measurements;
         st.add_histogram("e2e", &m.e2e);
+        st.add_histogram("chain", &m.chain);
         for (name, h) in HOPS.iter().zip(&m.hops) {
             st.add_histogram(&format!("hop.{name}"), h);
         }

@@ -89,6 +89,9 @@ pub struct RunReport {
     pub lost_samples: u64,
     /// End-to-end latency: tick due -> its setpoints at the emulator.
     pub e2e_us: Percentiles,
+    /// The chain alone: raw frame published -> setpoints at the emulator (end to end without
+    /// the tick's wake-up lateness).
+    pub chain_us: Percentiles,
     /// Per-hop latency, by topic.
     pub hops: BTreeMap<String, Percentiles>,
     /// Tick wake-up lateness.
@@ -523,6 +526,7 @@ fn build_report(
             .saturating_sub(counter(stats, "actuator-emulator", "dropped_frames"))
             .saturating_sub(counter(stats, "actuator-emulator", "overruns")),
         e2e_us: h("e2e"),
+        chain_us: h("chain"),
         jitter_us: h("jitter"),
         interrupted,
         ..Default::default()
@@ -579,7 +583,9 @@ fn write_files(
     let dir = &opts.report_dir;
     let mut curves = BTreeMap::new();
     if let Some(emu) = stats.get("actuator-emulator") {
-        for (name, key) in std::iter::once(("e2e".to_string(), "e2e".to_string()))
+        for (name, key) in [("e2e", "e2e"), ("chain", "chain")]
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
             .chain(
                 HOPS.iter()
                     .map(|h| (format!("hop-{h}"), format!("hop.{h}"))),
@@ -663,6 +669,7 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
     )?;
     row(w, "end-to-end", &r.e2e_us)?;
+    row(w, "chain (no wake)", &r.chain_us)?;
     for name in HOPS {
         if let Some(p) = r.hops.get(name) {
             row(w, name, p)?;
