@@ -21,6 +21,8 @@ pub enum Command {
     Solve(SolveArgs),
     /// Plan a maneuver and drive it through the emulator in-process; compare slips.
     Evaluate(EvaluateArgs),
+    /// Benchmark the loop under a matrix of transport, placement, scheduling and load.
+    Bench(BenchArgs),
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
     #[command(hide = true)]
     Service(ServiceArgs),
@@ -41,9 +43,32 @@ pub struct RunArgs {
     /// Where to write the report (default: minslip-reports/run-<time>-<pid>).
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
+    /// Transport: iceoryx2 or uds (default: the rig's `loop.transport`).
+    #[arg(long)]
+    pub transport: Option<String>,
     /// Print the JSON report on stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `minslip bench`.
+#[derive(Debug, Args, Default, Clone)]
+pub struct BenchArgs {
+    /// Base rig (default: the default rig).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Seconds per configuration (default 10; 2 with --quick).
+    #[arg(long, allow_hyphen_values = true)]
+    pub duration_s: Option<f64>,
+    /// Short runs: the whole matrix in about two minutes.
+    #[arg(long)]
+    pub quick: bool,
+    /// Print the JSON report instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Where to write the report (default: minslip-reports/bench-<time>-<pid>).
+    #[arg(long)]
+    pub report_dir: Option<PathBuf>,
 }
 
 /// Maneuver selection shared by `solve` and `evaluate`.
@@ -105,4 +130,7 @@ pub struct ServiceArgs {
     /// Run directory for the statistics.
     #[arg(long)]
     pub report_dir: PathBuf,
+    /// Transport (default: the rig's).
+    #[arg(long)]
+    pub transport: Option<String>,
 }

@@ -6,11 +6,12 @@
 use crate::cli::ServiceArgs;
 use anyhow::{Context, Result, bail};
 use iceoryx2::prelude::ipc;
-use minslip_rig::{Rig, SERVICES, Sched};
+use minslip_rig::{Rig, SERVICES, Sched, Transport as TransportKind};
 use minslip_transport::iox::Iox;
 use minslip_transport::service::{
     ServiceCtx, ServiceError, ServiceStats, apply_placement, stop_flag,
 };
+use minslip_transport::uds::Uds;
 use minslip_transport::{Clock, Monotonic, Transport};
 use std::io::Write;
 
@@ -69,16 +70,30 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
             writeln!(err, "minslip service {}: warning: {w}", a.name)?;
         }
     }
-    let t = Iox::<ipc::Service>::new(&format!("minslip-{}", a.name), &a.prefix)
-        .with_context(|| format!("service {}", a.name))?;
+    let transport = match &a.transport {
+        Some(t) => TransportKind::parse(t)
+            .with_context(|| format!("--transport '{t}': expected iceoryx2 or uds"))?,
+        None => rig.control_loop.transport,
+    };
     let ctx = ServiceCtx {
         index: i as u32,
         stop,
         report_dir: a.report_dir.clone(),
         placement,
     };
-    let stats = run_service(&a.name, &t, &Monotonic, &rig, &ctx)
-        .with_context(|| format!("service {}", a.name))?;
+    let stats = match transport {
+        TransportKind::Iceoryx2 => {
+            let t = Iox::<ipc::Service>::new(&format!("minslip-{}", a.name), &a.prefix)
+                .with_context(|| format!("service {}", a.name))?;
+            run_service(&a.name, &t, &Monotonic, &rig, &ctx)
+        }
+        TransportKind::Uds => {
+            let t = Uds::new(&Uds::root_for(&a.prefix))
+                .with_context(|| format!("service {}", a.name))?;
+            run_service(&a.name, &t, &Monotonic, &rig, &ctx)
+        }
+    }
+    .with_context(|| format!("service {}", a.name))?;
     stats
         .write(&a.report_dir)
         .with_context(|| format!("service {}: writing statistics", a.name))?;

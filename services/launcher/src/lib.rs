@@ -2,7 +2,9 @@
 //! five-process loop and writes its report; `solve` and `evaluate` use the math core and the
 //! emulator in-process; `service` is how each process of the group is started.
 
+pub mod bench;
 pub mod cli;
+pub mod floor;
 pub mod host;
 pub mod maneuver;
 pub mod report;
@@ -21,6 +23,7 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Run(a)) => run::main(&a),
         Some(Command::Solve(a)) => maneuver::solve_main(&a),
         Some(Command::Evaluate(a)) => maneuver::evaluate_main(&a),
+        Some(Command::Bench(a)) => bench::main(&a),
         Some(Command::Service(a)) => host::main(&a),
     }
 }

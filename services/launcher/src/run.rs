@@ -13,11 +13,12 @@ use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::control::{Control, command};
 use minslip_messages::status::{Status, state};
 use minslip_rig::scenario::Scenario;
-use minslip_rig::{Rig, SERVICES};
+use minslip_rig::{Rig, SERVICES, Transport as TransportKind};
 use minslip_transport::cleanup;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::iox::Iox;
 use minslip_transport::service::ServiceStats;
+use minslip_transport::uds::Uds;
 use minslip_transport::{Publish, Subscribe, Transport};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -128,6 +129,8 @@ pub struct RunReport {
     pub interrupted: bool,
     /// The run's iceoryx2 prefix (its `/dev/shm` files start with it; none remain after stop).
     pub prefix: String,
+    /// Transport used ("iceoryx2" or "uds").
+    pub transport: String,
     /// Files written.
     pub files: Files,
 }
@@ -228,6 +231,8 @@ pub struct RunOptions {
     pub duration_s: f64,
     /// Report directory.
     pub report_dir: PathBuf,
+    /// Transport of the samples.
+    pub transport: TransportKind,
 }
 
 impl RunOptions {
@@ -248,11 +253,17 @@ impl RunOptions {
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
             bail!("--duration-s {duration_s}: must be a finite number of seconds in (0, 86400]");
         }
+        let transport = match &a.transport {
+            Some(t) => TransportKind::parse(t)
+                .with_context(|| format!("--transport '{t}': expected iceoryx2 or uds"))?,
+            None => rig.control_loop.transport,
+        };
         Ok(Self {
             rig,
             scenario,
             duration_s,
             report_dir: report_dir(a),
+            transport,
         })
     }
 }
@@ -318,14 +329,27 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         )?;
     }
     let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
-    let result = run_group(opts, stop, show_progress, &prefix, &mut err);
+    let result = match opts.transport {
+        TransportKind::Iceoryx2 => Iox::<ipc::Service>::new("minslip-launcher", &prefix)
+            .map_err(anyhow::Error::from)
+            .and_then(|t| run_group(&t, opts, stop, show_progress, &prefix, &mut err)),
+        TransportKind::Uds => {
+            let root = Uds::root_for(&prefix);
+            let r = Uds::new(&root)
+                .map_err(anyhow::Error::from)
+                .and_then(|t| run_group(&t, opts, stop, show_progress, &prefix, &mut err));
+            let _ = std::fs::remove_dir_all(&root);
+            r
+        }
+    };
     // Whatever happened, the run's shared memory goes (the processes are gone by now).
     let _ = cleanup::remove_dead_nodes(&prefix);
     cleanup::remove_shm_files(&prefix);
     result
 }
 
-fn run_group(
+fn run_group<T: Transport>(
+    t: &T,
     opts: &RunOptions,
     stop: &AtomicBool,
     show_progress: bool,
@@ -335,7 +359,6 @@ fn run_group(
     let rig = &opts.rig;
     let dir = &opts.report_dir;
     let exe = std::env::current_exe().context("locating the minslip executable")?;
-    let t = Iox::<ipc::Service>::new("minslip-launcher", prefix)?;
     let mut status_sub = t.subscriber::<Status>()?;
     let mut commands = t.publisher::<AttitudeCommand>()?;
     let mut control = t.publisher::<Control>()?;
@@ -354,6 +377,8 @@ fn run_group(
                 &rig_arg(rig),
                 "--prefix",
                 prefix,
+                "--transport",
+                opts.transport.as_str(),
                 "--report-dir",
             ])
             .arg(dir)
@@ -483,6 +508,7 @@ fn run_group(
     }
     let mut report = build_report(opts, &stats, target, interrupted)?;
     report.prefix = prefix.to_string();
+    report.transport = opts.transport.as_str().to_string();
     report.files.logs = logs.iter().map(|l| l.display().to_string()).collect();
     write_files(opts, &stats, &mut report)?;
     Ok(report)

@@ -191,6 +191,25 @@ pub enum Transport {
     Uds,
 }
 
+impl Transport {
+    /// The rig-file / CLI name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Uds => "uds",
+        }
+    }
+
+    /// Parses a rig-file / CLI name.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "iceoryx2" => Some(Transport::Iceoryx2),
+            "uds" => Some(Transport::Uds),
+            _ => None,
+        }
+    }
+}
+
 /// Control loop settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Loop {

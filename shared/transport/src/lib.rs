@@ -14,6 +14,7 @@ pub mod poll;
 pub mod rt;
 pub mod service;
 pub mod timer;
+pub mod uds;
 
 pub use clock::{Clock, ManualClock, Monotonic};
 pub use minslip_messages::Topic;

@@ -72,3 +72,38 @@ fn stale_runs_of_dead_launchers_are_removed() -> Result<()> {
     ensure!(!f.exists());
     Ok(())
 }
+
+#[test]
+fn uds_round_trip_history_and_late_joiners() -> Result<()> {
+    use minslip_transport::uds::Uds;
+    let root = Uds::root_for(&cleanup::run_prefix("minsliptest", std::process::id(), 3));
+    let t = Uds::new(&root)?;
+    let mut s = t.subscriber::<Setpoints>()?;
+    let mut p = t.publisher::<Setpoints>()?;
+    ensure!(s.raw_fd() >= 0);
+    for k in 1..=3u64 {
+        p.publish_with(|x| {
+            x.seq = k;
+            x.length_m[15] = k as f64;
+        })?;
+    }
+    ensure!(s.wait(Duration::from_secs(2))?, "no wake-up");
+    let mut got = Vec::new();
+    while let Some(v) = s.recv_with(|x| (x.seq, x.length_m[15]))? {
+        got.push(v);
+    }
+    ensure!(got == vec![(1, 1.0), (2, 2.0), (3, 3.0)], "{got:?}");
+    // A late subscriber gets the last sample when the publisher next finds it.
+    let mut late = t.subscriber::<Setpoints>()?;
+    std::thread::sleep(Duration::from_millis(25));
+    p.publish_with(|x| x.seq = 4)?;
+    ensure!(late.wait(Duration::from_secs(2))?);
+    let mut seen = Vec::new();
+    while let Some(v) = late.recv_with(|x| x.seq)? {
+        seen.push(v);
+    }
+    ensure!(seen == vec![3, 4], "{seen:?}");
+    drop((s, late, p));
+    let _ = std::fs::remove_dir_all(&root);
+    Ok(())
+}
