@@ -13,13 +13,14 @@ use minslip_emulator::Emulator;
 use minslip_math::MAX_LEGS;
 use minslip_messages::HOPS;
 use minslip_messages::control::{Control, command};
+use minslip_messages::fault::{Fault, kind as fault};
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_rig::Rig;
 use minslip_transport::poll::Poller;
 use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, new_histogram,
 };
 use minslip_transport::timer::TickTimer;
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
@@ -55,6 +56,12 @@ pub struct Counters {
     pub dropped_frames: u64,
     /// Physics ticks that failed (the pose is kept).
     pub physics_failures: u64,
+    /// Ticks in safe hold (from the second deadline miss in a row).
+    pub safe_hold_ticks: u64,
+    /// Ticks in safe hold in which a leg still moved (must stay 0: no motion on stale data).
+    pub moved_on_stale: u64,
+    /// Ticks an actuator was stalled by an injected fault.
+    pub stalled_ticks: u64,
 }
 
 /// The loop's measurements.
@@ -217,6 +224,11 @@ impl Actuators {
         // Overrun periods are ticks too: they had no setpoints in time.
         self.counters.deadline_misses += missed;
         self.counters.held_ticks += missed;
+        let safe_hold = held && self.misses_in_row >= SAFE_HOLD_AFTER;
+        let before = *self.emu.lengths();
+        if (0..self.n).any(|i| self.emu.faults_mut().stuck[i]) {
+            self.counters.stalled_ticks += 1;
+        }
         for _ in 0..expirations.max(1) {
             let t0 = clock.now_ns();
             if self.emu.tick().is_err() {
@@ -226,6 +238,12 @@ impl Actuators {
                 .measurements
                 .physics
                 .record(clock.now_ns().saturating_sub(t0).max(1));
+        }
+        if safe_hold {
+            self.counters.safe_hold_ticks += 1;
+            if (0..self.n).any(|i| (self.emu.lengths()[i] - before[i]).abs() > 1e-12) {
+                self.counters.moved_on_stale += 1;
+            }
         }
         self.internal_force_max_n = self.internal_force_max_n.max(self.emu.internal_force_n());
         self.last_published = Some((k, due_ns));
@@ -270,6 +288,9 @@ impl Actuators {
             ("overruns", c.overruns),
             ("dropped_frames", c.dropped_frames),
             ("physics_failures", c.physics_failures),
+            ("safe_hold_ticks", c.safe_hold_ticks),
+            ("moved_on_stale", c.moved_on_stale),
+            ("stalled_ticks", c.stalled_ticks),
         ] {
             st.counters.insert(k.into(), v);
         }
@@ -319,6 +340,7 @@ pub fn run<T: Transport, C: Clock>(
     let mut setpoints = t.subscriber::<Setpoints>()?;
     let mut control = t.subscriber::<Control>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut faults = Injector::new(t.side_subscriber::<Fault>()?, ctx.index)?;
     let mut act = Actuators::new(rig)?;
     let os = |what| move |source| ServiceError::Os { what, source };
     let mut poller = Poller::new().map_err(os("epoll"))?;
@@ -337,7 +359,7 @@ pub fn run<T: Transport, C: Clock>(
     while !ctx.stopping() {
         let (mut tick, mut sp, mut ctl) = (false, false, false);
         poller
-            .wait(20, |tok| match tok {
+            .wait(5, |tok| match tok {
                 TIMER => tick = true,
                 SETPOINTS => sp = true,
                 _ => ctl = true,
@@ -357,6 +379,20 @@ pub fn run<T: Transport, C: Clock>(
                         .map_err(os("epoll add timer"))?;
                     timer = Some(tt);
                 }
+            }
+        }
+        while let Some(f) = faults.poll()? {
+            let leg = f.target as usize;
+            let fx = act.emulator_mut().faults_mut();
+            match f.kind {
+                fault::STALL_ACTUATOR if leg < MAX_LEGS => fx.stuck[leg] = true,
+                fault::UNSTALL if leg < MAX_LEGS => fx.stuck[leg] = false,
+                fault::DROP_FRAMES => fx.drop_frames += f.count,
+                fault::NAN_FIELD => {
+                    fx.corrupt_frames += f.count;
+                    fx.corrupt_field = f.target;
+                }
+                _ => {}
             }
         }
         if sp {

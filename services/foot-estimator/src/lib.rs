@@ -11,10 +11,9 @@ use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_rig::Rig;
 use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
 };
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
-use std::time::Duration;
 
 pub use minslip_transport::convert::stance;
 
@@ -114,6 +113,10 @@ pub fn run<T: Transport, C: Clock>(
     let mut cmd = t.side_subscriber::<AttitudeCommand>()?;
     let mut publ = t.publisher::<FootEstimate>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut faults = Injector::new(
+        t.side_subscriber::<minslip_messages::fault::Fault>()?,
+        ctx.index,
+    )?;
     let mut est = Estimator::new(rig);
     let mut busy = new_histogram()?;
     hb.ready(clock)?;
@@ -121,12 +124,14 @@ pub fn run<T: Transport, C: Clock>(
     let mut out = FootEstimate::default();
     let (mut processed, mut last_seq) = (0u64, 0u64);
     while !ctx.stopping() {
-        sub.wait(Duration::from_millis(20))?;
+        sub.wait(WAIT)?;
+        let _ = faults.poll()?;
         while cmd.recv_with(|c| est.set_target(c))?.is_some() {}
         while sub
             .recv_with(|s| est.on_sample(s, clock.now_ns(), &mut out))?
             .is_some()
         {
+            faults.before_publish();
             publ.publish_with(|e| {
                 *e = out;
                 e.stamps.estimator_pub_ns = clock.now_ns();
@@ -159,6 +164,8 @@ pub fn run<T: Transport, C: Clock>(
     };
     st.counters.insert("samples".into(), processed);
     st.counters.insert("estimate_failures".into(), est.failures);
+    st.counters
+        .insert("delayed_by_fault".into(), faults.delayed);
     st.add_histogram("busy", &busy);
     Ok(st)
 }

@@ -11,9 +11,10 @@ use iceoryx2::prelude::ipc;
 use minslip_messages::HOPS;
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::control::{Control, command};
+use minslip_messages::fault::Fault as FaultMsg;
 use minslip_messages::status::{Status, state};
-use minslip_rig::scenario::Scenario;
-use minslip_rig::{Rig, SERVICES, Transport as TransportKind};
+use minslip_rig::scenario::{FaultKind, Scenario};
+use minslip_rig::{Restart, Rig, SERVICES, Transport as TransportKind};
 use minslip_transport::cleanup;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::iox::Iox;
@@ -31,6 +32,9 @@ use std::time::{Duration, Instant};
 
 /// Tag of every run's iceoryx2 prefix.
 pub const PREFIX_TAG: &str = "minslip";
+
+/// How often the launcher re-sends START and the command in force, ns.
+pub const REFRESH_NS: u64 = 50_000_000;
 
 /// How long the services get to become ready.
 pub const READY_TIMEOUT: Duration = Duration::from_secs(20);
@@ -131,6 +135,8 @@ pub struct RunReport {
     pub prefix: String,
     /// Transport used ("iceoryx2" or "uds").
     pub transport: String,
+    /// Supervision: policy, restarts, events (deaths, hangs, restarts, injected faults).
+    pub supervision: SupervisionReport,
     /// Files written.
     pub files: Files,
 }
@@ -348,6 +354,111 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     result
 }
 
+/// One supervision event (JSON `supervision.events[]`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Event {
+    /// Seconds after the loop's start.
+    pub at_s: f64,
+    /// Service.
+    pub service: String,
+    /// "died", "hung", "restarted", "gave-up", or a fault: "fault:<kind>".
+    pub event: String,
+    /// Details (exit status, heartbeat age, ...).
+    pub detail: String,
+}
+
+/// Supervision summary (JSON `supervision`).
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct SupervisionReport {
+    /// Restart policy.
+    pub restart: String,
+    /// Heartbeat timeout, ms.
+    pub heartbeat_timeout_ms: f64,
+    /// Restarts per service.
+    pub restarts: BTreeMap<String, u32>,
+    /// Everything that happened, in order.
+    pub events: Vec<Event>,
+}
+
+fn spawn_service(
+    exe: &Path,
+    name: &str,
+    opts: &RunOptions,
+    prefix: &str,
+    log: &Path,
+) -> Result<Child> {
+    use std::os::unix::process::CommandExt;
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .with_context(|| format!("{}", log.display()))?;
+    let mut cmd = Command::new(exe);
+    cmd.args([
+        "service",
+        name,
+        "--rig",
+        &rig_arg(&opts.rig),
+        "--prefix",
+        prefix,
+        "--transport",
+        opts.transport.as_str(),
+        "--report-dir",
+    ])
+    .arg(&opts.report_dir)
+    .stdin(Stdio::null())
+    .stdout(Stdio::null())
+    .stderr(Stdio::from(file));
+    // SAFETY: prctl is async-signal-safe; it makes the service stop (SIGTERM) if the launcher
+    // dies, even by SIGKILL, so no service outlives its launcher.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    cmd.spawn()
+        .with_context(|| format!("starting service {name}"))
+}
+
+fn fault_message(k: &FaultKind) -> Option<(u32, u32, u32, f64)> {
+    use minslip_messages::fault::kind;
+    let idx = |s: &str| SERVICES.iter().position(|n| *n == s).unwrap_or(0) as u32;
+    match k {
+        FaultKind::StallActuator { leg } => Some((kind::STALL_ACTUATOR, *leg as u32, 0, 0.0)),
+        FaultKind::UnstallActuator { leg } => Some((kind::UNSTALL, *leg as u32, 0, 0.0)),
+        FaultKind::DropFrames { count } => Some((kind::DROP_FRAMES, 0, *count, 0.0)),
+        FaultKind::Nan { field, count } => Some((kind::NAN_FIELD, *field, *count, 0.0)),
+        FaultKind::Delay {
+            service,
+            count,
+            delay_us,
+        } => Some((kind::DELAY, idx(service), *count, *delay_us)),
+        FaultKind::Kill { .. } | FaultKind::Stop { .. } => None,
+    }
+}
+
+fn fault_name(k: &FaultKind) -> (&'static str, String) {
+    match k {
+        FaultKind::Kill { service } => ("kill", service.to_string()),
+        FaultKind::Stop { service } => ("stop", service.to_string()),
+        FaultKind::StallActuator { leg } => ("stall-actuator", format!("leg {leg}")),
+        FaultKind::UnstallActuator { leg } => ("unstall-actuator", format!("leg {leg}")),
+        FaultKind::DropFrames { count } => ("drop-frames", format!("{count} frames")),
+        FaultKind::Nan { field, count } => ("nan", format!("field {field}, {count} frames")),
+        FaultKind::Delay {
+            service,
+            count,
+            delay_us,
+        } => (
+            "delay",
+            format!("{service}: {count} samples by {delay_us} us"),
+        ),
+    }
+}
+
 fn run_group<T: Transport>(
     t: &T,
     opts: &RunOptions,
@@ -362,33 +473,19 @@ fn run_group<T: Transport>(
     let mut status_sub = t.subscriber::<Status>()?;
     let mut commands = t.publisher::<AttitudeCommand>()?;
     let mut control = t.publisher::<Control>()?;
+    let mut fault_pub = t.publisher::<FaultMsg>()?;
     let mut group = Group {
         children: Vec::new(),
     };
-    let mut logs = Vec::new();
-    for name in SERVICES {
-        let log = dir.join("logs").join(format!("{name}.log"));
-        let file = std::fs::File::create(&log).with_context(|| format!("{}", log.display()))?;
-        let child = Command::new(&exe)
-            .args([
-                "service",
-                name,
-                "--rig",
-                &rig_arg(rig),
-                "--prefix",
-                prefix,
-                "--transport",
-                opts.transport.as_str(),
-                "--report-dir",
-            ])
-            .arg(dir)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::from(file))
-            .spawn()
-            .with_context(|| format!("starting service {name}"))?;
-        group.children.push((name, child));
-        logs.push(log);
+    let logs: Vec<PathBuf> = SERVICES
+        .iter()
+        .map(|n| dir.join("logs").join(format!("{n}.log")))
+        .collect();
+    for (name, log) in SERVICES.iter().zip(&logs) {
+        let _ = std::fs::remove_file(log);
+        group
+            .children
+            .push((name, spawn_service(&exe, name, opts, prefix, log)?));
     }
     // Wait until every service says READY.
     let t0 = Instant::now();
@@ -420,9 +517,9 @@ fn run_group<T: Transport>(
         }
         status_sub.wait(Duration::from_millis(10))?;
         while let Some(s) = status_sub.try_recv()? {
-            if let Some(i) = (s.service as usize).checked_sub(0).filter(|i| *i < 5) {
-                status[i] = s;
-                ready[i] = true;
+            if (s.service as usize) < 5 {
+                status[s.service as usize] = s;
+                ready[s.service as usize] = true;
             }
         }
     }
@@ -437,8 +534,22 @@ fn run_group<T: Transport>(
         // SAFETY: isatty on our own stderr.
         unsafe { libc::isatty(2) == 1 }
     };
+    let sv = rig.supervision;
+    let timeout_ns =
+        (sv.heartbeat_timeout_ticks as u64 * rig.control_loop.period_ns()).max(30_000_000);
+    let mut sup = SupervisionReport {
+        restart: match sv.restart {
+            Restart::Never => "never".into(),
+            Restart::OnFailure => "on-failure".into(),
+        },
+        heartbeat_timeout_ms: timeout_ns as f64 / 1e6,
+        ..Default::default()
+    };
+    let mut last_beat = [monotonic_ns(); 5];
+    let mut pending: [Option<u64>; 5] = [None; 5];
+    let mut restarts = [0u32; 5];
     let total = opts.duration_s;
-    let mut next_cmd = 0;
+    let (mut next_cmd, mut next_fault, mut fault_id) = (0, 0, 0u64);
     let mut target = (
         rig.initial.attitude.pitch_rad,
         rig.initial.attitude.roll_rad,
@@ -446,8 +557,23 @@ fn run_group<T: Transport>(
     let mut last_progress = 0.0;
     let mut interrupted = false;
     let mut failure = None;
+    let mut last_command = None;
+    let mut next_refresh = 0u64;
     loop {
         let now = monotonic_ns();
+        // Late joiners (restarted services) get START and the command in force: the topics
+        // keep their last sample, delivered when the publisher next sends.
+        if now >= next_refresh {
+            control.publish(&Control {
+                command: command::START,
+                _pad: 0,
+                at_ns: start_ns,
+            })?;
+            if let Some(c) = &last_command {
+                commands.publish(c)?;
+            }
+            next_refresh = now + REFRESH_NS;
+        }
         let elapsed = now.saturating_sub(start_ns) as f64 / 1e9;
         if now >= start_ns && elapsed >= total {
             break;
@@ -456,38 +582,138 @@ fn run_group<T: Transport>(
             interrupted = true;
             break;
         }
-        if let Some((name, how)) = group.exited() {
-            failure = Some(format!("service {name} exited during the run ({how})"));
-            break;
-        }
         while next_cmd < opts.scenario.commands.len()
             && opts.scenario.commands[next_cmd].at_s <= elapsed
         {
             let c = opts.scenario.commands[next_cmd];
-            commands.publish(&AttitudeCommand {
+            let cmd = AttitudeCommand {
                 command_id: next_cmd as u64 + 1,
                 issued_ns: now,
                 pitch_rad: c.pitch_rad,
                 roll_rad: c.roll_rad,
-            })?;
+            };
+            commands.publish(&cmd)?;
+            last_command = Some(cmd);
             target = (c.pitch_rad, c.roll_rad);
             next_cmd += 1;
+        }
+        while next_fault < opts.scenario.faults.len()
+            && opts.scenario.faults[next_fault].at_s <= elapsed
+        {
+            let f = &opts.scenario.faults[next_fault];
+            let (kind, what) = fault_name(&f.kind);
+            match &f.kind {
+                FaultKind::Kill { service } => group.signal(service, libc::SIGKILL),
+                FaultKind::Stop { service } => group.signal(service, libc::SIGSTOP),
+                k => {
+                    if let Some((kind, target, count, value)) = fault_message(k) {
+                        fault_id += 1;
+                        fault_pub.publish(&FaultMsg {
+                            fault_id,
+                            kind,
+                            target,
+                            count,
+                            _pad: 0,
+                            value,
+                        })?;
+                    }
+                }
+            }
+            sup.events.push(Event {
+                at_s: elapsed,
+                service: what.clone(),
+                event: format!("fault:{kind}"),
+                detail: what,
+            });
+            next_fault += 1;
         }
         while let Some(s) = status_sub.try_recv()? {
             if (s.service as usize) < 5 {
                 status[s.service as usize] = s;
+                last_beat[s.service as usize] = now;
+            }
+        }
+        // Supervision: dead (waitpid) or hung (no heartbeat) services.
+        for i in 0..5 {
+            let name = SERVICES[i];
+            if pending[i].is_some() {
+                continue;
+            }
+            let (_, child) = &mut group.children[i];
+            let exited = match child.try_wait() {
+                Ok(Some(st)) => Some(("died", st.to_string())),
+                _ if now.saturating_sub(last_beat[i]) > timeout_ns => {
+                    let age = now.saturating_sub(last_beat[i]) as f64 / 1e6;
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    Some((
+                        "hung",
+                        format!(
+                            "no heartbeat for {age:.0} ms (timeout {:.0} ms); killed",
+                            timeout_ns as f64 / 1e6
+                        ),
+                    ))
+                }
+                _ => None,
+            };
+            let Some((event, detail)) = exited else {
+                continue;
+            };
+            sup.events.push(Event {
+                at_s: elapsed,
+                service: name.into(),
+                event: event.into(),
+                detail: detail.clone(),
+            });
+            if sv.restart == Restart::OnFailure && restarts[i] < sv.max_restarts {
+                pending[i] = Some(now + (sv.backoff_ms * 1e6) as u64);
+            } else {
+                sup.events.push(Event {
+                    at_s: elapsed,
+                    service: name.into(),
+                    event: "gave-up".into(),
+                    detail: format!("restart policy {}", sup.restart),
+                });
+                failure = Some(format!("service {name} {event} during the run ({detail})"));
+            }
+        }
+        if failure.is_some() {
+            break;
+        }
+        for i in 0..5 {
+            if pending[i].is_some_and(|at| now >= at) {
+                pending[i] = None;
+                // What the dead process left (iceoryx2 detects it by its file locks).
+                let cleaned = cleanup::remove_dead_nodes(prefix).unwrap_or(0);
+                let child = spawn_service(&exe, SERVICES[i], opts, prefix, &logs[i])?;
+                group.children[i].1 = child;
+                restarts[i] += 1;
+                // The newcomer gets the start-up allowance before heartbeats count.
+                last_beat[i] = now + READY_TIMEOUT.as_nanos() as u64 / 4;
+                sup.events.push(Event {
+                    at_s: elapsed,
+                    service: SERVICES[i].into(),
+                    event: "restarted".into(),
+                    detail: format!(
+                        "restart {} of {}, {cleaned} dead node(s) cleaned",
+                        restarts[i], sv.max_restarts
+                    ),
+                });
             }
         }
         if show_progress && elapsed - last_progress >= if tty { 0.25 } else { 5.0 } {
             progress(err, tty, elapsed.max(0.0), total, &status)?;
             last_progress = elapsed;
         }
-        std::thread::sleep(Duration::from_millis(5));
+        std::thread::sleep(Duration::from_millis(2));
     }
     if tty {
         writeln!(err)?;
     }
     group.stop();
+    for (i, name) in SERVICES.iter().enumerate() {
+        sup.restarts.insert(name.to_string(), restarts[i]);
+    }
     if let Some(f) = failure {
         let logs: Vec<String> = SERVICES
             .iter()
@@ -509,6 +735,7 @@ fn run_group<T: Transport>(
     let mut report = build_report(opts, &stats, target, interrupted)?;
     report.prefix = prefix.to_string();
     report.transport = opts.transport.as_str().to_string();
+    report.supervision = sup;
     report.files.logs = logs.iter().map(|l| l.display().to_string()).collect();
     write_files(opts, &stats, &mut report)?;
     Ok(report)

@@ -18,10 +18,9 @@ use minslip_messages::sensor_sample::SensorSample;
 use minslip_rig::Rig;
 use minslip_transport::convert::stance;
 use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
 };
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
-use std::time::Duration;
 
 /// Why the solver refused to act on a tick, by count.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -300,6 +299,10 @@ pub fn run<T: Transport, C: Clock>(
     let mut commands = t.side_subscriber::<AttitudeCommand>()?;
     let mut publ = t.publisher::<LegTargets>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut faults = Injector::new(
+        t.side_subscriber::<minslip_messages::fault::Fault>()?,
+        ctx.index,
+    )?;
     let mut solver = Solver::new(rig);
     let mut busy = new_histogram()?;
     hb.ready(clock)?;
@@ -307,7 +310,8 @@ pub fn run<T: Transport, C: Clock>(
     let mut out = LegTargets::default();
     let (mut processed, mut last_seq) = (0u64, 0u64);
     while !ctx.stopping() {
-        estimates.wait(Duration::from_millis(20))?;
+        estimates.wait(WAIT)?;
+        let _ = faults.poll()?;
         while commands.recv_with(|c| solver.on_command(c))?.is_some() {}
         loop {
             // The sample of a tick is published before its estimate: read samples first.
@@ -318,6 +322,7 @@ pub fn run<T: Transport, C: Clock>(
             {
                 break;
             }
+            faults.before_publish();
             publ.publish_with(|l| {
                 *l = out;
                 l.stamps.solver_pub_ns = clock.now_ns();
@@ -373,6 +378,8 @@ pub fn run<T: Transport, C: Clock>(
     if let Some(e) = solver.last_error {
         st.notes.push(format!("last planning error: {e}"));
     }
+    st.counters
+        .insert("delayed_by_fault".into(), faults.delayed);
     st.add_histogram("busy", &busy);
     Ok(st)
 }

@@ -7,10 +7,9 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_rig::Rig;
 use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
 };
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
-use std::time::Duration;
 
 /// Counts of rejected frames, by reason.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -168,6 +167,10 @@ pub fn run<T: Transport, C: Clock>(
     let mut sub = t.subscriber::<RawFrame>()?;
     let mut publ = t.publisher::<SensorSample>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut faults = Injector::new(
+        t.side_subscriber::<minslip_messages::fault::Fault>()?,
+        ctx.index,
+    )?;
     let mut ingest = Ingest::new(rig);
     let mut busy = new_histogram()?;
     hb.ready(clock)?;
@@ -175,11 +178,13 @@ pub fn run<T: Transport, C: Clock>(
     let mut out = SensorSample::default();
     let mut last_seq = 0;
     while !ctx.stopping() {
-        sub.wait(Duration::from_millis(20))?;
+        sub.wait(WAIT)?;
+        let _ = faults.poll()?;
         while sub
             .recv_with(|f| ingest.on_frame(f, clock.now_ns(), &mut out))?
             .is_some()
         {
+            faults.before_publish();
             publ.publish_with(|s| {
                 *s = out;
                 s.stamps.ingest_pub_ns = clock.now_ns();
@@ -219,6 +224,8 @@ pub fn run<T: Transport, C: Clock>(
         .insert("rejected_too_old".into(), ingest.rejects.too_old);
     st.counters
         .insert("rejected_leg_count".into(), ingest.rejects.leg_count);
+    st.counters
+        .insert("delayed_by_fault".into(), faults.delayed);
     st.add_histogram("busy", &busy);
     Ok(st)
 }

@@ -7,10 +7,9 @@ use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::setpoints::Setpoints;
 use minslip_rig::Rig;
 use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
 };
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
-use std::time::Duration;
 
 /// The trajectory logic, without transport.
 #[derive(Debug, Clone)]
@@ -105,6 +104,10 @@ pub fn run<T: Transport, C: Clock>(
     let mut sub = t.subscriber::<LegTargets>()?;
     let mut publ = t.publisher::<Setpoints>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut faults = Injector::new(
+        t.side_subscriber::<minslip_messages::fault::Fault>()?,
+        ctx.index,
+    )?;
     let mut generator = Generator::new(rig);
     let mut busy = new_histogram()?;
     hb.ready(clock)?;
@@ -112,11 +115,13 @@ pub fn run<T: Transport, C: Clock>(
     let mut out = Setpoints::default();
     let (mut processed, mut last_seq) = (0u64, 0u64);
     while !ctx.stopping() {
-        sub.wait(Duration::from_millis(20))?;
+        sub.wait(WAIT)?;
+        let _ = faults.poll()?;
         while sub
             .recv_with(|l| generator.on_targets(l, clock.now_ns(), &mut out))?
             .is_some()
         {
+            faults.before_publish();
             publ.publish_with(|s| {
                 *s = out;
                 s.stamps.trajectory_pub_ns = clock.now_ns();
@@ -152,6 +157,8 @@ pub fn run<T: Transport, C: Clock>(
         .insert("trajectories".into(), generator.trajectories);
     st.counters.insert("holds".into(), generator.holds);
     st.counters.insert("failures".into(), generator.failures);
+    st.counters
+        .insert("delayed_by_fault".into(), faults.delayed);
     st.add_histogram("busy", &busy);
     Ok(st)
 }

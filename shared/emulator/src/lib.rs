@@ -103,8 +103,10 @@ pub struct Faults {
     pub ignore_setpoints: bool,
     /// Frames still to drop.
     pub drop_frames: u32,
-    /// Frames still to corrupt (a NaN in the first leg's length).
+    /// Frames still to corrupt with a NaN.
     pub corrupt_frames: u32,
+    /// Which field gets the NaN: 0 the first leg's length, 1 its normal force, 2 the pitch.
+    pub corrupt_field: u32,
 }
 
 /// The emulated walker.
@@ -385,7 +387,11 @@ impl Emulator {
         }
         if self.faults.corrupt_frames > 0 {
             self.faults.corrupt_frames -= 1;
-            f.length_m[0] = f64::NAN;
+            match self.faults.corrupt_field {
+                1 => f.normal_force_n[0] = f64::NAN,
+                2 => f.pitch_rad = f64::NAN,
+                _ => f.length_m[0] = f64::NAN,
+            }
         }
         Some(f)
     }

@@ -280,6 +280,28 @@ pub struct Processes {
     pub list: Vec<Process>,
 }
 
+/// What the launcher does when a service dies or hangs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Restart {
+    /// Stop the run.
+    Never,
+    /// Restart the service (up to `max_restarts`, after `backoff_ms`).
+    OnFailure,
+}
+
+/// Supervision of the services by the launcher.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Supervision {
+    /// Restart policy.
+    pub restart: Restart,
+    /// Restarts per service at most.
+    pub max_restarts: u32,
+    /// Wait before a restart, ms.
+    pub backoff_ms: f64,
+    /// A service whose heartbeat is older than this many ticks is hung.
+    pub heartbeat_timeout_ticks: u32,
+}
+
 /// Starting state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Initial {
@@ -322,6 +344,8 @@ pub struct Rig {
     pub control_loop: Loop,
     /// Process placement.
     pub processes: Processes,
+    /// Supervision.
+    pub supervision: Supervision,
 }
 
 struct Ctx<'a> {
@@ -835,6 +859,31 @@ impl Rig {
             force_filter_hz: c.positive("loop.force_filter_hz", lp.force_filter_hz)?,
         };
         let processes = processes(&c, &raw.processes)?;
+        let sv = &raw.supervision;
+        let supervision = Supervision {
+            restart: match sv.restart.as_str() {
+                "never" => Restart::Never,
+                "on-failure" => Restart::OnFailure,
+                o => {
+                    return Err(c.err(
+                        "supervision.restart",
+                        format!("\"{o}\""),
+                        "expected \"never\" or \"on-failure\"",
+                    ));
+                }
+            },
+            max_restarts: sv.max_restarts,
+            backoff_ms: c.non_negative("supervision.backoff_ms", sv.backoff_ms)?,
+            heartbeat_timeout_ticks: if sv.heartbeat_timeout_ticks >= 20 {
+                sv.heartbeat_timeout_ticks
+            } else {
+                return Err(c.err(
+                    "supervision.heartbeat_timeout_ticks",
+                    sv.heartbeat_timeout_ticks,
+                    "must be at least 20 (heartbeats come every 10 ms)",
+                ));
+            },
+        };
         Ok(Rig {
             name: raw.name,
             description: raw.description,
@@ -854,6 +903,7 @@ impl Rig {
             emulator,
             control_loop,
             processes,
+            supervision,
         })
     }
 

@@ -28,6 +28,43 @@ pub(crate) struct RawRig {
     pub control_loop: RawLoop,
     #[serde(default)]
     pub processes: RawProcesses,
+    #[serde(default)]
+    pub supervision: RawSupervision,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawSupervision {
+    #[serde(default = "d_restart")]
+    pub restart: String,
+    #[serde(default = "d_max_restarts")]
+    pub max_restarts: u32,
+    #[serde(default = "d_backoff")]
+    pub backoff_ms: f64,
+    #[serde(default = "d_hb_timeout")]
+    pub heartbeat_timeout_ticks: u32,
+}
+fn d_restart() -> String {
+    "on-failure".into()
+}
+fn d_max_restarts() -> u32 {
+    3
+}
+fn d_backoff() -> f64 {
+    100.0
+}
+fn d_hb_timeout() -> u32 {
+    200
+}
+impl Default for RawSupervision {
+    fn default() -> Self {
+        Self {
+            restart: d_restart(),
+            max_restarts: d_max_restarts(),
+            backoff_ms: d_backoff(),
+            heartbeat_timeout_ticks: d_hb_timeout(),
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]

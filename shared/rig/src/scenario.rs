@@ -36,6 +36,20 @@ struct RawScenario {
     duration_s: Option<f64>,
     #[serde(default)]
     commands: Vec<RawCommand>,
+    #[serde(default)]
+    faults: Vec<RawFault>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFault {
+    at_s: f64,
+    kind: String,
+    service: Option<String>,
+    leg: Option<usize>,
+    count: Option<u32>,
+    field: Option<String>,
+    delay_us: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -57,6 +71,61 @@ pub struct Command {
     pub roll_rad: f64,
 }
 
+/// An injected fault (scenario `[[faults]]`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum FaultKind {
+    /// SIGKILL the service.
+    Kill {
+        /// Service name.
+        service: &'static str,
+    },
+    /// SIGSTOP the service (it hangs: no heartbeat).
+    Stop {
+        /// Service name.
+        service: &'static str,
+    },
+    /// Actuator `leg` stops moving.
+    StallActuator {
+        /// Leg index.
+        leg: usize,
+    },
+    /// Actuator `leg` moves again.
+    UnstallActuator {
+        /// Leg index.
+        leg: usize,
+    },
+    /// The emulator drops its next `count` frames.
+    DropFrames {
+        /// Frames.
+        count: u32,
+    },
+    /// NaN in one field of the next `count` frames.
+    Nan {
+        /// 0 length, 1 force, 2 pitch.
+        field: u32,
+        /// Frames.
+        count: u32,
+    },
+    /// A service delays its next `count` samples by `delay_us`.
+    Delay {
+        /// Service name.
+        service: &'static str,
+        /// Samples.
+        count: u32,
+        /// Delay, us.
+        delay_us: f64,
+    },
+}
+
+/// A fault at a time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fault {
+    /// Time after the start, s.
+    pub at_s: f64,
+    /// What.
+    pub kind: FaultKind,
+}
+
 /// A checked scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
@@ -70,6 +139,8 @@ pub struct Scenario {
     pub duration_s: Option<f64>,
     /// Commands in time order.
     pub commands: Vec<Command>,
+    /// Faults in time order.
+    pub faults: Vec<Fault>,
 }
 
 impl Scenario {
@@ -104,6 +175,7 @@ impl Scenario {
                 pitch_rad: 0.0,
                 roll_rad: 0.0,
             }],
+            faults: Vec::new(),
         }
     }
 
@@ -161,12 +233,122 @@ impl Scenario {
                 roll_rad: c.roll_deg.to_radians(),
             });
         }
+        let mut faults = Vec::with_capacity(raw.faults.len());
+        let mut last = f64::NEG_INFINITY;
+        for (i, f) in raw.faults.iter().enumerate() {
+            let key = |k: &str| format!("faults[{i}].{k}");
+            if !(f.at_s.is_finite() && f.at_s >= 0.0) {
+                return Err(bad(
+                    key("at_s"),
+                    f.at_s.to_string(),
+                    "must be a finite number >= 0",
+                ));
+            }
+            if f.at_s < last {
+                return Err(bad(
+                    key("at_s"),
+                    f.at_s.to_string(),
+                    "faults must be in time order",
+                ));
+            }
+            last = f.at_s;
+            let service = || -> Result<&'static str, RigError> {
+                let s = f.service.as_deref().ok_or_else(|| {
+                    bad(
+                        key("service"),
+                        "(missing)".into(),
+                        "this kind needs a service",
+                    )
+                })?;
+                crate::SERVICES
+                    .iter()
+                    .copied()
+                    .find(|n| *n == s)
+                    .ok_or_else(|| bad(key("service"), format!("\"{s}\""), "expected one of actuator-emulator, sensor-ingest, foot-estimator, msza-solver, trajectory"))
+            };
+            let leg = || {
+                f.leg.ok_or_else(|| {
+                    bad(
+                        key("leg"),
+                        "(missing)".into(),
+                        "this kind needs a leg index",
+                    )
+                })
+            };
+            let count = || match f.count {
+                Some(c) if c > 0 => Ok(c),
+                Some(c) => Err(bad(key("count"), c.to_string(), "must be at least 1")),
+                None => Err(bad(
+                    key("count"),
+                    "(missing)".into(),
+                    "this kind needs a count",
+                )),
+            };
+            let kind = match f.kind.as_str() {
+                "kill" => FaultKind::Kill {
+                    service: service()?,
+                },
+                "stop" => FaultKind::Stop {
+                    service: service()?,
+                },
+                "stall-actuator" => FaultKind::StallActuator { leg: leg()? },
+                "unstall-actuator" => FaultKind::UnstallActuator { leg: leg()? },
+                "drop-frames" => FaultKind::DropFrames { count: count()? },
+                "nan" => {
+                    let field = match f.field.as_deref() {
+                        Some("length") => 0,
+                        Some("force") => 1,
+                        Some("pitch") => 2,
+                        Some(o) => {
+                            return Err(bad(
+                                key("field"),
+                                format!("\"{o}\""),
+                                "expected length, force or pitch",
+                            ));
+                        }
+                        None => {
+                            return Err(bad(key("field"), "(missing)".into(), "nan needs a field"));
+                        }
+                    };
+                    FaultKind::Nan {
+                        field,
+                        count: count()?,
+                    }
+                }
+                "delay" => {
+                    let d = f.delay_us.ok_or_else(|| {
+                        bad(key("delay_us"), "(missing)".into(), "delay needs delay_us")
+                    })?;
+                    if !(d.is_finite() && d > 0.0 && d <= 1e6) {
+                        return Err(bad(
+                            key("delay_us"),
+                            d.to_string(),
+                            "must be in (0, 1e6] us",
+                        ));
+                    }
+                    FaultKind::Delay {
+                        service: service()?,
+                        count: count()?,
+                        delay_us: d,
+                    }
+                }
+                o => {
+                    return Err(bad(
+                        key("kind"),
+                        format!("\"{o}\""),
+                        "expected kill, stop, stall-actuator, unstall-actuator, drop-frames, nan or delay",
+                    ));
+                }
+            };
+            faults.push(Fault { at_s: f.at_s, kind });
+        }
         Ok(Scenario {
             name: raw.name,
             description: raw.description,
             source: file.to_path_buf(),
             duration_s: raw.duration_s,
             commands,
+            faults,
         })
     }
 

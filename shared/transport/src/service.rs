@@ -270,4 +270,70 @@ pub enum ServiceError {
 }
 
 /// Heartbeat period, ns.
-pub const HEARTBEAT_NS: u64 = 100_000_000;
+pub const HEARTBEAT_NS: u64 = 10_000_000;
+
+/// How long a service blocks waiting for input before it looks at its stop flag, faults and
+/// heartbeat.
+pub const WAIT: std::time::Duration = std::time::Duration::from_millis(5);
+
+/// Applies the faults the launcher injects (scenario `[[faults]]`): the delay fault itself
+/// (this service sleeps before publishing), the others are handed to the caller.
+#[derive(Debug)]
+pub struct Injector<S> {
+    sub: S,
+    index: u32,
+    seen: u64,
+    delay_left: u32,
+    delay: std::time::Duration,
+    /// Samples delayed so far.
+    pub delayed: u64,
+}
+
+impl<S: crate::Subscribe<minslip_messages::fault::Fault>> Injector<S> {
+    /// An injector for service `index`; faults already published before it started (the
+    /// topic keeps the last one for late joiners) are ignored, so a restarted service does
+    /// not re-apply them.
+    pub fn new(mut sub: S, index: u32) -> Result<Self, TransportError> {
+        let mut seen = 0;
+        while let Some(f) = sub.try_recv()? {
+            seen = seen.max(f.fault_id);
+        }
+        Ok(Self {
+            sub,
+            index,
+            seen,
+            delay_left: 0,
+            delay: std::time::Duration::ZERO,
+            delayed: 0,
+        })
+    }
+
+    /// Takes new faults: applies a delay aimed at this service, returns the others.
+    pub fn poll(&mut self) -> Result<Option<minslip_messages::fault::Fault>, TransportError> {
+        use minslip_messages::fault::kind;
+        while let Some(f) = self.sub.try_recv()? {
+            if f.fault_id <= self.seen {
+                continue;
+            }
+            self.seen = f.fault_id;
+            if f.kind == kind::DELAY {
+                if f.target == self.index {
+                    self.delay_left = f.count;
+                    self.delay = std::time::Duration::from_secs_f64(f.value.max(0.0) / 1e6);
+                }
+                continue;
+            }
+            return Ok(Some(f));
+        }
+        Ok(None)
+    }
+
+    /// Call before publishing a sample: sleeps while a delay fault is in force.
+    pub fn before_publish(&mut self) {
+        if self.delay_left > 0 {
+            self.delay_left -= 1;
+            self.delayed += 1;
+            std::thread::sleep(self.delay);
+        }
+    }
+}

@@ -23,6 +23,14 @@ fn ts(ns: u64) -> libc::timespec {
 impl TickTimer {
     /// Arms a timer expiring first at CLOCK_MONOTONIC `first_ns`, then every `period_ns`.
     pub fn new(first_ns: u64, period_ns: u64) -> io::Result<Self> {
+        Self::from_index(first_ns, period_ns, 0)
+    }
+
+    /// A timer whose tick `k` is due at `origin_ns + k * period_ns`, armed to expire first at
+    /// tick `first` (a restarted loop keeps its tick numbering).
+    pub fn from_index(origin_ns: u64, period_ns: u64, first: u64) -> io::Result<Self> {
+        let first_ns = origin_ns;
+        let start_ns = origin_ns + first * period_ns;
         // SAFETY: plain syscall; the result is checked.
         let raw = unsafe { libc::timerfd_create(libc::CLOCK_MONOTONIC, libc::TFD_CLOEXEC) };
         if raw < 0 {
@@ -32,7 +40,7 @@ impl TickTimer {
         let fd = unsafe { OwnedFd::from_raw_fd(raw) };
         let spec = libc::itimerspec {
             it_interval: ts(period_ns),
-            it_value: ts(first_ns),
+            it_value: ts(start_ns),
         };
         // SAFETY: valid descriptor and itimerspec.
         let rc = unsafe {

@@ -1,0 +1,264 @@
+//! Reliability of the real group: kill -9 of each service and of the launcher, a hung
+//! service, and every injected fault with its documented reaction and count (issue 6).
+
+use anyhow::{Context, Result, ensure};
+use minslip_tests::{json, minslip, num, scratch, shm_left};
+use serde_json::Value;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs the default rig with `faults` (TOML `[[faults]]` entries) for `secs`.
+fn run_with(name: &str, secs: f64, faults: &str) -> Result<Value> {
+    let dir = scratch(name)?;
+    let scn = dir.join("s.scenario.toml");
+    std::fs::write(
+        &scn,
+        format!(
+            "name = \"{name}\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n{faults}"
+        ),
+    )?;
+    let out = Command::new(minslip()?)
+        .args(["run", "--duration-s", &secs.to_string(), "--scenario"])
+        .arg(&scn)
+        .arg("--report-dir")
+        .arg(dir.join("report"))
+        .output()?;
+    ensure!(
+        out.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&dir.join("report").join("report.json"))?;
+    let prefix = r["prefix"].as_str().context("prefix")?;
+    ensure!(
+        shm_left(prefix).is_empty(),
+        "{name}: shared memory left: {:?}",
+        shm_left(prefix)
+    );
+    ensure!(
+        num(&r, "/on_time")? + num(&r, "/deadline_misses")? == num(&r, "/ticks")?,
+        "{name}: ticks not accounted"
+    );
+    ensure!(
+        num(&r, "/counters/actuator-emulator/moved_on_stale")? == 0.0,
+        "{name}: a leg moved on stale data"
+    );
+    Ok(r)
+}
+
+fn events<'a>(r: &'a Value, service: &str, event: &str) -> Vec<&'a Value> {
+    r["supervision"]["events"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter(|e| e["service"] == service && e["event"] == event)
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn kill_case(service: &str) -> Result<()> {
+    let r = run_with(
+        &format!("kill-{service}"),
+        6.0,
+        &format!("[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"{service}\"\n"),
+    )?;
+    ensure!(
+        events(&r, service, "died").len() == 1,
+        "{service}: {}",
+        r["supervision"]
+    );
+    ensure!(
+        events(&r, service, "restarted").len() == 1,
+        "{service}: not restarted: {}",
+        r["supervision"]
+    );
+    ensure!(r["supervision"]["restarts"][service] == 1);
+    if service != "actuator-emulator" {
+        // The surviving emulator held the actuators: first miss keeps the last setpoints,
+        // from the second (within 2 ticks) it holds the current lengths.
+        ensure!(num(&r, "/held_ticks")? > 0.0, "{service}: no held ticks");
+        ensure!(
+            num(&r, "/counters/actuator-emulator/safe_hold_ticks")? > 0.0,
+            "{service}: never in safe hold"
+        );
+    }
+    // The loop resumed: the walker ends level.
+    let err = num(&r, "/final_attitude_error_deg")?;
+    ensure!(err < 0.25, "{service}: final error {err} deg");
+    Ok(())
+}
+
+#[test]
+fn kill_9_actuator_emulator() -> Result<()> {
+    kill_case("actuator-emulator")
+}
+
+#[test]
+fn kill_9_sensor_ingest() -> Result<()> {
+    kill_case("sensor-ingest")
+}
+
+#[test]
+fn kill_9_foot_estimator() -> Result<()> {
+    kill_case("foot-estimator")
+}
+
+#[test]
+fn kill_9_msza_solver() -> Result<()> {
+    kill_case("msza-solver")
+}
+
+#[test]
+fn kill_9_trajectory() -> Result<()> {
+    kill_case("trajectory")
+}
+
+#[test]
+fn a_hung_service_is_detected_within_the_timeout() -> Result<()> {
+    let r = run_with(
+        "hung",
+        4.0,
+        "[[faults]]\nat_s = 1.0\nkind = \"stop\"\nservice = \"msza-solver\"\n",
+    )?;
+    let hung = events(&r, "msza-solver", "hung");
+    ensure!(hung.len() == 1, "{}", r["supervision"]);
+    let timeout_s = num(&r, "/supervision/heartbeat_timeout_ms")? / 1e3;
+    let detected = num(hung[0], "/at_s")? - 1.0;
+    // Detection within the timeout plus one heartbeat period and the launcher's poll.
+    ensure!(
+        detected >= timeout_s - 0.02 && detected <= timeout_s + 0.1,
+        "detected after {detected} s, timeout {timeout_s} s"
+    );
+    ensure!(events(&r, "msza-solver", "restarted").len() == 1);
+    ensure!(num(&r, "/held_ticks")? > 0.0);
+    Ok(())
+}
+
+#[test]
+fn injected_faults_give_their_documented_reactions() -> Result<()> {
+    let r = run_with(
+        "faults",
+        5.0,
+        "[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 5\n\
+         [[faults]]\nat_s = 2.0\nkind = \"nan\"\nfield = \"length\"\ncount = 3\n\
+         [[faults]]\nat_s = 3.0\nkind = \"delay\"\nservice = \"msza-solver\"\ncount = 4\ndelay_us = 3000.0\n",
+    )?;
+    let c = |p: &str| num(&r, &format!("/counters/{p}"));
+    // Dropped frames: the emulator counts them, ingest sees the gap, they are not transport losses.
+    ensure!(c("actuator-emulator/dropped_frames")? == 5.0);
+    // Every frame ingest missed is explained: dropped by the fault, or a tick the emulator's
+    // timer overran (the machine is noisy; those ticks never had a frame).
+    let lost = c("sensor-ingest/lost_samples")?;
+    ensure!(
+        lost >= 5.0 && lost <= 5.0 + c("actuator-emulator/overruns")?,
+        "ingest lost {lost}"
+    );
+    ensure!(num(&r, "/lost_samples")? == 0.0);
+    // NaN: ingest rejects the frames, the solver refuses them, the actuators hold.
+    ensure!(c("sensor-ingest/rejected_not_finite")? == 3.0);
+    // (On this noisy machine ingest also rejects frames that arrive too old.)
+    let rejected = c("sensor-ingest/rejected_not_finite")?
+        + c("sensor-ingest/rejected_out_of_range")?
+        + c("sensor-ingest/rejected_too_old")?;
+    let refused = c("msza-solver/refused_invalid_sample")?;
+    ensure!(
+        refused >= 3.0 && refused <= rejected,
+        "refused {refused}, rejected {rejected}"
+    );
+    ensure!(c("actuator-emulator/hold_commanded")? >= 3.0);
+    // Delay: the solver sat on 4 samples for 3 ms each: deadline misses, held ticks.
+    ensure!(c("msza-solver/delayed_by_fault")? == 4.0);
+    ensure!(num(&r, "/deadline_misses")? >= 4.0 && num(&r, "/held_ticks")? >= 4.0);
+    let injected: Vec<&str> = r["supervision"]["events"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|e| e["event"].as_str())
+                .filter(|e| e.starts_with("fault:"))
+                .collect()
+        })
+        .unwrap_or_default();
+    ensure!(
+        injected == ["fault:drop-frames", "fault:nan", "fault:delay"],
+        "{injected:?}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_stalled_actuator_is_counted_and_re_planned_around() -> Result<()> {
+    let r = run_with(
+        "stall",
+        5.0,
+        "[[faults]]\nat_s = 0.1\nkind = \"stall-actuator\"\nleg = 2\n",
+    )?;
+    ensure!(num(&r, "/counters/actuator-emulator/stalled_ticks")? > 1000.0);
+    // The leg does not follow, the body misses the target, the solver re-plans from what
+    // the sensors say.
+    ensure!(
+        num(&r, "/counters/msza-solver/replans")? >= 1.0,
+        "{}",
+        r["counters"]["msza-solver"]
+    );
+    Ok(())
+}
+
+#[test]
+fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
+    let dir = scratch("killlauncher")?;
+    let mut child = Command::new(minslip()?)
+        .args(["run", "--duration-s", "60", "--report-dir"])
+        .arg(dir.join("a"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()?;
+    let pid = child.id();
+    let prefix = format!("minslip_{pid}_");
+    // Let the group come up, then SIGKILL the launcher alone.
+    let t0 = Instant::now();
+    while shm_left(&prefix).is_empty() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    child.kill()?;
+    child.wait()?;
+    // No service outlives its launcher (they get SIGTERM on its death).
+    let t1 = Instant::now();
+    loop {
+        let orphans = std::fs::read_dir("/proc")?
+            .filter_map(|e| e.ok())
+            .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+            .filter(|c| String::from_utf8_lossy(c).contains(&prefix))
+            .count();
+        if orphans == 0 {
+            break;
+        }
+        ensure!(
+            t1.elapsed() < Duration::from_secs(10),
+            "{orphans} services outlived the launcher"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    ensure!(
+        !shm_left(&prefix).is_empty(),
+        "expected stale files of the killed run"
+    );
+    let out = Command::new(minslip()?)
+        .args(["run", "--duration-s", "1", "--report-dir"])
+        .arg(dir.join("b"))
+        .output()?;
+    ensure!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(err.contains("removed stale shared memory"), "{err}");
+    ensure!(
+        shm_left(&prefix).is_empty(),
+        "stale files remain: {:?}",
+        shm_left(&prefix)
+    );
+    Ok(())
+}
