@@ -411,3 +411,111 @@ fn height_map_from_csv_next_to_the_rig() {
         "{msg}"
     );
 }
+
+#[test]
+fn malformed_scenarios_name_file_key_and_value() {
+    use crate::scenario::{FaultKind, Scenario};
+    let head = "name = \"s\"\n";
+    let cases: &[(&str, &str)] = &[
+        (
+            "[[commands]]\nat_s = -1.0\npitch_deg = 0.0\nroll_deg = 0.0\n",
+            "commands[0].at_s = -1: must be a finite number >= 0",
+        ),
+        (
+            "[[commands]]\nat_s = 2.0\npitch_deg = 0.0\nroll_deg = 0.0\n[[commands]]\nat_s = 1.0\npitch_deg = 0.0\nroll_deg = 0.0\n",
+            "commands[1].at_s = 1: commands must be in time order",
+        ),
+        (
+            "[[commands]]\nat_s = 1.0\npitch_deg = nan\nroll_deg = 0.0\n",
+            "commands[0].pitch_deg = NaN",
+        ),
+        (
+            "[[commands]]\nat_s = 1.0\npitch_deg = 0.0\nroll_deg = 75.0\n",
+            "commands[0].roll_deg = 75: must be a finite angle with |angle| < 60 deg",
+        ),
+        (
+            "[[commands]]\nat_s = 1.0\npitch_deg = 0.0\n",
+            "missing field `roll_deg`",
+        ),
+        (
+            "duration_s = 0.0\n",
+            "duration_s = 0: must be a finite number > 0",
+        ),
+        ("speed = 3\n", "unknown field `speed`"),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"meteor\"\n",
+            "faults[0].kind = \"meteor\": expected kill, stop",
+        ),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"kill\"\n",
+            "faults[0].service = (missing): this kind needs a service",
+        ),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"toaster\"\n",
+            "faults[0].service = \"toaster\": expected one of",
+        ),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 0\n",
+            "faults[0].count = 0: must be at least 1",
+        ),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"nan\"\ncount = 2\nfield = \"colour\"\n",
+            "faults[0].field = \"colour\": expected length, force or pitch",
+        ),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"delay\"\nservice = \"trajectory\"\ncount = 2\ndelay_us = -5.0\n",
+            "faults[0].delay_us = -5: must be in (0, 1e6] us",
+        ),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"stall-actuator\"\n",
+            "faults[0].leg = (missing)",
+        ),
+        (
+            "[[faults]]\nat_s = 2.0\nkind = \"stall-actuator\"\nleg = 1\n[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 1\n",
+            "faults[1].at_s = 1: faults must be in time order",
+        ),
+        (
+            "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"msza-solver\"\nwhen = 3\n",
+            "unknown field `when`",
+        ),
+    ];
+    for (text, want) in cases {
+        let msg = Scenario::parse(
+            &format!("{head}{text}"),
+            Path::new("rigs/bad.scenario.toml"),
+        )
+        .map(|_| String::new())
+        .unwrap_or_else(|e| e.to_string());
+        assert!(
+            msg.starts_with("rigs/bad.scenario.toml: ") && msg.contains(want),
+            "'{msg}' lacks '{want}'"
+        );
+    }
+    let ok = Scenario::parse(&format!("{head}[[faults]]\nat_s = 1.0\nkind = \"delay\"\nservice = \"trajectory\"\ncount = 2\ndelay_us = 500.0\n"), Path::new("ok.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        ok.faults[0].kind,
+        FaultKind::Delay {
+            service: "trajectory",
+            count: 2,
+            delay_us: 500.0
+        }
+    );
+    // Supervision keys are checked too.
+    for (edit, want) in [
+        (
+            "[supervision]\nrestart = \"sometimes\"\n",
+            "supervision.restart = \"sometimes\"",
+        ),
+        (
+            "[supervision]\nheartbeat_timeout_ticks = 5\n",
+            "supervision.heartbeat_timeout_ticks = 5: must be at least 20",
+        ),
+        (
+            "[supervision]\nbackoff_ms = -1.0\n",
+            "supervision.backoff_ms = -1",
+        ),
+    ] {
+        check("supervision", "", edit, &[want]);
+    }
+}
