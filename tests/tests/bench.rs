@@ -2,16 +2,19 @@
 //! configuration present, counts add up). Not that it is fast: timings are not asserted.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, scratch};
+use minslip_tests::{json, minslip, num, output_within, scratch};
 use std::process::Command;
+use std::time::Duration;
 
 #[test]
 fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
     let dir = scratch("bench")?;
-    let out = Command::new(minslip()?)
-        .args(["bench", "--quick", "--duration-s", "1", "--report-dir"])
-        .arg(&dir)
-        .output()?;
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["bench", "--quick", "--duration-s", "1", "--report-dir"])
+            .arg(&dir),
+        Duration::from_secs(900),
+    )?;
     ensure!(
         out.status.success(),
         "bench failed: {}",

@@ -2,7 +2,7 @@
 //! service, and every injected fault with its documented reaction and count (issue 6).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, scratch, shm_left};
+use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
 use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -17,12 +17,14 @@ fn run_with(name: &str, secs: f64, faults: &str) -> Result<Value> {
             "name = \"{name}\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n{faults}"
         ),
     )?;
-    let out = Command::new(minslip()?)
-        .args(["run", "--duration-s", &secs.to_string(), "--scenario"])
-        .arg(&scn)
-        .arg("--report-dir")
-        .arg(dir.join("report"))
-        .output()?;
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", &secs.to_string(), "--scenario"])
+            .arg(&scn)
+            .arg("--report-dir")
+            .arg(dir.join("report")),
+        Duration::from_secs(120),
+    )?;
     ensure!(
         out.status.success(),
         "{name}: {}",
@@ -244,10 +246,12 @@ fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
         !shm_left(&prefix).is_empty(),
         "expected stale files of the killed run"
     );
-    let out = Command::new(minslip()?)
-        .args(["run", "--duration-s", "1", "--report-dir"])
-        .arg(dir.join("b"))
-        .output()?;
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", "1", "--report-dir"])
+            .arg(dir.join("b")),
+        Duration::from_secs(60),
+    )?;
     ensure!(
         out.status.success(),
         "{}",

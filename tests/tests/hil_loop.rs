@@ -1,7 +1,7 @@
 //! The real five-process group, end to end (issue 4's must-show list).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, scratch, shm_left};
+use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -10,7 +10,10 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
     let dir_s = dir.to_string_lossy().into_owned();
     let mut all = vec!["run", "--report-dir", &dir_s];
     all.extend_from_slice(args);
-    let out = Command::new(minslip()?).args(&all).output()?;
+    let out = output_within(
+        Command::new(minslip()?).args(&all),
+        Duration::from_secs(120),
+    )?;
     ensure!(
         out.status.success(),
         "minslip {} failed: {}",

@@ -368,17 +368,24 @@ pub fn run<T: Transport, C: Clock>(
         if ctl {
             control.drain_notifications()?;
         }
-        if timer.is_none() {
-            // The START command has history: a late subscriber still sees it.
-            while let Some(c) = control.try_recv()? {
-                if c.command == command::START {
-                    let tt = TickTimer::new(c.at_ns.max(clock.now_ns()), period)
-                        .map_err(os("timerfd"))?;
-                    poller
-                        .add(tt.raw_fd(), TIMER)
-                        .map_err(os("epoll add timer"))?;
-                    timer = Some(tt);
-                }
+        // Read every control sample (the launcher re-sends START; an unread sample would keep
+        // a socket transport's descriptor readable). The first START arms the tick: tick k is
+        // due at START + k periods, also for a restarted emulator, which continues the
+        // numbering from now.
+        while let Some(c) = control.try_recv()? {
+            if c.command == command::START && timer.is_none() {
+                let now = clock.now_ns();
+                let first = if now > c.at_ns {
+                    (now - c.at_ns).div_ceil(period)
+                } else {
+                    0
+                };
+                let tt = TickTimer::from_index(c.at_ns, period, first).map_err(os("timerfd"))?;
+                poller
+                    .add(tt.raw_fd(), TIMER)
+                    .map_err(os("epoll add timer"))?;
+                timer = Some(tt);
+                k = first;
             }
         }
         while let Some(f) = faults.poll()? {
@@ -421,4 +428,84 @@ pub fn run<T: Transport, C: Clock>(
         }
     }
     Ok(act.stats(ctx))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use minslip_transport::ManualClock;
+
+    #[test]
+    fn deadline_accounting_and_safe_hold() {
+        let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let mut act = Actuators::new(&rig).unwrap_or_else(|e| panic!("{e}"));
+        let clock = ManualClock::new(0);
+        let mut frame = RawFrame::default();
+        let ms = 1_000_000;
+        // Tick 0: nothing to check yet.
+        assert!(act.on_tick(0, ms, ms + 20_000, 1, &clock, &mut frame));
+        assert_eq!(
+            (frame.seq, frame.stamps.tick_ns, act.counters.ticks),
+            (0, ms, 0)
+        );
+        // Setpoints for tick 0 arrive in time: applied at tick 1.
+        let mut sp = Setpoints {
+            seq: 0,
+            n_legs: 8,
+            valid: 1,
+            ..Default::default()
+        };
+        sp.stamps.tick_ns = ms;
+        sp.stamps.emulator_pub_ns = ms + 25_000;
+        for i in 0..8 {
+            sp.length_m[i] = rig.initial.lengths_m[i] + 0.01;
+        }
+        act.on_setpoints(&sp, ms + 90_000);
+        assert!(act.on_tick(1, 2 * ms, 2 * ms + 10_000, 1, &clock, &mut frame));
+        assert_eq!((act.counters.on_time, act.counters.deadline_misses), (1, 0));
+        assert_eq!(act.measurements.e2e.len(), 1);
+        assert!(
+            act.measurements
+                .e2e
+                .equivalent(act.measurements.e2e.max(), 90_000)
+        );
+        // No setpoints for tick 1: a miss, the last setpoints kept (the legs still move).
+        let before = *act.emulator().lengths();
+        assert!(act.on_tick(2, 3 * ms, 3 * ms + 10_000, 1, &clock, &mut frame));
+        assert_eq!(
+            (
+                act.counters.deadline_misses,
+                act.counters.held_ticks,
+                frame.held
+            ),
+            (1, 1, 1)
+        );
+        assert!(act.emulator().lengths()[0] > before[0]);
+        // Second miss in a row: safe hold, nothing moves.
+        act.on_tick(3, 4 * ms, 4 * ms + 10_000, 1, &clock, &mut frame);
+        assert_eq!(
+            (act.counters.safe_hold_ticks, act.counters.moved_on_stale),
+            (1, 0)
+        );
+        // Late setpoints (for tick 0, long after their deadline) are counted, not applied.
+        act.on_setpoints(&sp, 5 * ms);
+        assert_eq!(act.counters.late_setpoints, 1);
+        // An overrun: the timer fired 3 periods at once: 2 more missed ticks.
+        act.on_tick(6, 7 * ms, 7 * ms + 10_000, 3, &clock, &mut frame);
+        assert_eq!(act.counters.overruns, 2);
+        assert_eq!(
+            act.counters.ticks,
+            act.counters.on_time + act.counters.deadline_misses
+        );
+        // "Hold" setpoints hold the current lengths.
+        let hold = Setpoints {
+            seq: 6,
+            n_legs: 8,
+            valid: 0,
+            ..Default::default()
+        };
+        act.on_setpoints(&hold, 7 * ms + 200_000);
+        act.on_tick(7, 8 * ms, 8 * ms + 10_000, 1, &clock, &mut frame);
+        assert_eq!(act.counters.hold_commanded, 1);
+    }
 }

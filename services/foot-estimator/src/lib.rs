@@ -6,14 +6,13 @@ use minslip_math::nonslip::Choice;
 use minslip_math::plan::non_slip_foot;
 use minslip_math::slopes::{FootSlope, SlopeContext, foot_slopes};
 use minslip_math::{Attitude, MAX_LEGS, SolverConfig};
+use minslip_messages::Stage;
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_rig::Rig;
-use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
-};
-use minslip_transport::{Clock, Publish, Subscribe, Transport};
+use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 
 pub use minslip_transport::convert::stance;
 
@@ -102,6 +101,25 @@ impl Estimator {
     }
 }
 
+/// The estimator with its side input, the attitude command (for the tilt-axis strategy).
+struct WithCommands<'a, S> {
+    est: &'a mut Estimator,
+    commands: S,
+}
+
+impl<S: Subscribe<AttitudeCommand>> StageLogic<SensorSample, FootEstimate> for WithCommands<'_, S> {
+    fn before_input(&mut self) -> Result<(), TransportError> {
+        while let Some(c) = self.commands.try_recv()? {
+            self.est.set_target(&c);
+        }
+        Ok(())
+    }
+
+    fn on_input(&mut self, s: &SensorSample, now_ns: u64, out: &mut FootEstimate) {
+        self.est.on_sample(s, now_ns, out);
+    }
+}
+
 /// Runs the estimator service until stopped.
 pub fn run<T: Transport, C: Clock>(
     t: &T,
@@ -109,64 +127,17 @@ pub fn run<T: Transport, C: Clock>(
     rig: &Rig,
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
-    let mut sub = t.subscriber::<SensorSample>()?;
-    let mut cmd = t.side_subscriber::<AttitudeCommand>()?;
-    let mut publ = t.publisher::<FootEstimate>()?;
-    let mut hb = Heartbeat::new(t, ctx.index)?;
-    let mut faults = Injector::new(
-        t.side_subscriber::<minslip_messages::fault::Fault>()?,
-        ctx.index,
-    )?;
     let mut est = Estimator::new(rig);
-    let mut busy = new_histogram()?;
-    hb.ready(clock)?;
-    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
-    let mut out = FootEstimate::default();
-    let (mut processed, mut last_seq) = (0u64, 0u64);
-    while !ctx.stopping() {
-        sub.wait(WAIT)?;
-        let _ = faults.poll()?;
-        while cmd.recv_with(|c| est.set_target(c))?.is_some() {}
-        while sub
-            .recv_with(|s| est.on_sample(s, clock.now_ns(), &mut out))?
-            .is_some()
-        {
-            faults.before_publish();
-            publ.publish_with(|e| {
-                *e = out;
-                e.stamps.estimator_pub_ns = clock.now_ns();
-            })?;
-            let _ = busy.record(
-                clock
-                    .now_ns()
-                    .saturating_sub(out.stamps.estimator_recv_ns)
-                    .max(1),
-            );
-            processed += 1;
-            last_seq = out.seq;
-        }
-        let now = clock.now_ns();
-        if now >= next_beat {
-            hb.beat(
-                clock,
-                minslip_messages::status::state::RUNNING,
-                processed,
-                last_seq,
-            )?;
-            next_beat = now + HEARTBEAT_NS;
-        }
-    }
-    let mut st = ServiceStats {
-        service: "foot-estimator".into(),
-        pid: std::process::id(),
-        placement: ctx.placement.clone(),
-        ..Default::default()
+    let mut logic = WithCommands {
+        est: &mut est,
+        commands: t.side_subscriber::<AttitudeCommand>()?,
     };
-    st.counters.insert("samples".into(), processed);
+    let mut st = run_stage(t, clock, ctx, Stage::Estimator, &mut logic)?.into_stats(
+        "foot-estimator",
+        ctx,
+        "samples",
+    );
     st.counters.insert("estimate_failures".into(), est.failures);
-    st.counters
-        .insert("delayed_by_fault".into(), faults.delayed);
-    st.add_histogram("busy", &busy);
     Ok(st)
 }
 

@@ -6,7 +6,7 @@
 use crate::cli::BenchArgs;
 use crate::floor;
 use crate::report::{Percentiles, plot, write_hgrm};
-use crate::run::{RunOptions, RunReport, run};
+use crate::run::{LoopFigures, RunOptions, RunReport, run};
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
 use minslip_rig::scenario::Scenario;
@@ -90,22 +90,9 @@ pub struct ConfigReport {
     pub config: Config,
     /// Seconds run.
     pub duration_s: f64,
-    /// Ticks checked.
-    pub ticks: u64,
-    /// On time.
-    pub on_time: u64,
-    /// Deadline, us.
-    pub deadline_us: f64,
-    /// Deadline misses.
-    pub deadline_misses: u64,
-    /// Held ticks.
-    pub held_ticks: u64,
-    /// Lost samples.
-    pub lost_samples: u64,
-    /// End to end, us.
-    pub e2e_us: Percentiles,
-    /// Chain (no wake-up), us.
-    pub chain_us: Percentiles,
+    /// Deadline accounting and end-to-end latency (the run report's figures).
+    #[serde(flatten)]
+    pub figures: LoopFigures,
     /// The platform floor in the same window.
     pub floor: FloorReport,
     /// e2e p99 over the floor's p99.
@@ -368,7 +355,7 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         let floor = FloorReport {
             source: fl.source,
             wakeup_us: floor_p,
-            over_deadline: fl.over(r.deadline_us),
+            over_deadline: fl.over(r.figures.deadline_us),
         };
         if c.rate_hz == 1000.0 && c.legs == base_rig.legs() && c.load == "idle" && c.sched == "fifo"
         {
@@ -380,16 +367,9 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         results.push(ConfigReport {
             config: c.clone(),
             duration_s,
-            ticks: r.ticks,
-            on_time: r.on_time,
-            deadline_us: r.deadline_us,
-            deadline_misses: r.deadline_misses,
-            held_ticks: r.held_ticks,
-            lost_samples: r.lost_samples,
-            e2e_us: r.e2e_us,
-            chain_us: r.chain_us,
+            figures: r.figures,
             e2e_over_floor_p99: if floor_p.p99 > 0.0 {
-                r.e2e_us.p99 / floor_p.p99
+                r.figures.e2e_us.p99 / floor_p.p99
             } else {
                 f64::NAN
             },
@@ -417,10 +397,10 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
                     "{}/{}/{}",
                     i.config.placement, i.config.sched, i.config.load
                 ),
-                iceoryx2_p99_us: i.e2e_us.p99,
-                uds_p99_us: u.e2e_us.p99,
-                uds_over_iceoryx2: u.e2e_us.p99 / i.e2e_us.p99,
-                chain_uds_over_iceoryx2: u.chain_us.p99 / i.chain_us.p99,
+                iceoryx2_p99_us: i.figures.e2e_us.p99,
+                uds_p99_us: u.figures.e2e_us.p99,
+                uds_over_iceoryx2: u.figures.e2e_us.p99 / i.figures.e2e_us.p99,
+                chain_uds_over_iceoryx2: u.figures.chain_us.p99 / i.figures.chain_us.p99,
             });
         }
     }
@@ -488,13 +468,13 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
             w,
             "{:<46} {:>8.1} {:>8.1} {:>9.1} {:>9.1} {:>7} {:>7} {:>5} {:>8.1} {:>8.2}",
             c.config.name,
-            c.e2e_us.p50,
-            c.e2e_us.p99,
-            c.e2e_us.p999,
-            c.e2e_us.max,
-            c.deadline_misses,
+            c.figures.e2e_us.p50,
+            c.figures.e2e_us.p99,
+            c.figures.e2e_us.p999,
+            c.figures.e2e_us.max,
+            c.figures.deadline_misses,
             c.floor.over_deadline,
-            c.lost_samples,
+            c.figures.lost_samples,
             c.floor.wakeup_us.p99,
             c.e2e_over_floor_p99
         )?;

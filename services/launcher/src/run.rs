@@ -69,18 +69,11 @@ pub struct Files {
     pub logs: Vec<String>,
 }
 
-/// The JSON report of a run (keys documented in README.md, stable).
-#[derive(Debug, Clone, Serialize, PartialEq, Default)]
-pub struct RunReport {
-    /// Rig name.
-    pub rig: String,
-    /// Scenario name.
-    pub scenario: String,
-    /// Requested run length, s.
-    pub duration_s: f64,
-    /// Tick rate, Hz.
-    pub rate_hz: f64,
-    /// Ticks elapsed.
+/// The loop's deadline accounting and end-to-end figures (flattened into the run and bench
+/// reports: the keys are the documented JSON keys).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Default)]
+pub struct LoopFigures {
+    /// Ticks whose deadline was checked.
     pub ticks: u64,
     /// Ticks whose setpoints arrived before the deadline.
     pub on_time: u64,
@@ -97,6 +90,22 @@ pub struct RunReport {
     /// The chain alone: raw frame published -> setpoints at the emulator (end to end without
     /// the tick's wake-up lateness).
     pub chain_us: Percentiles,
+}
+
+/// The JSON report of a run (keys documented in README.md, stable).
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct RunReport {
+    /// Rig name.
+    pub rig: String,
+    /// Scenario name.
+    pub scenario: String,
+    /// Requested run length, s.
+    pub duration_s: f64,
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
+    /// Deadline accounting and end-to-end latency.
+    #[serde(flatten)]
+    pub figures: LoopFigures,
     /// Per-hop latency, by topic.
     pub hops: BTreeMap<String, Percentiles>,
     /// Tick wake-up lateness.
@@ -770,16 +779,18 @@ fn build_report(
         scenario: opts.scenario.name.clone(),
         duration_s: opts.duration_s,
         rate_hz: rig.control_loop.rate_hz,
-        ticks: counter(stats, "actuator-emulator", "ticks"),
-        on_time: counter(stats, "actuator-emulator", "on_time"),
-        deadline_us: rig.control_loop.deadline_us,
-        deadline_misses: counter(stats, "actuator-emulator", "deadline_misses"),
-        held_ticks: counter(stats, "actuator-emulator", "held_ticks"),
-        lost_samples: counter(stats, "actuator-emulator", "setpoint_gaps")
-            .saturating_sub(counter(stats, "actuator-emulator", "dropped_frames"))
-            .saturating_sub(counter(stats, "actuator-emulator", "overruns")),
-        e2e_us: h("e2e"),
-        chain_us: h("chain"),
+        figures: LoopFigures {
+            ticks: counter(stats, "actuator-emulator", "ticks"),
+            on_time: counter(stats, "actuator-emulator", "on_time"),
+            deadline_us: rig.control_loop.deadline_us,
+            deadline_misses: counter(stats, "actuator-emulator", "deadline_misses"),
+            held_ticks: counter(stats, "actuator-emulator", "held_ticks"),
+            lost_samples: counter(stats, "actuator-emulator", "setpoint_gaps")
+                .saturating_sub(counter(stats, "actuator-emulator", "dropped_frames"))
+                .saturating_sub(counter(stats, "actuator-emulator", "overruns")),
+            e2e_us: h("e2e"),
+            chain_us: h("chain"),
+        },
         jitter_us: h("jitter"),
         interrupted,
         ..Default::default()
@@ -859,10 +870,10 @@ fn write_files(
     let svg = dir.join("latency.svg");
     let title = format!(
         "minslip {} on {}: loop latency, {} ticks at {} Hz",
-        r.scenario, r.rig, r.ticks, r.rate_hz
+        r.scenario, r.rig, r.figures.ticks, r.rate_hz
     );
     let curves: BTreeMap<String, Histogram<u64>> = curves;
-    plot(&svg, &title, &curves, r.deadline_us)
+    plot(&svg, &title, &curves, r.figures.deadline_us)
         .with_context(|| format!("plotting {}", svg.display()))?;
     r.files.plot_svg = svg.display().to_string();
     let json = dir.join("report.json");
@@ -921,8 +932,8 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         "latency (us)         {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
     )?;
-    row(w, "end-to-end", &r.e2e_us)?;
-    row(w, "chain (no wake)", &r.chain_us)?;
+    row(w, "end-to-end", &r.figures.e2e_us)?;
+    row(w, "chain (no wake)", &r.figures.chain_us)?;
     for name in HOPS {
         if let Some(p) = r.hops.get(name) {
             row(w, name, p)?;
@@ -930,21 +941,21 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     }
     row(w, "tick jitter", &r.jitter_us)?;
     writeln!(w)?;
-    let accounted = r.on_time + r.deadline_misses;
+    let accounted = r.figures.on_time + r.figures.deadline_misses;
     writeln!(
         w,
         "ticks {} (on time {}, deadline misses {}: {}), deadline {:.0} us, held ticks {}, lost samples {}",
-        r.ticks,
-        r.on_time,
-        r.deadline_misses,
-        if accounted == r.ticks {
+        r.figures.ticks,
+        r.figures.on_time,
+        r.figures.deadline_misses,
+        if accounted == r.figures.ticks {
             "all accounted"
         } else {
             "NOT all accounted"
         },
-        r.deadline_us,
-        r.held_ticks,
-        r.lost_samples
+        r.figures.deadline_us,
+        r.figures.held_ticks,
+        r.figures.lost_samples
     )?;
     for svc in SERVICES {
         writeln!(

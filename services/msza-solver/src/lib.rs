@@ -11,16 +11,15 @@ use minslip_math::nonslip::Choice;
 use minslip_math::plan::{MAX_STEPS, Steps, split};
 use minslip_math::slopes::{Dir, FootSlope, SlopeContext};
 use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Trajectory, solve_given};
+use minslip_messages::Stage;
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_rig::Rig;
 use minslip_transport::convert::stance;
-use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
-};
-use minslip_transport::{Clock, Publish, Subscribe, Transport};
+use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 
 /// Why the solver refused to act on a tick, by count.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -53,6 +52,7 @@ pub struct Solver {
     rig: Rig,
     period_s: f64,
     settle_ticks: u64,
+    give_up_ticks: u64,
     max_age_ns: u64,
     command: AttitudeCommand,
     sample: SensorSample,
@@ -71,13 +71,18 @@ pub struct Solver {
     pub infeasible: u64,
     /// The last planning error.
     pub last_error: Option<PlanError>,
-    /// Predicted slip per foot, summed over the plans executed, m.
+    /// Predicted slip per foot, summed over the commands' plans (and steps), m.
     pub predicted_slip_m: [f64; MAX_LEGS],
+    /// Predicted slip of the re-plans, summed, m.
+    pub replan_predicted_slip_m: [f64; MAX_LEGS],
 }
 
 /// Sensor samples kept by tick, so an estimate finds its own tick's sample even when the
 /// solver falls behind by a few ticks.
 pub const RECENT: usize = 16;
+
+/// A leg within this of its commanded length has arrived, m.
+pub const ARRIVED_M: f64 = 0.001;
 
 /// Most re-plans for one command.
 pub const MAX_REPLANS: u32 = 5;
@@ -89,6 +94,7 @@ impl Solver {
             rig: rig.clone(),
             period_s: 1.0 / rig.control_loop.rate_hz,
             settle_ticks: (0.2 * rig.control_loop.rate_hz).ceil() as u64,
+            give_up_ticks: rig.control_loop.rate_hz.ceil() as u64,
             max_age_ns: (rig.control_loop.max_sample_age_us * 1e3) as u64,
             command: AttitudeCommand::default(),
             sample: SensorSample::default(),
@@ -103,6 +109,7 @@ impl Solver {
             infeasible: 0,
             last_error: None,
             predicted_slip_m: [0.0; MAX_LEGS],
+            replan_predicted_slip_m: [0.0; MAX_LEGS],
         }
     }
 
@@ -172,8 +179,15 @@ impl Solver {
             value: f64::NAN,
         })?;
         let ticks = (traj.duration_s() / self.period_s).ceil() as u64;
+        // What the command was predicted to cost: its plan (and steps); a re-plan only
+        // corrects the residual of a motion already counted.
+        let sum = if replans == 0 {
+            &mut self.predicted_slip_m
+        } else {
+            &mut self.replan_predicted_slip_m
+        };
         for i in 0..st.n {
-            self.predicted_slip_m[i] += plan.predicted_slip_m[i];
+            sum[i] += plan.predicted_slip_m[i];
         }
         self.active = Some(Active {
             plan_id: self.next_plan_id,
@@ -231,6 +245,10 @@ impl Solver {
         true
     }
 
+    fn arrived(&self, plan: &Plan) -> bool {
+        (0..plan.n).all(|i| (self.sample.length_m[i] - plan.target_m[i]).abs() <= ARRIVED_M)
+    }
+
     /// Handles the foot estimate of one tick; fills the leg targets to publish.
     pub fn on_estimate(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
         out.seq = e.seq;
@@ -246,7 +264,12 @@ impl Solver {
             _ if cmd == self.failed_command => Ok(()),
             Some(a) if a.command_id != cmd => self.start_command(e),
             None => self.start_command(e),
-            Some(a) if e.seq >= a.done_seq => {
+            // A maneuver is over when its time is up and the legs are where it sent them (or,
+            // if they never get there, a second later).
+            Some(a)
+                if e.seq >= a.done_seq
+                    && (self.arrived(&a.plan) || e.seq >= a.done_seq + self.give_up_ticks) =>
+            {
                 if let Some((steps, next)) = self.steps {
                     if next < steps.count && next < MAX_STEPS {
                         self.steps = Some((steps, next + 1));
@@ -287,6 +310,34 @@ impl Solver {
     }
 }
 
+/// The solver with its side inputs: the sensor samples (by tick) and the attitude command.
+struct WithInputs<'a, S1, S2> {
+    solver: &'a mut Solver,
+    samples: S1,
+    commands: S2,
+}
+
+impl<S1: Subscribe<SensorSample>, S2: Subscribe<AttitudeCommand>>
+    StageLogic<FootEstimate, LegTargets> for WithInputs<'_, S1, S2>
+{
+    fn before_input(&mut self) -> Result<(), TransportError> {
+        while let Some(c) = self.commands.try_recv()? {
+            self.solver.on_command(&c);
+        }
+        // The sample of a tick is published before its estimate: read samples first.
+        while self
+            .samples
+            .recv_with(|s| self.solver.on_sample(s))?
+            .is_some()
+        {}
+        Ok(())
+    }
+
+    fn on_input(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
+        self.solver.on_estimate(e, now_ns, out);
+    }
+}
+
 /// Runs the solver service until stopped.
 pub fn run<T: Transport, C: Clock>(
     t: &T,
@@ -294,92 +345,128 @@ pub fn run<T: Transport, C: Clock>(
     rig: &Rig,
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
-    let mut samples = t.side_subscriber::<SensorSample>()?;
-    let mut estimates = t.subscriber::<FootEstimate>()?;
-    let mut commands = t.side_subscriber::<AttitudeCommand>()?;
-    let mut publ = t.publisher::<LegTargets>()?;
-    let mut hb = Heartbeat::new(t, ctx.index)?;
-    let mut faults = Injector::new(
-        t.side_subscriber::<minslip_messages::fault::Fault>()?,
-        ctx.index,
-    )?;
     let mut solver = Solver::new(rig);
-    let mut busy = new_histogram()?;
-    hb.ready(clock)?;
-    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
-    let mut out = LegTargets::default();
-    let (mut processed, mut last_seq) = (0u64, 0u64);
-    while !ctx.stopping() {
-        estimates.wait(WAIT)?;
-        let _ = faults.poll()?;
-        while commands.recv_with(|c| solver.on_command(c))?.is_some() {}
-        loop {
-            // The sample of a tick is published before its estimate: read samples first.
-            while samples.recv_with(|s| solver.on_sample(s))?.is_some() {}
-            if estimates
-                .recv_with(|e| solver.on_estimate(e, clock.now_ns(), &mut out))?
-                .is_none()
-            {
-                break;
-            }
-            faults.before_publish();
-            publ.publish_with(|l| {
-                *l = out;
-                l.stamps.solver_pub_ns = clock.now_ns();
-            })?;
-            let _ = busy.record(
-                clock
-                    .now_ns()
-                    .saturating_sub(out.stamps.solver_recv_ns)
-                    .max(1),
-            );
-            processed += 1;
-            last_seq = out.seq;
-        }
-        let now = clock.now_ns();
-        if now >= next_beat {
-            hb.beat(
-                clock,
-                minslip_messages::status::state::RUNNING,
-                processed,
-                last_seq,
-            )?;
-            next_beat = now + HEARTBEAT_NS;
-        }
-    }
-    let mut st = ServiceStats {
-        service: "msza-solver".into(),
-        pid: std::process::id(),
-        placement: ctx.placement.clone(),
-        ..Default::default()
+    let mut logic = WithInputs {
+        solver: &mut solver,
+        samples: t.side_subscriber::<SensorSample>()?,
+        commands: t.side_subscriber::<AttitudeCommand>()?,
     };
-    st.counters.insert("estimates".into(), processed);
-    st.counters.insert("plans".into(), solver.plans);
-    st.counters.insert("replans".into(), solver.replans);
-    st.counters.insert("infeasible".into(), solver.infeasible);
-    st.counters
-        .insert("refused_no_sample".into(), solver.refusals.no_sample);
-    st.counters.insert(
-        "refused_invalid_sample".into(),
-        solver.refusals.invalid_sample,
+    let mut st = run_stage(t, clock, ctx, Stage::Solver, &mut logic)?.into_stats(
+        "msza-solver",
+        ctx,
+        "estimates",
     );
-    st.counters.insert(
-        "refused_invalid_estimate".into(),
-        solver.refusals.invalid_estimate,
-    );
-    st.counters
-        .insert("refused_stale".into(), solver.refusals.stale);
-    st.counters
-        .insert("refused_no_command".into(), solver.refusals.no_command);
+    let r = solver.refusals;
+    for (k, v) in [
+        ("plans", solver.plans),
+        ("replans", solver.replans),
+        ("infeasible", solver.infeasible),
+        ("refused_no_sample", r.no_sample),
+        ("refused_invalid_sample", r.invalid_sample),
+        ("refused_invalid_estimate", r.invalid_estimate),
+        ("refused_stale", r.stale),
+        ("refused_no_command", r.no_command),
+    ] {
+        st.counters.insert(k.into(), v);
+    }
     st.arrays.insert(
         "predicted_slip_m".into(),
         solver.predicted_slip_m[..rig.legs()].to_vec(),
     );
+    st.arrays.insert(
+        "replan_predicted_slip_m".into(),
+        solver.replan_predicted_slip_m[..rig.legs()].to_vec(),
+    );
     if let Some(e) = solver.last_error {
         st.notes.push(format!("last planning error: {e}"));
     }
-    st.counters
-        .insert("delayed_by_fault".into(), faults.delayed);
-    st.add_histogram("busy", &busy);
     Ok(st)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn inputs(rig: &Rig, seq: u64) -> (SensorSample, FootEstimate) {
+        let mut s = SensorSample {
+            seq,
+            n_legs: rig.legs() as u32,
+            valid: 1,
+            ..Default::default()
+        };
+        s.pitch_rad = rig.initial.attitude.pitch_rad;
+        s.roll_rad = rig.initial.attitude.roll_rad;
+        for i in 0..rig.legs() {
+            s.length_m[i] = rig.initial.lengths_m[i];
+            s.normal_force_n[i] = 500.0;
+            s.contact[i] = 1;
+        }
+        let mut e = FootEstimate {
+            seq,
+            n_legs: rig.legs() as u32,
+            valid: 1,
+            non_slip_foot: 3,
+            ..Default::default()
+        };
+        e.stamps.tick_ns = 1_000_000;
+        (s, e)
+    }
+
+    #[test]
+    fn refuses_bad_inputs_and_plans_on_a_command() {
+        let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let mut solver = Solver::new(&rig);
+        let mut out = LegTargets::default();
+        // No command yet: hold.
+        let (s, e) = inputs(&rig, 1);
+        solver.on_sample(&s);
+        solver.on_estimate(&e, 1_100_000, &mut out);
+        assert_eq!((out.valid, solver.refusals.no_command), (0, 1));
+        solver.on_command(&AttitudeCommand {
+            command_id: 1,
+            issued_ns: 0,
+            pitch_rad: 0.0,
+            roll_rad: 0.0,
+        });
+        // Estimate without its tick's sample.
+        let (_, e2) = inputs(&rig, 2);
+        solver.on_estimate(&e2, 1_100_000, &mut out);
+        assert_eq!((out.valid, solver.refusals.no_sample), (0, 1));
+        // Invalid sample (ingest saw a NaN).
+        let (mut s3, e3) = inputs(&rig, 3);
+        s3.valid = 0;
+        solver.on_sample(&s3);
+        solver.on_estimate(&e3, 1_100_000, &mut out);
+        assert_eq!((out.valid, solver.refusals.invalid_sample), (0, 1));
+        // Stale: the tick is 10 ms old when the estimate arrives.
+        let (s4, e4) = inputs(&rig, 4);
+        solver.on_sample(&s4);
+        solver.on_estimate(&e4, 11_000_000, &mut out);
+        assert_eq!((out.valid, solver.refusals.stale), (0, 1));
+        // Good inputs: a plan towards level, published every tick with the same id.
+        let (s5, e5) = inputs(&rig, 5);
+        solver.on_sample(&s5);
+        solver.on_estimate(&e5, 1_100_000, &mut out);
+        assert_eq!(
+            (out.valid, out.plan_id, out.non_slip_foot, solver.plans),
+            (1, 1, 3, 1)
+        );
+        assert_eq!(out.target_pitch_rad, 0.0);
+        let (s6, e6) = inputs(&rig, 6);
+        solver.on_sample(&s6);
+        solver.on_estimate(&e6, 1_100_000, &mut out);
+        assert_eq!((out.plan_id, solver.plans), (1, 1));
+        assert!(solver.predicted_slip_m[..8].iter().any(|v| *v > 0.0));
+        // A new command re-plans.
+        solver.on_command(&AttitudeCommand {
+            command_id: 2,
+            issued_ns: 0,
+            pitch_rad: 0.02,
+            roll_rad: 0.0,
+        });
+        let (s7, e7) = inputs(&rig, 7);
+        solver.on_sample(&s7);
+        solver.on_estimate(&e7, 1_100_000, &mut out);
+        assert_eq!((out.plan_id, solver.plans), (2, 2));
+    }
 }

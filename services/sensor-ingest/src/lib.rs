@@ -2,14 +2,12 @@
 //! physical ranges, sequence gaps, age), converts it (contact flags, units) and filters the
 //! load cells (first-order low-pass), then publishes the sensor sample.
 
-use minslip_messages::MAX_LEGS;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
+use minslip_messages::{MAX_LEGS, Stage};
 use minslip_rig::Rig;
-use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
-};
-use minslip_transport::{Clock, Publish, Subscribe, Transport};
+use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_transport::{Clock, Transport};
 
 /// Counts of rejected frames, by reason.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -157,6 +155,12 @@ impl Ingest {
     }
 }
 
+impl StageLogic<RawFrame, SensorSample> for Ingest {
+    fn on_input(&mut self, f: &RawFrame, now_ns: u64, out: &mut SensorSample) {
+        self.on_frame(f, now_ns, out);
+    }
+}
+
 /// Runs the ingest service until stopped.
 pub fn run<T: Transport, C: Clock>(
     t: &T,
@@ -164,69 +168,21 @@ pub fn run<T: Transport, C: Clock>(
     rig: &Rig,
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
-    let mut sub = t.subscriber::<RawFrame>()?;
-    let mut publ = t.publisher::<SensorSample>()?;
-    let mut hb = Heartbeat::new(t, ctx.index)?;
-    let mut faults = Injector::new(
-        t.side_subscriber::<minslip_messages::fault::Fault>()?,
-        ctx.index,
-    )?;
     let mut ingest = Ingest::new(rig);
-    let mut busy = new_histogram()?;
-    hb.ready(clock)?;
-    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
-    let mut out = SensorSample::default();
-    let mut last_seq = 0;
-    while !ctx.stopping() {
-        sub.wait(WAIT)?;
-        let _ = faults.poll()?;
-        while sub
-            .recv_with(|f| ingest.on_frame(f, clock.now_ns(), &mut out))?
-            .is_some()
-        {
-            faults.before_publish();
-            publ.publish_with(|s| {
-                *s = out;
-                s.stamps.ingest_pub_ns = clock.now_ns();
-            })?;
-            let _ = busy.record(
-                clock
-                    .now_ns()
-                    .saturating_sub(out.stamps.ingest_recv_ns)
-                    .max(1),
-            );
-            last_seq = out.seq;
-        }
-        let now = clock.now_ns();
-        if now >= next_beat {
-            hb.beat(
-                clock,
-                minslip_messages::status::state::RUNNING,
-                ingest.frames,
-                last_seq,
-            )?;
-            next_beat = now + HEARTBEAT_NS;
-        }
+    let mut st = run_stage(t, clock, ctx, Stage::Ingest, &mut ingest)?.into_stats(
+        "sensor-ingest",
+        ctx,
+        "frames",
+    );
+    for (k, v) in [
+        ("lost_samples", ingest.lost),
+        ("rejected_not_finite", ingest.rejects.not_finite),
+        ("rejected_out_of_range", ingest.rejects.out_of_range),
+        ("rejected_too_old", ingest.rejects.too_old),
+        ("rejected_leg_count", ingest.rejects.leg_count),
+    ] {
+        st.counters.insert(k.into(), v);
     }
-    let mut st = ServiceStats {
-        service: "sensor-ingest".into(),
-        pid: std::process::id(),
-        placement: ctx.placement.clone(),
-        ..Default::default()
-    };
-    st.counters.insert("frames".into(), ingest.frames);
-    st.counters.insert("lost_samples".into(), ingest.lost);
-    st.counters
-        .insert("rejected_not_finite".into(), ingest.rejects.not_finite);
-    st.counters
-        .insert("rejected_out_of_range".into(), ingest.rejects.out_of_range);
-    st.counters
-        .insert("rejected_too_old".into(), ingest.rejects.too_old);
-    st.counters
-        .insert("rejected_leg_count".into(), ingest.rejects.leg_count);
-    st.counters
-        .insert("delayed_by_fault".into(), faults.delayed);
-    st.add_histogram("busy", &busy);
     Ok(st)
 }
 

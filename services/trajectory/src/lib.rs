@@ -3,13 +3,12 @@
 //! setpoints sent, so the commanded motion never jumps. Invalid targets give "hold" setpoints.
 
 use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
+use minslip_messages::Stage;
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::setpoints::Setpoints;
 use minslip_rig::Rig;
-use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, WAIT, new_histogram,
-};
-use minslip_transport::{Clock, Publish, Subscribe, Transport};
+use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_transport::{Clock, Transport};
 
 /// The trajectory logic, without transport.
 #[derive(Debug, Clone)]
@@ -94,6 +93,12 @@ impl Generator {
     }
 }
 
+impl StageLogic<LegTargets, Setpoints> for Generator {
+    fn on_input(&mut self, t: &LegTargets, now_ns: u64, out: &mut Setpoints) {
+        self.on_targets(t, now_ns, out);
+    }
+}
+
 /// Runs the trajectory service until stopped.
 pub fn run<T: Transport, C: Clock>(
     t: &T,
@@ -101,65 +106,19 @@ pub fn run<T: Transport, C: Clock>(
     rig: &Rig,
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
-    let mut sub = t.subscriber::<LegTargets>()?;
-    let mut publ = t.publisher::<Setpoints>()?;
-    let mut hb = Heartbeat::new(t, ctx.index)?;
-    let mut faults = Injector::new(
-        t.side_subscriber::<minslip_messages::fault::Fault>()?,
-        ctx.index,
-    )?;
     let mut generator = Generator::new(rig);
-    let mut busy = new_histogram()?;
-    hb.ready(clock)?;
-    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
-    let mut out = Setpoints::default();
-    let (mut processed, mut last_seq) = (0u64, 0u64);
-    while !ctx.stopping() {
-        sub.wait(WAIT)?;
-        let _ = faults.poll()?;
-        while sub
-            .recv_with(|l| generator.on_targets(l, clock.now_ns(), &mut out))?
-            .is_some()
-        {
-            faults.before_publish();
-            publ.publish_with(|s| {
-                *s = out;
-                s.stamps.trajectory_pub_ns = clock.now_ns();
-            })?;
-            let _ = busy.record(
-                clock
-                    .now_ns()
-                    .saturating_sub(out.stamps.trajectory_recv_ns)
-                    .max(1),
-            );
-            processed += 1;
-            last_seq = out.seq;
-        }
-        let now = clock.now_ns();
-        if now >= next_beat {
-            hb.beat(
-                clock,
-                minslip_messages::status::state::RUNNING,
-                processed,
-                last_seq,
-            )?;
-            next_beat = now + HEARTBEAT_NS;
-        }
+    let mut st = run_stage(t, clock, ctx, Stage::Trajectory, &mut generator)?.into_stats(
+        "trajectory",
+        ctx,
+        "targets",
+    );
+    for (k, v) in [
+        ("trajectories", generator.trajectories),
+        ("holds", generator.holds),
+        ("failures", generator.failures),
+    ] {
+        st.counters.insert(k.into(), v);
     }
-    let mut st = ServiceStats {
-        service: "trajectory".into(),
-        pid: std::process::id(),
-        placement: ctx.placement.clone(),
-        ..Default::default()
-    };
-    st.counters.insert("targets".into(), processed);
-    st.counters
-        .insert("trajectories".into(), generator.trajectories);
-    st.counters.insert("holds".into(), generator.holds);
-    st.counters.insert("failures".into(), generator.failures);
-    st.counters
-        .insert("delayed_by_fault".into(), faults.delayed);
-    st.add_histogram("busy", &busy);
     Ok(st)
 }
 

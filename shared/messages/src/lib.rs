@@ -56,6 +56,70 @@ pub struct Stamps {
     pub trajectory_pub_ns: u64,
 }
 
+/// The stages of the chain that receive one loop sample and publish the next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Sensor ingest.
+    Ingest,
+    /// Foot estimator.
+    Estimator,
+    /// Solver.
+    Solver,
+    /// Trajectory.
+    Trajectory,
+}
+
+impl Stamps {
+    /// The stage's receive stamp.
+    pub fn recv_mut(&mut self, s: Stage) -> &mut u64 {
+        match s {
+            Stage::Ingest => &mut self.ingest_recv_ns,
+            Stage::Estimator => &mut self.estimator_recv_ns,
+            Stage::Solver => &mut self.solver_recv_ns,
+            Stage::Trajectory => &mut self.trajectory_recv_ns,
+        }
+    }
+
+    /// The stage's publish stamp.
+    pub fn pub_mut(&mut self, s: Stage) -> &mut u64 {
+        match s {
+            Stage::Ingest => &mut self.ingest_pub_ns,
+            Stage::Estimator => &mut self.estimator_pub_ns,
+            Stage::Solver => &mut self.solver_pub_ns,
+            Stage::Trajectory => &mut self.trajectory_pub_ns,
+        }
+    }
+}
+
+/// A sample that travels round the loop: it has its tick's `seq` and the hops' stamps.
+pub trait LoopSample {
+    /// Tick number.
+    fn seq(&self) -> u64;
+    /// Stamps so far.
+    fn stamps_mut(&mut self) -> &mut Stamps;
+}
+
+macro_rules! loop_sample {
+    ($($t:ty),*) => {$(
+        impl LoopSample for $t {
+            fn seq(&self) -> u64 {
+                self.seq
+            }
+            fn stamps_mut(&mut self) -> &mut Stamps {
+                &mut self.stamps
+            }
+        }
+    )*};
+}
+
+loop_sample!(
+    raw_frame::RawFrame,
+    sensor_sample::SensorSample,
+    foot_estimate::FootEstimate,
+    leg_targets::LegTargets,
+    setpoints::Setpoints
+);
+
 /// The hops of the loop, in order: (topic name, sender's publish stamp, receiver's stamp).
 pub const HOPS: [&str; 5] = [
     "raw_frame",
@@ -92,7 +156,7 @@ pub mod raw_frame {
 
     /// Raw sensor frame as the hardware reports it.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("minslip::RawFrame")]
     pub struct RawFrame {
         /// Tick number.
@@ -115,23 +179,6 @@ pub mod raw_frame {
         pub pitch_rad: f64,
         /// IMU roll, rad.
         pub roll_rad: f64,
-    }
-
-    impl Default for RawFrame {
-        fn default() -> Self {
-            Self {
-                seq: 0,
-                stamps: Stamps::default(),
-                n_legs: 0,
-                held: 0,
-                _pad: [0; 3],
-                length_m: [0.0; MAX_LEGS],
-                normal_force_n: [0.0; MAX_LEGS],
-                contact: [0; MAX_LEGS],
-                pitch_rad: 0.0,
-                roll_rad: 0.0,
-            }
-        }
     }
 
     impl Topic for RawFrame {
@@ -160,7 +207,7 @@ pub mod sensor_sample {
 
     /// A validated sensor sample.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("minslip::SensorSample")]
     pub struct SensorSample {
         /// Tick number.
@@ -189,25 +236,6 @@ pub mod sensor_sample {
         pub roll_rad: f64,
     }
 
-    impl Default for SensorSample {
-        fn default() -> Self {
-            Self {
-                seq: 0,
-                stamps: Stamps::default(),
-                n_legs: 0,
-                valid: 0,
-                _pad: [0; 3],
-                reject: 0,
-                lost: 0,
-                length_m: [0.0; MAX_LEGS],
-                normal_force_n: [0.0; MAX_LEGS],
-                contact: [0; MAX_LEGS],
-                pitch_rad: 0.0,
-                roll_rad: 0.0,
-            }
-        }
-    }
-
     impl Topic for SensorSample {
         const SERVICE: &'static str = "minslip/sensor_sample";
         const NAME: &'static str = "sensor_sample";
@@ -220,7 +248,7 @@ pub mod foot_estimate {
 
     /// Slopes and the predicted non-slip foot for one sensor sample.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("minslip::FootEstimate")]
     pub struct FootEstimate {
         /// Tick number (of the sensor sample it was computed from).
@@ -245,23 +273,6 @@ pub mod foot_estimate {
         pub roll_slope_rad: [f64; MAX_LEGS],
     }
 
-    impl Default for FootEstimate {
-        fn default() -> Self {
-            Self {
-                seq: 0,
-                stamps: Stamps::default(),
-                n_legs: 0,
-                valid: 0,
-                fallback: 0,
-                _pad: [0; 2],
-                non_slip_foot: 0,
-                _pad2: 0,
-                pitch_slope_rad: [0.0; MAX_LEGS],
-                roll_slope_rad: [0.0; MAX_LEGS],
-            }
-        }
-    }
-
     impl Topic for FootEstimate {
         const SERVICE: &'static str = "minslip/foot_estimate";
         const NAME: &'static str = "foot_estimate";
@@ -274,7 +285,7 @@ pub mod leg_targets {
 
     /// The maneuver in force.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("minslip::LegTargets")]
     pub struct LegTargets {
         /// Tick number.
@@ -305,26 +316,6 @@ pub mod leg_targets {
         pub predicted_slip_m: [f64; MAX_LEGS],
     }
 
-    impl Default for LegTargets {
-        fn default() -> Self {
-            Self {
-                seq: 0,
-                stamps: Stamps::default(),
-                n_legs: 0,
-                valid: 0,
-                _pad: [0; 3],
-                plan_id: 0,
-                non_slip_foot: 0,
-                _pad2: 0,
-                target_pitch_rad: 0.0,
-                target_roll_rad: 0.0,
-                start_m: [0.0; MAX_LEGS],
-                target_m: [0.0; MAX_LEGS],
-                predicted_slip_m: [0.0; MAX_LEGS],
-            }
-        }
-    }
-
     impl Topic for LegTargets {
         const SERVICE: &'static str = "minslip/leg_targets";
         const NAME: &'static str = "leg_targets";
@@ -337,7 +328,7 @@ pub mod setpoints {
 
     /// Actuator setpoints for one tick.
     #[repr(C)]
-    #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
     #[type_name("minslip::Setpoints")]
     pub struct Setpoints {
         /// Tick number these setpoints answer.
@@ -352,19 +343,6 @@ pub mod setpoints {
         pub _pad: [u8; 3],
         /// Setpoints, m.
         pub length_m: [f64; MAX_LEGS],
-    }
-
-    impl Default for Setpoints {
-        fn default() -> Self {
-            Self {
-                seq: 0,
-                stamps: Stamps::default(),
-                n_legs: 0,
-                valid: 0,
-                _pad: [0; 3],
-                length_m: [0.0; MAX_LEGS],
-            }
-        }
     }
 
     impl Topic for Setpoints {

@@ -106,32 +106,13 @@ where
     type Subscriber<T: Topic> = IoxSubscriber<S, T>;
 
     fn publisher<T: Topic>(&self) -> Result<IoxPublisher<S, T>, TransportError> {
-        let name = Self::service_name::<T>()?;
-        let ps = self
-            .node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(sizing::BUFFER)
-            .history_size(sizing::HISTORY)
-            .max_publishers(sizing::PUBLISHERS)
-            .max_subscribers(sizing::SUBSCRIBERS)
-            .max_nodes(sizing::NODES)
-            .open_or_create()
-            .map_err(|e| open_err("publish-subscribe service", T::SERVICE, e))?;
-        let publisher = ps
+        let publisher = self
+            .pubsub::<T>()?
             .publisher_builder()
             .create()
             .map_err(|e| open_err("publisher", T::SERVICE, e))?;
-        let ev = self
-            .node
-            .service_builder(&name)
-            .event()
-            .max_notifiers(sizing::PUBLISHERS)
-            .max_listeners(sizing::SUBSCRIBERS)
-            .max_nodes(sizing::NODES)
-            .open_or_create()
-            .map_err(|e| open_err("event service", T::SERVICE, e))?;
-        let notifier = ev
+        let notifier = self
+            .event::<T>()?
             .notifier_builder()
             .create()
             .map_err(|e| open_err("notifier", T::SERVICE, e))?;
@@ -151,14 +132,15 @@ where
 }
 
 impl<S: IoxService> Iox<S> {
-    fn open_subscriber<T: Topic>(
+    /// The topic's publish-subscribe service, with the sizing every port asks for.
+    fn pubsub<T: Topic>(
         &self,
-        listen: bool,
-    ) -> Result<IoxSubscriber<S, T>, TransportError> {
-        let name = Self::service_name::<T>()?;
-        let ps = self
-            .node
-            .service_builder(&name)
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
+        TransportError,
+    > {
+        self.node
+            .service_builder(&Self::service_name::<T>()?)
             .publish_subscribe::<T>()
             .subscriber_max_buffer_size(sizing::BUFFER)
             .history_size(sizing::HISTORY)
@@ -166,33 +148,45 @@ impl<S: IoxService> Iox<S> {
             .max_subscribers(sizing::SUBSCRIBERS)
             .max_nodes(sizing::NODES)
             .open_or_create()
-            .map_err(|e| open_err("publish-subscribe service", T::SERVICE, e))?;
-        let subscriber = ps
-            .subscriber_builder()
-            .create()
-            .map_err(|e| open_err("subscriber", T::SERVICE, e))?;
-        if !listen {
-            return Ok(IoxSubscriber {
-                subscriber,
-                listener: None,
-            });
-        }
-        let ev = self
-            .node
-            .service_builder(&name)
+            .map_err(|e| open_err("publish-subscribe service", T::SERVICE, e))
+    }
+
+    /// The topic's event service (same name).
+    fn event<T: Topic>(
+        &self,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, TransportError> {
+        self.node
+            .service_builder(&Self::service_name::<T>()?)
             .event()
             .max_notifiers(sizing::PUBLISHERS)
             .max_listeners(sizing::SUBSCRIBERS)
             .max_nodes(sizing::NODES)
             .open_or_create()
-            .map_err(|e| open_err("event service", T::SERVICE, e))?;
-        let listener = ev
-            .listener_builder()
+            .map_err(|e| open_err("event service", T::SERVICE, e))
+    }
+
+    fn open_subscriber<T: Topic>(
+        &self,
+        listen: bool,
+    ) -> Result<IoxSubscriber<S, T>, TransportError> {
+        let subscriber = self
+            .pubsub::<T>()?
+            .subscriber_builder()
             .create()
-            .map_err(|e| open_err("listener", T::SERVICE, e))?;
+            .map_err(|e| open_err("subscriber", T::SERVICE, e))?;
+        let listener = if listen {
+            Some(
+                self.event::<T>()?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| open_err("listener", T::SERVICE, e))?,
+            )
+        } else {
+            None
+        };
         Ok(IoxSubscriber {
             subscriber,
-            listener: Some(listener),
+            listener,
         })
     }
 }

@@ -82,7 +82,9 @@ pub trait Subscribe<T: Topic> {
     /// Consumes pending notifications without blocking (after an external poll woke us).
     fn drain_notifications(&mut self) -> Result<(), TransportError>;
 
-    /// File descriptor that becomes readable on notification, for an own epoll.
+    /// File descriptor that becomes readable on notification, for an own epoll. After it
+    /// wakes a poll, read every pending sample (and drain the notifications): a socket
+    /// transport's descriptor stays readable while samples are pending.
     fn raw_fd(&self) -> RawFd;
 }
 

@@ -337,3 +337,115 @@ impl<S: crate::Subscribe<minslip_messages::fault::Fault>> Injector<S> {
         }
     }
 }
+
+/// The logic of one stage of the chain: one input that wakes it, one output per input.
+pub trait StageLogic<In, Out> {
+    /// Called before each input is read: poll side inputs here.
+    fn before_input(&mut self) -> Result<(), TransportError> {
+        Ok(())
+    }
+
+    /// Turns one input, received at `now_ns`, into the output to publish.
+    fn on_input(&mut self, input: &In, now_ns: u64, out: &mut Out);
+}
+
+/// What the stage loop measured.
+#[derive(Debug)]
+pub struct StageStats {
+    /// Inputs handled (each published one output).
+    pub processed: u64,
+    /// Samples delayed by an injected fault.
+    pub delayed: u64,
+    /// Receive -> publish time per sample, ns.
+    pub busy: Histogram<u64>,
+}
+
+/// Runs a stage until stopped: blocks on its input, reads every pending sample in place,
+/// publishes one output per input (stamped with this stage's receive and publish times),
+/// applies injected delays, and beats its heartbeat. Allocation-free per sample.
+pub fn run_stage<T, C, In, Out, L>(
+    t: &T,
+    clock: &C,
+    ctx: &ServiceCtx,
+    stage: minslip_messages::Stage,
+    logic: &mut L,
+) -> Result<StageStats, ServiceError>
+where
+    T: Transport,
+    C: Clock,
+    In: crate::Topic + minslip_messages::LoopSample,
+    Out: crate::Topic + minslip_messages::LoopSample,
+    L: StageLogic<In, Out>,
+{
+    use crate::Subscribe;
+    let mut sub = t.subscriber::<In>()?;
+    let mut publ = t.publisher::<Out>()?;
+    let mut hb = Heartbeat::new(t, ctx.index)?;
+    let mut faults = Injector::new(
+        t.side_subscriber::<minslip_messages::fault::Fault>()?,
+        ctx.index,
+    )?;
+    let mut stats = StageStats {
+        processed: 0,
+        delayed: 0,
+        busy: new_histogram()?,
+    };
+    hb.ready(clock)?;
+    let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
+    let mut out = Out::default();
+    let mut last_seq = 0;
+    while !ctx.stopping() {
+        sub.wait(WAIT)?;
+        let _ = faults.poll()?;
+        loop {
+            logic.before_input()?;
+            let got = sub.recv_with(|i| {
+                let now = clock.now_ns();
+                logic.on_input(i, now, &mut out);
+                *out.stamps_mut().recv_mut(stage) = now;
+            })?;
+            if got.is_none() {
+                break;
+            }
+            faults.before_publish();
+            publ.publish_with(|o| {
+                *o = out;
+                *o.stamps_mut().pub_mut(stage) = clock.now_ns();
+            })?;
+            let recv = *out.stamps_mut().recv_mut(stage);
+            let _ = stats
+                .busy
+                .record(clock.now_ns().saturating_sub(recv).max(1));
+            stats.processed += 1;
+            last_seq = out.seq();
+        }
+        let now = clock.now_ns();
+        if now >= next_beat {
+            hb.beat(
+                clock,
+                minslip_messages::status::state::RUNNING,
+                stats.processed,
+                last_seq,
+            )?;
+            next_beat = now + HEARTBEAT_NS;
+        }
+    }
+    stats.delayed = faults.delayed;
+    Ok(stats)
+}
+
+impl StageStats {
+    /// Puts the common figures into the service's statistics.
+    pub fn into_stats(self, service: &str, ctx: &ServiceCtx, processed_key: &str) -> ServiceStats {
+        let mut st = ServiceStats {
+            service: service.into(),
+            pid: std::process::id(),
+            placement: ctx.placement.clone(),
+            ..Default::default()
+        };
+        st.counters.insert(processed_key.into(), self.processed);
+        st.counters.insert("delayed_by_fault".into(), self.delayed);
+        st.add_histogram("busy", &self.busy);
+        st
+    }
+}
