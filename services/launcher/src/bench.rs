@@ -280,20 +280,7 @@ pub fn main(a: &BenchArgs) -> Result<u8> {
 
 /// Runs the matrix.
 pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
-    let (base_rig, base_text) = match &a.rig {
-        Some(p) => {
-            let rig = Rig::load(p)?;
-            let text = match rig.source.strip_prefix("<embedded>") {
-                Ok(_) => embedded_text(&rig.name)?,
-                Err(_) => std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?,
-            };
-            (rig, text)
-        }
-        None => (
-            Rig::default_rig()?,
-            embedded_text(minslip_rig::DEFAULT_RIG)?,
-        ),
-    };
+    let (base_rig, base_text) = base_rig(a.rig.as_deref())?;
     let duration_s = match a.duration_s {
         Some(d) if d.is_finite() && d > 0.0 && d <= 3600.0 => d,
         Some(d) => bail!("--duration-s {d}: must be a finite number of seconds in (0, 3600]"),
@@ -432,6 +419,24 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
     std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("{}", json.display()))?;
     Ok(report)
+}
+
+/// The base rig and its TOML text: the file given, or the default rig.
+pub(crate) fn base_rig(path: Option<&Path>) -> Result<(Rig, String)> {
+    match path {
+        Some(p) => {
+            let rig = Rig::load(p)?;
+            let text = match rig.source.strip_prefix("<embedded>") {
+                Ok(_) => embedded_text(&rig.name)?,
+                Err(_) => std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?,
+            };
+            Ok((rig, text))
+        }
+        None => Ok((
+            Rig::default_rig()?,
+            embedded_text(minslip_rig::DEFAULT_RIG)?,
+        )),
+    }
 }
 
 fn embedded_text(name: &str) -> Result<String> {

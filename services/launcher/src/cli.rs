@@ -23,6 +23,8 @@ pub enum Command {
     Evaluate(EvaluateArgs),
     /// Benchmark the loop under a matrix of transport, placement, scheduling and load.
     Bench(BenchArgs),
+    /// Compare SZA, IAZA, MSZA and msza-exact over a terrain set and maneuvers (in-process).
+    Compare(CompareArgs),
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
     #[command(hide = true)]
     Service(ServiceArgs),
@@ -69,6 +71,20 @@ pub struct BenchArgs {
     /// Where to write the report (default: minslip-reports/bench-<time>-<pid>).
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
+}
+
+/// `minslip compare`.
+#[derive(Debug, Args, Default, Clone)]
+pub struct CompareArgs {
+    /// Base rig of the terrain set (default: the default rig).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Where to write the report (default: minslip-reports/compare-<time>-<pid>).
+    #[arg(long)]
+    pub report_dir: Option<PathBuf>,
+    /// Print the JSON report instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Maneuver selection shared by `solve` and `evaluate`.

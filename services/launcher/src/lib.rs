@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod compare;
 pub mod floor;
 pub mod host;
 pub mod maneuver;
@@ -24,6 +25,7 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Solve(a)) => maneuver::solve_main(&a),
         Some(Command::Evaluate(a)) => maneuver::evaluate_main(&a),
         Some(Command::Bench(a)) => bench::main(&a),
+        Some(Command::Compare(a)) => compare::main(&a),
         Some(Command::Service(a)) => host::main(&a),
     }
 }

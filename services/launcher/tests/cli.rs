@@ -279,3 +279,56 @@ fn bad_input_gives_clear_errors() -> Result<()> {
     }
     Ok(())
 }
+
+#[test]
+fn compare_reproduces_the_reports_orderings() -> Result<()> {
+    let dir = std::env::temp_dir().join(format!("minslip-compare-{}", std::process::id()));
+    let (code, v) = json(&["compare", "--json", "--report-dir", &dir.to_string_lossy()])?;
+    ensure!(code == 0);
+    let cases = v["cases"].as_array().context("cases")?;
+    // 5 terrains x 3 maneuvers x 4 methods, plus the two planar cases x 4 methods.
+    ensure!(cases.len() == 68, "{} cases", cases.len());
+    let case = |rig: &str, method: &str| {
+        cases
+            .iter()
+            .find(|c| c["rig"] == rig && c["method"] == method)
+            .context("case")
+    };
+    // Table 1's ordering on the two-leg walker: SZA under-tilts and slips less; IAZA = MSZA.
+    let (sza, iaza, msza) = (
+        case("planar2", "sza")?,
+        case("planar2", "iaza")?,
+        case("planar2", "msza")?,
+    );
+    ensure!(f(sza, "/attitude_error_deg")? > 0.4 && f(msza, "/attitude_error_deg")? < 0.02);
+    ensure!(f(sza, "/slip_max_m")? < f(iaza, "/slip_max_m")?);
+    ensure!((f(iaza, "/slip_max_m")? - f(msza, "/slip_max_m")?).abs() < 1e-5);
+    ensure!((f(msza, "/slip_max_m")? * 100.0 - 1.76).abs() < 0.02);
+    // On the constant slope IAZA and MSZA differ: MSZA lands on the command, IAZA misses.
+    let (iaza_s, msza_s) = (
+        case("planar3-slope", "iaza")?,
+        case("planar3-slope", "msza")?,
+    );
+    ensure!(f(iaza_s, "/attitude_error_deg")? > 10.0 * f(msza_s, "/attitude_error_deg")?);
+    // Figure 15: for the same commanded 15 deg, SZA slips less than IAZA at every width, and
+    // IAZA equals MSZA on flat ground.
+    let curve = |m: &str| {
+        v["figure15"]
+            .as_array()
+            .and_then(|a| a.iter().find(|c| c["method"] == m))
+            .and_then(|c| c["points"].as_array())
+            .cloned()
+            .context("curve")
+    };
+    let (s, i, m) = (curve("sza")?, curve("iaza")?, curve("msza")?);
+    ensure!(s.len() == 50 && i.len() == 50 && m.len() == 50);
+    for k in 0..50 {
+        let y = |c: &Vec<serde_json::Value>| c[k][1].as_f64().unwrap_or(f64::NAN);
+        ensure!(y(&s) < y(&i), "width {k}: sza {} iaza {}", y(&s), y(&i));
+        ensure!((y(&i) - y(&m)).abs() < 1e-9);
+    }
+    for file in v["files"].as_array().context("files")? {
+        ensure!(std::path::Path::new(file.as_str().context("file")?).exists());
+    }
+    Ok(())
+}

@@ -1,0 +1,466 @@
+//! `minslip compare`: the experiment the report proposed as future work. SZA, IAZA, MSZA and
+//! msza-exact through the emulator (in-process) over a terrain set (flat, one constant slope,
+//! mixed per-foot slopes, a step, low-friction feet) and a set of maneuvers (leveling from an
+//! initial tilt, tilting to a target, pitch and roll together), plus the report's planar cases
+//! (Table 1 on the two-leg walker, the constant slope) and its Figure 15 set-up computed from
+//! the rigid kinematics. Writes a table, `compare.json`, `compare.csv` and SVG plots.
+
+use crate::cli::CompareArgs;
+use anyhow::{Context, Result};
+use minslip_emulator::evaluate::{Request, evaluate};
+use minslip_math::geometry::Leg;
+use minslip_math::slip::planar_outcome;
+use minslip_math::slopes::SlopeContext;
+use minslip_math::{Attitude, Geometry, Method, SlopeSource, SolverConfig, Stance, solve};
+use minslip_rig::Rig;
+use nalgebra::Vector3;
+use plotters::prelude::*;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Terrains of the set.
+pub const TERRAINS: [&str; 5] = ["flat", "slope", "mixed", "step", "low-friction"];
+
+/// A maneuver: name, from (pitch, roll) deg, to (pitch, roll) deg.
+pub type Maneuver = (&'static str, (f64, f64), (f64, f64));
+
+/// Maneuvers of the set.
+pub const MANEUVERS: [Maneuver; 3] = [
+    ("level", (5.0, -3.0), (0.0, 0.0)),
+    ("tilt", (0.0, 0.0), (6.0, 0.0)),
+    ("pitch-roll", (0.0, 0.0), (4.0, -4.0)),
+];
+
+/// One evaluated case.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Case {
+    /// Rig (or variant) name.
+    pub rig: String,
+    /// Terrain.
+    pub terrain: String,
+    /// Maneuver.
+    pub maneuver: String,
+    /// Method.
+    pub method: &'static str,
+    /// Final attitude error, deg.
+    pub attitude_error_deg: f64,
+    /// Largest slip of one foot (along its path), m.
+    pub slip_max_m: f64,
+    /// Sum of the feet's slip (along their paths), m.
+    pub slip_total_m: f64,
+    /// Slip per foot (along the path), m.
+    pub slip_per_foot_m: Vec<f64>,
+    /// Peak internal force, N.
+    pub internal_force_n_max: f64,
+    /// Maneuver time (without settling), s.
+    pub maneuver_s: f64,
+    /// Why it failed, when it did (infeasible, emulator).
+    pub error: Option<String>,
+}
+
+/// A curve of the rigid-kinematics figures: (x, slip cm) per method.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Curve {
+    /// Method.
+    pub method: &'static str,
+    /// Points.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// The comparison report.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CompareReport {
+    /// Base rig of the terrain set.
+    pub rig: String,
+    /// Every case.
+    pub cases: Vec<Case>,
+    /// Figure 15: slip (cm) against walker width (cm), legs 20 and 120 cm, 15 deg tilt.
+    pub figure15: Vec<Curve>,
+    /// Slip (cm) against commanded tilt (deg), Table 1 walker.
+    pub slip_vs_tilt: Vec<Curve>,
+    /// Files written.
+    pub files: Vec<String>,
+}
+
+const SETTLE_S: f64 = 0.3;
+
+fn terrain_variant(base: &str, rig: &Rig, terrain: &str, from: (f64, f64)) -> Result<String> {
+    let mut t: toml::Table = base.parse().context("base rig is not a TOML table")?;
+    let legs = rig.geometry.legs();
+    let mid = rig.geometry.mid_stroke_m();
+    let plane = |pitch: f64, roll: f64, x: f64, y: f64, z: f64| {
+        let mut p = toml::Table::new();
+        p.insert(
+            "point_m".into(),
+            toml::Value::Array(vec![x.into(), y.into(), z.into()]),
+        );
+        p.insert("pitch_slope_deg".into(), pitch.into());
+        p.insert("roll_slope_deg".into(), roll.into());
+        p
+    };
+    let mut terr = toml::Table::new();
+    let mut height = mid;
+    match terrain {
+        "flat" => {
+            terr.insert("kind".into(), "plane".into());
+        }
+        "slope" | "low-friction" => {
+            terr = plane(8.0, -4.0, 0.0, 0.0, 0.0);
+            terr.insert("kind".into(), "plane".into());
+        }
+        "mixed" => {
+            let (ps, rs, zs) = (
+                [12.0, 6.0, 9.0, 3.0, -2.0, 8.0, 14.0, 4.0],
+                [-4.0, 2.0, -6.0, 0.0, 5.0, -3.0, 1.0, -8.0],
+                [0.05, 0.0, -0.05, 0.02, -0.04, 0.03, 0.0, -0.06],
+            );
+            terr.insert("kind".into(), "per-foot".into());
+            let feet = legs
+                .iter()
+                .enumerate()
+                .map(|(i, l)| {
+                    toml::Value::Table(plane(ps[i % 8], rs[i % 8], l.x_m, l.y_m, zs[i % 8]))
+                })
+                .collect();
+            terr.insert("feet".into(), toml::Value::Array(feet));
+        }
+        _ => {
+            // A step: the front feet (x > 0) stand 0.15 m higher.
+            terr.insert("kind".into(), "per-foot".into());
+            let feet = legs
+                .iter()
+                .map(|l| {
+                    toml::Value::Table(plane(
+                        0.0,
+                        0.0,
+                        l.x_m,
+                        l.y_m,
+                        if l.x_m > 0.0 { 0.15 } else { 0.0 },
+                    ))
+                })
+                .collect();
+            terr.insert("feet".into(), toml::Value::Array(feet));
+            height = mid + 0.075;
+        }
+    }
+    t.insert("terrain".into(), terr.into());
+    if let Some(toml::Value::Array(ls)) = t.get_mut("legs") {
+        for (i, l) in ls.iter_mut().enumerate() {
+            if let toml::Value::Table(l) = l {
+                l.remove("initial_length_m");
+                if terrain == "low-friction" && i % 2 == 0 {
+                    l.insert("mu".into(), 0.25.into());
+                }
+            }
+        }
+    }
+    let mut init = toml::Table::new();
+    init.insert("pitch_deg".into(), from.0.into());
+    init.insert("roll_deg".into(), from.1.into());
+    init.insert("body_height_m".into(), height.into());
+    t.insert("initial".into(), init.into());
+    t.insert("name".into(), format!("{}-{terrain}", rig.name).into());
+    Ok(toml::to_string(&t)?)
+}
+
+fn run_case(rig: &Rig, terrain: &str, maneuver: &str, method: Method, target: Attitude) -> Case {
+    let req = Request {
+        config: SolverConfig {
+            method,
+            ..rig.solver.config
+        },
+        target,
+        non_slip_foot: None,
+        max_slip_m: None,
+        settle_s: SETTLE_S,
+    };
+    let mut c = Case {
+        rig: rig.name.clone(),
+        terrain: terrain.into(),
+        maneuver: maneuver.into(),
+        method: method.as_str(),
+        attitude_error_deg: f64::NAN,
+        slip_max_m: f64::NAN,
+        slip_total_m: f64::NAN,
+        slip_per_foot_m: Vec::new(),
+        internal_force_n_max: f64::NAN,
+        maneuver_s: f64::NAN,
+        error: None,
+    };
+    match evaluate(rig, &req) {
+        Ok(e) => {
+            c.attitude_error_deg = e.attitude_error_deg;
+            c.slip_per_foot_m = e.feet.iter().map(|f| f.slip_path_m).collect();
+            c.slip_max_m = c.slip_per_foot_m.iter().copied().fold(0.0, f64::max);
+            c.slip_total_m = c.slip_per_foot_m.iter().sum();
+            c.internal_force_n_max = e.internal_force_n_max;
+            c.maneuver_s = e.duration_s - SETTLE_S;
+        }
+        Err(e) => c.error = Some(e.to_string()),
+    }
+    c
+}
+
+/// Rigid-kinematics slip (cm, magnitude) of the free foot of a level two-leg walker whose feet
+/// each stand on flat, level ground (at their own heights), legs `l1`, `l2`, hips `w` apart,
+/// commanded to `deg` by `method` (foot 1 fixed). Slip depends only on the length difference,
+/// so both legs get a common offset that keeps the strokes out of the way.
+pub fn planar_slip_cm(method: Method, l1: f64, l2: f64, w: f64, deg: f64) -> Option<f64> {
+    const OFFSET: f64 = 3.0;
+    let (l1, l2) = (l1 + OFFSET, l2 + OFFSET);
+    let leg = |name: &str, y_m| Leg {
+        name: name.into(),
+        x_m: 0.0,
+        y_m,
+        l_min_m: 0.01,
+        l_max_m: 10.0,
+    };
+    let g = Geometry::new(vec![leg("foot1", -w / 2.0), leg("foot2", w / 2.0)]).ok()?;
+    let st = Stance::uniform(&[l1, l2], Attitude::default());
+    let level = minslip_math::Terrain::Plane(minslip_math::terrain::LEVEL);
+    let ctx = SlopeContext {
+        source: SlopeSource::TerrainMap,
+        terrain: Some(&level),
+        body_position_m: Vector3::zeros(),
+        degenerate_tol_m: 1e-3,
+    };
+    let cfg = SolverConfig {
+        method,
+        nominal_length_m: Some(0.5 * (l1 + l2)),
+        ..SolverConfig::default()
+    };
+    let p = solve(&g, &st, Attitude::from_deg(deg, 0.0), &cfg, &ctx, Some(0)).ok()?;
+    let o = planar_outcome(w, l1, l2, p.target_m[0], p.target_m[1], 0.0)?;
+    Some(o.slip_m.abs() * 100.0)
+}
+
+fn curves(f: impl Fn(Method, f64) -> Option<f64>, xs: &[f64]) -> Vec<Curve> {
+    [Method::Sza, Method::Iaza, Method::Msza]
+        .into_iter()
+        .map(|m| Curve {
+            method: m.as_str(),
+            points: xs.iter().filter_map(|&x| f(m, x).map(|y| (x, y))).collect(),
+        })
+        .collect()
+}
+
+fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<()> {
+    let root = SVGBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let x_max = cs
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| p.0))
+        .fold(1e-9, f64::max);
+    let y_max = cs
+        .iter()
+        .flat_map(|c| c.points.iter().map(|p| p.1))
+        .fold(1e-9, f64::max)
+        * 1.1;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..x_max, 0.0..y_max)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc("slip (cm)")
+        .draw()?;
+    let colors = [&BLUE, &MAGENTA, &GREEN];
+    for (k, c) in cs.iter().enumerate() {
+        let color = colors[k % colors.len()];
+        let style = if c.method == "msza" {
+            color.stroke_width(2)
+        } else {
+            color.stroke_width(3)
+        };
+        chart
+            .draw_series(LineSeries::new(c.points.clone(), style))?
+            .label(c.method)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// Runs the comparison.
+pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
+    let (base_rig, base_text) = crate::bench::base_rig(a.rig.as_deref())?;
+    let dir = a.report_dir.clone().unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        PathBuf::from("minslip-reports").join(format!("compare-{secs}-{}", std::process::id()))
+    });
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut cases = Vec::new();
+    let planar = base_rig.emulator.planar.is_some();
+    for terrain in TERRAINS {
+        for (name, from, to) in MANEUVERS {
+            if planar && (from.1 != 0.0 || to.1 != 0.0) {
+                continue;
+            }
+            let text = terrain_variant(&base_text, &base_rig, terrain, from)?;
+            let rig = Rig::parse(&text, &dir.join(format!("{terrain}-{name}.toml")))?;
+            for m in Method::ALL {
+                cases.push(run_case(
+                    &rig,
+                    terrain,
+                    name,
+                    m,
+                    Attitude::from_deg(to.0, to.1),
+                ));
+            }
+        }
+    }
+    // The report's planar cases, on the shipped planar rigs.
+    for (rig_name, maneuver, deg) in [
+        ("planar2", "table1-15deg", 15.0),
+        ("planar3-slope", "tilt-8deg", 8.0),
+    ] {
+        let rig = Rig::embedded(rig_name)?;
+        for m in Method::ALL {
+            cases.push(run_case(
+                &rig,
+                if rig_name == "planar2" {
+                    "flat"
+                } else {
+                    "slope"
+                },
+                maneuver,
+                m,
+                Attitude::from_deg(deg, 0.0),
+            ));
+        }
+    }
+    let widths: Vec<f64> = (1..=50).map(|k| k as f64 * 0.05).collect();
+    let figure15 = curves(|m, w| planar_slip_cm(m, 0.2, 1.2, w, 15.0), &widths)
+        .into_iter()
+        .map(|c| Curve {
+            method: c.method,
+            points: c.points.into_iter().map(|(w, s)| (w * 100.0, s)).collect(),
+        })
+        .collect::<Vec<_>>();
+    let tilts: Vec<f64> = (1..=50).map(|k| k as f64 * 0.5).collect();
+    let slip_vs_tilt = curves(|m, d| planar_slip_cm(m, 0.5, 0.5, 0.5, d), &tilts);
+    let mut files = Vec::new();
+    let f15 = dir.join("figure15.svg");
+    plot_curves(
+        &f15,
+        "Figure 15 set-up: 15 deg tilt, legs 20 and 120 cm",
+        "walker width (cm)",
+        &figure15,
+    )?;
+    let svt = dir.join("slip-vs-tilt.svg");
+    plot_curves(
+        &svt,
+        "Table 1 walker: slip against commanded tilt",
+        "commanded tilt (deg)",
+        &slip_vs_tilt,
+    )?;
+    let csv = dir.join("compare.csv");
+    let mut w = std::io::BufWriter::new(
+        std::fs::File::create(&csv).with_context(|| format!("{}", csv.display()))?,
+    );
+    writeln!(
+        w,
+        "rig,terrain,maneuver,method,attitude_error_deg,slip_max_m,slip_total_m,internal_force_n_max,maneuver_s,error"
+    )?;
+    for c in &cases {
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{}",
+            c.rig,
+            c.terrain,
+            c.maneuver,
+            c.method,
+            c.attitude_error_deg,
+            c.slip_max_m,
+            c.slip_total_m,
+            c.internal_force_n_max,
+            c.maneuver_s,
+            c.error.as_deref().unwrap_or("").replace(',', ";")
+        )?;
+    }
+    w.flush()?;
+    let json = dir.join("compare.json");
+    files.extend(
+        [f15, svt, csv, json.clone()]
+            .iter()
+            .map(|p| p.display().to_string()),
+    );
+    let report = CompareReport {
+        rig: base_rig.name.clone(),
+        cases,
+        figure15,
+        slip_vs_tilt,
+        files,
+    };
+    std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("{}", json.display()))?;
+    Ok(report)
+}
+
+/// `minslip compare`.
+pub fn main(a: &CompareArgs) -> Result<u8> {
+    let r = compare(a)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(&mut out, &r)?;
+        writeln!(out)?;
+        return Ok(0);
+    }
+    writeln!(
+        out,
+        "minslip compare: base rig {}, {} cases (emulated, in-process)",
+        r.rig,
+        r.cases.len()
+    )?;
+    writeln!(
+        out,
+        "{:<16} {:<13} {:<13} {:<11} {:>10} {:>11} {:>11} {:>11} {:>8}",
+        "rig",
+        "terrain",
+        "maneuver",
+        "method",
+        "error_deg",
+        "slip_max_m",
+        "slip_tot_m",
+        "internal_N",
+        "time_s"
+    )?;
+    for c in &r.cases {
+        match &c.error {
+            None => writeln!(
+                out,
+                "{:<16} {:<13} {:<13} {:<11} {:>10.4} {:>11.5} {:>11.5} {:>11.1} {:>8.2}",
+                c.rig,
+                c.terrain,
+                c.maneuver,
+                c.method,
+                c.attitude_error_deg,
+                c.slip_max_m,
+                c.slip_total_m,
+                c.internal_force_n_max,
+                c.maneuver_s
+            )?,
+            Some(e) => writeln!(
+                out,
+                "{:<16} {:<13} {:<13} {:<11} failed: {e}",
+                c.rig, c.terrain, c.maneuver, c.method
+            )?,
+        }
+    }
+    writeln!(out, "files: {}", r.files.join(", "))?;
+    Ok(0)
+}
