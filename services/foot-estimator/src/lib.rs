@@ -23,6 +23,7 @@ pub struct Estimator {
     cfg: SolverConfig,
     target: Attitude,
     slopes: [FootSlope; MAX_LEGS],
+    command_id: u64,
     /// Estimates that failed (no contact, bad sample), by count.
     pub failures: u64,
 }
@@ -35,12 +36,14 @@ impl Estimator {
             cfg: rig.solver.config,
             target: Attitude::default(),
             slopes: [FootSlope::default(); MAX_LEGS],
+            command_id: 0,
             failures: 0,
         }
     }
 
     /// The latest attitude command (for the tilt-axis strategy).
     pub fn set_target(&mut self, c: &AttitudeCommand) {
+        self.command_id = c.command_id;
         self.target = Attitude {
             pitch_rad: c.pitch_rad,
             roll_rad: c.roll_rad,
@@ -63,6 +66,7 @@ impl Estimator {
         out.stamps.estimator_recv_ns = now_ns;
         out.n_legs = s.n_legs;
         out.valid = 0;
+        out.command_id = self.command_id;
         if s.valid == 0 || s.n_legs as usize != self.rig.legs() {
             self.failures += 1;
             return;

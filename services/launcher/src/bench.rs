@@ -322,6 +322,7 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
             scenario,
             duration_s,
             report_dir: run_dir.clone(),
+            record: false,
         };
         let hog = (c.load == "hog").then(Hog::start);
         let prio = (c.sched == "fifo").then_some(80);

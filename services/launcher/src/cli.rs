@@ -25,6 +25,10 @@ pub enum Command {
     Bench(BenchArgs),
     /// Compare SZA, IAZA, MSZA and msza-exact over a terrain set and maneuvers (in-process).
     Compare(CompareArgs),
+    /// Re-run estimator, solver and trajectory offline on a recorded log; check byte identity.
+    Replay(ReplayArgs),
+    /// Summarize a recorded log, or export one topic to CSV.
+    Log(LogArgs),
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
     #[command(hide = true)]
     Service(ServiceArgs),
@@ -48,6 +52,9 @@ pub struct RunArgs {
     /// Transport: iceoryx2 or uds (default: the rig's `loop.transport`).
     #[arg(long)]
     pub transport: Option<String>,
+    /// Do not record the run's samples (recording to `<report-dir>/run.mslog` is the default).
+    #[arg(long)]
+    pub no_record: bool,
     /// Print the JSON report on stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -85,6 +92,32 @@ pub struct CompareArgs {
     /// Print the JSON report instead of the table.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `minslip replay`.
+#[derive(Debug, Args, Clone)]
+pub struct ReplayArgs {
+    /// The log (`<report-dir>/run.mslog` of a run).
+    pub log: PathBuf,
+    /// Re-inject into a live group (not available yet).
+    #[arg(long)]
+    pub live: bool,
+    /// Print the JSON report.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `minslip log`.
+#[derive(Debug, Args, Clone)]
+pub struct LogArgs {
+    /// The log.
+    pub log: PathBuf,
+    /// Export this topic as CSV (raw_frame, sensor_sample, foot_estimate, leg_targets, setpoints, attitude_command).
+    #[arg(long)]
+    pub topic: Option<String>,
+    /// Write the CSV here instead of stdout.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
 }
 
 /// Maneuver selection shared by `solve` and `evaluate`.

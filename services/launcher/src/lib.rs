@@ -8,6 +8,8 @@ pub mod compare;
 pub mod floor;
 pub mod host;
 pub mod maneuver;
+pub mod record;
+pub mod replay;
 pub mod report;
 pub mod run;
 
@@ -26,6 +28,8 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Evaluate(a)) => maneuver::evaluate_main(&a),
         Some(Command::Bench(a)) => bench::main(&a),
         Some(Command::Compare(a)) => compare::main(&a),
+        Some(Command::Replay(a)) => replay::main(&a),
+        Some(Command::Log(a)) => replay::log_main(&a),
         Some(Command::Service(a)) => host::main(&a),
     }
 }

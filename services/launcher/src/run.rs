@@ -4,6 +4,7 @@
 //! services' statistics and writes the report (JSON, `.hgrm` files, SVG plot).
 
 use crate::cli::RunArgs;
+use crate::record::{Header, Recorder};
 use crate::report::{Percentiles, plot, write_hgrm};
 use anyhow::{Context, Result, anyhow, bail};
 use hdrhistogram::Histogram;
@@ -67,6 +68,8 @@ pub struct Files {
     pub hgrm: Vec<String>,
     /// Service logs.
     pub logs: Vec<String>,
+    /// The recorded log of every sample (`minslip replay`, `minslip log`).
+    pub log: Option<String>,
 }
 
 /// The loop's deadline accounting and end-to-end figures (flattened into the run and bench
@@ -146,6 +149,8 @@ pub struct RunReport {
     pub transport: String,
     /// Supervision: policy, restarts, events (deaths, hangs, restarts, injected faults).
     pub supervision: SupervisionReport,
+    /// Records written to the log.
+    pub records: u64,
     /// Files written.
     pub files: Files,
 }
@@ -248,6 +253,8 @@ pub struct RunOptions {
     pub report_dir: PathBuf,
     /// Transport of the samples.
     pub transport: TransportKind,
+    /// Record every sample into the report directory's log.
+    pub record: bool,
 }
 
 impl RunOptions {
@@ -278,6 +285,7 @@ impl RunOptions {
             scenario,
             duration_s,
             report_dir: report_dir(a),
+            record: !a.no_record,
             transport,
         })
     }
@@ -344,15 +352,35 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         )?;
     }
     let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
+    let log = opts.report_dir.join(LOG_FILE);
+    let header = log_header(opts, &prefix)?;
     let result = match opts.transport {
-        TransportKind::Iceoryx2 => Iox::<ipc::Service>::new("minslip-launcher", &prefix)
-            .map_err(anyhow::Error::from)
-            .and_then(|t| run_group(&t, opts, stop, show_progress, &prefix, &mut err)),
+        TransportKind::Iceoryx2 => {
+            let rec = if opts.record {
+                let p = prefix.clone();
+                Some(Recorder::start(&log, header, move || {
+                    Ok(Iox::<ipc::Service>::new("minslip-recorder", &p)?)
+                })?)
+            } else {
+                None
+            };
+            let r = Iox::<ipc::Service>::new("minslip-launcher", &prefix)
+                .map_err(anyhow::Error::from)
+                .and_then(|t| run_group(&t, opts, stop, show_progress, &prefix, &mut err));
+            finish_recording(r, rec)
+        }
         TransportKind::Uds => {
             let root = Uds::root_for(&prefix);
+            let rec = if opts.record {
+                let r2 = root.clone();
+                Some(Recorder::start(&log, header, move || Ok(Uds::new(&r2)?))?)
+            } else {
+                None
+            };
             let r = Uds::new(&root)
                 .map_err(anyhow::Error::from)
                 .and_then(|t| run_group(&t, opts, stop, show_progress, &prefix, &mut err));
+            let r = finish_recording(r, rec);
             let _ = std::fs::remove_dir_all(&root);
             r
         }
@@ -361,6 +389,65 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     let _ = cleanup::remove_dead_nodes(&prefix);
     cleanup::remove_shm_files(&prefix);
     result
+}
+
+/// The run's log file in the report directory.
+pub const LOG_FILE: &str = "run.mslog";
+
+fn rig_text(rig: &Rig) -> Result<String> {
+    match rig.source.strip_prefix("<embedded>") {
+        Ok(f) => minslip_rig::EMBEDDED
+            .iter()
+            .find(|(_, file, _)| Path::new(file) == f)
+            .map(|(_, _, t)| t.to_string())
+            .context("embedded rig text"),
+        Err(_) => std::fs::read_to_string(&rig.source)
+            .with_context(|| format!("{}", rig.source.display())),
+    }
+}
+
+fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
+    Ok(Header {
+        version: crate::record::VERSION,
+        minslip: env!("CARGO_PKG_VERSION").to_string(),
+        rig: opts.rig.name.clone(),
+        rig_text: rig_text(&opts.rig)?,
+        scenario: opts.scenario.name.clone(),
+        transport: opts.transport.as_str().to_string(),
+        prefix: prefix.to_string(),
+        placement: opts
+            .rig
+            .processes
+            .list
+            .iter()
+            .map(|p| {
+                (
+                    p.name.to_string(),
+                    p.cpus.clone(),
+                    opts.rig.processes.sched.as_str().to_string(),
+                    p.priority,
+                )
+            })
+            .collect(),
+    })
+}
+
+/// Stops the recorder and notes the log in the report (and rewrites the report file).
+fn finish_recording(r: Result<RunReport>, rec: Option<Recorder>) -> Result<RunReport> {
+    let Some(rec) = rec else { return r };
+    let path = rec.path.clone();
+    let n = rec.stop()?;
+    let mut r = r?;
+    r.files.log = Some(path.display().to_string());
+    r.records = n;
+    if !r.files.report_json.is_empty() {
+        std::fs::write(
+            &r.files.report_json,
+            serde_json::to_string_pretty(&r)? + "\n",
+        )
+        .with_context(|| r.files.report_json.clone())?;
+    }
+    Ok(r)
 }
 
 /// One supervision event (JSON `supervision.events[]`).

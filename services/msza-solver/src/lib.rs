@@ -14,7 +14,7 @@ use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Trajectory, solve_given}
 use minslip_messages::Stage;
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
-use minslip_messages::leg_targets::LegTargets;
+use minslip_messages::leg_targets::{LegTargets, refusal};
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_rig::Rig;
 use minslip_transport::convert::stance;
@@ -225,28 +225,35 @@ impl Solver {
         self.plan(e, target, self.command.command_id, 0)
     }
 
-    fn refuse(&mut self, e: &FootEstimate, now_ns: u64) -> bool {
+    /// The reason to refuse this tick, if any ([`refusal`] values), counting it.
+    fn refuse(&mut self, e: &FootEstimate, now_ns: u64) -> u32 {
         self.sample = self.recent[(e.seq % RECENT as u64) as usize];
         let r = &mut self.refusals;
-        if self.sample.seq != e.seq || self.sample.n_legs == 0 {
-            r.no_sample += 1;
+        let (why, count) = if self.sample.seq != e.seq || self.sample.n_legs == 0 {
+            (refusal::NO_SAMPLE, &mut r.no_sample)
         } else if self.sample.valid == 0 {
-            r.invalid_sample += 1;
+            (refusal::INVALID_SAMPLE, &mut r.invalid_sample)
         } else if e.valid == 0 {
-            r.invalid_estimate += 1;
+            (refusal::INVALID_ESTIMATE, &mut r.invalid_estimate)
         } else if e.stamps.tick_ns > 0 && now_ns.saturating_sub(e.stamps.tick_ns) > self.max_age_ns
         {
-            r.stale += 1;
+            (refusal::STALE, &mut r.stale)
         } else if self.command.command_id == 0 {
-            r.no_command += 1;
+            (refusal::NO_COMMAND, &mut r.no_command)
         } else {
-            return false;
-        }
-        true
+            return 0;
+        };
+        *count += 1;
+        why
     }
 
     fn arrived(&self, plan: &Plan) -> bool {
         (0..plan.n).all(|i| (self.sample.length_m[i] - plan.target_m[i]).abs() <= ARRIVED_M)
+    }
+
+    /// The command in force (its id is in every leg targets sample).
+    pub fn command(&self) -> AttitudeCommand {
+        self.command
     }
 
     /// Handles the foot estimate of one tick; fills the leg targets to publish.
@@ -256,7 +263,9 @@ impl Solver {
         out.stamps.solver_recv_ns = now_ns;
         out.n_legs = self.rig.legs() as u32;
         out.valid = 0;
-        if self.refuse(e, now_ns) {
+        out.command_id = self.command.command_id;
+        out.refusal = self.refuse(e, now_ns);
+        if out.refusal != 0 {
             return;
         }
         let cmd = self.command.command_id;

@@ -271,6 +271,8 @@ pub mod foot_estimate {
         pub pitch_slope_rad: [f64; MAX_LEGS],
         /// Roll-plane slope gamma_F per foot, rad.
         pub roll_slope_rad: [f64; MAX_LEGS],
+        /// The attitude command in force when it was computed (0: none).
+        pub command_id: u64,
     }
 
     impl Topic for FootEstimate {
@@ -314,6 +316,26 @@ pub mod leg_targets {
         pub target_m: [f64; MAX_LEGS],
         /// Predicted slip per foot, m.
         pub predicted_slip_m: [f64; MAX_LEGS],
+        /// The attitude command in force at this tick (0: none).
+        pub command_id: u64,
+        /// Why the solver refused this tick ([`refusal`] value, 0: it did not).
+        pub refusal: u32,
+        /// Padding.
+        pub _pad3: u32,
+    }
+
+    /// Why the solver refused a tick.
+    pub mod refusal {
+        /// No sensor sample of the estimate's tick.
+        pub const NO_SAMPLE: u32 = 1;
+        /// The sample was invalid.
+        pub const INVALID_SAMPLE: u32 = 2;
+        /// The estimate was invalid.
+        pub const INVALID_ESTIMATE: u32 = 3;
+        /// Inputs older than the age limit.
+        pub const STALE: u32 = 4;
+        /// No attitude command yet.
+        pub const NO_COMMAND: u32 = 5;
     }
 
     impl Topic for LegTargets {

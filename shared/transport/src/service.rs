@@ -401,6 +401,9 @@ where
             logic.before_input()?;
             let got = sub.recv_with(|i| {
                 let now = clock.now_ns();
+                // Every output starts blank: what the logic does not write is zero, never a
+                // left-over of the previous sample (replays must see the same bytes).
+                out = Out::default();
                 logic.on_input(i, now, &mut out);
                 *out.stamps_mut().recv_mut(stage) = now;
             })?;

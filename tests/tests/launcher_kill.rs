@@ -1,0 +1,68 @@
+//! kill -9 of the launcher: no service outlives it and the next run starts cleanly. In a test
+//! binary of its own, so no other test's run cleans the stale files first.
+
+use anyhow::{Result, ensure};
+use minslip_tests::{minslip, output_within, scratch, shm_left};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[test]
+fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
+    let dir = scratch("killlauncher")?;
+    let mut child = Command::new(minslip()?)
+        .args(["run", "--duration-s", "60", "--report-dir"])
+        .arg(dir.join("a"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()?;
+    let pid = child.id();
+    let prefix = format!("minslip_{pid}_");
+    // Let the group come up, then SIGKILL the launcher alone.
+    let t0 = Instant::now();
+    while shm_left(&prefix).is_empty() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    child.kill()?;
+    child.wait()?;
+    // No service outlives its launcher (they get SIGTERM on its death).
+    let t1 = Instant::now();
+    loop {
+        let orphans = std::fs::read_dir("/proc")?
+            .filter_map(|e| e.ok())
+            .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+            .filter(|c| String::from_utf8_lossy(c).contains(&prefix))
+            .count();
+        if orphans == 0 {
+            break;
+        }
+        ensure!(
+            t1.elapsed() < Duration::from_secs(10),
+            "{orphans} services outlived the launcher"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    ensure!(
+        !shm_left(&prefix).is_empty(),
+        "expected stale files of the killed run"
+    );
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", "1", "--report-dir"])
+            .arg(dir.join("b")),
+        Duration::from_secs(60),
+    )?;
+    ensure!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(err.contains("removed stale shared memory"), "{err}");
+    ensure!(
+        shm_left(&prefix).is_empty(),
+        "stale files remain: {:?}",
+        shm_left(&prefix)
+    );
+    Ok(())
+}

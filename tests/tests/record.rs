@@ -1,0 +1,139 @@
+//! Record and deterministic replay of the real group (issue 7): a recorded multi-second run
+//! replays byte for byte; a log cut short by kill -9 stays readable up to its last complete
+//! record; a corrupted record is found.
+
+use anyhow::{Context, Result, ensure};
+use minslip_launcher::record::{MAGIC, read};
+use minslip_tests::{json, minslip, num, output_within, scratch};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[test]
+fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
+    let dir = scratch("replay")?;
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", "4", "--report-dir"])
+            .arg(&dir),
+        Duration::from_secs(120),
+    )?;
+    ensure!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&dir.join("report.json"))?;
+    let log = r["files"]["log"].as_str().context("log path")?.to_string();
+    ensure!(num(&r, "/records")? > 10_000.0);
+    let out = output_within(
+        Command::new(minslip()?).args(["replay", &log, "--json"]),
+        Duration::from_secs(120),
+    )?;
+    ensure!(
+        out.status.success(),
+        "replay: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    ensure!(rep["identical"] == true, "{rep}");
+    for s in rep["stages"].as_array().context("stages")? {
+        ensure!(
+            num(s, "/compared")? > 3000.0 && num(s, "/compared")? == num(s, "/identical")?,
+            "{s}"
+        );
+    }
+    // Summary and CSV export.
+    let out = output_within(
+        Command::new(minslip()?).args(["log", &log]),
+        Duration::from_secs(60),
+    )?;
+    ensure!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("leg_targets"));
+    let csv = dir.join("targets.csv");
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["log", &log, "--topic", "leg_targets", "--csv"])
+            .arg(&csv),
+        Duration::from_secs(60),
+    )?;
+    ensure!(out.status.success());
+    let text = std::fs::read_to_string(&csv)?;
+    ensure!(text.starts_with("seq,valid,plan_id,command_id,refusal,non_slip_foot,target_m0"));
+    ensure!(text.lines().count() > 3000);
+
+    // A changed byte in a recorded output is found, at its tick.
+    let mut bytes = std::fs::read(&log)?;
+    let parsed = read(std::path::Path::new(&log))?;
+    let k = parsed
+        .records
+        .iter()
+        .rposition(|r| r.topic == 4)
+        .context("a setpoints record")?;
+    let want = parsed.records[k].payload.clone();
+    let at = bytes
+        .windows(want.len())
+        .rposition(|w| w == want.as_slice())
+        .context("payload in file")?;
+    bytes[at + 100] ^= 0x40; // inside length_m[0]
+    let bad = dir.join("bad.mslog");
+    std::fs::write(&bad, &bytes)?;
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["replay"])
+            .arg(&bad)
+            .arg("--json"),
+        Duration::from_secs(120),
+    )?;
+    ensure!(out.status.code() == Some(4), "exit {:?}", out.status.code());
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    ensure!(
+        rep["identical"] == false && !rep["stages"][2]["first_difference"].is_null(),
+        "{rep}"
+    );
+    Ok(())
+}
+
+#[test]
+fn a_log_cut_short_by_kill_9_is_readable() -> Result<()> {
+    let dir = scratch("killlog")?;
+    let mut child = Command::new(minslip()?)
+        .args(["run", "--duration-s", "60", "--report-dir"])
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()?;
+    let log = dir.join("run.mslog");
+    let t0 = Instant::now();
+    while std::fs::metadata(&log).map(|m| m.len()).unwrap_or(0) < 200_000 {
+        ensure!(t0.elapsed() < Duration::from_secs(20), "no log growing");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.kill()?;
+    child.wait()?;
+    let l = read(&log)?;
+    ensure!(l.records.len() > 100, "{} records", l.records.len());
+    ensure!(l.header.rig == "dante");
+    // Cut it inside a record: still readable up to the last complete one.
+    let bytes = std::fs::read(&log)?;
+    ensure!(bytes[..8] == MAGIC);
+    let cut = dir.join("cut.mslog");
+    std::fs::write(&cut, &bytes[..bytes.len() - 7])?;
+    let c = read(&cut)?;
+    ensure!(
+        c.records.len() + 1 >= l.records.len() && c.records.len() <= l.records.len(),
+        "{} vs {}",
+        c.records.len(),
+        l.records.len()
+    );
+    ensure!(c.torn_bytes > 0);
+    let out = output_within(
+        Command::new(minslip()?).args(["log"]).arg(&cut),
+        Duration::from_secs(60),
+    )?;
+    ensure!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    ensure!(String::from_utf8_lossy(&out.stdout).contains("torn last record ignored"));
+    Ok(())
+}
