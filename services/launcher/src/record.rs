@@ -12,8 +12,9 @@
 //!   topic tag ([`TOPICS`] index), CLOCK_MONOTONIC ns when recorded, and the sample's bytes
 //!   (the `#[repr(C)]` message as it travelled; every minslip message is plain data).
 //!
-//! Flush policy: the writer flushes after every poll cycle (every [`POLL`]), so a crash of any
-//! service or of the launcher loses at most the last cycle; a record torn by the crash is
+//! Flush policy: a poller thread copies the samples out every [`POLL`] and hands them over a
+//! bounded crossbeam channel to a writer thread, which flushes whenever the channel is empty,
+//! so a crash of any service or of the launcher loses at most the last cycle; a record torn by the crash is
 //! detected by its length and ignored by the reader, which reads up to the last complete one.
 
 use anyhow::{Context, Result, bail};
@@ -49,6 +50,9 @@ pub const TOPICS: [&str; 7] = [
     "attitude_command",
     "fault",
 ];
+
+/// Records queued between the poller and the writer at most (about 13 s of the loop).
+pub const QUEUE: usize = 65_536;
 
 /// How often the recorder polls (and flushes).
 pub const POLL: Duration = Duration::from_millis(2);
@@ -133,6 +137,22 @@ impl Recorder {
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        // The poller only copies samples out of shared memory; the writer does the file IO, so
+        // a slow disk never keeps the subscribers from being drained in time.
+        let (tx, rx) = crossbeam::channel::bounded::<Record>(QUEUE);
+        let writer = std::thread::spawn(move || -> Result<u64> {
+            let mut n = 0u64;
+            while let Ok(r) = rx.recv() {
+                encode(&mut w, &r)?;
+                n += 1;
+                // Flush whenever the queue is empty: at most one poll cycle is ever unwritten.
+                if rx.is_empty() {
+                    w.flush()?;
+                }
+            }
+            w.flush()?;
+            Ok(n)
+        });
         let thread = std::thread::spawn(move || -> Result<u64> {
             let t = open()?;
             let mut subs = (
@@ -145,19 +165,20 @@ impl Recorder {
                 t.side_subscriber::<Fault>()?,
             );
             let _ = ready_tx.send(());
-            let mut n = 0u64;
             loop {
                 let last = s.load(Ordering::SeqCst);
-                n += drain(&mut subs.0, 0, &mut w)?;
-                n += drain(&mut subs.1, 1, &mut w)?;
-                n += drain(&mut subs.2, 2, &mut w)?;
-                n += drain(&mut subs.3, 3, &mut w)?;
-                n += drain(&mut subs.4, 4, &mut w)?;
-                n += drain(&mut subs.5, 5, &mut w)?;
-                n += drain(&mut subs.6, 6, &mut w)?;
-                w.flush()?;
+                drain(&mut subs.0, 0, &tx)?;
+                drain(&mut subs.1, 1, &tx)?;
+                drain(&mut subs.2, 2, &tx)?;
+                drain(&mut subs.3, 3, &tx)?;
+                drain(&mut subs.4, 4, &tx)?;
+                drain(&mut subs.5, 5, &tx)?;
+                drain(&mut subs.6, 6, &tx)?;
                 if last {
-                    return Ok(n);
+                    drop(tx);
+                    return writer
+                        .join()
+                        .map_err(|_| anyhow::anyhow!("recorder writer panicked"))?;
                 }
                 std::thread::sleep(POLL);
             }
@@ -182,20 +203,20 @@ impl Recorder {
     }
 }
 
-fn drain<T: Topic, S: Subscribe<T>>(sub: &mut S, tag: u8, w: &mut impl Write) -> Result<u64> {
-    let mut n = 0;
+fn drain<T: Topic, S: Subscribe<T>>(
+    sub: &mut S,
+    tag: u8,
+    tx: &crossbeam::channel::Sender<Record>,
+) -> Result<()> {
     while let Some(v) = sub.try_recv()? {
-        encode(
-            w,
-            &Record {
-                topic: tag,
-                recorded_ns: monotonic_ns(),
-                payload: bytes_of(&v).to_vec(),
-            },
-        )?;
-        n += 1;
+        tx.send(Record {
+            topic: tag,
+            recorded_ns: monotonic_ns(),
+            payload: bytes_of(&v).to_vec(),
+        })
+        .map_err(|_| anyhow::anyhow!("recorder writer stopped"))?;
     }
-    Ok(n)
+    Ok(())
 }
 
 /// A log read back.
