@@ -60,6 +60,40 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     ensure!(text.starts_with("seq,valid,plan_id,command_id,refusal,non_slip_foot,target_m0"));
     ensure!(text.lines().count() > 3000);
 
+    // Live: the recorded frames re-injected into a live group at twice the recorded pace.
+    let live_dir = dir.join("live");
+    let child = Command::new(minslip()?)
+        .args([
+            "replay",
+            &log,
+            "--live",
+            "--speed",
+            "2",
+            "--json",
+            "--report-dir",
+        ])
+        .arg(&live_dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let pid = child.id();
+    let out = child.wait_with_output()?;
+    ensure!(
+        out.status.success(),
+        "live: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lv: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let frames = num(&lv, "/frames")?;
+    ensure!(frames > 3000.0, "{lv}");
+    ensure!(num(&lv, "/setpoints")? >= 0.9 * frames, "{lv}");
+    // At twice the pace it takes about half the recorded time.
+    ensure!(
+        num(&lv, "/duration_s")? > 1.5 && num(&lv, "/duration_s")? < 3.5,
+        "{lv}"
+    );
+    ensure!(minslip_tests::shm_left(&format!("minslip_{pid}_")).is_empty());
+
     // A changed byte in a recorded output is found, at its tick.
     let mut bytes = std::fs::read(&log)?;
     let parsed = read(std::path::Path::new(&log))?;

@@ -99,9 +99,16 @@ pub struct CompareArgs {
 pub struct ReplayArgs {
     /// The log (`<report-dir>/run.mslog` of a run).
     pub log: PathBuf,
-    /// Re-inject into a live group (not available yet).
+    /// Re-inject the recorded frames into a live group (the four chain services) at the
+    /// recorded pace, in place of the emulator, and compare its setpoints to the recording.
     #[arg(long)]
     pub live: bool,
+    /// Pace factor for --live (2 = twice as fast).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub speed: f64,
+    /// Where --live writes its service logs (default: next to the log).
+    #[arg(long)]
+    pub report_dir: Option<PathBuf>,
     /// Print the JSON report.
     #[arg(long)]
     pub json: bool,

@@ -198,7 +198,30 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
 /// `minslip replay`.
 pub fn main(a: &ReplayArgs) -> Result<u8> {
     if a.live {
-        bail!("--live is not available yet: use the offline replay (without --live)");
+        let dir = a
+            .report_dir
+            .clone()
+            .unwrap_or_else(|| a.log.with_extension("live"));
+        let r = live(&a.log, a.speed, &dir)?;
+        let mut out = std::io::stdout().lock();
+        if a.json {
+            serde_json::to_writer_pretty(&mut out, &r)?;
+            writeln!(out)?;
+        } else {
+            writeln!(
+                out,
+                "live replay of {} at {}x: {} frames injected in {:.2} s, {} setpoints answered, {} identical to the recording (first difference: {})",
+                r.log,
+                r.speed,
+                r.frames,
+                r.duration_s,
+                r.setpoints,
+                r.identical,
+                r.first_difference
+                    .map_or_else(|| "none".to_string(), |s| format!("tick {s}"))
+            )?;
+        }
+        return Ok(0);
     }
     let r = replay(&a.log)?;
     let mut out = std::io::stdout().lock();
@@ -453,4 +476,155 @@ pub fn log_main(a: &LogArgs) -> Result<u8> {
         )?;
     }
     Ok(0)
+}
+
+/// What a live re-injection did.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LiveReport {
+    /// Log file.
+    pub log: String,
+    /// Speed factor.
+    pub speed: f64,
+    /// Raw frames re-injected.
+    pub frames: u64,
+    /// Setpoints the live group answered with.
+    pub setpoints: u64,
+    /// Of those, byte-identical (stamps aside) to the recorded ones of the same tick.
+    pub identical: u64,
+    /// First tick whose setpoints differed.
+    pub first_difference: Option<u64>,
+    /// Seconds the injection took.
+    pub duration_s: f64,
+}
+
+/// Re-injects the recorded raw frames (and commands) into a live group of the four chain
+/// services, at the recorded pace divided by `speed`, in place of the emulator, and compares
+/// the setpoints the group answers with to the recorded ones. Timing-dependent decisions
+/// (stale samples) may differ from the recording: the report counts what is identical.
+pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
+    use crate::run::{Group, RunOptions, spawn_service};
+    use minslip_messages::status::Status;
+    use minslip_rig::{SERVICES, Transport as TransportKind};
+    use minslip_transport::clock::monotonic_ns;
+    use minslip_transport::iox::Iox;
+    use minslip_transport::{Publish, Subscribe, Transport, cleanup};
+    use std::time::{Duration, Instant};
+    if !(speed.is_finite() && speed > 0.0 && speed <= 100.0) {
+        bail!("--speed {speed}: must be a finite factor in (0, 100]");
+    }
+    let log = read(path)?;
+    std::fs::create_dir_all(report_dir.join("logs"))
+        .with_context(|| format!("creating {}", report_dir.display()))?;
+    let rig_file = report_dir.join("rig.toml");
+    std::fs::write(&rig_file, &log.header.rig_text)?;
+    let rig = Rig::load(&rig_file)?;
+    let mut frames = log.samples::<RawFrame>(0);
+    frames.sort_by_key(|f| f.seq);
+    let recorded: BTreeMap<u64, Setpoints> = by_seq(log.samples::<Setpoints>(4), |s| s.seq);
+    let mut commands = log.samples::<AttitudeCommand>(5);
+    commands.sort_by_key(|c| c.command_id);
+    commands.dedup_by_key(|c| c.command_id);
+    let first_tick = frames
+        .first()
+        .map(|f| f.stamps.tick_ns)
+        .context("the log has no raw frames")?;
+    let opts = RunOptions {
+        rig,
+        scenario: minslip_rig::scenario::Scenario::level(),
+        duration_s: 1.0,
+        report_dir: report_dir.to_path_buf(),
+        transport: TransportKind::Iceoryx2,
+        record: false,
+    };
+    let prefix = cleanup::run_prefix(crate::run::PREFIX_TAG, std::process::id(), monotonic_ns());
+    let result = (|| -> Result<LiveReport> {
+        let t = Iox::<iceoryx2::prelude::ipc::Service>::new("minslip-replay", &prefix)?;
+        let mut status = t.subscriber::<Status>()?;
+        let mut frames_pub = t.publisher::<RawFrame>()?;
+        let mut cmd_pub = t.publisher::<AttitudeCommand>()?;
+        let mut sp_sub = t.side_subscriber::<Setpoints>()?;
+        let exe = std::env::current_exe()?;
+        let mut group = Group {
+            children: Vec::new(),
+        };
+        for name in &SERVICES[1..] {
+            let logf = report_dir.join("logs").join(format!("{name}.log"));
+            group
+                .children
+                .push((name, spawn_service(&exe, name, &opts, &prefix, &logf)?));
+        }
+        let mut ready = [false; 5];
+        ready[0] = true;
+        let t0 = Instant::now();
+        while !ready.iter().all(|r| *r) {
+            if t0.elapsed() > crate::run::READY_TIMEOUT {
+                bail!("services not ready for the live replay");
+            }
+            status.wait(Duration::from_millis(10))?;
+            while let Some(s) = status.try_recv()? {
+                if (s.service as usize) < 5 {
+                    ready[s.service as usize] = true;
+                }
+            }
+        }
+        let mut rep = LiveReport {
+            log: path.display().to_string(),
+            speed,
+            frames: 0,
+            setpoints: 0,
+            identical: 0,
+            first_difference: None,
+            duration_s: 0.0,
+        };
+        let start = monotonic_ns() + 20_000_000;
+        let at = |ns: u64| start + ((ns.saturating_sub(first_tick)) as f64 / speed) as u64;
+        let mut next_cmd = 0;
+        let check = |sp: &Setpoints, rep: &mut LiveReport| {
+            rep.setpoints += 1;
+            if let Some(want) = recorded.get(&sp.seq) {
+                let (g, w) = (
+                    zero_stamps(*sp, |x: &mut Setpoints| &mut x.stamps),
+                    zero_stamps(*want, |x: &mut Setpoints| &mut x.stamps),
+                );
+                if bytes_of(&g) == bytes_of(&w) {
+                    rep.identical += 1;
+                } else if rep.first_difference.is_none() {
+                    rep.first_difference = Some(sp.seq);
+                }
+            }
+        };
+        for f in &frames {
+            let due = at(f.stamps.tick_ns);
+            while next_cmd < commands.len() && at(commands[next_cmd].issued_ns) <= due {
+                cmd_pub.publish(&commands[next_cmd])?;
+                next_cmd += 1;
+            }
+            let now = monotonic_ns();
+            if due > now {
+                std::thread::sleep(Duration::from_nanos(due - now));
+            }
+            frames_pub.publish_with(|x| {
+                *x = *f;
+                x.stamps = Stamps {
+                    tick_ns: due,
+                    emulator_pub_ns: monotonic_ns(),
+                    ..Stamps::default()
+                };
+            })?;
+            rep.frames += 1;
+            while let Some(sp) = sp_sub.try_recv()? {
+                check(&sp, &mut rep);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        while let Some(sp) = sp_sub.try_recv()? {
+            check(&sp, &mut rep);
+        }
+        rep.duration_s = monotonic_ns().saturating_sub(start) as f64 / 1e9;
+        group.stop();
+        Ok(rep)
+    })();
+    let _ = cleanup::remove_dead_nodes(&prefix);
+    cleanup::remove_shm_files(&prefix);
+    result
 }

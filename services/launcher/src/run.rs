@@ -174,8 +174,8 @@ fn rig_arg(rig: &Rig) -> String {
     }
 }
 
-struct Group {
-    children: Vec<(&'static str, Child)>,
+pub(crate) struct Group {
+    pub(crate) children: Vec<(&'static str, Child)>,
 }
 
 impl Group {
@@ -189,7 +189,7 @@ impl Group {
     }
 
     /// Stops the emulator first (no new ticks), lets the chain drain, then the rest.
-    fn stop(&mut self) {
+    pub(crate) fn stop(&mut self) {
         self.signal("actuator-emulator", libc::SIGTERM);
         std::thread::sleep(Duration::from_millis(30));
         for (n, _) in &self.children {
@@ -476,7 +476,7 @@ pub struct SupervisionReport {
     pub events: Vec<Event>,
 }
 
-fn spawn_service(
+pub(crate) fn spawn_service(
     exe: &Path,
     name: &str,
     opts: &RunOptions,
