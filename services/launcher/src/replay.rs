@@ -94,6 +94,35 @@ fn compare<T: Copy>(
     }
 }
 
+/// Replays one stage: for every recorded input (by tick) with a recorded output, `run`
+/// computes the output afresh (given the tick, the input and the recorded output, whose
+/// metadata says what else the live stage saw) and it is compared with the recorded one.
+fn replay_stage<I, O: Copy + Default>(
+    stage: &'static str,
+    inputs: &BTreeMap<u64, I>,
+    outputs: &BTreeMap<u64, O>,
+    stamps: fn(&mut O) -> &mut Stamps,
+    mut run: impl FnMut(u64, &I, &O, &mut O),
+) -> StageReplay {
+    let mut st = StageReplay {
+        stage,
+        compared: 0,
+        identical: 0,
+        unmatched: 0,
+        first_difference: None,
+    };
+    for (seq, input) in inputs {
+        let Some(want) = outputs.get(seq) else {
+            st.unmatched += 1;
+            continue;
+        };
+        let mut got = O::default();
+        run(*seq, input, want, &mut got);
+        compare(&mut st, *seq, got, *want, stamps);
+    }
+    st
+}
+
 /// Replays a log offline.
 pub fn replay(path: &Path) -> Result<ReplayReport> {
     let log: Log = read(path)?;
@@ -112,77 +141,48 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
     let setpoints = by_seq(log.samples::<Setpoints>(4), |s| s.seq);
 
     let mut est = Estimator::new(&rig);
-    let mut st_e = StageReplay {
-        stage: "foot-estimator",
-        compared: 0,
-        identical: 0,
-        unmatched: 0,
-        first_difference: None,
-    };
-    for (seq, s) in &samples {
-        let Some(want) = estimates.get(seq) else {
-            st_e.unmatched += 1;
-            continue;
-        };
-        if let Some(c) = commands.get(&want.command_id) {
-            est.set_target(c);
-        }
-        let mut got = FootEstimate::default();
-        est.on_sample(s, want.stamps.estimator_recv_ns, &mut got);
-        compare(&mut st_e, *seq, got, *want, |x: &mut FootEstimate| {
-            &mut x.stamps
-        });
-    }
-
+    let st_e = replay_stage(
+        "foot-estimator",
+        &samples,
+        &estimates,
+        |x: &mut FootEstimate| &mut x.stamps,
+        |_, s, want, got| {
+            if let Some(c) = commands.get(&want.command_id) {
+                est.set_target(c);
+            }
+            est.on_sample(s, want.stamps.estimator_recv_ns, got);
+        },
+    );
     let mut solver = Solver::new(&rig);
-    let mut st_s = StageReplay {
-        stage: "msza-solver",
-        compared: 0,
-        identical: 0,
-        unmatched: 0,
-        first_difference: None,
-    };
-    for (seq, e) in &estimates {
-        let Some(want) = targets.get(seq) else {
-            st_s.unmatched += 1;
-            continue;
-        };
-        if want.refusal != refusal::NO_SAMPLE
-            && let Some(s) = samples.get(seq)
-        {
-            solver.on_sample(s);
-        }
-        if want.command_id != solver.command().command_id
-            && let Some(c) = commands.get(&want.command_id)
-        {
-            solver.on_command(c);
-        }
-        let mut got = LegTargets::default();
-        solver.on_estimate(e, want.stamps.solver_recv_ns, &mut got);
-        compare(&mut st_s, *seq, got, *want, |x: &mut LegTargets| {
-            &mut x.stamps
-        });
-    }
-
+    let st_s = replay_stage(
+        "msza-solver",
+        &estimates,
+        &targets,
+        |x: &mut LegTargets| &mut x.stamps,
+        |seq, e, want, got| {
+            if want.refusal != refusal::NO_SAMPLE
+                && let Some(s) = samples.get(&seq)
+            {
+                solver.on_sample(s);
+            }
+            if want.command_id != solver.command().command_id
+                && let Some(c) = commands.get(&want.command_id)
+            {
+                solver.on_command(c);
+            }
+            solver.on_estimate(e, want.stamps.solver_recv_ns, got);
+        },
+    );
     let mut generator = Generator::new(&rig);
-    let mut st_t = StageReplay {
-        stage: "trajectory",
-        compared: 0,
-        identical: 0,
-        unmatched: 0,
-        first_difference: None,
-    };
-    for (seq, l) in &targets {
-        let Some(want) = setpoints.get(seq) else {
-            st_t.unmatched += 1;
-            continue;
-        };
-        let mut got = Setpoints::default();
-        generator.on_targets(l, want.stamps.trajectory_recv_ns, &mut got);
-        compare(&mut st_t, *seq, got, *want, |x: &mut Setpoints| {
-            &mut x.stamps
-        });
-    }
+    let st_t = replay_stage(
+        "trajectory",
+        &targets,
+        &setpoints,
+        |x: &mut Setpoints| &mut x.stamps,
+        |_, l, want, got| {
+            generator.on_targets(l, want.stamps.trajectory_recv_ns, got);
+        },
+    );
     let stages = vec![st_e, st_s, st_t];
     let identical = stages
         .iter()
