@@ -297,7 +297,7 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         .with_context(|| format!("creating {}", dir.display()))?;
     let configs = matrix(base_rig.legs());
     let stop = AtomicBool::new(false);
-    let mut err = std::io::stderr().lock();
+    let mut err = std::io::stderr();
     let ncpu = rt::cpus_online();
     let cpus: Vec<usize> = (0..ncpu).collect();
     let mut results = Vec::new();

@@ -21,6 +21,9 @@ pub const EXIT_INFEASIBLE: u8 = 3;
 
 /// Runs the command; returns the process exit code.
 pub fn dispatch(cli: Cli) -> Result<u8> {
+    // iceoryx2's own notices (config defaults, cleaned stale nodes) would garble the output;
+    // its errors still show.
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     match cli.command {
         None => run::main(&cli::RunArgs::default()),
         Some(Command::Run(a)) => run::main(&a),

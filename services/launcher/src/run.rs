@@ -343,7 +343,8 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
     }
     let stale = cleanup::remove_stale_runs(PREFIX_TAG);
-    let mut err = std::io::stderr().lock();
+    // Not locked: other threads (the recorder, iceoryx2's logging in them) write to stderr too.
+    let mut err = std::io::stderr();
     if !stale.is_empty() {
         writeln!(
             err,
