@@ -66,6 +66,11 @@ pub fn num(v: &serde_json::Value, ptr: &str) -> Result<f64> {
 /// Runs `cmd` in its own process group and waits at most `limit`; on time-out the whole group
 /// is killed and the call fails (a hung loop must fail the test, not hang the run).
 pub fn output_within(cmd: &mut Command, limit: std::time::Duration) -> Result<Output> {
+    output_within_pid(cmd, limit).map(|(o, _)| o)
+}
+
+/// [`output_within`], also returning the child's pid (its run prefix is `minslip_<pid>_`).
+pub fn output_within_pid(cmd: &mut Command, limit: std::time::Duration) -> Result<(Output, u32)> {
     use std::io::Read;
     use std::os::unix::process::CommandExt;
     use std::process::Stdio;
@@ -101,9 +106,12 @@ pub fn output_within(cmd: &mut Command, limit: std::time::Duration) -> Result<Ou
     };
     let stdout = out_t.join().unwrap_or_default();
     let stderr = err_t.join().unwrap_or_default();
-    Ok(Output {
-        status,
-        stdout,
-        stderr,
-    })
+    Ok((
+        Output {
+            status,
+            stdout,
+            stderr,
+        },
+        child.id(),
+    ))
 }

@@ -1,7 +1,7 @@
 //! The real five-process group, end to end (issue 4's must-show list).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
+use minslip_tests::{json, minslip, num, output_within, output_within_pid, scratch, shm_left};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -148,15 +148,13 @@ fn ctrl_c_stops_everything_and_leaves_no_shared_memory() -> Result<()> {
 fn a_service_that_fails_to_start_is_named() -> Result<()> {
     let dir = scratch("failstart")?;
     let t0 = Instant::now();
-    let child = Command::new(minslip()?)
-        .args(["run", "--duration-s", "5", "--report-dir"])
-        .arg(&dir)
-        .env("MINSLIP_FAIL_START", "foot-estimator")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()?;
-    let pid = child.id();
-    let out = child.wait_with_output()?;
+    let (out, pid) = output_within_pid(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", "5", "--report-dir"])
+            .arg(&dir)
+            .env("MINSLIP_FAIL_START", "foot-estimator"),
+        Duration::from_secs(60),
+    )?;
     ensure!(
         t0.elapsed() < Duration::from_secs(20),
         "took {:?}",

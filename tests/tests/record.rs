@@ -4,7 +4,7 @@
 
 use anyhow::{Context, Result, ensure};
 use minslip_launcher::record::{MAGIC, read};
-use minslip_tests::{json, minslip, num, output_within, scratch};
+use minslip_tests::{json, minslip, num, output_within, output_within_pid, scratch};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -62,22 +62,20 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
 
     // Live: the recorded frames re-injected into a live group at twice the recorded pace.
     let live_dir = dir.join("live");
-    let child = Command::new(minslip()?)
-        .args([
-            "replay",
-            &log,
-            "--live",
-            "--speed",
-            "2",
-            "--json",
-            "--report-dir",
-        ])
-        .arg(&live_dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()?;
-    let pid = child.id();
-    let out = child.wait_with_output()?;
+    let (out, pid) = output_within_pid(
+        Command::new(minslip()?)
+            .args([
+                "replay",
+                &log,
+                "--live",
+                "--speed",
+                "2",
+                "--json",
+                "--report-dir",
+            ])
+            .arg(&live_dir),
+        Duration::from_secs(120),
+    )?;
     ensure!(
         out.status.success(),
         "live: {}",
