@@ -1067,5 +1067,12 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         r.files.plot_svg,
         r.files.hgrm.len()
     )?;
+    if let Some(l) = &r.files.log {
+        writeln!(
+            w,
+            "log: {l} ({} records; `minslip replay {l}` checks it)",
+            r.records
+        )?;
+    }
     Ok(())
 }
