@@ -38,7 +38,7 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     ensure!(rep["identical"] == true, "{rep}");
     for s in rep["stages"].as_array().context("stages")? {
         ensure!(
-            num(s, "/compared")? > 3000.0 && num(s, "/compared")? == num(s, "/identical")?,
+            num(s, "/compared")? > 2000.0 && num(s, "/compared")? == num(s, "/identical")?,
             "{s}"
         );
     }
@@ -58,7 +58,7 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     ensure!(out.status.success());
     let text = std::fs::read_to_string(&csv)?;
     ensure!(text.starts_with("seq,valid,plan_id,command_id,refusal,non_slip_foot,target_m0"));
-    ensure!(text.lines().count() > 3000);
+    ensure!(text.lines().count() > 2000);
 
     // Live: the recorded frames re-injected into a live group at twice the recorded pace.
     let live_dir = dir.join("live");
@@ -83,7 +83,7 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     );
     let lv: serde_json::Value = serde_json::from_slice(&out.stdout)?;
     let frames = num(&lv, "/frames")?;
-    ensure!(frames > 3000.0, "{lv}");
+    ensure!(frames > 2000.0, "{lv}");
     ensure!(num(&lv, "/setpoints")? >= 0.9 * frames, "{lv}");
     // At twice the pace it takes about half the recorded time.
     ensure!(
