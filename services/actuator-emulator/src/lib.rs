@@ -226,7 +226,7 @@ impl Actuators {
         self.counters.held_ticks += missed;
         let safe_hold = held && self.misses_in_row >= SAFE_HOLD_AFTER;
         let before = *self.emu.lengths();
-        if (0..self.n).any(|i| self.emu.faults_mut().stuck[i]) {
+        if self.emu.faults().stuck[..self.n].contains(&true) {
             self.counters.stalled_ticks += 1;
         }
         for _ in 0..expirations.max(1) {
@@ -277,7 +277,7 @@ impl Actuators {
             ..Default::default()
         };
         let c = &self.counters;
-        for (k, v) in [
+        st.add_counters(&[
             ("ticks", c.ticks),
             ("on_time", c.on_time),
             ("deadline_misses", c.deadline_misses),
@@ -291,9 +291,7 @@ impl Actuators {
             ("safe_hold_ticks", c.safe_hold_ticks),
             ("moved_on_stale", c.moved_on_stale),
             ("stalled_ticks", c.stalled_ticks),
-        ] {
-            st.counters.insert(k.into(), v);
-        }
+        ]);
         let m = &self.measurements;
         st.add_histogram("e2e", &m.e2e);
         st.add_histogram("chain", &m.chain);

@@ -141,7 +141,7 @@ pub fn run<T: Transport, C: Clock>(
         ctx,
         "samples",
     );
-    st.counters.insert("estimate_failures".into(), est.failures);
+    st.add_counters(&[("estimate_failures", est.failures)]);
     Ok(st)
 }
 

@@ -2,6 +2,7 @@
 //! exit codes (1 error, 2 usage, 3 infeasible maneuver).
 
 use clap::Parser;
+use std::io::Write;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
@@ -9,7 +10,7 @@ fn main() -> ExitCode {
     match minslip_launcher::dispatch(cli) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("minslip: error: {e:#}");
+            let _ = writeln!(std::io::stderr(), "minslip: error: {e:#}");
             ExitCode::from(1)
         }
     }

@@ -366,7 +366,7 @@ pub fn run<T: Transport, C: Clock>(
         "estimates",
     );
     let r = solver.refusals;
-    for (k, v) in [
+    st.add_counters(&[
         ("plans", solver.plans),
         ("replans", solver.replans),
         ("infeasible", solver.infeasible),
@@ -375,9 +375,7 @@ pub fn run<T: Transport, C: Clock>(
         ("refused_invalid_estimate", r.invalid_estimate),
         ("refused_stale", r.stale),
         ("refused_no_command", r.no_command),
-    ] {
-        st.counters.insert(k.into(), v);
-    }
+    ]);
     st.arrays.insert(
         "predicted_slip_m".into(),
         solver.predicted_slip_m[..rig.legs()].to_vec(),

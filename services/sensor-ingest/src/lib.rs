@@ -174,15 +174,13 @@ pub fn run<T: Transport, C: Clock>(
         ctx,
         "frames",
     );
-    for (k, v) in [
+    st.add_counters(&[
         ("lost_samples", ingest.lost),
         ("rejected_not_finite", ingest.rejects.not_finite),
         ("rejected_out_of_range", ingest.rejects.out_of_range),
         ("rejected_too_old", ingest.rejects.too_old),
         ("rejected_leg_count", ingest.rejects.leg_count),
-    ] {
-        st.counters.insert(k.into(), v);
-    }
+    ]);
     Ok(st)
 }
 

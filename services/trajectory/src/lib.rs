@@ -112,13 +112,11 @@ pub fn run<T: Transport, C: Clock>(
         ctx,
         "targets",
     );
-    for (k, v) in [
+    st.add_counters(&[
         ("trajectories", generator.trajectories),
         ("holds", generator.holds),
         ("failures", generator.failures),
-    ] {
-        st.counters.insert(k.into(), v);
-    }
+    ]);
     Ok(st)
 }
 

@@ -234,6 +234,11 @@ impl Emulator {
         self.setpoint = self.length;
     }
 
+    /// The fault hooks in force.
+    pub fn faults(&self) -> &Faults {
+        &self.faults
+    }
+
     /// Mutable access to the fault hooks.
     pub fn faults_mut(&mut self) -> &mut Faults {
         &mut self.faults

@@ -173,6 +173,13 @@ pub struct ServiceStats {
 }
 
 impl ServiceStats {
+    /// Adds counters by name.
+    pub fn add_counters(&mut self, counters: &[(&str, u64)]) {
+        for (k, v) in counters {
+            self.counters.insert((*k).to_string(), *v);
+        }
+    }
+
     /// Adds a histogram.
     pub fn add_histogram(&mut self, name: &str, h: &Histogram<u64>) {
         let mut buf = Vec::new();
@@ -446,8 +453,10 @@ impl StageStats {
             placement: ctx.placement.clone(),
             ..Default::default()
         };
-        st.counters.insert(processed_key.into(), self.processed);
-        st.counters.insert("delayed_by_fault".into(), self.delayed);
+        st.add_counters(&[
+            (processed_key, self.processed),
+            ("delayed_by_fault", self.delayed),
+        ]);
         st.add_histogram("busy", &self.busy);
         st
     }
