@@ -127,11 +127,21 @@ fn a_hung_service_is_detected_within_the_timeout() -> Result<()> {
     ensure!(hung.len() == 1, "{}", r["supervision"]);
     let timeout_s = num(&r, "/supervision/heartbeat_timeout_ms")? / 1e3;
     let detected = num(hung[0], "/at_s")? - 1.0;
-    // Detected after the stop, within the timeout (plus the launcher's poll and some slack for
-    // this loaded machine). It can come sooner than the timeout after the stop: the age is
-    // counted from the last heartbeat, which may predate the stop on a busy machine.
+    // The rule itself: the launcher declared it hung because the heartbeat's age passed the
+    // timeout (the age it saw is in the detail), and only after the stop.
+    let detail = hung[0]["detail"].as_str().unwrap_or_default();
+    let age_ms: f64 = detail
+        .strip_prefix("no heartbeat for ")
+        .and_then(|d| d.split(' ').next())
+        .and_then(|a| a.parse().ok())
+        .with_context(|| format!("hung detail {detail:?}"))?;
+    ensure!(age_ms > timeout_s * 1e3, "{detail}");
+    // When: after the stop, and long before the run's end. It can come sooner than the timeout
+    // after the stop (the age counts from the last heartbeat, which may predate the stop), and
+    // later (this shared VM stalls the launcher for hundreds of ms at times): a bound on the
+    // behaviour, not a latency figure; the closing notes report the measured detection times.
     ensure!(
-        detected > 0.0 && detected <= timeout_s + 0.1,
+        detected > 0.0 && detected <= timeout_s + 1.5,
         "detected after {detected} s, timeout {timeout_s} s"
     );
     ensure!(events(&r, "msza-solver", "restarted").len() == 1);

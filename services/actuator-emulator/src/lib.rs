@@ -8,19 +8,23 @@
 //! Safe hold: a deadline miss keeps the last setpoints; from the second miss in a row, or when
 //! the setpoints say hold, the actuators hold their current lengths.
 
+pub mod controller;
+
 use hdrhistogram::Histogram;
 use minslip_emulator::Emulator;
 use minslip_math::MAX_LEGS;
 use minslip_messages::HOPS;
 use minslip_messages::control::{Control, command};
 use minslip_messages::fault::{Fault, kind as fault};
+use minslip_messages::loop_status::LoopStatus;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_rig::Rig;
 use minslip_transport::poll::Poller;
 use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, Injector, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+    HEARTBEAT_NS, Heartbeat, Injector, LoopWindow, ServiceCtx, ServiceError, ServiceStats,
+    new_histogram,
 };
 use minslip_transport::timer::TickTimer;
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
@@ -114,6 +118,8 @@ pub struct Actuators {
     pub measurements: Measurements,
     /// Peak internal force, N.
     pub internal_force_max_n: f64,
+    /// The current window of the loop status (`minslip top`).
+    pub window: LoopWindow,
 }
 
 impl Actuators {
@@ -131,12 +137,19 @@ impl Actuators {
             counters: Counters::default(),
             measurements: Measurements::new()?,
             internal_force_max_n: 0.0,
+            window: LoopWindow::new(0)?,
         })
     }
 
     /// The physics.
     pub fn emulator(&self) -> &Emulator {
         &self.emu
+    }
+
+    /// Whether the actuators are in safe hold (no timely setpoints for [`SAFE_HOLD_AFTER`]
+    /// ticks or more).
+    pub fn safe_holding(&self) -> bool {
+        self.misses_in_row >= SAFE_HOLD_AFTER
     }
 
     /// The physics, mutable (fault hooks).
@@ -153,15 +166,23 @@ impl Actuators {
         }
         self.last_setpoint_seq = Some(sp.seq);
         let m = &mut self.measurements;
+        let w = &mut self.window;
         if sp.stamps.tick_ns > 0 && now_ns >= sp.stamps.tick_ns {
             let _ = m.e2e.record((now_ns - sp.stamps.tick_ns).max(1));
+            let _ = w.e2e.record((now_ns - sp.stamps.tick_ns).max(1));
         }
         if sp.stamps.emulator_pub_ns > 0 && now_ns >= sp.stamps.emulator_pub_ns {
             let _ = m.chain.record((now_ns - sp.stamps.emulator_pub_ns).max(1));
         }
-        for (h, v) in m.hops.iter_mut().zip(sp.stamps.hops(now_ns)) {
+        for ((h, wh), v) in m
+            .hops
+            .iter_mut()
+            .zip(&mut w.hops)
+            .zip(sp.stamps.hops(now_ns))
+        {
             if let Some(v) = v {
                 let _ = h.record(v.max(1));
+                let _ = wh.record(v.max(1));
             }
         }
         match self.last_published {
@@ -268,6 +289,26 @@ impl Actuators {
         true
     }
 
+    /// Closes the status window at `now_ns` into `out`: the window's latency, the counters,
+    /// attitude and leg lengths.
+    pub fn loop_status(&mut self, now_ns: u64, out: &mut LoopStatus) {
+        self.window.close(now_ns, out);
+        let c = &self.counters;
+        out.n_legs = self.n as u32;
+        out.ticks = c.ticks;
+        out.on_time = c.on_time;
+        out.deadline_misses = c.deadline_misses;
+        out.held_ticks = c.held_ticks;
+        out.lost_samples = c
+            .setpoint_gaps
+            .saturating_sub(c.dropped_frames)
+            .saturating_sub(c.overruns);
+        let a = self.emu.attitude();
+        out.pitch_rad = a.pitch_rad;
+        out.roll_rad = a.roll_rad;
+        out.length_m[..self.n].copy_from_slice(&self.emu.lengths()[..self.n]);
+    }
+
     /// Statistics for the launcher.
     pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
         let mut st = ServiceStats {
@@ -337,6 +378,7 @@ pub fn run<T: Transport, C: Clock>(
     let mut frames = t.publisher::<RawFrame>()?;
     let mut setpoints = t.subscriber::<Setpoints>()?;
     let mut control = t.subscriber::<Control>()?;
+    let mut status = t.publisher::<LoopStatus>()?;
     let mut hb = Heartbeat::new(t, ctx.index)?;
     let mut faults = Injector::new(t.side_subscriber::<Fault>()?, ctx.index)?;
     let mut act = Actuators::new(rig)?;
@@ -352,6 +394,16 @@ pub fn run<T: Transport, C: Clock>(
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut timer: Option<TickTimer> = None;
     let mut k: u64 = 0;
+    if ctx.autostart {
+        // No launcher: the first tick is one period from now.
+        let tt = TickTimer::from_index(clock.now_ns(), rig.control_loop.period_ns(), 1)
+            .map_err(os("timerfd"))?;
+        poller
+            .add(tt.raw_fd(), TIMER)
+            .map_err(os("epoll add timer"))?;
+        timer = Some(tt);
+        k = 1;
+    }
     let mut frame = RawFrame::default();
     let period = rig.control_loop.period_ns();
     while !ctx.stopping() {
@@ -423,6 +475,9 @@ pub fn run<T: Transport, C: Clock>(
         if now >= next_beat {
             hb.beat(clock, state::RUNNING, act.counters.ticks, k)?;
             next_beat = now + HEARTBEAT_NS;
+        }
+        if act.window.due(now) {
+            status.publish_with(|s| act.loop_status(now, s))?;
         }
     }
     Ok(act.stats(ctx))

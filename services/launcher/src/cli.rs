@@ -29,6 +29,12 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Summarize a recorded log, or export one topic to CSV.
     Log(LogArgs),
+    /// Serve the emulated walker behind the hardware bridge's UDP protocol (its controllers).
+    EmulateHardware(EmulateHardwareArgs),
+    /// Live view of a running group: services, rates, latency percentiles, attitude.
+    Top(TopArgs),
+    /// Write systemd units that run the group onboard (affinity, SCHED_FIFO, mlock, restarts).
+    Install(InstallArgs),
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
     #[command(hide = true)]
     Service(ServiceArgs),
@@ -172,6 +178,66 @@ pub struct EvaluateArgs {
     pub maneuver: ManeuverArgs,
 }
 
+/// `minslip emulate-hardware`.
+#[derive(Debug, Args, Clone)]
+pub struct EmulateHardwareArgs {
+    /// Rig file, or the name of a shipped rig (the walker to emulate).
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// UDP address to listen on (port 0: any free port, printed on stderr).
+    #[arg(long)]
+    pub listen: String,
+    /// Stop after this many seconds (default: at Ctrl-C or SIGTERM).
+    #[arg(long, allow_hyphen_values = true)]
+    pub duration_s: Option<f64>,
+    /// Print the JSON report on stdout instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the JSON report to this file.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+/// `minslip top`.
+#[derive(Debug, Args, Clone)]
+pub struct TopArgs {
+    /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
+    #[arg(long)]
+    pub group: Option<String>,
+    /// Transport of the group: iceoryx2 or uds (default iceoryx2).
+    #[arg(long)]
+    pub transport: Option<String>,
+    /// Refresh period, ms.
+    #[arg(long, default_value_t = 500.0, allow_hyphen_values = true)]
+    pub interval_ms: f64,
+    /// Print one snapshot and exit.
+    #[arg(long)]
+    pub once: bool,
+    /// Stop after this many seconds.
+    #[arg(long, allow_hyphen_values = true)]
+    pub duration_s: Option<f64>,
+    /// JSON instead of the table (one object per refresh).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `minslip install`.
+#[derive(Debug, Args, Clone)]
+pub struct InstallArgs {
+    /// Rig file, or the name of a shipped rig.
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// Root to install under (`/` for real; any other directory stages the files).
+    #[arg(long)]
+    pub prefix: PathBuf,
+    /// The minslip executable the units run (default: this one).
+    #[arg(long)]
+    pub exe: Option<PathBuf>,
+    /// Print what was written as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// `minslip service` (internal).
 #[derive(Debug, Args, Clone)]
 pub struct ServiceArgs {
@@ -189,4 +255,7 @@ pub struct ServiceArgs {
     /// Transport (default: the rig's).
     #[arg(long)]
     pub transport: Option<String>,
+    /// Start the loop without a launcher (onboard units): the actuator emulator ticks at once.
+    #[arg(long)]
+    pub autostart: bool,
 }

@@ -6,7 +6,7 @@
 use crate::cli::ServiceArgs;
 use anyhow::{Context, Result, bail};
 use iceoryx2::prelude::ipc;
-use minslip_rig::{Rig, SERVICES, Sched, Transport as TransportKind};
+use minslip_rig::{Rig, Sched, Transport as TransportKind};
 use minslip_transport::iox::Iox;
 use minslip_transport::service::{
     ServiceCtx, ServiceError, ServiceStats, apply_placement, stop_flag,
@@ -18,9 +18,9 @@ use std::io::Write;
 /// Test hook: a service whose name this variable holds fails at start.
 pub const FAIL_START_ENV: &str = "MINSLIP_FAIL_START";
 
-/// Index of a service by name.
-pub fn index(name: &str) -> Option<usize> {
-    SERVICES.iter().position(|s| *s == name)
+/// Index of a service by name in `rig`'s group.
+pub fn index(rig: &Rig, name: &str) -> Option<usize> {
+    rig.service_names().iter().position(|s| *s == name)
 }
 
 /// Runs service `name` on transport `t` (any transport, any clock): the common entry point
@@ -34,6 +34,7 @@ pub fn run_service<T: Transport, C: Clock>(
 ) -> Result<ServiceStats, ServiceError> {
     match name {
         "actuator-emulator" => minslip_actuator_emulator::run(t, clock, rig, ctx),
+        minslip_rig::HARDWARE_BRIDGE => minslip_hardware_bridge::run(t, clock, rig, ctx),
         "sensor-ingest" => minslip_sensor_ingest::run(t, clock, rig, ctx),
         "foot-estimator" => minslip_foot_estimator::run(t, clock, rig, ctx),
         "msza-solver" => minslip_msza_solver::run(t, clock, rig, ctx),
@@ -44,13 +45,6 @@ pub fn run_service<T: Transport, C: Clock>(
 
 /// `minslip service`.
 pub fn main(a: &ServiceArgs) -> Result<u8> {
-    let Some(i) = index(&a.name) else {
-        bail!(
-            "no service named '{}' (expected one of {})",
-            a.name,
-            SERVICES.join(", ")
-        );
-    };
     if std::env::var(FAIL_START_ENV).is_ok_and(|v| v == a.name) {
         bail!(
             "service {}: start failure injected by {FAIL_START_ENV}",
@@ -58,11 +52,21 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         );
     }
     let rig = Rig::load(&a.rig)?;
+    let Some(i) = index(&rig, &a.name) else {
+        bail!(
+            "no service named '{}' in rig {} (its backend is {}; expected one of {})",
+            a.name,
+            rig.name,
+            rig.hardware.backend.as_str(),
+            rig.service_names().join(", ")
+        );
+    };
     let stop = stop_flag();
     let p = &rig.processes.list[i];
     let placement = apply_placement(
         &p.cpus,
         (rig.processes.sched == Sched::Fifo).then_some(p.priority),
+        rig.processes.lock_memory,
     );
     {
         let mut err = std::io::stderr().lock();
@@ -80,9 +84,13 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         stop,
         report_dir: a.report_dir.clone(),
         placement,
+        autostart: a.autostart,
     };
     let stats = match transport {
         TransportKind::Iceoryx2 => {
+            // A process of this group that died (a restart by systemd after SIGKILL) left its
+            // node behind; the launcher cleans up before it restarts one, onboard units here.
+            let _ = minslip_transport::cleanup::remove_dead_nodes(&a.prefix);
             let t = Iox::<ipc::Service>::new(&format!("minslip-{}", a.name), &a.prefix)
                 .with_context(|| format!("service {}", a.name))?;
             run_service(&a.name, &t, &Monotonic, &rig, &ctx)

@@ -6,12 +6,15 @@ pub mod bench;
 pub mod cli;
 pub mod compare;
 pub mod floor;
+pub mod hardware;
 pub mod host;
+pub mod install;
 pub mod maneuver;
 pub mod record;
 pub mod replay;
 pub mod report;
 pub mod run;
+pub mod top;
 
 use anyhow::Result;
 use cli::{Cli, Command};
@@ -33,6 +36,9 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Compare(a)) => compare::main(&a),
         Some(Command::Replay(a)) => replay::main(&a),
         Some(Command::Log(a)) => replay::log_main(&a),
+        Some(Command::EmulateHardware(a)) => hardware::main(&a),
+        Some(Command::Top(a)) => top::main(&a),
+        Some(Command::Install(a)) => install::main(&a),
         Some(Command::Service(a)) => host::main(&a),
     }
 }

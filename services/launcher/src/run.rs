@@ -188,12 +188,15 @@ impl Group {
         }
     }
 
-    /// Stops the emulator first (no new ticks), lets the chain drain, then the rest.
+    /// Stops the actuator side first (no new ticks), lets the chain drain, then the rest.
     pub(crate) fn stop(&mut self) {
-        self.signal("actuator-emulator", libc::SIGTERM);
+        let first = self.children.first().map(|(n, _)| *n);
+        if let Some(n) = first {
+            self.signal(n, libc::SIGTERM);
+        }
         std::thread::sleep(Duration::from_millis(30));
         for (n, _) in &self.children {
-            if *n != "actuator-emulator" {
+            if Some(*n) != first {
                 self.signal(n, libc::SIGTERM);
             }
         }
@@ -271,6 +274,24 @@ impl RunOptions {
             }
             None => Scenario::level(),
         };
+        let names = rig.service_names();
+        for (i, f) in scenario.faults.iter().enumerate() {
+            let target = match &f.kind {
+                FaultKind::Kill { service }
+                | FaultKind::Stop { service }
+                | FaultKind::Delay { service, .. } => *service,
+                _ => continue,
+            };
+            if !names.contains(&target) {
+                bail!(
+                    "scenario {}: faults[{i}].service = \"{target}\": rig {} (backend {}) runs {}",
+                    scenario.name,
+                    rig.name,
+                    rig.hardware.backend.as_str(),
+                    names.join(", ")
+                );
+            }
+        }
         let duration_s = a.duration_s.or(scenario.duration_s).unwrap_or(20.0);
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
             bail!("--duration-s {duration_s}: must be a finite number of seconds in (0, 86400]");
@@ -317,10 +338,9 @@ fn progress(
     status: &[Status; 5],
 ) -> std::io::Result<()> {
     let ticks = status[0].processed;
-    let alive: Vec<&str> = SERVICES
+    let alive: Vec<&str> = status
         .iter()
-        .zip(status)
-        .map(|(_, s)| if s.state == state::RUNNING { "+" } else { "." })
+        .map(|s| if s.state == state::RUNNING { "+" } else { "." })
         .collect();
     let line = format!(
         "[{elapsed:6.1} / {total:.1} s] ticks {ticks:>7}  services {}",
@@ -339,7 +359,7 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     let dir = &opts.report_dir;
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("creating {}", dir.display()))?;
-    for svc in SERVICES {
+    for svc in opts.rig.service_names() {
         let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
     }
     let stale = cleanup::remove_stale_runs(PREFIX_TAG);
@@ -395,7 +415,7 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
 /// The run's log file in the report directory.
 pub const LOG_FILE: &str = "run.mslog";
 
-fn rig_text(rig: &Rig) -> Result<String> {
+pub(crate) fn rig_text(rig: &Rig) -> Result<String> {
     match rig.source.strip_prefix("<embedded>") {
         Ok(f) => minslip_rig::EMBEDDED
             .iter()
@@ -565,6 +585,7 @@ fn run_group<T: Transport>(
     err: &mut impl Write,
 ) -> Result<RunReport> {
     let rig = &opts.rig;
+    let services = rig.service_names();
     let dir = &opts.report_dir;
     let exe = std::env::current_exe().context("locating the minslip executable")?;
     let mut status_sub = t.subscriber::<Status>()?;
@@ -574,11 +595,11 @@ fn run_group<T: Transport>(
     let mut group = Group {
         children: Vec::new(),
     };
-    let logs: Vec<PathBuf> = SERVICES
+    let logs: Vec<PathBuf> = services
         .iter()
         .map(|n| dir.join("logs").join(format!("{n}.log")))
         .collect();
-    for (name, log) in SERVICES.iter().zip(&logs) {
+    for (name, log) in services.iter().zip(&logs) {
         let _ = std::fs::remove_file(log);
         group
             .children
@@ -590,14 +611,14 @@ fn run_group<T: Transport>(
     let mut ready = [false; 5];
     while !ready.iter().all(|r| *r) {
         if let Some((name, how)) = group.exited() {
-            let i = SERVICES.iter().position(|s| *s == name).unwrap_or(0);
+            let i = services.iter().position(|s| *s == name).unwrap_or(0);
             bail!(
                 "service {name} exited before it was ready ({how}): {}",
                 log_tail(&logs[i])
             );
         }
         if t0.elapsed() > READY_TIMEOUT {
-            let missing: Vec<&str> = SERVICES
+            let missing: Vec<&str> = services
                 .iter()
                 .zip(ready)
                 .filter(|(_, r)| !r)
@@ -732,7 +753,7 @@ fn run_group<T: Transport>(
         }
         // Supervision: dead (waitpid) or hung (no heartbeat) services.
         for i in 0..5 {
-            let name = SERVICES[i];
+            let name = services[i];
             if pending[i].is_some() {
                 continue;
             }
@@ -782,14 +803,14 @@ fn run_group<T: Transport>(
                 pending[i] = None;
                 // What the dead process left (iceoryx2 detects it by its file locks).
                 let cleaned = cleanup::remove_dead_nodes(prefix).unwrap_or(0);
-                let child = spawn_service(&exe, SERVICES[i], opts, prefix, &logs[i])?;
+                let child = spawn_service(&exe, services[i], opts, prefix, &logs[i])?;
                 group.children[i].1 = child;
                 restarts[i] += 1;
                 // The newcomer gets the start-up allowance before heartbeats count.
                 last_beat[i] = now + READY_TIMEOUT.as_nanos() as u64 / 4;
                 sup.events.push(Event {
                     at_s: elapsed,
-                    service: SERVICES[i].into(),
+                    service: services[i].into(),
                     event: "restarted".into(),
                     detail: format!(
                         "restart {} of {}, {cleaned} dead node(s) cleaned",
@@ -808,11 +829,11 @@ fn run_group<T: Transport>(
         writeln!(err)?;
     }
     group.stop();
-    for (i, name) in SERVICES.iter().enumerate() {
+    for (i, name) in services.iter().enumerate() {
         sup.restarts.insert(name.to_string(), restarts[i]);
     }
     if let Some(f) = failure {
-        let logs: Vec<String> = SERVICES
+        let logs: Vec<String> = services
             .iter()
             .zip(&logs)
             .map(|(s, l)| format!("{s}: {}", log_tail(l)))
@@ -820,7 +841,7 @@ fn run_group<T: Transport>(
         return Err(anyhow!("{f}; logs: {}", logs.join("; ")));
     }
     let mut stats = BTreeMap::new();
-    for (name, log) in SERVICES.iter().zip(&logs) {
+    for (name, log) in services.iter().zip(&logs) {
         let s = ServiceStats::read(dir, name).map_err(|e| {
             anyhow!(
                 "service {name} left no statistics ({e}); log: {}",
@@ -853,9 +874,10 @@ fn build_report(
     interrupted: bool,
 ) -> Result<RunReport> {
     let rig = &opts.rig;
+    let actuator = rig.service_names()[0];
     let emu = stats
-        .get("actuator-emulator")
-        .context("no emulator statistics")?;
+        .get(actuator)
+        .with_context(|| format!("no {actuator} statistics"))?;
     let solver = stats.get("msza-solver").context("no solver statistics")?;
     let h = |name: &str| {
         emu.histogram(name)
@@ -868,14 +890,19 @@ fn build_report(
         duration_s: opts.duration_s,
         rate_hz: rig.control_loop.rate_hz,
         figures: LoopFigures {
-            ticks: counter(stats, "actuator-emulator", "ticks"),
-            on_time: counter(stats, "actuator-emulator", "on_time"),
+            ticks: counter(stats, actuator, "ticks"),
+            on_time: counter(stats, actuator, "on_time"),
             deadline_us: rig.control_loop.deadline_us,
-            deadline_misses: counter(stats, "actuator-emulator", "deadline_misses"),
-            held_ticks: counter(stats, "actuator-emulator", "held_ticks"),
-            lost_samples: counter(stats, "actuator-emulator", "setpoint_gaps")
-                .saturating_sub(counter(stats, "actuator-emulator", "dropped_frames"))
-                .saturating_sub(counter(stats, "actuator-emulator", "overruns")),
+            deadline_misses: counter(stats, actuator, "deadline_misses"),
+            held_ticks: counter(stats, actuator, "held_ticks"),
+            // The bridge counts its losses on the wire itself; the emulator's are the gaps
+            // its injected drops and timer overruns do not explain.
+            lost_samples: match emu.counters.get("lost_samples") {
+                Some(n) => *n,
+                None => counter(stats, actuator, "setpoint_gaps")
+                    .saturating_sub(counter(stats, actuator, "dropped_frames"))
+                    .saturating_sub(counter(stats, actuator, "overruns")),
+            },
             e2e_us: h("e2e"),
             chain_us: h("chain"),
         },
@@ -885,6 +912,9 @@ fn build_report(
     };
     for name in HOPS {
         r.hops.insert(name.to_string(), h(&format!("hop.{name}")));
+    }
+    if emu.histogram("hop.udp").is_some() {
+        r.hops.insert("udp".into(), h("hop.udp"));
     }
     for (name, s) in stats {
         if let Some(b) = s.histogram("busy") {
@@ -900,8 +930,7 @@ fn build_report(
             .extend(s.notes.iter().map(|n| format!("{name}: {n}")));
     }
     if let Some(b) = emu.histogram("physics") {
-        r.busy_us
-            .insert("actuator-emulator".into(), Percentiles::of(&b));
+        r.busy_us.insert(actuator.into(), Percentiles::of(&b));
     }
     let v = |k: &str| emu.values.get(k).copied().unwrap_or(f64::NAN);
     let (fp, fr) = (v("final_pitch_rad"), v("final_roll_rad"));
@@ -934,12 +963,13 @@ fn write_files(
 ) -> Result<()> {
     let dir = &opts.report_dir;
     let mut curves = BTreeMap::new();
-    if let Some(emu) = stats.get("actuator-emulator") {
+    if let Some(emu) = stats.get(opts.rig.service_names()[0]) {
         for (name, key) in [("e2e", "e2e"), ("chain", "chain")]
             .iter()
             .map(|(a, b)| (a.to_string(), b.to_string()))
             .chain(
                 HOPS.iter()
+                    .chain(&["udp"])
                     .map(|h| (format!("hop-{h}"), format!("hop.{h}"))),
             )
             .chain(std::iter::once((
@@ -1022,8 +1052,8 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     )?;
     row(w, "end-to-end", &r.figures.e2e_us)?;
     row(w, "chain (no wake)", &r.figures.chain_us)?;
-    for name in HOPS {
-        if let Some(p) = r.hops.get(name) {
+    for name in HOPS.iter().chain(&["udp"]) {
+        if let Some(p) = r.hops.get(*name) {
             row(w, name, p)?;
         }
     }
@@ -1045,7 +1075,7 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         r.figures.held_ticks,
         r.figures.lost_samples
     )?;
-    for svc in SERVICES {
+    for svc in r.cpus.keys() {
         writeln!(
             w,
             "  {svc:<18} cpus {:?} sched {} prio {}",

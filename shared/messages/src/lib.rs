@@ -443,6 +443,90 @@ pub mod status {
     }
 }
 
+pub mod loop_status {
+    //! The actuator side (emulator or hardware bridge) -> monitors (`minslip top`, the zenoh
+    //! bridge): the loop's figures over the last window, published every
+    //! [`LoopStatus::PERIOD_NS`]; no one in the loop reads it.
+    use super::*;
+
+    /// Latency percentiles over a window, ns (all 0: no samples).
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+    #[type_name("minslip::Quantiles")]
+    pub struct Quantiles {
+        /// Samples in the window.
+        pub count: u64,
+        /// Median, ns.
+        pub p50_ns: u64,
+        /// 99th percentile, ns.
+        pub p99_ns: u64,
+        /// 99.9th percentile, ns.
+        pub p999_ns: u64,
+        /// Largest, ns.
+        pub max_ns: u64,
+    }
+
+    /// Names of [`LoopStatus::hop_ns`]: the five loop hops, then the UDP round trip (hardware
+    /// bridge only).
+    pub const HOP_NAMES: [&str; 6] = [
+        "raw_frame",
+        "sensor_sample",
+        "foot_estimate",
+        "leg_targets",
+        "setpoints",
+        "udp",
+    ];
+
+    /// The loop's state and recent latency.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+    #[type_name("minslip::LoopStatus")]
+    pub struct LoopStatus {
+        /// Publisher's index in the group (0: the actuator side).
+        pub service: u32,
+        /// Legs in use.
+        pub n_legs: u32,
+        /// What the actuator side is: 0 the emulator, 1 the hardware bridge.
+        pub backend: u32,
+        /// Padding.
+        pub _pad: u32,
+        /// When published, ns.
+        pub now_ns: u64,
+        /// Length of the window the percentiles cover, ns.
+        pub window_ns: u64,
+        /// Ticks so far (cumulative, like the counters below).
+        pub ticks: u64,
+        /// Ticks on time.
+        pub on_time: u64,
+        /// Deadline misses.
+        pub deadline_misses: u64,
+        /// Held ticks.
+        pub held_ticks: u64,
+        /// Lost samples (sequence gaps).
+        pub lost_samples: u64,
+        /// End to end over the window.
+        pub e2e_ns: Quantiles,
+        /// Per hop over the window, [`HOP_NAMES`] order.
+        pub hop_ns: [Quantiles; 6],
+        /// Body pitch, rad.
+        pub pitch_rad: f64,
+        /// Body roll, rad.
+        pub roll_rad: f64,
+        /// Leg lengths, m.
+        pub length_m: [f64; MAX_LEGS],
+    }
+
+    impl LoopStatus {
+        /// How often it is published, ns.
+        pub const PERIOD_NS: u64 = 500_000_000;
+    }
+
+    impl Topic for LoopStatus {
+        const SERVICE: &'static str = "minslip/loop_status";
+        const NAME: &'static str = "loop_status";
+    }
+}
+
 pub mod control {
     //! Launcher -> services: start the loop (the emulator arms its tick timer).
     use super::*;

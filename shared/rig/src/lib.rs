@@ -260,6 +260,46 @@ pub const SERVICES: [&str; 5] = [
     "trajectory",
 ];
 
+/// The actuator side of the loop (slot 0 of [`SERVICES`]) when the walker is real.
+pub const HARDWARE_BRIDGE: &str = "hardware-bridge";
+
+/// The cross-host bridge (not part of the loop; see `services/zenoh-bridge`).
+pub const ZENOH_BRIDGE: &str = "zenoh-bridge";
+
+/// What stands at the actuator end of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    /// The walker physics (`services/actuator-emulator`).
+    Emulator,
+    /// The walker's controllers, over UDP (`services/hardware-bridge`).
+    Hardware,
+}
+
+impl Backend {
+    /// The rig-file name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Backend::Emulator => "emulator",
+            Backend::Hardware => "hardware",
+        }
+    }
+}
+
+/// The walker's controllers and the bridge's UDP link to them (rig table `[hardware]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hardware {
+    /// Emulator or hardware.
+    pub backend: Backend,
+    /// The controllers' UDP address (required for the hardware backend).
+    pub controller: Option<std::net::SocketAddr>,
+    /// The bridge's own UDP address.
+    pub bind: std::net::SocketAddr,
+    /// No sensor frame for this long: the link is down, ms.
+    pub link_timeout_ms: f64,
+    /// While the link is down the bridge says hello this often, ms.
+    pub hello_interval_ms: f64,
+}
+
 /// Placement of one service.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Process {
@@ -276,8 +316,13 @@ pub struct Process {
 pub struct Processes {
     /// Scheduling class.
     pub sched: Sched,
-    /// One entry per service, in [`SERVICES`] order.
+    /// One entry per loop service, in [`SERVICES`] order; slot 0 is the actuator side
+    /// (`actuator-emulator`, or `hardware-bridge` with the hardware backend).
     pub list: Vec<Process>,
+    /// The zenoh bridge's placement (priority 0: SCHED_OTHER).
+    pub zenoh_bridge: Process,
+    /// Lock the services' memory (mlockall) so page faults never stall the loop.
+    pub lock_memory: bool,
 }
 
 /// What the launcher does when a service dies or hangs.
@@ -346,6 +391,8 @@ pub struct Rig {
     pub processes: Processes,
     /// Supervision.
     pub supervision: Supervision,
+    /// Emulator or hardware, and the link to the controllers.
+    pub hardware: Hardware,
 }
 
 struct Ctx<'a> {
@@ -858,7 +905,8 @@ impl Rig {
             max_sample_age_us: c.positive("loop.max_sample_age_us", lp.max_sample_age_us)?,
             force_filter_hz: c.positive("loop.force_filter_hz", lp.force_filter_hz)?,
         };
-        let processes = processes(&c, &raw.processes)?;
+        let hardware = hardware(&c, &raw.hardware)?;
+        let processes = processes(&c, &raw.processes, hardware.backend)?;
         let sv = &raw.supervision;
         let supervision = Supervision {
             restart: match sv.restart.as_str() {
@@ -904,7 +952,15 @@ impl Rig {
             control_loop,
             processes,
             supervision,
+            hardware,
         })
+    }
+
+    /// The loop's five services, in [`SERVICES`] order, with the actuator side this rig uses.
+    pub fn service_names(&self) -> [&'static str; 5] {
+        let mut n = SERVICES;
+        n[0] = self.processes.list[0].name;
+        n
     }
 
     /// Number of legs.
@@ -916,15 +972,94 @@ impl Rig {
 /// Default placement: every service on CPU 1, SCHED_FIFO, the emulator (which owns the tick)
 /// highest. See ARCHITECTURE.md for the measurements behind it.
 fn default_process(name: &'static str) -> Process {
-    let priority = if name == "actuator-emulator" { 80 } else { 70 };
+    let (cpus, priority) = match name {
+        "actuator-emulator" | HARDWARE_BRIDGE => (vec![1], 80),
+        ZENOH_BRIDGE => (vec![0], 0),
+        _ => (vec![1], 70),
+    };
     Process {
         name,
-        cpus: vec![1],
+        cpus,
         priority,
     }
 }
 
-fn processes(c: &Ctx<'_>, p: &raw::RawProcesses) -> Result<Processes, RigError> {
+fn hardware(c: &Ctx<'_>, h: &raw::RawHardware) -> Result<Hardware, RigError> {
+    let addr = |key: &str, v: &str| {
+        v.parse::<std::net::SocketAddr>().map_err(|_| {
+            c.err(
+                key,
+                format!("\"{v}\""),
+                "expected an IP address and port, e.g. \"192.168.1.20:47100\"",
+            )
+        })
+    };
+    let backend = match h.backend.as_str() {
+        "emulator" => Backend::Emulator,
+        "hardware" => Backend::Hardware,
+        o => {
+            return Err(c.err(
+                "hardware.backend",
+                format!("\"{o}\""),
+                "expected \"emulator\" or \"hardware\"",
+            ));
+        }
+    };
+    let controller = match &h.controller {
+        Some(v) => Some(addr("hardware.controller", v)?),
+        None if backend == Backend::Hardware => {
+            return Err(c.err(
+                "hardware.controller",
+                "(missing)",
+                "the hardware backend needs the controllers' UDP address",
+            ));
+        }
+        None => None,
+    };
+    let link_timeout_ms = c.positive("hardware.link_timeout_ms", h.link_timeout_ms)?;
+    let hello_interval_ms = c.positive("hardware.hello_interval_ms", h.hello_interval_ms)?;
+    Ok(Hardware {
+        backend,
+        controller,
+        bind: addr("hardware.bind", &h.bind)?,
+        link_timeout_ms,
+        hello_interval_ms,
+    })
+}
+
+fn placement(
+    c: &Ctx<'_>,
+    name: &'static str,
+    g: Option<&raw::RawProcess>,
+) -> Result<Process, RigError> {
+    let mut proc_ = default_process(name);
+    let Some(g) = g else { return Ok(proc_) };
+    if let Some(cpus) = &g.cpus {
+        for cpu in cpus {
+            if *cpu >= 1024 {
+                return Err(c.err(
+                    format!("processes.{name}.cpus"),
+                    format!("{cpus:?}"),
+                    "CPU numbers must be below 1024",
+                ));
+            }
+        }
+        proc_.cpus = cpus.clone();
+    }
+    if let Some(prio) = g.priority {
+        if !(1..=99).contains(&prio) {
+            return Err(c.err(
+                format!("processes.{name}.priority"),
+                prio,
+                "SCHED_FIFO priority must be 1 to 99",
+            ));
+        }
+        proc_.priority = prio;
+    }
+    Ok(proc_)
+}
+
+fn processes(c: &Ctx<'_>, p: &raw::RawProcesses, backend: Backend) -> Result<Processes, RigError> {
     let sched = match p.sched.as_deref() {
         None | Some("fifo") => Sched::Fifo,
         Some("other") => Sched::Other,
@@ -936,43 +1071,25 @@ fn processes(c: &Ctx<'_>, p: &raw::RawProcesses) -> Result<Processes, RigError> 
             ));
         }
     };
-    let given = [
-        &p.actuator_emulator,
+    let actuator = match backend {
+        Backend::Emulator => placement(c, SERVICES[0], p.actuator_emulator.as_ref())?,
+        Backend::Hardware => placement(c, HARDWARE_BRIDGE, p.hardware_bridge.as_ref())?,
+    };
+    let mut list = vec![actuator];
+    for (name, g) in SERVICES[1..].iter().zip([
         &p.sensor_ingest,
         &p.foot_estimator,
         &p.msza_solver,
         &p.trajectory,
-    ];
-    let mut list = Vec::new();
-    for (name, g) in SERVICES.iter().zip(given) {
-        let mut proc_ = default_process(name);
-        if let Some(g) = g {
-            if let Some(cpus) = &g.cpus {
-                for cpu in cpus {
-                    if *cpu >= 1024 {
-                        return Err(c.err(
-                            format!("processes.{name}.cpus"),
-                            format!("{cpus:?}"),
-                            "CPU numbers must be below 1024",
-                        ));
-                    }
-                }
-                proc_.cpus = cpus.clone();
-            }
-            if let Some(prio) = g.priority {
-                if !(1..=99).contains(&prio) {
-                    return Err(c.err(
-                        format!("processes.{name}.priority"),
-                        prio,
-                        "SCHED_FIFO priority must be 1 to 99",
-                    ));
-                }
-                proc_.priority = prio;
-            }
-        }
-        list.push(proc_);
+    ]) {
+        list.push(placement(c, name, g.as_ref())?);
     }
-    Ok(Processes { sched, list })
+    Ok(Processes {
+        sched,
+        list,
+        zenoh_bridge: placement(c, ZENOH_BRIDGE, p.zenoh_bridge.as_ref())?,
+        lock_memory: p.lock_memory.unwrap_or(true),
+    })
 }
 
 #[cfg(test)]

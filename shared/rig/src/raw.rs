@@ -30,6 +30,45 @@ pub(crate) struct RawRig {
     pub processes: RawProcesses,
     #[serde(default)]
     pub supervision: RawSupervision,
+    #[serde(default)]
+    pub hardware: RawHardware,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawHardware {
+    #[serde(default = "d_backend")]
+    pub backend: String,
+    pub controller: Option<String>,
+    #[serde(default = "d_bind")]
+    pub bind: String,
+    #[serde(default = "d_link_timeout")]
+    pub link_timeout_ms: f64,
+    #[serde(default = "d_hello")]
+    pub hello_interval_ms: f64,
+}
+fn d_backend() -> String {
+    "emulator".into()
+}
+fn d_bind() -> String {
+    "0.0.0.0:0".into()
+}
+fn d_link_timeout() -> f64 {
+    20.0
+}
+fn d_hello() -> f64 {
+    100.0
+}
+impl Default for RawHardware {
+    fn default() -> Self {
+        Self {
+            backend: d_backend(),
+            controller: None,
+            bind: d_bind(),
+            link_timeout_ms: d_link_timeout(),
+            hello_interval_ms: d_hello(),
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -357,6 +396,11 @@ pub(crate) struct RawProcesses {
     pub msza_solver: Option<RawProcess>,
     #[serde(default)]
     pub trajectory: Option<RawProcess>,
+    #[serde(default, rename = "hardware-bridge")]
+    pub hardware_bridge: Option<RawProcess>,
+    #[serde(default, rename = "zenoh-bridge")]
+    pub zenoh_bridge: Option<RawProcess>,
+    pub lock_memory: Option<bool>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

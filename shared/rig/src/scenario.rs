@@ -262,9 +262,10 @@ impl Scenario {
                 })?;
                 crate::SERVICES
                     .iter()
+                    .chain(&[crate::HARDWARE_BRIDGE])
                     .copied()
                     .find(|n| *n == s)
-                    .ok_or_else(|| bad(key("service"), format!("\"{s}\""), "expected one of actuator-emulator, sensor-ingest, foot-estimator, msza-solver, trajectory"))
+                    .ok_or_else(|| bad(key("service"), format!("\"{s}\""), "expected one of actuator-emulator, hardware-bridge, sensor-ingest, foot-estimator, msza-solver, trajectory"))
             };
             let leg = || {
                 f.leg.ok_or_else(|| {

@@ -94,3 +94,36 @@ pub fn remove_stale_runs(tag: &str) -> Vec<String> {
     }
     prefixes
 }
+
+/// The prefix of an onboard group (the systemd units of `minslip install` use it; no pid in
+/// it, so [`remove_stale_runs`] leaves it alone).
+pub fn onboard_prefix(tag: &str) -> String {
+    format!("{tag}_onboard_")
+}
+
+/// Prefixes of the groups running now: launchers that are alive, and the onboard group if
+/// its files exist.
+pub fn live_runs(tag: &str) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    let onboard = onboard_prefix(tag);
+    for name in shm_files(&format!("{tag}_")) {
+        if name.starts_with(&onboard) {
+            if !out.contains(&onboard) {
+                out.push(onboard.clone());
+            }
+            continue;
+        }
+        let mut parts = name[tag.len() + 1..].splitn(3, '_');
+        let (Some(pid), Some(nonce)) = (parts.next(), parts.next()) else {
+            continue;
+        };
+        let (Ok(pid), Ok(_)) = (pid.parse::<u32>(), nonce.parse::<u64>()) else {
+            continue;
+        };
+        let prefix = format!("{tag}_{pid}_{nonce}_");
+        if pid_alive(pid) && !out.contains(&prefix) {
+            out.push(prefix);
+        }
+    }
+    out
+}

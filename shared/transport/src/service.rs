@@ -4,6 +4,7 @@
 use crate::{Clock, Publish, Transport, TransportError, rt};
 use hdrhistogram::Histogram;
 use hdrhistogram::serialization::{Deserializer, Serializer, V2Serializer};
+use minslip_messages::loop_status::{LoopStatus, Quantiles};
 use minslip_messages::status::{self, Status};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -37,8 +38,9 @@ pub struct Placement {
 }
 
 /// Pins to `cpus` (those this machine has), switches to SCHED_FIFO at `fifo_priority` if
-/// given, locks memory; anything not permitted becomes a warning and a fall-back.
-pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>) -> Placement {
+/// given, locks memory if `lock_memory`; anything not permitted becomes a warning and a
+/// fall-back.
+pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>, lock_memory: bool) -> Placement {
     let mut p = Placement::default();
     let online = rt::cpus_online();
     let usable: Vec<usize> = cpus.iter().copied().filter(|c| *c < online).collect();
@@ -62,13 +64,76 @@ pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>) -> Placement 
         }
     }
     p.sched = rt::current_policy().to_string();
-    match rt::lock_memory() {
-        Ok(()) => p.mlocked = true,
-        Err(e) => p.warnings.push(format!(
-            "cannot lock memory ({e}): page faults may add latency"
-        )),
+    if lock_memory {
+        match rt::lock_memory() {
+            Ok(()) => p.mlocked = true,
+            Err(e) => p.warnings.push(format!(
+                "cannot lock memory ({e}): page faults may add latency"
+            )),
+        }
     }
     p
+}
+
+/// The loop's latency over the current window, for [`LoopStatus`] (histograms reset, not
+/// reallocated, every window).
+#[derive(Debug)]
+pub struct LoopWindow {
+    /// End to end.
+    pub e2e: Histogram<u64>,
+    /// Per hop, [`minslip_messages::loop_status::HOP_NAMES`] order.
+    pub hops: [Histogram<u64>; 6],
+    start_ns: u64,
+}
+
+impl LoopWindow {
+    /// An empty window starting at `now_ns`.
+    pub fn new(now_ns: u64) -> Result<Self, ServiceError> {
+        Ok(Self {
+            e2e: new_histogram()?,
+            hops: [
+                new_histogram()?,
+                new_histogram()?,
+                new_histogram()?,
+                new_histogram()?,
+                new_histogram()?,
+                new_histogram()?,
+            ],
+            start_ns: now_ns,
+        })
+    }
+
+    /// Whether the window is over at `now_ns`.
+    pub fn due(&self, now_ns: u64) -> bool {
+        now_ns >= self.start_ns + LoopStatus::PERIOD_NS
+    }
+
+    /// Writes the window's percentiles into `out` and starts the next window.
+    pub fn close(&mut self, now_ns: u64, out: &mut LoopStatus) {
+        let q = |h: &Histogram<u64>| {
+            if h.is_empty() {
+                return Quantiles::default();
+            }
+            Quantiles {
+                count: h.len(),
+                p50_ns: h.value_at_quantile(0.5),
+                p99_ns: h.value_at_quantile(0.99),
+                p999_ns: h.value_at_quantile(0.999),
+                max_ns: h.max(),
+            }
+        };
+        out.now_ns = now_ns;
+        out.window_ns = now_ns.saturating_sub(self.start_ns);
+        out.e2e_ns = q(&self.e2e);
+        for (o, h) in out.hop_ns.iter_mut().zip(&self.hops) {
+            *o = q(h);
+        }
+        self.e2e.reset();
+        for h in &mut self.hops {
+            h.reset();
+        }
+        self.start_ns = now_ns;
+    }
 }
 
 /// Publishes the service's heartbeat.
@@ -248,6 +313,9 @@ pub struct ServiceCtx {
     pub report_dir: PathBuf,
     /// Placement applied (reported in the statistics).
     pub placement: Placement,
+    /// Start the loop without waiting for a launcher's START (onboard units; the actuator
+    /// emulator arms its tick at once).
+    pub autostart: bool,
 }
 
 impl ServiceCtx {

@@ -1,0 +1,314 @@
+//! `minslip emulate-hardware`: the walker physics behind the hardware UDP protocol
+//! ([`minslip_hwproto`]), so the hardware bridge is tested end to end over real sockets.
+//!
+//! It behaves as the walker's controllers would: it waits for the bridge's hello, then ticks
+//! on its own absolute timer (the controllers own the tick), sends a sensor frame each tick to
+//! the address the bridge last spoke from, and applies setpoint frames with the emulator's
+//! deadline and safe-hold rules ([`crate::Actuators`], the same code): setpoints for tick k
+//! count only if they arrive before tick k+1; otherwise the last setpoints are kept once, then
+//! the legs hold their current lengths. Malformed frames are counted by reason and ignored.
+
+use crate::Actuators;
+use minslip_hwproto::{self as hw, Frame, SensorFrame, flags};
+use minslip_messages::raw_frame::RawFrame;
+use minslip_messages::setpoints::Setpoints;
+use minslip_rig::Rig;
+use minslip_transport::Clock;
+use minslip_transport::poll::Poller;
+use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats};
+use minslip_transport::timer::TickTimer;
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+use std::os::fd::AsRawFd;
+
+const SOCKET: u64 = 0;
+const TIMER: u64 = 1;
+
+/// Wire counters of the emulated controllers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WireCounters {
+    /// Sensor frames sent.
+    pub frames_sent: u64,
+    /// Setpoint frames received (well-formed).
+    pub setpoint_frames: u64,
+    /// Hellos received.
+    pub hellos: u64,
+    /// Setpoint frames lost on the way (sequence gaps).
+    pub setpoint_frames_lost: u64,
+    /// Datagrams refused, by [`hw::DecodeError::name`] order: truncated, bad_magic,
+    /// bad_version, bad_kind, bad_legs, bad_length, bad_checksum.
+    pub refused: [u64; 7],
+    /// Well-formed frames with the wrong leg count.
+    pub wrong_legs: u64,
+    /// Sends that failed (peer unreachable).
+    pub send_errors: u64,
+}
+
+/// Names of [`WireCounters::refused`], in order.
+pub const REFUSED: [&str; 7] = [
+    "truncated",
+    "bad_magic",
+    "bad_version",
+    "bad_kind",
+    "bad_legs",
+    "bad_length",
+    "bad_checksum",
+];
+
+fn refused_index(e: &hw::DecodeError) -> usize {
+    REFUSED.iter().position(|n| *n == e.name()).unwrap_or(0)
+}
+
+/// The emulated controllers: the physics with its deadline rules, and the wire side.
+#[derive(Debug)]
+pub struct Controller {
+    act: Actuators,
+    n: usize,
+    /// Wire counters.
+    pub wire: WireCounters,
+    seq: u32,
+    last_setpoint_seq: Option<u32>,
+    /// (tick, due, sent) of the last sensor frame sent.
+    last_sent: Option<(u64, u64, u64)>,
+    /// (tick, due -> setpoints received, due -> frame sent) of the last setpoints applied.
+    answer: Option<(u64, u64, u64)>,
+    frame: RawFrame,
+}
+
+impl Controller {
+    /// Controllers for `rig`.
+    pub fn new(rig: &Rig) -> Result<Self, ServiceError> {
+        Ok(Self {
+            act: Actuators::new(rig)?,
+            n: rig.legs(),
+            wire: WireCounters::default(),
+            seq: 0,
+            last_setpoint_seq: None,
+            last_sent: None,
+            answer: None,
+            frame: RawFrame::default(),
+        })
+    }
+
+    /// The physics and its deadline accounting.
+    pub fn actuators(&self) -> &Actuators {
+        &self.act
+    }
+
+    /// One datagram `b` received at `now_ns` on a tick timer `timer` (None: not started).
+    /// Returns true when it came from the bridge (so its source is where frames go).
+    pub fn on_datagram(&mut self, b: &[u8], now_ns: u64, timer: Option<&TickTimer>) -> bool {
+        let f = match hw::decode(b) {
+            Ok(f) => f,
+            Err(e) => {
+                self.wire.refused[refused_index(&e)] += 1;
+                return false;
+            }
+        };
+        match f {
+            Frame::Hello(_) => {
+                self.wire.hellos += 1;
+                true
+            }
+            Frame::Setpoint(s) => {
+                if s.n_legs as usize != self.n {
+                    self.wire.wrong_legs += 1;
+                    return false;
+                }
+                self.wire.setpoint_frames += 1;
+                if let Some(last) = self.last_setpoint_seq {
+                    self.wire.setpoint_frames_lost += u64::from(hw::lost_between(last, s.seq));
+                }
+                self.last_setpoint_seq = Some(s.seq);
+                let Some(t) = timer else { return true };
+                let mut sp = Setpoints {
+                    seq: s.tick,
+                    n_legs: self.n as u32,
+                    valid: u8::from(s.flags & flags::MOVE != 0),
+                    ..Setpoints::default()
+                };
+                sp.length_m[..self.n].copy_from_slice(&s.length_m[..self.n]);
+                let due = t.due_ns(s.tick);
+                sp.stamps.tick_ns = due;
+                let late_before = self.act.counters.late_setpoints;
+                if let Some((tick, _, sent)) = self.last_sent
+                    && tick == s.tick
+                {
+                    sp.stamps.emulator_pub_ns = sent;
+                    self.act.on_setpoints(&sp, now_ns);
+                    if self.act.counters.late_setpoints == late_before {
+                        self.answer =
+                            Some((s.tick, now_ns.saturating_sub(due), sent.saturating_sub(due)));
+                    }
+                } else {
+                    // For an older tick: counted late by the same rule, never applied.
+                    self.act.on_setpoints(&sp, now_ns);
+                }
+                true
+            }
+            Frame::Sensor(_) => {
+                self.wire.refused[refused_index(&hw::DecodeError::BadKind { got: 1 })] += 1;
+                false
+            }
+        }
+    }
+
+    /// Tick `k` (due at `due_ns`, woken at `now_ns` after `expirations` periods): runs the
+    /// physics and writes the sensor frame into `buf`; returns its length (0: no frame, the
+    /// dropped-frame fault).
+    pub fn on_tick(
+        &mut self,
+        k: u64,
+        due_ns: u64,
+        now_ns: u64,
+        expirations: u64,
+        clock: &impl Clock,
+        buf: &mut [u8; hw::MAX_FRAME],
+    ) -> usize {
+        let mut raw = self.frame;
+        if !self
+            .act
+            .on_tick(k, due_ns, now_ns, expirations, clock, &mut raw)
+        {
+            return 0;
+        }
+        self.frame = raw;
+        let mut f = SensorFrame {
+            seq: self.seq,
+            flags: if raw.held != 0 { flags::HELD } else { 0 },
+            n_legs: self.n as u8,
+            tick: k,
+            sample_ns: now_ns,
+            answered_tick: hw::NONE,
+            pitch_rad: raw.pitch_rad,
+            roll_rad: raw.roll_rad,
+            ..SensorFrame::default()
+        };
+        if self.act.safe_holding() {
+            f.flags |= flags::SAFE_HOLD;
+        }
+        if let Some((tick, e2e, tx)) = self.answer {
+            f.answered_tick = tick;
+            f.answer_e2e_ns = e2e;
+            f.answer_tx_ns = tx;
+        }
+        for i in 0..self.n {
+            f.length_m[i] = raw.length_m[i];
+            f.normal_force_n[i] = raw.normal_force_n[i];
+            if raw.contact[i] != 0 {
+                f.contact_mask |= 1 << i;
+            }
+        }
+        self.seq = self.seq.wrapping_add(1);
+        f.encode(buf)
+    }
+
+    /// The frame of tick `k` (due `due_ns`) left at `sent_ns`.
+    pub fn sent(&mut self, k: u64, due_ns: u64, sent_ns: u64) {
+        self.wire.frames_sent += 1;
+        self.last_sent = Some((k, due_ns, sent_ns));
+    }
+
+    /// Statistics: the emulator's, plus the wire counters.
+    pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
+        let mut st = self.act.stats(ctx);
+        st.service = "emulate-hardware".into();
+        let w = &self.wire;
+        st.add_counters(&[
+            ("frames_sent", w.frames_sent),
+            ("setpoint_frames", w.setpoint_frames),
+            ("hellos", w.hellos),
+            ("setpoint_frames_lost", w.setpoint_frames_lost),
+            ("wrong_legs", w.wrong_legs),
+            ("send_errors", w.send_errors),
+        ]);
+        for (name, v) in REFUSED.iter().zip(w.refused) {
+            st.counters.insert(format!("refused_{name}"), v);
+        }
+        st
+    }
+}
+
+/// Serves the UDP protocol on `listen` until `ctx.stop` is set; returns the statistics.
+pub fn serve<C: Clock>(
+    rig: &Rig,
+    listen: SocketAddr,
+    clock: &C,
+    ctx: &ServiceCtx,
+    mut on_bound: impl FnMut(SocketAddr),
+) -> Result<ServiceStats, ServiceError> {
+    let os = |what| move |source| ServiceError::Os { what, source };
+    let sock = UdpSocket::bind(listen).map_err(os("udp bind"))?;
+    sock.set_nonblocking(true).map_err(os("udp nonblocking"))?;
+    on_bound(sock.local_addr().map_err(os("udp local address"))?);
+    let mut c = Controller::new(rig)?;
+    let mut poller = Poller::new().map_err(os("epoll"))?;
+    poller
+        .add(sock.as_raw_fd(), SOCKET)
+        .map_err(os("epoll add socket"))?;
+    let period = rig.control_loop.period_ns();
+    let mut timer: Option<TickTimer> = None;
+    let mut peer: Option<SocketAddr> = None;
+    let mut k = 0u64;
+    let mut rx = [0u8; 2048];
+    let mut tx = [0u8; hw::MAX_FRAME];
+    while !ctx.stopping() {
+        let (mut tick, mut net) = (false, false);
+        poller
+            .wait(5, |t| match t {
+                TIMER => tick = true,
+                _ => net = true,
+            })
+            .map_err(os("epoll wait"))?;
+        if net {
+            loop {
+                match sock.recv_from(&mut rx) {
+                    Ok((len, from)) => {
+                        if c.on_datagram(&rx[..len], clock.now_ns(), timer.as_ref()) {
+                            peer = Some(from);
+                            if timer.is_none() {
+                                // The bridge is here: start ticking one period from now.
+                                let tt = TickTimer::from_index(clock.now_ns(), period, 1)
+                                    .map_err(os("timerfd"))?;
+                                poller
+                                    .add(tt.raw_fd(), TIMER)
+                                    .map_err(os("epoll add timer"))?;
+                                timer = Some(tt);
+                                k = 1;
+                            }
+                        }
+                    }
+                    Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                    // A previous send's ICMP "port unreachable" surfaces here: no peer yet.
+                    Err(e) if e.kind() == ErrorKind::ConnectionRefused => continue,
+                    Err(e) => {
+                        return Err(ServiceError::Os {
+                            what: "udp recv",
+                            source: e,
+                        });
+                    }
+                }
+            }
+        }
+        if tick && let Some(tt) = &timer {
+            let exp = tt.wait().map_err(os("timerfd read"))?;
+            let now = clock.now_ns();
+            let kk = k + exp.saturating_sub(1);
+            let due = tt.due_ns(kk);
+            let len = c.on_tick(kk, due, now, exp, clock, &mut tx);
+            if len > 0
+                && let Some(p) = peer
+            {
+                // Stamped before the send: the bridge may read the frame before send_to
+                // returns here.
+                let sent = clock.now_ns();
+                match sock.send_to(&tx[..len], p) {
+                    Ok(_) => c.sent(kk, due, sent),
+                    Err(_) => c.wire.send_errors += 1,
+                }
+            }
+            k = kk + 1;
+        }
+    }
+    Ok(c.stats(ctx))
+}

@@ -1,0 +1,415 @@
+//! `minslip top`: a live terminal view of a running group, read from the status topics
+//! (heartbeats and the actuator side's loop status) through side subscribers that never wake
+//! on, or wait for, the loop: services alive and their rates, per-hop and end-to-end latency
+//! percentiles over the last window, deadline misses, attitude and leg lengths.
+
+use crate::cli::TopArgs;
+use anyhow::{Context, Result, bail};
+use iceoryx2::prelude::ipc;
+use minslip_messages::loop_status::{HOP_NAMES, LoopStatus, Quantiles};
+use minslip_messages::status::{Status, state};
+use minslip_rig::{HARDWARE_BRIDGE, SERVICES};
+use minslip_transport::clock::monotonic_ns;
+use minslip_transport::iox::Iox;
+use minslip_transport::uds::Uds;
+use minslip_transport::{Subscribe, Transport, cleanup};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::time::Duration;
+
+/// Latency percentiles over the window, us.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Default)]
+pub struct WindowUs {
+    /// Samples.
+    pub count: u64,
+    /// Median.
+    pub p50: f64,
+    /// 99th.
+    pub p99: f64,
+    /// 99.9th.
+    pub p999: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl From<Quantiles> for WindowUs {
+    fn from(q: Quantiles) -> Self {
+        let us = |ns: u64| ns as f64 / 1e3;
+        Self {
+            count: q.count,
+            p50: us(q.p50_ns),
+            p99: us(q.p99_ns),
+            p999: us(q.p999_ns),
+            max: us(q.max_ns),
+        }
+    }
+}
+
+/// One service as `top` sees it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ServiceView {
+    /// Index in the group.
+    pub index: u32,
+    /// Name.
+    pub name: String,
+    /// "ready", "running", "stopped", "failed", or "silent" (no heartbeat for 100 ms).
+    pub state: String,
+    /// Process id.
+    pub pid: u32,
+    /// Samples processed per second over the last interval.
+    pub rate_hz: f64,
+    /// Age of its last heartbeat, ms.
+    pub heartbeat_age_ms: f64,
+}
+
+/// The loop as `top` sees it.
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct LoopView {
+    /// Ticks so far.
+    pub ticks: u64,
+    /// On time so far.
+    pub on_time: u64,
+    /// Deadline misses so far.
+    pub deadline_misses: u64,
+    /// Held ticks so far.
+    pub held_ticks: u64,
+    /// Lost samples so far.
+    pub lost_samples: u64,
+    /// The window the percentiles cover, s.
+    pub window_s: f64,
+    /// End to end over the window.
+    pub e2e_us: WindowUs,
+    /// Per hop over the window.
+    pub hops: BTreeMap<String, WindowUs>,
+    /// Body pitch, deg.
+    pub pitch_deg: f64,
+    /// Body roll, deg.
+    pub roll_deg: f64,
+    /// Leg lengths, m.
+    pub length_m: Vec<f64>,
+}
+
+/// A snapshot (`minslip top --once --json`; keys documented in README.md).
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct Snapshot {
+    /// The group's iceoryx2 prefix.
+    pub group: String,
+    /// Services seen.
+    pub services: Vec<ServiceView>,
+    /// The loop (absent until the actuator side published its first status).
+    pub loop_status: Option<LoopView>,
+}
+
+/// Resolves `--group`: a prefix, a launcher pid, or (none) the only group running.
+pub fn resolve_group(group: Option<&str>) -> Result<String> {
+    let live = cleanup::live_runs(crate::run::PREFIX_TAG);
+    match group {
+        Some(g) if g.chars().all(|c| c.is_ascii_digit()) => {
+            let tag = format!("{}_{g}_", crate::run::PREFIX_TAG);
+            live.into_iter()
+                .find(|p| p.starts_with(&tag))
+                .with_context(|| {
+                    format!("--group {g}: no running minslip group of launcher pid {g}")
+                })
+        }
+        Some(g) => Ok(g.to_string()),
+        None => match live.as_slice() {
+            [one] => Ok(one.clone()),
+            [] => bail!(
+                "no minslip group is running (start one with `minslip run`, or name it with --group)"
+            ),
+            many => bail!(
+                "{} minslip groups are running ({}): choose one with --group",
+                many.len(),
+                many.join(", ")
+            ),
+        },
+    }
+}
+
+fn state_name(s: u32) -> &'static str {
+    match s {
+        state::READY => "ready",
+        state::RUNNING => "running",
+        state::STOPPED => "stopped",
+        state::FAILED => "failed",
+        _ => "unknown",
+    }
+}
+
+/// What `top` keeps between refreshes.
+#[derive(Debug, Default)]
+pub struct Monitor {
+    latest: BTreeMap<u32, Status>,
+    before: BTreeMap<u32, Status>,
+    loop_status: Option<LoopStatus>,
+}
+
+impl Monitor {
+    /// Takes in a heartbeat.
+    pub fn on_status(&mut self, s: Status) {
+        self.before.entry(s.service).or_insert(s);
+        self.latest.insert(s.service, s);
+    }
+
+    /// Takes in a loop status.
+    pub fn on_loop_status(&mut self, s: LoopStatus) {
+        self.loop_status = Some(s);
+    }
+
+    /// Whether the actuator side has published.
+    pub fn has_loop(&self) -> bool {
+        self.loop_status.is_some()
+    }
+
+    /// The view at `now_ns`; starts the next rate interval.
+    pub fn snapshot(&mut self, group: &str, now_ns: u64) -> Snapshot {
+        let hardware = self.loop_status.is_some_and(|l| l.backend == 1);
+        let services = self
+            .latest
+            .values()
+            .map(|s| {
+                let b = self.before.get(&s.service).copied().unwrap_or(*s);
+                let dt = s.now_ns.saturating_sub(b.now_ns) as f64 / 1e9;
+                let age_ms = now_ns.saturating_sub(s.now_ns) as f64 / 1e6;
+                let name = match s.service {
+                    0 if hardware => HARDWARE_BRIDGE,
+                    i => SERVICES.get(i as usize).copied().unwrap_or("unknown"),
+                };
+                ServiceView {
+                    index: s.service,
+                    name: name.to_string(),
+                    state: if age_ms > 100.0 {
+                        "silent".into()
+                    } else {
+                        state_name(s.state).into()
+                    },
+                    pid: s.pid,
+                    rate_hz: if dt > 0.0 {
+                        s.processed.saturating_sub(b.processed) as f64 / dt
+                    } else {
+                        0.0
+                    },
+                    heartbeat_age_ms: age_ms,
+                }
+            })
+            .collect();
+        self.before = self.latest.clone();
+        let loop_status = self.loop_status.map(|l| {
+            let n = (l.n_legs as usize).min(l.length_m.len());
+            LoopView {
+                ticks: l.ticks,
+                on_time: l.on_time,
+                deadline_misses: l.deadline_misses,
+                held_ticks: l.held_ticks,
+                lost_samples: l.lost_samples,
+                window_s: l.window_ns as f64 / 1e9,
+                e2e_us: l.e2e_ns.into(),
+                hops: HOP_NAMES
+                    .iter()
+                    .zip(l.hop_ns)
+                    .filter(|(_, q)| q.count > 0)
+                    .map(|(n, q)| (n.to_string(), q.into()))
+                    .collect(),
+                pitch_deg: l.pitch_rad.to_degrees(),
+                roll_deg: l.roll_rad.to_degrees(),
+                length_m: l.length_m[..n].to_vec(),
+            }
+        });
+        Snapshot {
+            group: group.to_string(),
+            services,
+            loop_status,
+        }
+    }
+}
+
+/// Writes the human view of `s`.
+pub fn render(w: &mut impl Write, s: &Snapshot) -> std::io::Result<()> {
+    writeln!(w, "minslip top: group {}", s.group)?;
+    writeln!(
+        w,
+        "  {:<18} {:<8} {:>8} {:>10} {:>10}",
+        "service", "state", "pid", "rate/s", "beat age"
+    )?;
+    for v in &s.services {
+        writeln!(
+            w,
+            "  {:<18} {:<8} {:>8} {:>10.1} {:>7.0} ms",
+            v.name, v.state, v.pid, v.rate_hz, v.heartbeat_age_ms
+        )?;
+    }
+    let Some(l) = &s.loop_status else {
+        return writeln!(w, "  (no loop status yet)");
+    };
+    writeln!(
+        w,
+        "loop: ticks {}, on time {}, deadline misses {}, held {}, lost {}",
+        l.ticks, l.on_time, l.deadline_misses, l.held_ticks, l.lost_samples
+    )?;
+    writeln!(
+        w,
+        "latency over the last {:.1} s (us)  {:>8} {:>9} {:>9} {:>9} {:>9}",
+        l.window_s, "count", "p50", "p99", "p99.9", "max"
+    )?;
+    let row = |w: &mut dyn Write, name: &str, q: &WindowUs| {
+        writeln!(
+            w,
+            "  {name:<30} {:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            q.count, q.p50, q.p99, q.p999, q.max
+        )
+    };
+    row(w, "end-to-end", &l.e2e_us)?;
+    for n in HOP_NAMES {
+        if let Some(q) = l.hops.get(n) {
+            row(w, n, q)?;
+        }
+    }
+    writeln!(
+        w,
+        "attitude: pitch {:.3} deg, roll {:.3} deg",
+        l.pitch_deg, l.roll_deg
+    )?;
+    let legs: Vec<String> = l.length_m.iter().map(|x| format!("{x:.4}")).collect();
+    writeln!(w, "legs (m): {}", legs.join(" "))
+}
+
+/// `minslip top`.
+pub fn main(a: &TopArgs) -> Result<u8> {
+    if !(a.interval_ms.is_finite() && a.interval_ms >= 50.0) {
+        bail!("--interval-ms {}: must be at least 50", a.interval_ms);
+    }
+    let group = resolve_group(a.group.as_deref())?;
+    match a.transport.as_deref() {
+        None | Some("iceoryx2") => {
+            let t = Iox::<ipc::Service>::new("minslip-top", &group)
+                .with_context(|| format!("attaching to group {group}"))?;
+            watch(&t, a, &group)
+        }
+        Some("uds") => {
+            let t = Uds::new(&Uds::root_for(&group))
+                .with_context(|| format!("attaching to group {group}"))?;
+            watch(&t, a, &group)
+        }
+        Some(o) => bail!("--transport '{o}': expected iceoryx2 or uds"),
+    }
+}
+
+fn watch<T: Transport>(t: &T, a: &TopArgs, group: &str) -> Result<u8> {
+    let mut status = t.side_subscriber::<Status>()?;
+    let mut loops = t.side_subscriber::<LoopStatus>()?;
+    let stop = minslip_transport::service::stop_flag();
+    let mut m = Monitor::default();
+    let tty = !a.once && {
+        // SAFETY: isatty on our own stdout.
+        unsafe { libc::isatty(1) == 1 }
+    };
+    let t0 = monotonic_ns();
+    let interval = Duration::from_secs_f64(a.interval_ms / 1e3);
+    let mut rounds = 0u32;
+    let mut out = std::io::stdout().lock();
+    loop {
+        std::thread::sleep(interval);
+        while let Some(s) = status.try_recv()? {
+            m.on_status(s);
+        }
+        while let Some(l) = loops.try_recv()? {
+            m.on_loop_status(l);
+        }
+        rounds += 1;
+        let now = monotonic_ns();
+        let elapsed = now.saturating_sub(t0) as f64 / 1e9;
+        let over = a.duration_s.is_some_and(|d| elapsed >= d);
+        if a.once {
+            // Two intervals for the rates, and the loop's first status.
+            if (rounds >= 2 && m.has_loop()) || over || elapsed > 10.0 {
+                let s = m.snapshot(group, now);
+                if !m.has_loop() {
+                    bail!(
+                        "group {group}: no loop status within {elapsed:.1} s (is the loop running?)"
+                    );
+                }
+                if a.json {
+                    serde_json::to_writer_pretty(&mut out, &s)?;
+                    writeln!(out)?;
+                } else {
+                    render(&mut out, &s)?;
+                }
+                return Ok(0);
+            }
+            continue;
+        }
+        let s = m.snapshot(group, now);
+        if tty {
+            write!(out, "\x1b[H\x1b[2J")?;
+        }
+        if a.json {
+            serde_json::to_writer(&mut out, &s)?;
+            writeln!(out)?;
+        } else {
+            render(&mut out, &s)?;
+            writeln!(out)?;
+        }
+        out.flush()?;
+        if over || stop.load(std::sync::atomic::Ordering::SeqCst) {
+            return Ok(0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_names_and_windows() {
+        let mut m = Monitor::default();
+        let beat = |svc, processed, now_ns| Status {
+            service: svc,
+            state: state::RUNNING,
+            pid: 10 + svc,
+            processed,
+            now_ns,
+            ..Status::default()
+        };
+        m.on_status(beat(0, 0, 1_000_000_000));
+        m.on_status(beat(3, 0, 1_000_000_000));
+        m.on_status(beat(0, 500, 1_500_000_000));
+        m.on_status(beat(3, 250, 1_500_000_000));
+        let mut l = LoopStatus {
+            n_legs: 2,
+            backend: 1,
+            ticks: 500,
+            window_ns: 500_000_000,
+            pitch_rad: 0.01,
+            ..LoopStatus::default()
+        };
+        l.e2e_ns = Quantiles {
+            count: 500,
+            p50_ns: 80_000,
+            p99_ns: 150_000,
+            p999_ns: 400_000,
+            max_ns: 900_000,
+        };
+        l.hop_ns[5].count = 3;
+        l.length_m[1] = 0.75;
+        m.on_loop_status(l);
+        let s = m.snapshot("g", 1_520_000_000);
+        let names: Vec<&str> = s.services.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(names, ["hardware-bridge", "msza-solver"]);
+        assert_eq!(
+            (s.services[0].rate_hz, s.services[1].rate_hz),
+            (1000.0, 500.0)
+        );
+        assert_eq!(s.services[0].heartbeat_age_ms, 20.0);
+        assert_eq!(s.services[0].state, "running");
+        let lv = s.loop_status.unwrap_or_default();
+        assert_eq!((lv.e2e_us.p50, lv.e2e_us.max), (80.0, 900.0));
+        assert_eq!(lv.hops.keys().collect::<Vec<_>>(), ["udp"]);
+        assert_eq!(lv.length_m, [0.0, 0.75]);
+        // 200 ms later without beats: silent.
+        let s = m.snapshot("g", 1_700_000_000);
+        assert_eq!(s.services[1].state, "silent");
+    }
+}

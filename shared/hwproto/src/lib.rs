@@ -1,0 +1,595 @@
+//! The UDP frame protocol between the hardware bridge (onboard computer) and the walker's
+//! motor/sensor controllers: setpoints out, encoder, load-cell and IMU readings in.
+//!
+//! # Wire format, version 1
+//!
+//! One frame per UDP datagram, little-endian, no padding:
+//!
+//! | offset | size | field | |
+//! |---|---|---|---|
+//! | 0 | 4 | magic | `b"MSHW"` |
+//! | 4 | 1 | version | [`VERSION`] |
+//! | 5 | 1 | kind | [`Kind`]: 1 sensor, 2 setpoint, 3 hello |
+//! | 6 | 1 | n_legs | 1 to [`MAX_LEGS`] |
+//! | 7 | 1 | flags | per kind, see [`flags`] |
+//! | 8 | 4 | seq | the sender's frame counter, +1 per frame of this kind (gaps are losses) |
+//! | 12 | 2 | payload_len | bytes after the header, before the checksum |
+//! | 14 | 2 | reserved | 0 |
+//! | 16 | payload_len | payload | per kind, below |
+//! | 16 + payload_len | 4 | crc32 | IEEE CRC-32 of every byte before it |
+//!
+//! Sensor payload (controller -> bridge), 64 + 16 n bytes: `tick` u64 (the controller's tick
+//! count), `sample_ns` u64 (the controller's clock when it sampled; informational, its clock
+//! need not be the bridge's), `answered_tick` u64 (tick of the last setpoint frame the
+//! controller applied, [`NONE`] if none), `answer_e2e_ns` u64 (the controller's own measure
+//! of that tick: due -> its setpoints received), `answer_tx_ns` u64 (that tick: due -> its
+//! sensor frame sent), `pitch_rad` f64, `roll_rad` f64, `contact_mask` u32 (bit i: foot i in
+//! contact), reserved u32, then per leg `length_m` f64 and `normal_force_n` f64.
+//!
+//! Setpoint payload (bridge -> controller), 16 + 8 n bytes: `tick` u64 (the sensor tick these
+//! setpoints answer), `residence_ns` u64 (bridge: that sensor frame received -> this frame
+//! sent), then per leg `length_m` f64.
+//!
+//! Hello payload (bridge -> controller), 8 bytes: `session` u64 (changes when the bridge
+//! restarts). The bridge says hello while it hears no sensor frames; the controller sends its
+//! frames to the address the last hello or setpoint frame came from.
+//!
+//! # Rules
+//!
+//! - A frame whose magic, version, kind, length or checksum is wrong is dropped and counted;
+//!   nothing in it is used.
+//! - The controller moves only on a setpoint frame for its latest tick or the one before;
+//!   with `flags::MOVE` clear, or when no fresh frame came, it holds its current lengths.
+//! - The round trip on the wire for a tick is `answer_e2e_ns - answer_tx_ns - residence_ns`:
+//!   every term is measured on one clock, so the controller's and the bridge's clocks need
+//!   not agree.
+#![warn(missing_docs)]
+
+/// Protocol version.
+pub const VERSION: u8 = 1;
+/// First bytes of every frame.
+pub const MAGIC: [u8; 4] = *b"MSHW";
+/// Most legs a frame carries.
+pub const MAX_LEGS: usize = 16;
+/// Header size, bytes.
+pub const HEADER: usize = 16;
+/// Largest frame, bytes (a sensor frame of [`MAX_LEGS`] legs).
+pub const MAX_FRAME: usize = HEADER + 64 + 16 * MAX_LEGS + 4;
+/// "None" for tick fields.
+pub const NONE: u64 = u64::MAX;
+
+/// Frame kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// Controller -> bridge readings.
+    Sensor = 1,
+    /// Bridge -> controller setpoints.
+    Setpoint = 2,
+    /// Bridge -> controller: here I am.
+    Hello = 3,
+}
+
+/// Flag bits, by kind.
+pub mod flags {
+    /// Sensor: the controller held (no fresh setpoints) this tick.
+    pub const HELD: u8 = 1;
+    /// Sensor: the controller is in safe hold (no fresh setpoints for two ticks or more).
+    pub const SAFE_HOLD: u8 = 2;
+    /// Setpoint: move to these lengths (clear: hold the current lengths).
+    pub const MOVE: u8 = 1;
+}
+
+/// Controller -> bridge readings of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorFrame {
+    /// Frame counter.
+    pub seq: u32,
+    /// [`flags`] bits.
+    pub flags: u8,
+    /// Legs in use.
+    pub n_legs: u8,
+    /// The controller's tick count.
+    pub tick: u64,
+    /// The controller's clock at sampling, ns.
+    pub sample_ns: u64,
+    /// Tick of the last setpoints applied ([`NONE`]: none).
+    pub answered_tick: u64,
+    /// That tick: due -> its setpoints received, on the controller's clock, ns.
+    pub answer_e2e_ns: u64,
+    /// That tick: due -> its sensor frame sent, ns.
+    pub answer_tx_ns: u64,
+    /// IMU pitch, rad.
+    pub pitch_rad: f64,
+    /// IMU roll, rad.
+    pub roll_rad: f64,
+    /// Bit i: foot i in contact.
+    pub contact_mask: u32,
+    /// Encoder leg lengths, m.
+    pub length_m: [f64; MAX_LEGS],
+    /// Load-cell normal forces, N.
+    pub normal_force_n: [f64; MAX_LEGS],
+}
+
+/// Bridge -> controller setpoints for one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SetpointFrame {
+    /// Frame counter.
+    pub seq: u32,
+    /// [`flags`] bits.
+    pub flags: u8,
+    /// Legs in use.
+    pub n_legs: u8,
+    /// The sensor tick answered.
+    pub tick: u64,
+    /// Bridge: that sensor frame received -> this frame sent, ns.
+    pub residence_ns: u64,
+    /// Setpoints, m.
+    pub length_m: [f64; MAX_LEGS],
+}
+
+/// Bridge -> controller greeting.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HelloFrame {
+    /// Frame counter.
+    pub seq: u32,
+    /// Legs the bridge expects.
+    pub n_legs: u8,
+    /// Changes when the bridge restarts.
+    pub session: u64,
+}
+
+/// A decoded frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Frame {
+    /// Readings.
+    Sensor(SensorFrame),
+    /// Setpoints.
+    Setpoint(SetpointFrame),
+    /// Greeting.
+    Hello(HelloFrame),
+}
+
+/// Why a datagram was not a valid frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum DecodeError {
+    /// Shorter than its header, or than its header says.
+    #[error("frame of {len} bytes is truncated (needs {need})")]
+    Truncated {
+        /// Bytes received.
+        len: usize,
+        /// Bytes needed.
+        need: usize,
+    },
+    /// Not a minslip frame.
+    #[error("bad magic {got:02x?}")]
+    BadMagic {
+        /// The first four bytes.
+        got: [u8; 4],
+    },
+    /// Another protocol version.
+    #[error("protocol version {got} (this side speaks {VERSION})")]
+    BadVersion {
+        /// Version in the frame.
+        got: u8,
+    },
+    /// Unknown kind.
+    #[error("unknown frame kind {got}")]
+    BadKind {
+        /// Kind in the frame.
+        got: u8,
+    },
+    /// Leg count outside 1..=MAX_LEGS.
+    #[error("{got} legs (1 to {MAX_LEGS} allowed)")]
+    BadLegs {
+        /// Leg count in the frame.
+        got: u8,
+    },
+    /// The payload length does not fit the kind and leg count.
+    #[error("payload of {got} bytes, expected {want}")]
+    BadLength {
+        /// Payload length in the header (or received).
+        got: usize,
+        /// What kind and leg count require.
+        want: usize,
+    },
+    /// Checksum mismatch.
+    #[error("checksum {got:08x}, computed {want:08x}")]
+    BadChecksum {
+        /// In the frame.
+        got: u32,
+        /// Computed.
+        want: u32,
+    },
+}
+
+impl DecodeError {
+    /// Short name, for counters.
+    pub fn name(&self) -> &'static str {
+        match self {
+            DecodeError::Truncated { .. } => "truncated",
+            DecodeError::BadMagic { .. } => "bad_magic",
+            DecodeError::BadVersion { .. } => "bad_version",
+            DecodeError::BadKind { .. } => "bad_kind",
+            DecodeError::BadLegs { .. } => "bad_legs",
+            DecodeError::BadLength { .. } => "bad_length",
+            DecodeError::BadChecksum { .. } => "bad_checksum",
+        }
+    }
+}
+
+/// Payload length of a frame of `kind` with `n` legs.
+pub fn payload_len(kind: Kind, n: usize) -> usize {
+    match kind {
+        Kind::Sensor => 64 + 16 * n,
+        Kind::Setpoint => 16 + 8 * n,
+        Kind::Hello => 8,
+    }
+}
+
+struct Writer<'a> {
+    buf: &'a mut [u8; MAX_FRAME],
+    at: usize,
+}
+
+impl Writer<'_> {
+    fn put(&mut self, b: &[u8]) {
+        self.buf[self.at..self.at + b.len()].copy_from_slice(b);
+        self.at += b.len();
+    }
+    fn u64(&mut self, v: u64) {
+        self.put(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.put(&v.to_le_bytes());
+    }
+}
+
+fn encode_with(
+    buf: &mut [u8; MAX_FRAME],
+    kind: Kind,
+    n_legs: u8,
+    flags: u8,
+    seq: u32,
+    body: impl FnOnce(&mut Writer<'_>),
+) -> usize {
+    let n = (n_legs as usize).min(MAX_LEGS);
+    let len = payload_len(kind, n);
+    let mut w = Writer { buf, at: 0 };
+    w.put(&MAGIC);
+    w.put(&[VERSION, kind as u8, n as u8, flags]);
+    w.put(&seq.to_le_bytes());
+    w.put(&(len as u16).to_le_bytes());
+    w.put(&[0, 0]);
+    body(&mut w);
+    debug_assert_eq!(w.at, HEADER + len);
+    let crc = crc32fast::hash(&w.buf[..w.at]);
+    w.put(&crc.to_le_bytes());
+    w.at
+}
+
+impl SensorFrame {
+    /// Writes the frame into `buf`; returns its length.
+    pub fn encode(&self, buf: &mut [u8; MAX_FRAME]) -> usize {
+        let n = (self.n_legs as usize).min(MAX_LEGS);
+        encode_with(buf, Kind::Sensor, self.n_legs, self.flags, self.seq, |w| {
+            w.u64(self.tick);
+            w.u64(self.sample_ns);
+            w.u64(self.answered_tick);
+            w.u64(self.answer_e2e_ns);
+            w.u64(self.answer_tx_ns);
+            w.f64(self.pitch_rad);
+            w.f64(self.roll_rad);
+            w.put(&self.contact_mask.to_le_bytes());
+            w.put(&[0; 4]);
+            for i in 0..n {
+                w.f64(self.length_m[i]);
+                w.f64(self.normal_force_n[i]);
+            }
+        })
+    }
+}
+
+impl SetpointFrame {
+    /// Writes the frame into `buf`; returns its length.
+    pub fn encode(&self, buf: &mut [u8; MAX_FRAME]) -> usize {
+        let n = (self.n_legs as usize).min(MAX_LEGS);
+        encode_with(
+            buf,
+            Kind::Setpoint,
+            self.n_legs,
+            self.flags,
+            self.seq,
+            |w| {
+                w.u64(self.tick);
+                w.u64(self.residence_ns);
+                for i in 0..n {
+                    w.f64(self.length_m[i]);
+                }
+            },
+        )
+    }
+}
+
+impl HelloFrame {
+    /// Writes the frame into `buf`; returns its length.
+    pub fn encode(&self, buf: &mut [u8; MAX_FRAME]) -> usize {
+        encode_with(buf, Kind::Hello, self.n_legs, 0, self.seq, |w| {
+            w.u64(self.session)
+        })
+    }
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+
+impl Reader<'_> {
+    fn take<const N: usize>(&mut self) -> [u8; N] {
+        let mut a = [0; N];
+        a.copy_from_slice(&self.b[self.at..self.at + N]);
+        self.at += N;
+        a
+    }
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take())
+    }
+    fn f64(&mut self) -> f64 {
+        f64::from_le_bytes(self.take())
+    }
+}
+
+/// Decodes one datagram. Never panics, whatever the bytes.
+pub fn decode(b: &[u8]) -> Result<Frame, DecodeError> {
+    if b.len() < HEADER + 4 {
+        return Err(DecodeError::Truncated {
+            len: b.len(),
+            need: HEADER + 4,
+        });
+    }
+    let magic = [b[0], b[1], b[2], b[3]];
+    if magic != MAGIC {
+        return Err(DecodeError::BadMagic { got: magic });
+    }
+    if b[4] != VERSION {
+        return Err(DecodeError::BadVersion { got: b[4] });
+    }
+    let kind = match b[5] {
+        1 => Kind::Sensor,
+        2 => Kind::Setpoint,
+        3 => Kind::Hello,
+        k => return Err(DecodeError::BadKind { got: k }),
+    };
+    let n_legs = b[6];
+    let n = n_legs as usize;
+    if n == 0 || n > MAX_LEGS {
+        return Err(DecodeError::BadLegs { got: n_legs });
+    }
+    let flags = b[7];
+    let seq = u32::from_le_bytes([b[8], b[9], b[10], b[11]]);
+    let len = u16::from_le_bytes([b[12], b[13]]) as usize;
+    let want = payload_len(kind, n);
+    if len != want {
+        return Err(DecodeError::BadLength { got: len, want });
+    }
+    if b.len() != HEADER + len + 4 {
+        if b.len() < HEADER + len + 4 {
+            return Err(DecodeError::Truncated {
+                len: b.len(),
+                need: HEADER + len + 4,
+            });
+        }
+        return Err(DecodeError::BadLength {
+            got: b.len() - HEADER - 4,
+            want,
+        });
+    }
+    let end = HEADER + len;
+    let got = u32::from_le_bytes([b[end], b[end + 1], b[end + 2], b[end + 3]]);
+    let crc = crc32fast::hash(&b[..end]);
+    if got != crc {
+        return Err(DecodeError::BadChecksum { got, want: crc });
+    }
+    let mut r = Reader { b, at: HEADER };
+    Ok(match kind {
+        Kind::Sensor => {
+            let mut f = SensorFrame {
+                seq,
+                flags,
+                n_legs,
+                tick: r.u64(),
+                sample_ns: r.u64(),
+                answered_tick: r.u64(),
+                answer_e2e_ns: r.u64(),
+                answer_tx_ns: r.u64(),
+                pitch_rad: r.f64(),
+                roll_rad: r.f64(),
+                contact_mask: u32::from_le_bytes(r.take()),
+                ..SensorFrame::default()
+            };
+            let _reserved: [u8; 4] = r.take();
+            for i in 0..n {
+                f.length_m[i] = r.f64();
+                f.normal_force_n[i] = r.f64();
+            }
+            Frame::Sensor(f)
+        }
+        Kind::Setpoint => {
+            let mut f = SetpointFrame {
+                seq,
+                flags,
+                n_legs,
+                tick: r.u64(),
+                residence_ns: r.u64(),
+                ..SetpointFrame::default()
+            };
+            for i in 0..n {
+                f.length_m[i] = r.f64();
+            }
+            Frame::Setpoint(f)
+        }
+        Kind::Hello => Frame::Hello(HelloFrame {
+            seq,
+            n_legs,
+            session: r.u64(),
+        }),
+    })
+}
+
+/// Counts frames lost between consecutive sequence numbers (wrapping at 2^32).
+pub fn lost_between(last: u32, next: u32) -> u32 {
+    next.wrapping_sub(last).wrapping_sub(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn sensor() -> SensorFrame {
+        let mut f = SensorFrame {
+            seq: 7,
+            flags: flags::HELD,
+            n_legs: 3,
+            tick: 1234,
+            sample_ns: 99,
+            answered_tick: 1233,
+            answer_e2e_ns: 81_000,
+            answer_tx_ns: 12_000,
+            pitch_rad: 0.01,
+            roll_rad: -0.02,
+            contact_mask: 0b101,
+            ..SensorFrame::default()
+        };
+        f.length_m[..3].copy_from_slice(&[0.5, 0.6, 0.7]);
+        f.normal_force_n[..3].copy_from_slice(&[100.0, 0.0, 250.5]);
+        f
+    }
+
+    #[test]
+    fn frames_round_trip() {
+        let mut buf = [0; MAX_FRAME];
+        let s = sensor();
+        let n = s.encode(&mut buf);
+        assert_eq!(n, HEADER + 64 + 48 + 4);
+        assert_eq!(decode(&buf[..n]), Ok(Frame::Sensor(s)));
+        let mut sp = SetpointFrame {
+            seq: u32::MAX,
+            flags: flags::MOVE,
+            n_legs: 16,
+            tick: 5,
+            residence_ns: 40_000,
+            ..SetpointFrame::default()
+        };
+        sp.length_m[15] = 1.25;
+        let n = sp.encode(&mut buf);
+        assert_eq!(n, HEADER + 16 + 128 + 4);
+        assert_eq!(decode(&buf[..n]), Ok(Frame::Setpoint(sp)));
+        let h = HelloFrame {
+            seq: 1,
+            n_legs: 8,
+            session: 42,
+        };
+        let n = h.encode(&mut buf);
+        assert_eq!(decode(&buf[..n]), Ok(Frame::Hello(h)));
+    }
+
+    /// Corrupts a valid sensor frame with `f` and checks the error `decode` gives.
+    fn check(f: impl Fn(&mut Vec<u8>), want: DecodeError) {
+        let mut buf = [0; MAX_FRAME];
+        let n = sensor().encode(&mut buf);
+        let mut b = buf[..n].to_vec();
+        f(&mut b);
+        assert_eq!(decode(&b), Err(want), "{b:02x?}");
+    }
+
+    fn fix_crc(b: &mut [u8]) {
+        let end = b.len() - 4;
+        let crc = crc32fast::hash(&b[..end]);
+        b[end..].copy_from_slice(&crc.to_le_bytes());
+    }
+
+    #[test]
+    fn bad_frames_are_refused_with_their_reason() {
+        let n = HEADER + 64 + 48 + 4;
+        check(
+            |b| b.truncate(10),
+            DecodeError::Truncated { len: 10, need: 20 },
+        );
+        check(|b| b[0] = b'X', DecodeError::BadMagic { got: *b"XSHW" });
+        check(|b| b[4] = 2, DecodeError::BadVersion { got: 2 });
+        check(|b| b[5] = 9, DecodeError::BadKind { got: 9 });
+        check(|b| b[6] = 0, DecodeError::BadLegs { got: 0 });
+        check(|b| b[6] = 17, DecodeError::BadLegs { got: 17 });
+        check(
+            |b| b[6] = 2,
+            DecodeError::BadLength {
+                got: 64 + 48,
+                want: 64 + 32,
+            },
+        );
+        check(
+            |b| b.truncate(n - 1),
+            DecodeError::Truncated {
+                len: n - 1,
+                need: n,
+            },
+        );
+        check(
+            |b| b.push(0),
+            DecodeError::BadLength {
+                got: 64 + 48 + 1,
+                want: 64 + 48,
+            },
+        );
+        // One flipped bit in the payload: the checksum catches it.
+        let mut buf = [0; MAX_FRAME];
+        sensor().encode(&mut buf);
+        let want = u32::from_le_bytes([buf[n - 4], buf[n - 3], buf[n - 2], buf[n - 1]]);
+        let mut b = buf[..n].to_vec();
+        b[40] ^= 0x10;
+        let got = crc32fast::hash(&b[..n - 4]);
+        assert_eq!(
+            decode(&b),
+            Err(DecodeError::BadChecksum {
+                got: want,
+                want: got
+            })
+        );
+        // With its checksum fixed, a corrupted frame decodes (to other values): the
+        // checksum is what guards the payload.
+        fix_crc(&mut b);
+        assert!(decode(&b).is_ok());
+    }
+
+    #[test]
+    fn sequence_losses_wrap() {
+        assert_eq!(lost_between(4, 5), 0);
+        assert_eq!(lost_between(4, 8), 3);
+        assert_eq!(lost_between(u32::MAX, 0), 0);
+        assert_eq!(lost_between(u32::MAX - 1, 1), 2);
+    }
+
+    proptest! {
+        #[test]
+        fn decode_never_panics(b in proptest::collection::vec(any::<u8>(), 0..400)) {
+            let _ = decode(&b);
+        }
+
+        #[test]
+        fn any_sensor_frame_round_trips(
+            n in 1u8..=16,
+            tick in any::<u64>(),
+            seq in any::<u32>(),
+            v in proptest::collection::vec(-1e6f64..1e6, 32),
+        ) {
+            let mut f = SensorFrame { seq, n_legs: n, tick, ..SensorFrame::default() };
+            let k = n as usize;
+            f.length_m[..k].copy_from_slice(&v[..k]);
+            f.normal_force_n[..k].copy_from_slice(&v[16..16 + k]);
+            let mut buf = [0; MAX_FRAME];
+            let len = f.encode(&mut buf);
+            prop_assert_eq!(decode(&buf[..len]), Ok(Frame::Sensor(f)));
+        }
+    }
+}

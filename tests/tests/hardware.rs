@@ -1,0 +1,209 @@
+//! The loop closed through the hardware bridge and `minslip emulate-hardware` over UDP on
+//! loopback (issue 8): the same leveling result as the emulator run, the UDP hop in the
+//! latency report, and the safe-hold rules when the bridge dies.
+
+use anyhow::{Context, Result, ensure};
+use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::os::unix::process::CommandExt;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+const DANTE: &str = include_str!("../../rigs/dante.toml");
+
+/// The emulated controllers, listening on a free loopback port.
+struct Controllers {
+    child: Child,
+    addr: String,
+}
+
+impl Controllers {
+    fn start(dir: &Path) -> Result<Self> {
+        let mut child = Command::new(minslip()?)
+            .args([
+                "emulate-hardware",
+                "--rig",
+                "dante",
+                "--listen",
+                "127.0.0.1:0",
+            ])
+            .arg("--report")
+            .arg(dir.join("controllers.json"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn()?;
+        let mut line = String::new();
+        BufReader::new(child.stderr.take().context("stderr")?).read_line(&mut line)?;
+        let addr = line
+            .trim()
+            .strip_prefix("minslip emulate-hardware: listening on ")
+            .with_context(|| format!("emulate-hardware said {line:?}"))?
+            .to_string();
+        Ok(Self { child, addr })
+    }
+
+    /// SIGTERM, then its report.
+    fn stop(mut self, dir: &Path) -> Result<Value> {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let st = self.child.wait()?;
+        ensure!(st.success(), "emulate-hardware exited with {st}");
+        json(&dir.join("controllers.json"))
+    }
+}
+
+impl Drop for Controllers {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn scenario(dir: &Path, extra: &str) -> Result<std::path::PathBuf> {
+    let p = dir.join("s.scenario.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "name = \"hw\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n\
+             [[commands]]\nat_s = 3.0\npitch_deg = 2.0\nroll_deg = -1.0\n{extra}"
+        ),
+    )?;
+    Ok(p)
+}
+
+fn run(dir: &Path, rig: &str, scn: &Path, secs: f64, name: &str) -> Result<Value> {
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["run", "--rig", rig, "--duration-s", &secs.to_string()])
+            .arg("--scenario")
+            .arg(scn)
+            .arg("--report-dir")
+            .arg(dir.join(name)),
+        Duration::from_secs(120),
+    )?;
+    ensure!(
+        out.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&dir.join(name).join("report.json"))?;
+    let prefix = r["prefix"].as_str().context("prefix")?;
+    ensure!(shm_left(prefix).is_empty(), "{name}: shared memory left");
+    Ok(r)
+}
+
+fn hardware_rig(dir: &Path, controller: &str) -> Result<String> {
+    let p = dir.join("hw.toml");
+    std::fs::write(
+        &p,
+        format!("{DANTE}\n[hardware]\nbackend = \"hardware\"\ncontroller = \"{controller}\"\n"),
+    )?;
+    Ok(p.display().to_string())
+}
+
+#[test]
+fn the_loop_closes_through_the_hardware_bridge_over_udp() -> Result<()> {
+    let dir = scratch("hw-loop")?;
+    let scn = scenario(&dir, "")?;
+    let ctl = Controllers::start(&dir)?;
+    let rig = hardware_rig(&dir, &ctl.addr)?;
+    let hw = run(&dir, &rig, &scn, 6.0, "hw")?;
+    let c = ctl.stop(&dir)?;
+    let emu = run(&dir, "dante", &scn, 6.0, "emu")?;
+
+    // The same leveling result: the walker behind UDP ends where the emulator run ends.
+    let (p, r) = (num(&c, "/final_pitch_deg")?, num(&c, "/final_roll_deg")?);
+    let (pe, re) = (
+        num(&emu, "/final_pitch_deg")?,
+        num(&emu, "/final_roll_deg")?,
+    );
+    ensure!(
+        (p - 2.0).hypot(r + 1.0) < 0.25,
+        "hardware run ended at pitch {p}, roll {r}"
+    );
+    ensure!(
+        (p - pe).abs() < 0.05 && (r - re).abs() < 0.05,
+        "hardware ({p}, {r}) vs emulator ({pe}, {re})"
+    );
+    // The bridge's IMU reading of the end agrees with the controllers' own state.
+    let (pb, rb) = (num(&hw, "/final_pitch_deg")?, num(&hw, "/final_roll_deg")?);
+    ensure!(
+        (pb - p).abs() < 0.05 && (rb - r).abs() < 0.05,
+        "bridge read ({pb}, {rb})"
+    );
+    for i in 0..8 {
+        let l = num(&c, &format!("/feet/{i}/length_m"))?;
+        ensure!((0.3..2.0).contains(&l), "leg {i} ended at {l} m");
+    }
+    // The UDP hop is in the report, beside the five iceoryx2 hops and the controllers' e2e.
+    let udp = num(&hw, "/hops/udp/count")?;
+    let e2e = num(&hw, "/e2e_us/count")?;
+    let ticks = num(&hw, "/ticks")?;
+    ensure!(ticks > 3000.0, "{ticks} frames");
+    ensure!(
+        udp > 0.9 * e2e && e2e > 0.9 * num(&hw, "/on_time")?,
+        "udp {udp}, e2e {e2e}"
+    );
+    ensure!(num(&hw, "/on_time")? + num(&hw, "/deadline_misses")? == ticks);
+    ensure!(num(&hw, "/counters/hardware-bridge/refused")? == 0.0);
+    ensure!(num(&hw, "/counters/hardware-bridge/lost_samples")? == 0.0);
+    // The controllers kept the emulator's rules: every tick accounted, no motion on stale data.
+    ensure!(
+        num(&c, "/counters/on_time")? + num(&c, "/counters/deadline_misses")?
+            == num(&c, "/counters/ticks")?
+    );
+    ensure!(num(&c, "/counters/moved_on_stale")? == 0.0);
+    ensure!(num(&c, "/counters/refused_bad_checksum")? == 0.0);
+    Ok(())
+}
+
+#[test]
+fn when_the_bridge_dies_the_controllers_hold_and_the_loop_resumes() -> Result<()> {
+    let dir = scratch("hw-kill")?;
+    let scn = scenario(
+        &dir,
+        "[[faults]]\nat_s = 3.5\nkind = \"kill\"\nservice = \"hardware-bridge\"\n",
+    )?;
+    let ctl = Controllers::start(&dir)?;
+    let rig = hardware_rig(&dir, &ctl.addr)?;
+    let hw = run(&dir, &rig, &scn, 7.0, "hw")?;
+    let c = ctl.stop(&dir)?;
+    let events = hw["supervision"]["events"].as_array().context("events")?;
+    let restarted = events
+        .iter()
+        .filter(|e| e["service"] == "hardware-bridge" && e["event"] == "restarted")
+        .count();
+    ensure!(restarted == 1, "{}", hw["supervision"]);
+    // With the bridge gone mid-maneuver the controllers held: safe hold, and no leg moved on
+    // stale data.
+    ensure!(num(&c, "/counters/safe_hold_ticks")? > 0.0, "{c}");
+    ensure!(num(&c, "/counters/moved_on_stale")? == 0.0);
+    // The restarted bridge said hello again and the maneuver finished.
+    ensure!(num(&c, "/counters/hellos")? >= 2.0);
+    let (p, r) = (num(&c, "/final_pitch_deg")?, num(&c, "/final_roll_deg")?);
+    ensure!(
+        (p - 2.0).hypot(r + 1.0) < 0.25,
+        "ended at pitch {p}, roll {r}"
+    );
+    Ok(())
+}
+
+#[test]
+fn with_no_controllers_the_bridge_keeps_saying_hello() -> Result<()> {
+    let dir = scratch("hw-silent")?;
+    // A port nobody listens on.
+    let free = std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?;
+    let rig = hardware_rig(&dir, &free.to_string())?;
+    let scn = scenario(&dir, "")?;
+    let hw = run(&dir, &rig, &scn, 1.5, "hw")?;
+    ensure!(num(&hw, "/ticks")? == 0.0);
+    ensure!(num(&hw, "/counters/hardware-bridge/frames")? == 0.0);
+    // One hello per 100 ms while the link is down.
+    let hellos = num(&hw, "/counters/hardware-bridge/hellos")?;
+    ensure!(hellos >= 10.0, "{hellos} hellos");
+    ensure!(num(&hw, "/counters/hardware-bridge/setpoint_frames")? == 0.0);
+    Ok(())
+}
