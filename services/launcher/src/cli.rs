@@ -35,6 +35,10 @@ pub enum Command {
     Top(TopArgs),
     /// Write systemd units that run the group onboard (affinity, SCHED_FIFO, mlock, restarts).
     Install(InstallArgs),
+    /// Bridge a running group to zenoh: state out, attitude commands in (ground stations).
+    ZenohBridge(ZenohBridgeArgs),
+    /// A ground-station peer on zenoh: watch the walker, optionally command an attitude.
+    Ground(GroundArgs),
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
     #[command(hide = true)]
     Service(ServiceArgs),
@@ -234,6 +238,65 @@ pub struct InstallArgs {
     #[arg(long)]
     pub exe: Option<PathBuf>,
     /// Print what was written as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `minslip zenoh-bridge`.
+#[derive(Debug, Args, Clone)]
+pub struct ZenohBridgeArgs {
+    /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
+    #[arg(long)]
+    pub group: Option<String>,
+    /// Transport of the group: iceoryx2 or uds (default iceoryx2).
+    #[arg(long)]
+    pub transport: Option<String>,
+    /// The walker's name in the zenoh keys (`minslip/<walker>/...`).
+    #[arg(long, default_value = "walker")]
+    pub walker: String,
+    /// zenoh endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// zenoh endpoint to connect to (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Find peers by multicast scouting too.
+    #[arg(long)]
+    pub multicast: bool,
+    /// CPUs the bridge (and zenoh's threads) may run on, comma-separated; keep it off the
+    /// loop's CPU (the default rig runs the loop on CPU 1). Empty: any.
+    #[arg(long, default_value = "0")]
+    pub cpus: String,
+    /// Stop after this many seconds (default: at Ctrl-C or SIGTERM).
+    #[arg(long, allow_hyphen_values = true)]
+    pub duration_s: Option<f64>,
+}
+
+/// `minslip ground`.
+#[derive(Debug, Args, Clone)]
+pub struct GroundArgs {
+    /// The walker's name in the zenoh keys.
+    #[arg(long, default_value = "walker")]
+    pub walker: String,
+    /// zenoh endpoint to connect to (repeatable), e.g. tcp/192.168.1.20:7447.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// zenoh endpoint to listen on (repeatable).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Find peers by multicast scouting too.
+    #[arg(long)]
+    pub multicast: bool,
+    /// Command this absolute pitch, degrees (with --roll-deg).
+    #[arg(long, allow_hyphen_values = true)]
+    pub pitch_deg: Option<f64>,
+    /// Command this absolute roll, degrees (with --pitch-deg).
+    #[arg(long, allow_hyphen_values = true)]
+    pub roll_deg: Option<f64>,
+    /// How long to watch, seconds.
+    #[arg(long, default_value_t = 5.0, allow_hyphen_values = true)]
+    pub watch_s: f64,
+    /// Print the JSON report.
     #[arg(long)]
     pub json: bool,
 }

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod cli;
 pub mod compare;
 pub mod floor;
+pub mod ground;
 pub mod hardware;
 pub mod host;
 pub mod install;
@@ -39,6 +40,8 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::EmulateHardware(a)) => hardware::main(&a),
         Some(Command::Top(a)) => top::main(&a),
         Some(Command::Install(a)) => install::main(&a),
+        Some(Command::ZenohBridge(a)) => ground::bridge_main(&a),
+        Some(Command::Ground(a)) => ground::ground_main(&a),
         Some(Command::Service(a)) => host::main(&a),
     }
 }

@@ -114,8 +114,14 @@ impl Solver {
     }
 
     /// Takes the latest attitude command.
+    ///
+    /// The newest command wins: one issued before the command in force is ignored (the
+    /// launcher re-sends its last command for late joiners, which must not undo a newer
+    /// command from the ground station through the zenoh bridge).
     pub fn on_command(&mut self, c: &AttitudeCommand) {
-        self.command = *c;
+        if c.issued_ns >= self.command.issued_ns {
+            self.command = *c;
+        }
     }
 
     /// Keeps a sensor sample (by tick).
