@@ -135,7 +135,8 @@ fn a_hung_service_is_detected_within_the_timeout() -> Result<()> {
         .and_then(|d| d.split(' ').next())
         .and_then(|a| a.parse().ok())
         .with_context(|| format!("hung detail {detail:?}"))?;
-    ensure!(age_ms > timeout_s * 1e3, "{detail}");
+    // The detail rounds the age (> timeout) to whole ms.
+    ensure!(age_ms >= timeout_s * 1e3, "{detail}");
     // When: after the stop, and long before the run's end. It can come sooner than the timeout
     // after the stop (the age counts from the last heartbeat, which may predate the stop), and
     // later (this shared VM stalls the launcher for hundreds of ms at times): a bound on the
