@@ -68,6 +68,16 @@ pub struct Counters {
     pub stalled_ticks: u64,
 }
 
+impl Counters {
+    /// Samples lost in transport: setpoint sequence gaps that injected drops and timer
+    /// overruns (ticks that never had a frame) do not explain.
+    pub fn lost_samples(&self) -> u64 {
+        self.setpoint_gaps
+            .saturating_sub(self.dropped_frames)
+            .saturating_sub(self.overruns)
+    }
+}
+
 /// The loop's measurements.
 #[derive(Debug)]
 pub struct Measurements {
@@ -299,10 +309,7 @@ impl Actuators {
         out.on_time = c.on_time;
         out.deadline_misses = c.deadline_misses;
         out.held_ticks = c.held_ticks;
-        out.lost_samples = c
-            .setpoint_gaps
-            .saturating_sub(c.dropped_frames)
-            .saturating_sub(c.overruns);
+        out.lost_samples = c.lost_samples();
         let a = self.emu.attitude();
         out.pitch_rad = a.pitch_rad;
         out.roll_rad = a.roll_rad;
@@ -326,6 +333,7 @@ impl Actuators {
             ("hold_commanded", c.hold_commanded),
             ("late_setpoints", c.late_setpoints),
             ("setpoint_gaps", c.setpoint_gaps),
+            ("lost_samples", c.lost_samples()),
             ("overruns", c.overruns),
             ("dropped_frames", c.dropped_frames),
             ("physics_failures", c.physics_failures),

@@ -15,7 +15,7 @@ use minslip_messages::control::{Control, command};
 use minslip_messages::fault::Fault as FaultMsg;
 use minslip_messages::status::{Status, state};
 use minslip_rig::scenario::{FaultKind, Scenario};
-use minslip_rig::{Restart, Rig, SERVICES, Transport as TransportKind};
+use minslip_rig::{Restart, Rig, Transport as TransportKind};
 use minslip_transport::cleanup;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::iox::Iox;
@@ -540,9 +540,11 @@ pub(crate) fn spawn_service(
         .with_context(|| format!("starting service {name}"))
 }
 
-fn fault_message(k: &FaultKind) -> Option<(u32, u32, u32, f64)> {
+/// The fault message for `k`, targets named by their index in the group `services` (checked
+/// against the group when the scenario was loaded).
+fn fault_message(k: &FaultKind, services: &[&str]) -> Option<(u32, u32, u32, f64)> {
     use minslip_messages::fault::kind;
-    let idx = |s: &str| SERVICES.iter().position(|n| *n == s).unwrap_or(0) as u32;
+    let idx = |s: &str| services.iter().position(|n| *n == s).unwrap_or(0) as u32;
     match k {
         FaultKind::StallActuator { leg } => Some((kind::STALL_ACTUATOR, *leg as u32, 0, 0.0)),
         FaultKind::UnstallActuator { leg } => Some((kind::UNSTALL, *leg as u32, 0, 0.0)),
@@ -724,7 +726,7 @@ fn run_group<T: Transport>(
                 FaultKind::Kill { service } => group.signal(service, libc::SIGKILL),
                 FaultKind::Stop { service } => group.signal(service, libc::SIGSTOP),
                 k => {
-                    if let Some((kind, target, count, value)) = fault_message(k) {
+                    if let Some((kind, target, count, value)) = fault_message(k, &services) {
                         fault_id += 1;
                         fault_pub.publish(&FaultMsg {
                             fault_id,
@@ -895,14 +897,9 @@ fn build_report(
             deadline_us: rig.control_loop.deadline_us,
             deadline_misses: counter(stats, actuator, "deadline_misses"),
             held_ticks: counter(stats, actuator, "held_ticks"),
-            // The bridge counts its losses on the wire itself; the emulator's are the gaps
-            // its injected drops and timer overruns do not explain.
-            lost_samples: match emu.counters.get("lost_samples") {
-                Some(n) => *n,
-                None => counter(stats, actuator, "setpoint_gaps")
-                    .saturating_sub(counter(stats, actuator, "dropped_frames"))
-                    .saturating_sub(counter(stats, actuator, "overruns")),
-            },
+            // Each actuator side counts its own losses (the emulator's `Counters::lost_samples`,
+            // the bridge's sequence gaps on the wire).
+            lost_samples: counter(stats, actuator, "lost_samples"),
             e2e_us: h("e2e"),
             chain_us: h("chain"),
         },
