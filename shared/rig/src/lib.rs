@@ -263,9 +263,6 @@ pub const SERVICES: [&str; 5] = [
 /// The actuator side of the loop (slot 0 of [`SERVICES`]) when the walker is real.
 pub const HARDWARE_BRIDGE: &str = "hardware-bridge";
 
-/// The cross-host bridge (not part of the loop; see `services/zenoh-bridge`).
-pub const ZENOH_BRIDGE: &str = "zenoh-bridge";
-
 /// What stands at the actuator end of the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backend {
@@ -319,8 +316,6 @@ pub struct Processes {
     /// One entry per loop service, in [`SERVICES`] order; slot 0 is the actuator side
     /// (`actuator-emulator`, or `hardware-bridge` with the hardware backend).
     pub list: Vec<Process>,
-    /// The zenoh bridge's placement (priority 0: SCHED_OTHER).
-    pub zenoh_bridge: Process,
     /// Lock the services' memory (mlockall) so page faults never stall the loop.
     pub lock_memory: bool,
 }
@@ -972,14 +967,13 @@ impl Rig {
 /// Default placement: every service on CPU 1, SCHED_FIFO, the emulator (which owns the tick)
 /// highest. See ARCHITECTURE.md for the measurements behind it.
 fn default_process(name: &'static str) -> Process {
-    let (cpus, priority) = match name {
-        "actuator-emulator" | HARDWARE_BRIDGE => (vec![1], 80),
-        ZENOH_BRIDGE => (vec![0], 0),
-        _ => (vec![1], 70),
+    let priority = match name {
+        "actuator-emulator" | HARDWARE_BRIDGE => 80,
+        _ => 70,
     };
     Process {
         name,
-        cpus,
+        cpus: vec![1],
         priority,
     }
 }
@@ -1087,7 +1081,6 @@ fn processes(c: &Ctx<'_>, p: &raw::RawProcesses, backend: Backend) -> Result<Pro
     Ok(Processes {
         sched,
         list,
-        zenoh_bridge: placement(c, ZENOH_BRIDGE, p.zenoh_bridge.as_ref())?,
         lock_memory: p.lock_memory.unwrap_or(true),
     })
 }

@@ -398,8 +398,6 @@ pub(crate) struct RawProcesses {
     pub trajectory: Option<RawProcess>,
     #[serde(default, rename = "hardware-bridge")]
     pub hardware_bridge: Option<RawProcess>,
-    #[serde(default, rename = "zenoh-bridge")]
-    pub zenoh_bridge: Option<RawProcess>,
     pub lock_memory: Option<bool>,
 }
 
