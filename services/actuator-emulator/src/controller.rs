@@ -15,9 +15,8 @@ use minslip_messages::setpoints::Setpoints;
 use minslip_rig::Rig;
 use minslip_transport::Clock;
 use minslip_transport::poll::Poller;
-use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats};
+use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, drain_udp};
 use minslip_transport::timer::TickTimer;
-use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::AsRawFd;
 
@@ -72,7 +71,6 @@ pub struct Controller {
     last_sent: Option<(u64, u64, u64)>,
     /// (tick, due -> setpoints received, due -> frame sent) of the last setpoints applied.
     answer: Option<(u64, u64, u64)>,
-    frame: RawFrame,
 }
 
 impl Controller {
@@ -86,7 +84,6 @@ impl Controller {
             last_setpoint_seq: None,
             last_sent: None,
             answer: None,
-            frame: RawFrame::default(),
         })
     }
 
@@ -165,14 +162,13 @@ impl Controller {
         clock: &impl Clock,
         buf: &mut [u8; hw::MAX_FRAME],
     ) -> usize {
-        let mut raw = self.frame;
+        let mut raw = RawFrame::default();
         if !self
             .act
             .on_tick(k, due_ns, now_ns, expirations, clock, &mut raw)
         {
             return 0;
         }
-        self.frame = raw;
         let mut f = SensorFrame {
             seq: self.seq,
             flags: if raw.held != 0 { flags::HELD } else { 0 },
@@ -261,34 +257,23 @@ pub fn serve<C: Clock>(
             })
             .map_err(os("epoll wait"))?;
         if net {
-            loop {
-                match sock.recv_from(&mut rx) {
-                    Ok((len, from)) => {
-                        if c.on_datagram(&rx[..len], clock.now_ns(), timer.as_ref()) {
-                            peer = Some(from);
-                            if timer.is_none() {
-                                // The bridge is here: start ticking one period from now.
-                                let tt = TickTimer::from_index(clock.now_ns(), period, 1)
-                                    .map_err(os("timerfd"))?;
-                                poller
-                                    .add(tt.raw_fd(), TIMER)
-                                    .map_err(os("epoll add timer"))?;
-                                timer = Some(tt);
-                                k = 1;
-                            }
-                        }
-                    }
-                    Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                    // A previous send's ICMP "port unreachable" surfaces here: no peer yet.
-                    Err(e) if e.kind() == ErrorKind::ConnectionRefused => continue,
-                    Err(e) => {
-                        return Err(ServiceError::Os {
-                            what: "udp recv",
-                            source: e,
-                        });
-                    }
+            drain_udp(&sock, &mut rx, |d, from| {
+                if !c.on_datagram(d, clock.now_ns(), timer.as_ref()) {
+                    return Ok(());
                 }
-            }
+                peer = Some(from);
+                if timer.is_none() {
+                    // The bridge is here: start ticking one period from now.
+                    let tt =
+                        TickTimer::from_index(clock.now_ns(), period, 1).map_err(os("timerfd"))?;
+                    poller
+                        .add(tt.raw_fd(), TIMER)
+                        .map_err(os("epoll add timer"))?;
+                    timer = Some(tt);
+                    k = 1;
+                }
+                Ok(())
+            })?;
         }
         if tick && let Some(tt) = &timer {
             let exp = tt.wait().map_err(os("timerfd read"))?;

@@ -24,7 +24,7 @@ use minslip_rig::Rig;
 use minslip_transport::poll::Poller;
 use minslip_transport::service::{
     HEARTBEAT_NS, Heartbeat, Injector, LoopWindow, ServiceCtx, ServiceError, ServiceStats,
-    new_histogram,
+    new_histogram, new_histograms,
 };
 use minslip_transport::timer::TickTimer;
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
@@ -99,13 +99,7 @@ impl Measurements {
         Ok(Self {
             e2e: new_histogram()?,
             chain: new_histogram()?,
-            hops: [
-                new_histogram()?,
-                new_histogram()?,
-                new_histogram()?,
-                new_histogram()?,
-                new_histogram()?,
-            ],
+            hops: new_histograms()?,
             jitter: new_histogram()?,
             physics: new_histogram()?,
         })

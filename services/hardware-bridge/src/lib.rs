@@ -26,10 +26,10 @@ use minslip_messages::status::state;
 use minslip_rig::Rig;
 use minslip_transport::poll::Poller;
 use minslip_transport::service::{
-    HEARTBEAT_NS, Heartbeat, LoopWindow, ServiceCtx, ServiceError, ServiceStats, new_histogram,
+    HEARTBEAT_NS, Heartbeat, LoopWindow, ServiceCtx, ServiceError, ServiceStats, WAIT, drain_udp,
+    new_histogram, new_histograms,
 };
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
-use std::io::ErrorKind;
 use std::net::UdpSocket;
 use std::os::fd::AsRawFd;
 
@@ -143,13 +143,7 @@ impl Bridge {
             measurements: Measurements {
                 e2e: new_histogram()?,
                 chain: new_histogram()?,
-                hops: [
-                    new_histogram()?,
-                    new_histogram()?,
-                    new_histogram()?,
-                    new_histogram()?,
-                    new_histogram()?,
-                ],
+                hops: new_histograms()?,
                 udp: new_histogram()?,
                 jitter: new_histogram()?,
             },
@@ -406,34 +400,22 @@ pub fn run<T: Transport, C: Clock>(
     while !ctx.stopping() {
         let (mut net, mut sp) = (false, false);
         poller
-            .wait(1, |tok| match tok {
+            .wait(WAIT.as_millis() as i32, |tok| match tok {
                 SOCKET => net = true,
                 _ => sp = true,
             })
             .map_err(os("epoll wait"))?;
         if net {
-            loop {
-                match sock.recv_from(&mut rx) {
-                    Ok((len, _)) => {
-                        if b.on_datagram(&rx[..len], clock.now_ns(), &mut frame) {
-                            last_tick = frame.seq;
-                            frames.publish_with(|f| {
-                                *f = frame;
-                                f.stamps.emulator_pub_ns = clock.now_ns();
-                            })?;
-                        }
-                    }
-                    Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                    // An ICMP "port unreachable" for an earlier hello: nobody listening yet.
-                    Err(e) if e.kind() == ErrorKind::ConnectionRefused => continue,
-                    Err(e) => {
-                        return Err(ServiceError::Os {
-                            what: "udp recv",
-                            source: e,
-                        });
-                    }
+            drain_udp(&sock, &mut rx, |d, _| {
+                if b.on_datagram(d, clock.now_ns(), &mut frame) {
+                    last_tick = frame.seq;
+                    frames.publish_with(|f| {
+                        *f = frame;
+                        f.stamps.emulator_pub_ns = clock.now_ns();
+                    })?;
                 }
-            }
+                Ok(())
+            })?;
         }
         if sp {
             setpoints.drain_notifications()?;

@@ -148,7 +148,7 @@ pub fn main(a: &EmulateHardwareArgs) -> Result<u8> {
             c("frames_sent"),
             c("setpoint_frames"),
             c("setpoint_frames_lost"),
-            crate::hardware::refused(&r.counters)
+            refused(&r.counters)
         )?;
         writeln!(
             out,

@@ -75,6 +75,40 @@ pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>, lock_memory: 
     p
 }
 
+/// `N` empty latency histograms (start-up only: they allocate).
+pub fn new_histograms<const N: usize>() -> Result<[Histogram<u64>; N], ServiceError> {
+    let v = (0..N)
+        .map(|_| new_histogram())
+        .collect::<Result<Vec<_>, _>>()?;
+    v.try_into()
+        .map_err(|_| ServiceError::Setup("histogram array".into()))
+}
+
+/// Reads every datagram waiting on the non-blocking `sock` into `buf` and hands each to `f`
+/// with its sender, until none is left (the socket's descriptor is level-triggered in the
+/// caller's epoll). An ICMP "port unreachable" left by an earlier send to a peer that is not
+/// listening yet is skipped.
+pub fn drain_udp(
+    sock: &std::net::UdpSocket,
+    buf: &mut [u8],
+    mut f: impl FnMut(&[u8], std::net::SocketAddr) -> Result<(), ServiceError>,
+) -> Result<(), ServiceError> {
+    use std::io::ErrorKind;
+    loop {
+        match sock.recv_from(buf) {
+            Ok((len, from)) => f(&buf[..len], from)?,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
+            Err(e) if e.kind() == ErrorKind::ConnectionRefused => {}
+            Err(e) => {
+                return Err(ServiceError::Os {
+                    what: "udp recv",
+                    source: e,
+                });
+            }
+        }
+    }
+}
+
 /// The loop's latency over the current window, for [`LoopStatus`] (histograms reset, not
 /// reallocated, every window).
 #[derive(Debug)]
@@ -91,14 +125,7 @@ impl LoopWindow {
     pub fn new(now_ns: u64) -> Result<Self, ServiceError> {
         Ok(Self {
             e2e: new_histogram()?,
-            hops: [
-                new_histogram()?,
-                new_histogram()?,
-                new_histogram()?,
-                new_histogram()?,
-                new_histogram()?,
-                new_histogram()?,
-            ],
+            hops: new_histograms()?,
             start_ns: now_ns,
         })
     }
