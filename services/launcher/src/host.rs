@@ -88,9 +88,12 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
     };
     let stats = match transport {
         TransportKind::Iceoryx2 => {
-            // A process of this group that died (a restart by systemd after SIGKILL) left its
-            // node behind; the launcher cleans up before it restarts one, onboard units here.
-            let _ = minslip_transport::cleanup::remove_dead_nodes(&a.prefix);
+            // Onboard (no launcher), a unit restarted by systemd after a SIGKILL cleans up what
+            // the dead process left. Under a launcher only the launcher cleans, before it
+            // restarts a service: a second clean-up racing the others' opens interrupts them.
+            if a.autostart {
+                let _ = minslip_transport::cleanup::remove_dead_nodes(&a.prefix);
+            }
             let t = Iox::<ipc::Service>::new(&format!("minslip-{}", a.name), &a.prefix)
                 .with_context(|| format!("service {}", a.name))?;
             run_service(&a.name, &t, &Monotonic, &rig, &ctx)
