@@ -49,6 +49,37 @@ fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
                 && num(c, "/e2e_us/p99")? <= num(c, "/e2e_us/max")?,
             "{name}: percentiles out of order"
         );
+        // The miss breakdown: overruns and events are parts of the misses; any miss is in an
+        // event, and an event holds at least one miss.
+        let (misses, overrun, events) = (
+            num(c, "/deadline_misses")?,
+            num(c, "/overrun_misses")?,
+            num(c, "/deadline_miss_events")?,
+        );
+        ensure!(
+            overrun <= misses && events <= misses && (misses == 0.0) == (events == 0.0),
+            "{name}: misses {misses}, overrun {overrun}, events {events}"
+        );
+        // The floor: one thread per CPU at the loop's period; per-thread figures are the
+        // totals shared out.
+        let threads = num(c, "/floor/threads")?;
+        ensure!(
+            threads == num(&r, "/cpus")?,
+            "{name}: {threads} floor threads"
+        );
+        ensure!(
+            (num(c, "/floor/period_us")? - 1e6 / num(c, "/rate_hz")?).abs() < 1e-6,
+            "{name}: floor period differs from the loop's"
+        );
+        for (total, per) in [
+            ("/floor/over_deadline", "/floor/over_deadline_per_thread"),
+            ("/floor/missed_periods", "/floor/missed_periods_per_thread"),
+        ] {
+            ensure!(
+                (num(c, total)? - num(c, per)? * threads).abs() < 1e-6,
+                "{name}: {per} is not {total} per thread"
+            );
+        }
         let hgrm = c["hgrm"].as_str().context("hgrm")?;
         ensure!(std::path::Path::new(hgrm).exists(), "{hgrm} missing");
     }

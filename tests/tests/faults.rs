@@ -218,3 +218,60 @@ fn a_stalled_actuator_is_counted_and_re_planned_around() -> Result<()> {
     );
     Ok(())
 }
+
+/// A stall of the whole machine (here: SIGSTOP of the launcher and its services together, for
+/// three heartbeat timeouts) is not blamed on the services: after it every service beats again,
+/// so none is declared hung or restarted, and the launcher reports the stall it lived through.
+#[test]
+fn a_stall_of_the_whole_group_is_not_mistaken_for_hung_services() -> Result<()> {
+    use std::os::unix::process::CommandExt;
+    use std::process::Stdio;
+    let dir = scratch("group-stall")?;
+    let mut child = Command::new(minslip()?)
+        .args(["run", "--duration-s", "4", "--no-record", "--report-dir"])
+        .arg(dir.join("report"))
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(dir.join("stderr.txt"))?)
+        .process_group(0)
+        .spawn()?;
+    let pgid = child.id() as i32;
+    let t0 = std::time::Instant::now();
+    // Well into the run (start-up takes well under a second), stop everything at once.
+    std::thread::sleep(Duration::from_millis(2000));
+    // SAFETY: signalling the process group this test created.
+    unsafe { libc::kill(-pgid, libc::SIGSTOP) };
+    std::thread::sleep(Duration::from_millis(600));
+    // SAFETY: as above.
+    unsafe { libc::kill(-pgid, libc::SIGCONT) };
+    let status = loop {
+        if let Some(s) = child.try_wait()? {
+            break s;
+        }
+        if t0.elapsed() > Duration::from_secs(120) {
+            // SAFETY: as above.
+            unsafe { libc::kill(-pgid, libc::SIGKILL) };
+            let _ = child.wait();
+            anyhow::bail!("timed out");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let stderr = std::fs::read_to_string(dir.join("stderr.txt"))?;
+    ensure!(status.success(), "{stderr}");
+    let r = json(&dir.join("report").join("report.json"))?;
+    let sv = &r["supervision"];
+    let blamed: Vec<&Value> = sv["events"]
+        .as_array()
+        .context("events")?
+        .iter()
+        .filter(|e| e["event"] == "hung" || e["event"] == "died")
+        .collect();
+    ensure!(blamed.is_empty(), "services blamed for the stall: {sv}");
+    ensure!(num(sv, "/stalls")? >= 1.0, "the stall was not seen: {sv}");
+    ensure!(
+        num(sv, "/stall_max_ms")? >= 500.0,
+        "the stall was shorter than the 600 ms stop: {sv}"
+    );
+    let prefix = r["prefix"].as_str().context("prefix")?;
+    ensure!(shm_left(prefix).is_empty(), "shared memory left");
+    Ok(())
+}

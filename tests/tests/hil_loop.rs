@@ -53,7 +53,10 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
         ensure!(std::path::Path::new(p).exists(), "{p} missing");
     }
     ensure!(
-        r["files"]["hgrm"].as_array().is_some_and(|a| a.len() == 8),
+        // e2e, chain, 5 hops, jitter; and the floor with --floor.
+        r["files"]["hgrm"]
+            .as_array()
+            .is_some_and(|a| a.len() == 8 + usize::from(r.get("floor").is_some())),
         "hgrm files"
     );
     let prefix = r["prefix"].as_str().context("prefix")?;
@@ -67,10 +70,30 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
 
 #[test]
 fn default_rig_levels_from_its_initial_tilt() -> Result<()> {
-    let r = run_group("default", &["--duration-s", "5"])?;
+    let r = run_group("default", &["--duration-s", "5", "--floor"])?;
     ensure!(r["rig"] == "dante" && r["scenario"] == "level-then-tilt");
     let err = num(&r, "/final_attitude_error_deg")?;
     ensure!(err < 0.1, "final attitude error {err} deg");
+    // `--floor`: the probe ran in the loop's window, one thread per CPU at the loop's period,
+    // and its histogram is among the files.
+    let f = &r["floor"];
+    let cpus = std::thread::available_parallelism()?.get() as f64;
+    ensure!(num(f, "/threads")? == cpus, "floor threads: {f}");
+    ensure!(num(f, "/period_us")? == 1000.0, "floor period: {f}");
+    // Every period of every probe thread is a wake-up or one it slept through (to within the
+    // periods cyclictest's threads take to start, and its whole-second run).
+    let periods = num(f, "/wakeup_us/count")? + num(f, "/missed_periods")?;
+    ensure!(
+        (periods - 5000.0 * cpus).abs() <= 100.0 * cpus,
+        "floor accounted {periods} periods of {}: {f}",
+        5000.0 * cpus
+    );
+    let hgrm = r["files"]["hgrm"].as_array().context("hgrm")?;
+    ensure!(
+        hgrm.iter()
+            .any(|h| h.as_str().is_some_and(|h| h.ends_with("floor.hgrm"))),
+        "no floor.hgrm"
+    );
     Ok(())
 }
 

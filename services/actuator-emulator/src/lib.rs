@@ -56,6 +56,9 @@ pub struct Counters {
     pub setpoint_gaps: u64,
     /// Timer periods that passed without a wake-up (overruns).
     pub overruns: u64,
+    /// Wake-ups with at least one deadline miss (a held tick or overrun periods): a stall of
+    /// N periods counts once, as a floor probe's late wake-up does.
+    pub miss_events: u64,
     /// Frames swallowed by the dropped-frame fault.
     pub dropped_frames: u64,
     /// Physics ticks that failed (the pose is kept).
@@ -249,6 +252,9 @@ impl Actuators {
         // Overrun periods are ticks too: they had no setpoints in time.
         self.counters.deadline_misses += missed;
         self.counters.held_ticks += missed;
+        if held || missed > 0 {
+            self.counters.miss_events += 1;
+        }
         let safe_hold = held && self.misses_in_row >= SAFE_HOLD_AFTER;
         let before = *self.emu.lengths();
         if self.emu.faults().stuck[..self.n].contains(&true) {
@@ -315,7 +321,7 @@ impl Actuators {
         let mut st = ServiceStats {
             service: "actuator-emulator".into(),
             pid: std::process::id(),
-            placement: ctx.placement.clone(),
+            placement: ctx.placement(),
             ..Default::default()
         };
         let c = &self.counters;
@@ -329,6 +335,7 @@ impl Actuators {
             ("setpoint_gaps", c.setpoint_gaps),
             ("lost_samples", c.lost_samples()),
             ("overruns", c.overruns),
+            ("miss_events", c.miss_events),
             ("dropped_frames", c.dropped_frames),
             ("physics_failures", c.physics_failures),
             ("safe_hold_ticks", c.safe_hold_ticks),
@@ -392,6 +399,7 @@ pub fn run<T: Transport, C: Clock>(
     poller
         .add(control.raw_fd(), CONTROL)
         .map_err(os("epoll add control"))?;
+    ctx.enter_loop();
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut timer: Option<TickTimer> = None;
@@ -548,6 +556,11 @@ mod tests {
         // An overrun: the timer fired 3 periods at once: 2 more missed ticks.
         act.on_tick(6, 7 * ms, 7 * ms + 10_000, 3, &clock, &mut frame);
         assert_eq!(act.counters.overruns, 2);
+        // Misses so far: ticks 2 and 3, then 3 at once in one late wake-up: 5 misses, 3 events.
+        assert_eq!(
+            (act.counters.deadline_misses, act.counters.miss_events),
+            (5, 3)
+        );
         assert_eq!(
             act.counters.ticks,
             act.counters.on_time + act.counters.deadline_misses

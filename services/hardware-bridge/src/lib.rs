@@ -327,7 +327,7 @@ impl Bridge {
         let mut st = ServiceStats {
             service: minslip_rig::HARDWARE_BRIDGE.into(),
             pid: std::process::id(),
-            placement: ctx.placement.clone(),
+            placement: ctx.placement(),
             ..Default::default()
         };
         let c = &self.counters;
@@ -335,6 +335,8 @@ impl Bridge {
             ("ticks", c.ticks),
             ("on_time", c.on_time),
             ("deadline_misses", c.deadline_misses),
+            // One frame per tick on the wire: every miss is its own event.
+            ("miss_events", c.deadline_misses),
             ("held_ticks", c.held_ticks),
             ("safe_hold_ticks", c.safe_hold_ticks),
             ("late_setpoints", c.late_setpoints),
@@ -391,6 +393,7 @@ pub fn run<T: Transport, C: Clock>(
     poller
         .add(setpoints.raw_fd(), SETPOINTS)
         .map_err(os("epoll add setpoints"))?;
+    ctx.enter_loop();
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut rx = [0u8; 2048];

@@ -4,8 +4,8 @@
 //! configuration and one combined plot.
 
 use crate::cli::BenchArgs;
-use crate::floor;
-use crate::report::{Percentiles, plot, write_hgrm};
+use crate::floor::FloorReport;
+use crate::report::{plot, write_hgrm};
 use crate::run::{LoopFigures, RunOptions, RunReport, run};
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
@@ -69,17 +69,6 @@ pub fn matrix(base_legs: usize) -> Vec<Config> {
     ));
     out.push(mk("iceoryx2", "one-core", "fifo", "idle", 1000.0, 16));
     out
-}
-
-/// The floor's figures in a configuration.
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct FloorReport {
-    /// "cyclictest" or "builtin".
-    pub source: &'static str,
-    /// Wake-up latency percentiles, us.
-    pub wakeup_us: Percentiles,
-    /// Wake-ups later than the loop's deadline.
-    pub over_deadline: u64,
 }
 
 /// One configuration's results.
@@ -299,7 +288,6 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
     let stop = AtomicBool::new(false);
     let mut err = std::io::stderr();
     let ncpu = rt::cpus_online();
-    let cpus: Vec<usize> = (0..ncpu).collect();
     let mut results = Vec::new();
     let mut curves = BTreeMap::new();
     for (k, c) in configs.iter().enumerate() {
@@ -323,33 +311,33 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
             duration_s,
             report_dir: run_dir.clone(),
             record: false,
+            floor: true,
         };
         let hog = (c.load == "hog").then(Hog::start);
-        let prio = (c.sched == "fifo").then_some(80);
-        let probe = floor::start(duration_s + 0.1, &cpus, prio, true)?;
+        // The run measures the floor in its own window, at the tick's scheduling.
         let r = run(&opts, &stop, false);
-        let fl = floor::finish(probe);
         if let Some(h) = hog {
             h.stop();
         }
         let r: RunReport = r.with_context(|| format!("configuration {}", c.name))?;
-        let fl = fl?;
+        let floor = r
+            .floor
+            .clone()
+            .with_context(|| format!("configuration {}: no floor measured", c.name))?;
+        let floor_p = floor.wakeup_us;
         let e2e: Histogram<u64> = ServiceStats::read(&run_dir, "actuator-emulator")?
             .histogram("e2e")
             .context("no e2e histogram")?;
         let hgrm = dir.join(format!("{}.hgrm", c.name.replace('/', "_")));
         write_hgrm(&hgrm, &e2e)?;
-        let floor_p = Percentiles::of(&fl.histogram);
-        let floor = FloorReport {
-            source: fl.source,
-            wakeup_us: floor_p,
-            over_deadline: fl.over(r.figures.deadline_us),
-        };
         if c.rate_hz == 1000.0 && c.legs == base_rig.legs() && c.load == "idle" && c.sched == "fifo"
         {
             curves.insert(format!("{}/{}", c.transport, c.placement), e2e);
-            if c.transport == "iceoryx2" && c.placement == "one-core" {
-                curves.insert(format!("floor ({})", fl.source), fl.histogram.clone());
+            if c.transport == "iceoryx2"
+                && c.placement == "one-core"
+                && let Some(h) = &r.floor_histogram
+            {
+                curves.insert(format!("floor ({})", floor.source), h.clone());
             }
         }
         results.push(ConfigReport {
@@ -457,14 +445,18 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
     )?;
     writeln!(
         w,
-        "{:<46} {:>8} {:>8} {:>9} {:>9} {:>7} {:>7} {:>5} {:>8} {:>8}",
+        "{:<46} {:>8} {:>8} {:>9} {:>9} {:>7} {:>7} {:>8} {:>6} {:>7} {:>8} {:>5} {:>8} {:>8}",
         "configuration",
         "p50",
         "p99",
         "p99.9",
         "max",
         "misses",
+        "overrun",
+        "flrP/thr",
+        "events",
         "floor>",
+        "flr>/thr",
         "lost",
         "floor99",
         "e2e/flr"
@@ -472,14 +464,18 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
     for c in &r.configs {
         writeln!(
             w,
-            "{:<46} {:>8.1} {:>8.1} {:>9.1} {:>9.1} {:>7} {:>7} {:>5} {:>8.1} {:>8.2}",
+            "{:<46} {:>8.1} {:>8.1} {:>9.1} {:>9.1} {:>7} {:>7} {:>8.1} {:>6} {:>7} {:>8.1} {:>5} {:>8.1} {:>8.2}",
             c.config.name,
             c.figures.e2e_us.p50,
             c.figures.e2e_us.p99,
             c.figures.e2e_us.p999,
             c.figures.e2e_us.max,
             c.figures.deadline_misses,
+            c.figures.overrun_misses,
+            c.floor.missed_periods_per_thread,
+            c.figures.deadline_miss_events,
             c.floor.over_deadline,
+            c.floor.over_deadline_per_thread,
             c.figures.lost_samples,
             c.floor.wakeup_us.p99,
             c.e2e_over_floor_p99
@@ -504,7 +500,7 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
     }
     writeln!(
         w,
-        "latency in us; misses: deadline misses of the loop; floor>: the floor probe's wake-ups later than the deadline in the same window"
+        "latency in us. Periods: misses = the loop's deadline misses, overrun = those the tick itself slept through, flrP/thr = periods one floor-probe thread slept through. Wake-ups: events = the loop's wake-ups with a miss (a stall of N periods counts once), floor> = the probe's wake-ups later than the deadline (all threads), flr>/thr = per thread. Same window."
     )?;
     writeln!(w, "report: {} (plot {})", r.report_json, r.plot_svg)?;
     Ok(())

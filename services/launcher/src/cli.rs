@@ -68,6 +68,10 @@ pub struct RunArgs {
     /// Print the JSON report on stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Measure the platform floor (cyclictest when installed, else the built-in probe) in the
+    /// loop's window, at the tick's scheduling: JSON `floor`, and a line in the summary.
+    #[arg(long)]
+    pub floor: bool,
 }
 
 /// `minslip bench`.

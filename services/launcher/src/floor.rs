@@ -1,12 +1,17 @@
 //! The platform floor: timer wake-up latency measured in the same window as the loop, by
 //! `cyclictest` (Debian's rt-tests) when installed, else by a built-in probe that does the same
-//! thing: one thread per CPU, an absolute 1 ms timerfd, the same scheduling as the loop.
+//! thing: one thread per CPU, an absolute timerfd at the loop's period, the same scheduling as
+//! the loop. Besides the wake-up latencies it counts the periods the probe slept through, the
+//! like-for-like figure for the loop's deadline misses (a stall of N periods is N misses of the
+//! loop and one late wake-up of the probe).
 
+use crate::report::Percentiles;
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::timer::TickTimer;
 use minslip_transport::{rt, service::new_histogram};
+use serde::Serialize;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -14,12 +19,24 @@ use std::thread::JoinHandle;
 
 /// A running probe.
 #[derive(Debug)]
-pub enum Probe {
+pub struct Probe {
+    kind: ProbeKind,
+    threads: usize,
+    period_ns: u64,
+    /// Periods each thread should see in the probe's run.
+    expected: u64,
+}
+
+#[derive(Debug)]
+enum ProbeKind {
     /// `cyclictest` child process.
     Cyclictest(Child),
-    /// Built-in probe threads.
-    Builtin(Vec<JoinHandle<Result<Histogram<u64>>>>, Arc<AtomicBool>),
+    /// Built-in probe threads: each gives its histogram and the periods it slept through.
+    Builtin(Vec<JoinHandle<Result<ThreadFloor>>>, Arc<AtomicBool>),
 }
+
+/// One built-in probe thread's wake-up latencies and the periods it slept through.
+type ThreadFloor = (Histogram<u64>, u64);
 
 /// What the probe measured.
 #[derive(Debug, Clone)]
@@ -28,10 +45,19 @@ pub struct Floor {
     pub source: &'static str,
     /// Wake-up latencies, ns (all threads).
     pub histogram: Histogram<u64>,
+    /// Probe threads (one per CPU).
+    pub threads: usize,
+    /// The probe's period, ns.
+    pub period_ns: u64,
+    /// Periods without a wake-up, summed over the threads: the built-in probe counts them from
+    /// its timer's expirations (exact); for cyclictest, which skips the periods it overslept,
+    /// they are the periods its run should have had less the cycles it reports (to within
+    /// the few periods its threads take to start).
+    pub missed_periods: u64,
 }
 
 impl Floor {
-    /// Wake-ups later than `deadline_us`.
+    /// Wake-ups later than `deadline_us`, all threads.
     pub fn over(&self, deadline_us: f64) -> u64 {
         let lim = (deadline_us * 1e3) as u64;
         self.histogram
@@ -39,6 +65,56 @@ impl Floor {
             .filter(|v| v.value_iterated_to() > lim)
             .map(|v| v.count_at_value())
             .sum()
+    }
+
+    /// [`Floor::over`] per probe thread: what one periodic thread, like the loop's tick, saw.
+    pub fn over_per_thread(&self, deadline_us: f64) -> f64 {
+        self.over(deadline_us) as f64 / self.threads.max(1) as f64
+    }
+
+    /// [`Floor::missed_periods`] per probe thread.
+    pub fn missed_periods_per_thread(&self) -> f64 {
+        self.missed_periods as f64 / self.threads.max(1) as f64
+    }
+}
+
+/// The floor's figures beside a loop's (JSON `floor` of a bench configuration, and of a run
+/// with `--floor`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FloorReport {
+    /// "cyclictest" or "builtin".
+    pub source: &'static str,
+    /// Wake-up latency percentiles, us.
+    pub wakeup_us: Percentiles,
+    /// Wake-ups later than the loop's deadline (all threads).
+    pub over_deadline: u64,
+    /// Probe threads (one per CPU).
+    pub threads: usize,
+    /// The probe's period (the loop's), us.
+    pub period_us: f64,
+    /// `over_deadline` per thread: one periodic thread's late wake-ups, the figure to set
+    /// beside the loop's `deadline_miss_events`.
+    pub over_deadline_per_thread: f64,
+    /// Periods the probe's threads slept through (all threads).
+    pub missed_periods: u64,
+    /// `missed_periods` per thread, the figure to set beside the loop's `deadline_misses`
+    /// (and its `overrun_misses`).
+    pub missed_periods_per_thread: f64,
+}
+
+impl FloorReport {
+    /// The report of `f` against a loop deadline of `deadline_us`.
+    pub fn of(f: &Floor, deadline_us: f64) -> Self {
+        Self {
+            source: f.source,
+            wakeup_us: Percentiles::of(&f.histogram),
+            over_deadline: f.over(deadline_us),
+            threads: f.threads,
+            period_us: f.period_ns as f64 / 1e3,
+            over_deadline_per_thread: f.over_per_thread(deadline_us),
+            missed_periods: f.missed_periods,
+            missed_periods_per_thread: f.missed_periods_per_thread(),
+        }
     }
 }
 
@@ -52,59 +128,92 @@ pub fn have_cyclictest() -> bool {
         .is_ok()
 }
 
-/// Starts a probe on `cpus` for `duration_s`, at SCHED_FIFO `priority` (None: SCHED_OTHER).
+/// Starts a probe on `cpus` for `duration_s` with the loop's `period_ns`, at SCHED_FIFO
+/// `priority` (None: SCHED_OTHER).
 pub fn start(
     duration_s: f64,
     cpus: &[usize],
     priority: Option<i32>,
+    period_ns: u64,
     prefer_cyclictest: bool,
 ) -> Result<Probe> {
+    let period_ns = period_ns.max(1_000);
     if prefer_cyclictest && have_cyclictest() {
         let list: Vec<String> = cpus.iter().map(|c| c.to_string()).collect();
+        // cyclictest runs whole seconds.
+        let secs = duration_s.ceil().max(1.0) as u64;
         let child = Command::new("cyclictest")
-            .args(["-m", "-q", "-i", "1000", "-h", "20000"])
+            .args(["-m", "-q", "-h", "20000"])
+            .args(["-i", &(period_ns / 1_000).to_string()])
             .args(["-p", &priority.unwrap_or(0).to_string()])
             .args(["-t", &cpus.len().to_string(), "-a", &list.join(",")])
-            .args(["-D", &format!("{}", duration_s.ceil() as u64)])
+            .args(["-D", &secs.to_string()])
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
             .context("starting cyclictest")?;
-        return Ok(Probe::Cyclictest(child));
+        return Ok(Probe {
+            kind: ProbeKind::Cyclictest(child),
+            threads: cpus.len(),
+            period_ns,
+            expected: secs * 1_000_000_000 / period_ns,
+        });
     }
     let stop = Arc::new(AtomicBool::new(false));
     let mut threads = Vec::new();
+    let expected = (duration_s * 1e9) as u64 / period_ns;
     for &cpu in cpus {
         let stop = stop.clone();
-        let end = monotonic_ns() + (duration_s * 1e9) as u64;
-        threads.push(std::thread::spawn(move || -> Result<Histogram<u64>> {
+        threads.push(std::thread::spawn(move || -> Result<ThreadFloor> {
             let _ = rt::set_affinity(&[cpu]);
             if let Some(p) = priority {
                 let _ = rt::set_fifo(p);
             }
             let mut h = new_histogram().map_err(|e| anyhow::anyhow!("{e}"))?;
-            let period = 1_000_000;
-            let t = TickTimer::new(monotonic_ns() + period, period)?;
-            let mut k = 0u64;
-            while !stop.load(Ordering::Relaxed) && monotonic_ns() < end {
+            let t = TickTimer::new(monotonic_ns() + period_ns, period_ns)?;
+            let (mut k, mut missed) = (0u64, 0u64);
+            // As many periods as the window has, however late the thread started.
+            while !stop.load(Ordering::Relaxed) && k < expected {
                 let exp = t.wait()?;
                 let now = monotonic_ns();
                 k += exp;
+                missed += exp.saturating_sub(1);
                 let _ = h.record(now.saturating_sub(t.due_ns(k - 1)).max(1));
             }
-            Ok(h)
+            Ok((h, missed))
         }));
     }
-    Ok(Probe::Builtin(threads, stop))
+    Ok(Probe {
+        kind: ProbeKind::Builtin(threads, stop),
+        threads: cpus.len(),
+        period_ns,
+        expected,
+    })
 }
 
-/// Parses `cyclictest -q -h N` output: histogram rows `us count count ...`, overflows, maxima.
-pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>> {
+/// What `cyclictest -q -h N` printed.
+#[derive(Debug)]
+pub struct Cyclictest {
+    /// Wake-up latencies, ns (all threads; overflows at the largest maximum).
+    pub histogram: Histogram<u64>,
+    /// Cycles per thread (`# Total:`).
+    pub totals: Vec<u64>,
+}
+
+/// Parses `cyclictest -q -h N` output: histogram rows `us count count ...`, cycle totals,
+/// overflows, maxima.
+pub fn parse_cyclictest(text: &str) -> Result<Cyclictest> {
     let mut h = new_histogram().map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut overflows = 0u64;
     let mut max_us = 0u64;
+    let mut totals = Vec::new();
     for line in text.lines() {
-        if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
+        if let Some(rest) = line.strip_prefix("# Total:") {
+            totals = rest
+                .split_whitespace()
+                .filter_map(|v| v.parse::<u64>().ok())
+                .collect();
+        } else if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
             overflows = rest
                 .split_whitespace()
                 .filter_map(|v| v.parse::<u64>().ok())
@@ -130,31 +239,67 @@ pub fn parse_cyclictest(text: &str) -> Result<Histogram<u64>> {
         // Beyond the histogram: known only to be above its range; the maximum bounds them.
         h.record_n((max_us * 1000).max(20_000_000), overflows)?;
     }
-    Ok(h)
+    Ok(Cyclictest {
+        histogram: h,
+        totals,
+    })
 }
 
-/// Waits for the probe and returns its measurements.
+impl Probe {
+    /// Stops the probe early (the loop it was measuring failed).
+    pub fn abort(self) {
+        match self.kind {
+            ProbeKind::Cyclictest(mut child) => {
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+            ProbeKind::Builtin(threads, stop) => {
+                stop.store(true, Ordering::Relaxed);
+                for t in threads {
+                    let _ = t.join();
+                }
+            }
+        }
+    }
+}
+
+/// Waits for the probe to finish its window and returns its measurements.
 pub fn finish(p: Probe) -> Result<Floor> {
-    match p {
-        Probe::Cyclictest(child) => {
+    match p.kind {
+        ProbeKind::Cyclictest(child) => {
             let out = child.wait_with_output().context("waiting for cyclictest")?;
+            let c = parse_cyclictest(&String::from_utf8_lossy(&out.stdout))?;
             Ok(Floor {
                 source: "cyclictest",
-                histogram: parse_cyclictest(&String::from_utf8_lossy(&out.stdout))?,
+                histogram: c.histogram,
+                threads: p.threads,
+                period_ns: p.period_ns,
+                missed_periods: c.totals.iter().map(|t| p.expected.saturating_sub(*t)).sum(),
             })
         }
-        Probe::Builtin(threads, stop) => {
-            stop.store(true, Ordering::Relaxed);
+        ProbeKind::Builtin(threads, stop) => {
+            // The threads end when their timers have counted the window's periods.
+            let _ = &stop;
             let mut all = new_histogram().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let mut missed = 0;
+            let mut res = Ok(());
             for t in threads {
-                let h = t
-                    .join()
-                    .map_err(|_| anyhow::anyhow!("floor probe thread panicked"))??;
-                all.add(&h)?;
+                match t.join() {
+                    Ok(Ok((h, m))) => {
+                        all.add(&h)?;
+                        missed += m;
+                    }
+                    Ok(Err(e)) => res = Err(e),
+                    Err(_) => res = Err(anyhow::anyhow!("floor probe thread panicked")),
+                }
             }
+            res?;
             Ok(Floor {
                 source: "builtin",
                 histogram: all,
+                threads: p.threads,
+                period_ns: p.period_ns,
+                missed_periods: missed,
             })
         }
     }
@@ -167,13 +312,34 @@ mod tests {
     #[test]
     fn parses_cyclictest_histograms() {
         let text = "# /dev/cpu_dma_latency set to 0us\n000000 000000 000000\n000010 000005 000003\n000400 000001 000000\n# Total: 000000006 000000003\n# Max Latencies: 00400 03000\n# Histogram Overflows: 00000 00001\n";
-        let h = parse_cyclictest(text).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(h.len(), 10);
+        let c = parse_cyclictest(text).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.histogram.len(), 10);
+        assert_eq!(c.totals, vec![6, 3]);
         let f = Floor {
             source: "cyclictest",
-            histogram: h,
+            histogram: c.histogram,
+            threads: 2,
+            period_ns: 1_000_000,
+            missed_periods: 3,
         };
         assert_eq!(f.over(1000.0), 1);
         assert_eq!(f.over(100.0), 2);
+        assert_eq!(f.over_per_thread(100.0), 1.0);
+        assert_eq!(f.missed_periods_per_thread(), 1.5);
+    }
+
+    #[test]
+    fn the_builtin_probe_counts_the_periods_it_sleeps_through() {
+        // One thread, 300 periods of 1 ms: it runs until its timer has counted them all, and
+        // every period is either a wake-up (in the histogram) or one it slept through.
+        let p = start(0.3, &[0], None, 1_000_000, false).unwrap_or_else(|e| panic!("{e}"));
+        let f = finish(p).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            (f.source, f.threads, f.period_ns),
+            ("builtin", 1, 1_000_000)
+        );
+        assert!(!f.histogram.is_empty());
+        let periods = f.histogram.len() + f.missed_periods;
+        assert!(periods >= 300, "{periods} periods accounted of 300");
     }
 }

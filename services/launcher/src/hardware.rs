@@ -117,8 +117,8 @@ pub fn main(a: &EmulateHardwareArgs) -> Result<u8> {
         index: 0,
         stop: stop.clone(),
         report_dir: std::env::temp_dir(),
-        placement: Default::default(),
         autostart: true,
+        ..Default::default()
     };
     let mut bound = listen;
     let st = minslip_actuator_emulator::controller::serve(&rig, listen, &Monotonic, &ctx, |b| {

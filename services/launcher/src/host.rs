@@ -14,6 +14,7 @@ use minslip_transport::service::{
 use minslip_transport::uds::Uds;
 use minslip_transport::{Clock, Monotonic, Transport};
 use std::io::Write;
+use std::sync::{Arc, Mutex};
 
 /// Test hook: a service whose name this variable holds fails at start.
 pub const FAIL_START_ENV: &str = "MINSLIP_FAIL_START";
@@ -63,11 +64,8 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
     };
     let stop = stop_flag();
     let p = &rig.processes.list[i];
-    let placement = apply_placement(
-        &p.cpus,
-        (rig.processes.sched == Sched::Fifo).then_some(p.priority),
-        rig.processes.lock_memory,
-    );
+    // CPUs and locked memory now; SCHED_FIFO only when the loop starts (`enter_loop`).
+    let placement = apply_placement(&p.cpus, None, rig.processes.lock_memory);
     {
         let mut err = std::io::stderr().lock();
         for w in &placement.warnings {
@@ -83,7 +81,8 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         index: i as u32,
         stop,
         report_dir: a.report_dir.clone(),
-        placement,
+        placement: Arc::new(Mutex::new(placement)),
+        fifo_priority: (rig.processes.sched == Sched::Fifo).then_some(p.priority),
         autostart: a.autostart,
     };
     let stats = match transport {

@@ -535,6 +535,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
         report_dir: report_dir.to_path_buf(),
         transport: TransportKind::Iceoryx2,
         record: false,
+        floor: false,
     };
     let prefix = cleanup::run_prefix(crate::run::PREFIX_TAG, std::process::id(), monotonic_ns());
     let result = (|| -> Result<LiveReport> {

@@ -4,6 +4,7 @@
 //! services' statistics and writes the report (JSON, `.hgrm` files, SVG plot).
 
 use crate::cli::RunArgs;
+use crate::floor::{self, FloorReport};
 use crate::record::{Header, Recorder};
 use crate::report::{Percentiles, plot, write_hgrm};
 use anyhow::{Context, Result, anyhow, bail};
@@ -15,13 +16,13 @@ use minslip_messages::control::{Control, command};
 use minslip_messages::fault::Fault as FaultMsg;
 use minslip_messages::status::{Status, state};
 use minslip_rig::scenario::{FaultKind, Scenario};
-use minslip_rig::{Restart, Rig, Transport as TransportKind};
-use minslip_transport::cleanup;
+use minslip_rig::{Restart, Rig, Sched, Transport as TransportKind};
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::iox::Iox;
 use minslip_transport::service::ServiceStats;
 use minslip_transport::uds::Uds;
 use minslip_transport::{Publish, Subscribe, Transport};
+use minslip_transport::{cleanup, rt};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -36,6 +37,13 @@ pub const PREFIX_TAG: &str = "minslip";
 
 /// How often the launcher re-sends START and the command in force, ns.
 pub const REFRESH_NS: u64 = 50_000_000;
+
+/// A gap in the launcher's own supervision loop (it sleeps 2 ms) longer than this is a stall of
+/// the launcher, and on this kind of machine usually of everything: the services resume from
+/// it together with the launcher and need a moment to beat again, so the gap is not counted in
+/// any heartbeat's age. (Without this, a 600 ms stall of the whole group was seen as all five
+/// services hung and killed them.)
+pub const STALL_NS: u64 = 20_000_000;
 
 /// How long the services get to become ready.
 pub const READY_TIMEOUT: Duration = Duration::from_secs(20);
@@ -86,6 +94,12 @@ pub struct LoopFigures {
     pub deadline_misses: u64,
     /// Ticks the actuators held.
     pub held_ticks: u64,
+    /// Of the deadline misses, the periods the tick itself slept through (the emulator woke a
+    /// period or more late, so no frame existed for the chain to answer): the platform's share.
+    pub overrun_misses: u64,
+    /// Wake-ups with at least one deadline miss: a stall of N periods counts once, as a floor
+    /// probe's late wake-up does (compare with `floor.over_deadline_per_thread` in the bench).
+    pub deadline_miss_events: u64,
     /// Samples lost in transport (sequence gaps not explained by injected drops or overruns).
     pub lost_samples: u64,
     /// End-to-end latency: tick due -> its setpoints at the emulator.
@@ -143,6 +157,12 @@ pub struct RunReport {
     pub notes: Vec<String>,
     /// Whether the run was stopped early by Ctrl-C.
     pub interrupted: bool,
+    /// The platform floor in the loop's window (with `--floor`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub floor: Option<FloorReport>,
+    /// The floor's wake-up latencies, ns (written as `floor.hgrm`, not part of the JSON).
+    #[serde(skip)]
+    pub floor_histogram: Option<Histogram<u64>>,
     /// The run's iceoryx2 prefix (its `/dev/shm` files start with it; none remain after stop).
     pub prefix: String,
     /// Transport used ("iceoryx2" or "uds").
@@ -258,6 +278,8 @@ pub struct RunOptions {
     pub transport: TransportKind,
     /// Record every sample into the report directory's log.
     pub record: bool,
+    /// Measure the platform floor in the loop's window (`--floor`).
+    pub floor: bool,
 }
 
 impl RunOptions {
@@ -307,6 +329,7 @@ impl RunOptions {
             duration_s,
             report_dir: report_dir(a),
             record: !a.no_record,
+            floor: a.floor,
             transport,
         })
     }
@@ -495,6 +518,11 @@ pub struct SupervisionReport {
     pub restarts: BTreeMap<String, u32>,
     /// Everything that happened, in order.
     pub events: Vec<Event>,
+    /// Times the launcher itself did not run for more than [`STALL_NS`] (the machine stalled):
+    /// heartbeat ages do not count such a gap against the services.
+    pub stalls: u64,
+    /// The longest such gap, ms.
+    pub stall_max_ms: f64,
 }
 
 pub(crate) fn spawn_service(
@@ -645,6 +673,21 @@ fn run_group<T: Transport>(
     }
     // Start the loop 20 ms from now; play the scenario against the same origin.
     let start_ns = monotonic_ns() + 20_000_000;
+    // The floor probe, in the loop's window at the tick's scheduling.
+    let probe = if opts.floor {
+        let prio = (rig.processes.sched == Sched::Fifo).then_some(rig.processes.list[0].priority);
+        let cpus: Vec<usize> = (0..rt::cpus_online()).collect();
+        Some(floor::start(
+            // The loop's length (cyclictest rounds it up to whole seconds).
+            opts.duration_s,
+            &cpus,
+            prio,
+            rig.control_loop.period_ns(),
+            true,
+        )?)
+    } else {
+        None
+    };
     control.publish(&Control {
         command: command::START,
         _pad: 0,
@@ -679,8 +722,19 @@ fn run_group<T: Transport>(
     let mut failure = None;
     let mut last_command = None;
     let mut next_refresh = 0u64;
+    let mut prev_now = monotonic_ns();
     loop {
         let now = monotonic_ns();
+        let gap = now.saturating_sub(prev_now);
+        prev_now = now;
+        if gap > STALL_NS {
+            // Nobody could be seen beating while the launcher did not run.
+            for b in &mut last_beat {
+                *b = b.saturating_add(gap);
+            }
+            sup.stalls += 1;
+            sup.stall_max_ms = sup.stall_max_ms.max(gap as f64 / 1e6);
+        }
         // Late joiners (restarted services) get START and the command in force: the topics
         // keep their last sample, delivered when the publisher next sends.
         if now >= next_refresh {
@@ -831,6 +885,14 @@ fn run_group<T: Transport>(
         writeln!(err)?;
     }
     group.stop();
+    let floor = match probe {
+        Some(p) if failure.is_none() && !interrupted => Some(floor::finish(p)?),
+        Some(p) => {
+            p.abort();
+            None
+        }
+        None => None,
+    };
     for (i, name) in services.iter().enumerate() {
         sup.restarts.insert(name.to_string(), restarts[i]);
     }
@@ -856,6 +918,10 @@ fn run_group<T: Transport>(
     report.prefix = prefix.to_string();
     report.transport = opts.transport.as_str().to_string();
     report.supervision = sup;
+    report.floor = floor
+        .as_ref()
+        .map(|f| FloorReport::of(f, rig.control_loop.deadline_us));
+    report.floor_histogram = floor.map(|f| f.histogram);
     report.files.logs = logs.iter().map(|l| l.display().to_string()).collect();
     write_files(opts, &stats, &mut report)?;
     Ok(report)
@@ -897,6 +963,8 @@ fn build_report(
             deadline_us: rig.control_loop.deadline_us,
             deadline_misses: counter(stats, actuator, "deadline_misses"),
             held_ticks: counter(stats, actuator, "held_ticks"),
+            overrun_misses: counter(stats, actuator, "overruns"),
+            deadline_miss_events: counter(stats, actuator, "miss_events"),
             // Each actuator side counts its own losses (the emulator's `Counters::lost_samples`,
             // the bridge's sequence gaps on the wire).
             lost_samples: counter(stats, actuator, "lost_samples"),
@@ -981,6 +1049,15 @@ fn write_files(
                 curves.insert(name, h);
             }
         }
+    }
+    if let Some(h) = &r.floor_histogram {
+        let path = dir.join("floor.hgrm");
+        write_hgrm(&path, h)?;
+        r.files.hgrm.push(path.display().to_string());
+        curves.insert(
+            format!("floor ({})", r.floor.as_ref().map_or("probe", |f| f.source)),
+            h.clone(),
+        );
     }
     let svg = dir.join("latency.svg");
     let title = format!(
@@ -1072,6 +1149,50 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         r.figures.held_ticks,
         r.figures.lost_samples
     )?;
+    if r.figures.deadline_misses > 0 {
+        writeln!(
+            w,
+            "  misses: {} wake-ups with a miss (a stall of N periods counts once); {} periods the tick itself overran, {} the chain was late for",
+            r.figures.deadline_miss_events,
+            r.figures.overrun_misses,
+            r.figures
+                .deadline_misses
+                .saturating_sub(r.figures.overrun_misses)
+        )?;
+    }
+    if let Some(f) = &r.floor {
+        writeln!(
+            w,
+            "floor ({}, same window, {} thread(s) every {:.0} us): p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; per thread {:.1} wake-ups > deadline (loop: {} miss events), {:.1} periods slept through (loop: {} misses, {} overrun)",
+            f.source,
+            f.threads,
+            f.period_us,
+            f.wakeup_us.p50,
+            f.wakeup_us.p99,
+            f.wakeup_us.p999,
+            f.wakeup_us.max,
+            f.over_deadline_per_thread,
+            r.figures.deadline_miss_events,
+            f.missed_periods_per_thread,
+            r.figures.deadline_misses,
+            r.figures.overrun_misses
+        )?;
+    }
+    let sv = &r.supervision;
+    if !sv.events.is_empty() || sv.stalls > 0 {
+        writeln!(
+            w,
+            "supervision: restart {}, heartbeat timeout {:.0} ms, {} launcher stall(s) (longest {:.0} ms, not counted against heartbeats)",
+            sv.restart, sv.heartbeat_timeout_ms, sv.stalls, sv.stall_max_ms
+        )?;
+        for e in &sv.events {
+            writeln!(
+                w,
+                "  {:>7.3} s  {:<18} {:<14} {}",
+                e.at_s, e.service, e.event, e.detail
+            )?;
+        }
+    }
     for svc in r.cpus.keys() {
         writeln!(
             w,

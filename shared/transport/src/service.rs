@@ -8,9 +8,10 @@ use minslip_messages::loop_status::{LoopStatus, Quantiles};
 use minslip_messages::status::{self, Status};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 /// A stop flag set by SIGINT/SIGTERM (installed once per process).
 pub fn stop_flag() -> Arc<AtomicBool> {
@@ -330,7 +331,7 @@ impl ServiceStats {
 }
 
 /// How a service process is run: its index in the group, the stop flag, where it reports.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct ServiceCtx {
     /// Index in [`minslip_messages`]' service list order (the launcher's).
     pub index: u32,
@@ -338,8 +339,11 @@ pub struct ServiceCtx {
     pub stop: Arc<AtomicBool>,
     /// Run directory for statistics.
     pub report_dir: PathBuf,
-    /// Placement applied (reported in the statistics).
-    pub placement: Placement,
+    /// Placement applied so far (reported in the statistics): CPUs and locked memory from the
+    /// process's start, SCHED_FIFO from [`ServiceCtx::enter_loop`].
+    pub placement: Arc<Mutex<Placement>>,
+    /// SCHED_FIFO priority the loop runs at (None: SCHED_OTHER).
+    pub fifo_priority: Option<i32>,
     /// Start the loop without waiting for a launcher's START (onboard units; the actuator
     /// emulator arms its tick at once).
     pub autostart: bool,
@@ -349,6 +353,40 @@ impl ServiceCtx {
     /// Whether the service should stop.
     pub fn stopping(&self) -> bool {
         self.stop.load(Ordering::Relaxed)
+    }
+
+    /// The placement in force.
+    pub fn placement(&self) -> Placement {
+        self.placement
+            .lock()
+            .map(|p| p.clone())
+            .unwrap_or_else(|e| e.into_inner().clone())
+    }
+
+    /// Every loop calls this once set up, just before its READY beat: it takes the SCHED_FIFO
+    /// priority. Start-up (loading, opening ports, faulting in locked memory, allocating) runs
+    /// at the default policy, so a service started or restarted beside a running loop cannot
+    /// starve the loop's services of its priority on their shared core. A refusal becomes a
+    /// warning (stderr and the statistics) and the loop runs SCHED_OTHER.
+    pub fn enter_loop(&self) {
+        let Some(prio) = self.fifo_priority else {
+            return;
+        };
+        let mut p = match self.placement.lock() {
+            Ok(p) => p,
+            Err(e) => e.into_inner(),
+        };
+        match rt::set_fifo(prio) {
+            Ok(()) => p.priority = prio,
+            Err(e) => {
+                let w = format!(
+                    "cannot use SCHED_FIFO priority {prio} ({e}): falling back to SCHED_OTHER"
+                );
+                let _ = writeln!(std::io::stderr(), "minslip service: warning: {w}");
+                p.warnings.push(w);
+            }
+        }
+        p.sched = rt::current_policy().to_string();
     }
 }
 
@@ -492,6 +530,7 @@ where
         delayed: 0,
         busy: new_histogram()?,
     };
+    ctx.enter_loop();
     hb.ready(clock)?;
     let mut next_beat = clock.now_ns() + HEARTBEAT_NS;
     let mut out = Out::default();
@@ -545,7 +584,7 @@ impl StageStats {
         let mut st = ServiceStats {
             service: service.into(),
             pid: std::process::id(),
-            placement: ctx.placement.clone(),
+            placement: ctx.placement(),
             ..Default::default()
         };
         st.add_counters(&[
