@@ -26,7 +26,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_transport::clock::monotonic_ns;
-use minslip_transport::{Subscribe, Topic, Transport};
+use minslip_transport::{Subscribe, Topic, Transport, rt};
 use serde::{Deserialize, Serialize};
 use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
@@ -123,8 +123,10 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Starts recording into `path`; `open` builds the thread's own transport.
-    pub fn start<T, F>(path: &Path, header: Header, open: F) -> Result<Self>
+    /// Starts recording into `path`; `open` builds the thread's own transport. The recorder's
+    /// threads run on `cpus` (none: anywhere), the CPUs the loop does not use, so copying and
+    /// writing the samples never competes with the loop for its core or its cache.
+    pub fn start<T, F>(path: &Path, header: Header, cpus: &[usize], open: F) -> Result<Self>
     where
         T: Transport,
         F: FnOnce() -> Result<T> + Send + 'static,
@@ -140,7 +142,10 @@ impl Recorder {
         // The poller only copies samples out of shared memory; the writer does the file IO, so
         // a slow disk never keeps the subscribers from being drained in time.
         let (tx, rx) = crossbeam::channel::bounded::<Record>(QUEUE);
+        let (c1, c2) = (cpus.to_vec(), cpus.to_vec());
         let writer = std::thread::spawn(move || -> Result<u64> {
+            // Best effort: a refused pin leaves the thread where the scheduler puts it.
+            let _ = rt::set_affinity(&c1);
             let mut n = 0u64;
             while let Ok(r) = rx.recv() {
                 encode(&mut w, &r)?;
@@ -154,6 +159,7 @@ impl Recorder {
             Ok(n)
         });
         let thread = std::thread::spawn(move || -> Result<u64> {
+            let _ = rt::set_affinity(&c2);
             let t = open()?;
             let mut subs = (
                 t.side_subscriber::<RawFrame>()?,

@@ -114,14 +114,20 @@ pub fn plot(
         .x_desc("percentile (1/(1-p): 10 = p90, 100 = p99, 1000 = p99.9)")
         .y_desc("latency (us)")
         .draw()?;
+    // Eleven distinct colours (Tableau's ten without its red, which is the deadline's, plus
+    // black and navy): a run plots up to ten curves, none may share a colour.
     let palette = [
-        &BLUE,
-        &GREEN,
-        &MAGENTA,
-        &CYAN,
+        &RGBColor(31, 119, 180),
+        &RGBColor(255, 127, 14),
+        &RGBColor(44, 160, 44),
+        &RGBColor(148, 103, 189),
+        &RGBColor(140, 86, 75),
+        &RGBColor(227, 119, 194),
+        &RGBColor(127, 127, 127),
+        &RGBColor(188, 189, 34),
+        &RGBColor(23, 190, 207),
         &BLACK,
-        &RGBColor(200, 120, 0),
-        &RGBColor(120, 60, 160),
+        &RGBColor(0, 0, 128),
     ];
     for (k, (name, h)) in curves.iter().enumerate() {
         if h.is_empty() {

@@ -398,11 +398,12 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
     let log = opts.report_dir.join(LOG_FILE);
     let header = log_header(opts, &prefix)?;
+    let spare = opts.rig.processes.spare_cpus(rt::cpus_online());
     let result = match opts.transport {
         TransportKind::Iceoryx2 => {
             let rec = if opts.record {
                 let p = prefix.clone();
-                Some(Recorder::start(&log, header, move || {
+                Some(Recorder::start(&log, header, &spare, move || {
                     Ok(Iox::<ipc::Service>::new("minslip-recorder", &p)?)
                 })?)
             } else {
@@ -417,7 +418,9 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
             let root = Uds::root_for(&prefix);
             let rec = if opts.record {
                 let r2 = root.clone();
-                Some(Recorder::start(&log, header, move || Ok(Uds::new(&r2)?))?)
+                Some(Recorder::start(&log, header, &spare, move || {
+                    Ok(Uds::new(&r2)?)
+                })?)
             } else {
                 None
             };

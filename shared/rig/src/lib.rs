@@ -320,6 +320,19 @@ pub struct Processes {
     pub lock_memory: bool,
 }
 
+impl Processes {
+    /// The CPUs of `online` that no loop service is pinned to (empty when a service may run
+    /// anywhere): where the launcher's own helpers (the recorder) belong.
+    pub fn spare_cpus(&self, online: usize) -> Vec<usize> {
+        if self.list.iter().any(|p| p.cpus.is_empty()) {
+            return Vec::new();
+        }
+        (0..online)
+            .filter(|c| !self.list.iter().any(|p| p.cpus.contains(c)))
+            .collect()
+    }
+}
+
 /// What the launcher does when a service dies or hangs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Restart {

@@ -519,3 +519,15 @@ fn malformed_scenarios_name_file_key_and_value() {
         check("supervision", "", edit, &[want]);
     }
 }
+
+#[test]
+fn spare_cpus_are_those_no_loop_service_is_pinned_to() {
+    let rig = Rig::parse(GOOD, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
+    // Every service on CPU 1 by default.
+    assert_eq!(rig.processes.spare_cpus(2), vec![0]);
+    assert_eq!(rig.processes.spare_cpus(4), vec![0, 2, 3]);
+    let text = format!("{GOOD}[processes.sensor-ingest]\ncpus = [0]\n");
+    let rig = Rig::parse(&text, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(rig.processes.spare_cpus(2), Vec::<usize>::new());
+    assert_eq!(rig.processes.spare_cpus(3), vec![2]);
+}

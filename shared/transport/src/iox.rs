@@ -17,8 +17,12 @@ use std::time::Duration;
 
 /// Sizing of every topic's services (opening asks for at least these).
 pub mod sizing {
-    /// Samples a subscriber buffers (a stalled consumer loses the oldest: count sequence gaps).
-    pub const BUFFER: usize = 64;
+    /// Samples a subscriber buffers: a consumer the platform does not run for up to this many
+    /// periods (256 ms at 1 kHz; this VM stalls one vCPU for tens of ms, at times over 100,
+    /// while the other runs the tick) loses nothing; beyond, the oldest are overwritten (safe overflow)
+    /// and show as sequence gaps (at 64, one full bench run lost 21 and 40 raw frames so in
+    /// two cross-core configurations).
+    pub const BUFFER: usize = 256;
     /// Publishers per topic.
     pub const PUBLISHERS: usize = 8;
     /// Subscribers per topic (loop consumers, recorder, monitors).
