@@ -43,6 +43,8 @@ pub struct Case {
     pub maneuver: String,
     /// Method.
     pub method: &'static str,
+    /// Slope estimate the method used (`solver.slopes`; SZA and IAZA use none).
+    pub slopes: &'static str,
     /// Final attitude error, deg.
     pub attitude_error_deg: f64,
     /// Largest slip of one foot (along its path), m.
@@ -164,10 +166,19 @@ fn terrain_variant(base: &str, rig: &Rig, terrain: &str, from: (f64, f64)) -> Re
     Ok(toml::to_string(&t)?)
 }
 
-fn run_case(rig: &Rig, terrain: &str, maneuver: &str, method: Method, target: Attitude) -> Case {
+fn run_case(
+    rig: &Rig,
+    terrain: &str,
+    maneuver: &str,
+    method: Method,
+    slopes: Option<SlopeSource>,
+    target: Attitude,
+) -> Case {
+    let slope_source = slopes.unwrap_or(rig.solver.config.slope_source);
     let req = Request {
         config: SolverConfig {
             method,
+            slope_source,
             ..rig.solver.config
         },
         target,
@@ -180,6 +191,7 @@ fn run_case(rig: &Rig, terrain: &str, maneuver: &str, method: Method, target: At
         terrain: terrain.into(),
         maneuver: maneuver.into(),
         method: method.as_str(),
+        slopes: slope_source.as_str(),
         attitude_error_deg: f64::NAN,
         slip_max_m: f64::NAN,
         slip_total_m: f64::NAN,
@@ -318,6 +330,23 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
                     terrain,
                     name,
                     m,
+                    None,
+                    Attitude::from_deg(to.0, to.1),
+                ));
+            }
+            // The minimum-slip methods again with the other estimate from foot positions:
+            // the report's Eq 9 / 31, or minslip's line-between-the-feet reading of them.
+            let other = match rig.solver.config.slope_source {
+                SlopeSource::FootLine => SlopeSource::FootPositions,
+                _ => SlopeSource::FootLine,
+            };
+            for m in [Method::Msza, Method::MszaExact] {
+                cases.push(run_case(
+                    &rig,
+                    terrain,
+                    name,
+                    m,
+                    Some(other),
                     Attitude::from_deg(to.0, to.1),
                 ));
             }
@@ -339,6 +368,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
                 },
                 maneuver,
                 m,
+                None,
                 Attitude::from_deg(deg, 0.0),
             ));
         }
@@ -374,12 +404,12 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
     );
     writeln!(
         w,
-        "rig,terrain,maneuver,method,attitude_error_deg,slip_max_m,slip_total_m,internal_force_n_max,maneuver_s,error"
+        "rig,terrain,maneuver,method,attitude_error_deg,slip_max_m,slip_total_m,internal_force_n_max,maneuver_s,error,slopes"
     )?;
     for c in &cases {
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             c.rig,
             c.terrain,
             c.maneuver,
@@ -389,7 +419,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
             c.slip_total_m,
             c.internal_force_n_max,
             c.maneuver_s,
-            c.error.as_deref().unwrap_or("").replace(',', ";")
+            c.error.as_deref().unwrap_or("").replace(',', ";"),
+            c.slopes
         )?;
     }
     w.flush()?;
@@ -428,11 +459,12 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
     )?;
     writeln!(
         out,
-        "{:<16} {:<13} {:<13} {:<11} {:>10} {:>11} {:>11} {:>11} {:>8}",
+        "{:<16} {:<13} {:<13} {:<11} {:<15} {:>10} {:>11} {:>11} {:>11} {:>8}",
         "rig",
         "terrain",
         "maneuver",
         "method",
+        "slopes",
         "error_deg",
         "slip_max_m",
         "slip_tot_m",
@@ -443,11 +475,12 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
         match &c.error {
             None => writeln!(
                 out,
-                "{:<16} {:<13} {:<13} {:<11} {:>10.4} {:>11.5} {:>11.5} {:>11.1} {:>8.2}",
+                "{:<16} {:<13} {:<13} {:<11} {:<15} {:>10.4} {:>11.5} {:>11.5} {:>11.1} {:>8.2}",
                 c.rig,
                 c.terrain,
                 c.maneuver,
                 c.method,
+                c.slopes,
                 c.attitude_error_deg,
                 c.slip_max_m,
                 c.slip_total_m,
@@ -456,8 +489,8 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
             )?,
             Some(e) => writeln!(
                 out,
-                "{:<16} {:<13} {:<13} {:<11} failed: {e}",
-                c.rig, c.terrain, c.maneuver, c.method
+                "{:<16} {:<13} {:<13} {:<11} {:<15} failed: {e}",
+                c.rig, c.terrain, c.maneuver, c.method, c.slopes
             )?,
         }
     }

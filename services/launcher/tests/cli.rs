@@ -286,8 +286,9 @@ fn compare_reproduces_the_reports_orderings() -> Result<()> {
     let (code, v) = json(&["compare", "--json", "--report-dir", &dir.to_string_lossy()])?;
     ensure!(code == 0);
     let cases = v["cases"].as_array().context("cases")?;
-    // 5 terrains x 3 maneuvers x 4 methods, plus the two planar cases x 4 methods.
-    ensure!(cases.len() == 68, "{} cases", cases.len());
+    // 5 terrains x 3 maneuvers x (4 methods + MSZA and msza-exact with the other slope
+    // estimate), plus the two planar cases x 4 methods.
+    ensure!(cases.len() == 98, "{} cases", cases.len());
     let case = |rig: &str, method: &str| {
         cases
             .iter()
@@ -310,6 +311,27 @@ fn compare_reproduces_the_reports_orderings() -> Result<()> {
         case("planar3-slope", "msza")?,
     );
     ensure!(f(iaza_s, "/attitude_error_deg")? > 10.0 * f(msza_s, "/attitude_error_deg")?);
+    // Leveling the 3-D walker on a constant slope: Eq 9 / 31 pairwise slopes mix the slope's
+    // two components at diagonal feet and miss; the line-between-the-feet reading lands.
+    let level = |method: &str, slopes: &str| {
+        cases
+            .iter()
+            .find(|c| {
+                c["terrain"] == "slope"
+                    && c["maneuver"] == "level"
+                    && c["method"] == method
+                    && c["slopes"] == slopes
+            })
+            .with_context(|| format!("slope/level/{method}/{slopes}"))
+    };
+    for m in ["msza", "msza-exact"] {
+        let (eq, line) = (level(m, "foot-positions")?, level(m, "foot-line")?);
+        ensure!(
+            f(line, "/attitude_error_deg")? < 0.05
+                && f(eq, "/attitude_error_deg")? > 10.0 * f(line, "/attitude_error_deg")?,
+            "{m}: foot-positions {eq}, foot-line {line}"
+        );
+    }
     // Figure 15: for the same commanded 15 deg, SZA slips less than IAZA at every width, and
     // IAZA equals MSZA on flat ground.
     let curve = |m: &str| {

@@ -56,6 +56,8 @@ impl Dir {
 pub enum SlopeOrigin {
     /// Relative foot positions, Eq 9 / Eq 31.
     FootPositions,
+    /// Relative foot positions along the line between the feet ([`SlopeSource::FootLine`]).
+    FootLine,
     /// The rig's terrain map.
     TerrainMap,
     /// A least-squares plane through the ground-contact feet.
@@ -70,6 +72,7 @@ impl SlopeOrigin {
     pub fn as_str(self) -> &'static str {
         match self {
             SlopeOrigin::FootPositions => "foot-positions",
+            SlopeOrigin::FootLine => "foot-line",
             SlopeOrigin::TerrainMap => "terrain-map",
             SlopeOrigin::LeastSquares => "least-squares",
             SlopeOrigin::Level => "level",
@@ -84,6 +87,15 @@ pub enum SlopeSource {
     /// From foot positions relative to the non-slipping foot (Eq 9, Eq 31).
     #[default]
     FootPositions,
+    /// From foot positions relative to the non-slipping foot, credited to the line between
+    /// the two feet (minslip's 3-D reading of Eq 9 / Eq 31): the height change `dz` over the
+    /// horizontal offset `(dx, dy)` is the terrain's rise along that line and none across it,
+    /// the minimum-norm gradient `dz (dx, dy) / (dx^2 + dy^2)`. It equals Eq 9 when
+    /// `dx = 0` and Eq 31 when `dy = 0`; for a foot diagonal to the non-slipping one Eq 9 and
+    /// Eq 31 each credit the whole `dz` to their own axis (`atan(b + a dx/dy)` on a plane
+    /// `z = a x + b y`), which this does not, and it divides by zero only when the feet are
+    /// above each other.
+    FootLine,
     /// From the rig's terrain map.
     TerrainMap,
     /// From a least-squares plane through the ground-contact feet.
@@ -95,6 +107,7 @@ impl SlopeSource {
     pub fn parse(s: &str) -> Option<Self> {
         match s {
             "foot-positions" => Some(Self::FootPositions),
+            "foot-line" => Some(Self::FootLine),
             "terrain-map" => Some(Self::TerrainMap),
             "least-squares" => Some(Self::LeastSquares),
             _ => None,
@@ -105,6 +118,7 @@ impl SlopeSource {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::FootPositions => "foot-positions",
+            Self::FootLine => "foot-line",
             Self::TerrainMap => "terrain-map",
             Self::LeastSquares => "least-squares",
         }
@@ -236,7 +250,7 @@ pub fn foot_slopes(
         let mut s = match ctx.source {
             SlopeSource::TerrainMap => fallback,
             SlopeSource::LeastSquares => lsq.or(from_map).unwrap_or_default(),
-            SlopeSource::FootPositions => fallback,
+            SlopeSource::FootPositions | SlopeSource::FootLine => fallback,
         };
         if ctx.source == SlopeSource::FootPositions
             && i != j
@@ -254,6 +268,22 @@ pub fn foot_slopes(
                 // Eq 31: gamma_F = atan(-(z_i - z_j) / (x_i - x_j)).
                 s.roll = Dir::from_rise_run(-d.z * d.x.signum(), d.x.abs());
                 s.roll_origin = SlopeOrigin::FootPositions;
+            }
+        }
+        if ctx.source == SlopeSource::FootLine
+            && i != j
+            && j < stance.n
+            && stance.contact[i]
+            && stance.contact[j]
+        {
+            let d = feet[i] - feet[j];
+            let r2 = d.x * d.x + d.y * d.y;
+            if r2.sqrt() >= ctx.degenerate_tol_m {
+                // tan theta_F = g_y, tan gamma_F = -g_x, g = dz (dx, dy) / r^2.
+                s.pitch = Dir::from_rise_run(d.z * d.y, r2);
+                s.roll = Dir::from_rise_run(-d.z * d.x, r2);
+                s.pitch_origin = SlopeOrigin::FootLine;
+                s.roll_origin = SlopeOrigin::FootLine;
             }
         }
         out[i] = s;
@@ -305,6 +335,49 @@ mod tests {
         // Seen from foot 1 the slope at foot 0 is the same line.
         foot_slopes(&g, &st, 1, &ctx(SlopeSource::FootPositions, None), &mut out);
         assert!((out[0].pitch.angle() - (0.1f64 / 0.5).atan()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn foot_line_credits_the_rise_to_the_line_between_the_feet() {
+        // Level body over the plane z = 0.1 x + 0.2 y - 1 (feet at z = -l_i).
+        let hips = [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0), (1.0, 1.0), (2.0, 0.5)];
+        let g = geom(&hips);
+        let (a, b) = (0.1, 0.2);
+        let lengths: Vec<f64> = hips.iter().map(|(x, y)| 1.0 - a * x - b * y).collect();
+        let st = Stance::uniform(&lengths, Attitude::default());
+        let (mut line, mut eq) = (
+            [FootSlope::default(); MAX_LEGS],
+            [FootSlope::default(); MAX_LEGS],
+        );
+        foot_slopes(&g, &st, 0, &ctx(SlopeSource::FootLine, None), &mut line);
+        foot_slopes(&g, &st, 0, &ctx(SlopeSource::FootPositions, None), &mut eq);
+        for (i, &(x, y)) in hips.iter().enumerate().skip(1) {
+            let s = line[i];
+            assert_eq!(
+                (s.pitch_origin, s.roll_origin),
+                (SlopeOrigin::FootLine, SlopeOrigin::FootLine)
+            );
+            // The terrain's rise along the line from foot 0 is reproduced exactly:
+            // g = (-tan gamma_F, tan theta_F), g . (dx, dy) = dz.
+            let rise = -s.roll.tan() * x + s.pitch.tan() * y;
+            assert!((rise - (a * x + b * y)).abs() < 1e-12, "foot {i}: {rise}");
+        }
+        // Along an axis it is Eq 9 (foot 1: dx = 0) or Eq 31 (foot 2: dy = 0).
+        assert!((line[1].pitch.tan() - eq[1].pitch.tan()).abs() < 1e-12);
+        assert!((line[1].pitch.tan() - b).abs() < 1e-12);
+        assert!((line[2].roll.tan() - eq[2].roll.tan()).abs() < 1e-12);
+        assert!((line[2].roll.tan() + a).abs() < 1e-12);
+        // Diagonal feet: Eq 9 / Eq 31 credit the whole rise to their own axis; the line
+        // estimate is nearer the plane's true slopes in both.
+        for i in [3, 4] {
+            let err = |f: &FootSlope| (f.pitch.tan() - b).abs() + (f.roll.tan() + a).abs();
+            assert!(
+                err(&line[i]) < err(&eq[i]),
+                "foot {i}: {} vs {}",
+                err(&line[i]),
+                err(&eq[i])
+            );
+        }
     }
 
     #[test]

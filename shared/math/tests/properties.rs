@@ -153,7 +153,7 @@ proptest! {
         let st = Stance::uniform(&ls, a1);
         let terrain = Terrain::Plane(LEVEL);
         let to = Attitude::from_deg(to.0, to.1);
-        for source in [SlopeSource::TerrainMap, SlopeSource::FootPositions] {
+        for source in [SlopeSource::TerrainMap, SlopeSource::FootPositions, SlopeSource::FootLine] {
             let c = ctx(source, Some(&terrain));
             let i = targets(&g, &st, to, &SolverConfig { method: Method::Iaza, ..SolverConfig::default() }, &c, j);
             let m = targets(&g, &st, to, &SolverConfig { method: Method::Msza, ..SolverConfig::default() }, &c, j);
@@ -176,7 +176,7 @@ proptest! {
         to in (-89.0f64..89.0, -89.0f64..89.0),
         method in 0usize..4,
         strategy in 0usize..4,
-        source in 0usize..3,
+        source in 0usize..4,
         slope in (-60.0f64..60.0, -60.0f64..60.0),
     ) {
         let g = geometry(&hips);
@@ -185,7 +185,7 @@ proptest! {
         st.normal_force_n[..n].copy_from_slice(&forces[..n]);
         st.contact[..n].copy_from_slice(&contact[..n]);
         let terrain = Terrain::Plane(Plane::from_slopes(Vector3::zeros(), slope.0.to_radians(), slope.1.to_radians()).unwrap_or(LEVEL));
-        let sources = [SlopeSource::FootPositions, SlopeSource::TerrainMap, SlopeSource::LeastSquares];
+        let sources = [SlopeSource::FootPositions, SlopeSource::FootLine, SlopeSource::TerrainMap, SlopeSource::LeastSquares];
         let cfg = SolverConfig { method: Method::ALL[method], strategy: Strategy::ALL[strategy], ..SolverConfig::default() };
         let c = ctx(sources[source], Some(&terrain));
         if let Ok(p) = solve(&g, &st, Attitude::from_deg(to.0, to.1), &cfg, &c, None) {

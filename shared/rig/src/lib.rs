@@ -838,7 +838,7 @@ impl Rig {
             c.err(
                 "solver.slopes",
                 format!("\"{}\"", sv.slopes),
-                "expected one of foot-positions, terrain-map, least-squares",
+                "expected one of foot-positions, foot-line, terrain-map, least-squares",
             )
         })?;
         if let Some(l) = sv.nominal_length_m {
