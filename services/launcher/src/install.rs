@@ -83,8 +83,14 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
         let _ = writeln!(u, "CPUAffinity={}", cpus.join(" "));
     }
     if rig.processes.sched == Sched::Fifo {
-        let _ = writeln!(u, "CPUSchedulingPolicy=fifo");
-        let _ = writeln!(u, "CPUSchedulingPriority={}", p.priority);
+        // Not CPUSchedulingPolicy: that would run the start-up (loading, opening ports,
+        // faulting in locked memory) at the loop's priority, starving the running services
+        // on a shared core after a restart. The service takes it when its loop starts.
+        let _ = writeln!(
+            u,
+            "# SCHED_FIFO {}: taken by the service itself when its loop starts (rig processes.sched)",
+            p.priority
+        );
         let _ = writeln!(u, "LimitRTPRIO={}", p.priority);
     }
     if rig.processes.lock_memory {
@@ -203,8 +209,7 @@ mod tests {
         for line in [
             "ExecStart=/usr/bin/minslip service actuator-emulator --rig ${MINSLIP_RIG} --prefix ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --report-dir ${MINSLIP_STATE_DIR} --autostart",
             "CPUAffinity=1",
-            "CPUSchedulingPolicy=fifo",
-            "CPUSchedulingPriority=80",
+            "LimitRTPRIO=80",
             "LimitMEMLOCK=infinity",
             "Restart=on-failure",
             "RestartSec=100ms",
@@ -213,8 +218,10 @@ mod tests {
         ] {
             assert!(u.lines().any(|l| l == line), "missing {line:?} in\n{u}");
         }
+        // The policy is the service's own, once its loop starts (not systemd's, at exec).
+        assert!(!u.contains("CPUScheduling"), "{u}");
         let u = service_unit(&rig, 3, Path::new("/usr/bin/minslip"), Path::new("/e"));
-        assert!(u.lines().any(|l| l == "CPUSchedulingPriority=70"), "{u}");
+        assert!(u.lines().any(|l| l == "LimitRTPRIO=70"), "{u}");
         let t = target_unit(&rig);
         assert!(t.contains("Wants=minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service"), "{t}");
         // SCHED_OTHER, no locking, no restarts: none of those lines.
@@ -225,7 +232,7 @@ mod tests {
         let other = Rig::parse(&text, Path::new("o.toml")).unwrap_or_else(|e| panic!("{e}"));
         let u = service_unit(&other, 1, Path::new("/m"), Path::new("/e"));
         assert!(
-            !u.contains("CPUScheduling") && !u.contains("LimitMEMLOCK"),
+            !u.contains("LimitRTPRIO") && !u.contains("LimitMEMLOCK"),
             "{u}"
         );
         assert!(u.lines().any(|l| l == "Restart=no"), "{u}");
