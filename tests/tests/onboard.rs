@@ -13,7 +13,8 @@ use std::time::Duration;
 fn install(dir: &Path) -> Result<Value> {
     let out = output_within(
         Command::new(minslip()?)
-            .args(["install", "--rig", "dante", "--json", "--prefix"])
+            .args(["install", "--rig", "dante", "--json"])
+            .args(["--zenoh-listen", "tcp/0.0.0.0:7447", "--prefix"])
             .arg(dir),
         Duration::from_secs(30),
     )?;
@@ -35,10 +36,12 @@ fn install_writes_units_that_systemd_accepts() -> Result<()> {
         .iter()
         .filter_map(Value::as_str)
         .collect();
-    ensure!(units.len() == 6, "{units:?}");
+    // Five loop services, the zenoh bridge, the target.
+    ensure!(units.len() == 7, "{units:?}");
     let target = std::fs::read_to_string(dir.join("lib/systemd/system/minslip.target"))?;
     ensure!(
-        target.contains("Wants=minslip-actuator-emulator.service"),
+        target.contains("Wants=minslip-actuator-emulator.service")
+            && target.contains("minslip-zenoh-bridge.service"),
         "{target}"
     );
     let env = std::fs::read_to_string(dir.join("etc/minslip/minslip.env"))?;

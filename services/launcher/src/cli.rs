@@ -241,6 +241,17 @@ pub struct InstallArgs {
     /// The minslip executable the units run (default: this one).
     #[arg(long)]
     pub exe: Option<PathBuf>,
+    /// Also write `minslip-zenoh-bridge.service`, listening on this zenoh endpoint
+    /// (repeatable), e.g. tcp/0.0.0.0:7447.
+    #[arg(long)]
+    pub zenoh_listen: Vec<String>,
+    /// Also write `minslip-zenoh-bridge.service`, connecting to this zenoh endpoint
+    /// (repeatable), e.g. tcp/192.168.1.10:7447.
+    #[arg(long)]
+    pub zenoh_connect: Vec<String>,
+    /// Also write `minslip-zenoh-bridge.service`, finding peers by multicast scouting.
+    #[arg(long)]
+    pub zenoh_multicast: bool,
     /// Print what was written as JSON.
     #[arg(long)]
     pub json: bool,

@@ -103,9 +103,122 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
     u
 }
 
-/// Text of `minslip.target`.
-pub fn target_unit(rig: &Rig) -> String {
-    let units: Vec<String> = rig.service_names().iter().map(|s| unit_name(s)).collect();
+/// The zenoh bridge's unit file name.
+pub const ZENOH_UNIT: &str = "minslip-zenoh-bridge.service";
+
+/// How the installed zenoh bridge reaches the ground station.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ZenohPeers {
+    /// Endpoints to listen on.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Multicast scouting.
+    pub multicast: bool,
+}
+
+impl ZenohPeers {
+    /// Whether a zenoh bridge unit is asked for at all.
+    pub fn wanted(&self) -> bool {
+        !self.listen.is_empty() || !self.connect.is_empty() || self.multicast
+    }
+
+    /// Checks every endpoint looks like `<protocol>/<address>` and fits on a unit's command
+    /// line (no white space or quotes).
+    pub fn check(&self) -> Result<()> {
+        for (flag, eps) in [
+            ("--zenoh-listen", &self.listen),
+            ("--zenoh-connect", &self.connect),
+        ] {
+            for e in eps {
+                let ok = e.split_once('/').is_some_and(|(p, a)| {
+                    !p.is_empty() && !a.is_empty() && p.chars().all(|c| c.is_ascii_alphanumeric())
+                }) && !e
+                    .chars()
+                    .any(|c| c.is_whitespace() || "\"'\\$;".contains(c));
+                if !ok {
+                    bail!(
+                        "{flag} '{e}': expected a zenoh endpoint like tcp/0.0.0.0:7447 (protocol/address, no spaces or quotes)"
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Text of the zenoh bridge's unit: after the loop's units, on the CPUs the loop does not use,
+/// at the default policy, restarted on failure (it also retries while the group is not up).
+pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohPeers) -> String {
+    let loop_units: Vec<String> = rig.service_names().iter().map(|s| unit_name(s)).collect();
+    // The target machine has at least the CPUs the rig names (and, installing for real, this
+    // machine's).
+    let named = rig
+        .processes
+        .list
+        .iter()
+        .flat_map(|p| p.cpus.iter().map(|c| c + 1))
+        .max()
+        .unwrap_or(0);
+    let spare = rig
+        .processes
+        .spare_cpus(minslip_transport::rt::cpus_online().max(named));
+    let cpus: Vec<String> = spare.iter().map(|c| c.to_string()).collect();
+    let mut args = format!(
+        "zenoh-bridge --group ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --walker {} --cpus={}",
+        rig.name,
+        cpus.join(",")
+    );
+    for e in &peers.listen {
+        let _ = write!(args, " --listen {e}");
+    }
+    for e in &peers.connect {
+        let _ = write!(args, " --connect {e}");
+    }
+    if peers.multicast {
+        args.push_str(" --multicast");
+    }
+    let mut u = String::new();
+    let _ = writeln!(
+        u,
+        "# Written by `minslip install` for rig {}; re-run it after changing the rig.",
+        rig.name
+    );
+    let _ = writeln!(u, "[Unit]");
+    let _ = writeln!(
+        u,
+        "Description=minslip zenoh bridge (rig {}): status out, attitude commands in",
+        rig.name
+    );
+    let _ = writeln!(u, "PartOf=minslip.target");
+    let _ = writeln!(u, "Wants=network-online.target");
+    let _ = writeln!(u, "After=network-online.target {}", loop_units.join(" "));
+    let _ = writeln!(u, "StartLimitIntervalSec=60");
+    let _ = writeln!(u, "StartLimitBurst=10");
+    let _ = writeln!(u);
+    let _ = writeln!(u, "[Service]");
+    let _ = writeln!(u, "Type=simple");
+    let _ = writeln!(u, "EnvironmentFile={}", env_file.display());
+    let _ = writeln!(u, "ExecStart={} {args}", exe.display());
+    let _ = writeln!(u, "Restart=on-failure");
+    let _ = writeln!(u, "RestartSec=1s");
+    let _ = writeln!(u, "KillSignal=SIGTERM");
+    let _ = writeln!(u, "TimeoutStopSec=5");
+    if !cpus.is_empty() {
+        let _ = writeln!(u, "CPUAffinity={}", cpus.join(" "));
+    }
+    let _ = writeln!(u);
+    let _ = writeln!(u, "[Install]");
+    let _ = writeln!(u, "WantedBy=minslip.target");
+    u
+}
+
+/// Text of `minslip.target` (with the zenoh bridge's unit when `zenoh`).
+pub fn target_unit(rig: &Rig, zenoh: bool) -> String {
+    let mut units: Vec<String> = rig.service_names().iter().map(|s| unit_name(s)).collect();
+    if zenoh {
+        units.push(ZENOH_UNIT.into());
+    }
     format!(
         "# Written by `minslip install` for rig {}.\n[Unit]\nDescription=minslip onboard process group (rig {})\nWants={}\nAfter={}\n\n[Install]\nWantedBy=multi-user.target\n",
         rig.name,
@@ -136,6 +249,12 @@ fn absolute(p: &Path) -> Result<PathBuf> {
 /// `minslip install`.
 pub fn main(a: &InstallArgs) -> Result<u8> {
     let rig = Rig::load(&a.rig)?;
+    let peers = ZenohPeers {
+        listen: a.zenoh_listen.clone(),
+        connect: a.zenoh_connect.clone(),
+        multicast: a.zenoh_multicast,
+    };
+    peers.check()?;
     let text = crate::run::rig_text(&rig)?;
     let root = absolute(&a.prefix)?;
     let exe = match &a.exe {
@@ -164,8 +283,13 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         write(&p, &service_unit(&rig, i, &exe, &env))?;
         units.push(p.display().to_string());
     }
+    if peers.wanted() {
+        let p = units_dir.join(ZENOH_UNIT);
+        write(&p, &zenoh_unit(&rig, &exe, &env, &peers))?;
+        units.push(p.display().to_string());
+    }
     let target = units_dir.join("minslip.target");
-    write(&target, &target_unit(&rig))?;
+    write(&target, &target_unit(&rig, peers.wanted()))?;
     units.push(target.display().to_string());
     let r = Installed {
         rig: rig.name.clone(),
@@ -222,7 +346,7 @@ mod tests {
         assert!(!u.contains("CPUScheduling"), "{u}");
         let u = service_unit(&rig, 3, Path::new("/usr/bin/minslip"), Path::new("/e"));
         assert!(u.lines().any(|l| l == "LimitRTPRIO=70"), "{u}");
-        let t = target_unit(&rig);
+        let t = target_unit(&rig, false);
         assert!(t.contains("Wants=minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service"), "{t}");
         // SCHED_OTHER, no locking, no restarts: none of those lines.
         let text = format!(
@@ -236,5 +360,42 @@ mod tests {
             "{u}"
         );
         assert!(u.lines().any(|l| l == "Restart=no"), "{u}");
+    }
+
+    #[test]
+    fn the_zenoh_unit_runs_the_bridge_off_the_loops_cpus() {
+        let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let peers = ZenohPeers {
+            listen: vec!["tcp/0.0.0.0:7447".into()],
+            connect: vec!["tcp/10.0.0.2:7447".into()],
+            multicast: true,
+        };
+        assert!(peers.wanted() && peers.check().is_ok());
+        let u = zenoh_unit(&rig, Path::new("/usr/bin/minslip"), Path::new("/e"), &peers);
+        for line in [
+            "ExecStart=/usr/bin/minslip zenoh-bridge --group ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --walker dante --cpus=0 --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.2:7447 --multicast",
+            "CPUAffinity=0",
+            "Restart=on-failure",
+            "PartOf=minslip.target",
+            "After=network-online.target minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service",
+        ] {
+            assert!(u.lines().any(|l| l == line), "missing {line:?} in\n{u}");
+        }
+        assert!(!u.contains("LimitRTPRIO"), "{u}");
+        assert!(target_unit(&rig, true).contains(" minslip-zenoh-bridge.service\n"));
+        assert!(!ZenohPeers::default().wanted());
+        for (bad, flag) in [
+            ("0.0.0.0:7447", "--zenoh-listen '0.0.0.0:7447'"),
+            ("tcp/", "--zenoh-listen 'tcp/'"),
+            ("tcp/a b", "--zenoh-listen 'tcp/a b'"),
+            ("tcp/$(x)", "--zenoh-listen 'tcp/$(x)'"),
+        ] {
+            let p = ZenohPeers {
+                listen: vec![bad.into()],
+                ..Default::default()
+            };
+            let e = p.check().err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.starts_with(flag), "{bad}: {e}");
+        }
     }
 }
