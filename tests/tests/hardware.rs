@@ -1,6 +1,7 @@
 //! The loop closed through the hardware bridge and `minslip emulate-hardware` over UDP on
-//! loopback (issue 8): the same leveling result as the emulator run, the UDP hop in the
-//! latency report, and the safe-hold rules when the bridge dies.
+//! loopback and across a veth link between two network namespaces (issue 8): the same
+//! leveling result as the emulator run, the UDP hop in the latency report, and the safe-hold
+//! rules when the bridge dies.
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
@@ -19,16 +20,27 @@ struct Controllers {
     addr: String,
 }
 
+/// `minslip` itself, or run inside network namespace `ns` (`ip netns exec NS minslip`).
+fn minslip_in(ns: Option<&str>) -> Result<Command> {
+    Ok(match ns {
+        None => Command::new(minslip()?),
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args(["netns", "exec", ns]).arg(minslip()?);
+            c
+        }
+    })
+}
+
 impl Controllers {
     fn start(dir: &Path) -> Result<Self> {
-        let mut child = Command::new(minslip()?)
-            .args([
-                "emulate-hardware",
-                "--rig",
-                "dante",
-                "--listen",
-                "127.0.0.1:0",
-            ])
+        Self::start_in(dir, None, "127.0.0.1:0")
+    }
+
+    /// The controllers in network namespace `ns`, listening on `listen`.
+    fn start_in(dir: &Path, ns: Option<&str>, listen: &str) -> Result<Self> {
+        let mut child = minslip_in(ns)?
+            .args(["emulate-hardware", "--rig", "dante", "--listen", listen])
             .arg("--report")
             .arg(dir.join("controllers.json"))
             .stdout(Stdio::null())
@@ -75,8 +87,20 @@ fn scenario(dir: &Path, extra: &str) -> Result<std::path::PathBuf> {
 }
 
 fn run(dir: &Path, rig: &str, scn: &Path, secs: f64, name: &str) -> Result<Value> {
+    run_in(dir, None, rig, scn, secs, name)
+}
+
+/// [`run`] inside network namespace `ns`.
+fn run_in(
+    dir: &Path,
+    ns: Option<&str>,
+    rig: &str,
+    scn: &Path,
+    secs: f64,
+    name: &str,
+) -> Result<Value> {
     let out = output_within(
-        Command::new(minslip()?)
+        minslip_in(ns)?
             .args(["run", "--rig", rig, "--duration-s", &secs.to_string()])
             .arg("--scenario")
             .arg(scn)
@@ -205,5 +229,99 @@ fn with_no_controllers_the_bridge_keeps_saying_hello() -> Result<()> {
     let hellos = num(&hw, "/counters/hardware-bridge/hellos")?;
     ensure!(hellos >= 10.0, "{hellos} hellos");
     ensure!(num(&hw, "/counters/hardware-bridge/setpoint_frames")? == 0.0);
+    Ok(())
+}
+
+/// Two network namespaces joined by a veth pair: the walker's controllers in one, the onboard
+/// computer in the other, as on a real walker's Ethernet. Removed on drop.
+struct NetnsPair {
+    walker: String,
+    onboard: String,
+    walker_ip: String,
+}
+
+fn ip(args: &[&str]) -> Result<()> {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .with_context(|| format!("ip {}", args.join(" ")))?;
+    ensure!(
+        out.status.success(),
+        "ip {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Ok(())
+}
+
+impl NetnsPair {
+    fn new() -> Result<Self> {
+        let id = std::process::id();
+        let (walker, onboard) = (format!("mswalk{id}"), format!("msboard{id}"));
+        let net = format!("10.201.{}", id % 250);
+        let pair = Self {
+            walker: walker.clone(),
+            onboard: onboard.clone(),
+            walker_ip: format!("{net}.1"),
+        };
+        let (vw, vb) = (
+            format!("msw{}", id % 100_000),
+            format!("msb{}", id % 100_000),
+        );
+        ip(&["netns", "add", &walker])?;
+        ip(&["netns", "add", &onboard])?;
+        ip(&["link", "add", &vw, "type", "veth", "peer", "name", &vb])?;
+        ip(&["link", "set", &vw, "netns", &walker])?;
+        ip(&["link", "set", &vb, "netns", &onboard])?;
+        for (ns, dev, addr) in [(&walker, &vw, 1), (&onboard, &vb, 2)] {
+            ip(&[
+                "-n",
+                ns,
+                "addr",
+                "add",
+                &format!("{net}.{addr}/24"),
+                "dev",
+                dev,
+            ])?;
+            ip(&["-n", ns, "link", "set", dev, "up"])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        Ok(pair)
+    }
+}
+
+impl Drop for NetnsPair {
+    fn drop(&mut self) {
+        // Deleting a namespace removes its end of the veth pair, and with it the other end.
+        let _ = ip(&["netns", "del", &self.walker]);
+        let _ = ip(&["netns", "del", &self.onboard]);
+    }
+}
+
+/// The controllers and the onboard group on two hosts of a network (network namespaces and a
+/// veth link, as the walker's Ethernet): the bridge reaches the controllers by their address,
+/// nothing is lost or refused on the wire, the UDP hop is measured, the maneuver completes.
+#[test]
+fn the_loop_closes_across_a_network_between_two_hosts() -> Result<()> {
+    let dir = scratch("hw-netns")?;
+    let net = NetnsPair::new()?;
+    let ctl = Controllers::start_in(&dir, Some(&net.walker), &format!("{}:0", net.walker_ip))?;
+    ensure!(ctl.addr.starts_with(&net.walker_ip), "{}", ctl.addr);
+    let rig = hardware_rig(&dir, &ctl.addr)?;
+    let scn = scenario(&dir, "")?;
+    let hw = run_in(&dir, Some(&net.onboard), &rig, &scn, 5.0, "hw")?;
+    let c = ctl.stop(&dir)?;
+    let ticks = num(&hw, "/ticks")?;
+    ensure!(ticks > 2500.0, "{ticks} frames crossed the link");
+    ensure!(num(&hw, "/on_time")? + num(&hw, "/deadline_misses")? == ticks);
+    ensure!(num(&hw, "/hops/udp/count")? > 0.9 * num(&hw, "/on_time")?);
+    ensure!(num(&hw, "/counters/hardware-bridge/refused")? == 0.0);
+    ensure!(num(&hw, "/counters/hardware-bridge/lost_samples")? == 0.0);
+    ensure!(num(&c, "/counters/moved_on_stale")? == 0.0);
+    let (p, r) = (num(&c, "/final_pitch_deg")?, num(&c, "/final_roll_deg")?);
+    ensure!(
+        (p - 2.0).hypot(r + 1.0) < 0.25,
+        "ended at pitch {p}, roll {r}"
+    );
     Ok(())
 }
