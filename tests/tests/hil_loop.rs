@@ -80,8 +80,8 @@ fn default_rig_levels_from_its_initial_tilt() -> Result<()> {
     let cpus = std::thread::available_parallelism()?.get() as f64;
     ensure!(num(f, "/threads")? == cpus, "floor threads: {f}");
     ensure!(num(f, "/period_us")? == 1000.0, "floor period: {f}");
-    // Every period of every probe thread is a wake-up or one it slept through (to within the
-    // periods cyclictest's threads take to start, and its whole-second run).
+    // Every period of every probe thread is a wake-up or one it slept through (exactly for
+    // the built-in probe; to within the periods cyclictest's threads take to start).
     let periods = num(f, "/wakeup_us/count")? + num(f, "/missed_periods")?;
     ensure!(
         (periods - 5000.0 * cpus).abs() <= 100.0 * cpus,

@@ -176,8 +176,10 @@ pub fn start(
             while !stop.load(Ordering::Relaxed) && k < expected {
                 let exp = t.wait()?;
                 let now = monotonic_ns();
+                // Periods slept through inside the window (a stall across its end counts
+                // only up to the end): wake-ups + missed periods = the window's periods.
+                missed += exp.saturating_sub(1).min(expected - k - 1);
                 k += exp;
-                missed += exp.saturating_sub(1);
                 let _ = h.record(now.saturating_sub(t.due_ns(k - 1)).max(1));
             }
             Ok((h, missed))
@@ -340,6 +342,6 @@ mod tests {
         );
         assert!(!f.histogram.is_empty());
         let periods = f.histogram.len() + f.missed_periods;
-        assert!(periods >= 300, "{periods} periods accounted of 300");
+        assert_eq!(periods, 300, "periods accounted of 300");
     }
 }
