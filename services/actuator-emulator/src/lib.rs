@@ -13,7 +13,6 @@ pub mod controller;
 use hdrhistogram::Histogram;
 use minslip_emulator::Emulator;
 use minslip_math::MAX_LEGS;
-use minslip_messages::HOPS;
 use minslip_messages::control::{Control, command};
 use minslip_messages::fault::{Fault, kind as fault};
 use minslip_messages::loop_status::LoopStatus;
@@ -89,7 +88,7 @@ pub struct Measurements {
     /// The chain alone: the raw frame's publish -> its setpoints received here, ns (the
     /// end-to-end latency without the tick's own wake-up lateness).
     pub chain: Histogram<u64>,
-    /// Per hop, in [`HOPS`] order, ns.
+    /// Per hop, in [`minslip_messages::HOPS`] order, ns.
     pub hops: [Histogram<u64>; 5],
     /// Timer wake-up lateness, ns.
     pub jitter: Histogram<u64>,
@@ -318,12 +317,7 @@ impl Actuators {
 
     /// Statistics for the launcher.
     pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
-        let mut st = ServiceStats {
-            service: "actuator-emulator".into(),
-            pid: std::process::id(),
-            placement: ctx.placement(),
-            ..Default::default()
-        };
+        let mut st = ServiceStats::new("actuator-emulator", ctx);
         let c = &self.counters;
         st.add_counters(&[
             ("ticks", c.ticks),
@@ -343,12 +337,7 @@ impl Actuators {
             ("stalled_ticks", c.stalled_ticks),
         ]);
         let m = &self.measurements;
-        st.add_histogram("e2e", &m.e2e);
-        st.add_histogram("chain", &m.chain);
-        for (name, h) in HOPS.iter().zip(&m.hops) {
-            st.add_histogram(&format!("hop.{name}"), h);
-        }
-        st.add_histogram("jitter", &m.jitter);
+        st.add_loop_histograms(&m.e2e, &m.chain, &m.hops, &m.jitter);
         st.add_histogram("physics", &m.physics);
         let a = self.emu.attitude();
         st.values.insert("final_pitch_rad".into(), a.pitch_rad);

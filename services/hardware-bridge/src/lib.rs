@@ -18,7 +18,6 @@
 
 use hdrhistogram::Histogram;
 use minslip_hwproto::{self as hw, Frame, HelloFrame, SetpointFrame, flags};
-use minslip_messages::HOPS;
 use minslip_messages::loop_status::LoopStatus;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::setpoints::Setpoints;
@@ -80,7 +79,7 @@ pub struct Measurements {
     pub e2e: Histogram<u64>,
     /// Onboard: sensor frame in -> setpoints back at the bridge.
     pub chain: Histogram<u64>,
-    /// The iceoryx2 hops, in [`HOPS`] order.
+    /// The iceoryx2 hops, in [`minslip_messages::HOPS`] order.
     pub hops: [Histogram<u64>; 5],
     /// Round trip on the wire: setpoints out -> in at the controllers, plus the frame's way.
     pub udp: Histogram<u64>,
@@ -324,12 +323,7 @@ impl Bridge {
 
     /// Statistics for the launcher (the keys the emulator's report uses, plus the wire's).
     pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
-        let mut st = ServiceStats {
-            service: minslip_rig::HARDWARE_BRIDGE.into(),
-            pid: std::process::id(),
-            placement: ctx.placement(),
-            ..Default::default()
-        };
+        let mut st = ServiceStats::new(minslip_rig::HARDWARE_BRIDGE, ctx);
         let c = &self.counters;
         st.add_counters(&[
             ("ticks", c.ticks),
@@ -351,13 +345,8 @@ impl Bridge {
             ("send_errors", c.send_errors),
         ]);
         let m = &self.measurements;
-        st.add_histogram("e2e", &m.e2e);
-        st.add_histogram("chain", &m.chain);
-        for (name, h) in HOPS.iter().zip(&m.hops) {
-            st.add_histogram(&format!("hop.{name}"), h);
-        }
+        st.add_loop_histograms(&m.e2e, &m.chain, &m.hops, &m.jitter);
         st.add_histogram("hop.udp", &m.udp);
-        st.add_histogram("jitter", &m.jitter);
         st.values
             .insert("final_pitch_rad".into(), self.attitude_rad.0);
         st.values

@@ -266,6 +266,33 @@ pub struct ServiceStats {
 }
 
 impl ServiceStats {
+    /// Empty statistics of `service`, this process, with the placement in force.
+    pub fn new(service: &str, ctx: &ServiceCtx) -> Self {
+        Self {
+            service: service.into(),
+            pid: std::process::id(),
+            placement: ctx.placement(),
+            ..Default::default()
+        }
+    }
+
+    /// The actuator side's loop histograms, under the keys the launcher's report reads:
+    /// `e2e`, `chain`, `hop.<topic>` in [`minslip_messages::HOPS`] order, `jitter`.
+    pub fn add_loop_histograms(
+        &mut self,
+        e2e: &Histogram<u64>,
+        chain: &Histogram<u64>,
+        hops: &[Histogram<u64>; 5],
+        jitter: &Histogram<u64>,
+    ) {
+        self.add_histogram("e2e", e2e);
+        self.add_histogram("chain", chain);
+        for (name, h) in minslip_messages::HOPS.iter().zip(hops) {
+            self.add_histogram(&format!("hop.{name}"), h);
+        }
+        self.add_histogram("jitter", jitter);
+    }
+
     /// Adds counters by name.
     pub fn add_counters(&mut self, counters: &[(&str, u64)]) {
         for (k, v) in counters {
@@ -581,12 +608,7 @@ where
 impl StageStats {
     /// Puts the common figures into the service's statistics.
     pub fn into_stats(self, service: &str, ctx: &ServiceCtx, processed_key: &str) -> ServiceStats {
-        let mut st = ServiceStats {
-            service: service.into(),
-            pid: std::process::id(),
-            placement: ctx.placement(),
-            ..Default::default()
-        };
+        let mut st = ServiceStats::new(service, ctx);
         st.add_counters(&[
             (processed_key, self.processed),
             ("delayed_by_fault", self.delayed),
