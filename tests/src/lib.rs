@@ -63,6 +63,22 @@ pub fn num(v: &serde_json::Value, ptr: &str) -> Result<f64> {
         .with_context(|| format!("no number at {ptr} in {v}"))
 }
 
+/// Runs `cmd`, a `minslip run` writing its report into `report_dir`, for at most two minutes;
+/// checks it succeeded and left nothing of the run in `/dev/shm`; returns `report.json`.
+pub fn run_report(cmd: &mut Command, report_dir: &Path) -> Result<serde_json::Value> {
+    let out = output_within(cmd, std::time::Duration::from_secs(120))?;
+    if !out.status.success() {
+        bail!("{:?} failed: {}", cmd, String::from_utf8_lossy(&out.stderr));
+    }
+    let r = json(&report_dir.join("report.json"))?;
+    let prefix = r["prefix"].as_str().context("report has no prefix")?;
+    let left = shm_left(prefix);
+    if !left.is_empty() {
+        bail!("{}: shared memory left: {left:?}", report_dir.display());
+    }
+    Ok(r)
+}
+
 /// Runs `cmd` in its own process group and waits at most `limit`; on time-out the whole group
 /// is killed and the call fails (a hung loop must fail the test, not hang the run).
 pub fn output_within(cmd: &mut Command, limit: std::time::Duration) -> Result<Output> {

@@ -2,7 +2,7 @@
 //! service, and every injected fault with its documented reaction and count (issue 6).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
+use minslip_tests::{json, minslip, num, run_report, scratch, shm_left};
 use serde_json::Value;
 use std::process::Command;
 use std::time::Duration;
@@ -17,26 +17,15 @@ fn run_with(name: &str, secs: f64, faults: &str) -> Result<Value> {
             "name = \"{name}\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n{faults}"
         ),
     )?;
-    let out = output_within(
+    let r = run_report(
         Command::new(minslip()?)
             .args(["run", "--duration-s", &secs.to_string(), "--scenario"])
             .arg(&scn)
             .arg("--report-dir")
             .arg(dir.join("report")),
-        Duration::from_secs(120),
-    )?;
-    ensure!(
-        out.status.success(),
-        "{name}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r = json(&dir.join("report").join("report.json"))?;
-    let prefix = r["prefix"].as_str().context("prefix")?;
-    ensure!(
-        shm_left(prefix).is_empty(),
-        "{name}: shared memory left: {:?}",
-        shm_left(prefix)
-    );
+        &dir.join("report"),
+    )
+    .with_context(|| name.to_string())?;
     ensure!(
         num(&r, "/on_time")? + num(&r, "/deadline_misses")? == num(&r, "/ticks")?,
         "{name}: ticks not accounted"

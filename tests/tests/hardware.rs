@@ -4,13 +4,12 @@
 //! rules when the bridge dies.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
+use minslip_tests::{json, minslip, num, run_report, scratch};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::time::Duration;
 
 const DANTE: &str = include_str!("../../rigs/dante.toml");
 
@@ -99,24 +98,16 @@ fn run_in(
     secs: f64,
     name: &str,
 ) -> Result<Value> {
-    let out = output_within(
+    run_report(
         minslip_in(ns)?
             .args(["run", "--rig", rig, "--duration-s", &secs.to_string()])
             .arg("--scenario")
             .arg(scn)
             .arg("--report-dir")
             .arg(dir.join(name)),
-        Duration::from_secs(120),
-    )?;
-    ensure!(
-        out.status.success(),
-        "{name}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r = json(&dir.join(name).join("report.json"))?;
-    let prefix = r["prefix"].as_str().context("prefix")?;
-    ensure!(shm_left(prefix).is_empty(), "{name}: shared memory left");
-    Ok(r)
+        &dir.join(name),
+    )
+    .with_context(|| name.to_string())
 }
 
 fn hardware_rig(dir: &Path, controller: &str) -> Result<String> {

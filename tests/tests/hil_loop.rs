@@ -1,7 +1,7 @@
 //! The real five-process group, end to end (issue 4's must-show list).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, output_within, output_within_pid, scratch, shm_left};
+use minslip_tests::{json, minslip, num, output_within_pid, run_report, scratch, shm_left};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -10,17 +10,8 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
     let dir_s = dir.to_string_lossy().into_owned();
     let mut all = vec!["run", "--report-dir", &dir_s];
     all.extend_from_slice(args);
-    let out = output_within(
-        Command::new(minslip()?).args(&all),
-        Duration::from_secs(120),
-    )?;
-    ensure!(
-        out.status.success(),
-        "minslip {} failed: {}",
-        all.join(" "),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r = json(&dir.join("report.json"))?;
+    // Also checks the run succeeded and left no shared memory.
+    let r = run_report(Command::new(minslip()?).args(&all), &dir)?;
     // Every tick accounted: each is on time or a deadline miss.
     let ticks = num(&r, "/ticks")?;
     ensure!(ticks > 0.0, "no ticks");
@@ -58,12 +49,6 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
             .as_array()
             .is_some_and(|a| a.len() == 8 + usize::from(r.get("floor").is_some())),
         "hgrm files"
-    );
-    let prefix = r["prefix"].as_str().context("prefix")?;
-    ensure!(
-        shm_left(prefix).is_empty(),
-        "shared memory left: {:?}",
-        shm_left(prefix)
     );
     Ok(r)
 }
