@@ -259,8 +259,7 @@ pub fn main(a: &BenchArgs) -> Result<u8> {
     let report = bench(a)?;
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut out, &report)?;
-        writeln!(out)?;
+        crate::report::write_json(&mut out, &report)?;
     } else {
         table(&mut out, &report)?;
     }

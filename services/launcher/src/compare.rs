@@ -447,8 +447,7 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
     let r = compare(a)?;
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut out, &r)?;
-        writeln!(out)?;
+        crate::report::write_json(&mut out, &r)?;
         return Ok(0);
     }
     writeln!(

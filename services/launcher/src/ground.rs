@@ -87,8 +87,7 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
     }?;
     let _ = session.close().wait();
     let mut out = std::io::stdout().lock();
-    serde_json::to_writer_pretty(&mut out, &st)?;
-    writeln!(out)?;
+    crate::report::write_json(&mut out, &st)?;
     Ok(0)
 }
 
@@ -179,8 +178,7 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
     let _ = session.close().wait();
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut out, &r)?;
-        writeln!(out)?;
+        crate::report::write_json(&mut out, &r)?;
     } else {
         writeln!(
             out,

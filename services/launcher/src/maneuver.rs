@@ -289,8 +289,7 @@ pub fn solve_main(a: &SolveArgs) -> Result<u8> {
     let out = solve_out(&m);
     let mut w = std::io::stdout().lock();
     if a.maneuver.json {
-        serde_json::to_writer_pretty(&mut w, &out)?;
-        writeln!(w)?;
+        crate::report::write_json(&mut w, &out)?;
     } else {
         writeln!(
             w,
@@ -458,8 +457,7 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
     };
     let mut w = std::io::stdout().lock();
     if a.maneuver.json {
-        serde_json::to_writer_pretty(&mut w, &out)?;
-        writeln!(w)?;
+        crate::report::write_json(&mut w, &out)?;
     } else {
         writeln!(
             w,

@@ -205,8 +205,7 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
         let r = live(&a.log, a.speed, &dir)?;
         let mut out = std::io::stdout().lock();
         if a.json {
-            serde_json::to_writer_pretty(&mut out, &r)?;
-            writeln!(out)?;
+            crate::report::write_json(&mut out, &r)?;
         } else {
             writeln!(
                 out,
@@ -226,8 +225,7 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
     let r = replay(&a.log)?;
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut out, &r)?;
-        writeln!(out)?;
+        crate::report::write_json(&mut out, &r)?;
     } else {
         writeln!(out, "replay of {} (rig {})", r.log, r.rig)?;
         for s in &r.stages {

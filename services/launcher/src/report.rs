@@ -9,6 +9,13 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
+/// Writes `v` as the commands' `--json` output: pretty JSON and a final newline.
+pub fn write_json(w: &mut impl Write, v: &impl Serialize) -> Result<()> {
+    serde_json::to_writer_pretty(&mut *w, v)?;
+    writeln!(w)?;
+    Ok(())
+}
+
 /// Percentiles of a latency histogram, microseconds.
 #[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
 pub struct Percentiles {

@@ -345,8 +345,7 @@ pub fn main(a: &RunArgs) -> Result<u8> {
     let report = run(&opts, &stop, true)?;
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut out, &report)?;
-        writeln!(out)?;
+        crate::report::write_json(&mut out, &report)?;
     } else {
         summary(&mut out, &report)?;
     }

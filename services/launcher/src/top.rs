@@ -331,8 +331,7 @@ fn watch<T: Transport>(t: &T, a: &TopArgs, group: &str) -> Result<u8> {
                     );
                 }
                 if a.json {
-                    serde_json::to_writer_pretty(&mut out, &s)?;
-                    writeln!(out)?;
+                    crate::report::write_json(&mut out, &s)?;
                 } else {
                     render(&mut out, &s)?;
                 }
