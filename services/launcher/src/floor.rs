@@ -279,9 +279,8 @@ pub fn finish(p: Probe) -> Result<Floor> {
                 missed_periods: c.totals.iter().map(|t| p.expected.saturating_sub(*t)).sum(),
             })
         }
-        ProbeKind::Builtin(threads, stop) => {
-            // The threads end when their timers have counted the window's periods.
-            let _ = &stop;
+        // The threads end when their timers have counted the window's periods.
+        ProbeKind::Builtin(threads, _stop) => {
             let mut all = new_histogram().map_err(|e| anyhow::anyhow!("{e}"))?;
             let mut missed = 0;
             let mut res = Ok(());

@@ -37,70 +37,102 @@ pub fn unit_name(service: &str) -> String {
     format!("minslip-{service}.service")
 }
 
+/// What differs between the units `install` writes; [`Unit::render`] writes the rest.
+struct Unit {
+    description: String,
+    /// Extra `[Unit]` lines (ordering, dependencies).
+    deps: Vec<String>,
+    start_limit_burst: u32,
+    exec: String,
+    restart: &'static str,
+    restart_sec: String,
+    cpus: Vec<usize>,
+    /// Extra `[Service]` lines (limits, state).
+    limits: Vec<String>,
+}
+
+impl Unit {
+    fn render(&self, rig: &Rig, env_file: &Path) -> String {
+        let mut u = String::new();
+        let _ = writeln!(
+            u,
+            "# Written by `minslip install` for rig {}; re-run it after changing the rig.",
+            rig.name
+        );
+        let _ = writeln!(u, "[Unit]");
+        let _ = writeln!(u, "Description={}", self.description);
+        let _ = writeln!(u, "PartOf=minslip.target");
+        for d in &self.deps {
+            let _ = writeln!(u, "{d}");
+        }
+        let _ = writeln!(u, "StartLimitIntervalSec=60");
+        let _ = writeln!(u, "StartLimitBurst={}", self.start_limit_burst);
+        let _ = writeln!(u);
+        let _ = writeln!(u, "[Service]");
+        let _ = writeln!(u, "Type=simple");
+        let _ = writeln!(u, "EnvironmentFile={}", env_file.display());
+        let _ = writeln!(u, "ExecStart={}", self.exec);
+        let _ = writeln!(u, "Restart={}", self.restart);
+        let _ = writeln!(u, "RestartSec={}", self.restart_sec);
+        let _ = writeln!(u, "KillSignal=SIGTERM");
+        let _ = writeln!(u, "TimeoutStopSec=5");
+        if !self.cpus.is_empty() {
+            let cpus: Vec<String> = self.cpus.iter().map(|c| c.to_string()).collect();
+            let _ = writeln!(u, "CPUAffinity={}", cpus.join(" "));
+        }
+        for l in &self.limits {
+            let _ = writeln!(u, "{l}");
+        }
+        let _ = writeln!(u);
+        let _ = writeln!(u, "[Install]");
+        let _ = writeln!(u, "WantedBy=minslip.target");
+        u
+    }
+}
+
 /// Text of one service unit.
 pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> String {
     let p = &rig.processes.list[index];
     let sv = &rig.supervision;
-    let mut u = String::new();
-    let _ = writeln!(
-        u,
-        "# Written by `minslip install` for rig {}; re-run it after changing the rig.",
-        rig.name
-    );
-    let _ = writeln!(u, "[Unit]");
-    let _ = writeln!(u, "Description=minslip {} (rig {})", p.name, rig.name);
-    let _ = writeln!(u, "PartOf=minslip.target");
+    let mut deps = Vec::new();
     if p.name == minslip_rig::HARDWARE_BRIDGE {
-        let _ = writeln!(u, "Wants=network-online.target");
-        let _ = writeln!(u, "After=network-online.target");
+        deps.push("Wants=network-online.target".into());
+        deps.push("After=network-online.target".into());
     }
-    // systemd's own start-rate limit stands in for max_restarts.
-    let _ = writeln!(u, "StartLimitIntervalSec=60");
-    let _ = writeln!(u, "StartLimitBurst={}", sv.max_restarts + 1);
-    let _ = writeln!(u);
-    let _ = writeln!(u, "[Service]");
-    let _ = writeln!(u, "Type=simple");
-    let _ = writeln!(u, "EnvironmentFile={}", env_file.display());
-    let _ = writeln!(
-        u,
-        "ExecStart={} service {} --rig ${{MINSLIP_RIG}} --prefix ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --report-dir ${{MINSLIP_STATE_DIR}} --autostart",
-        exe.display(),
-        p.name
-    );
-    let _ = writeln!(
-        u,
-        "Restart={}",
-        match sv.restart {
-            Restart::OnFailure => "on-failure",
-            Restart::Never => "no",
-        }
-    );
-    let _ = writeln!(u, "RestartSec={}ms", sv.backoff_ms.round() as u64);
-    let _ = writeln!(u, "KillSignal=SIGTERM");
-    let _ = writeln!(u, "TimeoutStopSec=5");
-    if !p.cpus.is_empty() {
-        let cpus: Vec<String> = p.cpus.iter().map(|c| c.to_string()).collect();
-        let _ = writeln!(u, "CPUAffinity={}", cpus.join(" "));
-    }
+    let mut limits = Vec::new();
     if rig.processes.sched == Sched::Fifo {
         // Not CPUSchedulingPolicy: that would run the start-up (loading, opening ports,
         // faulting in locked memory) at the loop's priority, starving the running services
         // on a shared core after a restart. The service takes it when its loop starts.
-        let _ = writeln!(
-            u,
+        limits.push(format!(
             "# SCHED_FIFO {}: taken by the service itself when its loop starts (rig processes.sched)",
             p.priority
-        );
-        let _ = writeln!(u, "LimitRTPRIO={}", p.priority);
+        ));
+        limits.push(format!("LimitRTPRIO={}", p.priority));
     }
     if rig.processes.lock_memory {
-        let _ = writeln!(u, "LimitMEMLOCK=infinity");
+        limits.push("LimitMEMLOCK=infinity".into());
     }
-    let _ = writeln!(u, "StateDirectory=minslip");
-    let _ = writeln!(u);
-    let _ = writeln!(u, "[Install]");
-    let _ = writeln!(u, "WantedBy=minslip.target");
-    u
+    limits.push("StateDirectory=minslip".into());
+    Unit {
+        description: format!("minslip {} (rig {})", p.name, rig.name),
+        deps,
+        // systemd's own start-rate limit stands in for max_restarts.
+        start_limit_burst: sv.max_restarts + 1,
+        exec: format!(
+            "{} service {} --rig ${{MINSLIP_RIG}} --prefix ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --report-dir ${{MINSLIP_STATE_DIR}} --autostart",
+            exe.display(),
+            p.name
+        ),
+        restart: match sv.restart {
+            Restart::OnFailure => "on-failure",
+            Restart::Never => "no",
+        },
+        restart_sec: format!("{}ms", sv.backoff_ms.round() as u64),
+        cpus: p.cpus.clone(),
+        limits,
+    }
+    .render(rig, env_file)
 }
 
 /// The zenoh bridge's unit file name.
@@ -151,66 +183,42 @@ impl ZenohPeers {
 /// at the default policy, restarted on failure (it also retries while the group is not up).
 pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohPeers) -> String {
     let loop_units: Vec<String> = rig.service_names().iter().map(|s| unit_name(s)).collect();
-    // The target machine has at least the CPUs the rig names (and, installing for real, this
-    // machine's).
-    let named = rig
-        .processes
-        .list
-        .iter()
-        .flat_map(|p| p.cpus.iter().map(|c| c + 1))
-        .max()
-        .unwrap_or(0);
     let spare = rig
         .processes
-        .spare_cpus(minslip_transport::rt::cpus_online().max(named));
+        .spare_cpus(minslip_transport::rt::cpus_online());
     let cpus: Vec<String> = spare.iter().map(|c| c.to_string()).collect();
-    let mut args = format!(
-        "zenoh-bridge --group ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --walker {} --cpus={}",
+    let mut exec = format!(
+        "{} zenoh-bridge --group ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --walker {} --cpus={}",
+        exe.display(),
         rig.name,
         cpus.join(",")
     );
     for e in &peers.listen {
-        let _ = write!(args, " --listen {e}");
+        let _ = write!(exec, " --listen {e}");
     }
     for e in &peers.connect {
-        let _ = write!(args, " --connect {e}");
+        let _ = write!(exec, " --connect {e}");
     }
     if peers.multicast {
-        args.push_str(" --multicast");
+        exec.push_str(" --multicast");
     }
-    let mut u = String::new();
-    let _ = writeln!(
-        u,
-        "# Written by `minslip install` for rig {}; re-run it after changing the rig.",
-        rig.name
-    );
-    let _ = writeln!(u, "[Unit]");
-    let _ = writeln!(
-        u,
-        "Description=minslip zenoh bridge (rig {}): status out, attitude commands in",
-        rig.name
-    );
-    let _ = writeln!(u, "PartOf=minslip.target");
-    let _ = writeln!(u, "Wants=network-online.target");
-    let _ = writeln!(u, "After=network-online.target {}", loop_units.join(" "));
-    let _ = writeln!(u, "StartLimitIntervalSec=60");
-    let _ = writeln!(u, "StartLimitBurst=10");
-    let _ = writeln!(u);
-    let _ = writeln!(u, "[Service]");
-    let _ = writeln!(u, "Type=simple");
-    let _ = writeln!(u, "EnvironmentFile={}", env_file.display());
-    let _ = writeln!(u, "ExecStart={} {args}", exe.display());
-    let _ = writeln!(u, "Restart=on-failure");
-    let _ = writeln!(u, "RestartSec=1s");
-    let _ = writeln!(u, "KillSignal=SIGTERM");
-    let _ = writeln!(u, "TimeoutStopSec=5");
-    if !cpus.is_empty() {
-        let _ = writeln!(u, "CPUAffinity={}", cpus.join(" "));
+    Unit {
+        description: format!(
+            "minslip zenoh bridge (rig {}): status out, attitude commands in",
+            rig.name
+        ),
+        deps: vec![
+            "Wants=network-online.target".into(),
+            format!("After=network-online.target {}", loop_units.join(" ")),
+        ],
+        start_limit_burst: 10,
+        exec,
+        restart: "on-failure",
+        restart_sec: "1s".into(),
+        cpus: spare,
+        limits: Vec::new(),
     }
-    let _ = writeln!(u);
-    let _ = writeln!(u, "[Install]");
-    let _ = writeln!(u, "WantedBy=minslip.target");
-    u
+    .render(rig, env_file)
 }
 
 /// Text of `minslip.target` (with the zenoh bridge's unit when `zenoh`).
@@ -300,8 +308,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
     };
     let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut out, &r)?;
-        writeln!(out)?;
+        crate::report::write_json(&mut out, &r)?;
     } else {
         writeln!(out, "minslip install: rig {} as group {}", r.rig, r.group)?;
         for u in &r.units {

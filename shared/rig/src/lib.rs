@@ -321,13 +321,20 @@ pub struct Processes {
 }
 
 impl Processes {
-    /// The CPUs of `online` that no loop service is pinned to (empty when a service may run
-    /// anywhere): where the launcher's own helpers (the recorder) belong.
+    /// The CPUs of a machine with `online` CPUs (and at least those the rig names) that no
+    /// loop service is pinned to (empty when a service may run anywhere): where the
+    /// launcher's own helpers (the recorder, the zenoh bridge) belong.
     pub fn spare_cpus(&self, online: usize) -> Vec<usize> {
         if self.list.iter().any(|p| p.cpus.is_empty()) {
             return Vec::new();
         }
-        (0..online)
+        let named = self
+            .list
+            .iter()
+            .flat_map(|p| p.cpus.iter().map(|c| c + 1))
+            .max()
+            .unwrap_or(0);
+        (0..online.max(named))
             .filter(|c| !self.list.iter().any(|p| p.cpus.contains(c)))
             .collect()
     }

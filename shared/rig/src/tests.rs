@@ -525,6 +525,8 @@ fn spare_cpus_are_those_no_loop_service_is_pinned_to() {
     let rig = Rig::parse(GOOD, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
     // Every service on CPU 1 by default.
     assert_eq!(rig.processes.spare_cpus(2), vec![0]);
+    // A machine with fewer CPUs than the rig names still counts the named ones.
+    assert_eq!(rig.processes.spare_cpus(1), vec![0]);
     assert_eq!(rig.processes.spare_cpus(4), vec![0, 2, 3]);
     let text = format!("{GOOD}[processes.sensor-ingest]\ncpus = [0]\n");
     let rig = Rig::parse(&text, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
