@@ -34,28 +34,12 @@ pub struct WireCounters {
     pub hellos: u64,
     /// Setpoint frames lost on the way (sequence gaps).
     pub setpoint_frames_lost: u64,
-    /// Datagrams refused, by [`hw::DecodeError::name`] order: truncated, bad_magic,
-    /// bad_version, bad_kind, bad_legs, bad_length, bad_checksum.
+    /// Datagrams refused, per reason, in [`hw::DecodeError::NAMES`] order.
     pub refused: [u64; 7],
     /// Well-formed frames with the wrong leg count.
     pub wrong_legs: u64,
     /// Sends that failed (peer unreachable).
     pub send_errors: u64,
-}
-
-/// Names of [`WireCounters::refused`], in order.
-pub const REFUSED: [&str; 7] = [
-    "truncated",
-    "bad_magic",
-    "bad_version",
-    "bad_kind",
-    "bad_legs",
-    "bad_length",
-    "bad_checksum",
-];
-
-fn refused_index(e: &hw::DecodeError) -> usize {
-    REFUSED.iter().position(|n| *n == e.name()).unwrap_or(0)
 }
 
 /// The emulated controllers: the physics with its deadline rules, and the wire side.
@@ -98,7 +82,7 @@ impl Controller {
         let f = match hw::decode(b) {
             Ok(f) => f,
             Err(e) => {
-                self.wire.refused[refused_index(&e)] += 1;
+                self.wire.refused[e.index()] += 1;
                 return false;
             }
         };
@@ -144,7 +128,7 @@ impl Controller {
                 true
             }
             Frame::Sensor(_) => {
-                self.wire.refused[refused_index(&hw::DecodeError::BadKind { got: 1 })] += 1;
+                self.wire.refused[hw::DecodeError::BadKind { got: 1 }.index()] += 1;
                 false
             }
         }
@@ -218,7 +202,7 @@ impl Controller {
             ("wrong_legs", w.wrong_legs),
             ("send_errors", w.send_errors),
         ]);
-        for (name, v) in REFUSED.iter().zip(w.refused) {
+        for (name, v) in hw::DecodeError::NAMES.iter().zip(w.refused) {
             st.counters.insert(format!("refused_{name}"), v);
         }
         st

@@ -203,17 +203,33 @@ pub enum DecodeError {
 }
 
 impl DecodeError {
+    /// Short names of the refusals, for counters, in [`DecodeError::index`] order.
+    pub const NAMES: [&'static str; 7] = [
+        "truncated",
+        "bad_magic",
+        "bad_version",
+        "bad_kind",
+        "bad_legs",
+        "bad_length",
+        "bad_checksum",
+    ];
+
+    /// The refusal's index in [`DecodeError::NAMES`] (a per-reason counter array's slot).
+    pub fn index(&self) -> usize {
+        match self {
+            DecodeError::Truncated { .. } => 0,
+            DecodeError::BadMagic { .. } => 1,
+            DecodeError::BadVersion { .. } => 2,
+            DecodeError::BadKind { .. } => 3,
+            DecodeError::BadLegs { .. } => 4,
+            DecodeError::BadLength { .. } => 5,
+            DecodeError::BadChecksum { .. } => 6,
+        }
+    }
+
     /// Short name, for counters.
     pub fn name(&self) -> &'static str {
-        match self {
-            DecodeError::Truncated { .. } => "truncated",
-            DecodeError::BadMagic { .. } => "bad_magic",
-            DecodeError::BadVersion { .. } => "bad_version",
-            DecodeError::BadKind { .. } => "bad_kind",
-            DecodeError::BadLegs { .. } => "bad_legs",
-            DecodeError::BadLength { .. } => "bad_length",
-            DecodeError::BadChecksum { .. } => "bad_checksum",
-        }
+        Self::NAMES[self.index()]
     }
 }
 
@@ -560,6 +576,22 @@ mod tests {
         // checksum is what guards the payload.
         fix_crc(&mut b);
         assert!(decode(&b).is_ok());
+    }
+
+    #[test]
+    fn every_refusal_has_its_own_counter_slot_and_name() {
+        let all = [
+            DecodeError::Truncated { len: 0, need: 1 },
+            DecodeError::BadMagic { got: [0; 4] },
+            DecodeError::BadVersion { got: 0 },
+            DecodeError::BadKind { got: 0 },
+            DecodeError::BadLegs { got: 0 },
+            DecodeError::BadLength { got: 0, want: 1 },
+            DecodeError::BadChecksum { got: 0, want: 1 },
+        ];
+        for (i, e) in all.iter().enumerate() {
+            assert_eq!((e.index(), e.name()), (i, DecodeError::NAMES[i]));
+        }
     }
 
     #[test]
