@@ -180,17 +180,7 @@ impl Actuators {
         if sp.stamps.emulator_pub_ns > 0 && now_ns >= sp.stamps.emulator_pub_ns {
             let _ = m.chain.record((now_ns - sp.stamps.emulator_pub_ns).max(1));
         }
-        for ((h, wh), v) in m
-            .hops
-            .iter_mut()
-            .zip(&mut w.hops)
-            .zip(sp.stamps.hops(now_ns))
-        {
-            if let Some(v) = v {
-                let _ = h.record(v.max(1));
-                let _ = wh.record(v.max(1));
-            }
-        }
+        w.record_hops(&mut m.hops, &sp.stamps, now_ns);
         match self.last_published {
             Some((seq, due)) if sp.seq == seq && now_ns <= due + self.deadline_ns => {
                 self.pending = Some(*sp)

@@ -240,17 +240,7 @@ impl Bridge {
             let _ = m.chain.record((now_ns - sp.stamps.tick_ns).max(1));
         }
         let w = &mut self.window;
-        for ((h, wh), v) in m
-            .hops
-            .iter_mut()
-            .zip(&mut w.hops)
-            .zip(sp.stamps.hops(now_ns))
-        {
-            if let Some(v) = v {
-                let _ = h.record(v.max(1));
-                let _ = wh.record(v.max(1));
-            }
-        }
+        w.record_hops(&mut m.hops, &sp.stamps, now_ns);
         match &mut self.latest {
             Some((tick, at, answered))
                 if sp.seq == *tick && !*answered && now_ns <= *at + self.deadline_ns =>

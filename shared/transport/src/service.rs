@@ -131,6 +131,23 @@ impl LoopWindow {
         })
     }
 
+    /// Records the five hops of setpoints stamped `stamps`, received by the actuator side at
+    /// `now_ns`, into the run's histograms `run` and this window (missing or out-of-order
+    /// stamps are skipped).
+    pub fn record_hops(
+        &mut self,
+        run: &mut [Histogram<u64>; 5],
+        stamps: &minslip_messages::Stamps,
+        now_ns: u64,
+    ) {
+        for ((h, wh), v) in run.iter_mut().zip(&mut self.hops).zip(stamps.hops(now_ns)) {
+            if let Some(v) = v {
+                let _ = h.record(v.max(1));
+                let _ = wh.record(v.max(1));
+            }
+        }
+    }
+
     /// Whether the window is over at `now_ns`.
     pub fn due(&self, now_ns: u64) -> bool {
         now_ns >= self.start_ns + LoopStatus::PERIOD_NS
@@ -615,5 +632,38 @@ impl StageStats {
         ]);
         st.add_histogram("busy", &self.busy);
         st
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hops_go_into_the_run_and_the_window_and_missing_stamps_are_skipped() {
+        let mut w = LoopWindow::new(0).unwrap_or_else(|e| panic!("{e}"));
+        let mut run = new_histograms::<5>().unwrap_or_else(|e| panic!("{e}"));
+        let stamps = minslip_messages::Stamps {
+            tick_ns: 1_000,
+            emulator_pub_ns: 2_000,
+            ingest_recv_ns: 9_000,
+            ingest_pub_ns: 10_000,
+            // The estimator's receive stamp is missing: hop 1 is not recorded.
+            estimator_recv_ns: 0,
+            estimator_pub_ns: 20_000,
+            solver_recv_ns: 26_000,
+            solver_pub_ns: 30_000,
+            trajectory_recv_ns: 34_000,
+            trajectory_pub_ns: 40_000,
+        };
+        w.record_hops(&mut run, &stamps, 45_000);
+        let counts: Vec<u64> = run.iter().map(|h| h.len()).collect();
+        assert_eq!(counts, [1, 0, 1, 1, 1]);
+        let window: Vec<u64> = w.hops[..5].iter().map(|h| h.len()).collect();
+        assert_eq!(window, counts);
+        assert!(run[0].equivalent(run[0].max(), 7_000));
+        assert!(run[4].equivalent(run[4].max(), 5_000));
+        // The window's sixth slot (the wire) is not a loop hop.
+        assert!(w.hops[5].is_empty());
     }
 }
