@@ -12,7 +12,7 @@ fn bench(c: &mut Criterion) {
     let hold = *e.lengths();
     c.bench_function("emulator_tick/8_legs_standing", |b| {
         b.iter(|| {
-            e.set_setpoints(&hold);
+            let _ = e.set_setpoints(&hold);
             black_box(e.tick().map(|i| i.iterations).unwrap_or(0))
         })
     });
@@ -28,7 +28,7 @@ fn bench(c: &mut Criterion) {
             for (i, v) in sp.iter_mut().enumerate().take(8) {
                 *v += if i % 2 == 0 { s } else { -s };
             }
-            e.set_setpoints(&sp);
+            let _ = e.set_setpoints(&sp);
             black_box(e.tick().map(|i| i.iterations).unwrap_or(0))
         })
     });

@@ -67,7 +67,7 @@ fn per_tick_paths_do_not_allocate() {
     sp[5] -= 0.02;
     let a = allocations(|| {
         for _ in 0..1000 {
-            e.set_setpoints(&sp);
+            let _ = e.set_setpoints(&sp);
             let _ = e.tick();
             let _ = e.frame();
         }

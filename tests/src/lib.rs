@@ -66,9 +66,24 @@ pub fn num(v: &serde_json::Value, ptr: &str) -> Result<f64> {
 /// Runs `cmd`, a `minslip run` writing its report into `report_dir`, for at most two minutes;
 /// checks it succeeded and left nothing of the run in `/dev/shm`; returns `report.json`.
 pub fn run_report(cmd: &mut Command, report_dir: &Path) -> Result<serde_json::Value> {
+    run_report_exit(cmd, report_dir, 0)
+}
+
+/// [`run_report`] for a run that must end with exit code `code` (its report is written on
+/// every path).
+pub fn run_report_exit(
+    cmd: &mut Command,
+    report_dir: &Path,
+    code: i32,
+) -> Result<serde_json::Value> {
     let out = output_within(cmd, std::time::Duration::from_secs(120))?;
-    if !out.status.success() {
-        bail!("{:?} failed: {}", cmd, String::from_utf8_lossy(&out.stderr));
+    if out.status.code() != Some(code) {
+        bail!(
+            "{:?} exited with {:?}, not {code}: {}",
+            cmd,
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let r = json(&report_dir.join("report.json"))?;
     let prefix = r["prefix"].as_str().context("report has no prefix")?;

@@ -213,7 +213,17 @@ fn with_no_controllers_the_bridge_keeps_saying_hello() -> Result<()> {
     let free = std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?;
     let rig = hardware_rig(&dir, &free.to_string())?;
     let scn = scenario(&dir, "")?;
-    let hw = run(&dir, &rig, &scn, 1.5, "hw")?;
+    // It never hears the walker: the job was not done, and the exit code says so (5).
+    let hw = minslip_tests::run_report_exit(
+        minslip_in(None)?
+            .args(["run", "--rig", &rig, "--duration-s", "1.5", "--scenario"])
+            .arg(&scn)
+            .arg("--report-dir")
+            .arg(dir.join("hw")),
+        &dir.join("hw"),
+        5,
+    )?;
+    ensure!(hw["goal"]["status"] == "no-link", "{}", hw["goal"]);
     ensure!(num(&hw, "/ticks")? == 0.0);
     ensure!(num(&hw, "/counters/hardware-bridge/frames")? == 0.0);
     // One hello per 100 ms while the link is down.

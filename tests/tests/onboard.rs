@@ -2,8 +2,9 @@
 //! commands run the group without a launcher, and `minslip top` watches it from outside.
 
 use anyhow::{Context, Result, ensure};
+use minslip_messages::ServiceId;
+use minslip_node::ServiceStats;
 use minslip_tests::{minslip, num, output_within, scratch, shm_left};
-use minslip_transport::service::ServiceStats;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -160,11 +161,11 @@ fn the_installed_units_run_the_group_and_top_watches_it() -> Result<()> {
     for c in &mut g.0 {
         ensure!(c.wait()?.success());
     }
-    let emu = ServiceStats::read(&dir.join("state"), "actuator-emulator")?;
+    let emu = ServiceStats::read(&dir.join("state"), ServiceId::ActuatorEmulator)?;
     ensure!(
-        emu.counters.get("ticks").is_some_and(|t| *t > 500),
+        emu.counters().get("ticks").is_some_and(|t| *t > 500),
         "{:?}",
-        emu.counters
+        emu.counters()
     );
     // No launcher cleans this group: the processes' own exit leaves only iceoryx2's
     // management files, which the next start of the group reuses; remove them here.

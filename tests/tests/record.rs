@@ -3,7 +3,8 @@
 //! record; a corrupted record is found.
 
 use anyhow::{Context, Result, ensure};
-use minslip_launcher::record::{MAGIC, read};
+use minslip_messages::TopicId;
+use minslip_record::{LogWriter, MAGIC, read};
 use minslip_tests::{json, minslip, num, output_within, output_within_pid, scratch};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -92,22 +93,25 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     );
     ensure!(minslip_tests::shm_left(&format!("minslip_{pid}_")).is_empty());
 
-    // A changed byte in a recorded output is found, at its tick.
-    let mut bytes = std::fs::read(&log)?;
+    // A changed byte in a recorded output (the log rewritten with valid checksums, as a
+    // different program would have recorded it) is found, at its tick.
     let parsed = read(std::path::Path::new(&log))?;
     let k = parsed
         .records
         .iter()
-        .rposition(|r| r.topic == 4)
+        .rposition(|r| r.topic == TopicId::Setpoints.tag())
         .context("a setpoints record")?;
-    let want = parsed.records[k].payload.clone();
-    let at = bytes
-        .windows(want.len())
-        .rposition(|w| w == want.as_slice())
-        .context("payload in file")?;
-    bytes[at + 100] ^= 0x40; // inside length_m[0]
     let bad = dir.join("bad.mslog");
-    std::fs::write(&bad, &bytes)?;
+    let mut w = LogWriter::create(&bad, &parsed.header, u64::MAX)?;
+    for (i, r) in parsed.records.iter().enumerate() {
+        let mut r = r.clone();
+        if i == k {
+            r.payload[100] ^= 0x40; // inside length_m[0]
+        }
+        w.push(&r)?;
+    }
+    w.write_chunk()?;
+    drop(w);
     let out = output_within(
         Command::new(minslip()?)
             .args(["replay"])
@@ -150,12 +154,15 @@ fn a_log_cut_short_by_kill_9_is_readable() -> Result<()> {
     let cut = dir.join("cut.mslog");
     std::fs::write(&cut, &bytes[..bytes.len() - 7])?;
     let c = read(&cut)?;
+    // What is lost is the torn last chunk: at most 50 ms of the loop (about 250 records at
+    // 1 kHz), and what is read is the beginning of the whole log.
     ensure!(
-        c.records.len() + 1 >= l.records.len() && c.records.len() <= l.records.len(),
+        c.records.len() + 1000 >= l.records.len() && c.records.len() < l.records.len(),
         "{} vs {}",
         c.records.len(),
         l.records.len()
     );
+    ensure!(c.records[..] == l.records[..c.records.len()]);
     ensure!(c.torn_bytes > 0);
     let out = output_within(
         Command::new(minslip()?).args(["log"]).arg(&cut),

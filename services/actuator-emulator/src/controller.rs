@@ -11,36 +11,20 @@
 use crate::Actuators;
 use minslip_hwproto::{self as hw, Frame, SensorFrame, flags};
 use minslip_messages::raw_frame::RawFrame;
+use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
+use minslip_node::stats::{Allocs, WireCounters};
+use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats};
 use minslip_rig::Rig;
 use minslip_transport::Clock;
 use minslip_transport::poll::Poller;
-use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, drain_udp};
 use minslip_transport::timer::TickTimer;
+use minslip_transport::udp;
 use std::net::{SocketAddr, UdpSocket};
 use std::os::fd::AsRawFd;
 
 const SOCKET: u64 = 0;
 const TIMER: u64 = 1;
-
-/// Wire counters of the emulated controllers.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct WireCounters {
-    /// Sensor frames sent.
-    pub frames_sent: u64,
-    /// Setpoint frames received (well-formed).
-    pub setpoint_frames: u64,
-    /// Hellos received.
-    pub hellos: u64,
-    /// Setpoint frames lost on the way (sequence gaps).
-    pub setpoint_frames_lost: u64,
-    /// Datagrams refused, per reason, in [`hw::DecodeError::NAMES`] order.
-    pub refused: [u64; 7],
-    /// Well-formed frames with the wrong leg count.
-    pub wrong_legs: u64,
-    /// Sends that failed (peer unreachable).
-    pub send_errors: u64,
-}
 
 /// The emulated controllers: the physics with its deadline rules, and the wire side.
 #[derive(Debug)]
@@ -50,7 +34,7 @@ pub struct Controller {
     /// Wire counters.
     pub wire: WireCounters,
     seq: u32,
-    last_setpoint_seq: Option<u32>,
+    setpoint_seq: SeqTracker,
     /// (tick, due, sent) of the last sensor frame sent.
     last_sent: Option<(u64, u64, u64)>,
     /// (tick, due -> setpoints received, due -> frame sent) of the last setpoints applied.
@@ -65,7 +49,7 @@ impl Controller {
             n: rig.legs(),
             wire: WireCounters::default(),
             seq: 0,
-            last_setpoint_seq: None,
+            setpoint_seq: SeqTracker::default(),
             last_sent: None,
             answer: None,
         })
@@ -97,27 +81,31 @@ impl Controller {
                     return false;
                 }
                 self.wire.setpoint_frames += 1;
-                if let Some(last) = self.last_setpoint_seq {
-                    self.wire.setpoint_frames_lost += u64::from(hw::lost_between(last, s.seq));
+                let w = &mut self.wire;
+                match self.setpoint_seq.observe_wrapping(s.seq) {
+                    SeqClass::Gap(n) => w.setpoint_frames_lost += n,
+                    SeqClass::Duplicate => w.setpoint_duplicates += 1,
+                    SeqClass::Reordered => w.setpoint_reordered += 1,
+                    SeqClass::Jump => w.setpoint_jumps += 1,
+                    SeqClass::First | SeqClass::Next => {}
                 }
-                self.last_setpoint_seq = Some(s.seq);
                 let Some(t) = timer else { return true };
                 let mut sp = Setpoints {
-                    seq: s.tick,
                     n_legs: self.n as u32,
                     valid: u8::from(s.flags & flags::MOVE != 0),
                     ..Setpoints::default()
                 };
+                sp.env.seq = s.tick;
                 sp.length_m[..self.n].copy_from_slice(&s.length_m[..self.n]);
                 let due = t.due_ns(s.tick);
-                sp.stamps.tick_ns = due;
-                let late_before = self.act.counters.late_setpoints;
+                sp.env.stamps.tick_ns = due;
+                let late_before = self.act.acc.counters.late_setpoints;
                 if let Some((tick, _, sent)) = self.last_sent
                     && tick == s.tick
                 {
-                    sp.stamps.emulator_pub_ns = sent;
+                    sp.env.stamps.emulator_pub_ns = sent;
                     self.act.on_setpoints(&sp, now_ns);
-                    if self.act.counters.late_setpoints == late_before {
+                    if self.act.acc.counters.late_setpoints == late_before && self.act.answered() {
                         self.answer =
                             Some((s.tick, now_ns.saturating_sub(due), sent.saturating_sub(due)));
                     }
@@ -191,21 +179,10 @@ impl Controller {
 
     /// Statistics: the emulator's, plus the wire counters.
     pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
-        let mut st = self.act.stats(ctx);
-        st.service = "emulate-hardware".into();
-        let w = &self.wire;
-        st.add_counters(&[
-            ("frames_sent", w.frames_sent),
-            ("setpoint_frames", w.setpoint_frames),
-            ("hellos", w.hellos),
-            ("setpoint_frames_lost", w.setpoint_frames_lost),
-            ("wrong_legs", w.wrong_legs),
-            ("send_errors", w.send_errors),
-        ]);
-        for (name, v) in hw::DecodeError::NAMES.iter().zip(w.refused) {
-            st.counters.insert(format!("refused_{name}"), v);
-        }
-        st
+        let mut a = self.act.actuator_stats();
+        a.wire = Some(self.wire);
+        let allocs = Allocs::now(a.counters.ticks);
+        ServiceStats::new(ctx, allocs, Detail::Actuator(Box::new(a)))
     }
 }
 
@@ -226,7 +203,7 @@ pub fn serve<C: Clock>(
     poller
         .add(sock.as_raw_fd(), SOCKET)
         .map_err(os("epoll add socket"))?;
-    let period = rig.control_loop.period_ns();
+    let period = rig.deploy.control_loop.period_ns();
     let mut timer: Option<TickTimer> = None;
     let mut peer: Option<SocketAddr> = None;
     let mut k = 0u64;
@@ -241,23 +218,28 @@ pub fn serve<C: Clock>(
             })
             .map_err(os("epoll wait"))?;
         if net {
-            drain_udp(&sock, &mut rx, |d, from| {
-                if !c.on_datagram(d, clock.now_ns(), timer.as_ref()) {
-                    return Ok(());
-                }
-                peer = Some(from);
-                if timer.is_none() {
-                    // The bridge is here: start ticking one period from now.
-                    let tt =
-                        TickTimer::from_index(clock.now_ns(), period, 1).map_err(os("timerfd"))?;
-                    poller
-                        .add(tt.raw_fd(), TIMER)
-                        .map_err(os("epoll add timer"))?;
-                    timer = Some(tt);
-                    k = 1;
-                }
-                Ok(())
-            })?;
+            udp::drain(
+                &sock,
+                &mut rx,
+                |d, from| {
+                    if !c.on_datagram(d, clock.now_ns(), timer.as_ref()) {
+                        return Ok(());
+                    }
+                    peer = Some(from);
+                    if timer.is_none() {
+                        // The bridge is here: start ticking one period from now.
+                        let tt = TickTimer::from_index(clock.now_ns(), period, 1)
+                            .map_err(os("timerfd"))?;
+                        poller
+                            .add(tt.raw_fd(), TIMER)
+                            .map_err(os("epoll add timer"))?;
+                        timer = Some(tt);
+                        k = 1;
+                    }
+                    Ok(())
+                },
+                os("udp recv"),
+            )?;
         }
         if tick && let Some(tt) = &timer {
             let exp = tt.wait().map_err(os("timerfd read"))?;

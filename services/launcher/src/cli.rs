@@ -42,6 +42,26 @@ pub enum Command {
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
     #[command(hide = true)]
     Service(ServiceArgs),
+    /// The wake-up floor probe's second process (used by `run --floor` and `bench`).
+    #[command(hide = true)]
+    WakeProbe(WakeProbeArgs),
+}
+
+/// `minslip wake-probe` (internal).
+#[derive(Debug, Args, Clone)]
+pub struct WakeProbeArgs {
+    /// The eventfd the pings come on.
+    #[arg(long)]
+    pub ping_fd: i32,
+    /// The eventfd the pongs go on.
+    #[arg(long)]
+    pub pong_fd: i32,
+    /// CPU to run on.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority.
+    #[arg(long)]
+    pub priority: Option<i32>,
 }
 
 /// `minslip run`.
@@ -59,12 +79,16 @@ pub struct RunArgs {
     /// Where to write the report (default: minslip-reports/run-<time>-<pid>).
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
-    /// Transport: iceoryx2 or uds (default: the rig's `loop.transport`).
+    /// Transport: iceoryx2, iceoryx2-socket or uds (default: the rig's `loop.transport`).
     #[arg(long)]
     pub transport: Option<String>,
     /// Do not record the run's samples (recording to `<report-dir>/run.mslog` is the default).
     #[arg(long)]
     pub no_record: bool,
+    /// Most megabytes the log may take (default 2048); recording stops cleanly at it, with a
+    /// note in the summary and the report.
+    #[arg(long, allow_hyphen_values = true)]
+    pub record_max_mb: Option<f64>,
     /// Print the JSON report on stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -133,7 +157,7 @@ pub struct ReplayArgs {
 pub struct LogArgs {
     /// The log.
     pub log: PathBuf,
-    /// Export this topic as CSV (raw_frame, sensor_sample, foot_estimate, leg_targets, setpoints, attitude_command).
+    /// Export this topic as CSV (raw_frame, sensor_sample, foot_estimate, leg_targets, setpoints, attitude_command, fault).
     #[arg(long)]
     pub topic: Option<String>,
     /// Write the CSV here instead of stdout.
@@ -212,7 +236,7 @@ pub struct TopArgs {
     /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
     #[arg(long)]
     pub group: Option<String>,
-    /// Transport of the group: iceoryx2 or uds (default iceoryx2).
+    /// Transport of the group: iceoryx2, iceoryx2-socket or uds (default iceoryx2).
     #[arg(long)]
     pub transport: Option<String>,
     /// Refresh period, ms.
@@ -263,7 +287,7 @@ pub struct ZenohBridgeArgs {
     /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
     #[arg(long)]
     pub group: Option<String>,
-    /// Transport of the group: iceoryx2 or uds (default iceoryx2).
+    /// Transport of the group: iceoryx2, iceoryx2-socket or uds (default iceoryx2).
     #[arg(long)]
     pub transport: Option<String>,
     /// The walker's name in the zenoh keys (`minslip/<walker>/...`).
@@ -302,7 +326,8 @@ pub struct GroundArgs {
     /// Find peers by multicast scouting too.
     #[arg(long)]
     pub multicast: bool,
-    /// Command this absolute pitch, degrees (with --roll-deg).
+    /// Command this absolute pitch, degrees (with --roll-deg); the command is sent again
+    /// whenever the walker does not show it in force.
     #[arg(long, allow_hyphen_values = true)]
     pub pitch_deg: Option<f64>,
     /// Command this absolute roll, degrees (with --pitch-deg).

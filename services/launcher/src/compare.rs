@@ -89,8 +89,8 @@ const SETTLE_S: f64 = 0.3;
 
 fn terrain_variant(base: &str, rig: &Rig, terrain: &str, from: (f64, f64)) -> Result<String> {
     let mut t: toml::Table = base.parse().context("base rig is not a TOML table")?;
-    let legs = rig.geometry.legs();
-    let mid = rig.geometry.mid_stroke_m();
+    let legs = rig.walker.geometry.legs();
+    let mid = rig.walker.geometry.mid_stroke_m();
     let plane = |pitch: f64, roll: f64, x: f64, y: f64, z: f64| {
         let mut p = toml::Table::new();
         p.insert(
@@ -174,12 +174,12 @@ fn run_case(
     slopes: Option<SlopeSource>,
     target: Attitude,
 ) -> Case {
-    let slope_source = slopes.unwrap_or(rig.solver.config.slope_source);
+    let slope_source = slopes.unwrap_or(rig.walker.solver.config.slope_source);
     let req = Request {
         config: SolverConfig {
             method,
             slope_source,
-            ..rig.solver.config
+            ..rig.walker.solver.config
         },
         target,
         non_slip_foot: None,
@@ -316,7 +316,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
     });
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut cases = Vec::new();
-    let planar = base_rig.emulator.planar.is_some();
+    let planar = base_rig.walker.emulator.planar.is_some();
     for terrain in TERRAINS {
         for (name, from, to) in MANEUVERS {
             if planar && (from.1 != 0.0 || to.1 != 0.0) {
@@ -336,7 +336,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
             }
             // The minimum-slip methods again with the other estimate from foot positions:
             // the report's Eq 9 / 31, or minslip's line-between-the-feet reading of them.
-            let other = match rig.solver.config.slope_source {
+            let other = match rig.walker.solver.config.slope_source {
                 SlopeSource::FootLine => SlopeSource::FootPositions,
                 _ => SlopeSource::FootLine,
             };
@@ -447,7 +447,7 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
     let r = compare(a)?;
     let mut out = std::io::stdout().lock();
     if a.json {
-        crate::report::write_json(&mut out, &r)?;
+        crate::output::write_json(&mut out, &r)?;
         return Ok(0);
     }
     writeln!(

@@ -4,11 +4,12 @@
 //! what the controllers measured.
 
 use crate::cli::EmulateHardwareArgs;
-use crate::report::Percentiles;
+use crate::output::Percentiles;
 use anyhow::{Context, Result, bail};
+use minslip_messages::ServiceId;
+use minslip_node::{ServiceCtx, ServiceStats, stop_flag};
 use minslip_rig::Rig;
 use minslip_transport::Monotonic;
-use minslip_transport::service::{ServiceCtx, ServiceStats, stop_flag};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -56,37 +57,32 @@ pub struct HardwareReport {
 impl HardwareReport {
     /// From the controllers' statistics.
     pub fn of(rig: &Rig, listen: SocketAddr, st: &ServiceStats) -> Self {
-        let v = |k: &str| st.values.get(k).copied().unwrap_or(f64::NAN);
-        let a = |k: &str, i: usize| {
-            st.arrays
-                .get(k)
-                .and_then(|x| x.get(i))
-                .copied()
-                .unwrap_or(f64::NAN)
-        };
-        let h = |k: &str| {
-            st.histogram(k)
-                .map(|h| Percentiles::of(&h))
+        let a = st.actuator();
+        let h = |f: fn(&minslip_node::stats::LoopHistograms) -> &hdrhistogram::Histogram<u64>| {
+            a.map(|a| Percentiles::of(f(&a.histograms)))
                 .unwrap_or_default()
         };
         Self {
             rig: rig.name.clone(),
             listen: listen.to_string(),
-            final_pitch_deg: v("final_pitch_rad").to_degrees(),
-            final_roll_deg: v("final_roll_rad").to_degrees(),
+            final_pitch_deg: a.map_or(f64::NAN, |a| a.final_pitch_rad.to_degrees()),
+            final_roll_deg: a.map_or(f64::NAN, |a| a.final_roll_rad.to_degrees()),
             feet: (0..rig.legs())
-                .map(|i| HardwareFoot {
-                    index: i,
-                    name: rig.geometry.name(i).to_string(),
-                    length_m: a("length_m", i),
-                    slip_m: a("slip_m", i),
-                    slip_path_m: a("slip_path_m", i),
+                .map(|i| {
+                    let f = a.and_then(|a| a.feet.get(i)).copied().unwrap_or_default();
+                    HardwareFoot {
+                        index: i,
+                        name: rig.walker.geometry.name(i).to_string(),
+                        length_m: f.length_m,
+                        slip_m: f.slip_m.unwrap_or(f64::NAN),
+                        slip_path_m: f.slip_path_m.unwrap_or(f64::NAN),
+                    }
                 })
                 .collect(),
-            internal_force_n_max: v("internal_force_n_max"),
-            e2e_us: h("e2e"),
-            jitter_us: h("jitter"),
-            counters: st.counters.clone(),
+            internal_force_n_max: a.and_then(|a| a.internal_force_n_max).unwrap_or(f64::NAN),
+            e2e_us: h(|x| &x.e2e.0),
+            jitter_us: h(|x| &x.jitter.0),
+            counters: st.counters(),
         }
     }
 }
@@ -114,11 +110,9 @@ pub fn main(a: &EmulateHardwareArgs) -> Result<u8> {
         });
     }
     let ctx = ServiceCtx {
-        index: 0,
         stop: stop.clone(),
-        report_dir: std::env::temp_dir(),
         autostart: true,
-        ..Default::default()
+        ..ServiceCtx::new(ServiceId::ActuatorEmulator)
     };
     let mut bound = listen;
     let st = minslip_actuator_emulator::controller::serve(&rig, listen, &Monotonic, &ctx, |b| {

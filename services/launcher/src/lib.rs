@@ -1,27 +1,56 @@
-//! The `minslip` command-line tool and launcher: `run` starts, pins, supervises and stops the
-//! five-process loop and writes its report; `solve` and `evaluate` use the math core and the
-//! emulator in-process; `service` is how each process of the group is started.
+//! The `minslip` command-line tool and launcher. Each command is a module with a thin
+//! `main`; the parts they share are modules of their own:
+//!
+//! - [`group`]: the group supervisor (spawn, member state, readiness, heartbeats, restart
+//!   policy, stall compensation), used by `run`, `bench` and `replay --live`;
+//! - [`run`]: one run of the group, its report, summary and files;
+//! - [`bench`]: the benchmark matrix, the platform's timer and wake-up floors, the payload
+//!   sweep;
+//! - [`replay`]: `replay` (offline byte identity, and `--live`) and `log` (summary, CSV,
+//!   exports);
+//! - [`onboard`]: `install` (systemd units), `top`, `zenoh-bridge`, `ground`;
+//! - [`maneuver`], [`compare`], [`hardware`]: the in-process commands;
+//! - [`host`]: `minslip service NAME`, how each process of the group starts.
 
 pub mod bench;
 pub mod cli;
 pub mod compare;
-pub mod floor;
-pub mod ground;
+pub mod group;
 pub mod hardware;
 pub mod host;
-pub mod install;
 pub mod maneuver;
-pub mod record;
+pub mod onboard;
+pub mod output;
 pub mod replay;
-pub mod report;
 pub mod run;
-pub mod top;
 
 use anyhow::Result;
 use cli::{Cli, Command};
 
 /// Exit code for a maneuver that was computed but is infeasible.
 pub const EXIT_INFEASIBLE: u8 = 3;
+
+/// Exit code of a replay whose outputs differ from the recording.
+pub const EXIT_DIFFER: u8 = 4;
+
+pub use run::EXIT_GOAL;
+
+/// Calls `$f::<T>(args)` with the transport type `T` of a `TransportKind`: the one place a
+/// runtime transport choice becomes a type.
+#[macro_export]
+macro_rules! on_transport {
+    ($kind:expr, $f:ident ( $($arg:expr),* $(,)? )) => {
+        match $kind {
+            minslip_rig::TransportKind::Iceoryx2 => {
+                $f::<minslip_transport::iox::Iox<minslip_transport::iox::LoopIpc>>($($arg),*)
+            }
+            minslip_rig::TransportKind::Iceoryx2Socket => {
+                $f::<minslip_transport::iox::Iox<iceoryx2::prelude::ipc::Service>>($($arg),*)
+            }
+            minslip_rig::TransportKind::Uds => $f::<minslip_transport::uds::Uds>($($arg),*),
+        }
+    };
+}
 
 /// Runs the command; returns the process exit code.
 pub fn dispatch(cli: Cli) -> Result<u8> {
@@ -36,12 +65,13 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Bench(a)) => bench::main(&a),
         Some(Command::Compare(a)) => compare::main(&a),
         Some(Command::Replay(a)) => replay::main(&a),
-        Some(Command::Log(a)) => replay::log_main(&a),
+        Some(Command::Log(a)) => replay::log::main(&a),
         Some(Command::EmulateHardware(a)) => hardware::main(&a),
-        Some(Command::Top(a)) => top::main(&a),
-        Some(Command::Install(a)) => install::main(&a),
-        Some(Command::ZenohBridge(a)) => ground::bridge_main(&a),
-        Some(Command::Ground(a)) => ground::ground_main(&a),
+        Some(Command::Top(a)) => onboard::top::main(&a),
+        Some(Command::Install(a)) => onboard::install::main(&a),
+        Some(Command::ZenohBridge(a)) => onboard::ground::bridge_main(&a),
+        Some(Command::Ground(a)) => onboard::ground::ground_main(&a),
         Some(Command::Service(a)) => host::main(&a),
+        Some(Command::WakeProbe(a)) => bench::wake::child_main(&a),
     }
 }

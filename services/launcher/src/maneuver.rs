@@ -39,7 +39,7 @@ fn angle_flag(flag: &str, v: f64) -> Result<f64> {
 /// Checks the flags against the rig.
 pub fn parse(a: &ManeuverArgs) -> Result<Maneuver> {
     let rig = Rig::load(&a.rig)?;
-    let mut config = rig.solver.config;
+    let mut config = rig.walker.solver.config;
     if let Some(m) = &a.method {
         config.method = Method::parse(m).with_context(|| {
             format!("--method '{m}': expected one of sza, iaza, msza, msza-exact")
@@ -69,7 +69,7 @@ pub fn parse(a: &ManeuverArgs) -> Result<Maneuver> {
         bail!("--max-slip-m {c}: must be a finite number of metres > 0");
     }
     Ok(Maneuver {
-        max_slip_m: a.max_slip_m.or(rig.solver.max_slip_m),
+        max_slip_m: a.max_slip_m.or(rig.walker.solver.max_slip_m),
         config,
         target,
         non_slip_foot: a.non_slip_foot,
@@ -193,10 +193,13 @@ struct SolveOut {
 
 fn solve_out(m: &Maneuver) -> SolveOut {
     let rig = &m.rig;
-    let g = &rig.geometry;
+    let g = &rig.walker.geometry;
     let stance = match Emulator::new(rig) {
         Ok(e) => e.true_stance(),
-        Err(_) => minslip_math::Stance::uniform(&rig.initial.lengths_m, rig.initial.attitude),
+        Err(_) => minslip_math::Stance::uniform(
+            &rig.walker.initial.lengths_m,
+            rig.walker.initial.attitude,
+        ),
     };
     let ctx = slope_context(rig, &m.config);
     let result = solve(g, &stance, m.target, &m.config, &ctx, m.non_slip_foot);
@@ -245,8 +248,8 @@ fn solve_out(m: &Maneuver) -> SolveOut {
             p.n,
             &p.start_m,
             &p.target_m,
-            rig.actuators.v_sync_mps(),
-            rig.actuators.profile(),
+            rig.walker.actuators.v_sync_mps(),
+            rig.walker.actuators.profile(),
         )
         .ok()
         .map(|t| t.duration_s())
@@ -289,7 +292,7 @@ pub fn solve_main(a: &SolveArgs) -> Result<u8> {
     let out = solve_out(&m);
     let mut w = std::io::stdout().lock();
     if a.maneuver.json {
-        crate::report::write_json(&mut w, &out)?;
+        crate::output::write_json(&mut w, &out)?;
     } else {
         writeln!(
             w,
@@ -425,7 +428,7 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
             writeln!(
                 w,
                 "minslip evaluate: infeasible: {}",
-                explain(&p, &m.rig.geometry)
+                explain(&p, &m.rig.walker.geometry)
             )?;
             return Ok(EXIT_INFEASIBLE);
         }
@@ -457,7 +460,7 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
     };
     let mut w = std::io::stdout().lock();
     if a.maneuver.json {
-        crate::report::write_json(&mut w, &out)?;
+        crate::output::write_json(&mut w, &out)?;
     } else {
         writeln!(
             w,

@@ -1,5 +1,6 @@
-//! MSZA solver: plans leveling maneuvers from the sensor sample, the foot estimate and the
-//! latest attitude command, and publishes the maneuver in force (leg targets) every tick.
+//! MSZA solver: plans leveling maneuvers from the foot estimate (the stance, slopes and
+//! non-slipping foot the estimator computed, in one sample) and the latest attitude command,
+//! and publishes the maneuver in force (leg targets) every tick.
 //!
 //! It plans when the command changes, takes the next step of a maneuver split under the
 //! rig's slip limit when a step is done, and re-plans when, after a maneuver has settled, the
@@ -10,22 +11,18 @@
 use minslip_math::nonslip::Choice;
 use minslip_math::plan::{MAX_STEPS, Steps, split};
 use minslip_math::slopes::{Dir, FootSlope, SlopeContext};
-use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Trajectory, solve_given};
-use minslip_messages::Stage;
+use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Stance, Trajectory, solve_given};
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
-use minslip_messages::sensor_sample::SensorSample;
+use minslip_node::stats::{CommandInForce, SolverCounters, SolverStats};
+use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
 use minslip_rig::Rig;
-use minslip_transport::convert::stance;
-use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 
 /// Why the solver refused to act on a tick, by count.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Refusals {
-    /// No sensor sample for the estimate's tick.
-    pub no_sample: u64,
     /// The sensor sample was invalid (NaN, range, age, leg count: see ingest).
     pub invalid_sample: u64,
     /// The foot estimate was invalid.
@@ -55,12 +52,14 @@ pub struct Solver {
     give_up_ticks: u64,
     max_age_ns: u64,
     command: AttitudeCommand,
-    sample: SensorSample,
-    recent: [SensorSample; RECENT],
+    /// The stance and slopes of the estimate being handled (computed once per tick).
+    stance: Stance,
+    slopes: [FootSlope; MAX_LEGS],
     active: Option<Active>,
     failed_command: u64,
     steps: Option<(Steps, usize)>,
     next_plan_id: u64,
+    settled: bool,
     /// Refusals by reason.
     pub refusals: Refusals,
     /// Maneuvers planned (including steps and re-plans).
@@ -77,10 +76,6 @@ pub struct Solver {
     pub replan_predicted_slip_m: [f64; MAX_LEGS],
 }
 
-/// Sensor samples kept by tick, so an estimate finds its own tick's sample even when the
-/// solver falls behind by a few ticks.
-pub const RECENT: usize = 16;
-
 /// A leg within this of its commanded length has arrived, m.
 pub const ARRIVED_M: f64 = 0.001;
 
@@ -92,17 +87,18 @@ impl Solver {
     pub fn new(rig: &Rig) -> Self {
         Self {
             rig: rig.clone(),
-            period_s: 1.0 / rig.control_loop.rate_hz,
-            settle_ticks: (0.2 * rig.control_loop.rate_hz).ceil() as u64,
-            give_up_ticks: rig.control_loop.rate_hz.ceil() as u64,
-            max_age_ns: (rig.control_loop.max_sample_age_us * 1e3) as u64,
+            period_s: 1.0 / rig.deploy.control_loop.rate_hz,
+            settle_ticks: (0.2 * rig.deploy.control_loop.rate_hz).ceil() as u64,
+            give_up_ticks: rig.deploy.control_loop.rate_hz.ceil() as u64,
+            max_age_ns: (rig.deploy.control_loop.max_sample_age_us * 1e3) as u64,
             command: AttitudeCommand::default(),
-            sample: SensorSample::default(),
-            recent: [SensorSample::default(); RECENT],
+            stance: minslip_node::convert::estimate_stance(&FootEstimate::default()),
+            slopes: [FootSlope::default(); MAX_LEGS],
             active: None,
             failed_command: 0,
             steps: None,
             next_plan_id: 1,
+            settled: false,
             refusals: Refusals::default(),
             plans: 0,
             replans: 0,
@@ -124,17 +120,12 @@ impl Solver {
         }
     }
 
-    /// Keeps a sensor sample (by tick).
-    pub fn on_sample(&mut self, s: &SensorSample) {
-        self.recent[(s.seq % RECENT as u64) as usize] = *s;
-    }
-
     fn ctx(&self) -> SlopeContext<'_> {
         SlopeContext {
-            source: self.rig.solver.config.slope_source,
-            terrain: Some(&self.rig.terrain),
-            body_position_m: self.rig.initial.body_position_m,
-            degenerate_tol_m: self.rig.solver.config.degenerate_tol_m,
+            source: self.rig.walker.solver.config.slope_source,
+            terrain: Some(&self.rig.walker.terrain),
+            body_position_m: self.rig.walker.initial.body_position_m,
+            degenerate_tol_m: self.rig.walker.solver.config.degenerate_tol_m,
         }
     }
 
@@ -145,7 +136,18 @@ impl Solver {
         }
     }
 
-    /// Plans towards `end` from the current sample with the estimate's foot and slopes.
+    /// Takes the stance and slopes of estimate `e` (once per tick).
+    fn take_estimate(&mut self, e: &FootEstimate) {
+        self.stance = minslip_node::convert::estimate_stance(e);
+        for i in 0..self.stance.n {
+            let (ps, pc) = e.pitch_slope_rad[i].sin_cos();
+            let (rs, rc) = e.roll_slope_rad[i].sin_cos();
+            self.slopes[i].pitch = Dir { cos: pc, sin: ps };
+            self.slopes[i].roll = Dir { cos: rc, sin: rs };
+        }
+    }
+
+    /// Plans towards `end` from the estimate's stance, foot and slopes.
     fn plan(
         &mut self,
         e: &FootEstimate,
@@ -153,23 +155,17 @@ impl Solver {
         command_id: u64,
         replans: u32,
     ) -> Result<(), PlanError> {
-        let st = stance(&self.sample);
-        let mut slopes = [FootSlope::default(); MAX_LEGS];
-        for (i, s) in slopes.iter_mut().enumerate().take(st.n) {
-            let (ps, pc) = e.pitch_slope_rad[i].sin_cos();
-            let (rs, rc) = e.roll_slope_rad[i].sin_cos();
-            s.pitch = Dir { cos: pc, sin: ps };
-            s.roll = Dir { cos: rc, sin: rs };
-        }
+        let st = self.stance;
+        let slopes = self.slopes;
         let choice = Choice {
             foot: e.non_slip_foot as usize,
             fallback: e.fallback != 0,
         };
         let plan = solve_given(
-            &self.rig.geometry,
+            &self.rig.walker.geometry,
             &st,
             end,
-            &self.rig.solver.config,
+            &self.rig.walker.solver.config,
             choice,
             &slopes,
         )?;
@@ -177,8 +173,8 @@ impl Solver {
             st.n,
             &plan.start_m,
             &plan.target_m,
-            self.rig.actuators.v_sync_mps(),
-            self.rig.actuators.profile(),
+            self.rig.walker.actuators.v_sync_mps(),
+            self.rig.walker.actuators.profile(),
         )
         .map_err(|_| PlanError::BadLength {
             leg: 0,
@@ -198,12 +194,13 @@ impl Solver {
         self.active = Some(Active {
             plan_id: self.next_plan_id,
             command_id,
-            done_seq: e.seq + ticks + self.settle_ticks,
+            done_seq: e.env.seq + ticks + self.settle_ticks,
             plan,
             replans,
         });
         self.next_plan_id += 1;
         self.plans += 1;
+        self.settled = false;
         Ok(())
     }
 
@@ -211,13 +208,12 @@ impl Solver {
     fn start_command(&mut self, e: &FootEstimate) -> Result<(), PlanError> {
         let target = self.target();
         self.steps = None;
-        if let Some(c) = self.rig.solver.max_slip_m {
-            let st = stance(&self.sample);
+        if let Some(c) = self.rig.walker.solver.max_slip_m {
             let steps = split(
-                &self.rig.geometry,
-                &st,
+                &self.rig.walker.geometry,
+                &self.stance,
                 target,
-                &self.rig.solver.config,
+                &self.rig.walker.solver.config,
                 &self.ctx(),
                 Some(e.non_slip_foot as usize),
                 c,
@@ -233,16 +229,13 @@ impl Solver {
 
     /// The reason to refuse this tick, if any ([`refusal`] values), counting it.
     fn refuse(&mut self, e: &FootEstimate, now_ns: u64) -> u32 {
-        self.sample = self.recent[(e.seq % RECENT as u64) as usize];
         let r = &mut self.refusals;
-        let (why, count) = if self.sample.seq != e.seq || self.sample.n_legs == 0 {
-            (refusal::NO_SAMPLE, &mut r.no_sample)
-        } else if self.sample.valid == 0 {
+        let tick_ns = e.env.stamps.tick_ns;
+        let (why, count) = if e.sample_valid == 0 {
             (refusal::INVALID_SAMPLE, &mut r.invalid_sample)
-        } else if e.valid == 0 {
+        } else if e.valid == 0 || e.n_legs as usize != self.rig.legs() {
             (refusal::INVALID_ESTIMATE, &mut r.invalid_estimate)
-        } else if e.stamps.tick_ns > 0 && now_ns.saturating_sub(e.stamps.tick_ns) > self.max_age_ns
-        {
+        } else if tick_ns > 0 && now_ns.saturating_sub(tick_ns) > self.max_age_ns {
             (refusal::STALE, &mut r.stale)
         } else if self.command.command_id == 0 {
             (refusal::NO_COMMAND, &mut r.no_command)
@@ -254,7 +247,7 @@ impl Solver {
     }
 
     fn arrived(&self, plan: &Plan) -> bool {
-        (0..plan.n).all(|i| (self.sample.length_m[i] - plan.target_m[i]).abs() <= ARRIVED_M)
+        (0..plan.n).all(|i| (self.stance.length_m[i] - plan.target_m[i]).abs() <= ARRIVED_M)
     }
 
     /// The command in force (its id is in every leg targets sample).
@@ -262,11 +255,9 @@ impl Solver {
         self.command
     }
 
-    /// Handles the foot estimate of one tick; fills the leg targets to publish.
+    /// Handles the foot estimate of one tick, received at `now_ns`; fills the leg targets to
+    /// publish (their envelope is the runtime's).
     pub fn on_estimate(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
-        out.seq = e.seq;
-        out.stamps = e.stamps;
-        out.stamps.solver_recv_ns = now_ns;
         out.n_legs = self.rig.legs() as u32;
         out.valid = 0;
         out.command_id = self.command.command_id;
@@ -274,6 +265,8 @@ impl Solver {
         if out.refusal != 0 {
             return;
         }
+        self.take_estimate(e);
+        let seq = e.env.seq;
         let cmd = self.command.command_id;
         let result = match self.active {
             _ if cmd == self.failed_command => Ok(()),
@@ -282,8 +275,8 @@ impl Solver {
             // A maneuver is over when its time is up and the legs are where it sent them (or,
             // if they never get there, a second later).
             Some(a)
-                if e.seq >= a.done_seq
-                    && (self.arrived(&a.plan) || e.seq >= a.done_seq + self.give_up_ticks) =>
+                if seq >= a.done_seq
+                    && (self.arrived(&a.plan) || seq >= a.done_seq + self.give_up_ticks) =>
             {
                 if let Some((steps, next)) = self.steps {
                     if next < steps.count && next < MAX_STEPS {
@@ -293,14 +286,18 @@ impl Solver {
                         self.steps = None;
                         Ok(())
                     }
+                } else if self.settled {
+                    Ok(())
                 } else {
                     let t = self.target();
-                    let err = (self.sample.pitch_rad - t.pitch_rad)
-                        .hypot(self.sample.roll_rad - t.roll_rad);
-                    if err > self.rig.solver.replan_tolerance_rad && a.replans < MAX_REPLANS {
+                    let a0 = self.stance.attitude;
+                    let err = (a0.pitch_rad - t.pitch_rad).hypot(a0.roll_rad - t.roll_rad);
+                    if err > self.rig.walker.solver.replan_tolerance_rad && a.replans < MAX_REPLANS
+                    {
                         self.replans += 1;
                         self.plan(e, t, cmd, a.replans + 1)
                     } else {
+                        self.settled = true;
                         Ok(())
                     }
                 }
@@ -311,6 +308,7 @@ impl Solver {
             self.infeasible += 1;
             self.last_error = Some(err);
             self.failed_command = cmd;
+            self.settled = true;
         }
         let Some(a) = &self.active else { return };
         let n = a.plan.n.min(minslip_messages::MAX_LEGS);
@@ -325,31 +323,58 @@ impl Solver {
     }
 }
 
-/// The solver with its side inputs: the sensor samples (by tick) and the attitude command.
-struct WithInputs<'a, S1, S2> {
-    solver: &'a mut Solver,
-    samples: S1,
-    commands: S2,
+impl StageLogic<FootEstimate, LegTargets> for Solver {
+    fn on_input(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
+        self.on_estimate(e, now_ns, out);
+    }
 }
 
-impl<S1: Subscribe<SensorSample>, S2: Subscribe<AttitudeCommand>>
-    StageLogic<FootEstimate, LegTargets> for WithInputs<'_, S1, S2>
-{
+/// The solver with its side input, the attitude command.
+struct WithCommands<'a, S> {
+    solver: &'a mut Solver,
+    commands: S,
+}
+
+impl<S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTargets> for WithCommands<'_, S> {
     fn before_input(&mut self) -> Result<(), TransportError> {
         while let Some(c) = self.commands.try_recv()? {
             self.solver.on_command(&c);
         }
-        // The sample of a tick is published before its estimate: read samples first.
-        while self
-            .samples
-            .recv_with(|s| self.solver.on_sample(s))?
-            .is_some()
-        {}
         Ok(())
     }
 
     fn on_input(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
         self.solver.on_estimate(e, now_ns, out);
+    }
+}
+
+impl Solver {
+    /// The statistics' detail.
+    pub fn stats(&self, estimates: u64, delayed: u64) -> SolverStats {
+        let r = self.refusals;
+        let n = self.rig.legs();
+        SolverStats {
+            counters: SolverCounters {
+                estimates,
+                delayed_by_fault: delayed,
+                plans: self.plans,
+                replans: self.replans,
+                infeasible: self.infeasible,
+                refused_invalid_sample: r.invalid_sample,
+                refused_invalid_estimate: r.invalid_estimate,
+                refused_stale: r.stale,
+                refused_no_command: r.no_command,
+            },
+            predicted_slip_m: self.predicted_slip_m[..n].to_vec(),
+            replan_predicted_slip_m: self.replan_predicted_slip_m[..n].to_vec(),
+            command: CommandInForce {
+                command_id: self.command.command_id,
+                source: self.command.source,
+                pitch_rad: self.command.pitch_rad,
+                roll_rad: self.command.roll_rad,
+            },
+            settled: self.settled,
+        }
     }
 }
 
@@ -361,68 +386,50 @@ pub fn run<T: Transport, C: Clock>(
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
     let mut solver = Solver::new(rig);
-    let mut logic = WithInputs {
+    let mut logic = WithCommands {
         solver: &mut solver,
-        samples: t.side_subscriber::<SensorSample>()?,
         commands: t.side_subscriber::<AttitudeCommand>()?,
     };
-    let mut st = run_stage(t, clock, ctx, Stage::Solver, &mut logic)?.into_stats(
-        "msza-solver",
-        ctx,
-        "estimates",
-    );
-    let r = solver.refusals;
-    st.add_counters(&[
-        ("plans", solver.plans),
-        ("replans", solver.replans),
-        ("infeasible", solver.infeasible),
-        ("refused_no_sample", r.no_sample),
-        ("refused_invalid_sample", r.invalid_sample),
-        ("refused_invalid_estimate", r.invalid_estimate),
-        ("refused_stale", r.stale),
-        ("refused_no_command", r.no_command),
-    ]);
-    st.arrays.insert(
-        "predicted_slip_m".into(),
-        solver.predicted_slip_m[..rig.legs()].to_vec(),
-    );
-    st.arrays.insert(
-        "replan_predicted_slip_m".into(),
-        solver.replan_predicted_slip_m[..rig.legs()].to_vec(),
-    );
+    let st = run_stage(t, clock, ctx, &mut logic)?;
+    let detail = Detail::Solver(solver.stats(st.processed, st.delayed));
+    let mut stats = st.into_stats(ctx, detail);
     if let Some(e) = solver.last_error {
-        st.notes.push(format!("last planning error: {e}"));
+        stats.notes.push(format!("last planning error: {e}"));
     }
-    Ok(st)
+    Ok(stats)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn inputs(rig: &Rig, seq: u64) -> (SensorSample, FootEstimate) {
-        let mut s = SensorSample {
-            seq,
-            n_legs: rig.legs() as u32,
-            valid: 1,
-            ..Default::default()
-        };
-        s.pitch_rad = rig.initial.attitude.pitch_rad;
-        s.roll_rad = rig.initial.attitude.roll_rad;
-        for i in 0..rig.legs() {
-            s.length_m[i] = rig.initial.lengths_m[i];
-            s.normal_force_n[i] = 500.0;
-            s.contact[i] = 1;
-        }
+    /// A valid estimate of tick `seq` from the default rig's initial stance.
+    fn estimate(rig: &Rig, seq: u64) -> FootEstimate {
         let mut e = FootEstimate {
-            seq,
             n_legs: rig.legs() as u32,
             valid: 1,
+            sample_valid: 1,
             non_slip_foot: 3,
             ..Default::default()
         };
-        e.stamps.tick_ns = 1_000_000;
-        (s, e)
+        e.env.seq = seq;
+        e.env.stamps.tick_ns = 1_000_000;
+        e.pitch_rad = rig.walker.initial.attitude.pitch_rad;
+        e.roll_rad = rig.walker.initial.attitude.roll_rad;
+        for i in 0..rig.legs() {
+            e.length_m[i] = rig.walker.initial.lengths_m[i];
+            e.normal_force_n[i] = 500.0;
+            e.contact[i] = 1;
+        }
+        e
+    }
+
+    fn command(id: u64, pitch_rad: f64) -> AttitudeCommand {
+        AttitudeCommand {
+            command_id: id,
+            pitch_rad,
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -431,55 +438,50 @@ mod tests {
         let mut solver = Solver::new(&rig);
         let mut out = LegTargets::default();
         // No command yet: hold.
-        let (s, e) = inputs(&rig, 1);
-        solver.on_sample(&s);
-        solver.on_estimate(&e, 1_100_000, &mut out);
+        solver.on_estimate(&estimate(&rig, 1), 1_100_000, &mut out);
         assert_eq!((out.valid, solver.refusals.no_command), (0, 1));
-        solver.on_command(&AttitudeCommand {
-            command_id: 1,
-            issued_ns: 0,
-            pitch_rad: 0.0,
-            roll_rad: 0.0,
-        });
-        // Estimate without its tick's sample.
-        let (_, e2) = inputs(&rig, 2);
-        solver.on_estimate(&e2, 1_100_000, &mut out);
-        assert_eq!((out.valid, solver.refusals.no_sample), (0, 1));
-        // Invalid sample (ingest saw a NaN).
-        let (mut s3, e3) = inputs(&rig, 3);
-        s3.valid = 0;
-        solver.on_sample(&s3);
+        solver.on_command(&command(1, 0.0));
+        // Invalid sample (ingest saw a NaN): the estimate says so.
+        let mut e3 = estimate(&rig, 3);
+        (e3.sample_valid, e3.valid) = (0, 0);
         solver.on_estimate(&e3, 1_100_000, &mut out);
-        assert_eq!((out.valid, solver.refusals.invalid_sample), (0, 1));
+        assert_eq!(
+            (out.valid, out.refusal, solver.refusals.invalid_sample),
+            (0, refusal::INVALID_SAMPLE, 1)
+        );
+        // A valid sample the estimator could not use.
+        let mut e2 = estimate(&rig, 2);
+        e2.valid = 0;
+        solver.on_estimate(&e2, 1_100_000, &mut out);
+        assert_eq!((out.valid, solver.refusals.invalid_estimate), (0, 1));
         // Stale: the tick is 10 ms old when the estimate arrives.
-        let (s4, e4) = inputs(&rig, 4);
-        solver.on_sample(&s4);
-        solver.on_estimate(&e4, 11_000_000, &mut out);
+        solver.on_estimate(&estimate(&rig, 4), 11_000_000, &mut out);
         assert_eq!((out.valid, solver.refusals.stale), (0, 1));
         // Good inputs: a plan towards level, published every tick with the same id.
-        let (s5, e5) = inputs(&rig, 5);
-        solver.on_sample(&s5);
-        solver.on_estimate(&e5, 1_100_000, &mut out);
+        solver.on_estimate(&estimate(&rig, 5), 1_100_000, &mut out);
         assert_eq!(
             (out.valid, out.plan_id, out.non_slip_foot, solver.plans),
             (1, 1, 3, 1)
         );
         assert_eq!(out.target_pitch_rad, 0.0);
-        let (s6, e6) = inputs(&rig, 6);
-        solver.on_sample(&s6);
-        solver.on_estimate(&e6, 1_100_000, &mut out);
+        solver.on_estimate(&estimate(&rig, 6), 1_100_000, &mut out);
         assert_eq!((out.plan_id, solver.plans), (1, 1));
         assert!(solver.predicted_slip_m[..8].iter().any(|v| *v > 0.0));
-        // A new command re-plans.
-        solver.on_command(&AttitudeCommand {
-            command_id: 2,
-            issued_ns: 0,
-            pitch_rad: 0.02,
-            roll_rad: 0.0,
-        });
-        let (s7, e7) = inputs(&rig, 7);
-        solver.on_sample(&s7);
-        solver.on_estimate(&e7, 1_100_000, &mut out);
+        // A new command re-plans; the command in force is in the statistics.
+        let mut c2 = command(2, 0.02);
+        c2.source = minslip_messages::attitude_command::source::GROUND;
+        solver.on_command(&c2);
+        solver.on_estimate(&estimate(&rig, 7), 1_100_000, &mut out);
         assert_eq!((out.plan_id, solver.plans), (2, 2));
+        let st = solver.stats(7, 0);
+        assert_eq!(
+            (
+                st.command.command_id,
+                st.command.source,
+                st.command.pitch_rad
+            ),
+            (2, 2, 0.02)
+        );
+        assert_eq!(st.counters.refused_stale, 1);
     }
 }

@@ -1,13 +1,21 @@
 //! Sensor ingest: the first hop after the hardware. Validates each raw frame (leg count, NaN,
-//! physical ranges, sequence gaps, age), converts it (contact flags, units) and filters the
-//! load cells (first-order low-pass), then publishes the sensor sample.
+//! physical ranges, the tick's order, age), converts it (contact flags, units) and filters the
+//! load cells (first-order low-pass), then publishes the sensor sample. A frame whose tick
+//! repeats or goes back is refused (counted as out of order), never used: it would run the
+//! filter backwards in time.
 
+use minslip_messages::MAX_LEGS;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
-use minslip_messages::{MAX_LEGS, Stage};
+use minslip_messages::seq::{SeqClass, SeqTracker};
+use minslip_node::stats::IngestCounters;
+use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
 use minslip_rig::Rig;
-use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
 use minslip_transport::{Clock, Transport};
+
+/// Old ticks in a row after which ingest follows the peer's new count (a restarted actuator
+/// side that numbers from scratch): the refused frames are counted, the loop goes on.
+pub const RESYNC_AFTER: u32 = 50;
 
 /// Counts of rejected frames, by reason.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -20,6 +28,8 @@ pub struct Rejects {
     pub too_old: u64,
     /// Wrong leg count.
     pub leg_count: u64,
+    /// A tick already seen, or older than the last.
+    pub out_of_order: u64,
 }
 
 /// The ingest logic, without transport.
@@ -34,9 +44,8 @@ pub struct Ingest {
     alpha: f64,
     filtered: [f64; MAX_LEGS],
     primed: bool,
-    last_seq: Option<u64>,
-    /// Frames lost (sequence gaps).
-    pub lost: u64,
+    ticks: SeqTracker,
+    old_in_row: u32,
     /// Frames rejected, by reason.
     pub rejects: Rejects,
     /// Frames seen.
@@ -48,28 +57,49 @@ impl Ingest {
     pub fn new(rig: &Rig) -> Self {
         let n = rig.legs();
         let (mut l_lo, mut l_hi) = ([0.0; MAX_LEGS], [0.0; MAX_LEGS]);
-        for (i, leg) in rig.geometry.legs().iter().enumerate() {
+        for (i, leg) in rig.walker.geometry.legs().iter().enumerate() {
             // Encoders may read a little past the stroke ends; more than 5 % is a fault.
             let margin = 0.05 * (leg.l_max_m - leg.l_min_m);
             l_lo[i] = leg.l_min_m - margin;
             l_hi[i] = leg.l_max_m + margin;
         }
-        let dt = 1.0 / rig.control_loop.rate_hz;
-        let tau = 1.0 / (2.0 * std::f64::consts::PI * rig.control_loop.force_filter_hz);
+        let dt = 1.0 / rig.deploy.control_loop.rate_hz;
+        let tau = 1.0 / (2.0 * std::f64::consts::PI * rig.deploy.control_loop.force_filter_hz);
         Self {
             n,
             l_lo,
             l_hi,
-            force_max_n: 20.0 * rig.body.mass_kg * 9.81,
-            contact_threshold_n: rig.contact.contact_threshold_n,
-            max_age_ns: (rig.control_loop.max_sample_age_us * 1e3) as u64,
+            force_max_n: 20.0 * rig.walker.body.mass_kg * 9.81,
+            contact_threshold_n: rig.walker.contact.contact_threshold_n,
+            max_age_ns: (rig.deploy.control_loop.max_sample_age_us * 1e3) as u64,
             alpha: dt / (tau + dt),
             filtered: [0.0; MAX_LEGS],
             primed: false,
-            last_seq: None,
-            lost: 0,
+            ticks: SeqTracker::default(),
+            old_in_row: 0,
             rejects: Rejects::default(),
             frames: 0,
+        }
+    }
+
+    /// Frames lost before the ones received (sequence gaps, each at most
+    /// [`minslip_messages::seq::MAX_GAP`]).
+    pub fn lost(&self) -> u64 {
+        self.ticks.counts.lost
+    }
+
+    /// The counters, for the statistics.
+    pub fn counters(&self) -> IngestCounters {
+        IngestCounters {
+            frames: self.frames,
+            lost_samples: self.lost(),
+            rejected_not_finite: self.rejects.not_finite,
+            rejected_out_of_range: self.rejects.out_of_range,
+            rejected_too_old: self.rejects.too_old,
+            rejected_leg_count: self.rejects.leg_count,
+            rejected_out_of_order: self.rejects.out_of_order,
+            tick_jumps: self.ticks.counts.jumps,
+            ..IngestCounters::default()
         }
     }
 
@@ -78,14 +108,25 @@ impl Ingest {
         self.frames += 1;
         let mut why = 0;
         let mut lost = 0;
-        if let Some(last) = self.last_seq
-            && f.seq > last + 1
-        {
-            lost = f.seq - last - 1;
-            why |= reject::SEQUENCE_GAP;
+        match self.ticks.observe(f.env.seq) {
+            SeqClass::Gap(n) => {
+                lost = n;
+                why |= reject::SEQUENCE_GAP;
+            }
+            SeqClass::Duplicate | SeqClass::Reordered => {
+                why |= reject::OUT_OF_ORDER;
+                self.old_in_row += 1;
+                // A peer that keeps sending older ticks restarted its count: follow it.
+                if self.old_in_row >= RESYNC_AFTER {
+                    self.ticks.resync(f.env.seq);
+                    self.old_in_row = 0;
+                }
+            }
+            SeqClass::First | SeqClass::Next | SeqClass::Jump => {}
         }
-        self.last_seq = Some(f.seq);
-        self.lost += lost;
+        if why & reject::OUT_OF_ORDER == 0 {
+            self.old_in_row = 0;
+        }
         if f.n_legs as usize != self.n {
             why |= reject::LEG_COUNT;
         }
@@ -112,7 +153,8 @@ impl Ingest {
                 why |= reject::OUT_OF_RANGE;
             }
         }
-        if f.stamps.tick_ns > 0 && now_ns.saturating_sub(f.stamps.tick_ns) > self.max_age_ns {
+        if f.env.stamps.tick_ns > 0 && now_ns.saturating_sub(f.env.stamps.tick_ns) > self.max_age_ns
+        {
             why |= reject::TOO_OLD;
         }
         let invalid = why & !reject::SEQUENCE_GAP;
@@ -128,13 +170,13 @@ impl Ingest {
         if invalid & reject::LEG_COUNT != 0 {
             self.rejects.leg_count += 1;
         }
-        out.seq = f.seq;
-        out.stamps = f.stamps;
-        out.stamps.ingest_recv_ns = now_ns;
+        if invalid & reject::OUT_OF_ORDER != 0 {
+            self.rejects.out_of_order += 1;
+        }
         out.n_legs = self.n as u32;
         out.valid = u8::from(invalid == 0);
         out.reject = why;
-        out.lost = lost as u32;
+        out.lost = lost.min(u64::from(u32::MAX)) as u32;
         out.pitch_rad = f.pitch_rad;
         out.roll_rad = f.roll_rad;
         out.length_m[..n].copy_from_slice(&f.length_m[..n]);
@@ -169,19 +211,10 @@ pub fn run<T: Transport, C: Clock>(
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
     let mut ingest = Ingest::new(rig);
-    let mut st = run_stage(t, clock, ctx, Stage::Ingest, &mut ingest)?.into_stats(
-        "sensor-ingest",
-        ctx,
-        "frames",
-    );
-    st.add_counters(&[
-        ("lost_samples", ingest.lost),
-        ("rejected_not_finite", ingest.rejects.not_finite),
-        ("rejected_out_of_range", ingest.rejects.out_of_range),
-        ("rejected_too_old", ingest.rejects.too_old),
-        ("rejected_leg_count", ingest.rejects.leg_count),
-    ]);
-    Ok(st)
+    let st = run_stage(t, clock, ctx, &mut ingest)?;
+    let mut c = ingest.counters();
+    c.delayed_by_fault = st.delayed;
+    Ok(st.into_stats(ctx, Detail::Ingest(c)))
 }
 
 #[cfg(test)]
@@ -190,13 +223,13 @@ mod tests {
 
     fn frame(rig: &Rig, seq: u64) -> RawFrame {
         let mut f = RawFrame {
-            seq,
             n_legs: rig.legs() as u32,
             ..Default::default()
         };
-        f.stamps.tick_ns = 1_000_000;
+        f.env.seq = seq;
+        f.env.stamps.tick_ns = 1_000_000;
         for i in 0..rig.legs() {
-            f.length_m[i] = rig.initial.lengths_m[i];
+            f.length_m[i] = rig.walker.initial.lengths_m[i];
             f.normal_force_n[i] = 500.0;
             f.contact[i] = 1;
         }
@@ -259,7 +292,29 @@ mod tests {
             false,
             reject::TOO_OLD,
         );
-        check("gap", |f| f.seq = 5, 1_200_000, true, reject::SEQUENCE_GAP);
+        check(
+            "gap",
+            |f| f.env.seq = 5,
+            1_200_000,
+            true,
+            reject::SEQUENCE_GAP,
+        );
+        check(
+            "duplicate tick",
+            |f| f.env.seq = 1,
+            1_200_000,
+            false,
+            reject::OUT_OF_ORDER,
+        );
+        check(
+            "tick back",
+            |f| f.env.seq = 0,
+            1_200_000,
+            false,
+            reject::OUT_OF_ORDER,
+        );
+        // A hostile tick far ahead is a jump: not billions of lost frames.
+        check("tick jump", |f| f.env.seq = 1 << 63, 1_200_000, true, 0);
         check(
             "leg count",
             |f| f.n_legs = 3,
@@ -278,7 +333,9 @@ mod tests {
         let mut f = frame(&rig, 4);
         f.normal_force_n[0] = 1500.0;
         ing.on_frame(&f, 1_000_000, &mut out);
-        assert_eq!((ing.lost, out.lost), (2, 2));
+        assert_eq!((ing.lost(), out.lost), (2, 2));
+        ing.on_frame(&frame(&rig, u64::MAX - 1), 1_000_000, &mut out);
+        assert_eq!((ing.lost(), ing.counters().tick_jumps), (2, 1));
         // First-order filter: moves part of the way from 500 N towards 1500 N.
         assert!(out.normal_force_n[0] > 500.0 && out.normal_force_n[0] < 1500.0);
         assert_eq!(out.normal_force_n[1], 500.0);

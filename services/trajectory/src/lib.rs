@@ -3,11 +3,11 @@
 //! setpoints sent, so the commanded motion never jumps. Invalid targets give "hold" setpoints.
 
 use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
-use minslip_messages::Stage;
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::setpoints::Setpoints;
+use minslip_node::stats::TrajectoryCounters;
+use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
 use minslip_rig::Rig;
-use minslip_transport::service::{ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
 use minslip_transport::{Clock, Transport};
 
 /// The trajectory logic, without transport.
@@ -32,9 +32,9 @@ impl Generator {
     pub fn new(rig: &Rig) -> Self {
         Self {
             n: rig.legs(),
-            v_mps: rig.actuators.v_sync_mps(),
-            profile: rig.actuators.profile(),
-            period_s: 1.0 / rig.control_loop.rate_hz,
+            v_mps: rig.walker.actuators.v_sync_mps(),
+            profile: rig.walker.actuators.profile(),
+            period_s: 1.0 / rig.deploy.control_loop.rate_hz,
             current: None,
             last: None,
             trajectories: 0,
@@ -43,11 +43,8 @@ impl Generator {
         }
     }
 
-    /// Setpoints answering the leg targets of one tick.
-    pub fn on_targets(&mut self, t: &LegTargets, now_ns: u64, out: &mut Setpoints) {
-        out.seq = t.seq;
-        out.stamps = t.stamps;
-        out.stamps.trajectory_recv_ns = now_ns;
+    /// Setpoints answering the leg targets of one tick (their envelope is the runtime's).
+    pub fn on_targets(&mut self, t: &LegTargets, out: &mut Setpoints) {
         out.n_legs = self.n as u32;
         out.valid = 0;
         if t.valid == 0 || t.plan_id == 0 || t.n_legs as usize != self.n {
@@ -70,7 +67,7 @@ impl Generator {
             }
             match Trajectory::new(self.n, &start, &end, self.v_mps, self.profile) {
                 Ok(tr) => {
-                    self.current = Some((t.plan_id, t.seq, tr));
+                    self.current = Some((t.plan_id, t.env.seq, tr));
                     self.trajectories += 1;
                 }
                 Err(_) => {
@@ -84,7 +81,7 @@ impl Generator {
             return;
         };
         // These setpoints are applied at the next tick: one period after this one.
-        let t_s = (t.seq.saturating_sub(*start_seq) + 1) as f64 * self.period_s;
+        let t_s = (t.env.seq.saturating_sub(*start_seq) + 1) as f64 * self.period_s;
         let mut sp = [0.0; MAX_LEGS];
         tr.setpoints_at(t_s, &mut sp);
         out.length_m[..self.n].copy_from_slice(&sp[..self.n]);
@@ -94,8 +91,8 @@ impl Generator {
 }
 
 impl StageLogic<LegTargets, Setpoints> for Generator {
-    fn on_input(&mut self, t: &LegTargets, now_ns: u64, out: &mut Setpoints) {
-        self.on_targets(t, now_ns, out);
+    fn on_input(&mut self, t: &LegTargets, _now_ns: u64, out: &mut Setpoints) {
+        self.on_targets(t, out);
     }
 }
 
@@ -107,17 +104,15 @@ pub fn run<T: Transport, C: Clock>(
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
     let mut generator = Generator::new(rig);
-    let mut st = run_stage(t, clock, ctx, Stage::Trajectory, &mut generator)?.into_stats(
-        "trajectory",
-        ctx,
-        "targets",
-    );
-    st.add_counters(&[
-        ("trajectories", generator.trajectories),
-        ("holds", generator.holds),
-        ("failures", generator.failures),
-    ]);
-    Ok(st)
+    let st = run_stage(t, clock, ctx, &mut generator)?;
+    let c = TrajectoryCounters {
+        targets: st.processed,
+        delayed_by_fault: st.delayed,
+        trajectories: generator.trajectories,
+        holds: generator.holds,
+        failures: generator.failures,
+    };
+    Ok(st.into_stats(ctx, Detail::Trajectory(c)))
 }
 
 #[cfg(test)]
@@ -129,7 +124,6 @@ mod tests {
         let rig = Rig::embedded("planar2").unwrap_or_else(|e| panic!("{e}"));
         let mut g = Generator::new(&rig);
         let mut t = LegTargets {
-            seq: 10,
             n_legs: 2,
             valid: 1,
             plan_id: 1,
@@ -137,17 +131,18 @@ mod tests {
         };
         t.start_m[..2].copy_from_slice(&[0.5, 0.5]);
         t.target_m[..2].copy_from_slice(&[0.45, 0.6]);
+        t.env.seq = 10;
         let mut out = Setpoints::default();
-        g.on_targets(&t, 0, &mut out);
+        g.on_targets(&t, &mut out);
         // First setpoint: one tick at 0.05 m/s along the largest change (0.1 m on leg 1).
         assert_eq!(out.valid, 1);
         assert!((out.length_m[1] - (0.5 + 0.05e-3)).abs() < 1e-12);
         assert!((out.length_m[0] - (0.5 - 0.025e-3)).abs() < 1e-12);
-        t.seq = 10 + 5000;
-        g.on_targets(&t, 0, &mut out);
+        t.env.seq = 10 + 5000;
+        g.on_targets(&t, &mut out);
         assert_eq!(&out.length_m[..2], &[0.45, 0.6]);
         t.valid = 0;
-        g.on_targets(&t, 0, &mut out);
+        g.on_targets(&t, &mut out);
         assert_eq!((out.valid, g.holds), (0, 1));
     }
 }

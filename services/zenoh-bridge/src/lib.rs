@@ -33,10 +33,14 @@ pub const GROUND_COMMAND_BASE: u64 = 1 << 32;
 /// A service heartbeat, as published to zenoh.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct StatusMsg {
-    /// Index in the group.
+    /// The service's code on the wire.
     pub service: u32,
-    /// State (1 ready, 2 running, 3 stopped, 4 failed).
+    /// Its name.
+    pub name: String,
+    /// State code (1 ready, 2 running, 3 stopped, 4 failed).
     pub state: u32,
+    /// State name.
+    pub state_name: String,
     /// Process id.
     pub pid: u32,
     /// Samples processed.
@@ -48,8 +52,8 @@ pub struct StatusMsg {
 /// The loop's state, as published to zenoh.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct LoopMsg {
-    /// 0 emulator, 1 hardware bridge.
-    pub backend: u32,
+    /// The actuator side: "actuator-emulator" or "hardware-bridge".
+    pub actuator: String,
     /// Ticks so far.
     pub ticks: u64,
     /// Deadline misses so far.
@@ -70,7 +74,8 @@ pub struct LoopMsg {
     pub roll_deg: f64,
     /// Leg lengths, m.
     pub length_m: Vec<f64>,
-    /// The attitude command the bridge last sent in (0: none).
+    /// The ground's command in force at the solver, as its leg targets show it (0: the
+    /// command in force is not a ground command).
     pub ground_command_id: u64,
 }
 
@@ -210,6 +215,7 @@ pub fn run<T: Transport, C: Clock>(
     let mut status = t.side_subscriber::<Status>()?;
     let mut loops = t.side_subscriber::<LoopStatus>()?;
     let mut feet = t.side_subscriber::<FootEstimate>()?;
+    let mut targets = t.side_subscriber::<minslip_messages::leg_targets::LegTargets>()?;
     let mut commands = t.publisher::<AttitudeCommand>()?;
     let loop_pub = session
         .declare_publisher(key(walker, "loop"))
@@ -226,26 +232,32 @@ pub fn run<T: Transport, C: Clock>(
     let mut st = BridgeStats::default();
     let mut last_status = [0u64; 8];
     let mut last_foot = 0u64;
-    let mut ground_id = 0u64;
+    let mut in_force = 0u64;
     while !stop.load(Ordering::SeqCst) {
         std::thread::sleep(Duration::from_millis(20));
         let now = clock.now_ns();
+        while let Some(c) = targets.recv_with(|l| l.command_id)? {
+            in_force = c;
+        }
         while let Some(s) = status.try_recv()? {
-            let i = (s.service as usize).min(last_status.len() - 1);
+            let Some(id) = s.service.id() else { continue };
+            let i = (id as usize).min(last_status.len() - 1);
             if now.saturating_sub(last_status[i]) < STATUS_EVERY_NS {
                 continue;
             }
             last_status[i] = now;
             let m = StatusMsg {
-                service: s.service,
+                service: s.service.0,
+                name: id.name().to_string(),
                 state: s.state,
+                state_name: minslip_messages::status::state::name(s.state).to_string(),
                 pid: s.pid,
                 processed: s.processed,
                 last_seq: s.last_seq,
             };
             session
                 .put(
-                    key(walker, &format!("status/{}", s.service)),
+                    key(walker, &format!("status/{}", s.service.0)),
                     serde_json::to_vec(&m)?,
                 )
                 .wait()
@@ -255,7 +267,7 @@ pub fn run<T: Transport, C: Clock>(
         while let Some(l) = loops.try_recv()? {
             let n = (l.n_legs as usize).min(l.length_m.len());
             let m = LoopMsg {
-                backend: l.backend,
+                actuator: l.service.id().map_or("unknown", |s| s.name()).to_string(),
                 ticks: l.ticks,
                 deadline_misses: l.deadline_misses,
                 held_ticks: l.held_ticks,
@@ -266,7 +278,11 @@ pub fn run<T: Transport, C: Clock>(
                 pitch_deg: l.pitch_rad.to_degrees(),
                 roll_deg: l.roll_rad.to_degrees(),
                 length_m: l.length_m[..n].to_vec(),
-                ground_command_id: ground_id,
+                ground_command_id: if in_force >= GROUND_COMMAND_BASE {
+                    in_force
+                } else {
+                    0
+                },
             };
             loop_pub.put(serde_json::to_vec(&m)?).wait().map_err(z)?;
             st.loop_out += 1;
@@ -282,7 +298,7 @@ pub fn run<T: Transport, C: Clock>(
             last_foot = now;
             let n = (f.n_legs as usize).min(f.pitch_slope_rad.len());
             let m = FootMsg {
-                seq: f.seq,
+                seq: f.env.seq,
                 valid: f.valid != 0,
                 non_slip_foot: f.non_slip_foot,
                 pitch_slope_deg: f.pitch_slope_rad[..n]
@@ -300,12 +316,13 @@ pub fn run<T: Transport, C: Clock>(
         while let Some(sample) = cmd_sub.try_recv().map_err(z)? {
             match CommandMsg::parse(&sample.payload().to_bytes()) {
                 Ok(c) => {
-                    ground_id = GROUND_COMMAND_BASE + st.commands_in;
                     commands.publish(&AttitudeCommand {
-                        command_id: ground_id,
+                        command_id: GROUND_COMMAND_BASE + st.commands_in,
                         issued_ns: clock.now_ns(),
                         pitch_rad: c.pitch_deg.to_radians(),
                         roll_rad: c.roll_deg.to_radians(),
+                        source: minslip_messages::attitude_command::source::GROUND,
+                        _pad: 0,
                     })?;
                     st.commands_in += 1;
                 }

@@ -97,8 +97,8 @@ pub fn stance_from_frame(f: &Frame) -> Stance {
 pub fn slope_context<'a>(rig: &'a Rig, cfg: &SolverConfig) -> SlopeContext<'a> {
     SlopeContext {
         source: cfg.slope_source,
-        terrain: Some(&rig.terrain),
-        body_position_m: rig.initial.body_position_m,
+        terrain: Some(&rig.walker.terrain),
+        body_position_m: rig.walker.initial.body_position_m,
         degenerate_tol_m: cfg.degenerate_tol_m,
     }
 }
@@ -110,7 +110,7 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     let first = emu.frame().ok_or(EvaluateError::NoFrame)?;
     let stance = stance_from_frame(&first);
     let first_plan = solve(
-        &rig.geometry,
+        &rig.walker.geometry,
         &stance,
         req.target,
         &req.config,
@@ -121,7 +121,7 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     let ends = match req.max_slip_m {
         Some(c) => {
             let s = split(
-                &rig.geometry,
+                &rig.walker.geometry,
                 &stance,
                 req.target,
                 &req.config,
@@ -141,7 +141,7 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
         // Closed loop between steps: plan from what the sensors say now.
         let f = emu.frame().ok_or(EvaluateError::NoFrame)?;
         let plan = solve(
-            &rig.geometry,
+            &rig.walker.geometry,
             &stance_from_frame(&f),
             *end,
             &req.config,
@@ -157,13 +157,13 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
             rig.legs(),
             &start,
             &plan.target_m,
-            rig.actuators.v_sync_mps(),
-            rig.actuators.profile(),
+            rig.walker.actuators.v_sync_mps(),
+            rig.walker.actuators.profile(),
         )?;
         let ticks = (traj.duration_s() / emu.dt_s()).ceil() as u64 + 1;
         for k in 1..=ticks {
             traj.setpoints_at(k as f64 * emu.dt_s(), &mut sp);
-            emu.set_setpoints(&sp);
+            let _ = emu.set_setpoints(&sp);
             let info = emu.tick()?;
             residual_max = residual_max.max(info.residual);
             internal_max = internal_max.max(emu.internal_force_n());
@@ -182,7 +182,7 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     let feet = (0..rig.legs())
         .map(|i| FootResult {
             index: i,
-            name: rig.geometry.name(i).to_string(),
+            name: rig.walker.geometry.name(i).to_string(),
             slip_m: emu.contact(i).slip_net_m(),
             slip_path_m: emu.contact(i).slip_path_m,
             predicted_slip_m: predicted[i],

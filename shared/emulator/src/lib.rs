@@ -126,7 +126,7 @@ pub struct Emulator {
     max_iterations: u32,
     tolerance: f64,
     contact_params: contact::Params,
-    sensors: minslip_rig::Sensors,
+    sensors: minslip_rig::SensorParams,
     rng: ChaCha8Rng,
     // State.
     tick: u64,
@@ -146,44 +146,44 @@ impl Emulator {
         let (mut l_min, mut l_max, mut v_max) = ([0.0; MAX_LEGS], [0.0; MAX_LEGS], [0.0; MAX_LEGS]);
         let mut mu = [0.0; MAX_LEGS];
         for i in 0..n {
-            hips[i] = rig.geometry.hip(i);
-            l_min[i] = rig.geometry.legs()[i].l_min_m;
-            l_max[i] = rig.geometry.legs()[i].l_max_m;
-            v_max[i] = rig.actuators.v_max_mps[i];
-            mu[i] = rig.contact.mu[i];
+            hips[i] = rig.walker.geometry.hip(i);
+            l_min[i] = rig.walker.geometry.legs()[i].l_min_m;
+            l_max[i] = rig.walker.geometry.legs()[i].l_max_m;
+            v_max[i] = rig.walker.actuators.v_max_mps[i];
+            mu[i] = rig.walker.contact.mu[i];
         }
         let mut length = [0.0; MAX_LEGS];
-        length[..n].copy_from_slice(&rig.initial.lengths_m);
+        length[..n].copy_from_slice(&rig.walker.initial.lengths_m);
         let contact_params = contact::Params {
-            k_n: rig.contact.normal_stiffness_n_per_m,
-            k_t: rig.contact.tangential_stiffness_n_per_m,
+            k_n: rig.walker.contact.normal_stiffness_n_per_m,
+            k_t: rig.walker.contact.tangential_stiffness_n_per_m,
             mu,
-            threshold_n: rig.contact.contact_threshold_n,
-            beta: rig.contact.slip_regularization,
+            threshold_n: rig.walker.contact.contact_threshold_n,
+            beta: rig.walker.contact.slip_regularization,
         };
-        let weight = rig.body.mass_kg * GRAVITY;
+        let weight = rig.walker.body.mass_kg * GRAVITY;
         // Start a little sunk in, so the feet carry the weight from the first iteration.
         let sink = weight / (n as f64 * contact_params.k_n);
         let mut e = Emulator {
             n,
-            dt_s: 1.0 / rig.control_loop.rate_hz,
+            dt_s: 1.0 / rig.deploy.control_loop.rate_hz,
             hips,
             l_min,
             l_max,
             v_max,
-            lag_s: rig.actuators.lag_s,
-            mass_kg: rig.body.mass_kg,
-            cog_m: rig.body.cog_m,
-            terrain: rig.terrain.clone(),
-            planar: rig.emulator.planar,
-            max_iterations: rig.emulator.max_iterations,
-            tolerance: rig.emulator.force_tolerance,
+            lag_s: rig.walker.actuators.lag_s,
+            mass_kg: rig.walker.body.mass_kg,
+            cog_m: rig.walker.body.cog_m,
+            terrain: rig.walker.terrain.clone(),
+            planar: rig.walker.emulator.planar,
+            max_iterations: rig.walker.emulator.max_iterations,
+            tolerance: rig.walker.emulator.force_tolerance,
             contact_params,
-            sensors: rig.sensors,
-            rng: ChaCha8Rng::seed_from_u64(rig.sensors.seed),
+            sensors: rig.walker.sensors,
+            rng: ChaCha8Rng::seed_from_u64(rig.walker.sensors.seed),
             tick: 0,
-            position: rig.initial.body_position_m - Vector3::new(0.0, 0.0, sink),
-            rotation: minslip_math::rotation(rig.initial.attitude),
+            position: rig.walker.initial.body_position_m - Vector3::new(0.0, 0.0, sink),
+            rotation: minslip_math::rotation(rig.walker.initial.attitude),
             length,
             setpoint: length,
             contacts: [ContactState::default(); MAX_LEGS],
@@ -218,10 +218,17 @@ impl Emulator {
     }
 
     /// Sets the actuator setpoints (first `n` entries), m.
-    pub fn set_setpoints(&mut self, sp: &LegBuf) {
+    ///
+    /// Setpoints that are not all finite are refused whole (false): the actuators keep the
+    /// setpoints they had, so a NaN never reaches the physics.
+    pub fn set_setpoints(&mut self, sp: &LegBuf) -> bool {
+        if !sp[..self.n].iter().all(|v| v.is_finite()) {
+            return false;
+        }
         if !self.faults.ignore_setpoints {
             self.setpoint[..self.n].copy_from_slice(&sp[..self.n]);
         }
+        true
     }
 
     /// Current setpoints, m.

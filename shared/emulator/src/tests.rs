@@ -29,14 +29,14 @@ fn drive(e: &mut Emulator, target: &LegBuf, check_balance: bool) {
 
 fn table1_lengths(method: Method, deg: f64) -> LegBuf {
     let r = rig("planar2");
-    let st = Stance::uniform(&r.initial.lengths_m, Attitude::default());
+    let st = Stance::uniform(&r.walker.initial.lengths_m, Attitude::default());
     let cfg = SolverConfig {
         method,
         ..SolverConfig::default()
     };
     let ctx = evaluate::slope_context(&r, &cfg);
     solve(
-        &r.geometry,
+        &r.walker.geometry,
         &st,
         Attitude::from_deg(deg, 0.0),
         &cfg,
@@ -96,7 +96,7 @@ fn no_drift_standing_still() {
         let start = e.position();
         let hold = *e.lengths();
         for _ in 0..10_000 {
-            e.set_setpoints(&hold);
+            let _ = e.set_setpoints(&hold);
             e.tick().unwrap_or_else(|err| panic!("{name}: {err}"));
         }
         for i in 0..e.legs() {
@@ -128,7 +128,7 @@ fn relative_displacement_does_not_depend_on_which_foot_holds() {
     for swap in [false, true] {
         let mut r = rig("planar2");
         if swap {
-            r.contact.mu.swap(0, 1);
+            r.walker.contact.mu.swap(0, 1);
         }
         let mut e = Emulator::new(&r).unwrap_or_else(|err| panic!("{err}"));
         let before = e.foot(1) - e.foot(0);
@@ -150,14 +150,14 @@ fn relative_displacement_does_not_depend_on_which_foot_holds() {
 fn same_seed_same_bytes() {
     let run = |seed: u64| {
         let mut r = rig("dante");
-        r.sensors.seed = seed;
-        r.sensors.length_noise_m = 1e-4;
+        r.walker.sensors.seed = seed;
+        r.walker.sensors.length_noise_m = 1e-4;
         let mut e = Emulator::new(&r).unwrap_or_else(|err| panic!("{err}"));
         let mut bytes = Vec::new();
         let mut target = *e.lengths();
         target[0] += 0.02;
         for _ in 0..300 {
-            e.set_setpoints(&target);
+            let _ = e.set_setpoints(&target);
             e.tick().unwrap_or_else(|err| panic!("{err}"));
             if let Some(f) = e.frame() {
                 f.to_bytes(&mut bytes);
@@ -183,7 +183,7 @@ fn faults_stuck_ignored_dropped_corrupted() {
     e.faults_mut().drop_frames = 2;
     e.faults_mut().corrupt_frames = 1;
     for _ in 0..400 {
-        e.set_setpoints(&target);
+        let _ = e.set_setpoints(&target);
         e.tick().unwrap_or_else(|err| panic!("{err}"));
     }
     assert_eq!(e.lengths()[2], start[2], "stuck actuator moved");
@@ -195,7 +195,7 @@ fn faults_stuck_ignored_dropped_corrupted() {
     let now = *e.lengths();
     let mut away = now;
     away[1] -= 0.05;
-    e.set_setpoints(&away);
+    let _ = e.set_setpoints(&away);
     e.tick().unwrap_or_else(|err| panic!("{err}"));
     assert_eq!(e.lengths()[1], now[1], "ignored setpoints were applied");
 }
@@ -211,7 +211,7 @@ fn actuators_respect_speed_and_stroke() {
     let mut stops = 0;
     let mut prev = e.lengths()[0];
     for _ in 0..6000 {
-        e.set_setpoints(&target);
+        let _ = e.set_setpoints(&target);
         stops += e.tick().unwrap_or_else(|err| panic!("{err}")).stroke_stops;
         assert!(e.lengths()[0] - prev <= 0.05 * e.dt_s() + 1e-12);
         prev = e.lengths()[0];
@@ -223,13 +223,13 @@ fn actuators_respect_speed_and_stroke() {
 #[test]
 fn first_order_lag_slows_the_approach() {
     let mut r = rig("dante");
-    r.actuators.lag_s = 0.05;
+    r.walker.actuators.lag_s = 0.05;
     let mut e = Emulator::new(&r).unwrap_or_else(|err| panic!("{err}"));
     let start = e.lengths()[0];
     let mut target = *e.lengths();
     target[0] += 0.001; // small step: the lag, not the speed limit, governs
     for _ in 0..50 {
-        e.set_setpoints(&target);
+        let _ = e.set_setpoints(&target);
         e.tick().unwrap_or_else(|err| panic!("{err}"));
     }
     // After one time constant (50 ticks of 1 ms) about 63 % of the step is done.
@@ -257,17 +257,20 @@ fn height_map_terrain_holds_still_and_levels() {
     let text = format!("{}{}{}", &text[..start], terrain, &text[end..]);
     let r =
         Rig::parse(&text, std::path::Path::new("hm-ambler.toml")).unwrap_or_else(|e| panic!("{e}"));
-    assert!(matches!(r.terrain, minslip_math::Terrain::HeightMap(_)));
+    assert!(matches!(
+        r.walker.terrain,
+        minslip_math::Terrain::HeightMap(_)
+    ));
     let mut e = Emulator::new(&r).unwrap_or_else(|err| panic!("{err}"));
     let hold = *e.lengths();
     for _ in 0..2000 {
-        e.set_setpoints(&hold);
+        let _ = e.set_setpoints(&hold);
         e.tick().unwrap_or_else(|err| panic!("{err}"));
     }
     for i in 0..6 {
         assert!(e.contact(i).slip_path_m < 1e-6, "foot {i} drifted");
         let f = e.foot(i);
         // Feet sit on the map (up to the contact's static penetration).
-        assert!((f.z - r.terrain.height_at(i, f.x, f.y)).abs() < 5e-3);
+        assert!((f.z - r.walker.terrain.height_at(i, f.x, f.y)).abs() < 5e-3);
     }
 }

@@ -17,7 +17,7 @@ fn run(rig: &Rig, method: Method, target: Attitude) -> Result<Evaluation> {
     let req = Request {
         config: SolverConfig {
             method,
-            ..rig.solver.config
+            ..rig.walker.solver.config
         },
         target,
         non_slip_foot: None,
@@ -29,7 +29,7 @@ fn run(rig: &Rig, method: Method, target: Attitude) -> Result<Evaluation> {
 
 /// Total emulated slip per degree of rotation achieved, m/deg.
 fn slip_per_deg(rig: &Rig, e: &Evaluation) -> f64 {
-    let a0 = rig.initial.attitude;
+    let a0 = rig.walker.initial.attitude;
     let turned = (e.final_attitude.pitch_rad - a0.pitch_rad)
         .hypot(e.final_attitude.roll_rad - a0.roll_rad)
         .to_degrees();
@@ -103,7 +103,7 @@ fn table1_evaluation_matches_prediction_on_planar2() -> Result<()> {
     let e = evaluate(
         &rig,
         &Request {
-            config: rig.solver.config,
+            config: rig.walker.solver.config,
             target: Attitude::from_deg(15.0, 0.0),
             non_slip_foot: None,
             max_slip_m: None,
@@ -134,7 +134,7 @@ fn slip_limit_splits_the_maneuver_and_each_step_stays_under() -> Result<()> {
     let e = evaluate(
         &rig,
         &Request {
-            config: rig.solver.config,
+            config: rig.walker.solver.config,
             target: Attitude::from_deg(15.0, 0.0),
             non_slip_foot: Some(0),
             max_slip_m: Some(0.005),

@@ -36,8 +36,12 @@
 //!
 //! # Rules
 //!
-//! - A frame whose magic, version, kind, length or checksum is wrong is dropped and counted;
-//!   nothing in it is used.
+//! - A frame whose magic, version, kind, length or checksum is wrong, or which holds a number
+//!   that is not finite (NaN, infinity), is dropped and counted by reason; nothing in it is
+//!   used.
+//! - Frame counters (`seq`) wrap at 2^32; a receiver classifies each as the next, a gap, a
+//!   jump, a duplicate or a reordered frame (`minslip_messages::seq`) and counts each class,
+//!   so no peer can make a loss counter absurd.
 //! - The controller moves only on a setpoint frame for its latest tick or the one before;
 //!   with `flags::MOVE` clear, or when no fresh frame came, it holds its current lengths.
 //! - The round trip on the wire for a tick is `answer_e2e_ns - answer_tx_ns - residence_ns`:
@@ -49,8 +53,8 @@
 pub const VERSION: u8 = 1;
 /// First bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"MSHW";
-/// Most legs a frame carries.
-pub const MAX_LEGS: usize = 16;
+/// Most legs a frame carries: the project's one limit.
+pub use minslip_messages::MAX_LEGS;
 /// Header size, bytes.
 pub const HEADER: usize = 16;
 /// Largest frame, bytes (a sensor frame of [`MAX_LEGS`] legs).
@@ -200,11 +204,14 @@ pub enum DecodeError {
         /// Computed.
         want: u32,
     },
+    /// A number in the payload is NaN or infinite.
+    #[error("a value is not finite (NaN or infinite)")]
+    NotFinite,
 }
 
 impl DecodeError {
     /// Short names of the refusals, for counters, in [`DecodeError::index`] order.
-    pub const NAMES: [&'static str; 7] = [
+    pub const NAMES: [&'static str; 8] = [
         "truncated",
         "bad_magic",
         "bad_version",
@@ -212,7 +219,11 @@ impl DecodeError {
         "bad_legs",
         "bad_length",
         "bad_checksum",
+        "not_finite",
     ];
+
+    /// How many reasons there are (the size of a per-reason counter array).
+    pub const COUNT: usize = Self::NAMES.len();
 
     /// The refusal's index in [`DecodeError::NAMES`] (a per-reason counter array's slot).
     pub fn index(&self) -> usize {
@@ -224,6 +235,7 @@ impl DecodeError {
             DecodeError::BadLegs { .. } => 4,
             DecodeError::BadLength { .. } => 5,
             DecodeError::BadChecksum { .. } => 6,
+            DecodeError::NotFinite => 7,
         }
     }
 
@@ -338,6 +350,7 @@ impl HelloFrame {
 struct Reader<'a> {
     b: &'a [u8],
     at: usize,
+    not_finite: bool,
 }
 
 impl Reader<'_> {
@@ -351,7 +364,9 @@ impl Reader<'_> {
         u64::from_le_bytes(self.take())
     }
     fn f64(&mut self) -> f64 {
-        f64::from_le_bytes(self.take())
+        let v = f64::from_le_bytes(self.take());
+        self.not_finite |= !v.is_finite();
+        v
     }
 }
 
@@ -406,8 +421,12 @@ pub fn decode(b: &[u8]) -> Result<Frame, DecodeError> {
     if got != crc {
         return Err(DecodeError::BadChecksum { got, want: crc });
     }
-    let mut r = Reader { b, at: HEADER };
-    Ok(match kind {
+    let mut r = Reader {
+        b,
+        at: HEADER,
+        not_finite: false,
+    };
+    let frame = match kind {
         Kind::Sensor => {
             let mut f = SensorFrame {
                 seq,
@@ -449,12 +468,11 @@ pub fn decode(b: &[u8]) -> Result<Frame, DecodeError> {
             n_legs,
             session: r.u64(),
         }),
-    })
-}
-
-/// Counts frames lost between consecutive sequence numbers (wrapping at 2^32).
-pub fn lost_between(last: u32, next: u32) -> u32 {
-    next.wrapping_sub(last).wrapping_sub(1)
+    };
+    if r.not_finite {
+        return Err(DecodeError::NotFinite);
+    }
+    Ok(frame)
 }
 
 #[cfg(test)]
@@ -588,18 +606,33 @@ mod tests {
             DecodeError::BadLegs { got: 0 },
             DecodeError::BadLength { got: 0, want: 1 },
             DecodeError::BadChecksum { got: 0, want: 1 },
+            DecodeError::NotFinite,
         ];
+        assert_eq!(all.len(), DecodeError::COUNT);
         for (i, e) in all.iter().enumerate() {
             assert_eq!((e.index(), e.name()), (i, DecodeError::NAMES[i]));
         }
     }
 
     #[test]
-    fn sequence_losses_wrap() {
-        assert_eq!(lost_between(4, 5), 0);
-        assert_eq!(lost_between(4, 8), 3);
-        assert_eq!(lost_between(u32::MAX, 0), 0);
-        assert_eq!(lost_between(u32::MAX - 1, 1), 2);
+    fn a_frame_with_a_nan_is_refused_even_with_a_valid_checksum() {
+        let mut buf = [0; MAX_FRAME];
+        for (leg, v) in [(0, f64::NAN), (2, f64::INFINITY)] {
+            let mut sp = SetpointFrame {
+                flags: flags::MOVE,
+                n_legs: 8,
+                tick: 5,
+                ..SetpointFrame::default()
+            };
+            sp.length_m[..8].fill(0.7);
+            sp.length_m[leg] = v;
+            let n = sp.encode(&mut buf);
+            assert_eq!(decode(&buf[..n]), Err(DecodeError::NotFinite));
+        }
+        let mut s = sensor();
+        s.pitch_rad = f64::NAN;
+        let n = s.encode(&mut buf);
+        assert_eq!(decode(&buf[..n]), Err(DecodeError::NotFinite));
     }
 
     proptest! {

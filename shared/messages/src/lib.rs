@@ -1,4 +1,7 @@
-//! The IPC contract of minslip: the fixed-size samples the five services exchange.
+//! The IPC contract of minslip: who the processes are ([`ServiceId`]), what they exchange
+//! ([`TopicId`], one module per topic with its type and service name), how a sample travels
+//! the loop ([`Envelope`], [`Hop`]), and how big a walker can be ([`MAX_LEGS`]). Every list of
+//! services, topics or hops in the project is derived from the enums here.
 //!
 //! # Wire rules
 //!
@@ -6,27 +9,310 @@
 //!   `#[type_name]`, and holds only primitives and fixed arrays: it is written in place in
 //!   shared memory and read in place by the subscribers, never serialized.
 //! - Per-leg data sits in arrays of [`MAX_LEGS`]; `n_legs` says how many entries are used.
-//!   Booleans travel as `u8` (0 or 1).
+//!   Booleans travel as `u8` (0 or 1); services travel as a [`ServiceCode`].
 //! - Units are in the field names (`_m`, `_rad`, `_n`, `_ns`); times are CLOCK_MONOTONIC
 //!   nanoseconds.
-//! - Every loop sample carries the sequence number of the tick it belongs to (`seq`, the
-//!   emulator's tick count) and the [`Stamps`] of every hop so far, so the receiver of the last
-//!   hop knows every hop's latency and the end-to-end latency.
-//! - One module per topic, holding its type and its service name ([`Topic::SERVICE`]); each
-//!   topic is a publish-subscribe service paired with an event service of the same name.
+//! - Every loop sample starts with an [`Envelope`]: the sequence number of the tick it belongs
+//!   to (the actuator side's tick count) and the [`Stamps`] of every hop so far. The node
+//!   runtime writes it (copies it from the input, stamps receive and publish); a stage's
+//!   logic never touches it.
+//! - One module per topic, holding its type and its service name (`SERVICE`); each topic is a
+//!   publish-subscribe service paired with an event service of the same name.
+//! - Any bit pattern is a valid value of every message (integers, floats, arrays of them), so
+//!   a reader of recorded bytes never has undefined behaviour; enumerations travel as codes
+//!   and are checked where they are read ([`ServiceCode::id`], [`TopicId::from_tag`]).
 #![warn(missing_docs)]
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Most legs a sample carries.
+/// Most legs a sample carries; the one limit of the project (rig files, UDP frames and
+/// messages all use it; the math crate's buffers are at least this big).
 pub const MAX_LEGS: usize = 16;
 
-/// A sample type with its service name.
-pub trait Topic: Copy + Default + core::fmt::Debug + ZeroCopySend + Send + 'static {
-    /// iceoryx2 service name (also the event service's).
-    const SERVICE: &'static str;
+/// A process of the group.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum ServiceId {
+    /// Owns the tick and runs the walker physics (HIL).
+    ActuatorEmulator,
+    /// Onboard: the walker's controllers over UDP, in the emulator's place.
+    HardwareBridge,
+    /// Validates raw frames into sensor samples.
+    SensorIngest,
+    /// Slopes and the non-slipping foot.
+    FootEstimator,
+    /// Plans maneuvers.
+    MszaSolver,
+    /// Per-tick setpoints.
+    Trajectory,
+}
+
+impl ServiceId {
+    /// Every service.
+    pub const ALL: [ServiceId; 6] = [
+        ServiceId::ActuatorEmulator,
+        ServiceId::HardwareBridge,
+        ServiceId::SensorIngest,
+        ServiceId::FootEstimator,
+        ServiceId::MszaSolver,
+        ServiceId::Trajectory,
+    ];
+
+    /// The four stages between the actuator side's raw frame and its setpoints, in order.
+    pub const CHAIN: [ServiceId; 4] = [
+        ServiceId::SensorIngest,
+        ServiceId::FootEstimator,
+        ServiceId::MszaSolver,
+        ServiceId::Trajectory,
+    ];
+
+    /// The name used on the command line, in rig files, reports and logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ServiceId::ActuatorEmulator => "actuator-emulator",
+            ServiceId::HardwareBridge => "hardware-bridge",
+            ServiceId::SensorIngest => "sensor-ingest",
+            ServiceId::FootEstimator => "foot-estimator",
+            ServiceId::MszaSolver => "msza-solver",
+            ServiceId::Trajectory => "trajectory",
+        }
+    }
+
+    /// The service of that name.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
+
+    /// The names of every service, for messages that list them.
+    pub fn names() -> String {
+        Self::ALL.map(ServiceId::name).join(", ")
+    }
+
+    /// Whether it stands at the actuator end of the loop (owns or relays the tick).
+    pub const fn is_actuator_side(self) -> bool {
+        matches!(
+            self,
+            ServiceId::ActuatorEmulator | ServiceId::HardwareBridge
+        )
+    }
+
+    /// Its code on the wire.
+    pub const fn code(self) -> ServiceCode {
+        ServiceCode(self as u32 + 1)
+    }
+}
+
+impl core::fmt::Display for ServiceId {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A [`ServiceId`] as it travels (0: none).
+#[repr(transparent)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ServiceCode(pub u32);
+
+// SAFETY: a u32 in a transparent wrapper: the layout is the u32's.
+unsafe impl ZeroCopySend for ServiceCode {}
+
+impl ServiceCode {
+    /// The service, if the code names one.
+    pub fn id(self) -> Option<ServiceId> {
+        ServiceId::ALL.into_iter().find(|s| s.code() == self)
+    }
+}
+
+/// The hops of the loop, and the wire's round trip (hardware backend).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Hop {
+    /// Actuator side -> sensor ingest.
+    RawFrame,
+    /// Sensor ingest -> foot estimator.
+    SensorSample,
+    /// Foot estimator -> solver.
+    FootEstimate,
+    /// Solver -> trajectory.
+    LegTargets,
+    /// Trajectory -> actuator side.
+    Setpoints,
+    /// The UDP round trip to the walker's controllers (hardware backend only).
+    Udp,
+}
+
+impl Hop {
+    /// The five hops of the chain, in order.
+    pub const CHAIN: [Hop; 5] = [
+        Hop::RawFrame,
+        Hop::SensorSample,
+        Hop::FootEstimate,
+        Hop::LegTargets,
+        Hop::Setpoints,
+    ];
+    /// Every hop ([`Hop::index`] order).
+    pub const ALL: [Hop; 6] = [
+        Hop::RawFrame,
+        Hop::SensorSample,
+        Hop::FootEstimate,
+        Hop::LegTargets,
+        Hop::Setpoints,
+        Hop::Udp,
+    ];
+    /// How many there are.
+    pub const COUNT: usize = Self::ALL.len();
+
+    /// Its position in [`Hop::ALL`] (and in per-hop arrays).
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Its name in reports: the topic it carries (or `udp`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Hop::RawFrame => raw_frame::NAME,
+            Hop::SensorSample => sensor_sample::NAME,
+            Hop::FootEstimate => foot_estimate::NAME,
+            Hop::LegTargets => leg_targets::NAME,
+            Hop::Setpoints => setpoints::NAME,
+            Hop::Udp => "udp",
+        }
+    }
+}
+
+/// Every topic.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum TopicId {
+    /// [`raw_frame::RawFrame`].
+    RawFrame,
+    /// [`sensor_sample::SensorSample`].
+    SensorSample,
+    /// [`foot_estimate::FootEstimate`].
+    FootEstimate,
+    /// [`leg_targets::LegTargets`].
+    LegTargets,
+    /// [`setpoints::Setpoints`].
+    Setpoints,
+    /// [`attitude_command::AttitudeCommand`].
+    AttitudeCommand,
+    /// [`fault::Fault`].
+    Fault,
+    /// [`status::Status`].
+    Status,
+    /// [`loop_status::LoopStatus`].
+    LoopStatus,
+    /// [`control::Control`].
+    Control,
+}
+
+impl TopicId {
+    /// Every topic.
+    pub const ALL: [TopicId; 10] = [
+        TopicId::RawFrame,
+        TopicId::SensorSample,
+        TopicId::FootEstimate,
+        TopicId::LegTargets,
+        TopicId::Setpoints,
+        TopicId::AttitudeCommand,
+        TopicId::Fault,
+        TopicId::Status,
+        TopicId::LoopStatus,
+        TopicId::Control,
+    ];
+
+    /// The topics a run records, in tag order.
+    pub const RECORDED: [TopicId; 7] = [
+        TopicId::RawFrame,
+        TopicId::SensorSample,
+        TopicId::FootEstimate,
+        TopicId::LegTargets,
+        TopicId::Setpoints,
+        TopicId::AttitudeCommand,
+        TopicId::Fault,
+    ];
+
     /// Short name, as used in reports and logs.
-    const NAME: &'static str;
+    pub const fn name(self) -> &'static str {
+        match self {
+            TopicId::RawFrame => raw_frame::NAME,
+            TopicId::SensorSample => sensor_sample::NAME,
+            TopicId::FootEstimate => foot_estimate::NAME,
+            TopicId::LegTargets => leg_targets::NAME,
+            TopicId::Setpoints => setpoints::NAME,
+            TopicId::AttitudeCommand => attitude_command::NAME,
+            TopicId::Fault => fault::NAME,
+            TopicId::Status => status::NAME,
+            TopicId::LoopStatus => loop_status::NAME,
+            TopicId::Control => control::NAME,
+        }
+    }
+
+    /// The iceoryx2 service name (also the event service's).
+    pub const fn service(self) -> &'static str {
+        match self {
+            TopicId::RawFrame => raw_frame::SERVICE,
+            TopicId::SensorSample => sensor_sample::SERVICE,
+            TopicId::FootEstimate => foot_estimate::SERVICE,
+            TopicId::LegTargets => leg_targets::SERVICE,
+            TopicId::Setpoints => setpoints::SERVICE,
+            TopicId::AttitudeCommand => attitude_command::SERVICE,
+            TopicId::Fault => fault::SERVICE,
+            TopicId::Status => status::SERVICE,
+            TopicId::LoopStatus => loop_status::SERVICE,
+            TopicId::Control => control::SERVICE,
+        }
+    }
+
+    /// Its tag in a recorded log (stable: logs of every version keep these numbers).
+    pub const fn tag(self) -> u8 {
+        self as u8
+    }
+
+    /// The topic of a log tag.
+    pub fn from_tag(tag: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.tag() == tag)
+    }
+
+    /// The topic of that name.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|t| t.name() == name)
+    }
+
+    /// The hop it travels (loop topics only).
+    pub const fn hop(self) -> Option<Hop> {
+        match self {
+            TopicId::RawFrame => Some(Hop::RawFrame),
+            TopicId::SensorSample => Some(Hop::SensorSample),
+            TopicId::FootEstimate => Some(Hop::FootEstimate),
+            TopicId::LegTargets => Some(Hop::LegTargets),
+            TopicId::Setpoints => Some(Hop::Setpoints),
+            _ => None,
+        }
+    }
+
+    /// Bytes of one sample.
+    pub const fn size(self) -> usize {
+        match self {
+            TopicId::RawFrame => size_of::<raw_frame::RawFrame>(),
+            TopicId::SensorSample => size_of::<sensor_sample::SensorSample>(),
+            TopicId::FootEstimate => size_of::<foot_estimate::FootEstimate>(),
+            TopicId::LegTargets => size_of::<leg_targets::LegTargets>(),
+            TopicId::Setpoints => size_of::<setpoints::Setpoints>(),
+            TopicId::AttitudeCommand => size_of::<attitude_command::AttitudeCommand>(),
+            TopicId::Fault => size_of::<fault::Fault>(),
+            TopicId::Status => size_of::<status::Status>(),
+            TopicId::LoopStatus => size_of::<loop_status::LoopStatus>(),
+            TopicId::Control => size_of::<control::Control>(),
+        }
+    }
+}
+
+/// A sample type: its topic, from which its names and log tag follow.
+pub trait Topic: Copy + Default + core::fmt::Debug + ZeroCopySend + Send + 'static {
+    /// Which topic.
+    const ID: TopicId;
+    /// iceoryx2 service name (also the event service's).
+    const SERVICE: &'static str = Self::ID.service();
+    /// Short name, as used in reports and logs.
+    const NAME: &'static str = Self::ID.name();
 }
 
 /// Per-hop CLOCK_MONOTONIC timestamps of one tick's journey round the loop, ns (0: not yet).
@@ -36,7 +322,7 @@ pub trait Topic: Copy + Default + core::fmt::Debug + ZeroCopySend + Send + 'stat
 pub struct Stamps {
     /// When the tick was due (the timer's absolute expiry): the loop's origin.
     pub tick_ns: u64,
-    /// Emulator published the raw frame.
+    /// The actuator side published the raw frame.
     pub emulator_pub_ns: u64,
     /// Ingest received it.
     pub ingest_recv_ns: u64,
@@ -56,580 +342,109 @@ pub struct Stamps {
     pub trajectory_pub_ns: u64,
 }
 
-/// The stages of the chain that receive one loop sample and publish the next.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Stage {
-    /// Sensor ingest.
-    Ingest,
-    /// Foot estimator.
-    Estimator,
-    /// Solver.
-    Solver,
-    /// Trajectory.
-    Trajectory,
-}
-
 impl Stamps {
-    /// The stage's receive stamp.
-    pub fn recv_mut(&mut self, s: Stage) -> &mut u64 {
-        match s {
-            Stage::Ingest => &mut self.ingest_recv_ns,
-            Stage::Estimator => &mut self.estimator_recv_ns,
-            Stage::Solver => &mut self.solver_recv_ns,
-            Stage::Trajectory => &mut self.trajectory_recv_ns,
-        }
+    /// The publish stamp of `hop`'s sender (None: the wire, not stamped here).
+    pub fn published_mut(&mut self, hop: Hop) -> Option<&mut u64> {
+        Some(match hop {
+            Hop::RawFrame => &mut self.emulator_pub_ns,
+            Hop::SensorSample => &mut self.ingest_pub_ns,
+            Hop::FootEstimate => &mut self.estimator_pub_ns,
+            Hop::LegTargets => &mut self.solver_pub_ns,
+            Hop::Setpoints => &mut self.trajectory_pub_ns,
+            Hop::Udp => return None,
+        })
     }
 
-    /// The stage's publish stamp.
-    pub fn pub_mut(&mut self, s: Stage) -> &mut u64 {
-        match s {
-            Stage::Ingest => &mut self.ingest_pub_ns,
-            Stage::Estimator => &mut self.estimator_pub_ns,
-            Stage::Solver => &mut self.solver_pub_ns,
-            Stage::Trajectory => &mut self.trajectory_pub_ns,
-        }
+    /// The receive stamp of `hop`'s receiver (None: the actuator side's receive of the
+    /// setpoints is its measurement, not a stamp).
+    pub fn received_mut(&mut self, hop: Hop) -> Option<&mut u64> {
+        Some(match hop {
+            Hop::RawFrame => &mut self.ingest_recv_ns,
+            Hop::SensorSample => &mut self.estimator_recv_ns,
+            Hop::FootEstimate => &mut self.solver_recv_ns,
+            Hop::LegTargets => &mut self.trajectory_recv_ns,
+            Hop::Setpoints | Hop::Udp => return None,
+        })
+    }
+
+    /// The receive stamp of `hop`'s receiver, 0 when not stamped.
+    pub fn received(&self, hop: Hop) -> u64 {
+        let mut s = *self;
+        s.received_mut(hop).map_or(0, |v| *v)
+    }
+
+    /// Latency of each chain hop in ns ([`Hop::CHAIN`] order), given the actuator side's
+    /// receive time of the setpoints; `None` where a stamp is missing or out of order.
+    pub fn hops(&self, actuator_recv_ns: u64) -> [Option<u64>; 5] {
+        let d = |from: u64, to: u64| (from > 0 && to >= from).then(|| to - from);
+        [
+            d(self.emulator_pub_ns, self.ingest_recv_ns),
+            d(self.ingest_pub_ns, self.estimator_recv_ns),
+            d(self.estimator_pub_ns, self.solver_recv_ns),
+            d(self.solver_pub_ns, self.trajectory_recv_ns),
+            d(self.trajectory_pub_ns, actuator_recv_ns),
+        ]
     }
 }
 
-/// A sample that travels round the loop: it has its tick's `seq` and the hops' stamps.
-pub trait LoopSample {
-    /// Tick number.
-    fn seq(&self) -> u64;
+/// What every loop sample starts with: its tick and the stamps of its journey so far.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("minslip::Envelope")]
+pub struct Envelope {
+    /// Tick number (the actuator side's tick count).
+    pub seq: u64,
     /// Stamps so far.
-    fn stamps_mut(&mut self) -> &mut Stamps;
+    pub stamps: Stamps,
+}
+
+impl Envelope {
+    /// The envelope of a stage's output: the input's tick and stamps, received over `hop` at
+    /// `recv_ns`.
+    pub fn forwarded(input: &Envelope, hop: Hop, recv_ns: u64) -> Self {
+        let mut e = *input;
+        if let Some(r) = e.stamps.received_mut(hop) {
+            *r = recv_ns;
+        }
+        e
+    }
+}
+
+/// A sample that travels round the loop: it carries an [`Envelope`].
+pub trait LoopSample: Topic {
+    /// The hop it travels.
+    const HOP: Hop;
+    /// Its envelope.
+    fn env(&self) -> &Envelope;
+    /// Its envelope, mutable (the runtime's).
+    fn env_mut(&mut self) -> &mut Envelope;
 }
 
 macro_rules! loop_sample {
-    ($($t:ty),*) => {$(
+    ($($t:ty => $hop:expr),*) => {$(
         impl LoopSample for $t {
-            fn seq(&self) -> u64 {
-                self.seq
+            const HOP: Hop = $hop;
+            fn env(&self) -> &Envelope {
+                &self.env
             }
-            fn stamps_mut(&mut self) -> &mut Stamps {
-                &mut self.stamps
+            fn env_mut(&mut self) -> &mut Envelope {
+                &mut self.env
             }
         }
     )*};
 }
 
 loop_sample!(
-    raw_frame::RawFrame,
-    sensor_sample::SensorSample,
-    foot_estimate::FootEstimate,
-    leg_targets::LegTargets,
-    setpoints::Setpoints
+    raw_frame::RawFrame => Hop::RawFrame,
+    sensor_sample::SensorSample => Hop::SensorSample,
+    foot_estimate::FootEstimate => Hop::FootEstimate,
+    leg_targets::LegTargets => Hop::LegTargets,
+    setpoints::Setpoints => Hop::Setpoints
 );
 
-/// The hops of the loop, in order: (topic name, sender's publish stamp, receiver's stamp).
-pub const HOPS: [&str; 5] = [
-    "raw_frame",
-    "sensor_sample",
-    "foot_estimate",
-    "leg_targets",
-    "setpoints",
-];
-
-impl Stamps {
-    /// Latency of each hop in ns, given the emulator's receive time of the setpoints; `None`
-    /// where a stamp is missing or out of order.
-    pub fn hops(&self, emulator_recv_ns: u64) -> [Option<u64>; 5] {
-        let d = |from: u64, to: u64| {
-            if from > 0 && to >= from {
-                Some(to - from)
-            } else {
-                None
-            }
-        };
-        [
-            d(self.emulator_pub_ns, self.ingest_recv_ns),
-            d(self.ingest_pub_ns, self.estimator_recv_ns),
-            d(self.estimator_pub_ns, self.solver_recv_ns),
-            d(self.solver_pub_ns, self.trajectory_recv_ns),
-            d(self.trajectory_pub_ns, emulator_recv_ns),
-        ]
-    }
-}
-
-pub mod raw_frame {
-    //! Emulator (or hardware bridge) -> sensor ingest: the hardware's raw readings.
-    use super::*;
-
-    /// Raw sensor frame as the hardware reports it.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::RawFrame")]
-    pub struct RawFrame {
-        /// Tick number.
-        pub seq: u64,
-        /// Stamps so far.
-        pub stamps: Stamps,
-        /// Legs in use.
-        pub n_legs: u32,
-        /// 1 when the emulator held its setpoints this tick (deadline miss or stale input).
-        pub held: u8,
-        /// Padding.
-        pub _pad: [u8; 3],
-        /// Encoder leg lengths, m.
-        pub length_m: [f64; MAX_LEGS],
-        /// Load-cell normal forces, N.
-        pub normal_force_n: [f64; MAX_LEGS],
-        /// Contact switches (0/1).
-        pub contact: [u8; MAX_LEGS],
-        /// IMU pitch, rad.
-        pub pitch_rad: f64,
-        /// IMU roll, rad.
-        pub roll_rad: f64,
-    }
-
-    impl Topic for RawFrame {
-        const SERVICE: &'static str = "minslip/raw_frame";
-        const NAME: &'static str = "raw_frame";
-    }
-}
-
-pub mod sensor_sample {
-    //! Sensor ingest -> foot estimator and solver: validated, converted, filtered readings.
-    use super::*;
-
-    /// Why ingest marked a sample invalid (bit flags in [`SensorSample::reject`]).
-    pub mod reject {
-        /// A value is NaN or infinite.
-        pub const NOT_FINITE: u32 = 1;
-        /// A value is outside its physical range.
-        pub const OUT_OF_RANGE: u32 = 2;
-        /// Frames were lost before this one.
-        pub const SEQUENCE_GAP: u32 = 4;
-        /// The frame is older than the age limit.
-        pub const TOO_OLD: u32 = 8;
-        /// The leg count does not match the rig.
-        pub const LEG_COUNT: u32 = 16;
-    }
-
-    /// A validated sensor sample.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::SensorSample")]
-    pub struct SensorSample {
-        /// Tick number.
-        pub seq: u64,
-        /// Stamps so far.
-        pub stamps: Stamps,
-        /// Legs in use.
-        pub n_legs: u32,
-        /// 1 if every check passed; else see `reject`.
-        pub valid: u8,
-        /// Padding.
-        pub _pad: [u8; 3],
-        /// Reasons for rejection, [`reject`] flags.
-        pub reject: u32,
-        /// Frames lost before this one (sequence gap).
-        pub lost: u32,
-        /// Leg lengths, m.
-        pub length_m: [f64; MAX_LEGS],
-        /// Filtered normal forces, N.
-        pub normal_force_n: [f64; MAX_LEGS],
-        /// Ground contact (0/1).
-        pub contact: [u8; MAX_LEGS],
-        /// Pitch, rad.
-        pub pitch_rad: f64,
-        /// Roll, rad.
-        pub roll_rad: f64,
-    }
-
-    impl Topic for SensorSample {
-        const SERVICE: &'static str = "minslip/sensor_sample";
-        const NAME: &'static str = "sensor_sample";
-    }
-}
-
-pub mod foot_estimate {
-    //! Foot estimator -> solver: terrain slopes at the feet and the non-slipping foot.
-    use super::*;
-
-    /// Slopes and the predicted non-slip foot for one sensor sample.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::FootEstimate")]
-    pub struct FootEstimate {
-        /// Tick number (of the sensor sample it was computed from).
-        pub seq: u64,
-        /// Stamps so far.
-        pub stamps: Stamps,
-        /// Legs in use.
-        pub n_legs: u32,
-        /// 1 if computed from a valid sample.
-        pub valid: u8,
-        /// 1 if the strategy used its fall-back.
-        pub fallback: u8,
-        /// Padding.
-        pub _pad: [u8; 2],
-        /// Foot presumed not to slip.
-        pub non_slip_foot: u32,
-        /// Padding.
-        pub _pad2: u32,
-        /// Pitch-plane slope theta_F per foot, rad.
-        pub pitch_slope_rad: [f64; MAX_LEGS],
-        /// Roll-plane slope gamma_F per foot, rad.
-        pub roll_slope_rad: [f64; MAX_LEGS],
-        /// The attitude command in force when it was computed (0: none).
-        pub command_id: u64,
-    }
-
-    impl Topic for FootEstimate {
-        const SERVICE: &'static str = "minslip/foot_estimate";
-        const NAME: &'static str = "foot_estimate";
-    }
-}
-
-pub mod leg_targets {
-    //! Solver -> trajectory: the current maneuver's start and target lengths, every tick.
-    use super::*;
-
-    /// The maneuver in force.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::LegTargets")]
-    pub struct LegTargets {
-        /// Tick number.
-        pub seq: u64,
-        /// Stamps so far.
-        pub stamps: Stamps,
-        /// Legs in use.
-        pub n_legs: u32,
-        /// 1 when the solver has valid inputs and a plan; 0 means hold.
-        pub valid: u8,
-        /// Padding.
-        pub _pad: [u8; 3],
-        /// Changes whenever a new maneuver is planned (0: none yet).
-        pub plan_id: u64,
-        /// Non-slip foot of the plan.
-        pub non_slip_foot: u32,
-        /// Padding.
-        pub _pad2: u32,
-        /// Target attitude pitch, rad.
-        pub target_pitch_rad: f64,
-        /// Target attitude roll, rad.
-        pub target_roll_rad: f64,
-        /// Lengths at the plan's start, m.
-        pub start_m: [f64; MAX_LEGS],
-        /// Commanded lengths, m.
-        pub target_m: [f64; MAX_LEGS],
-        /// Predicted slip per foot, m.
-        pub predicted_slip_m: [f64; MAX_LEGS],
-        /// The attitude command in force at this tick (0: none).
-        pub command_id: u64,
-        /// Why the solver refused this tick ([`refusal`] value, 0: it did not).
-        pub refusal: u32,
-        /// Padding.
-        pub _pad3: u32,
-    }
-
-    /// Why the solver refused a tick.
-    pub mod refusal {
-        /// No sensor sample of the estimate's tick.
-        pub const NO_SAMPLE: u32 = 1;
-        /// The sample was invalid.
-        pub const INVALID_SAMPLE: u32 = 2;
-        /// The estimate was invalid.
-        pub const INVALID_ESTIMATE: u32 = 3;
-        /// Inputs older than the age limit.
-        pub const STALE: u32 = 4;
-        /// No attitude command yet.
-        pub const NO_COMMAND: u32 = 5;
-    }
-
-    impl Topic for LegTargets {
-        const SERVICE: &'static str = "minslip/leg_targets";
-        const NAME: &'static str = "leg_targets";
-    }
-}
-
-pub mod setpoints {
-    //! Trajectory -> emulator (or hardware bridge): this tick's actuator setpoints.
-    use super::*;
-
-    /// Actuator setpoints for one tick.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::Setpoints")]
-    pub struct Setpoints {
-        /// Tick number these setpoints answer.
-        pub seq: u64,
-        /// Stamps of the whole loop.
-        pub stamps: Stamps,
-        /// Legs in use.
-        pub n_legs: u32,
-        /// 1 to move; 0 means hold the current lengths.
-        pub valid: u8,
-        /// Padding.
-        pub _pad: [u8; 3],
-        /// Setpoints, m.
-        pub length_m: [f64; MAX_LEGS],
-    }
-
-    impl Topic for Setpoints {
-        const SERVICE: &'static str = "minslip/setpoints";
-        const NAME: &'static str = "setpoints";
-    }
-}
-
-pub mod attitude_command {
-    //! Launcher (scenario) -> solver: the absolute attitude to hold.
-    use super::*;
-
-    /// An absolute attitude command.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::AttitudeCommand")]
-    pub struct AttitudeCommand {
-        /// Increases with every new command (0: none).
-        pub command_id: u64,
-        /// When it was issued, ns.
-        pub issued_ns: u64,
-        /// Target pitch, rad.
-        pub pitch_rad: f64,
-        /// Target roll, rad.
-        pub roll_rad: f64,
-    }
-
-    impl Topic for AttitudeCommand {
-        const SERVICE: &'static str = "minslip/attitude_command";
-        const NAME: &'static str = "attitude_command";
-    }
-}
-
-pub mod status {
-    //! Every service -> launcher (and monitors): heartbeat and state.
-    use super::*;
-
-    /// Service states.
-    pub mod state {
-        /// Ports created, waiting for the loop.
-        pub const READY: u32 = 1;
-        /// Processing.
-        pub const RUNNING: u32 = 2;
-        /// Shutting down; statistics written.
-        pub const STOPPED: u32 = 3;
-        /// Failed.
-        pub const FAILED: u32 = 4;
-    }
-
-    /// Heartbeat of one service.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::Status")]
-    pub struct Status {
-        /// Index of the service in the launcher's list.
-        pub service: u32,
-        /// [`state`] value.
-        pub state: u32,
-        /// Process id.
-        pub pid: u32,
-        /// Padding.
-        pub _pad: u32,
-        /// Heartbeat counter.
-        pub heartbeat: u64,
-        /// When sent, ns.
-        pub now_ns: u64,
-        /// Samples processed.
-        pub processed: u64,
-        /// Last tick seen.
-        pub last_seq: u64,
-    }
-
-    impl Topic for Status {
-        const SERVICE: &'static str = "minslip/status";
-        const NAME: &'static str = "status";
-    }
-}
-
-pub mod loop_status {
-    //! The actuator side (emulator or hardware bridge) -> monitors (`minslip top`, the zenoh
-    //! bridge): the loop's figures over the last window, published every
-    //! [`LoopStatus::PERIOD_NS`]; no one in the loop reads it.
-    use super::*;
-
-    /// Latency percentiles over a window, ns (all 0: no samples).
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-    #[type_name("minslip::Quantiles")]
-    pub struct Quantiles {
-        /// Samples in the window.
-        pub count: u64,
-        /// Median, ns.
-        pub p50_ns: u64,
-        /// 99th percentile, ns.
-        pub p99_ns: u64,
-        /// 99.9th percentile, ns.
-        pub p999_ns: u64,
-        /// Largest, ns.
-        pub max_ns: u64,
-    }
-
-    /// Names of [`LoopStatus::hop_ns`]: the five loop hops, then the UDP round trip (hardware
-    /// bridge only).
-    pub const HOP_NAMES: [&str; 6] = [
-        "raw_frame",
-        "sensor_sample",
-        "foot_estimate",
-        "leg_targets",
-        "setpoints",
-        "udp",
-    ];
-
-    /// The loop's state and recent latency.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::LoopStatus")]
-    pub struct LoopStatus {
-        /// Publisher's index in the group (0: the actuator side).
-        pub service: u32,
-        /// Legs in use.
-        pub n_legs: u32,
-        /// What the actuator side is: 0 the emulator, 1 the hardware bridge.
-        pub backend: u32,
-        /// Padding.
-        pub _pad: u32,
-        /// When published, ns.
-        pub now_ns: u64,
-        /// Length of the window the percentiles cover, ns.
-        pub window_ns: u64,
-        /// Ticks so far (cumulative, like the counters below).
-        pub ticks: u64,
-        /// Ticks on time.
-        pub on_time: u64,
-        /// Deadline misses.
-        pub deadline_misses: u64,
-        /// Held ticks.
-        pub held_ticks: u64,
-        /// Lost samples (sequence gaps).
-        pub lost_samples: u64,
-        /// End to end over the window.
-        pub e2e_ns: Quantiles,
-        /// Per hop over the window, [`HOP_NAMES`] order.
-        pub hop_ns: [Quantiles; 6],
-        /// Body pitch, rad.
-        pub pitch_rad: f64,
-        /// Body roll, rad.
-        pub roll_rad: f64,
-        /// Leg lengths, m.
-        pub length_m: [f64; MAX_LEGS],
-    }
-
-    impl LoopStatus {
-        /// How often it is published, ns.
-        pub const PERIOD_NS: u64 = 500_000_000;
-    }
-
-    impl Topic for LoopStatus {
-        const SERVICE: &'static str = "minslip/loop_status";
-        const NAME: &'static str = "loop_status";
-    }
-}
-
-pub mod control {
-    //! Launcher -> services: start the loop (the emulator arms its tick timer).
-    use super::*;
-
-    /// Commands.
-    pub mod command {
-        /// Start ticking at `at_ns`.
-        pub const START: u32 = 1;
-    }
-
-    /// A run-control message.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::Control")]
-    pub struct Control {
-        /// [`command`] value.
-        pub command: u32,
-        /// Padding.
-        pub _pad: u32,
-        /// When to act, CLOCK_MONOTONIC ns.
-        pub at_ns: u64,
-    }
-
-    impl Topic for Control {
-        const SERVICE: &'static str = "minslip/control";
-        const NAME: &'static str = "control";
-    }
-}
-
-pub mod fault {
-    //! Launcher (scenario) -> services: injected faults, for testing the group's reactions.
-    use super::*;
-
-    /// Fault kinds.
-    pub mod kind {
-        /// Actuator `target` stops moving (until [`UNSTALL`]).
-        pub const STALL_ACTUATOR: u32 = 1;
-        /// Actuator `target` moves again.
-        pub const UNSTALL: u32 = 2;
-        /// The emulator drops its next `count` frames.
-        pub const DROP_FRAMES: u32 = 3;
-        /// The emulator puts NaN in field `target` (0 length, 1 force, 2 pitch) of `count` frames.
-        pub const NAN_FIELD: u32 = 4;
-        /// Service `target` (launcher index) delays its next `count` samples by `value` us.
-        pub const DELAY: u32 = 5;
-    }
-
-    /// One injected fault.
-    #[repr(C)]
-    #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-    #[type_name("minslip::Fault")]
-    pub struct Fault {
-        /// Increases with every fault (0: none).
-        pub fault_id: u64,
-        /// [`kind`] value.
-        pub kind: u32,
-        /// Leg, field or service index, by kind.
-        pub target: u32,
-        /// Samples or frames affected.
-        pub count: u32,
-        /// Padding.
-        pub _pad: u32,
-        /// Kind-specific value (delay in us).
-        pub value: f64,
-    }
-
-    impl Topic for Fault {
-        const SERVICE: &'static str = "minslip/fault";
-        const NAME: &'static str = "fault";
-    }
-}
+pub mod seq;
+mod topics;
+pub use topics::*;
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn hops_from_stamps() {
-        let s = Stamps {
-            tick_ns: 100,
-            emulator_pub_ns: 110,
-            ingest_recv_ns: 130,
-            ingest_pub_ns: 135,
-            estimator_recv_ns: 150,
-            estimator_pub_ns: 152,
-            solver_recv_ns: 170,
-            solver_pub_ns: 175,
-            trajectory_recv_ns: 190,
-            trajectory_pub_ns: 191,
-        };
-        assert_eq!(
-            s.hops(211),
-            [Some(20), Some(15), Some(18), Some(15), Some(20)]
-        );
-        let mut broken = s;
-        broken.ingest_recv_ns = 0;
-        assert_eq!(broken.hops(211)[0], None);
-    }
-
-    #[test]
-    fn samples_are_fixed_size_and_aligned() {
-        assert_eq!(core::mem::size_of::<Stamps>(), 80);
-        assert_eq!(core::mem::align_of::<raw_frame::RawFrame>(), 8);
-        assert_eq!(core::mem::size_of::<setpoints::Setpoints>() % 8, 0);
-    }
-}
+mod tests;

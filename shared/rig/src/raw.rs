@@ -1,5 +1,7 @@
 //! The rig file as written: serde structs that mirror the TOML, every table
-//! `deny_unknown_fields`. [`crate::Rig`] checks them into domain types.
+//! `deny_unknown_fields` (but `[processes]`, whose service tables are checked by name).
+//! Coordinates are read as lists and checked for their length, since serde's fixed arrays
+//! ignore extra values. [`crate::Rig`] checks everything into domain types.
 
 use serde::Deserialize;
 
@@ -110,22 +112,32 @@ impl Default for RawSupervision {
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawBody {
     pub mass_kg: f64,
-    #[serde(default)]
-    pub cog_m: [f64; 3],
+    #[serde(default = "d_xyz")]
+    pub cog_m: Vec<f64>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawLeg {
     pub name: String,
-    pub hip_m: [f64; 2],
-    pub stroke_m: [f64; 2],
+    /// Checked for exactly two values (serde's fixed arrays ignore extra ones).
+    pub hip_m: Vec<f64>,
+    /// Likewise.
+    pub stroke_m: Vec<f64>,
     pub initial_length_m: Option<f64>,
     pub mu: Option<f64>,
     pub v_max_mps: Option<f64>,
 }
 
-#[derive(Debug, Default, Deserialize)]
+fn d_xyz() -> Vec<f64> {
+    vec![0.0, 0.0, 0.0]
+}
+
+fn d_xy() -> Vec<f64> {
+    vec![0.0, 0.0]
+}
+
+#[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawInitial {
     #[serde(default)]
@@ -133,8 +145,19 @@ pub(crate) struct RawInitial {
     #[serde(default)]
     pub roll_deg: f64,
     pub body_height_m: Option<f64>,
-    #[serde(default)]
-    pub body_xy_m: [f64; 2],
+    #[serde(default = "d_xy")]
+    pub body_xy_m: Vec<f64>,
+}
+
+impl Default for RawInitial {
+    fn default() -> Self {
+        Self {
+            pitch_deg: 0.0,
+            roll_deg: 0.0,
+            body_height_m: None,
+            body_xy_m: d_xy(),
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -148,8 +171,8 @@ pub(crate) enum RawTerrain {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawPlane {
-    #[serde(default)]
-    pub point_m: [f64; 3],
+    #[serde(default = "d_xyz")]
+    pub point_m: Vec<f64>,
     #[serde(default)]
     pub pitch_slope_deg: f64,
     #[serde(default)]
@@ -159,8 +182,8 @@ pub(crate) struct RawPlane {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawHeightMap {
-    pub origin_m: [f64; 2],
-    pub spacing_m: [f64; 2],
+    pub origin_m: Vec<f64>,
+    pub spacing_m: Vec<f64>,
     pub nx: usize,
     pub ny: usize,
     pub heights_m: Option<Vec<f64>>,
@@ -381,24 +404,16 @@ impl Default for RawLoop {
     }
 }
 
+/// `[processes]`: `sched`, `lock_memory` and one table per service, named as the service
+/// (`[processes.msza-solver]`); the names are checked against `ServiceId` (not by serde, so
+/// the list of services is spelled in one place).
 #[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub(crate) struct RawProcesses {
     #[serde(default)]
     pub sched: Option<String>,
-    #[serde(default, rename = "actuator-emulator")]
-    pub actuator_emulator: Option<RawProcess>,
-    #[serde(default, rename = "sensor-ingest")]
-    pub sensor_ingest: Option<RawProcess>,
-    #[serde(default, rename = "foot-estimator")]
-    pub foot_estimator: Option<RawProcess>,
-    #[serde(default, rename = "msza-solver")]
-    pub msza_solver: Option<RawProcess>,
-    #[serde(default)]
-    pub trajectory: Option<RawProcess>,
-    #[serde(default, rename = "hardware-bridge")]
-    pub hardware_bridge: Option<RawProcess>,
     pub lock_memory: Option<bool>,
+    #[serde(flatten)]
+    pub services: std::collections::BTreeMap<String, toml::Value>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

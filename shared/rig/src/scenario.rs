@@ -1,4 +1,5 @@
-//! Scenario files: a timeline of absolute attitude commands for `minslip run`.
+//! Scenario files: a timeline of absolute attitude commands for `minslip run`, and of faults
+//! injected to test the group's reactions.
 //!
 //! ```toml
 //! name = "level-then-tilt"
@@ -9,7 +10,7 @@
 //! roll_deg = 0.0
 //! ```
 
-use crate::RigError;
+use crate::{MAX_RIG_BYTES, Rig, RigError, ServiceId, read_bounded};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -26,6 +27,9 @@ pub const EMBEDDED: [(&str, &str, &str); 2] = [
         include_str!("../../../rigs/table1.scenario.toml"),
     ),
 ];
+
+/// Commands beyond this tilt are refused, deg (the solver's and the ground's limit too).
+pub const MAX_COMMAND_DEG: f64 = 60.0;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -76,13 +80,13 @@ pub struct Command {
 pub enum FaultKind {
     /// SIGKILL the service.
     Kill {
-        /// Service name.
-        service: &'static str,
+        /// Which.
+        service: ServiceId,
     },
     /// SIGSTOP the service (it hangs: no heartbeat).
     Stop {
-        /// Service name.
-        service: &'static str,
+        /// Which.
+        service: ServiceId,
     },
     /// Actuator `leg` stops moving.
     StallActuator {
@@ -108,13 +112,53 @@ pub enum FaultKind {
     },
     /// A service delays its next `count` samples by `delay_us`.
     Delay {
-        /// Service name.
-        service: &'static str,
+        /// Which.
+        service: ServiceId,
         /// Samples.
         count: u32,
         /// Delay, us.
         delay_us: f64,
     },
+}
+
+impl FaultKind {
+    /// The service a fault aims at, if it aims at one.
+    pub fn service(&self) -> Option<ServiceId> {
+        match self {
+            FaultKind::Kill { service }
+            | FaultKind::Stop { service }
+            | FaultKind::Delay { service, .. } => Some(*service),
+            _ => None,
+        }
+    }
+
+    /// The leg a fault aims at, if it aims at one.
+    pub fn leg(&self) -> Option<usize> {
+        match self {
+            FaultKind::StallActuator { leg } | FaultKind::UnstallActuator { leg } => Some(*leg),
+            _ => None,
+        }
+    }
+
+    /// Its name (the scenario file's `kind`) and what it aims at, for reports.
+    pub fn describe(&self) -> (&'static str, String) {
+        match self {
+            FaultKind::Kill { service } => ("kill", service.to_string()),
+            FaultKind::Stop { service } => ("stop", service.to_string()),
+            FaultKind::StallActuator { leg } => ("stall-actuator", format!("leg {leg}")),
+            FaultKind::UnstallActuator { leg } => ("unstall-actuator", format!("leg {leg}")),
+            FaultKind::DropFrames { count } => ("drop-frames", format!("{count} frames")),
+            FaultKind::Nan { field, count } => ("nan", format!("field {field}, {count} frames")),
+            FaultKind::Delay {
+                service,
+                count,
+                delay_us,
+            } => (
+                "delay",
+                format!("{service}: {count} samples by {delay_us} us"),
+            ),
+        }
+    }
 }
 
 /// A fault at a time.
@@ -143,10 +187,37 @@ pub struct Scenario {
     pub faults: Vec<Fault>,
 }
 
+/// Builds the refusals of one scenario file.
+struct Bad<'a>(&'a Path);
+
+impl Bad<'_> {
+    fn at(&self, key: String, value: impl ToString, problem: &str) -> RigError {
+        RigError::Invalid {
+            file: self.0.to_path_buf(),
+            key,
+            value: value.to_string(),
+            problem: problem.into(),
+        }
+    }
+
+    /// `at_s` of item `i` of `list`: finite, >= 0 and not before the previous one.
+    fn time(&self, list: &str, i: usize, at_s: f64, last: &mut f64) -> Result<f64, RigError> {
+        let key = format!("{list}[{i}].at_s");
+        if !(at_s.is_finite() && (0.0..=86_400.0).contains(&at_s)) {
+            return Err(self.at(key, at_s, "must be a finite number >= 0 (at most 86400)"));
+        }
+        if at_s < *last {
+            return Err(self.at(key, at_s, &format!("{list} must be in time order")));
+        }
+        *last = at_s;
+        Ok(at_s)
+    }
+}
+
 impl Scenario {
-    /// Reads a scenario file (or an embedded scenario by name).
+    /// Reads a scenario file (bounded), or an embedded scenario by name.
     pub fn load(path: &Path) -> Result<Self, RigError> {
-        match std::fs::read_to_string(path) {
+        match read_bounded(path, MAX_RIG_BYTES) {
             Ok(t) => Self::parse(&t, path),
             Err(e) => {
                 let name = path.to_string_lossy();
@@ -185,164 +256,30 @@ impl Scenario {
             file: file.to_path_buf(),
             message: e.to_string().trim_end().replace('\n', " | "),
         })?;
-        let bad = |key: String, value: String, problem: &str| RigError::Invalid {
-            file: file.to_path_buf(),
-            key,
-            value,
-            problem: problem.into(),
-        };
+        let bad = Bad(file);
         if let Some(d) = raw.duration_s
-            && !(d.is_finite() && d > 0.0)
+            && !(d.is_finite() && d > 0.0 && d <= 86_400.0)
         {
-            return Err(bad(
+            return Err(bad.at(
                 "duration_s".into(),
-                d.to_string(),
-                "must be a finite number > 0",
+                d,
+                "must be a finite number > 0 (at most 86400)",
             ));
         }
-        let mut commands = Vec::with_capacity(raw.commands.len());
         let mut last = f64::NEG_INFINITY;
-        for (i, c) in raw.commands.iter().enumerate() {
-            if !(c.at_s.is_finite() && c.at_s >= 0.0) {
-                return Err(bad(
-                    format!("commands[{i}].at_s"),
-                    c.at_s.to_string(),
-                    "must be a finite number >= 0",
-                ));
-            }
-            if c.at_s < last {
-                return Err(bad(
-                    format!("commands[{i}].at_s"),
-                    c.at_s.to_string(),
-                    "commands must be in time order",
-                ));
-            }
-            last = c.at_s;
-            for (k, v) in [("pitch_deg", c.pitch_deg), ("roll_deg", c.roll_deg)] {
-                if !(v.is_finite() && v.abs() < 60.0) {
-                    return Err(bad(
-                        format!("commands[{i}].{k}"),
-                        v.to_string(),
-                        "must be a finite angle with |angle| < 60 deg",
-                    ));
-                }
-            }
-            commands.push(Command {
-                at_s: c.at_s,
-                pitch_rad: c.pitch_deg.to_radians(),
-                roll_rad: c.roll_deg.to_radians(),
-            });
-        }
-        let mut faults = Vec::with_capacity(raw.faults.len());
+        let commands = raw
+            .commands
+            .iter()
+            .enumerate()
+            .map(|(i, c)| command(&bad, i, c, &mut last))
+            .collect::<Result<Vec<_>, _>>()?;
         let mut last = f64::NEG_INFINITY;
-        for (i, f) in raw.faults.iter().enumerate() {
-            let key = |k: &str| format!("faults[{i}].{k}");
-            if !(f.at_s.is_finite() && f.at_s >= 0.0) {
-                return Err(bad(
-                    key("at_s"),
-                    f.at_s.to_string(),
-                    "must be a finite number >= 0",
-                ));
-            }
-            if f.at_s < last {
-                return Err(bad(
-                    key("at_s"),
-                    f.at_s.to_string(),
-                    "faults must be in time order",
-                ));
-            }
-            last = f.at_s;
-            let service = || -> Result<&'static str, RigError> {
-                let s = f.service.as_deref().ok_or_else(|| {
-                    bad(
-                        key("service"),
-                        "(missing)".into(),
-                        "this kind needs a service",
-                    )
-                })?;
-                crate::SERVICES
-                    .iter()
-                    .chain(&[crate::HARDWARE_BRIDGE])
-                    .copied()
-                    .find(|n| *n == s)
-                    .ok_or_else(|| bad(key("service"), format!("\"{s}\""), "expected one of actuator-emulator, hardware-bridge, sensor-ingest, foot-estimator, msza-solver, trajectory"))
-            };
-            let leg = || {
-                f.leg.ok_or_else(|| {
-                    bad(
-                        key("leg"),
-                        "(missing)".into(),
-                        "this kind needs a leg index",
-                    )
-                })
-            };
-            let count = || match f.count {
-                Some(c) if c > 0 => Ok(c),
-                Some(c) => Err(bad(key("count"), c.to_string(), "must be at least 1")),
-                None => Err(bad(
-                    key("count"),
-                    "(missing)".into(),
-                    "this kind needs a count",
-                )),
-            };
-            let kind = match f.kind.as_str() {
-                "kill" => FaultKind::Kill {
-                    service: service()?,
-                },
-                "stop" => FaultKind::Stop {
-                    service: service()?,
-                },
-                "stall-actuator" => FaultKind::StallActuator { leg: leg()? },
-                "unstall-actuator" => FaultKind::UnstallActuator { leg: leg()? },
-                "drop-frames" => FaultKind::DropFrames { count: count()? },
-                "nan" => {
-                    let field = match f.field.as_deref() {
-                        Some("length") => 0,
-                        Some("force") => 1,
-                        Some("pitch") => 2,
-                        Some(o) => {
-                            return Err(bad(
-                                key("field"),
-                                format!("\"{o}\""),
-                                "expected length, force or pitch",
-                            ));
-                        }
-                        None => {
-                            return Err(bad(key("field"), "(missing)".into(), "nan needs a field"));
-                        }
-                    };
-                    FaultKind::Nan {
-                        field,
-                        count: count()?,
-                    }
-                }
-                "delay" => {
-                    let d = f.delay_us.ok_or_else(|| {
-                        bad(key("delay_us"), "(missing)".into(), "delay needs delay_us")
-                    })?;
-                    if !(d.is_finite() && d > 0.0 && d <= 1e6) {
-                        return Err(bad(
-                            key("delay_us"),
-                            d.to_string(),
-                            "must be in (0, 1e6] us",
-                        ));
-                    }
-                    FaultKind::Delay {
-                        service: service()?,
-                        count: count()?,
-                        delay_us: d,
-                    }
-                }
-                o => {
-                    return Err(bad(
-                        key("kind"),
-                        format!("\"{o}\""),
-                        "expected kill, stop, stall-actuator, unstall-actuator, drop-frames, nan or delay",
-                    ));
-                }
-            };
-            faults.push(Fault { at_s: f.at_s, kind });
-        }
+        let faults = raw
+            .faults
+            .iter()
+            .enumerate()
+            .map(|(i, f)| fault(&bad, i, f, &mut last))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Scenario {
             name: raw.name,
             description: raw.description,
@@ -357,4 +294,135 @@ impl Scenario {
     pub fn active(&self, t_s: f64) -> Option<usize> {
         self.commands.iter().rposition(|c| c.at_s <= t_s)
     }
+
+    /// Checks the scenario against the rig it runs on: every fault aims at a member of the
+    /// rig's group and at one of its legs.
+    pub fn check_against(&self, rig: &Rig) -> Result<(), RigError> {
+        let bad = Bad(&self.source);
+        let group = rig.group();
+        for (i, f) in self.faults.iter().enumerate() {
+            if let Some(s) = f.kind.service()
+                && !group.contains(&s)
+            {
+                let names: Vec<&str> = group.iter().map(|s| s.name()).collect();
+                return Err(bad.at(
+                    format!("faults[{i}].service"),
+                    format!("\"{s}\""),
+                    &format!(
+                        "rig {} (backend {}) runs {}",
+                        rig.name,
+                        rig.deploy.hardware.backend.as_str(),
+                        names.join(", ")
+                    ),
+                ));
+            }
+            if let Some(leg) = f.kind.leg()
+                && leg >= rig.legs()
+            {
+                return Err(bad.at(
+                    format!("faults[{i}].leg"),
+                    leg,
+                    &format!("rig {} has legs 0 to {}", rig.name, rig.legs() - 1),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn command(bad: &Bad<'_>, i: usize, c: &RawCommand, last: &mut f64) -> Result<Command, RigError> {
+    let at_s = bad.time("commands", i, c.at_s, last)?;
+    for (k, v) in [("pitch_deg", c.pitch_deg), ("roll_deg", c.roll_deg)] {
+        if !(v.is_finite() && v.abs() < MAX_COMMAND_DEG) {
+            return Err(bad.at(
+                format!("commands[{i}].{k}"),
+                v,
+                &format!("must be a finite angle with |angle| < {MAX_COMMAND_DEG} deg"),
+            ));
+        }
+    }
+    Ok(Command {
+        at_s,
+        pitch_rad: c.pitch_deg.to_radians(),
+        roll_rad: c.roll_deg.to_radians(),
+    })
+}
+
+fn fault(bad: &Bad<'_>, i: usize, f: &RawFault, last: &mut f64) -> Result<Fault, RigError> {
+    let at_s = bad.time("faults", i, f.at_s, last)?;
+    let key = |k: &str| format!("faults[{i}].{k}");
+    let missing = |k: &str, why: &str| bad.at(key(k), "(missing)", why);
+    let service = || -> Result<ServiceId, RigError> {
+        let s = f
+            .service
+            .as_deref()
+            .ok_or_else(|| missing("service", "this kind needs a service"))?;
+        ServiceId::parse(s).ok_or_else(|| {
+            bad.at(
+                key("service"),
+                format!("\"{s}\""),
+                &format!("expected one of {}", ServiceId::names()),
+            )
+        })
+    };
+    let leg = || {
+        f.leg
+            .ok_or_else(|| missing("leg", "this kind needs a leg index"))
+    };
+    let count = || match f.count {
+        Some(c) if c > 0 => Ok(c),
+        Some(c) => Err(bad.at(key("count"), c, "must be at least 1")),
+        None => Err(missing("count", "this kind needs a count")),
+    };
+    let kind = match f.kind.as_str() {
+        "kill" => FaultKind::Kill {
+            service: service()?,
+        },
+        "stop" => FaultKind::Stop {
+            service: service()?,
+        },
+        "stall-actuator" => FaultKind::StallActuator { leg: leg()? },
+        "unstall-actuator" => FaultKind::UnstallActuator { leg: leg()? },
+        "drop-frames" => FaultKind::DropFrames { count: count()? },
+        "nan" => {
+            let field = match f.field.as_deref() {
+                Some("length") => 0,
+                Some("force") => 1,
+                Some("pitch") => 2,
+                Some(o) => {
+                    return Err(bad.at(
+                        key("field"),
+                        format!("\"{o}\""),
+                        "expected length, force or pitch",
+                    ));
+                }
+                None => return Err(missing("field", "nan needs a field")),
+            };
+            FaultKind::Nan {
+                field,
+                count: count()?,
+            }
+        }
+        "delay" => {
+            let d = f
+                .delay_us
+                .ok_or_else(|| missing("delay_us", "delay needs delay_us"))?;
+            if !(d.is_finite() && d > 0.0 && d <= 1e6) {
+                return Err(bad.at(key("delay_us"), d, "must be in (0, 1e6] us"));
+            }
+            FaultKind::Delay {
+                service: service()?,
+                count: count()?,
+                delay_us: d,
+            }
+        }
+        o => {
+            return Err(bad.at(
+                key("kind"),
+                format!("\"{o}\""),
+                "expected kill, stop, stall-actuator, unstall-actuator, drop-frames, nan or delay",
+            ));
+        }
+    };
+    Ok(Fault { at_s, kind })
 }

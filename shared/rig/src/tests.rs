@@ -2,6 +2,8 @@
 //! file, key and value.
 
 use super::*;
+use minslip_math::{Method, Terrain, rotation};
+use nalgebra::Vector3;
 
 const GOOD: &str = r#"
 name = "t"
@@ -28,25 +30,25 @@ fn shipped_rigs_load() {
     for (name, _, _) in EMBEDDED {
         let rig = Rig::embedded(name).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert_eq!(rig.name, name);
-        assert_eq!(rig.initial.lengths_m.len(), rig.legs());
+        assert_eq!(rig.walker.initial.lengths_m.len(), rig.legs());
     }
     let d = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(d.legs(), 8);
-    assert!(matches!(d.terrain, Terrain::PerFoot(_)));
+    assert!(matches!(d.walker.terrain, Terrain::PerFoot(_)));
     let p = Rig::embedded("planar2").unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(p.initial.lengths_m, vec![0.5, 0.5]);
-    assert_eq!(p.emulator.planar, Some(PlanarMode::Yz));
-    assert!((p.geometry.hip(1).y - p.geometry.hip(0).y - 0.5).abs() < 1e-15);
+    assert_eq!(p.walker.initial.lengths_m, vec![0.5, 0.5]);
+    assert_eq!(p.walker.emulator.planar, Some(PlanarMode::Yz));
+    assert!((p.walker.geometry.hip(1).y - p.walker.geometry.hip(0).y - 0.5).abs() < 1e-15);
 }
 
 #[test]
 fn computed_initial_lengths_touch_the_terrain() {
     let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
-    let r = rotation(rig.initial.attitude);
+    let r = rotation(rig.walker.initial.attitude);
     for i in 0..rig.legs() {
-        let foot = rig.initial.body_position_m
-            + r * (rig.geometry.hip(i) - Vector3::z() * rig.initial.lengths_m[i]);
-        let h = rig.terrain.height_at(i, foot.x, foot.y);
+        let foot = rig.walker.initial.body_position_m
+            + r * (rig.walker.geometry.hip(i) - Vector3::z() * rig.walker.initial.lengths_m[i]);
+        let h = rig.walker.terrain.height_at(i, foot.x, foot.y);
         assert!((foot.z - h).abs() < 1e-9, "leg {i}: {} vs {h}", foot.z);
     }
 }
@@ -54,14 +56,15 @@ fn computed_initial_lengths_touch_the_terrain() {
 #[test]
 fn defaults_apply() {
     let rig = Rig::parse(GOOD, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(rig.control_loop.rate_hz, 1000.0);
-    assert_eq!(rig.control_loop.deadline_us, 1000.0);
-    assert_eq!(rig.solver.config.method, Method::Msza);
-    assert_eq!(rig.contact.mu, vec![0.6; 3]);
-    assert_eq!(rig.processes.list.len(), 5);
+    assert_eq!(rig.deploy.control_loop.rate_hz, 1000.0);
+    assert_eq!(rig.deploy.control_loop.deadline_us, 1000.0);
+    assert_eq!(rig.walker.solver.config.method, Method::Msza);
+    assert_eq!(rig.walker.contact.mu, vec![0.6; 3]);
+    assert_eq!(rig.deploy.processes.list.len(), 5);
     // Body height defaults to ground + mid-stroke: every leg at 0.6.
     assert!(
-        rig.initial
+        rig.walker
+            .initial
             .lengths_m
             .iter()
             .all(|l| (l - 0.6).abs() < 1e-12)
@@ -312,8 +315,68 @@ fn malformed_rigs_name_file_key_and_value() {
             "[solver]\nmax_slip_m = 0.0\n",
             &["solver.max_slip_m = 0"],
         ),
+        (
+            "absurd stroke",
+            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            "stroke_m = [0.2, 1e300]\n[[legs]]\nname = \"b\"",
+            &["legs[0].stroke_m[1] = 1e300", "at most 1000 m"],
+        ),
+        (
+            "three stroke values",
+            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+            "stroke_m = [0.2, 1.0, 3.0]\n[[legs]]\nname = \"b\"",
+            &["legs[0].stroke_m = [0.2, 1.0, 3.0]", "exactly 2 values"],
+        ),
+        (
+            "three hip values",
+            "hip_m = [0.5, 0.5]",
+            "hip_m = [0.5, 0.5, 9.0]",
+            &["legs[0].hip_m = [0.5, 0.5, 9.0]", "exactly 2 values"],
+        ),
+        (
+            "no cpus",
+            "",
+            "[processes.trajectory]\ncpus = []\n",
+            &["processes.trajectory.cpus = []", "names no CPU"],
+        ),
+        (
+            "unknown service table",
+            "",
+            "[processes.toaster]\ncpus = [0]\n",
+            &["processes.toaster", "unknown key", "msza-solver"],
+        ),
+        (
+            "planar off the plane",
+            "",
+            "[emulator]\nplanar = \"yz\"\n",
+            &["emulator.planar = \"yz\"", "legs[0] (a)", "x = 0.5"],
+        ),
+        (
+            "centre of gravity far away",
+            "mass_kg = 10.0",
+            "mass_kg = 10.0\ncog_m = [50.0, 0.0, 0.0]",
+            &["body.cog_m = [50, 0, 0]", "outside the support polygon"],
+        ),
+        (
+            "two legs cannot stand",
+            "[[legs]]\nname = \"c\"\nhip_m = [0.0, -0.5]\nstroke_m = [0.2, 1.0]\n",
+            "",
+            &["body.cog_m", "2 leg(s) cannot hold a 3-D body"],
+        ),
+        (
+            "legs on one side",
+            "hip_m = [0.0, -0.5]",
+            "hip_m = [0.0, 0.9]",
+            &["body.cog_m", "outside the support polygon"],
+        ),
+        (
+            "absurd mass",
+            "mass_kg = 10.0",
+            "mass_kg = 1e30",
+            &["body.mass_kg = 1e30", "[0, 10000000]"],
+        ),
     ];
-    assert!(cases.len() >= 30);
+    assert!(cases.len() >= 40);
     for (name, from, to, want) in cases {
         check(name, from, to, want);
     }
@@ -393,12 +456,12 @@ fn height_map_from_csv_next_to_the_rig() {
     let path = dir.join("hm.toml");
     std::fs::write(&path, &text).unwrap_or_else(|e| panic!("{e}"));
     let rig = Rig::load(&path).unwrap_or_else(|e| panic!("{e}"));
-    assert!((rig.terrain.height_at(0, 1.0, 0.3) - 0.1).abs() < 1e-12);
+    assert!((rig.walker.terrain.height_at(0, 1.0, 0.3) - 0.1).abs() < 1e-12);
     // Feet touch the map: leg a at x = 0.5 stands 0.05 higher than the mid-stroke default.
     assert!(
-        (rig.initial.lengths_m[0] - (0.6 - 0.05)).abs() < 1e-9,
+        (rig.walker.initial.lengths_m[0] - (0.6 - 0.05)).abs() < 1e-9,
         "{:?}",
-        rig.initial.lengths_m
+        rig.walker.initial.lengths_m
     );
     // A bad cell names the file, line and column.
     std::fs::write(dir.join("hm.csv"), "0, 0, 0\n0, x, 0\n0, 0, 0\n")
@@ -496,7 +559,7 @@ fn malformed_scenarios_name_file_key_and_value() {
     assert_eq!(
         ok.faults[0].kind,
         FaultKind::Delay {
-            service: "trajectory",
+            service: ServiceId::Trajectory,
             count: 2,
             delay_us: 500.0
         }
@@ -524,12 +587,12 @@ fn malformed_scenarios_name_file_key_and_value() {
 fn spare_cpus_are_those_no_loop_service_is_pinned_to() {
     let rig = Rig::parse(GOOD, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
     // Every service on CPU 1 by default.
-    assert_eq!(rig.processes.spare_cpus(2), vec![0]);
+    assert_eq!(rig.deploy.processes.spare_cpus(2), vec![0]);
     // A machine with fewer CPUs than the rig names still counts the named ones.
-    assert_eq!(rig.processes.spare_cpus(1), vec![0]);
-    assert_eq!(rig.processes.spare_cpus(4), vec![0, 2, 3]);
+    assert_eq!(rig.deploy.processes.spare_cpus(1), vec![0]);
+    assert_eq!(rig.deploy.processes.spare_cpus(4), vec![0, 2, 3]);
     let text = format!("{GOOD}[processes.sensor-ingest]\ncpus = [0]\n");
     let rig = Rig::parse(&text, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(rig.processes.spare_cpus(2), Vec::<usize>::new());
-    assert_eq!(rig.processes.spare_cpus(3), vec![2]);
+    assert_eq!(rig.deploy.processes.spare_cpus(2), Vec::<usize>::new());
+    assert_eq!(rig.deploy.processes.spare_cpus(3), vec![2]);
 }

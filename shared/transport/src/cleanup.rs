@@ -5,11 +5,20 @@ use iceoryx2::prelude::*;
 use std::path::Path;
 
 /// Removes the resources of every dead node under `prefix` (iceoryx2 detects death by file
-/// locks, so SIGKILLed processes count). Returns how many dead nodes were cleaned.
+/// locks, so SIGKILLed processes count), for the loop's service type and iceoryx2's default
+/// one. Returns how many dead nodes were cleaned.
 pub fn remove_dead_nodes(prefix: &str) -> Result<usize, crate::TransportError> {
+    Ok(remove_dead_nodes_of::<crate::iox::LoopIpc>(prefix)?
+        + remove_dead_nodes_of::<ipc::Service>(prefix)?)
+}
+
+/// [`remove_dead_nodes`] for one iceoryx2 service type.
+pub fn remove_dead_nodes_of<S: iceoryx2::service::Service>(
+    prefix: &str,
+) -> Result<usize, crate::TransportError> {
     let cfg = crate::iox::config(prefix)?;
     let mut dead = Vec::new();
-    Node::<ipc::Service>::list(&cfg, |state| {
+    Node::<S>::list(&cfg, |state| {
         if let NodeState::Dead(view) = state {
             dead.push(view);
         }

@@ -1,24 +1,25 @@
-//! Transport helpers for minslip's services: the [`Transport`] trait the service loops are
-//! generic over, its iceoryx2 implementation ([`iox::Iox`], zero-copy shared memory, generic
-//! over the iceoryx2 service type so tests can run a whole group in one process), the clock the
-//! loops are generic over ([`Clock`]), the absolute periodic tick timer ([`timer::TickTimer`]),
-//! a small epoll wrapper ([`poll::Poller`]), real-time scheduling ([`rt`]) and stale resource
-//! clean-up ([`cleanup`]).
+//! How samples move between minslip's processes, and the clocks and timers the loops wait on:
+//! the [`Transport`] trait the service loops are generic over; its iceoryx2 implementation
+//! ([`iox::Iox`], zero-copy shared memory, generic over the iceoryx2 service type: the
+//! project's own [`iox::LoopIpc`] between processes, `local::Service` for a whole group in one
+//! test process); the Unix-domain-socket baseline ([`uds`]); UDP helpers for the hardware link
+//! ([`udp`]); the clock the loops are generic over ([`Clock`]); the absolute periodic tick
+//! timer ([`timer::TickTimer`]); a small epoll wrapper ([`poll::Poller`]); real-time
+//! scheduling ([`rt`]); and stale resource clean-up ([`cleanup`]). How a service process runs
+//! (its context, heartbeat, statistics) is `minslip-node`'s.
 #![warn(missing_docs)]
 
 pub mod cleanup;
 pub mod clock;
-pub mod convert;
 pub mod iox;
 pub mod poll;
 pub mod rt;
-pub mod service;
 pub mod timer;
+pub mod udp;
 pub mod uds;
 
 pub use clock::{Clock, ManualClock, Monotonic};
 pub use minslip_messages::Topic;
-use std::os::fd::RawFd;
 use std::time::Duration;
 
 /// Why a transport operation failed.
@@ -81,11 +82,6 @@ pub trait Subscribe<T: Topic> {
 
     /// Consumes pending notifications without blocking (after an external poll woke us).
     fn drain_notifications(&mut self) -> Result<(), TransportError>;
-
-    /// File descriptor that becomes readable on notification, for an own epoll. After it
-    /// wakes a poll, read every pending sample (and drain the notifications): a socket
-    /// transport's descriptor stays readable while samples are pending.
-    fn raw_fd(&self) -> RawFd;
 }
 
 /// A way of carrying topics between the services.
@@ -105,4 +101,22 @@ pub trait Transport {
     /// tick's sample): no listener, so publishers do not signal it and it never needs
     /// draining. Its `wait` only sleeps.
     fn side_subscriber<T: Topic>(&self) -> Result<Self::Subscriber<T>, TransportError>;
+}
+
+/// A transport a process can join a group with: by its node name and the group's prefix.
+pub trait Connect: Transport + Sized {
+    /// Joins group `prefix` as `node`.
+    fn connect(node: &str, prefix: &str) -> Result<Self, TransportError>;
+}
+
+impl<S: iceoryx2::service::Service> Connect for iox::Iox<S> {
+    fn connect(node: &str, prefix: &str) -> Result<Self, TransportError> {
+        iox::Iox::new(node, prefix)
+    }
+}
+
+impl Connect for uds::Uds {
+    fn connect(_node: &str, prefix: &str) -> Result<Self, TransportError> {
+        uds::Uds::new(&uds::Uds::root_for(prefix))
+    }
 }

@@ -64,3 +64,13 @@ pub fn current_policy() -> &'static str {
 pub fn cpus_online() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
+
+/// Sets the calling thread's timer slack to 1 ns: its timed waits (futex timeouts, sleeps)
+/// expire when asked, not up to 50 us later (the default slack of a normal thread).
+pub fn no_timer_slack() -> io::Result<()> {
+    // SAFETY: plain prctl on the calling thread.
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) } != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok(())
+}

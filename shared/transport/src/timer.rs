@@ -80,7 +80,8 @@ impl TickTimer {
 
     /// When tick `k` (0-based) is due, ns.
     pub fn due_ns(&self, k: u64) -> u64 {
-        self.first_ns + k * self.period_ns
+        self.first_ns
+            .saturating_add(k.saturating_mul(self.period_ns))
     }
 
     /// Period, ns.

@@ -332,16 +332,19 @@ impl<T: Topic> Subscribe<T> for UdsSubscriber<T> {
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
-        let mut evs = [libc::epoll_event { events: 0, u64: 0 }; 8];
-        // SAFETY: valid epoll descriptor and buffer.
-        let n = unsafe {
-            libc::epoll_wait(
-                self.epoll.as_raw_fd(),
-                evs.as_mut_ptr(),
-                8,
-                timeout.as_millis().min(i32::MAX as u128) as i32,
-            )
+        // ppoll on the epoll descriptor: a timeout of nanoseconds, not whole milliseconds
+        // (epoll_wait rounds 0.9 ms down to 0, and a SCHED_FIFO caller would spin).
+        let mut fd = libc::pollfd {
+            fd: self.epoll.as_raw_fd(),
+            events: libc::POLLIN,
+            revents: 0,
         };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+        let n = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
         if n < 0 {
             let e = io::Error::last_os_error();
             return if e.kind() == io::ErrorKind::Interrupted {
@@ -357,9 +360,5 @@ impl<T: Topic> Subscribe<T> for UdsSubscriber<T> {
     fn drain_notifications(&mut self) -> Result<(), TransportError> {
         self.accept_all();
         Ok(())
-    }
-
-    fn raw_fd(&self) -> RawFd {
-        self.epoll.as_raw_fd()
     }
 }

@@ -18,20 +18,19 @@ where
     let mut p = a.publisher::<Setpoints>()?;
     let mut s = b.subscriber::<Setpoints>()?;
     let mut side = b.side_subscriber::<Setpoints>()?;
-    ensure!(s.raw_fd() >= 0 && side.raw_fd() == -1);
     for k in 1..=3u64 {
         p.publish_with(|x| {
-            x.seq = k;
+            x.env.seq = k;
             x.length_m[2] = k as f64 * 0.5;
         })?;
     }
     ensure!(s.wait(Duration::from_secs(2))?, "no notification");
     let mut got = Vec::new();
-    while let Some(v) = s.recv_with(|x| (x.seq, x.length_m[2]))? {
+    while let Some(v) = s.recv_with(|x| (x.env.seq, x.length_m[2]))? {
         got.push(v);
     }
     ensure!(got == vec![(1, 0.5), (2, 1.0), (3, 1.5)], "{got:?}");
-    ensure!(side.try_recv()?.map(|x| x.seq) == Some(1));
+    ensure!(side.try_recv()?.map(|x| x.env.seq) == Some(1));
     // No more notifications pending once drained: a short wait times out.
     s.drain_notifications()?;
     ensure!(!s.wait(Duration::from_millis(20))?);
@@ -80,30 +79,57 @@ fn uds_round_trip_history_and_late_joiners() -> Result<()> {
     let t = Uds::new(&root)?;
     let mut s = t.subscriber::<Setpoints>()?;
     let mut p = t.publisher::<Setpoints>()?;
-    ensure!(s.raw_fd() >= 0);
     for k in 1..=3u64 {
         p.publish_with(|x| {
-            x.seq = k;
+            x.env.seq = k;
             x.length_m[15] = k as f64;
         })?;
     }
     ensure!(s.wait(Duration::from_secs(2))?, "no wake-up");
     let mut got = Vec::new();
-    while let Some(v) = s.recv_with(|x| (x.seq, x.length_m[15]))? {
+    while let Some(v) = s.recv_with(|x| (x.env.seq, x.length_m[15]))? {
         got.push(v);
     }
     ensure!(got == vec![(1, 1.0), (2, 2.0), (3, 3.0)], "{got:?}");
     // A late subscriber gets the last sample when the publisher next finds it.
     let mut late = t.subscriber::<Setpoints>()?;
     std::thread::sleep(Duration::from_millis(25));
-    p.publish_with(|x| x.seq = 4)?;
+    p.publish_with(|x| x.env.seq = 4)?;
     ensure!(late.wait(Duration::from_secs(2))?);
     let mut seen = Vec::new();
-    while let Some(v) = late.recv_with(|x| x.seq)? {
+    while let Some(v) = late.recv_with(|x| x.env.seq)? {
         seen.push(v);
     }
     ensure!(seen == vec![3, 4], "{seen:?}");
     drop((s, late, p));
     let _ = std::fs::remove_dir_all(&root);
+    Ok(())
+}
+
+#[test]
+fn loop_ipc_round_trip_and_cleanup() -> Result<()> {
+    use minslip_transport::iox::LoopIpc;
+    let prefix = cleanup::run_prefix("minsliptestloop", std::process::id(), 3);
+    let a = Iox::<LoopIpc>::new("pub", &prefix)?;
+    let b = Iox::<LoopIpc>::new("sub", &prefix)?;
+    let mut p = a.publisher::<Setpoints>()?;
+    let mut s = b.subscriber::<Setpoints>()?;
+    for k in 1..=3u64 {
+        p.publish_with(|x| {
+            x.env.seq = k;
+        })?;
+    }
+    ensure!(s.wait(Duration::from_secs(2))?, "no notification");
+    let mut got = Vec::new();
+    while let Some(v) = s.recv_with(|x| x.env.seq)? {
+        got.push(v);
+    }
+    ensure!(got == vec![1, 2, 3], "{got:?}");
+    let t0 = std::time::Instant::now();
+    ensure!(!s.wait(Duration::from_millis(20))?);
+    ensure!(t0.elapsed() >= Duration::from_millis(19));
+    drop((p, s, a, b));
+    cleanup::remove_dead_nodes(&prefix)?;
+    cleanup::remove_shm_files(&prefix);
     Ok(())
 }

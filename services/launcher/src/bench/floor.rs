@@ -5,12 +5,13 @@
 //! like-for-like figure for the loop's deadline misses (a stall of N periods is N misses of the
 //! loop and one late wake-up of the probe).
 
-use crate::report::Percentiles;
+use crate::output::Percentiles;
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
+use minslip_node::new_histogram;
 use minslip_transport::clock::monotonic_ns;
+use minslip_transport::rt;
 use minslip_transport::timer::TickTimer;
-use minslip_transport::{rt, service::new_histogram};
 use serde::Serialize;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
@@ -54,6 +55,8 @@ pub struct Floor {
     /// they are the periods its run should have had less the cycles it reports (to within
     /// the few periods its threads take to start).
     pub missed_periods: u64,
+    /// The wake-up floor of a hop, ns (when measured).
+    pub hop: Option<Histogram<u64>>,
 }
 
 impl Floor {
@@ -100,6 +103,9 @@ pub struct FloorReport {
     /// `missed_periods` per thread, the figure to set beside the loop's `deadline_misses`
     /// (and its `overrun_misses`).
     pub missed_periods_per_thread: f64,
+    /// One wake-up between two processes on the loop's core at the tick's scheduling (an
+    /// eventfd ping-pong in the same window, `bench::wake`): the floor of a hop, us.
+    pub hop_us: Option<Percentiles>,
 }
 
 impl FloorReport {
@@ -114,6 +120,7 @@ impl FloorReport {
             over_deadline_per_thread: f.over_per_thread(deadline_us),
             missed_periods: f.missed_periods,
             missed_periods_per_thread: f.missed_periods_per_thread(),
+            hop_us: f.hop.as_ref().map(Percentiles::of),
         }
     }
 }
@@ -169,7 +176,7 @@ pub fn start(
             if let Some(p) = priority {
                 let _ = rt::set_fifo(p);
             }
-            let mut h = new_histogram().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let mut h = new_histogram()?;
             let t = TickTimer::new(monotonic_ns() + period_ns, period_ns)?;
             let (mut k, mut missed) = (0u64, 0u64);
             // As many periods as the window has, however late the thread started.
@@ -205,7 +212,7 @@ pub struct Cyclictest {
 /// Parses `cyclictest -q -h N` output: histogram rows `us count count ...`, cycle totals,
 /// overflows, maxima.
 pub fn parse_cyclictest(text: &str) -> Result<Cyclictest> {
-    let mut h = new_histogram().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut h = new_histogram()?;
     let mut overflows = 0u64;
     let mut max_us = 0u64;
     let mut totals = Vec::new();
@@ -277,11 +284,12 @@ pub fn finish(p: Probe) -> Result<Floor> {
                 threads: p.threads,
                 period_ns: p.period_ns,
                 missed_periods: c.totals.iter().map(|t| p.expected.saturating_sub(*t)).sum(),
+                hop: None,
             })
         }
         // The threads end when their timers have counted the window's periods.
         ProbeKind::Builtin(threads, _stop) => {
-            let mut all = new_histogram().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let mut all = new_histogram()?;
             let mut missed = 0;
             let mut res = Ok(());
             for t in threads {
@@ -301,6 +309,7 @@ pub fn finish(p: Probe) -> Result<Floor> {
                 threads: p.threads,
                 period_ns: p.period_ns,
                 missed_periods: missed,
+                hop: None,
             })
         }
     }
@@ -322,6 +331,7 @@ mod tests {
             threads: 2,
             period_ns: 1_000_000,
             missed_periods: 3,
+            hop: None,
         };
         assert_eq!(f.over(1000.0), 1);
         assert_eq!(f.over(100.0), 2);

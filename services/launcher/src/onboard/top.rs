@@ -4,15 +4,13 @@
 //! percentiles over the last window, deadline misses, attitude and leg lengths.
 
 use crate::cli::TopArgs;
+use crate::on_transport;
 use anyhow::{Context, Result, bail};
-use iceoryx2::prelude::ipc;
-use minslip_messages::loop_status::{HOP_NAMES, LoopStatus, Quantiles};
+use minslip_messages::Hop;
+use minslip_messages::loop_status::{LoopStatus, Quantiles};
 use minslip_messages::status::{Status, state};
-use minslip_rig::{HARDWARE_BRIDGE, SERVICES};
 use minslip_transport::clock::monotonic_ns;
-use minslip_transport::iox::Iox;
-use minslip_transport::uds::Uds;
-use minslip_transport::{Subscribe, Transport, cleanup};
+use minslip_transport::{Connect, Subscribe, cleanup};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -49,7 +47,7 @@ impl From<Quantiles> for WindowUs {
 /// One service as `top` sees it.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct ServiceView {
-    /// Index in the group.
+    /// The service's code on the wire.
     pub index: u32,
     /// Name.
     pub name: String,
@@ -128,16 +126,6 @@ pub fn resolve_group(group: Option<&str>) -> Result<String> {
     }
 }
 
-fn state_name(s: u32) -> &'static str {
-    match s {
-        state::READY => "ready",
-        state::RUNNING => "running",
-        state::STOPPED => "stopped",
-        state::FAILED => "failed",
-        _ => "unknown",
-    }
-}
-
 /// What `top` keeps between refreshes.
 #[derive(Debug, Default)]
 pub struct Monitor {
@@ -149,8 +137,8 @@ pub struct Monitor {
 impl Monitor {
     /// Takes in a heartbeat.
     pub fn on_status(&mut self, s: Status) {
-        self.before.entry(s.service).or_insert(s);
-        self.latest.insert(s.service, s);
+        self.before.entry(s.service.0).or_insert(s);
+        self.latest.insert(s.service.0, s);
     }
 
     /// Takes in a loop status.
@@ -165,25 +153,21 @@ impl Monitor {
 
     /// The view at `now_ns`; starts the next rate interval.
     pub fn snapshot(&mut self, group: &str, now_ns: u64) -> Snapshot {
-        let hardware = self.loop_status.is_some_and(|l| l.backend == 1);
         let services = self
             .latest
             .values()
             .map(|s| {
-                let b = self.before.get(&s.service).copied().unwrap_or(*s);
+                let b = self.before.get(&s.service.0).copied().unwrap_or(*s);
                 let dt = s.now_ns.saturating_sub(b.now_ns) as f64 / 1e9;
                 let age_ms = now_ns.saturating_sub(s.now_ns) as f64 / 1e6;
-                let name = match s.service {
-                    0 if hardware => HARDWARE_BRIDGE,
-                    i => SERVICES.get(i as usize).copied().unwrap_or("unknown"),
-                };
+                let name = s.service.id().map_or("unknown", |id| id.name());
                 ServiceView {
-                    index: s.service,
+                    index: s.service.0,
                     name: name.to_string(),
                     state: if age_ms > 100.0 {
                         "silent".into()
                     } else {
-                        state_name(s.state).into()
+                        state::name(s.state).into()
                     },
                     pid: s.pid,
                     rate_hz: if dt > 0.0 {
@@ -206,11 +190,11 @@ impl Monitor {
                 lost_samples: l.lost_samples,
                 window_s: l.window_ns as f64 / 1e9,
                 e2e_us: l.e2e_ns.into(),
-                hops: HOP_NAMES
+                hops: Hop::ALL
                     .iter()
                     .zip(l.hop_ns)
                     .filter(|(_, q)| q.count > 0)
-                    .map(|(n, q)| (n.to_string(), q.into()))
+                    .map(|(h, q)| (h.name().to_string(), q.into()))
                     .collect(),
                 pitch_deg: l.pitch_rad.to_degrees(),
                 roll_deg: l.roll_rad.to_degrees(),
@@ -261,9 +245,9 @@ pub fn render(w: &mut impl Write, s: &Snapshot) -> std::io::Result<()> {
         )
     };
     row(w, "end-to-end", &l.e2e_us)?;
-    for n in HOP_NAMES {
-        if let Some(q) = l.hops.get(n) {
-            row(w, n, q)?;
+    for h in Hop::ALL {
+        if let Some(q) = l.hops.get(h.name()) {
+            row(w, h.name(), q)?;
         }
     }
     writeln!(
@@ -281,25 +265,29 @@ pub fn main(a: &TopArgs) -> Result<u8> {
         bail!("--interval-ms {}: must be at least 50", a.interval_ms);
     }
     let group = resolve_group(a.group.as_deref())?;
-    match a.transport.as_deref() {
-        None | Some("iceoryx2") => {
-            let t = Iox::<ipc::Service>::new("minslip-top", &group)
-                .with_context(|| format!("attaching to group {group}"))?;
-            watch(&t, a, &group)
-        }
-        Some("uds") => {
-            let t = Uds::new(&Uds::root_for(&group))
-                .with_context(|| format!("attaching to group {group}"))?;
-            watch(&t, a, &group)
-        }
-        Some(o) => bail!("--transport '{o}': expected iceoryx2 or uds"),
+    let kind = group_transport(a.transport.as_deref())?;
+    on_transport!(kind, watch(a, &group))
+}
+
+/// The transport a monitor's `--transport` names (default: iceoryx2, the loop's).
+pub fn group_transport(flag: Option<&str>) -> Result<minslip_rig::TransportKind> {
+    match flag {
+        None => Ok(minslip_rig::TransportKind::Iceoryx2),
+        Some(t) => minslip_rig::TransportKind::parse(t).with_context(|| {
+            format!(
+                "--transport '{t}': expected {}",
+                minslip_rig::TransportKind::names()
+            )
+        }),
     }
 }
 
-fn watch<T: Transport>(t: &T, a: &TopArgs, group: &str) -> Result<u8> {
+fn watch<T: Connect>(a: &TopArgs, group: &str) -> Result<u8> {
+    let t =
+        &T::connect("minslip-top", group).with_context(|| format!("attaching to group {group}"))?;
     let mut status = t.side_subscriber::<Status>()?;
     let mut loops = t.side_subscriber::<LoopStatus>()?;
-    let stop = minslip_transport::service::stop_flag();
+    let stop = minslip_node::stop_flag();
     let mut m = Monitor::default();
     let tty = !a.once && {
         // SAFETY: isatty on our own stdout.
@@ -331,7 +319,7 @@ fn watch<T: Transport>(t: &T, a: &TopArgs, group: &str) -> Result<u8> {
                     );
                 }
                 if a.json {
-                    crate::report::write_json(&mut out, &s)?;
+                    crate::output::write_json(&mut out, &s)?;
                 } else {
                     render(&mut out, &s)?;
                 }
@@ -364,21 +352,22 @@ mod tests {
     #[test]
     fn rates_names_and_windows() {
         let mut m = Monitor::default();
-        let beat = |svc, processed, now_ns| Status {
-            service: svc,
+        let beat = |svc: minslip_messages::ServiceId, processed, now_ns| Status {
+            service: svc.code(),
             state: state::RUNNING,
-            pid: 10 + svc,
+            pid: 10 + svc as u32,
             processed,
             now_ns,
             ..Status::default()
         };
-        m.on_status(beat(0, 0, 1_000_000_000));
-        m.on_status(beat(3, 0, 1_000_000_000));
-        m.on_status(beat(0, 500, 1_500_000_000));
-        m.on_status(beat(3, 250, 1_500_000_000));
+        use minslip_messages::ServiceId::{HardwareBridge, MszaSolver};
+        m.on_status(beat(HardwareBridge, 0, 1_000_000_000));
+        m.on_status(beat(MszaSolver, 0, 1_000_000_000));
+        m.on_status(beat(HardwareBridge, 500, 1_500_000_000));
+        m.on_status(beat(MszaSolver, 250, 1_500_000_000));
         let mut l = LoopStatus {
             n_legs: 2,
-            backend: 1,
+            service: HardwareBridge.code(),
             ticks: 500,
             window_ns: 500_000_000,
             pitch_rad: 0.01,
@@ -391,7 +380,7 @@ mod tests {
             p999_ns: 400_000,
             max_ns: 900_000,
         };
-        l.hop_ns[5].count = 3;
+        l.hop_ns[Hop::Udp.index()].count = 3;
         l.length_m[1] = 0.75;
         m.on_loop_status(l);
         let s = m.snapshot("g", 1_520_000_000);

@@ -1,5 +1,5 @@
-//! The run report: latency percentiles, `.hgrm` percentile distributions, the JSON report and
-//! the SVG plot of the percentile curves with the deadline.
+//! What the commands write: `--json` output, latency percentiles, `.hgrm` percentile
+//! distributions, and the SVG plot of percentile curves with the deadline.
 
 use anyhow::{Context, Result};
 use hdrhistogram::Histogram;

@@ -10,6 +10,7 @@
 
 use crate::cli::InstallArgs;
 use anyhow::{Context, Result, bail};
+use minslip_messages::ServiceId;
 use minslip_rig::{Restart, Rig, Sched};
 use minslip_transport::cleanup;
 use serde::Serialize;
@@ -33,8 +34,8 @@ pub struct Installed {
 }
 
 /// The unit's name for `service`.
-pub fn unit_name(service: &str) -> String {
-    format!("minslip-{service}.service")
+pub fn unit_name(service: ServiceId) -> String {
+    format!("minslip-{}.service", service.name())
 }
 
 /// What differs between the units `install` writes; [`Unit::render`] writes the rest.
@@ -92,15 +93,15 @@ impl Unit {
 
 /// Text of one service unit.
 pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> String {
-    let p = &rig.processes.list[index];
-    let sv = &rig.supervision;
+    let p = &rig.deploy.processes.list[index];
+    let sv = &rig.deploy.supervision;
     let mut deps = Vec::new();
-    if p.name == minslip_rig::HARDWARE_BRIDGE {
+    if p.service == ServiceId::HardwareBridge {
         deps.push("Wants=network-online.target".into());
         deps.push("After=network-online.target".into());
     }
     let mut limits = Vec::new();
-    if rig.processes.sched == Sched::Fifo {
+    if rig.deploy.processes.sched == Sched::Fifo {
         // Not CPUSchedulingPolicy: that would run the start-up (loading, opening ports,
         // faulting in locked memory) at the loop's priority, starving the running services
         // on a shared core after a restart. The service takes it when its loop starts.
@@ -110,19 +111,19 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
         ));
         limits.push(format!("LimitRTPRIO={}", p.priority));
     }
-    if rig.processes.lock_memory {
+    if rig.deploy.processes.lock_memory {
         limits.push("LimitMEMLOCK=infinity".into());
     }
     limits.push("StateDirectory=minslip".into());
     Unit {
-        description: format!("minslip {} (rig {})", p.name, rig.name),
+        description: format!("minslip {} (rig {})", p.service, rig.name),
         deps,
         // systemd's own start-rate limit stands in for max_restarts.
         start_limit_burst: sv.max_restarts + 1,
         exec: format!(
             "{} service {} --rig ${{MINSLIP_RIG}} --prefix ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --report-dir ${{MINSLIP_STATE_DIR}} --autostart",
             exe.display(),
-            p.name
+            p.service
         ),
         restart: match sv.restart {
             Restart::OnFailure => "on-failure",
@@ -182,8 +183,9 @@ impl ZenohPeers {
 /// Text of the zenoh bridge's unit: after the loop's units, on the CPUs the loop does not use,
 /// at the default policy, restarted on failure (it also retries while the group is not up).
 pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohPeers) -> String {
-    let loop_units: Vec<String> = rig.service_names().iter().map(|s| unit_name(s)).collect();
+    let loop_units: Vec<String> = rig.group().into_iter().map(unit_name).collect();
     let spare = rig
+        .deploy
         .processes
         .spare_cpus(minslip_transport::rt::cpus_online());
     let cpus: Vec<String> = spare.iter().map(|c| c.to_string()).collect();
@@ -223,7 +225,7 @@ pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohPeers) ->
 
 /// Text of `minslip.target` (with the zenoh bridge's unit when `zenoh`).
 pub fn target_unit(rig: &Rig, zenoh: bool) -> String {
-    let mut units: Vec<String> = rig.service_names().iter().map(|s| unit_name(s)).collect();
+    let mut units: Vec<String> = rig.group().into_iter().map(unit_name).collect();
     if zenoh {
         units.push(ZENOH_UNIT.into());
     }
@@ -242,7 +244,7 @@ pub fn env_file(rig: &Rig, rig_file: &Path, group: &str) -> String {
         "# minslip onboard group (rig {}); read by every minslip-*.service unit.\nMINSLIP_RIG={}\nMINSLIP_GROUP={group}\nMINSLIP_TRANSPORT={}\nMINSLIP_STATE_DIR=/var/lib/minslip\n",
         rig.name,
         rig_file.display(),
-        rig.control_loop.transport.as_str()
+        rig.deploy.control_loop.transport.as_str()
     )
 }
 
@@ -263,7 +265,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         multicast: a.zenoh_multicast,
     };
     peers.check()?;
-    let text = crate::run::rig_text(&rig)?;
+    let text = rig.text()?;
     let root = absolute(&a.prefix)?;
     let exe = match &a.exe {
         Some(e) => absolute(e)?,
@@ -286,8 +288,8 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
     let env = etc.join("minslip.env");
     write(&env, &env_file(&rig, &rig_file, &group))?;
     let mut units = Vec::new();
-    for (i, name) in rig.service_names().iter().enumerate() {
-        let p = units_dir.join(unit_name(name));
+    for (i, id) in rig.group().into_iter().enumerate() {
+        let p = units_dir.join(unit_name(id));
         write(&p, &service_unit(&rig, i, &exe, &env))?;
         units.push(p.display().to_string());
     }
@@ -308,7 +310,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
     };
     let mut out = std::io::stdout().lock();
     if a.json {
-        crate::report::write_json(&mut out, &r)?;
+        crate::output::write_json(&mut out, &r)?;
     } else {
         writeln!(out, "minslip install: rig {} as group {}", r.rig, r.group)?;
         for u in &r.units {
@@ -352,7 +354,7 @@ mod tests {
         // The policy is the service's own, once its loop starts (not systemd's, at exec).
         assert!(!u.contains("CPUScheduling"), "{u}");
         let u = service_unit(&rig, 3, Path::new("/usr/bin/minslip"), Path::new("/e"));
-        assert!(u.lines().any(|l| l == "LimitRTPRIO=70"), "{u}");
+        assert!(u.lines().any(|l| l == "LimitRTPRIO=73"), "{u}");
         let t = target_unit(&rig, false);
         assert!(t.contains("Wants=minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service"), "{t}");
         // SCHED_OTHER, no locking, no restarts: none of those lines.

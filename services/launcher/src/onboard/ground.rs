@@ -3,12 +3,10 @@
 //! attaches to a running group as `minslip top` does; the loop itself stays on iceoryx2.
 
 use crate::cli::{GroundArgs, ZenohBridgeArgs};
+use crate::on_transport;
 use anyhow::{Context, Result, anyhow, bail};
-use iceoryx2::prelude::ipc;
-use minslip_transport::Monotonic;
-use minslip_transport::iox::Iox;
-use minslip_transport::service::stop_flag;
-use minslip_transport::uds::Uds;
+use minslip_node::stop_flag;
+use minslip_transport::{Connect, Monotonic};
 use minslip_zenoh_bridge::{self as zb, CommandMsg, LoopMsg, ZenohConfig};
 use serde::Serialize;
 use std::io::Write;
@@ -42,14 +40,14 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
         .map_err(|_| anyhow!("--cpus '{}': expected CPU numbers like 0 or 0,2", a.cpus))?;
     // Before zenoh starts its threads: they inherit the affinity, SCHED_OTHER.
     if !cpus.is_empty() {
-        for w in minslip_transport::service::apply_placement(&cpus, None, false).warnings {
+        for w in minslip_node::apply_placement(&cpus, None, false).warnings {
             let _ = writeln!(std::io::stderr(), "minslip zenoh-bridge: warning: {w}");
         }
     }
     // The group may be starting: look for it for up to 10 s.
     let t0 = Instant::now();
     let group = loop {
-        match crate::top::resolve_group(a.group.as_deref()) {
+        match crate::onboard::top::resolve_group(a.group.as_deref()) {
             Ok(g) => break g,
             Err(e) if t0.elapsed() > Duration::from_secs(10) => return Err(e),
             Err(_) => std::thread::sleep(Duration::from_millis(100)),
@@ -72,23 +70,24 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
         "minslip zenoh-bridge: group {group} as walker '{}' on zenoh",
         a.walker
     );
-    let st = match a.transport.as_deref() {
-        None | Some("iceoryx2") => {
-            let t = Iox::<ipc::Service>::new("minslip-zenoh-bridge", &group)
-                .with_context(|| format!("attaching to group {group}"))?;
-            zb::run(&t, &Monotonic, &session, &a.walker, &stop, refused)
-        }
-        Some("uds") => {
-            let t = Uds::new(&Uds::root_for(&group))
-                .with_context(|| format!("attaching to group {group}"))?;
-            zb::run(&t, &Monotonic, &session, &a.walker, &stop, refused)
-        }
-        Some(o) => bail!("--transport '{o}': expected iceoryx2 or uds"),
-    }?;
+    let kind = crate::onboard::top::group_transport(a.transport.as_deref())?;
+    let st = on_transport!(kind, bridge_on(&group, &session, &a.walker, &stop, refused))?;
     let _ = session.close().wait();
     let mut out = std::io::stdout().lock();
-    crate::report::write_json(&mut out, &st)?;
+    crate::output::write_json(&mut out, &st)?;
     Ok(0)
+}
+
+fn bridge_on<T: Connect>(
+    group: &str,
+    session: &zenoh::Session,
+    walker: &str,
+    stop: &std::sync::atomic::AtomicBool,
+    refused: impl FnMut(&zb::CommandError),
+) -> Result<zb::BridgeStats> {
+    let t = T::connect("minslip-zenoh-bridge", group)
+        .with_context(|| format!("attaching to group {group}"))?;
+    Ok(zb::run(&t, &Monotonic, session, walker, stop, refused)?)
 }
 
 /// What `minslip ground` saw (`--json`; keys documented in README.md).
@@ -155,9 +154,12 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
         if k.ends_with("/loop") {
             r.loop_status += 1;
             let m: LoopMsg = serde_json::from_slice(&body).context("loop status payload")?;
-            r.acknowledged |= m.ground_command_id >= zb::GROUND_COMMAND_BASE;
+            // In force now (the walker's solver shows a ground command): a later command from
+            // the scenario may supersede it, and then it is sent again.
+            r.acknowledged = m.ground_command_id >= zb::GROUND_COMMAND_BASE;
             r.last = Some(m);
-            // The walker is heard: command it (again each second until it shows the command).
+            // The walker is heard: command it (again each second while it does not show the
+            // command in force).
             if let Some(c) = &command
                 && !r.acknowledged
                 && Instant::now() >= next_send
@@ -178,7 +180,7 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
     let _ = session.close().wait();
     let mut out = std::io::stdout().lock();
     if a.json {
-        crate::report::write_json(&mut out, &r)?;
+        crate::output::write_json(&mut out, &r)?;
     } else {
         writeln!(
             out,

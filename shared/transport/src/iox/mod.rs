@@ -12,8 +12,13 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service as IoxService;
 use std::fmt::Display;
-use std::os::fd::RawFd;
 use std::time::Duration;
+
+pub mod futex;
+pub mod pool;
+pub mod service_type;
+
+pub use service_type::LoopIpc;
 
 /// Sizing of every topic's services (opening asks for at least these).
 pub mod sizing {
@@ -102,10 +107,7 @@ pub struct IoxSubscriber<S: IoxService, T: Topic> {
     listener: Option<Listener<S>>,
 }
 
-impl<S: IoxService> Transport for Iox<S>
-where
-    Listener<S>: FileDescriptorBased,
-{
+impl<S: IoxService> Transport for Iox<S> {
     type Publisher<T: Topic> = IoxPublisher<S, T>;
     type Subscriber<T: Topic> = IoxSubscriber<S, T>;
 
@@ -214,10 +216,7 @@ impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
     }
 }
 
-impl<S: IoxService, T: Topic> Subscribe<T> for IoxSubscriber<S, T>
-where
-    Listener<S>: FileDescriptorBased,
-{
+impl<S: IoxService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
     fn recv_with<R>(&mut self, read: impl FnOnce(&T) -> R) -> Result<Option<R>, TransportError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(read(sample.payload()))),
@@ -258,14 +257,6 @@ where
                 service: T::SERVICE,
                 reason: e.to_string(),
             }),
-        }
-    }
-
-    fn raw_fd(&self) -> RawFd {
-        match &self.listener {
-            // SAFETY: the descriptor stays owned by the listener; we only poll it.
-            Some(l) => unsafe { l.file_descriptor().native_handle() },
-            None => -1,
         }
     }
 }

@@ -3,20 +3,24 @@
 //! platform floor measured in the same window. Writes a table, a JSON report, one `.hgrm` per
 //! configuration and one combined plot.
 
+pub mod floor;
+pub mod wake;
+
 use crate::cli::BenchArgs;
-use crate::floor::FloorReport;
-use crate::report::{plot, write_hgrm};
+use crate::output::{plot, write_hgrm};
 use crate::run::{LoopFigures, RunOptions, RunReport, run};
 use anyhow::{Context, Result, bail};
+use floor::FloorReport;
 use hdrhistogram::Histogram;
+use minslip_messages::ServiceId;
+use minslip_node::ServiceStats;
 use minslip_rig::scenario::Scenario;
-use minslip_rig::{Rig, SERVICES, Transport as TransportKind};
+use minslip_rig::{Rig, TransportKind};
 use minslip_transport::rt;
-use minslip_transport::service::ServiceStats;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -130,10 +134,10 @@ pub struct BenchReport {
     pub report_json: String,
 }
 
-fn cpus_for(placement: &str, service: &str) -> Vec<i64> {
+fn cpus_for(placement: &str, service: ServiceId) -> Vec<i64> {
     match placement {
         "one-core" => vec![1],
-        "emulator-own-core" if service == "actuator-emulator" => vec![0],
+        "emulator-own-core" if service.is_actuator_side() => vec![0],
         "emulator-own-core" => vec![1],
         _ => vec![0, 1],
     }
@@ -144,7 +148,7 @@ fn variant(base: &str, base_rig: &Rig, c: &Config) -> Result<String> {
     let mut t: toml::Table = base.parse().context("base rig is not a TOML table")?;
     let mut procs = toml::Table::new();
     procs.insert("sched".into(), c.sched.into());
-    for s in SERVICES {
+    for s in base_rig.group() {
         let mut p = toml::Table::new();
         p.insert(
             "cpus".into(),
@@ -155,7 +159,7 @@ fn variant(base: &str, base_rig: &Rig, c: &Config) -> Result<String> {
                     .collect(),
             ),
         );
-        procs.insert(s.into(), p.into());
+        procs.insert(s.name().into(), p.into());
     }
     t.insert("processes".into(), procs.into());
     let mut lp = t
@@ -170,8 +174,8 @@ fn variant(base: &str, base_rig: &Rig, c: &Config) -> Result<String> {
     if c.legs != base_rig.legs() {
         // A longer frame walker: legs in two rows along x, on one sloped plane.
         let stroke = [
-            base_rig.geometry.legs()[0].l_min_m,
-            base_rig.geometry.legs()[0].l_max_m,
+            base_rig.walker.geometry.legs()[0].l_min_m,
+            base_rig.walker.geometry.legs()[0].l_max_m,
         ];
         let per_side = c.legs.div_ceil(2);
         let mut legs = Vec::new();
@@ -259,7 +263,7 @@ pub fn main(a: &BenchArgs) -> Result<u8> {
     let report = bench(a)?;
     let mut out = std::io::stdout().lock();
     if a.json {
-        crate::report::write_json(&mut out, &report)?;
+        crate::output::write_json(&mut out, &report)?;
     } else {
         table(&mut out, &report)?;
     }
@@ -275,12 +279,10 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         None if a.quick => 2.0,
         None => 10.0,
     };
-    let dir = a.report_dir.clone().unwrap_or_else(|| {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        PathBuf::from("minslip-reports").join(format!("bench-{secs}-{}", std::process::id()))
-    });
+    let dir = a
+        .report_dir
+        .clone()
+        .unwrap_or_else(|| crate::run::options::default_dir("bench"));
     std::fs::create_dir_all(dir.join("rigs"))
         .with_context(|| format!("creating {}", dir.display()))?;
     let configs = matrix(base_rig.legs());
@@ -310,6 +312,7 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
             duration_s,
             report_dir: run_dir.clone(),
             record: false,
+            record_max_mb: crate::run::options::DEFAULT_RECORD_MAX_MB,
             floor: true,
         };
         let hog = (c.load == "hog").then(Hog::start);
@@ -319,13 +322,17 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
             h.stop();
         }
         let r: RunReport = r.with_context(|| format!("configuration {}", c.name))?;
+        if let Some(f) = &r.failure {
+            bail!("configuration {}: {f}", c.name);
+        }
         let floor = r
             .floor
             .clone()
             .with_context(|| format!("configuration {}: no floor measured", c.name))?;
         let floor_p = floor.wakeup_us;
-        let e2e: Histogram<u64> = ServiceStats::read(&run_dir, "actuator-emulator")?
-            .histogram("e2e")
+        let e2e: Histogram<u64> = ServiceStats::read(&run_dir, ServiceId::ActuatorEmulator)?
+            .actuator()
+            .map(|a| a.histograms.e2e.0.clone())
             .context("no e2e histogram")?;
         let hgrm = dir.join(format!("{}.hgrm", c.name.replace('/', "_")));
         write_hgrm(&hgrm, &e2e)?;
@@ -387,7 +394,7 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
             base_rig.name
         ),
         &curves,
-        base_rig.control_loop.deadline_us,
+        base_rig.deploy.control_loop.deadline_us,
     )?;
     let json = dir.join("bench.json");
     let report = BenchReport {
@@ -411,28 +418,12 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
 
 /// The base rig and its TOML text: the file given, or the default rig.
 pub(crate) fn base_rig(path: Option<&Path>) -> Result<(Rig, String)> {
-    match path {
-        Some(p) => {
-            let rig = Rig::load(p)?;
-            let text = match rig.source.strip_prefix("<embedded>") {
-                Ok(_) => embedded_text(&rig.name)?,
-                Err(_) => std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?,
-            };
-            Ok((rig, text))
-        }
-        None => Ok((
-            Rig::default_rig()?,
-            embedded_text(minslip_rig::DEFAULT_RIG)?,
-        )),
-    }
-}
-
-fn embedded_text(name: &str) -> Result<String> {
-    minslip_rig::EMBEDDED
-        .iter()
-        .find(|(n, _, _)| *n == name)
-        .map(|(_, _, t)| t.to_string())
-        .with_context(|| format!("no embedded rig '{name}'"))
+    let rig = match path {
+        Some(p) => Rig::load(p)?,
+        None => Rig::default_rig()?,
+    };
+    let text = rig.text()?;
+    Ok((rig, text))
 }
 
 /// Prints the bench table.

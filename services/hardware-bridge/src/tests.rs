@@ -1,0 +1,183 @@
+//! The bridge's logic without sockets: frames in, setpoints out, the deadline, the link,
+//! the wire's round trip, and hostile frames.
+
+use super::*;
+use minslip_hwproto::SensorFrame;
+
+fn rig() -> Rig {
+    let text = format!(
+        "{}\n[hardware]\nbackend = \"hardware\"\ncontroller = \"127.0.0.1:9\"\n",
+        minslip_rig::EMBEDDED[0].2
+    );
+    Rig::parse(&text, std::path::Path::new("hw.toml")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn sensor(b: &Bridge, seq: u32, tick: u64) -> Vec<u8> {
+    let mut f = SensorFrame {
+        seq,
+        n_legs: b.n as u8,
+        tick,
+        answered_tick: hw::NONE,
+        pitch_rad: 0.01,
+        contact_mask: 0b11,
+        ..SensorFrame::default()
+    };
+    f.length_m[0] = 0.7;
+    let mut buf = [0; hw::MAX_FRAME];
+    let n = f.encode(&mut buf);
+    buf[..n].to_vec()
+}
+
+#[test]
+fn frames_in_setpoints_out_deadline_and_link() {
+    let rig = rig();
+    let mut b = Bridge::new(&rig, 1).unwrap_or_else(|e| panic!("{e}"));
+    let ms = 1_000_000;
+    let mut raw = RawFrame::default();
+    // Before any frame: hellos, one per interval.
+    assert!(b.on_idle(0).is_some());
+    assert!(b.on_idle(50 * ms).is_none());
+    assert!(b.on_idle(100 * ms).is_some());
+    // A frame: published with its arrival as the origin.
+    let f0 = sensor(&b, 0, 10);
+    assert!(b.on_datagram(&f0, 200 * ms, &mut raw));
+    assert_eq!(
+        (
+            raw.env.seq,
+            raw.env.stamps.tick_ns,
+            raw.contact[1],
+            raw.contact[2]
+        ),
+        (0, 200 * ms, 1, 0)
+    );
+    assert!(b.link_up() && b.on_idle(200 * ms).is_none());
+    // Its setpoints in time: sent, with the residence.
+    let mut sp = Setpoints {
+        n_legs: b.n as u32,
+        valid: 1,
+        ..Setpoints::default()
+    };
+    sp.env.seq = 0;
+    sp.length_m[0] = 0.71;
+    let out = b.on_setpoints(&sp, 200 * ms + 300_000);
+    let out = out.unwrap_or_else(|| panic!("setpoints not sent"));
+    assert_eq!(
+        (out.tick, out.residence_ns, out.flags, out.length_m[0]),
+        (10, 300_000, flags::MOVE, 0.71)
+    );
+    // A second copy for the same frame is not sent again.
+    assert!(b.on_setpoints(&sp, 200 * ms + 400_000).is_none());
+    // Next frame (one lost on the wire); the first was answered in time.
+    assert!(b.on_datagram(&sensor(&b, 2, 12), 202 * ms, &mut raw));
+    assert_eq!(
+        (b.acc.counters.on_time, b.acc.counters.lost_samples),
+        (1, 1)
+    );
+    // Its setpoints come after the deadline: not sent; the frame counts as a miss.
+    sp.env.seq = 1;
+    assert!(b.on_setpoints(&sp, 204 * ms).is_none());
+    assert!(b.on_datagram(&sensor(&b, 3, 13), 205 * ms, &mut raw));
+    assert_eq!(
+        (
+            b.acc.counters.deadline_misses,
+            b.acc.counters.late_setpoints
+        ),
+        (1, 2)
+    );
+    // Hold setpoints go out as hold, without lengths.
+    sp.env.seq = 2;
+    sp.valid = 0;
+    let out = b
+        .on_setpoints(&sp, 205 * ms + 1000)
+        .unwrap_or_else(|| panic!("no hold"));
+    assert_eq!((out.flags, out.length_m[0]), (0, 0.0));
+    // Garbage and wrong-kind frames are refused and counted.
+    let mut bad = sensor(&b, 4, 14);
+    bad[30] ^= 1;
+    assert!(!b.on_datagram(&bad, 206 * ms, &mut raw));
+    let mut buf = [0; hw::MAX_FRAME];
+    let n = HelloFrame {
+        n_legs: b.n as u8,
+        ..HelloFrame::default()
+    }
+    .encode(&mut buf);
+    assert!(!b.on_datagram(&buf[..n], 206 * ms, &mut raw));
+    assert_eq!((b.counters.refused, b.counters.unexpected), (1, 1));
+    // Silence past the link timeout: the link is down, hellos again.
+    assert!(b.on_idle(205 * ms + 21 * ms).is_some());
+    assert_eq!(b.counters.link_losses, 1);
+    assert!(!b.link_up());
+}
+
+#[test]
+fn the_wire_round_trip_comes_from_the_echo() {
+    let rig = rig();
+    let mut b = Bridge::new(&rig, 1).unwrap_or_else(|e| panic!("{e}"));
+    let mut raw = RawFrame::default();
+    assert!(b.on_datagram(&sensor(&b, 0, 5), 1_000_000, &mut raw));
+    let sp = Setpoints {
+        n_legs: b.n as u32,
+        valid: 1,
+        ..Setpoints::default()
+    };
+    assert!(b.on_setpoints(&sp, 1_000_000 + 200_000).is_some());
+    // The controllers: frame 5 sent 10 us after due, setpoints back 290 us after due.
+    let mut f = SensorFrame {
+        seq: 1,
+        n_legs: b.n as u8,
+        tick: 6,
+        answered_tick: 5,
+        answer_e2e_ns: 290_000,
+        answer_tx_ns: 10_000,
+        ..SensorFrame::default()
+    };
+    f.length_m[0] = 0.7;
+    let mut buf = [0; hw::MAX_FRAME];
+    let n = f.encode(&mut buf);
+    assert!(b.on_datagram(&buf[..n], 2_000_000, &mut raw));
+    let a = &b.acc;
+    let udp = a.udp.as_ref().unwrap_or_else(|| panic!("no udp histogram"));
+    assert_eq!((a.e2e.len(), udp.len()), (1, 1));
+    // 290 - 10 - 200 = 80 us on the wire, both ways.
+    assert!(udp.equivalent(udp.max(), 80_000));
+    assert!(a.e2e.equivalent(a.e2e.max(), 290_000));
+}
+
+#[test]
+fn hostile_frame_counters_are_classified_and_the_loop_tick_stays_monotonic() {
+    let rig = rig();
+    let mut b = Bridge::new(&rig, 1).unwrap_or_else(|e| panic!("{e}"));
+    let mut raw = RawFrame::default();
+    let ms = 1_000_000;
+    assert!(b.on_datagram(&sensor(&b, 10, 100), 100 * ms, &mut raw));
+    // 200 copies of one frame: dropped as duplicates, nothing lost, no tick for them.
+    for k in 0..200 {
+        assert!(!b.on_datagram(&sensor(&b, 10, 100), (101 + k) * ms, &mut raw));
+    }
+    // A frame from the past, then a controller tick of 2^63: the loop's own tick goes on by
+    // one per new frame, whatever the controllers' tick says.
+    assert!(!b.on_datagram(&sensor(&b, 9, 99), 301 * ms, &mut raw));
+    assert!(b.on_datagram(&sensor(&b, 11, 1 << 63), 302 * ms, &mut raw));
+    assert_eq!(raw.env.seq, 1);
+    assert!(b.on_datagram(&sensor(&b, 12, 5), 303 * ms, &mut raw));
+    assert_eq!(raw.env.seq, 2);
+    let c = b.acc.counters;
+    assert_eq!(
+        (c.duplicates, c.reordered, c.lost_samples, c.ticks),
+        (200, 1, 0, 2)
+    );
+    // Setpoints for the latest frame go out for the controllers' own tick.
+    let mut sp = Setpoints {
+        n_legs: b.n as u32,
+        valid: 1,
+        ..Setpoints::default()
+    };
+    sp.env.seq = 2;
+    sp.length_m[0] = f64::NAN;
+    let f = b
+        .on_setpoints(&sp, 303 * ms + 100_000)
+        .unwrap_or_else(|| panic!("not answered"));
+    // A NaN setpoint goes out as hold, counted.
+    assert_eq!((f.tick, f.flags), (5, 0));
+    assert_eq!(b.acc.counters.refused_setpoints, 1);
+}

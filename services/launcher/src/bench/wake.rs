@@ -1,0 +1,216 @@
+//! The wake-up floor: what one hop's wake-up costs on this machine, measured beside the loop.
+//!
+//! Two processes on the loop's core at the tick's scheduling ping-pong through a pair of
+//! eventfds (the kernel's cheapest wake-up between two processes: one `write`, one blocking
+//! `read`): the launcher's probe thread writes a ping once per period (half a period out of
+//! phase with the loop's ticks, so it falls between the chain's runs), the child
+//! (`minslip wake-probe`) wakes, and writes back the CLOCK_MONOTONIC time it sent the pong
+//! as the eventfd's value; the probe thread records `now - that`: one process's write to the
+//! other's return from `read`, one wake-up, as a hop's. The hops of the loop are set beside
+//! this figure (`floor.hop_us`, `hop_over_floor_p50`).
+
+use anyhow::{Context, Result, bail};
+use hdrhistogram::Histogram;
+use minslip_node::new_histogram;
+use minslip_transport::clock::monotonic_ns;
+use minslip_transport::rt;
+use minslip_transport::timer::TickTimer;
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+
+/// The value that tells the child to stop (a ping's value is a time, never 1).
+const STOP: u64 = 1;
+
+fn eventfd() -> Result<OwnedFd> {
+    // SAFETY: plain syscall; the result is checked. Not CLOEXEC: the child inherits it.
+    let fd = unsafe { libc::eventfd(0, 0) };
+    if fd < 0 {
+        return Err(std::io::Error::last_os_error()).context("eventfd");
+    }
+    // SAFETY: a fresh descriptor we own.
+    Ok(unsafe { OwnedFd::from_raw_fd(fd) })
+}
+
+fn put(fd: RawFd, v: u64) -> std::io::Result<()> {
+    // SAFETY: writing 8 bytes from a u64 to an eventfd.
+    let n = unsafe { libc::write(fd, (&v as *const u64).cast(), 8) };
+    if n == 8 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+fn take(fd: RawFd) -> std::io::Result<u64> {
+    let mut v = 0u64;
+    loop {
+        // SAFETY: reading 8 bytes into a u64 from an eventfd.
+        let n = unsafe { libc::read(fd, (&mut v as *mut u64).cast(), 8) };
+        if n == 8 {
+            return Ok(v);
+        }
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            return Err(e);
+        }
+    }
+}
+
+/// Whether `fd` is readable within `ms` milliseconds.
+fn readable(fd: RawFd, ms: i32) -> bool {
+    let mut p = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd.
+    unsafe { libc::poll(&mut p, 1, ms) > 0 }
+}
+
+/// A running wake-up probe.
+#[derive(Debug)]
+pub struct WakeProbe {
+    child: Child,
+    thread: JoinHandle<Result<Histogram<u64>>>,
+    stop: Arc<AtomicBool>,
+}
+
+/// Starts the probe on `cpu` for `duration_s`, one ping per `period_ns` at `phase_ns` past
+/// `origin_ns` (+ k periods), both processes at SCHED_FIFO `priority` (None: SCHED_OTHER).
+pub fn start(
+    duration_s: f64,
+    cpu: Option<usize>,
+    priority: Option<i32>,
+    origin_ns: u64,
+    period_ns: u64,
+    phase_ns: u64,
+) -> Result<WakeProbe> {
+    use std::os::unix::process::CommandExt;
+    let (ping, pong) = (eventfd()?, eventfd()?);
+    let exe = std::env::current_exe().context("locating the minslip executable")?;
+    let mut cmd = Command::new(exe);
+    cmd.args(["wake-probe", "--ping-fd", &ping.as_raw_fd().to_string()])
+        .args(["--pong-fd", &pong.as_raw_fd().to_string()]);
+    if let Some(c) = cpu {
+        cmd.args(["--cpu", &c.to_string()]);
+    }
+    if let Some(p) = priority {
+        cmd.args(["--priority", &p.to_string()]);
+    }
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    // SAFETY: prctl is async-signal-safe: the child stops if the launcher dies.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let child = cmd.spawn().context("starting the wake-up probe")?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let periods = (duration_s * 1e9) as u64 / period_ns.max(1);
+    let thread = std::thread::spawn(move || -> Result<Histogram<u64>> {
+        if let Some(c) = cpu {
+            let _ = rt::set_affinity(&[c]);
+        }
+        if let Some(p) = priority {
+            let _ = rt::set_fifo(p);
+        }
+        let _ = rt::no_timer_slack();
+        let mut h = new_histogram()?;
+        let first = origin_ns + phase_ns;
+        let t = TickTimer::new(first.max(monotonic_ns() + period_ns), period_ns)?;
+        let mut k = 0u64;
+        while !s.load(Ordering::Relaxed) && k < periods {
+            k += t.wait()?;
+            put(ping.as_raw_fd(), monotonic_ns().max(2))?;
+            // A child that died must not hang the run: give up after 100 ms.
+            if !readable(pong.as_raw_fd(), 100) {
+                bail!("the wake-up probe's child did not answer");
+            }
+            let sent = take(pong.as_raw_fd())?;
+            h.saturating_record(monotonic_ns().saturating_sub(sent).max(1));
+        }
+        let _ = put(ping.as_raw_fd(), STOP);
+        Ok(h)
+    });
+    Ok(WakeProbe {
+        child,
+        thread,
+        stop,
+    })
+}
+
+impl WakeProbe {
+    /// Waits for the window's end; the one-way wake-up latencies, ns.
+    pub fn finish(mut self) -> Result<Histogram<u64>> {
+        let h = self
+            .thread
+            .join()
+            .map_err(|_| anyhow::anyhow!("the wake-up probe thread panicked"))?;
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        h
+    }
+
+    /// Stops early.
+    pub fn abort(mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = self.thread.join();
+    }
+}
+
+/// `minslip wake-probe` (internal): the probe's child. Answers every ping with a pong
+/// carrying its send time, until told to stop.
+pub fn child_main(a: &crate::cli::WakeProbeArgs) -> Result<u8> {
+    if let Some(c) = a.cpu {
+        let _ = rt::set_affinity(&[c]);
+    }
+    if let Some(p) = a.priority {
+        let _ = rt::set_fifo(p);
+    }
+    let _ = rt::no_timer_slack();
+    loop {
+        if take(a.ping_fd)? == STOP {
+            return Ok(0);
+        }
+        put(a.pong_fd, monotonic_ns())?;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn ping_pong_through_eventfds_in_one_process() {
+        // The mechanism without the child process: a thread stands in for it.
+        let (a, b) = (
+            super::eventfd().unwrap_or_else(|e| panic!("{e:#}")),
+            super::eventfd().unwrap_or_else(|e| panic!("{e:#}")),
+        );
+        let (ra, rb) = (
+            std::os::fd::AsRawFd::as_raw_fd(&a),
+            std::os::fd::AsRawFd::as_raw_fd(&b),
+        );
+        let t = std::thread::spawn(move || {
+            while super::take(ra).unwrap_or(super::STOP) != super::STOP {
+                let _ = super::put(rb, minslip_transport::clock::monotonic_ns());
+            }
+        });
+        for _ in 0..100 {
+            super::put(ra, 12345).unwrap_or_else(|e| panic!("{e}"));
+            let sent = super::take(rb).unwrap_or_else(|e| panic!("{e}"));
+            assert!(sent > 0 && sent <= minslip_transport::clock::monotonic_ns());
+        }
+        super::put(ra, super::STOP).unwrap_or_else(|e| panic!("{e}"));
+        assert!(t.join().is_ok());
+    }
+}

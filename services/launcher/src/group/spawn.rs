@@ -1,0 +1,120 @@
+//! Starting one service of the group as its own process: `minslip service NAME` with the
+//! run's rig, prefix, transport and report directory, its stderr into the service's log, and
+//! a parent-death signal so no service outlives its launcher.
+
+use anyhow::{Context, Result};
+use minslip_messages::ServiceId;
+use minslip_rig::{Rig, TransportKind};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+/// What every service of one group is started with.
+#[derive(Debug, Clone)]
+pub struct Spawner {
+    /// The minslip executable.
+    pub exe: PathBuf,
+    /// The rig, as the services load it (an embedded rig's name, or an absolute path).
+    pub rig_arg: String,
+    /// The run's iceoryx2 prefix.
+    pub prefix: String,
+    /// The transport.
+    pub transport: TransportKind,
+    /// Where the services write their statistics and logs.
+    pub report_dir: PathBuf,
+}
+
+impl Spawner {
+    /// For a group of `rig` under `prefix`, reporting into `report_dir`.
+    pub fn new(
+        rig: &Rig,
+        prefix: &str,
+        transport: TransportKind,
+        report_dir: &Path,
+    ) -> Result<Self> {
+        Ok(Self {
+            exe: std::env::current_exe().context("locating the minslip executable")?,
+            rig_arg: rig_arg(rig),
+            prefix: prefix.to_string(),
+            transport,
+            report_dir: report_dir.to_path_buf(),
+        })
+    }
+
+    /// The log file of `service`.
+    pub fn log(&self, service: ServiceId) -> PathBuf {
+        self.report_dir
+            .join("logs")
+            .join(format!("{}.log", service.name()))
+    }
+
+    /// Starts `service`, appending its stderr to its log.
+    pub fn spawn(&self, service: ServiceId) -> Result<Child> {
+        use std::os::unix::process::CommandExt;
+        let log = self.log(service);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .with_context(|| format!("opening {}", log.display()))?;
+        let mut cmd = Command::new(&self.exe);
+        cmd.args([
+            "service",
+            service.name(),
+            "--rig",
+            &self.rig_arg,
+            "--prefix",
+            &self.prefix,
+            "--transport",
+            self.transport.as_str(),
+            "--report-dir",
+        ])
+        .arg(&self.report_dir)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::from(file));
+        // SAFETY: prctl is async-signal-safe; it makes the service stop (SIGTERM) if the
+        // launcher dies, even by SIGKILL, so no service outlives its launcher.
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        cmd.spawn()
+            .with_context(|| format!("starting service {service} ({})", self.exe.display()))
+    }
+}
+
+/// How the services are told which rig to load: an embedded rig by name, a file by its
+/// absolute path.
+pub fn rig_arg(rig: &Rig) -> String {
+    match rig.source.strip_prefix("<embedded>") {
+        Ok(p) => p.to_string_lossy().trim_end_matches(".toml").to_string(),
+        Err(_) => std::fs::canonicalize(&rig.source)
+            .unwrap_or_else(|_| rig.source.clone())
+            .to_string_lossy()
+            .into_owned(),
+    }
+}
+
+/// The last lines of a service's log, joined (for error messages): only its last 64 KiB are
+/// read, however long it grew.
+pub fn log_tail(path: &Path) -> String {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut bytes = Vec::new();
+    if let Ok(mut f) = std::fs::File::open(path) {
+        let len = f.metadata().map_or(0, |m| m.len());
+        let _ = f.seek(SeekFrom::Start(len.saturating_sub(64 << 10)));
+        let _ = f.take(64 << 10).read_to_end(&mut bytes);
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    let tail = lines[lines.len().saturating_sub(5)..].join(" | ");
+    if tail.is_empty() {
+        "(empty log)".into()
+    } else {
+        tail
+    }
+}

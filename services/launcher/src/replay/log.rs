@@ -1,0 +1,501 @@
+//! `minslip log LOG`: a recorded log's summary (topics, ticks, gaps, what the reader
+//! skipped), or one topic as CSV.
+//!
+//! CSV: every topic has its tick (`seq`, where it has one), `tick_ns`, `recorded_ns` and
+//! `t_s` (seconds since the log's first record, on the recorder's clock: one time base for
+//! every topic); angles in radians with degrees beside them; codes with their names beside
+//! them. The columns a topic had before are first, in their old order.
+
+use crate::cli::LogArgs;
+use anyhow::{Context, Result, bail};
+use minslip_messages::attitude_command::{self, AttitudeCommand};
+use minslip_messages::fault::{self, Fault};
+use minslip_messages::foot_estimate::{FootEstimate, origin};
+use minslip_messages::leg_targets::{LegTargets, refusal};
+use minslip_messages::raw_frame::RawFrame;
+use minslip_messages::sensor_sample::{SensorSample, reject};
+use minslip_messages::setpoints::Setpoints;
+use minslip_messages::{LoopSample, ServiceCode, TopicId};
+use minslip_record::{Log, from_bytes, read};
+use serde::Serialize;
+use std::io::Write;
+
+/// Per-topic counts of a log.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct TopicSummary {
+    /// Topic.
+    pub topic: &'static str,
+    /// Samples.
+    pub samples: u64,
+    /// Lowest and highest tick (loop topics).
+    pub seq_range: Option<(u64, u64)>,
+    /// Ticks missing between them.
+    pub gaps: u64,
+}
+
+fn seqs<T: LoopSample>(log: &Log) -> Vec<u64> {
+    let mut v: Vec<u64> = log.samples::<T>().iter().map(|x| x.env().seq).collect();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// Summary of a log.
+pub fn summary(log: &Log) -> Vec<TopicSummary> {
+    TopicId::RECORDED
+        .iter()
+        .map(|&id| {
+            let s = match id {
+                TopicId::RawFrame => seqs::<RawFrame>(log),
+                TopicId::SensorSample => seqs::<SensorSample>(log),
+                TopicId::FootEstimate => seqs::<FootEstimate>(log),
+                TopicId::LegTargets => seqs::<LegTargets>(log),
+                TopicId::Setpoints => seqs::<Setpoints>(log),
+                _ => Vec::new(),
+            };
+            let range = s.first().zip(s.last()).map(|(a, b)| (*a, *b));
+            let gaps = range.map_or(0, |(a, b)| (b - a + 1).saturating_sub(s.len() as u64));
+            TopicSummary {
+                topic: id.name(),
+                samples: log.records.iter().filter(|r| r.topic == id.tag()).count() as u64,
+                seq_range: range,
+                gaps,
+            }
+        })
+        .collect()
+}
+
+/// Writes one CSV row from its cells.
+struct Row<'a, W: Write> {
+    w: &'a mut W,
+    first: bool,
+}
+
+impl<'a, W: Write> Row<'a, W> {
+    fn new(w: &'a mut W) -> Self {
+        Self { w, first: true }
+    }
+    fn cell(&mut self, v: impl std::fmt::Display) -> std::io::Result<&mut Self> {
+        if !self.first {
+            self.w.write_all(b",")?;
+        }
+        self.first = false;
+        write!(self.w, "{v}")?;
+        Ok(self)
+    }
+    fn cells<T: std::fmt::Display>(
+        &mut self,
+        v: impl IntoIterator<Item = T>,
+    ) -> std::io::Result<&mut Self> {
+        for x in v {
+            self.cell(x)?;
+        }
+        Ok(self)
+    }
+    fn end(&mut self) -> std::io::Result<()> {
+        self.w.write_all(b"\n")
+    }
+}
+
+/// Column names `name0..name{n-1}`.
+fn cols(name: &str, n: usize) -> impl Iterator<Item = String> + '_ {
+    (0..n).map(move |i| format!("{name}{i}"))
+}
+
+fn deg(v: &[f64]) -> impl Iterator<Item = f64> + '_ {
+    v.iter().map(|x| x.to_degrees())
+}
+
+fn names_of(flags: u32) -> String {
+    let v: Vec<&str> = reject::NAMES
+        .iter()
+        .filter(|(f, _)| flags & f != 0)
+        .map(|(_, n)| *n)
+        .collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join("+")
+    }
+}
+
+/// What a CSV export needs beside the records: legs, leg names, the time origin.
+struct Ctx {
+    n: usize,
+    legs: Vec<String>,
+    t0: u64,
+}
+
+impl Ctx {
+    fn t_s(&self, ns: u64) -> f64 {
+        ns.saturating_sub(self.t0) as f64 / 1e9
+    }
+    fn leg(&self, i: u32) -> &str {
+        self.legs.get(i as usize).map_or("?", String::as_str)
+    }
+}
+
+/// `(sample, recorded_ns)` of every record of `T`.
+fn rows<T: minslip_messages::Topic>(log: &Log) -> impl Iterator<Item = (T, u64)> + '_ {
+    log.records
+        .iter()
+        .filter(|r| r.topic == T::ID.tag())
+        .filter_map(|r| Some((from_bytes::<T>(&r.payload)?, r.recorded_ns)))
+}
+
+/// The columns raw frames and sensor samples share.
+struct Line<'a> {
+    env: &'a minslip_messages::Envelope,
+    p: f64,
+    r: f64,
+    l: &'a [f64],
+    f: &'a [f64],
+    ct: &'a [u8],
+    rec: u64,
+}
+
+impl Line<'_> {
+    fn write(&self, w: &mut impl Write, c: &Ctx) -> std::io::Result<()> {
+        let n = c.n;
+        Row::new(w)
+            .cells([self.env.seq, self.env.stamps.tick_ns])?
+            .cells([self.p, self.r])?
+            .cells(&self.l[..n])?
+            .cells(&self.f[..n])?
+            .cell(c.t_s(self.rec))?
+            .cell(self.rec)?
+            .cells([self.p.to_degrees(), self.r.to_degrees()])?
+            .cells(&self.ct[..n])?;
+        Ok(())
+    }
+}
+
+fn frames(log: &Log, c: &Ctx, w: &mut impl Write, raw: bool) -> std::io::Result<()> {
+    let n = c.n;
+    let mut h = Row::new(w);
+    h.cells(["seq", "tick_ns", "pitch_rad", "roll_rad"])?
+        .cells(cols("length_m", n))?
+        .cells(cols("normal_force_n", n))?
+        .cells(["t_s", "recorded_ns", "pitch_deg", "roll_deg"])?
+        .cells(cols("contact", n))?;
+    if raw {
+        h.cell("held")?;
+    } else {
+        h.cells(["valid", "reject", "reject_names", "lost"])?;
+    }
+    h.end()?;
+    if raw {
+        for (x, rec) in rows::<RawFrame>(log) {
+            let l = Line {
+                env: &x.env,
+                p: x.pitch_rad,
+                r: x.roll_rad,
+                l: &x.length_m,
+                f: &x.normal_force_n,
+                ct: &x.contact,
+                rec,
+            };
+            l.write(w, c)?;
+            Row { w, first: false }.cell(x.held)?.end()?;
+        }
+    } else {
+        for (x, rec) in rows::<SensorSample>(log) {
+            let l = Line {
+                env: &x.env,
+                p: x.pitch_rad,
+                r: x.roll_rad,
+                l: &x.length_m,
+                f: &x.normal_force_n,
+                ct: &x.contact,
+                rec,
+            };
+            l.write(w, c)?;
+            Row { w, first: false }
+                .cells([u64::from(x.valid), u64::from(x.reject)])?
+                .cell(names_of(x.reject))?
+                .cell(x.lost)?
+                .end()?;
+        }
+    }
+    Ok(())
+}
+
+fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    let n = c.n;
+    Row::new(w)
+        .cells(["seq", "valid", "non_slip_foot", "command_id"])?
+        .cells(cols("pitch_slope_rad", n))?
+        .cells(cols("roll_slope_rad", n))?
+        .cells([
+            "tick_ns",
+            "t_s",
+            "recorded_ns",
+            "non_slip_foot_name",
+            "sample_valid",
+            "fallback",
+        ])?
+        .cells(cols("pitch_slope_deg", n))?
+        .cells(cols("roll_slope_deg", n))?
+        .cells(cols("pitch_slope_origin", n))?
+        .cells(cols("roll_slope_origin", n))?
+        .end()?;
+    for (e, rec) in rows::<FootEstimate>(log) {
+        Row::new(w)
+            .cells([
+                e.env.seq,
+                u64::from(e.valid),
+                u64::from(e.non_slip_foot),
+                e.command_id,
+            ])?
+            .cells(&e.pitch_slope_rad[..n])?
+            .cells(&e.roll_slope_rad[..n])?
+            .cell(e.env.stamps.tick_ns)?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cell(c.leg(e.non_slip_foot))?
+            .cells([e.sample_valid, e.fallback])?
+            .cells(deg(&e.pitch_slope_rad[..n]))?
+            .cells(deg(&e.roll_slope_rad[..n]))?
+            .cells(e.pitch_slope_origin[..n].iter().map(|o| origin::name(*o)))?
+            .cells(e.roll_slope_origin[..n].iter().map(|o| origin::name(*o)))?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn targets(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    let n = c.n;
+    Row::new(w)
+        .cells([
+            "seq",
+            "valid",
+            "plan_id",
+            "command_id",
+            "refusal",
+            "non_slip_foot",
+        ])?
+        .cells(cols("target_m", n))?
+        .cells([
+            "tick_ns",
+            "t_s",
+            "recorded_ns",
+            "refusal_name",
+            "non_slip_foot_name",
+        ])?
+        .cells([
+            "target_pitch_rad",
+            "target_pitch_deg",
+            "target_roll_rad",
+            "target_roll_deg",
+        ])?
+        .cells(cols("start_m", n))?
+        .cells(cols("predicted_slip_m", n))?
+        .end()?;
+    for (l, rec) in rows::<LegTargets>(log) {
+        Row::new(w)
+            .cells([l.env.seq, u64::from(l.valid), l.plan_id, l.command_id])?
+            .cells([l.refusal, l.non_slip_foot])?
+            .cells(&l.target_m[..n])?
+            .cell(l.env.stamps.tick_ns)?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cell(refusal::name(l.refusal))?
+            .cell(c.leg(l.non_slip_foot))?
+            .cells([l.target_pitch_rad, l.target_pitch_rad.to_degrees()])?
+            .cells([l.target_roll_rad, l.target_roll_rad.to_degrees()])?
+            .cells(&l.start_m[..n])?
+            .cells(&l.predicted_slip_m[..n])?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn setpoints(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    let n = c.n;
+    Row::new(w)
+        .cells(["seq", "valid", "tick_ns"])?
+        .cells(cols("length_m", n))?
+        .cells(["t_s", "recorded_ns"])?
+        .end()?;
+    for (s, rec) in rows::<Setpoints>(log) {
+        Row::new(w)
+            .cells([s.env.seq, u64::from(s.valid), s.env.stamps.tick_ns])?
+            .cells(&s.length_m[..n])?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn commands(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    Row::new(w)
+        .cells(["command_id", "issued_ns", "pitch_rad", "roll_rad"])?
+        .cells([
+            "t_s",
+            "recorded_ns",
+            "pitch_deg",
+            "roll_deg",
+            "source",
+            "source_name",
+        ])?
+        .end()?;
+    for (x, rec) in rows::<AttitudeCommand>(log) {
+        Row::new(w)
+            .cells([x.command_id, x.issued_ns])?
+            .cells([x.pitch_rad, x.roll_rad])?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cells([x.pitch_rad.to_degrees(), x.roll_rad.to_degrees()])?
+            .cell(x.source)?
+            .cell(attitude_command::source::name(x.source))?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn faults(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    Row::new(w)
+        .cells([
+            "fault_id",
+            "t_s",
+            "recorded_ns",
+            "kind",
+            "kind_name",
+            "target",
+            "target_name",
+            "count",
+            "value",
+        ])?
+        .end()?;
+    for (f, rec) in rows::<Fault>(log) {
+        let target = match f.kind {
+            fault::kind::DELAY => ServiceCode(f.target)
+                .id()
+                .map_or_else(|| "?".to_string(), |s| s.name().to_string()),
+            fault::kind::STALL_ACTUATOR | fault::kind::UNSTALL => c.leg(f.target).to_string(),
+            fault::kind::NAN_FIELD => ["length", "force", "pitch"]
+                .get(f.target as usize)
+                .map_or("?", |s| s)
+                .to_string(),
+            _ => String::new(),
+        };
+        Row::new(w)
+            .cell(f.fault_id)?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cell(f.kind)?
+            .cell(fault::kind::name(f.kind))?
+            .cell(f.target)?
+            .cell(target)?
+            .cell(f.count)?
+            .cell(f.value)?
+            .end()?;
+    }
+    Ok(())
+}
+
+/// Writes topic `topic` of `log` as CSV into `w`.
+pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
+    let rig = super::rig_of(log, std::path::Path::new("log")).ok();
+    let legs: Vec<String> = rig.as_ref().map_or_else(Vec::new, |r| {
+        (0..r.legs())
+            .map(|i| r.walker.geometry.name(i).to_string())
+            .collect()
+    });
+    let c = Ctx {
+        n: legs.len().clamp(1, minslip_messages::MAX_LEGS),
+        legs,
+        t0: log.records.first().map_or(0, |r| r.recorded_ns),
+    };
+    let id = TopicId::parse(topic).filter(|t| TopicId::RECORDED.contains(t));
+    let res = match id {
+        Some(TopicId::RawFrame) => frames(log, &c, w, true),
+        Some(TopicId::SensorSample) => frames(log, &c, w, false),
+        Some(TopicId::FootEstimate) => estimates(log, &c, w),
+        Some(TopicId::LegTargets) => targets(log, &c, w),
+        Some(TopicId::Setpoints) => setpoints(log, &c, w),
+        Some(TopicId::AttitudeCommand) => commands(log, &c, w),
+        Some(TopicId::Fault) => faults(log, &c, w),
+        _ => {
+            let names: Vec<&str> = TopicId::RECORDED.iter().map(|t| t.name()).collect();
+            bail!("--topic '{topic}': expected one of {}", names.join(", "));
+        }
+    };
+    Ok(res?)
+}
+
+/// `minslip log`.
+pub fn main(a: &LogArgs) -> Result<u8> {
+    let log = read(&a.log)?;
+    if let Some(topic) = &a.topic {
+        match &a.csv {
+            Some(p) => {
+                let f = std::fs::File::create(p)
+                    .with_context(|| format!("creating {}", p.display()))?;
+                let mut w = std::io::BufWriter::new(f);
+                let res = csv(&log, topic, &mut w).and_then(|()| Ok(w.flush()?));
+                if let Err(e) = res {
+                    // No partial CSV is left behind as if it were whole.
+                    let _ = std::fs::remove_file(p);
+                    return Err(e.context(format!("writing {} (removed)", p.display())));
+                }
+            }
+            None => csv(&log, topic, &mut std::io::stdout().lock())?,
+        }
+        return Ok(0);
+    }
+    let mut out = std::io::stdout().lock();
+    let h = &log.header;
+    writeln!(
+        out,
+        "{}: minslip log v{} (minslip {}), rig {}, scenario {}, transport {}",
+        a.log.display(),
+        log.version,
+        h.minslip,
+        h.rig,
+        h.scenario,
+        h.transport
+    )?;
+    for (svc, cpus, sched, prio) in &h.placement {
+        writeln!(out, "  {svc:<18} cpus {cpus:?} {sched} {prio}")?;
+    }
+    writeln!(
+        out,
+        "{} records{}",
+        log.records.len(),
+        if log.torn_bytes > 0 {
+            format!(", {} bytes of a torn last record ignored", log.torn_bytes)
+        } else {
+            String::new()
+        }
+    )?;
+    for s in summary(&log) {
+        let range = s
+            .seq_range
+            .map_or_else(|| "-".to_string(), |(a, b)| format!("ticks {a}..{b}"));
+        writeln!(
+            out,
+            "  {:<17} {:>8} samples  {range}  gaps {}",
+            s.topic, s.samples, s.gaps
+        )?;
+    }
+    if log.unknown_topics > 0 {
+        writeln!(
+            out,
+            "  {} records of topics this minslip does not know",
+            log.unknown_topics
+        )?;
+    }
+    for d in &log.damage {
+        writeln!(
+            out,
+            "  skipped at byte {}: {}{}",
+            d.offset,
+            d.what,
+            d.records_lost
+                .map_or_else(String::new, |n| format!(" ({n} records lost)"))
+        )?;
+    }
+    Ok(0)
+}

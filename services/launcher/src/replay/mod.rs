@@ -1,0 +1,230 @@
+//! `minslip replay LOG`: re-runs the foot-estimator, solver and trajectory logic offline on
+//! the recorded inputs and checks that their outputs are byte-identical to the recorded ones
+//! (stamps aside: they are measurements, not outputs), reporting the first difference.
+//! [`live`]: the same inputs re-injected into a live group. [`log`]: `minslip log`.
+//!
+//! Each stage is replayed from its own recorded inputs with the node runtime's own
+//! [`stage_output`], so a difference points at one stage. What a live stage saw beside its
+//! input is in its outputs: the command in force (`command_id`), and the receive time (the
+//! recorded receive stamp).
+
+pub mod live;
+pub mod log;
+
+use crate::cli::ReplayArgs;
+use anyhow::{Result, bail};
+use minslip_foot_estimator::Estimator;
+use minslip_messages::attitude_command::AttitudeCommand;
+use minslip_messages::foot_estimate::FootEstimate;
+use minslip_messages::leg_targets::LegTargets;
+use minslip_messages::sensor_sample::SensorSample;
+use minslip_messages::setpoints::Setpoints;
+use minslip_messages::{LoopSample, Stamps, Topic};
+use minslip_msza_solver::Solver;
+use minslip_node::{StageLogic, stage_output};
+use minslip_record::{Log, bytes_of, read};
+use minslip_rig::Rig;
+use minslip_trajectory::Generator;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+
+/// One stage's replay.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct StageReplay {
+    /// Stage.
+    pub stage: &'static str,
+    /// Outputs compared.
+    pub compared: u64,
+    /// Byte-identical ones.
+    pub identical: u64,
+    /// Recorded inputs without a recorded output (or the reverse), skipped.
+    pub unmatched: u64,
+    /// The first differing sample: (seq, first differing byte offset).
+    pub first_difference: Option<(u64, usize)>,
+}
+
+/// The replay report.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ReplayReport {
+    /// Log file.
+    pub log: String,
+    /// Rig.
+    pub rig: String,
+    /// Per stage.
+    pub stages: Vec<StageReplay>,
+    /// True when every compared output was identical.
+    pub identical: bool,
+    /// What the reader skipped (damaged chunks or records, with their offsets).
+    pub damage: Vec<minslip_record::Damage>,
+}
+
+/// The samples of `T` by tick.
+fn by_seq<T: LoopSample>(log: &Log) -> BTreeMap<u64, T> {
+    log.samples::<T>()
+        .into_iter()
+        .map(|x| (x.env().seq, x))
+        .collect()
+}
+
+fn without_stamps<T: LoopSample>(mut v: T) -> T {
+    v.env_mut().stamps = Stamps::default();
+    v
+}
+
+/// The first byte at which `a` and `b` differ.
+pub fn first_diff(a: &[u8], b: &[u8]) -> Option<usize> {
+    a.iter()
+        .zip(b)
+        .position(|(x, y)| x != y)
+        .or((a.len() != b.len()).then(|| a.len().min(b.len())))
+}
+
+/// Whether `got` and `want` are the same bytes once their stamps are set aside.
+pub fn same_output<T: LoopSample>(got: T, want: T) -> Option<usize> {
+    first_diff(
+        bytes_of(&without_stamps(got)),
+        bytes_of(&without_stamps(want)),
+    )
+}
+
+/// Replays one stage: for every recorded input (by tick) with a recorded output, `prepare`
+/// sets up what the live stage saw beside the input (the command in force), then the
+/// runtime's `stage_output` computes the output afresh at the recorded receive time.
+fn replay_stage<I: LoopSample, O: LoopSample, L: StageLogic<I, O>>(
+    logic: &mut L,
+    inputs: &BTreeMap<u64, I>,
+    outputs: &BTreeMap<u64, O>,
+    mut prepare: impl FnMut(&mut L, &O),
+) -> StageReplay {
+    let mut st = StageReplay {
+        stage: O::NAME,
+        compared: 0,
+        identical: 0,
+        unmatched: 0,
+        first_difference: None,
+    };
+    for (seq, input) in inputs {
+        let Some(want) = outputs.get(seq) else {
+            st.unmatched += 1;
+            continue;
+        };
+        prepare(logic, want);
+        let recv = want.env().stamps.received(I::HOP);
+        let got = stage_output::<I, O, L>(logic, input, recv);
+        st.compared += 1;
+        match same_output(got, *want) {
+            None => st.identical += 1,
+            Some(off) => {
+                if st.first_difference.is_none() {
+                    st.first_difference = Some((*seq, off));
+                }
+            }
+        }
+    }
+    st
+}
+
+/// The rig a log was recorded with.
+pub fn rig_of(log: &Log, path: &Path) -> Result<Rig> {
+    Ok(Rig::parse_recorded(
+        &log.header.rig_text,
+        &Path::new(&format!("<log {}>", path.display())).join(format!("{}.toml", log.header.rig)),
+        &log.header.rig_files,
+    )?)
+}
+
+/// Replays a log offline.
+pub fn replay(path: &Path) -> Result<ReplayReport> {
+    let log = read(path)?;
+    let rig = rig_of(&log, path)?;
+    let commands: BTreeMap<u64, AttitudeCommand> = log
+        .samples::<AttitudeCommand>()
+        .into_iter()
+        .map(|c| (c.command_id, c))
+        .collect();
+    let samples = by_seq::<SensorSample>(&log);
+    let estimates = by_seq::<FootEstimate>(&log);
+    let targets = by_seq::<LegTargets>(&log);
+    let setpoints = by_seq::<Setpoints>(&log);
+    for (name, n) in [
+        (SensorSample::NAME, samples.len()),
+        (FootEstimate::NAME, estimates.len()),
+        (LegTargets::NAME, targets.len()),
+        (Setpoints::NAME, setpoints.len()),
+    ] {
+        if n == 0 {
+            bail!(
+                "{}: nothing to replay: the log has no {name} samples ({} records in all)",
+                path.display(),
+                log.records.len()
+            );
+        }
+    }
+    let mut est = Estimator::new(&rig);
+    let st_e = replay_stage(&mut est, &samples, &estimates, |est, want| {
+        if let Some(c) = commands.get(&want.command_id) {
+            est.set_target(c);
+        }
+    });
+    let mut solver = Solver::new(&rig);
+    let st_s = replay_stage(&mut solver, &estimates, &targets, |solver, want| {
+        if want.command_id != solver.command().command_id
+            && let Some(c) = commands.get(&want.command_id)
+        {
+            solver.on_command(c);
+        }
+    });
+    let mut generator = Generator::new(&rig);
+    let st_t = replay_stage(&mut generator, &targets, &setpoints, |_, _| {});
+    let stages = vec![st_e, st_s, st_t];
+    let identical = stages
+        .iter()
+        .all(|s| s.compared > 0 && s.identical == s.compared);
+    Ok(ReplayReport {
+        log: path.display().to_string(),
+        rig: rig.name,
+        stages,
+        identical,
+        damage: log.damage,
+    })
+}
+
+/// `minslip replay`.
+pub fn main(a: &ReplayArgs) -> Result<u8> {
+    if a.live {
+        return live::main(a);
+    }
+    let r = replay(&a.log)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        crate::output::write_json(&mut out, &r)?;
+    } else {
+        writeln!(out, "replay of {} (rig {})", r.log, r.rig)?;
+        for s in &r.stages {
+            let diff = s.first_difference.map_or_else(
+                || "none".to_string(),
+                |(seq, off)| format!("tick {seq}, byte {off}"),
+            );
+            writeln!(
+                out,
+                "  {:<15} compared {:>7}  identical {:>7}  unmatched {:>4}  first difference: {diff}",
+                s.stage, s.compared, s.identical, s.unmatched
+            )?;
+        }
+        for d in &r.damage {
+            writeln!(out, "  skipped at byte {}: {}", d.offset, d.what)?;
+        }
+        writeln!(
+            out,
+            "{}",
+            if r.identical {
+                "outputs byte-identical"
+            } else {
+                "OUTPUTS DIFFER"
+            }
+        )?;
+    }
+    Ok(if r.identical { 0 } else { crate::EXIT_DIFFER })
+}

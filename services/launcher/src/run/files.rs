@@ -1,0 +1,69 @@
+//! The files of a run's report directory: one `.hgrm` per latency curve, the SVG plot of the
+//! curves with the deadline, and `report.json`.
+
+use super::report::{RunReport, Stats};
+use crate::output::{plot, write_hgrm};
+use anyhow::{Context, Result};
+use hdrhistogram::Histogram;
+use minslip_messages::Hop;
+use minslip_node::ServiceStats;
+use minslip_rig::Rig;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The run's latency curves by file stem: e2e, chain, each hop, the jitter.
+pub fn curves(rig: &Rig, stats: &Stats) -> BTreeMap<String, Histogram<u64>> {
+    let mut out = BTreeMap::new();
+    let Some(a) = stats.get(&rig.actuator()).and_then(ServiceStats::actuator) else {
+        return out;
+    };
+    let h = &a.histograms;
+    out.insert("e2e".to_string(), h.e2e.0.clone());
+    out.insert("chain".to_string(), h.chain.0.clone());
+    for (hop, v) in Hop::CHAIN.iter().zip(&h.hops) {
+        out.insert(format!("hop-{}", hop.name()), v.0.clone());
+    }
+    if let Some(u) = &h.udp {
+        out.insert(format!("hop-{}", Hop::Udp.name()), u.0.clone());
+    }
+    out.insert("jitter".to_string(), h.jitter.0.clone());
+    out
+}
+
+/// Writes the `.hgrm` files and the plot into `dir`, then `report.json` (the report notes
+/// every file, so it goes last).
+pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport) -> Result<()> {
+    let mut curves = curves(rig, stats);
+    for (name, h) in &curves {
+        let path = dir.join(format!("{name}.hgrm"));
+        write_hgrm(&path, h)?;
+        r.files.hgrm.push(path.display().to_string());
+    }
+    if let Some(h) = &r.floor_histogram {
+        let path = dir.join("floor.hgrm");
+        write_hgrm(&path, h)?;
+        r.files.hgrm.push(path.display().to_string());
+        curves.insert(
+            format!("floor ({})", r.floor.as_ref().map_or("probe", |f| f.source)),
+            h.clone(),
+        );
+    }
+    let svg = dir.join("latency.svg");
+    let title = format!(
+        "minslip {} on {}: loop latency, {} ticks at {} Hz",
+        r.scenario, r.rig, r.figures.ticks, r.rate_hz
+    );
+    plot(&svg, &title, &curves, r.figures.deadline_us)
+        .with_context(|| format!("plotting {}", svg.display()))?;
+    r.files.plot_svg = svg.display().to_string();
+    write_json(dir, r)
+}
+
+/// Writes (or rewrites) `report.json` in `dir`.
+pub fn write_json(dir: &Path, r: &mut RunReport) -> Result<()> {
+    let json = dir.join("report.json");
+    r.files.report_json = json.display().to_string();
+    r.files.dir = dir.display().to_string();
+    let text = serde_json::to_string_pretty(r)? + "\n";
+    std::fs::write(&json, text).with_context(|| format!("writing {}", json.display()))
+}

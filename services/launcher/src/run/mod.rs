@@ -1,0 +1,469 @@
+//! `minslip run`: one run of the group. Takes the report directory (locked for the run),
+//! starts the recorder, the group ([`crate::group`]) and the floor probe, plays the scenario
+//! ([`timeline`]), shows progress, stops on time or on Ctrl-C, gathers the services'
+//! statistics and writes the report ([`report`], [`files`], [`summary`]): on every path that
+//! ends a run, a failed one included.
+
+pub mod files;
+pub mod options;
+pub mod report;
+pub mod summary;
+pub mod timeline;
+
+pub use options::RunOptions;
+pub use report::{LoopFigures, RunReport};
+
+use crate::bench::floor::{self, FloorReport};
+use crate::group::Supervisor;
+use crate::group::spawn::Spawner;
+use crate::on_transport;
+use anyhow::{Context, Result, bail};
+use minslip_messages::ServiceId;
+use minslip_messages::attitude_command::AttitudeCommand;
+use minslip_messages::control::{Control, command};
+use minslip_messages::fault::Fault;
+use minslip_messages::status::Status;
+use minslip_node::ServiceStats;
+use minslip_record::{Header, Recorder};
+use minslip_rig::{Rig, Sched};
+use minslip_transport::clock::monotonic_ns;
+use minslip_transport::{Connect, Publish, cleanup, rt};
+use report::{Outcome, Stats};
+use std::io::Write;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+use timeline::{Due, Timeline};
+
+/// Tag of every run's iceoryx2 prefix.
+pub const PREFIX_TAG: &str = "minslip";
+
+/// How often the launcher re-sends START and the command in force, ns.
+pub const REFRESH_NS: u64 = 50_000_000;
+
+/// The run's log file in the report directory.
+pub const LOG_FILE: &str = "run.mslog";
+
+/// Exit code of a run (or `compare`) that finished but did not do what was asked: the command
+/// in force was not reached, the walker was never heard, cases failed.
+pub const EXIT_GOAL: u8 = 5;
+
+/// `minslip run`.
+pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
+    let opts = RunOptions::from_args(a)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))
+        .context("installing the Ctrl-C handler")?;
+    let report = run(&opts, &stop, true)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        crate::output::write_json(&mut out, &report)?;
+    } else {
+        summary::summary(&mut out, &report)?;
+    }
+    drop(out);
+    if let Some(f) = &report.failure {
+        let _ = writeln!(std::io::stderr(), "minslip: error: {f}");
+        return Ok(1);
+    }
+    if !report.goal_met() {
+        let _ = writeln!(
+            std::io::stderr(),
+            "minslip: the command in force was not reached ({}): ended {:.3} deg off (tolerance {:.2} deg)",
+            report.goal.status,
+            report.final_attitude_error_deg,
+            report.goal.tolerance_deg
+        );
+        return Ok(EXIT_GOAL);
+    }
+    Ok(0)
+}
+
+/// The report directory, held for one run: a second run on the same directory is refused.
+struct DirLock {
+    _file: std::fs::File,
+}
+
+impl DirLock {
+    fn take(dir: &Path) -> Result<Self> {
+        use std::os::fd::AsRawFd;
+        let path = dir.join(".lock");
+        let f = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .read(true)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        // SAFETY: flock on a descriptor we own; released when it closes.
+        if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let other = std::fs::read_to_string(&path).unwrap_or_default();
+            bail!(
+                "report directory {} is in use by another run ({}): choose another --report-dir",
+                dir.display(),
+                other.trim()
+            );
+        }
+        let mut f = f;
+        let _ = f.set_len(0);
+        let _ = writeln!(f, "minslip run, pid {}", std::process::id());
+        Ok(Self { _file: f })
+    }
+}
+
+fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
+    Ok(Header {
+        version: minslip_record::VERSION,
+        minslip: env!("CARGO_PKG_VERSION").to_string(),
+        rig: opts.rig.name.clone(),
+        rig_text: opts.rig.text()?,
+        scenario: opts.scenario.name.clone(),
+        transport: opts.transport.as_str().to_string(),
+        prefix: prefix.to_string(),
+        placement: opts
+            .rig
+            .deploy
+            .processes
+            .list
+            .iter()
+            .map(|p| {
+                (
+                    p.service.name().to_string(),
+                    p.cpus.clone(),
+                    opts.rig.deploy.processes.sched.as_str().to_string(),
+                    p.priority,
+                )
+            })
+            .collect(),
+        rig_files: opts.rig.files.clone(),
+    })
+}
+
+/// Runs the group; `stop` ends it early. Writes the report files and returns the report,
+/// whether the run succeeded or failed (`report.failure` says); fails only when the run
+/// could not start at all or its report could not be written.
+pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<RunReport> {
+    let dir = &opts.report_dir;
+    std::fs::create_dir_all(dir.join("logs"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    let _lock = DirLock::take(dir)?;
+    for svc in opts.rig.group() {
+        let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
+    }
+    let _ = std::fs::remove_file(dir.join("report.json"));
+    let stale = cleanup::remove_stale_runs(PREFIX_TAG);
+    if !stale.is_empty() {
+        let _ = writeln!(
+            std::io::stderr(),
+            "minslip run: removed stale shared memory of {} dead run(s)",
+            stale.len()
+        );
+    }
+    let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
+    let spawner = Spawner::new(&opts.rig, &prefix, opts.transport, dir)?;
+    let g = on_transport!(
+        opts.transport,
+        run_recorded(opts, stop, show_progress, &spawner)
+    );
+    // Whatever happened, the run's shared memory goes (the processes are gone by now).
+    let _ = cleanup::remove_dead_nodes(&prefix);
+    cleanup::remove_shm_files(&prefix);
+    if opts.transport == minslip_rig::TransportKind::Uds {
+        let _ = std::fs::remove_dir_all(minslip_transport::uds::Uds::root_for(&prefix));
+    }
+    let g = g?;
+    let mut outcome = g.outcome;
+    let stats = gather(&opts.rig, dir, &spawner, &mut outcome);
+    let mut r = RunReport::build(
+        &opts.rig,
+        &opts.scenario.name,
+        opts.duration_s,
+        &stats,
+        &outcome,
+    );
+    r.prefix = prefix;
+    r.transport = opts.transport.as_str().to_string();
+    r.floor = g
+        .floor
+        .as_ref()
+        .map(|f| FloorReport::of(f, opts.rig.deploy.control_loop.deadline_us));
+    r.floor_histogram = g.floor.map(|f| f.histogram);
+    r.floor_ratios();
+    r.files.logs = opts
+        .rig
+        .group()
+        .into_iter()
+        .map(|s| spawner.log(s).display().to_string())
+        .collect();
+    if let Some(rec) = g.recording {
+        r.records = rec.records;
+        if let Some(why) = rec.stopped {
+            r.notes.push(format!(
+                "recording stopped early: {why} ({} records kept, {} not recorded)",
+                rec.records, rec.dropped
+            ));
+        } else if rec.dropped > 0 {
+            r.notes.push(format!(
+                "recording: {} samples not recorded (the writer fell behind)",
+                rec.dropped
+            ));
+        }
+        r.files.log = Some(dir.join(LOG_FILE).display().to_string());
+    }
+    files::write(dir, &opts.rig, &stats, &mut r).map_err(|e| {
+        anyhow::anyhow!(
+            "the run ended ({}), but its report could not be written to {}: {e:#}",
+            r.failure.as_deref().unwrap_or("no failure"),
+            dir.display()
+        )
+    })?;
+    Ok(r)
+}
+
+/// The statistics of every member; a missing or unreadable file is a note (and a failure
+/// of the run, unless the run already failed for a reason that explains it).
+fn gather(rig: &Rig, dir: &Path, spawner: &Spawner, o: &mut Outcome) -> Stats {
+    let mut stats = Stats::new();
+    for id in rig.group() {
+        match ServiceStats::read(dir, id) {
+            Ok(s) => {
+                stats.insert(id, s);
+            }
+            Err(e) => {
+                let why = format!(
+                    "service {id} left no statistics ({e}); its log: {}",
+                    crate::group::spawn::log_tail(&spawner.log(id))
+                );
+                if o.failure.is_none() {
+                    o.failure = Some(why);
+                }
+            }
+        }
+    }
+    stats
+}
+
+/// What a group run gives the report.
+struct GroupRun {
+    outcome: Outcome,
+    floor: Option<floor::Floor>,
+    recording: Option<minslip_record::RecordOutcome>,
+}
+
+/// The group run with its recorder (when recording) on transport `T`.
+fn run_recorded<T: Connect>(
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    show_progress: bool,
+    spawner: &Spawner,
+) -> Result<GroupRun> {
+    let rec = if opts.record {
+        let header = log_header(opts, &spawner.prefix)?;
+        let spare = opts.rig.deploy.processes.spare_cpus(rt::cpus_online());
+        let p = spawner.prefix.clone();
+        Some(Recorder::start(
+            &opts.report_dir.join(LOG_FILE),
+            &header,
+            &spare,
+            (opts.record_max_mb * 1e6) as u64,
+            move || T::connect("minslip-recorder", &p),
+        )?)
+    } else {
+        None
+    };
+    let t = T::connect("minslip-launcher", &spawner.prefix)?;
+    let g = run_group(&t, opts, stop, show_progress, spawner);
+    let recording = rec.map(Recorder::stop).transpose()?;
+    let (outcome, floor) = g?;
+    Ok(GroupRun {
+        outcome,
+        floor,
+        recording,
+    })
+}
+
+/// Starts the group, plays the scenario, supervises, stops it. A failure during the run is
+/// the outcome's, not an error: the report is still written.
+fn run_group<T: Connect>(
+    t: &T,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    show_progress: bool,
+    spawner: &Spawner,
+) -> Result<(Outcome, Option<floor::Floor>)> {
+    let rig = &opts.rig;
+    let mut status = t.subscriber::<Status>()?;
+    let mut commands = t.publisher::<AttitudeCommand>()?;
+    let mut control = t.publisher::<Control>()?;
+    let mut faults = t.publisher::<Fault>()?;
+    let sv = rig.deploy.supervision;
+    let timeout_ns =
+        (sv.heartbeat_timeout_ticks as u64 * rig.deploy.control_loop.period_ns()).max(30_000_000);
+    let mut sup = Supervisor::start(spawner.clone(), &rig.group(), sv, timeout_ns)?;
+    let mut outcome = Outcome::default();
+    if let Err(e) = sup.wait_ready(&mut status, stop) {
+        outcome.interrupted = stop.load(Ordering::SeqCst);
+        outcome.failure = Some(format!("{e:#}"));
+        sup.stop();
+        outcome.supervision = std::mem::take(&mut sup.report);
+        return Ok((outcome, None));
+    }
+    // Start the loop 20 ms from now; play the scenario against the same origin.
+    let start_ns = monotonic_ns() + 20_000_000;
+    let probe = if opts.floor {
+        let prio = (rig.deploy.processes.sched == Sched::Fifo)
+            .then_some(rig.deploy.processes.actuator().priority);
+        let cpus: Vec<usize> = (0..rt::cpus_online()).collect();
+        Some(floor::start(
+            opts.duration_s,
+            &cpus,
+            prio,
+            rig.deploy.control_loop.period_ns(),
+            true,
+        )?)
+    } else {
+        None
+    };
+    let wake = if opts.floor {
+        let a = rig.deploy.processes.actuator();
+        let prio = (rig.deploy.processes.sched == Sched::Fifo).then_some(a.priority);
+        let period = rig.deploy.control_loop.period_ns();
+        Some(crate::bench::wake::start(
+            opts.duration_s,
+            a.cpus.first().copied(),
+            prio,
+            start_ns,
+            period,
+            period / 2,
+        )?)
+    } else {
+        None
+    };
+    let start = Control {
+        command: command::START,
+        _pad: 0,
+        at_ns: start_ns,
+    };
+    control.publish(&start)?;
+    let tty = show_progress && {
+        // SAFETY: isatty on our own stderr.
+        unsafe { libc::isatty(2) == 1 }
+    };
+    let mut timeline = Timeline::new(&opts.scenario);
+    let mut next_refresh = 0u64;
+    let mut last_progress = f64::NEG_INFINITY;
+    let mut err = std::io::stderr();
+    let failure = loop {
+        let now = monotonic_ns();
+        // Late joiners (restarted services) get START and the command in force: the topics
+        // keep their last sample, delivered when the publisher next sends.
+        if now >= next_refresh {
+            control.publish(&start)?;
+            if let Some(c) = &timeline.last_command {
+                commands.publish(c)?;
+            }
+            next_refresh = now + REFRESH_NS;
+        }
+        let elapsed = now.saturating_sub(start_ns) as f64 / 1e9;
+        if now >= start_ns && elapsed >= opts.duration_s {
+            break None;
+        }
+        if stop.load(Ordering::SeqCst) {
+            outcome.interrupted = true;
+            break None;
+        }
+        while let Some((due, event)) = timeline.next_due(elapsed, now) {
+            match due {
+                Due::Command(c) => commands.publish(&c)?,
+                Due::Fault(f) => faults.publish(&f)?,
+                Due::Signal(s, sig) => sup.signal(s, sig),
+            }
+            if let Some((kind, what)) = event {
+                sup.report.events.push(crate::group::Event {
+                    at_s: elapsed,
+                    service: what.clone(),
+                    event: kind,
+                    detail: what,
+                });
+            }
+        }
+        if let Some(f) = sup.turn(now, elapsed, &mut status)? {
+            break Some(f);
+        }
+        if show_progress && elapsed - last_progress >= if tty { 0.25 } else { 5.0 } {
+            progress(&mut err, tty, elapsed.max(0.0), opts.duration_s, &sup)?;
+            last_progress = elapsed;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    if tty {
+        writeln!(err)?;
+    }
+    sup.stop();
+    let ok = failure.is_none() && !outcome.interrupted;
+    let mut floor = match probe {
+        Some(p) if ok => Some(floor::finish(p)?),
+        Some(p) => {
+            p.abort();
+            None
+        }
+        None => None,
+    };
+    match wake {
+        Some(w) if ok => {
+            let h = w.finish()?;
+            if let Some(f) = &mut floor {
+                f.hop = Some(h);
+            }
+        }
+        Some(w) => w.abort(),
+        None => {}
+    }
+    outcome.failure = failure.map(|f| f.message);
+    outcome.actuator_dead = sup
+        .member(rig.actuator())
+        .map(|m| m.dead.clone())
+        .unwrap_or_default();
+    outcome.supervision = std::mem::take(&mut sup.report);
+    Ok((outcome, floor))
+}
+
+fn progress(
+    w: &mut impl Write,
+    tty: bool,
+    elapsed: f64,
+    total: f64,
+    sup: &Supervisor,
+) -> std::io::Result<()> {
+    let actuator = sup.members().iter().find(|m| m.id.is_actuator_side());
+    let ticks = actuator.map_or(0, |m| m.status.processed);
+    let alive: String = sup
+        .members()
+        .iter()
+        .map(|m| {
+            if m.status.state == minslip_messages::status::state::RUNNING {
+                '+'
+            } else {
+                '.'
+            }
+        })
+        .collect();
+    let line = format!("[{elapsed:6.1} / {total:.1} s] ticks {ticks:>7}  services {alive}");
+    if tty {
+        write!(w, "\r{line}")
+    } else {
+        writeln!(w, "{line}")
+    }?;
+    w.flush()
+}
+
+/// The group's members' names, for messages.
+pub fn names(services: &[ServiceId]) -> String {
+    services
+        .iter()
+        .map(|s| s.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}

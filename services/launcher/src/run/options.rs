@@ -1,0 +1,84 @@
+//! `minslip run`'s flags, checked into the options of one run.
+
+use crate::cli::RunArgs;
+use anyhow::{Context, Result, bail};
+use minslip_rig::scenario::Scenario;
+use minslip_rig::{Rig, TransportKind};
+use std::path::{Path, PathBuf};
+
+/// Options of one run, checked.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// The rig.
+    pub rig: Rig,
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Run length, s.
+    pub duration_s: f64,
+    /// Report directory.
+    pub report_dir: PathBuf,
+    /// Transport of the samples.
+    pub transport: TransportKind,
+    /// Record every sample into the report directory's log.
+    pub record: bool,
+    /// Most bytes the log may take, MB (recording stops cleanly at it).
+    pub record_max_mb: f64,
+    /// Measure the platform floor in the loop's window (`--floor`).
+    pub floor: bool,
+}
+
+/// The default report directory: `minslip-reports/run-<time>-<pid>`.
+pub fn default_dir(kind: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from("minslip-reports").join(format!("{kind}-{secs}-{}", std::process::id()))
+}
+
+/// The transport a `--transport` flag names (None: the rig's).
+pub fn transport_flag(flag: Option<&str>, rig: &Rig) -> Result<TransportKind> {
+    match flag {
+        Some(t) => TransportKind::parse(t)
+            .with_context(|| format!("--transport '{t}': expected {}", TransportKind::names())),
+        None => Ok(rig.deploy.control_loop.transport),
+    }
+}
+
+impl RunOptions {
+    /// Checks the flags.
+    pub fn from_args(a: &RunArgs) -> Result<Self> {
+        let rig = match &a.rig {
+            Some(p) => Rig::load(p)?,
+            None => Rig::default_rig()?,
+        };
+        let scenario = match &a.scenario {
+            Some(p) => Scenario::load(p)?,
+            None if rig.name == minslip_rig::DEFAULT_RIG => {
+                Scenario::load(Path::new("level-then-tilt"))?
+            }
+            None => Scenario::level(),
+        };
+        scenario.check_against(&rig)?;
+        let duration_s = a.duration_s.or(scenario.duration_s).unwrap_or(20.0);
+        if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
+            bail!("--duration-s {duration_s}: must be a finite number of seconds in (0, 86400]");
+        }
+        let record_max_mb = a.record_max_mb.unwrap_or(DEFAULT_RECORD_MAX_MB);
+        if !(record_max_mb.is_finite() && record_max_mb >= 1.0) {
+            bail!("--record-max-mb {record_max_mb}: must be a number of megabytes >= 1");
+        }
+        Ok(Self {
+            transport: transport_flag(a.transport.as_deref(), &rig)?,
+            rig,
+            scenario,
+            duration_s,
+            report_dir: a.report_dir.clone().unwrap_or_else(|| default_dir("run")),
+            record: !a.no_record,
+            record_max_mb,
+            floor: a.floor,
+        })
+    }
+}
+
+/// The log's size limit when `--record-max-mb` is not given, MB.
+pub const DEFAULT_RECORD_MAX_MB: f64 = 2048.0;

@@ -1,0 +1,218 @@
+//! The human summary of a run (`minslip run` without `--json`).
+
+use super::report::RunReport;
+use crate::output::Percentiles;
+use minslip_messages::Hop;
+use std::io::Write;
+
+fn row(w: &mut impl Write, name: &str, p: &Percentiles) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "  {name:<16} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
+        p.p50, p.p90, p.p99, p.p999, p.p9999, p.max, p.count
+    )
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "-".to_string(), |v| format!("{v:.5}"))
+}
+
+fn leveling(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "leveling: final pitch {:.3} deg, roll {:.3} deg (command {:.3}, {:.3} from the {}); error {:.4} deg: {} (tolerance {:.2} deg)",
+        r.final_pitch_deg,
+        r.final_roll_deg,
+        r.target_pitch_deg,
+        r.target_roll_deg,
+        r.target_source,
+        r.final_attitude_error_deg,
+        r.goal.status,
+        r.goal.tolerance_deg
+    )?;
+    writeln!(
+        w,
+        "  {:>3} {:<10} {:>12} {:>14} {:>17}",
+        "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m"
+    )?;
+    for f in &r.feet {
+        writeln!(
+            w,
+            "  {:>3} {:<10} {:>12} {:>14} {:>17}",
+            f.index,
+            f.name,
+            opt(f.slip_m),
+            opt(f.slip_path_m),
+            opt(f.predicted_slip_m)
+        )?;
+    }
+    if let Some(n) = r.internal_force_n_max {
+        writeln!(w, "  peak internal force {n:.1} N")?;
+    }
+    Ok(())
+}
+
+fn latency(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "latency (us)         {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
+    )?;
+    row(w, "end-to-end", &r.figures.e2e_us)?;
+    row(w, "chain (no wake)", &r.figures.chain_us)?;
+    for h in Hop::ALL {
+        if let Some(p) = r.hops.get(h.name()) {
+            row(w, h.name(), p)?;
+        }
+    }
+    row(w, "tick jitter", &r.jitter_us)
+}
+
+fn deadlines(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    let f = &r.figures;
+    let accounted = f.on_time + f.deadline_misses;
+    writeln!(
+        w,
+        "ticks {} (on time {}, deadline misses {}: {}), deadline {:.0} us, held ticks {}, lost samples {}",
+        f.ticks,
+        f.on_time,
+        f.deadline_misses,
+        if accounted == f.ticks {
+            "all accounted"
+        } else {
+            "NOT all accounted"
+        },
+        f.deadline_us,
+        f.held_ticks,
+        f.lost_samples
+    )?;
+    if f.deadline_misses > 0 {
+        writeln!(
+            w,
+            "  misses: {} wake-ups with a miss (a stall of N periods counts once); {} periods the tick itself overran, {} no actuator side ran (outage), {} the chain was late for",
+            f.deadline_miss_events,
+            f.overrun_misses,
+            f.outage_misses,
+            f.deadline_misses
+                .saturating_sub(f.overrun_misses)
+                .saturating_sub(f.outage_misses)
+        )?;
+    }
+    if let Some(fl) = &r.floor {
+        writeln!(
+            w,
+            "floor ({}, same window, {} thread(s) every {:.0} us): p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; per thread {:.1} wake-ups > deadline (loop: {} miss events), {:.1} periods slept through (loop: {} misses, {} overrun)",
+            fl.source,
+            fl.threads,
+            fl.period_us,
+            fl.wakeup_us.p50,
+            fl.wakeup_us.p99,
+            fl.wakeup_us.p999,
+            fl.wakeup_us.max,
+            fl.over_deadline_per_thread,
+            f.deadline_miss_events,
+            fl.missed_periods_per_thread,
+            f.deadline_misses,
+            f.overrun_misses
+        )?;
+        if let Some(h) = &fl.hop_us {
+            let ratios: Vec<String> = Hop::CHAIN
+                .iter()
+                .filter_map(|hop| {
+                    r.hop_over_floor_p50
+                        .get(hop.name())
+                        .map(|x| format!("{} {x:.2}", hop.name()))
+                })
+                .collect();
+            writeln!(
+                w,
+                "wake-up floor (eventfd ping-pong on the loop's core, same window): p50 {:.1}, p99 {:.1}, max {:.1} us; hop p50 / floor p50: {}; chain p50 / (5 floors + computation) {}",
+                h.p50,
+                h.p99,
+                h.max,
+                ratios.join(", "),
+                r.chain_over_floor_p50
+                    .map_or_else(|| "-".to_string(), |x| format!("{x:.2}"))
+            )?;
+        }
+    }
+    Ok(())
+}
+
+fn supervision(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    let sv = &r.supervision;
+    if sv.events.is_empty() && sv.stalls == 0 {
+        return Ok(());
+    }
+    writeln!(
+        w,
+        "supervision: restart {}, heartbeat timeout {:.0} ms, {} launcher stall(s) (longest {:.0} ms, not counted against heartbeats)",
+        sv.restart, sv.heartbeat_timeout_ms, sv.stalls, sv.stall_max_ms
+    )?;
+    for e in &sv.events {
+        writeln!(
+            w,
+            "  {:>7.3} s  {:<18} {:<14} {}",
+            e.at_s, e.service, e.event, e.detail
+        )?;
+    }
+    Ok(())
+}
+
+/// Prints the human summary of a run.
+pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "minslip run: rig {}, scenario {}, {:.1} s at {} Hz, transport {}{}",
+        r.rig,
+        r.scenario,
+        r.duration_s,
+        r.rate_hz,
+        r.transport,
+        if r.interrupted { " (interrupted)" } else { "" }
+    )?;
+    writeln!(w)?;
+    leveling(w, r)?;
+    writeln!(w)?;
+    latency(w, r)?;
+    writeln!(w)?;
+    deadlines(w, r)?;
+    supervision(w, r)?;
+    for (svc, cpus) in &r.cpus {
+        writeln!(
+            w,
+            "  {svc:<18} cpus {cpus:?} sched {} prio {} allocs/tick {}",
+            r.sched.get(svc).map_or("", String::as_str),
+            r.priority.get(svc).copied().unwrap_or(0),
+            r.allocs_per_tick
+                .get(svc)
+                .copied()
+                .flatten()
+                .map_or_else(|| "-".to_string(), |a| format!("{a:.3}"))
+        )?;
+    }
+    for wn in &r.warnings {
+        writeln!(w, "  warning: {wn}")?;
+    }
+    for n in &r.notes {
+        writeln!(w, "  note: {n}")?;
+    }
+    if let Some(f) = &r.failure {
+        writeln!(w, "FAILED: {f}")?;
+    }
+    writeln!(
+        w,
+        "report: {} (plot {}, {} .hgrm files)",
+        r.files.report_json,
+        r.files.plot_svg,
+        r.files.hgrm.len()
+    )?;
+    if let Some(l) = &r.files.log {
+        writeln!(
+            w,
+            "log: {l} ({} records; `minslip replay {l}` checks it)",
+            r.records
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,81 @@
+//! The contract's own checks: names and codes round-trip, every list is derived from the
+//! enums, samples are fixed-size and aligned.
+
+use super::*;
+
+#[test]
+fn hops_from_stamps() {
+    let s = Stamps {
+        tick_ns: 100,
+        emulator_pub_ns: 110,
+        ingest_recv_ns: 130,
+        ingest_pub_ns: 135,
+        estimator_recv_ns: 150,
+        estimator_pub_ns: 152,
+        solver_recv_ns: 170,
+        solver_pub_ns: 175,
+        trajectory_recv_ns: 190,
+        trajectory_pub_ns: 191,
+    };
+    assert_eq!(
+        s.hops(211),
+        [Some(20), Some(15), Some(18), Some(15), Some(20)]
+    );
+    let mut broken = s;
+    broken.ingest_recv_ns = 0;
+    assert_eq!(broken.hops(211)[0], None);
+}
+
+#[test]
+fn the_runtime_forwards_the_envelope_and_stamps_each_end_once() {
+    let mut e = Envelope {
+        seq: 7,
+        ..Envelope::default()
+    };
+    *e.stamps.published_mut(Hop::RawFrame).unwrap_or(&mut 0) = 5;
+    let f = Envelope::forwarded(&e, Hop::RawFrame, 9);
+    assert_eq!(
+        (f.seq, f.stamps.emulator_pub_ns, f.stamps.ingest_recv_ns),
+        (7, 5, 9)
+    );
+    // The last hop's receive is the actuator side's measurement, not a stamp.
+    assert_eq!(Envelope::forwarded(&e, Hop::Setpoints, 9), e);
+    assert!(e.stamps.published_mut(Hop::Udp).is_none());
+}
+
+#[test]
+fn names_and_codes_round_trip() {
+    for s in ServiceId::ALL {
+        assert_eq!(ServiceId::parse(s.name()), Some(s));
+        assert_eq!(s.code().id(), Some(s));
+    }
+    assert_eq!(ServiceCode(0).id(), None);
+    assert_eq!(ServiceCode(99).id(), None);
+    for t in TopicId::ALL {
+        assert_eq!(TopicId::from_tag(t.tag()), Some(t));
+        assert_eq!(TopicId::parse(t.name()), Some(t));
+        assert_eq!(t.service(), format!("minslip/{}", t.name()));
+    }
+    // The log tags of the recorded topics are the ones every log version used.
+    let tags: Vec<u8> = TopicId::RECORDED.iter().map(|t| t.tag()).collect();
+    assert_eq!(tags, [0, 1, 2, 3, 4, 5, 6]);
+    for (i, h) in Hop::ALL.iter().enumerate() {
+        assert_eq!(h.index(), i);
+    }
+    for h in Hop::CHAIN {
+        let t = TopicId::parse(h.name());
+        assert_eq!(t.and_then(TopicId::hop), Some(h));
+    }
+    assert_eq!(raw_frame::RawFrame::SERVICE, "minslip/raw_frame");
+    assert_eq!(<setpoints::Setpoints as LoopSample>::HOP, Hop::Setpoints);
+}
+
+#[test]
+fn samples_are_fixed_size_and_aligned() {
+    assert_eq!(size_of::<Stamps>(), 80);
+    assert_eq!(size_of::<Envelope>(), 88);
+    assert_eq!(align_of::<raw_frame::RawFrame>(), 8);
+    for t in TopicId::ALL {
+        assert_eq!(t.size() % 8, 0, "{}", t.name());
+    }
+}

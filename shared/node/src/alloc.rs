@@ -1,0 +1,78 @@
+//! Heap allocations of the loop thread, counted in the service processes themselves.
+//!
+//! [`CountingAlloc`] is the `minslip` binary's global allocator: it forwards to the system
+//! allocator and, on a thread that called [`start_counting`] (every service loop does, in
+//! `ServiceCtx::enter_loop`), counts each allocation. The service reports the count and its
+//! loop iterations in its statistics, and the run report shows `allocs_per_tick`. Other
+//! threads (start-up, the launcher, a signal handler's) are not counted: the invariant is
+//! about the loop.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+thread_local! {
+    // (counting, allocations): const-initialized, no destructor, so touching it from the
+    // allocator never allocates or recurses.
+    static COUNT: Cell<(bool, u64)> = const { Cell::new((false, 0)) };
+}
+
+/// Set by the first allocation through [`CountingAlloc`]: whether counts mean anything.
+static ACTIVE: AtomicBool = AtomicBool::new(false);
+
+fn bump() {
+    if !ACTIVE.load(Ordering::Relaxed) {
+        ACTIVE.store(true, Ordering::Relaxed);
+    }
+    let _ = COUNT.try_with(|c| {
+        let (on, n) = c.get();
+        if on {
+            c.set((on, n + 1));
+        }
+    });
+}
+
+/// The system allocator, counting the loop thread's allocations.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct CountingAlloc;
+
+// SAFETY: forwards every call to the system allocator unchanged; the counter is a
+// thread-local cell that never allocates.
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: the caller's contract, forwarded.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        bump();
+        // SAFETY: the caller's contract, forwarded.
+        unsafe { System.alloc_zeroed(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: the caller's contract, forwarded.
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        bump();
+        // SAFETY: the caller's contract, forwarded.
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+/// Starts counting this thread's allocations (from zero).
+pub fn start_counting() {
+    let _ = COUNT.try_with(|c| c.set((true, 0)));
+}
+
+/// Allocations on this thread since [`start_counting`]; `None` when nothing is counted (the
+/// process does not use [`CountingAlloc`], or this thread never started counting).
+pub fn counted() -> Option<u64> {
+    let (on, n) = COUNT.try_with(|c| c.get()).unwrap_or((false, 0));
+    (on && ACTIVE.load(Ordering::Relaxed)).then_some(n)
+}
+
+/// Whether this thread's allocations are being counted.
+pub fn counting() -> bool {
+    COUNT.try_with(|c| c.get().0).unwrap_or(false)
+}

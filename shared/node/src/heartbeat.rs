@@ -1,0 +1,90 @@
+//! The heartbeat every service publishes on `status`, and what it carries.
+
+use minslip_messages::ServiceId;
+use minslip_messages::status::{self, Status};
+use minslip_transport::{Clock, Publish, Transport, TransportError};
+
+/// Heartbeat period, ns.
+pub const HEARTBEAT_NS: u64 = 10_000_000;
+
+/// What a beat says of the service's progress.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Progress {
+    /// Samples processed (the actuator side: ticks checked).
+    pub processed: u64,
+    /// Last tick seen.
+    pub last_seq: u64,
+    /// The actuator side: ticks on time so far.
+    pub on_time: u64,
+    /// The actuator side: deadline misses so far.
+    pub deadline_misses: u64,
+}
+
+/// Publishes the service's heartbeat.
+#[derive(Debug)]
+pub struct Heartbeat<P> {
+    publisher: P,
+    service: ServiceId,
+    beats: u64,
+    next_ns: u64,
+}
+
+impl<P: Publish<Status>> Heartbeat<P> {
+    /// A heartbeat for `service`.
+    pub fn new<T: Transport<Publisher<Status> = P>>(
+        t: &T,
+        service: ServiceId,
+    ) -> Result<Self, TransportError> {
+        Ok(Self {
+            publisher: t.publisher::<Status>()?,
+            service,
+            beats: 0,
+            next_ns: 0,
+        })
+    }
+
+    /// Sends one beat.
+    pub fn beat(
+        &mut self,
+        clock: &impl Clock,
+        state: u32,
+        p: Progress,
+    ) -> Result<(), TransportError> {
+        self.beats += 1;
+        let (service, beats) = (self.service.code(), self.beats);
+        let now = clock.now_ns();
+        self.next_ns = now + HEARTBEAT_NS;
+        self.publisher.publish_with(|s| {
+            *s = Status {
+                service,
+                state,
+                pid: std::process::id(),
+                _pad: 0,
+                heartbeat: beats,
+                now_ns: now,
+                processed: p.processed,
+                last_seq: p.last_seq,
+                on_time: p.on_time,
+                deadline_misses: p.deadline_misses,
+            };
+        })
+    }
+
+    /// Beats if a period has passed since the last beat.
+    pub fn beat_if_due(
+        &mut self,
+        clock: &impl Clock,
+        state: u32,
+        p: Progress,
+    ) -> Result<(), TransportError> {
+        if clock.now_ns() >= self.next_ns {
+            self.beat(clock, state, p)?;
+        }
+        Ok(())
+    }
+
+    /// Sends the READY beat.
+    pub fn ready(&mut self, clock: &impl Clock) -> Result<(), TransportError> {
+        self.beat(clock, status::state::READY, Progress::default())
+    }
+}

@@ -1,0 +1,160 @@
+//! The stage loop: the runtime of the four chain services. A stage's logic turns one input
+//! into one output; the loop does everything else, the same way for every stage: it waits
+//! for the input, reads it in place, writes the output's envelope (the input's tick and
+//! stamps, this stage's receive and publish stamps: each written once, here), publishes it,
+//! applies injected delays, measures the processing time and beats the heartbeat.
+
+use crate::ctx::ServiceCtx;
+use crate::faults::Injector;
+use crate::heartbeat::{Heartbeat, Progress};
+use crate::stats::{Allocs, Detail, Hist, ServiceStats, new_histogram};
+use hdrhistogram::Histogram;
+use minslip_messages::fault::Fault;
+use minslip_messages::status::state;
+use minslip_messages::{Envelope, LoopSample};
+use minslip_transport::{Clock, Publish, Subscribe, Transport, TransportError};
+use std::time::Duration;
+
+/// How long a stage blocks for its input before it looks at its stop flag, faults and
+/// heartbeat (one futex wait with a timeout: a wake-up costs the same either way).
+pub const WAIT: Duration = Duration::from_millis(5);
+
+/// Why a service stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// Transport failure.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// OS call failure.
+    #[error("{what}: {source}")]
+    Os {
+        /// What was attempted.
+        what: &'static str,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// A histogram could not be made.
+    #[error("histogram: {0}")]
+    Histogram(#[from] hdrhistogram::CreationError),
+    /// Set-up failure (emulator, configuration, ...).
+    #[error("{0}")]
+    Setup(String),
+}
+
+/// The logic of one stage of the chain: one input that wakes it, one output per input.
+pub trait StageLogic<In, Out> {
+    /// Called before each input is read: poll side inputs here.
+    fn before_input(&mut self) -> Result<(), TransportError> {
+        Ok(())
+    }
+
+    /// Turns one input, received at `now_ns`, into the output (which starts as
+    /// `Out::default()`; its envelope is the runtime's, not the logic's).
+    fn on_input(&mut self, input: &In, now_ns: u64, out: &mut Out);
+}
+
+/// What the stage loop measured.
+#[derive(Debug)]
+pub struct StageStats {
+    /// Inputs handled (each published one output).
+    pub processed: u64,
+    /// Samples delayed by an injected fault.
+    pub delayed: u64,
+    /// Receive -> publish time per sample, ns (the publish stamp is taken before the
+    /// notification, so a woken stage of higher priority never counts in it).
+    pub busy: Histogram<u64>,
+    /// The loop thread's allocations, taken when the loop ended.
+    pub allocs: Allocs,
+}
+
+impl StageStats {
+    /// The service's statistics: these figures and the stage's own `detail`.
+    pub fn into_stats(self, ctx: &ServiceCtx, detail: Detail) -> ServiceStats {
+        let mut st = ServiceStats::new(ctx, self.allocs, detail);
+        st.busy = Some(Hist(self.busy));
+        st
+    }
+}
+
+/// The output of `logic` for `input` received at `now_ns`: what a live stage publishes (and a
+/// replay recomputes), its envelope forwarded from the input.
+pub fn stage_output<In: LoopSample, Out: LoopSample, L: StageLogic<In, Out>>(
+    logic: &mut L,
+    input: &In,
+    now_ns: u64,
+) -> Out {
+    // Every output starts blank: what the logic does not write is zero, never a left-over of
+    // the previous sample (replays must see the same bytes).
+    let mut out = Out::default();
+    logic.on_input(input, now_ns, &mut out);
+    *out.env_mut() = Envelope::forwarded(input.env(), In::HOP, now_ns);
+    out
+}
+
+/// Runs a stage until stopped. Allocation-free per sample.
+pub fn run_stage<T, C, In, Out, L>(
+    t: &T,
+    clock: &C,
+    ctx: &ServiceCtx,
+    logic: &mut L,
+) -> Result<StageStats, ServiceError>
+where
+    T: Transport,
+    C: Clock,
+    In: LoopSample,
+    Out: LoopSample,
+    L: StageLogic<In, Out>,
+{
+    let mut sub = t.subscriber::<In>()?;
+    let mut publ = t.publisher::<Out>()?;
+    let mut hb = Heartbeat::new(t, ctx.service)?;
+    let mut faults = Injector::new(t.side_subscriber::<Fault>()?, ctx.service)?;
+    let mut stats = StageStats {
+        processed: 0,
+        delayed: 0,
+        busy: new_histogram()?,
+        allocs: Allocs::default(),
+    };
+    ctx.enter_loop();
+    hb.ready(clock)?;
+    let mut last_seq = 0;
+    while !ctx.stopping() {
+        sub.wait(WAIT)?;
+        let _ = faults.poll()?;
+        loop {
+            logic.before_input()?;
+            let Some(out) =
+                sub.recv_with(|i| stage_output::<In, Out, L>(logic, i, clock.now_ns()))?
+            else {
+                break;
+            };
+            faults.before_publish();
+            let recv = out.env().stamps.received(In::HOP);
+            let mut published = 0;
+            publ.publish_with(|o| {
+                *o = out;
+                published = clock.now_ns();
+                if let Some(p) = o.env_mut().stamps.published_mut(Out::HOP) {
+                    *p = published;
+                }
+            })?;
+            stats
+                .busy
+                .saturating_record(published.saturating_sub(recv).max(1));
+            stats.processed += 1;
+            last_seq = out.env().seq;
+        }
+        hb.beat_if_due(
+            clock,
+            state::RUNNING,
+            Progress {
+                processed: stats.processed,
+                last_seq,
+                ..Progress::default()
+            },
+        )?;
+    }
+    stats.allocs = Allocs::now(stats.processed);
+    stats.delayed = faults.delayed;
+    Ok(stats)
+}

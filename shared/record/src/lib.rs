@@ -1,0 +1,197 @@
+//! The run log: every sample of every recorded topic, with the time it was recorded.
+//!
+//! # Format, version 2
+//!
+//! Little-endian throughout. CRC-32 is IEEE (`crc32fast`).
+//!
+//! ```text
+//! file   = magic header chunk*
+//! magic  = "MSLOG\0\0" 0x02                                  8 bytes
+//! header = len:u32 bincode(Header)[len] crc:u32              crc of the bincode bytes
+//! chunk  = "MSCK" raw_len:u32 comp_len:u32 records:u32 comp_crc:u32 head_crc:u32 zstd[comp_len]
+//!          head_crc covers the 20 bytes before it; comp_crc the compressed bytes
+//! raw    = record*                                           the zstd frame's content
+//! record = tag:u8 recorded_ns:u64 len:u32 payload[len] crc:u32   crc of tag..payload
+//! ```
+//!
+//! `Header` (bincode, standard config, serde): format version, minslip version, rig name and
+//! its full TOML text, scenario, transport, prefix, placement. A record's `tag` is its
+//! topic's `TopicId::tag`; its payload the `#[repr(C)]` message as it travelled (every
+//! minslip message is plain data). The recorder writes a chunk (about 1 MiB of records, zstd
+//! level 1) whenever it has caught up with the loop and 50 ms have passed, so a crash loses at
+//! most the last 50 ms; the reader salvages the complete records of a torn last chunk.
+//!
+//! Version 1 logs (`MSLOG\0\0\x01`: `len:u32 bincode(Header)`, then `len:u32
+//! bincode(Record)` records, no checksums, no compression) are still read.
+//!
+//! # Reading hostile files
+//!
+//! The magic is checked before anything else is read; every length is capped ([`limits`])
+//! before a buffer of it is made; the file is streamed, never read whole. A chunk or record
+//! whose checksum fails is skipped and counted with its offset ([`Damage`]) and reading goes
+//! on at the next chunk; a record of a topic this minslip does not know is counted, not
+//! dropped silently.
+
+#![warn(missing_docs)]
+
+mod read;
+mod write;
+
+pub use read::{Log, LogReader, read};
+pub use write::{LogWriter, RecordOutcome, Recorder};
+
+use minslip_messages::Topic;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// The magic of a version-2 log.
+pub const MAGIC: [u8; 8] = *b"MSLOG\0\0\x02";
+
+/// The magic of a version-1 log.
+pub const MAGIC_V1: [u8; 8] = *b"MSLOG\0\0\x01";
+
+/// The format version written.
+pub const VERSION: u32 = 2;
+
+/// The magic of a chunk.
+pub const CHUNK_MAGIC: [u8; 4] = *b"MSCK";
+
+/// Bytes of a chunk's header.
+pub const CHUNK_HEADER: usize = 24;
+
+/// Caps on every length read from a file.
+pub mod limits {
+    /// Largest header, bytes (the rig text is at most 1 MiB).
+    pub const HEADER: usize = 16 << 20;
+    /// Largest chunk, compressed or not, bytes.
+    pub const CHUNK: usize = 64 << 20;
+    /// Largest payload of one record, bytes.
+    pub const RECORD: usize = 16 << 20;
+}
+
+/// The log's header.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Format version ([`VERSION`]).
+    pub version: u32,
+    /// minslip version that wrote it.
+    pub minslip: String,
+    /// Rig name.
+    pub rig: String,
+    /// The rig's TOML text.
+    pub rig_text: String,
+    /// Scenario name.
+    pub scenario: String,
+    /// Transport.
+    pub transport: String,
+    /// iceoryx2 prefix of the run.
+    pub prefix: String,
+    /// Placement: (service, cpus, sched, priority).
+    pub placement: Vec<(String, Vec<usize>, String, i32)>,
+    /// The files the rig names (a height map's CSV): (name, text), so the log alone rebuilds
+    /// the rig.
+    pub rig_files: Vec<(String, String)>,
+}
+
+/// The header of a version-1 log (no rig files).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct HeaderV1 {
+    pub version: u32,
+    pub minslip: String,
+    pub rig: String,
+    pub rig_text: String,
+    pub scenario: String,
+    pub transport: String,
+    pub prefix: String,
+    pub placement: Vec<(String, Vec<usize>, String, i32)>,
+}
+
+impl From<HeaderV1> for Header {
+    fn from(h: HeaderV1) -> Self {
+        Self {
+            version: h.version,
+            minslip: h.minslip,
+            rig: h.rig,
+            rig_text: h.rig_text,
+            scenario: h.scenario,
+            transport: h.transport,
+            prefix: h.prefix,
+            placement: h.placement,
+            rig_files: Vec::new(),
+        }
+    }
+}
+
+/// One recorded sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// The topic's tag (`TopicId::tag`).
+    pub topic: u8,
+    /// When the recorder read it, CLOCK_MONOTONIC ns.
+    pub recorded_ns: u64,
+    /// The sample's bytes.
+    pub payload: Vec<u8>,
+}
+
+/// Something wrong found while reading, and where.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Damage {
+    /// Byte offset in the file.
+    pub offset: u64,
+    /// What was wrong.
+    pub what: String,
+    /// Records lost to it, when known.
+    pub records_lost: Option<u64>,
+}
+
+/// Why a log could not be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// File IO.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// Not a minslip log, or one this minslip cannot read.
+    #[error("{path}: {reason}")]
+    Format {
+        /// File.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// The bytes of a plain-data sample.
+pub fn bytes_of<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: minslip messages are #[repr(C)] plain data with explicit padding fields; the
+    // slice covers exactly the value and lives no longer than the borrow.
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
+}
+
+/// A plain-data sample back from its bytes; `None` when the length does not match.
+pub fn from_bytes<T: Topic>(b: &[u8]) -> Option<T> {
+    if b.len() != std::mem::size_of::<T>() {
+        return None;
+    }
+    // SAFETY: the length matches and every bit pattern is a valid minslip message (integers,
+    // floats and arrays of them: the messages crate's wire rules); read_unaligned copes with
+    // the buffer's alignment.
+    Some(unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) })
+}
+
+/// The CRC of one record's fields, as written after it.
+pub(crate) fn record_crc(topic: u8, recorded_ns: u64, payload: &[u8]) -> u32 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(&[topic]);
+    h.update(&recorded_ns.to_le_bytes());
+    h.update(&(payload.len() as u32).to_le_bytes());
+    h.update(payload);
+    h.finalize()
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,458 @@
+//! Reading a log: streamed, bounded, damage counted and skipped.
+
+use crate::{
+    CHUNK_HEADER, CHUNK_MAGIC, Damage, Header, LogError, MAGIC, MAGIC_V1, Record, VERSION,
+    from_bytes, limits, record_crc,
+};
+use minslip_messages::{Topic, TopicId};
+use std::collections::VecDeque;
+use std::io::{BufReader, ErrorKind, Read};
+use std::path::{Path, PathBuf};
+
+/// Most payload bytes [`read`] collects in memory (a longer log is streamed with
+/// [`LogReader`]).
+pub const MAX_COLLECT: u64 = 4 << 30;
+
+/// A log being read, record by record.
+#[derive(Debug)]
+pub struct LogReader<R: Read> {
+    r: R,
+    path: PathBuf,
+    offset: u64,
+    version: u32,
+    pending: VecDeque<Record>,
+    done: bool,
+    /// What was wrong, and where.
+    pub damage: Vec<Damage>,
+    /// Bytes after the last complete record (a chunk or record torn by a crash).
+    pub torn_bytes: u64,
+    /// Records of a topic this minslip does not know (kept, counted).
+    pub unknown_topics: u64,
+}
+
+/// Reads into `buf` until full or the end; returns the bytes read.
+fn fill(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
+}
+
+fn u32_at(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
+}
+
+impl LogReader<BufReader<std::fs::File>> {
+    /// Opens `path`; checks its magic and reads its header.
+    pub fn open(path: &Path) -> Result<(Header, Self), LogError> {
+        let io = |source| LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let f = std::fs::File::open(path).map_err(io)?;
+        if f.metadata().map_err(io)?.is_dir() {
+            return Err(LogError::Format {
+                path: path.to_path_buf(),
+                reason: "is a directory, not a minslip log".into(),
+            });
+        }
+        Self::from_reader(BufReader::with_capacity(1 << 20, f), path)
+    }
+}
+
+impl<R: Read> LogReader<R> {
+    /// Reads the magic and the header from `r` (`path` names it in errors).
+    pub fn from_reader(mut r: R, path: &Path) -> Result<(Header, Self), LogError> {
+        let bad = |reason: String| LogError::Format {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let io = |source| LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut magic = [0u8; 8];
+        let n = fill(&mut r, &mut magic).map_err(io)?;
+        let version = match magic {
+            m if n == 8 && m == MAGIC => 2,
+            m if n == 8 && m == MAGIC_V1 => 1,
+            m if n == 8 && m[..7] == MAGIC[..7] => {
+                return Err(bad(format!(
+                    "log format version {} (this minslip reads 1 and {VERSION})",
+                    m[7]
+                )));
+            }
+            _ => return Err(bad("not a minslip log (bad magic)".into())),
+        };
+        let mut len = [0u8; 4];
+        if fill(&mut r, &mut len).map_err(io)? < 4 {
+            return Err(bad("truncated header".into()));
+        }
+        let len = u32::from_le_bytes(len) as usize;
+        if len > limits::HEADER {
+            return Err(bad(format!(
+                "header of {len} bytes (at most {} allowed)",
+                limits::HEADER
+            )));
+        }
+        let mut hb = vec![0u8; len];
+        if fill(&mut r, &mut hb).map_err(io)? < len {
+            return Err(bad("truncated header".into()));
+        }
+        let mut offset = 12 + len as u64;
+        if version == 2 {
+            let mut crc = [0u8; 4];
+            if fill(&mut r, &mut crc).map_err(io)? < 4 {
+                return Err(bad("truncated header".into()));
+            }
+            if u32::from_le_bytes(crc) != crc32fast::hash(&hb) {
+                return Err(bad("header checksum mismatch".into()));
+            }
+            offset += 4;
+        }
+        let header: Header = if version == 1 {
+            bincode::serde::decode_from_slice::<crate::HeaderV1, _>(
+                &hb,
+                bincode::config::standard(),
+            )
+            .map(|(h, _)| h.into())
+        } else {
+            bincode::serde::decode_from_slice::<Header, _>(&hb, bincode::config::standard())
+                .map(|(h, _)| h)
+        }
+        .map_err(|e| bad(format!("bad header: {e}")))?;
+        if header.version != version {
+            return Err(bad(format!(
+                "header says format version {}, magic says {version}",
+                header.version
+            )));
+        }
+        Ok((
+            header,
+            Self {
+                r,
+                path: path.to_path_buf(),
+                offset,
+                version,
+                pending: VecDeque::new(),
+                done: false,
+                damage: Vec::new(),
+                torn_bytes: 0,
+                unknown_topics: 0,
+            },
+        ))
+    }
+
+    /// The format version of the file.
+    pub fn version(&self) -> u32 {
+        self.version
+    }
+
+    fn damaged(&mut self, offset: u64, what: impl Into<String>, lost: Option<u64>) {
+        self.damage.push(Damage {
+            offset,
+            what: what.into(),
+            records_lost: lost,
+        });
+    }
+
+    /// The next record; `None` at the end (see [`LogReader::damage`] and
+    /// [`LogReader::torn_bytes`] for what was skipped).
+    pub fn next_record(&mut self) -> Option<Record> {
+        while self.pending.is_empty() && !self.done {
+            match self.version {
+                1 => self.next_v1(),
+                _ => self.next_chunk(),
+            }
+        }
+        let r = self.pending.pop_front()?;
+        if TopicId::from_tag(r.topic).is_none() {
+            self.unknown_topics += 1;
+        }
+        Some(r)
+    }
+
+    fn io_failed(&mut self, e: std::io::Error) {
+        let at = self.offset;
+        self.damaged(
+            at,
+            format!("read error: {e} ({})", self.path.display()),
+            None,
+        );
+        self.done = true;
+    }
+
+    fn next_v1(&mut self) {
+        let at = self.offset;
+        let mut len = [0u8; 4];
+        match fill(&mut self.r, &mut len) {
+            Ok(0) => {
+                self.done = true;
+                return;
+            }
+            Ok(4) => {}
+            Ok(n) => {
+                self.torn_bytes += n as u64;
+                self.done = true;
+                return;
+            }
+            Err(e) => return self.io_failed(e),
+        }
+        let len = u32::from_le_bytes(len) as usize;
+        if len > limits::RECORD + 64 {
+            // No checksums in version 1: nothing to resynchronize on.
+            self.damaged(
+                at,
+                format!(
+                    "record length {len} out of range; the rest of this version-1 log is unreadable"
+                ),
+                None,
+            );
+            self.done = true;
+            return;
+        }
+        let mut b = vec![0u8; len];
+        match fill(&mut self.r, &mut b) {
+            Ok(n) if n == len => {}
+            Ok(n) => {
+                self.torn_bytes += 4 + n as u64;
+                self.done = true;
+                return;
+            }
+            Err(e) => return self.io_failed(e),
+        }
+        self.offset += 4 + len as u64;
+        match bincode::serde::decode_from_slice::<Record, _>(&b, bincode::config::standard()) {
+            Ok((r, _)) => self.pending.push_back(r),
+            Err(e) => self.damaged(at, format!("undecodable record: {e}"), Some(1)),
+        }
+    }
+
+    fn next_chunk(&mut self) {
+        let at = self.offset;
+        let mut h = [0u8; CHUNK_HEADER];
+        let n = match fill(&mut self.r, &mut h) {
+            Ok(n) => n,
+            Err(e) => return self.io_failed(e),
+        };
+        if n == 0 {
+            self.done = true;
+            return;
+        }
+        if n < CHUNK_HEADER {
+            self.torn_bytes += n as u64;
+            self.done = true;
+            return;
+        }
+        self.offset += CHUNK_HEADER as u64;
+        if valid_header(&h) {
+            self.chunk_body(at, &h);
+        } else {
+            self.resync(at, h);
+        }
+    }
+
+    /// The chunk whose (valid) header `h` starts at `at`.
+    fn chunk_body(&mut self, at: u64, h: &[u8; CHUNK_HEADER]) {
+        let (raw_len, comp_len, records, comp_crc) = (
+            u32_at(h, 4) as usize,
+            u32_at(h, 8) as usize,
+            u64::from(u32_at(h, 12)),
+            u32_at(h, 16),
+        );
+        if raw_len > limits::CHUNK || comp_len > limits::CHUNK {
+            // The header's checksum holds, so a writer wrote this: nothing here to trust.
+            self.damaged(
+                at,
+                format!("chunk of {comp_len}/{raw_len} bytes out of range; the rest is unreadable"),
+                Some(records),
+            );
+            self.done = true;
+            return;
+        }
+        let mut comp = vec![0u8; comp_len];
+        let got = match fill(&mut self.r, &mut comp) {
+            Ok(g) => g,
+            Err(e) => return self.io_failed(e),
+        };
+        self.offset += got as u64;
+        if got < comp_len {
+            // Torn by a crash: salvage the complete records of what was written.
+            self.salvage(&comp[..got], raw_len, at);
+            self.torn_bytes += (CHUNK_HEADER + got) as u64;
+            self.done = true;
+            return;
+        }
+        if crc32fast::hash(&comp) != comp_crc {
+            let before = self.pending.len();
+            self.salvage(&comp, raw_len, at);
+            let salvaged = (self.pending.len() - before) as u64;
+            self.damaged(
+                at,
+                format!("chunk checksum mismatch ({salvaged} of {records} records salvaged)"),
+                Some(records.saturating_sub(salvaged)),
+            );
+            return;
+        }
+        match zstd::bulk::decompress(&comp, raw_len) {
+            Ok(raw) => {
+                let n = self.parse(&raw, at);
+                if n < records {
+                    self.damaged(
+                        at,
+                        format!("chunk holds {n} of its {records} records"),
+                        Some(records - n),
+                    );
+                }
+            }
+            Err(e) => self.damaged(at, format!("chunk does not decompress: {e}"), Some(records)),
+        }
+    }
+
+    /// Decodes what it can of damaged or torn compressed bytes; keeps the records whose
+    /// checksums hold.
+    fn salvage(&mut self, comp: &[u8], raw_len: usize, at: u64) {
+        let mut raw = Vec::new();
+        if let Ok(d) = zstd::stream::read::Decoder::new(comp) {
+            let _ = d.take(raw_len as u64).read_to_end(&mut raw);
+        }
+        self.parse(&raw, at);
+    }
+
+    /// The records of a chunk's content; stops at the first that does not hold together.
+    fn parse(&mut self, raw: &[u8], at: u64) -> u64 {
+        let mut i = 0;
+        let mut n = 0;
+        while raw.len() - i >= 13 {
+            let topic = raw[i];
+            let mut ns = [0u8; 8];
+            ns.copy_from_slice(&raw[i + 1..i + 9]);
+            let recorded_ns = u64::from_le_bytes(ns);
+            let len = u32_at(raw, i + 9) as usize;
+            let end = i + 13 + len;
+            if len > limits::RECORD || end + 4 > raw.len() {
+                break;
+            }
+            let payload = &raw[i + 13..end];
+            if u32_at(raw, end) != record_crc(topic, recorded_ns, payload) {
+                self.damaged(
+                    at,
+                    format!("record {n} of the chunk: checksum mismatch"),
+                    None,
+                );
+                break;
+            }
+            self.pending.push_back(Record {
+                topic,
+                recorded_ns,
+                payload: payload.to_vec(),
+            });
+            n += 1;
+            i = end + 4;
+        }
+        n
+    }
+
+    /// After a bad chunk header at `at`: finds the next chunk header whose checksum holds,
+    /// and reads on from it.
+    fn resync(&mut self, at: u64, mut h: [u8; CHUNK_HEADER]) {
+        let mut skipped = 0u64;
+        loop {
+            h.copy_within(1.., 0);
+            let mut b = [0u8; 1];
+            match fill(&mut self.r, &mut b) {
+                Ok(1) => {}
+                Ok(_) => {
+                    let lost = skipped + CHUNK_HEADER as u64;
+                    self.damaged(
+                        at,
+                        format!("bad chunk header; {lost} bytes to the end skipped"),
+                        None,
+                    );
+                    self.done = true;
+                    return;
+                }
+                Err(e) => return self.io_failed(e),
+            }
+            h[CHUNK_HEADER - 1] = b[0];
+            skipped += 1;
+            self.offset += 1;
+            if valid_header(&h) {
+                self.damaged(
+                    at,
+                    format!("bad chunk header; {skipped} bytes skipped to the next chunk"),
+                    None,
+                );
+                let start = self.offset - CHUNK_HEADER as u64;
+                return self.chunk_body(start, &h);
+            }
+        }
+    }
+}
+
+fn valid_header(h: &[u8; CHUNK_HEADER]) -> bool {
+    h[..4] == CHUNK_MAGIC && u32_at(h, 20) == crc32fast::hash(&h[..20])
+}
+
+/// A log read whole.
+#[derive(Debug, Clone)]
+pub struct Log {
+    /// Header.
+    pub header: Header,
+    /// The file's format version.
+    pub version: u32,
+    /// Records, in file order (those of unknown topics included).
+    pub records: Vec<Record>,
+    /// Bytes of a record or chunk torn by a crash, after the last complete one.
+    pub torn_bytes: u64,
+    /// What was skipped, and where.
+    pub damage: Vec<Damage>,
+    /// Records of topics this minslip does not know.
+    pub unknown_topics: u64,
+}
+
+/// Reads a log whole (up to [`MAX_COLLECT`] bytes of payload).
+pub fn read(path: &Path) -> Result<Log, LogError> {
+    let (header, mut r) = LogReader::open(path)?;
+    let mut records = Vec::new();
+    let mut bytes = 0u64;
+    while let Some(rec) = r.next_record() {
+        bytes += rec.payload.len() as u64;
+        if bytes > MAX_COLLECT {
+            return Err(LogError::Format {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "more than {} GiB of samples: too large to load whole (export topics with `minslip log --topic`, which streams)",
+                    MAX_COLLECT >> 30
+                ),
+            });
+        }
+        records.push(rec);
+    }
+    Ok(Log {
+        header,
+        version: r.version,
+        records,
+        torn_bytes: r.torn_bytes,
+        damage: r.damage,
+        unknown_topics: r.unknown_topics,
+    })
+}
+
+impl Log {
+    /// The samples of topic `T`, in file order (a record of the wrong size is left out).
+    pub fn samples<T: Topic>(&self) -> Vec<T> {
+        let tag = T::ID.tag();
+        self.records
+            .iter()
+            .filter(|r| r.topic == tag)
+            .filter_map(|r| from_bytes::<T>(&r.payload))
+            .collect()
+    }
+}

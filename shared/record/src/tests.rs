@@ -1,0 +1,266 @@
+//! The log format against damage: round trips, torn ends, flipped bytes, unknown topics, old
+//! logs, endless inputs, and arbitrary bytes.
+
+use super::*;
+use proptest::prelude::*;
+use std::io::Write;
+
+fn header() -> Header {
+    Header {
+        version: VERSION,
+        minslip: "test".into(),
+        rig: "dante".into(),
+        rig_text: "name = \"dante\"".into(),
+        scenario: "s".into(),
+        transport: "iceoryx2".into(),
+        prefix: "p_".into(),
+        placement: vec![("trajectory".into(), vec![1], "fifo".into(), 74)],
+        rig_files: vec![("hm.csv".into(), "0, 1".into())],
+    }
+}
+
+fn rec(i: u64) -> Record {
+    Record {
+        topic: (i % 7) as u8,
+        recorded_ns: 1_000 + i,
+        payload: (0..200u32).map(|b| (b as u64 * 31 + i) as u8).collect(),
+    }
+}
+
+fn dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("minslip-record-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap_or_else(|e| panic!("{e}"));
+    d
+}
+
+/// A log of `n` records in chunks of `per_chunk`.
+fn write_log(path: &std::path::Path, n: u64, per_chunk: u64) {
+    let mut w = LogWriter::create(path, &header(), u64::MAX).unwrap_or_else(|e| panic!("{e}"));
+    for i in 0..n {
+        w.push(&rec(i)).unwrap_or_else(|e| panic!("{e}"));
+        if (i + 1) % per_chunk == 0 {
+            w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn records_round_trip_compressed() {
+    let d = dir("rt");
+    let p = d.join("a.mslog");
+    write_log(&p, 1000, 300);
+    let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(l.header, header());
+    assert_eq!(l.records.len(), 1000);
+    assert_eq!(l.records[999], rec(999));
+    assert!(l.damage.is_empty() && l.torn_bytes == 0 && l.unknown_topics == 0);
+    // The repetitive payloads compress.
+    let size = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
+    assert!(size < 1000 * 200 / 2, "{size} bytes");
+}
+
+#[test]
+fn a_torn_end_keeps_every_complete_record() {
+    let d = dir("torn");
+    let p = d.join("a.mslog");
+    write_log(&p, 1000, 100);
+    let bytes = std::fs::read(&p).unwrap_or_default();
+    let cut = d.join("cut.mslog");
+    std::fs::write(&cut, &bytes[..bytes.len() - 7]).unwrap_or_else(|e| panic!("{e}"));
+    let l = read(&cut).unwrap_or_else(|e| panic!("{e}"));
+    // Nine whole chunks; of the torn tenth, what zstd can still decode.
+    assert!(
+        l.records.len() >= 900 && l.records.len() < 1000,
+        "{}",
+        l.records.len()
+    );
+    assert!(l.torn_bytes > 0);
+    assert_eq!(l.records[..900], (0..900).map(rec).collect::<Vec<_>>()[..]);
+}
+
+#[test]
+fn flipped_bytes_cost_one_chunk_counted_with_its_offset() {
+    let d = dir("flip");
+    let p = d.join("a.mslog");
+    write_log(&p, 1000, 100);
+    let mut bytes = std::fs::read(&p).unwrap_or_default();
+    // Four 0xFF bytes in the middle of the file.
+    let mid = bytes.len() / 2;
+    bytes[mid..mid + 4].fill(0xFF);
+    let bad = d.join("bad.mslog");
+    std::fs::write(&bad, &bytes).unwrap_or_else(|e| panic!("{e}"));
+    let l = read(&bad).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!l.damage.is_empty(), "undetected");
+    let lost: u64 = l.damage.iter().filter_map(|d| d.records_lost).sum();
+    assert!(
+        l.records.len() as u64 + lost >= 1000 - 100,
+        "{} read, {lost} lost",
+        l.records.len()
+    );
+    assert!(l.records.len() >= 800, "{} records", l.records.len());
+    // The damage is located: its offset is within the chunk that holds `mid`.
+    assert!(
+        l.damage
+            .iter()
+            .any(|d| d.offset <= mid as u64 && mid as u64 - d.offset < 64 << 10)
+    );
+    // A corrupted chunk header is skipped to the next chunk.
+    let mut b2 = std::fs::read(&p).unwrap_or_default();
+    let first_chunk = 8
+        + 4
+        + bincode::serde::encode_to_vec(header(), bincode::config::standard())
+            .map(|v| v.len())
+            .unwrap_or(0)
+        + 4;
+    b2[first_chunk + 5] ^= 0x55;
+    std::fs::write(&bad, &b2).unwrap_or_else(|e| panic!("{e}"));
+    let l = read(&bad).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(l.records.len(), 900);
+    assert!(
+        l.damage[0].what.contains("bad chunk header"),
+        "{:?}",
+        l.damage
+    );
+}
+
+#[test]
+fn unknown_topics_are_kept_and_counted() {
+    let d = dir("unknown");
+    let p = d.join("a.mslog");
+    let mut w = LogWriter::create(&p, &header(), u64::MAX).unwrap_or_else(|e| panic!("{e}"));
+    let mut r = rec(1);
+    r.topic = 200;
+    w.push(&r).unwrap_or_else(|e| panic!("{e}"));
+    w.push(&rec(2)).unwrap_or_else(|e| panic!("{e}"));
+    w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
+    let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((l.records.len(), l.unknown_topics), (2, 1));
+}
+
+#[test]
+fn version_1_logs_are_still_read() {
+    let d = dir("v1");
+    let p = d.join("old.mslog");
+    let mut f = std::fs::File::create(&p).unwrap_or_else(|e| panic!("{e}"));
+    let h = header();
+    let h1 = HeaderV1 {
+        version: 1,
+        minslip: h.minslip,
+        rig: h.rig,
+        rig_text: h.rig_text,
+        scenario: h.scenario,
+        transport: h.transport,
+        prefix: h.prefix,
+        placement: h.placement,
+    };
+    let enc = |v: &dyn erased::Enc| v.bytes();
+    let hb = enc(&h1);
+    f.write_all(&MAGIC_V1).unwrap_or_default();
+    f.write_all(&(hb.len() as u32).to_le_bytes())
+        .unwrap_or_default();
+    f.write_all(&hb).unwrap_or_default();
+    for i in 0..10 {
+        let rb = enc(&rec(i));
+        f.write_all(&(rb.len() as u32).to_le_bytes())
+            .unwrap_or_default();
+        f.write_all(&rb).unwrap_or_default();
+    }
+    drop(f);
+    let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!((l.version, l.records.len()), (1, 10));
+    assert!(l.header.rig_files.is_empty());
+    assert_eq!(l.records[3], rec(3));
+}
+
+mod erased {
+    pub trait Enc {
+        fn bytes(&self) -> Vec<u8>;
+    }
+    impl<T: serde::Serialize> Enc for T {
+        fn bytes(&self) -> Vec<u8> {
+            bincode::serde::encode_to_vec(self, bincode::config::standard()).unwrap_or_default()
+        }
+    }
+}
+
+/// The error reading `p` gives (a test failure if it reads).
+fn refusal(p: impl AsRef<std::path::Path>) -> String {
+    match read(p.as_ref()) {
+        Ok(_) => panic!("{} was read", p.as_ref().display()),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn endless_and_foreign_inputs_are_refused_by_their_first_bytes() {
+    // /dev/zero never ends: the magic is wrong, nothing more is read.
+    let e = refusal(std::path::Path::new("/dev/zero"));
+    assert!(e.to_string().contains("not a minslip log"), "{e}");
+    let d = dir("foreign");
+    let e = refusal(&d);
+    assert!(e.to_string().contains("is a directory"), "{e}");
+    // A header length of 4 GiB is refused before a buffer of it is made.
+    let p = d.join("big.mslog");
+    let mut b = MAGIC.to_vec();
+    b.extend_from_slice(&u32::MAX.to_le_bytes());
+    std::fs::write(&p, &b).unwrap_or_default();
+    let e = refusal(&p);
+    assert!(e.to_string().contains("header of 4294967295 bytes"), "{e}");
+    // A later version is named.
+    let mut b = MAGIC.to_vec();
+    b[7] = 9;
+    std::fs::write(&p, &b).unwrap_or_default();
+    let e = refusal(&p);
+    assert!(e.to_string().contains("version 9"), "{e}");
+}
+
+#[test]
+fn the_size_limit_stops_writing_with_a_reason() {
+    let d = dir("limit");
+    let p = d.join("a.mslog");
+    let mut w = LogWriter::create(&p, &header(), 4_000).unwrap_or_else(|e| panic!("{e}"));
+    let mut err = None;
+    for i in 0..10_000 {
+        if let Err(e) = w.push(&rec(i)).and_then(|()| w.write_chunk()) {
+            err = Some(e.to_string());
+            break;
+        }
+    }
+    let e = err.unwrap_or_default();
+    assert!(e.contains("size limit"), "{e}");
+    assert!(std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0) <= 4_000);
+    // What was written is a valid log.
+    let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!l.records.is_empty() && l.damage.is_empty());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Arbitrary bytes after a valid header, or a valid log with arbitrary bytes changed:
+    /// the reader never panics, and reports what it skipped.
+    #[test]
+    fn the_reader_never_panics(
+        tail in proptest::collection::vec(any::<u8>(), 0..3000),
+        flips in proptest::collection::vec((any::<usize>(), any::<u8>()), 0..20),
+        cut in any::<usize>(),
+    ) {
+        let d = std::env::temp_dir().join(format!("minslip-record-fuzz-{}", std::process::id()));
+        let _ = std::fs::create_dir_all(&d);
+        let p = d.join("f.mslog");
+        write_log(&p, 50, 10);
+        let mut bytes = std::fs::read(&p).unwrap_or_default();
+        for (at, v) in flips {
+            let i = at % bytes.len();
+            bytes[i] ^= v;
+        }
+        bytes.truncate(cut % (bytes.len() + 1));
+        bytes.extend_from_slice(&tail);
+        std::fs::write(&p, &bytes).unwrap_or_default();
+        if let Ok(l) = read(&p) {
+            prop_assert!(l.records.len() <= 50 + tail.len() / 17);
+        }
+    }
+}

@@ -1,0 +1,342 @@
+//! Writing a log, and the recorder: a poller thread drains listener-less subscribers of every
+//! recorded topic (no publisher of the loop wakes it, so it never sits in the loop's critical
+//! path) and hands the samples over a bounded queue to a writer thread, which packs them into
+//! checksummed zstd chunks. Both run on the CPUs the loop does not use.
+//!
+//! A full disk, a write error or the size limit stops the recording cleanly: the log keeps
+//! every chunk written, the reason (with the path and the OS error) is reported once, and
+//! the run goes on.
+
+use crate::{CHUNK_HEADER, CHUNK_MAGIC, Header, LogError, MAGIC, Record, record_crc};
+use minslip_messages::{Topic, TopicId};
+use minslip_transport::clock::monotonic_ns;
+use minslip_transport::{Subscribe, Transport, rt};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// A chunk is written once it holds this many bytes of records.
+pub const CHUNK_BYTES: usize = 1 << 20;
+
+/// ... or once this long has passed since the last chunk (what a crash may lose at most).
+pub const CHUNK_NS: u64 = 50_000_000;
+
+/// Records queued between the poller and the writer at most (about 13 s of the loop).
+pub const QUEUE: usize = 65_536;
+
+/// How often the recorder polls.
+pub const POLL: Duration = Duration::from_millis(2);
+
+/// zstd level: 1 compresses a run's samples about 7:1 at a few percent of one core.
+pub const LEVEL: i32 = 1;
+
+/// A log being written.
+#[derive(Debug)]
+pub struct LogWriter {
+    w: BufWriter<std::fs::File>,
+    path: PathBuf,
+    chunk: Vec<u8>,
+    in_chunk: u32,
+    last_chunk_ns: u64,
+    /// Bytes written so far.
+    pub bytes: u64,
+    /// Records in written chunks.
+    pub records: u64,
+    max_bytes: u64,
+}
+
+impl LogWriter {
+    /// Creates `path` and writes the magic and `header`; the file may grow to `max_bytes`.
+    pub fn create(path: &Path, header: &Header, max_bytes: u64) -> Result<Self, LogError> {
+        let io = |source| LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let f = std::fs::File::create(path).map_err(io)?;
+        let hb =
+            bincode::serde::encode_to_vec(header, bincode::config::standard()).map_err(|e| {
+                LogError::Format {
+                    path: path.to_path_buf(),
+                    reason: format!("cannot encode the header: {e}"),
+                }
+            })?;
+        let mut w = BufWriter::with_capacity(1 << 20, f);
+        w.write_all(&MAGIC).map_err(io)?;
+        w.write_all(&(hb.len() as u32).to_le_bytes()).map_err(io)?;
+        w.write_all(&hb).map_err(io)?;
+        w.write_all(&crc32fast::hash(&hb).to_le_bytes())
+            .map_err(io)?;
+        w.flush().map_err(io)?;
+        Ok(Self {
+            w,
+            path: path.to_path_buf(),
+            chunk: Vec::with_capacity(CHUNK_BYTES + (64 << 10)),
+            in_chunk: 0,
+            last_chunk_ns: monotonic_ns(),
+            bytes: (8 + 4 + hb.len() + 4) as u64,
+            records: 0,
+            max_bytes,
+        })
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Adds one record (a chunk is written when it is full).
+    pub fn push(&mut self, r: &Record) -> Result<(), LogError> {
+        self.chunk.push(r.topic);
+        self.chunk.extend_from_slice(&r.recorded_ns.to_le_bytes());
+        self.chunk
+            .extend_from_slice(&(r.payload.len() as u32).to_le_bytes());
+        self.chunk.extend_from_slice(&r.payload);
+        let crc = record_crc(r.topic, r.recorded_ns, &r.payload);
+        self.chunk.extend_from_slice(&crc.to_le_bytes());
+        self.in_chunk += 1;
+        if self.chunk.len() >= CHUNK_BYTES {
+            self.write_chunk()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the pending records as a chunk if `CHUNK_NS` have passed since the last one.
+    pub fn tick(&mut self) -> Result<(), LogError> {
+        if self.in_chunk > 0 && monotonic_ns().saturating_sub(self.last_chunk_ns) >= CHUNK_NS {
+            self.write_chunk()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the pending records as a chunk and flushes the file.
+    pub fn write_chunk(&mut self) -> Result<(), LogError> {
+        self.last_chunk_ns = monotonic_ns();
+        if self.in_chunk == 0 {
+            return Ok(());
+        }
+        let io = |source| LogError::Io {
+            path: self.path.clone(),
+            source,
+        };
+        let comp = zstd::bulk::compress(&self.chunk, LEVEL).map_err(io)?;
+        let total = (CHUNK_HEADER + comp.len()) as u64;
+        if self.bytes + total > self.max_bytes {
+            return Err(LogError::Format {
+                path: self.path.clone(),
+                reason: format!(
+                    "the log reached its size limit ({} MB): recording stopped",
+                    self.max_bytes / 1_000_000
+                ),
+            });
+        }
+        let mut h = [0u8; CHUNK_HEADER];
+        h[..4].copy_from_slice(&CHUNK_MAGIC);
+        h[4..8].copy_from_slice(&(self.chunk.len() as u32).to_le_bytes());
+        h[8..12].copy_from_slice(&(comp.len() as u32).to_le_bytes());
+        h[12..16].copy_from_slice(&self.in_chunk.to_le_bytes());
+        h[16..20].copy_from_slice(&crc32fast::hash(&comp).to_le_bytes());
+        let head_crc = crc32fast::hash(&h[..20]);
+        h[20..24].copy_from_slice(&head_crc.to_le_bytes());
+        self.w.write_all(&h).map_err(io)?;
+        self.w.write_all(&comp).map_err(io)?;
+        self.w.flush().map_err(io)?;
+        self.bytes += total;
+        self.records += u64::from(self.in_chunk);
+        self.chunk.clear();
+        self.in_chunk = 0;
+        Ok(())
+    }
+}
+
+/// What a recording did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordOutcome {
+    /// Records written.
+    pub records: u64,
+    /// Bytes of the log.
+    pub bytes: u64,
+    /// Why recording stopped before the run's end (full disk, size limit, write error).
+    pub stopped: Option<String>,
+    /// Records the loop published that the log does not have: after recording stopped, or
+    /// when the queue to the writer was full.
+    pub dropped: u64,
+}
+
+/// A running recorder.
+#[derive(Debug)]
+pub struct Recorder {
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<Result<RecordOutcome, LogError>>,
+    /// The log file.
+    pub path: PathBuf,
+}
+
+/// One subscriber per recorded topic.
+struct Subs<T: Transport> {
+    raw: T::Subscriber<minslip_messages::raw_frame::RawFrame>,
+    sample: T::Subscriber<minslip_messages::sensor_sample::SensorSample>,
+    estimate: T::Subscriber<minslip_messages::foot_estimate::FootEstimate>,
+    targets: T::Subscriber<minslip_messages::leg_targets::LegTargets>,
+    setpoints: T::Subscriber<minslip_messages::setpoints::Setpoints>,
+    command: T::Subscriber<minslip_messages::attitude_command::AttitudeCommand>,
+    fault: T::Subscriber<minslip_messages::fault::Fault>,
+}
+
+impl<T: Transport> Subs<T> {
+    fn open(t: &T) -> Result<Self, minslip_transport::TransportError> {
+        // One line per entry of `TopicId::RECORDED` (checked by `drain_all`'s match).
+        Ok(Self {
+            raw: t.side_subscriber()?,
+            sample: t.side_subscriber()?,
+            estimate: t.side_subscriber()?,
+            targets: t.side_subscriber()?,
+            setpoints: t.side_subscriber()?,
+            command: t.side_subscriber()?,
+            fault: t.side_subscriber()?,
+        })
+    }
+
+    fn drain_all(&mut self, q: &Queue) -> Result<(), minslip_transport::TransportError> {
+        for id in TopicId::RECORDED {
+            match id {
+                TopicId::RawFrame => drain(&mut self.raw, q)?,
+                TopicId::SensorSample => drain(&mut self.sample, q)?,
+                TopicId::FootEstimate => drain(&mut self.estimate, q)?,
+                TopicId::LegTargets => drain(&mut self.targets, q)?,
+                TopicId::Setpoints => drain(&mut self.setpoints, q)?,
+                TopicId::AttitudeCommand => drain(&mut self.command, q)?,
+                TopicId::Fault => drain(&mut self.fault, q)?,
+                TopicId::Status | TopicId::LoopStatus | TopicId::Control => {}
+            }
+        }
+        Ok(())
+    }
+}
+
+struct Queue {
+    tx: crossbeam::channel::Sender<Record>,
+    full: std::cell::Cell<u64>,
+}
+
+fn drain<T: Topic, S: Subscribe<T>>(
+    sub: &mut S,
+    q: &Queue,
+) -> Result<(), minslip_transport::TransportError> {
+    while let Some(v) = sub.try_recv()? {
+        let r = Record {
+            topic: T::ID.tag(),
+            recorded_ns: monotonic_ns(),
+            payload: crate::bytes_of(&v).to_vec(),
+        };
+        if q.tx.try_send(r).is_err() {
+            q.full.set(q.full.get() + 1);
+        }
+    }
+    Ok(())
+}
+
+impl Recorder {
+    /// Starts recording into `path` (at most `max_bytes`); `open` builds the poller's own
+    /// transport. Both threads run on `cpus` (none: anywhere), the CPUs the loop does not use.
+    pub fn start<T, F>(
+        path: &Path,
+        header: &Header,
+        cpus: &[usize],
+        max_bytes: u64,
+        open: F,
+    ) -> Result<Self, LogError>
+    where
+        T: Transport,
+        F: FnOnce() -> Result<T, minslip_transport::TransportError> + Send + 'static,
+    {
+        let mut w = LogWriter::create(path, header, max_bytes)?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let s = stop.clone();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (tx, rx) = crossbeam::channel::bounded::<Record>(QUEUE);
+        let (c1, c2) = (cpus.to_vec(), cpus.to_vec());
+        let writer = std::thread::spawn(move || -> RecordOutcome {
+            // Best effort: a refused pin leaves the thread where the scheduler puts it.
+            let _ = rt::set_affinity(&c1);
+            let mut out = RecordOutcome::default();
+            loop {
+                let r = match rx.recv_timeout(Duration::from_millis(10)) {
+                    Ok(r) => Some(r),
+                    Err(crossbeam::channel::RecvTimeoutError::Timeout) => None,
+                    Err(crossbeam::channel::RecvTimeoutError::Disconnected) => break,
+                };
+                if out.stopped.is_some() {
+                    out.dropped += u64::from(r.is_some());
+                    continue;
+                }
+                let res = match &r {
+                    Some(r) => w.push(r),
+                    None => Ok(()),
+                }
+                .and_then(|()| if rx.is_empty() { w.tick() } else { Ok(()) });
+                if let Err(e) = res {
+                    out.stopped = Some(e.to_string());
+                }
+            }
+            if out.stopped.is_none()
+                && let Err(e) = w.write_chunk()
+            {
+                out.stopped = Some(e.to_string());
+            }
+            out.records = w.records;
+            out.bytes = w.bytes;
+            out
+        });
+        let thread = std::thread::spawn(move || -> Result<RecordOutcome, LogError> {
+            let _ = rt::set_affinity(&c2);
+            let transport_err = |e: minslip_transport::TransportError| LogError::Format {
+                path: PathBuf::from("<recorder>"),
+                reason: e.to_string(),
+            };
+            let t = open().map_err(transport_err)?;
+            let mut subs = Subs::open(&t).map_err(transport_err)?;
+            let q = Queue {
+                tx,
+                full: std::cell::Cell::new(0),
+            };
+            let _ = ready_tx.send(());
+            loop {
+                let last = s.load(Ordering::SeqCst);
+                subs.drain_all(&q).map_err(transport_err)?;
+                if last {
+                    drop(q.tx);
+                    let mut out = writer.join().map_err(|_| LogError::Format {
+                        path: PathBuf::from("<recorder>"),
+                        reason: "the recorder's writer panicked".into(),
+                    })?;
+                    out.dropped += q.full.get();
+                    return Ok(out);
+                }
+                std::thread::sleep(POLL);
+            }
+        });
+        // The subscribers must exist before the loop starts, or its first samples are missed.
+        ready_rx
+            .recv_timeout(Duration::from_secs(10))
+            .map_err(|_| LogError::Format {
+                path: path.to_path_buf(),
+                reason: "the recorder did not start".into(),
+            })?;
+        Ok(Self {
+            stop,
+            thread,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Stops after a last poll; what was recorded.
+    pub fn stop(self) -> Result<RecordOutcome, LogError> {
+        self.stop.store(true, Ordering::SeqCst);
+        self.thread.join().map_err(|_| LogError::Format {
+            path: self.path.clone(),
+            reason: "the recorder panicked".into(),
+        })?
+    }
+}

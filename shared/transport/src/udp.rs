@@ -1,0 +1,51 @@
+//! UDP helpers for the hardware link (the bridge and the emulated controllers).
+
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+
+/// Reads every datagram waiting on the non-blocking `sock` into `buf` and hands each to `f`
+/// with its sender, until none is left. An ICMP "port unreachable" left by an earlier send to
+/// a peer that is not listening yet is skipped. A datagram longer than `buf` is truncated by
+/// the kernel; `f` sees only what fits (the protocol's decoder then refuses it by length).
+pub fn drain<E>(
+    sock: &UdpSocket,
+    buf: &mut [u8],
+    mut f: impl FnMut(&[u8], SocketAddr) -> Result<(), E>,
+    io: impl Fn(std::io::Error) -> E,
+) -> Result<(), E> {
+    loop {
+        match sock.recv_from(buf) {
+            Ok((len, from)) => f(&buf[..len], from)?,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => return Ok(()),
+            Err(e) if e.kind() == ErrorKind::ConnectionRefused => {}
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) => return Err(io(e)),
+        }
+    }
+}
+
+/// Waits until `sock` is readable or `timeout` passes (nanosecond precision: `ppoll`);
+/// true when readable. A signal is a wake-up, not an error.
+pub fn wait_readable(sock: &UdpSocket, timeout: std::time::Duration) -> std::io::Result<bool> {
+    use std::os::fd::AsRawFd;
+    let mut fd = libc::pollfd {
+        fd: sock.as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+    let n = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
+    if n < 0 {
+        let e = std::io::Error::last_os_error();
+        return if e.kind() == ErrorKind::Interrupted {
+            Ok(false)
+        } else {
+            Err(e)
+        };
+    }
+    Ok(n > 0)
+}
