@@ -5,11 +5,11 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use iceoryx2::prelude::ipc;
 use minslip_messages::setpoints::Setpoints;
-use minslip_transport::iox::{Iox, LoopIpc};
+use minslip_transport::iox::{Iox, LoopIpc, LoopService};
 use minslip_transport::{Publish, Subscribe, Transport};
 use std::hint::black_box;
 
-fn round_trip<S: iceoryx2::service::Service>(c: &mut Criterion, name: &str) {
+fn round_trip<S: LoopService>(c: &mut Criterion, name: &str) {
     let prefix = format!("minslipbench{name}_{}_", std::process::id());
     let t = Iox::<S>::new("bench", &prefix).unwrap_or_else(|e| panic!("{e}"));
     let mut publ = t.publisher::<Setpoints>().unwrap_or_else(|e| panic!("{e}"));

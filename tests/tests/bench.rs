@@ -23,8 +23,13 @@ fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
     let table = String::from_utf8_lossy(&out.stdout);
     let r = json(&dir.join("bench.json"))?;
     let configs = r["configs"].as_array().context("configs")?;
-    // 2 transports x 3 placements x 2 schedulers x 2 loads, plus 500 Hz, 2 kHz and 16 legs.
-    ensure!(configs.len() == 27, "{} configurations", configs.len());
+    // 2 transports x 3 placements x 2 schedulers x 2 loads, iceoryx2's own service type on
+    // one core (idle, hog), plus 500 Hz, 2 kHz and 16 legs.
+    ensure!(configs.len() == 29, "{} configurations", configs.len());
+    ensure!(
+        r["cpu_model"].as_str().is_some_and(|m| !m.is_empty()),
+        "no cpu model"
+    );
     let mut names = std::collections::BTreeSet::new();
     for c in configs {
         let name = c["name"].as_str().context("name")?;
@@ -80,6 +85,37 @@ fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
                 "{name}: {per} is not {total} per thread"
             );
         }
+        // The wake-up floor beside it, and every hop's ratio to it; the chain's.
+        let wake = num(c, "/floor/hop_us/p50")?;
+        ensure!(
+            wake > 0.0 && num(c, "/floor/hop_us/count")? > 0.0,
+            "{name}: no wake-up floor"
+        );
+        for hop in [
+            "raw_frame",
+            "sensor_sample",
+            "foot_estimate",
+            "leg_targets",
+            "setpoints",
+        ] {
+            let ratio = num(c, &format!("/hop_over_floor_p50/{hop}"))?;
+            ensure!(
+                ratio > 0.0 && ratio.is_finite(),
+                "{name}: {hop} ratio {ratio}"
+            );
+        }
+        ensure!(
+            num(c, "/chain_over_floor_p50")? > 0.0,
+            "{name}: no chain ratio"
+        );
+        // Allocations were counted in every service.
+        let allocs = c["allocs_per_tick"]
+            .as_object()
+            .context("allocs_per_tick")?;
+        ensure!(
+            allocs.len() == 5 && allocs.values().all(|v| v.is_number()),
+            "{name}: {allocs:?}"
+        );
         let hgrm = c["hgrm"].as_str().context("hgrm")?;
         ensure!(std::path::Path::new(hgrm).exists(), "{hgrm} missing");
     }
@@ -94,6 +130,8 @@ fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
         }
     }
     for extra in [
+        "iceoryx2-socket/one-core/fifo/idle/1000hz/8legs",
+        "iceoryx2-socket/one-core/fifo/hog/1000hz/8legs",
         "iceoryx2/one-core/fifo/idle/500hz/8legs",
         "iceoryx2/one-core/fifo/idle/2000hz/8legs",
         "iceoryx2/one-core/fifo/idle/1000hz/16legs",
@@ -103,12 +141,18 @@ fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
     let ratios = r["ratios"].as_array().context("ratios")?;
     ensure!(ratios.len() == 12, "{} ratios", ratios.len());
     for q in ratios {
-        let want = num(q, "/uds_p99_us")? / num(q, "/iceoryx2_p99_us")?;
-        ensure!(
-            (num(q, "/uds_over_iceoryx2")? - want).abs() <= 1e-9 * want.abs().max(1.0),
-            "ratio inconsistent: {q}"
-        );
+        for (ratio, a, b) in [
+            ("/uds_over_iceoryx2", "/uds_p99_us", "/iceoryx2_p99_us"),
+            ("/p50_uds_over_iceoryx2", "/uds_p50_us", "/iceoryx2_p50_us"),
+        ] {
+            let want = num(q, a)? / num(q, b)?;
+            ensure!(
+                (num(q, ratio)? - want).abs() <= 1e-9 * want.abs().max(1.0),
+                "ratio inconsistent: {q}"
+            );
+        }
     }
+    ensure!(num(&r, "/ratio_medians/e2e_p50")? > 0.0, "no medians");
     ensure!(std::path::Path::new(r["plot_svg"].as_str().context("plot")?).exists());
     Ok(())
 }

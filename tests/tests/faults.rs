@@ -74,6 +74,26 @@ fn kill_case(service: &str) -> Result<()> {
             "{service}: never in safe hold"
         );
     }
+    // Every period of the run is a tick, whether a loop ran it or not (issue 15): the outage
+    // is in the misses, and nothing of it counts as samples lost in transport.
+    let ticks = num(&r, "/ticks")?;
+    ensure!(
+        (ticks - 6000.0).abs() <= 30.0,
+        "{service}: {ticks} ticks in 6 s at 1 kHz"
+    );
+    if service == "actuator-emulator" {
+        let outage = num(&r, "/outage_misses")?;
+        ensure!(outage >= 50.0, "{service}: outage of {outage} ticks");
+        ensure!(
+            num(&r, "/held_ticks")? >= outage,
+            "{service}: outage not held"
+        );
+    }
+    ensure!(
+        num(&r, "/lost_samples")? == 0.0,
+        "{service}: lost {}",
+        r["lost_samples"]
+    );
     // The loop resumed: the walker ends level.
     let err = num(&r, "/final_attitude_error_deg")?;
     ensure!(err < 0.25, "{service}: final error {err} deg");

@@ -22,7 +22,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
-use minslip_messages::{Envelope, ServiceId};
+use minslip_messages::{Envelope, ServiceId, envelope_flags};
 use minslip_node::stats::{ActuatorStats, Allocs, EmulatorCounters, FootEnd};
 use minslip_node::{
     Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceStats, faults::Injector,
@@ -43,7 +43,10 @@ pub struct Actuators {
     emu: Emulator,
     n: usize,
     deadline_ns: u64,
-    last_published: Option<(u64, u64)>,
+    /// (tick, due, woke) of the last tick run.
+    last_published: Option<(u64, u64, u64)>,
+    /// The first tick this emulator ran.
+    first_tick: Option<u64>,
     pending: Option<Setpoints>,
     setpoint_seq: SeqTracker,
     misses_in_row: u32,
@@ -64,6 +67,7 @@ impl Actuators {
             emu,
             deadline_ns: rig.deploy.control_loop.deadline_ns(),
             last_published: None,
+            first_tick: None,
             pending: None,
             setpoint_seq: SeqTracker::default(),
             misses_in_row: 0,
@@ -96,8 +100,18 @@ impl Actuators {
 
     /// Setpoints `sp` received at `now_ns`.
     pub fn on_setpoints(&mut self, sp: &Setpoints, now_ns: u64) {
+        // Setpoints for a tick this emulator never published (the topic's history after a
+        // restart, or a peer's leftovers) are stale: counted late, kept out of the sequence
+        // and latency accounting.
+        if self.first_tick.is_none_or(|k0| sp.env.seq < k0) {
+            self.acc.counters.late_setpoints += 1;
+            return;
+        }
         let c = &mut self.acc.counters;
+        let restarted = sp.env.flags & envelope_flags::RESTARTED != 0;
         match self.setpoint_seq.observe(sp.env.seq) {
+            // A stage on the way restarted: the ticks it missed were never produced.
+            SeqClass::Gap(n) if restarted => self.emu_counters.outage_gaps += n,
             SeqClass::Gap(n) => self.emu_counters.setpoint_gaps += n,
             SeqClass::Duplicate => c.duplicates += 1,
             SeqClass::Reordered => c.reordered += 1,
@@ -119,7 +133,7 @@ impl Actuators {
             return;
         }
         match self.last_published {
-            Some((seq, due)) if sp.env.seq == seq && now_ns <= due + self.deadline_ns => {
+            Some((seq, due, _)) if sp.env.seq == seq && now_ns <= due + self.deadline_ns => {
                 self.pending = Some(*sp)
             }
             _ => self.acc.counters.late_setpoints += 1,
@@ -189,7 +203,8 @@ impl Actuators {
             }
         }
         self.internal_force_max_n = self.internal_force_max_n.max(self.emu.internal_force_n());
-        self.last_published = Some((k, due_ns));
+        self.last_published = Some((k, due_ns, now_ns));
+        self.first_tick.get_or_insert(k);
         self.acc.last_tick = k;
         let Some(f) = self.emu.frame() else {
             self.emu_counters.dropped_frames += 1;
@@ -198,6 +213,11 @@ impl Actuators {
         *out = RawFrame {
             env: Envelope {
                 seq: k,
+                flags: if self.first_tick == Some(k) {
+                    envelope_flags::RESTARTED
+                } else {
+                    0
+                },
                 ..Envelope::default()
             },
             n_legs: self.n as u32,
@@ -222,6 +242,11 @@ impl Actuators {
         let Some(sp) = self.pending.take() else {
             c.deadline_misses += 1;
             c.held_ticks += 1;
+            if let Some((_, due, woke)) = self.last_published
+                && woke.saturating_sub(due) > self.deadline_ns / 2
+            {
+                c.late_wake_misses += 1;
+            }
             self.misses_in_row += 1;
             if self.misses_in_row >= SAFE_HOLD_AFTER {
                 self.emu.hold();
@@ -397,6 +422,7 @@ pub fn run<T: Transport, C: Clock>(
             in_flight = Some(tk.due(k));
         }
         tk.next = k + 1;
+        Allocs::warm(act.acc.counters.ticks);
     }
     Ok(act.stats(ctx, Allocs::now(act.acc.counters.ticks)))
 }

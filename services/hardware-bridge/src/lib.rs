@@ -408,6 +408,7 @@ pub fn run<T: Transport, C: Clock>(
             state::READY
         };
         hb.beat_if_due(clock, st, b.acc.progress())?;
+        Allocs::warm(b.counters.frames);
         if b.acc.window.due(now) {
             status.publish_with(|s| b.loop_status(now, s))?;
         }

@@ -108,7 +108,10 @@ impl Ingest {
         self.frames += 1;
         let mut why = 0;
         let mut lost = 0;
+        let restarted = f.env.flags & minslip_messages::envelope_flags::RESTARTED != 0;
         match self.ticks.observe(f.env.seq) {
+            // The actuator side restarted: the ticks before its first frame never existed.
+            SeqClass::Gap(_) if restarted => {}
             SeqClass::Gap(n) => {
                 lost = n;
                 why |= reject::SEQUENCE_GAP;

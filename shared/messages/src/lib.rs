@@ -387,7 +387,7 @@ impl Stamps {
     }
 }
 
-/// What every loop sample starts with: its tick and the stamps of its journey so far.
+/// What every loop sample starts with: its tick, the stamps of its journey so far, and flags.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("minslip::Envelope")]
@@ -396,11 +396,22 @@ pub struct Envelope {
     pub seq: u64,
     /// Stamps so far.
     pub stamps: Stamps,
+    /// [`envelope_flags`] bits, forwarded from input to output along the chain.
+    pub flags: u32,
+    /// Padding.
+    pub _pad: u32,
+}
+
+/// Bits of [`Envelope::flags`].
+pub mod envelope_flags {
+    /// A process on the way (re)started with this sample: the ticks before it that the
+    /// receiver did not get were never produced (an outage), not lost in transport.
+    pub const RESTARTED: u32 = 1;
 }
 
 impl Envelope {
-    /// The envelope of a stage's output: the input's tick and stamps, received over `hop` at
-    /// `recv_ns`.
+    /// The envelope of a stage's output: the input's tick, stamps and flags, received over
+    /// `hop` at `recv_ns`.
     pub fn forwarded(input: &Envelope, hop: Hop, recv_ns: u64) -> Self {
         let mut e = *input;
         if let Some(r) = e.stamps.received_mut(hop) {

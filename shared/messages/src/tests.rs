@@ -73,7 +73,7 @@ fn names_and_codes_round_trip() {
 #[test]
 fn samples_are_fixed_size_and_aligned() {
     assert_eq!(size_of::<Stamps>(), 80);
-    assert_eq!(size_of::<Envelope>(), 88);
+    assert_eq!(size_of::<Envelope>(), 96);
     assert_eq!(align_of::<raw_frame::RawFrame>(), 8);
     for t in TopicId::ALL {
         assert_eq!(t.size() % 8, 0, "{}", t.name());

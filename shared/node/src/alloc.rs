@@ -2,7 +2,8 @@
 //!
 //! [`CountingAlloc`] is the `minslip` binary's global allocator: it forwards to the system
 //! allocator and, on a thread that called [`start_counting`] (every service loop does, in
-//! `ServiceCtx::enter_loop`), counts each allocation. The service reports the count and its
+//! `ServiceCtx::enter_loop`, and again from zero after [`WARMUP`] iterations), counts each
+//! allocation. The service reports the count and its
 //! loop iterations in its statistics, and the run report shows `allocs_per_tick`. Other
 //! threads (start-up, the launcher, a signal handler's) are not counted: the invariant is
 //! about the loop.
@@ -59,6 +60,10 @@ unsafe impl GlobalAlloc for CountingAlloc {
         unsafe { System.realloc(p, l, n) }
     }
 }
+
+/// Iterations a loop runs before its allocations count: the first loans fill the sample
+/// pools, the first receives connect to their publishers.
+pub const WARMUP: u64 = 100;
 
 /// Starts counting this thread's allocations (from zero).
 pub fn start_counting() {

@@ -25,6 +25,7 @@ pub struct Progress {
 pub struct Heartbeat<P> {
     publisher: P,
     service: ServiceId,
+    pid: u32,
     beats: u64,
     next_ns: u64,
 }
@@ -38,6 +39,8 @@ impl<P: Publish<Status>> Heartbeat<P> {
         Ok(Self {
             publisher: t.publisher::<Status>()?,
             service,
+            // Once: `process::id()` is a system call each time.
+            pid: std::process::id(),
             beats: 0,
             next_ns: 0,
         })
@@ -51,14 +54,14 @@ impl<P: Publish<Status>> Heartbeat<P> {
         p: Progress,
     ) -> Result<(), TransportError> {
         self.beats += 1;
-        let (service, beats) = (self.service.code(), self.beats);
+        let (service, beats, pid) = (self.service.code(), self.beats, self.pid);
         let now = clock.now_ns();
         self.next_ns = now + HEARTBEAT_NS;
         self.publisher.publish_with(|s| {
             *s = Status {
                 service,
                 state,
-                pid: std::process::id(),
+                pid,
                 _pad: 0,
                 heartbeat: beats,
                 now_ns: now,

@@ -118,6 +118,7 @@ where
     ctx.enter_loop();
     hb.ready(clock)?;
     let mut last_seq = 0;
+    let mut first = minslip_messages::envelope_flags::RESTARTED;
     while !ctx.stopping() {
         sub.wait(WAIT)?;
         let _ = faults.poll()?;
@@ -133,6 +134,8 @@ where
             let mut published = 0;
             publ.publish_with(|o| {
                 *o = out;
+                // This incarnation's first output: the gap before it is an outage.
+                o.env_mut().flags |= first;
                 published = clock.now_ns();
                 if let Some(p) = o.env_mut().stamps.published_mut(Out::HOP) {
                     *p = published;
@@ -141,7 +144,9 @@ where
             stats
                 .busy
                 .saturating_record(published.saturating_sub(recv).max(1));
+            first = 0;
             stats.processed += 1;
+            Allocs::warm(stats.processed);
             last_seq = out.env().seq;
         }
         hb.beat_if_due(

@@ -78,11 +78,20 @@ pub struct Allocs {
 }
 
 impl Allocs {
-    /// This thread's count so far, over `iterations`.
+    /// This thread's count so far, for a loop that ran `iterations` in all (the count started
+    /// again after the first [`crate::alloc::WARMUP`], see [`Allocs::warm`]).
     pub fn now(iterations: u64) -> Self {
         Self {
             after_start: crate::alloc::counted(),
-            iterations,
+            iterations: iterations.saturating_sub(crate::alloc::WARMUP),
+        }
+    }
+
+    /// Call once per loop iteration with the iterations so far: at the end of the warm-up,
+    /// the count starts again from zero.
+    pub fn warm(iterations: u64) {
+        if iterations == crate::alloc::WARMUP {
+            crate::alloc::start_counting();
         }
     }
 
@@ -227,6 +236,9 @@ pub struct LoopCounters {
     pub miss_events: u64,
     /// Of the misses, timer periods that passed without a wake-up (the tick overran).
     pub overruns: u64,
+    /// Of the misses, ticks that woke more than half the deadline late (the platform left the
+    /// chain less than half its time).
+    pub late_wake_misses: u64,
     /// Ticks in safe hold (from the second deadline miss in a row).
     pub safe_hold_ticks: u64,
 }
@@ -234,8 +246,11 @@ pub struct LoopCounters {
 /// What only the emulator counts.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct EmulatorCounters {
-    /// Sequence gaps in the setpoints received.
+    /// Sequence gaps in the setpoints received (not counting `outage_gaps`).
     pub setpoint_gaps: u64,
+    /// Ticks without setpoints because a stage on the way was restarting (the gap before a
+    /// sample marked restarted): never produced, not lost.
+    pub outage_gaps: u64,
     /// Frames swallowed by the dropped-frame fault.
     pub dropped_frames: u64,
     /// Physics ticks that failed (the pose is kept).

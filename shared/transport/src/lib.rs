@@ -109,7 +109,7 @@ pub trait Connect: Transport + Sized {
     fn connect(node: &str, prefix: &str) -> Result<Self, TransportError>;
 }
 
-impl<S: iceoryx2::service::Service> Connect for iox::Iox<S> {
+impl<S: iox::LoopService> Connect for iox::Iox<S> {
     fn connect(node: &str, prefix: &str) -> Result<Self, TransportError> {
         iox::Iox::new(node, prefix)
     }

@@ -1,4 +1,5 @@
-//! A minimal epoll over a fixed set of descriptors, allocation-free per wait.
+//! Waiting on descriptors: [`wait_readable`] (one descriptor, a nanosecond timeout) and a
+//! minimal epoll over a fixed set of descriptors, allocation-free per wait.
 
 use std::io;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
@@ -68,4 +69,31 @@ impl Poller {
         }
         Ok(n as usize)
     }
+}
+
+/// Waits until `fd` is readable or `timeout` passes; true when readable. `ppoll` takes a
+/// timeout in nanoseconds: `epoll_wait` rounds 0.9 ms down to 0 (a SCHED_FIFO caller would
+/// spin) and a socket's `SO_RCVTIMEO` rounds up to the next jiffy (up to a whole period at
+/// 1 kHz). A signal is a wake-up (false), not a failure.
+pub fn wait_readable(fd: RawFd, timeout: std::time::Duration) -> io::Result<bool> {
+    let mut p = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+    let n = unsafe { libc::ppoll(&mut p, 1, &ts, std::ptr::null()) };
+    if n < 0 {
+        let e = io::Error::last_os_error();
+        return if e.kind() == io::ErrorKind::Interrupted {
+            Ok(false)
+        } else {
+            Err(e)
+        };
+    }
+    Ok(n > 0)
 }

@@ -28,24 +28,5 @@ pub fn drain<E>(
 /// true when readable. A signal is a wake-up, not an error.
 pub fn wait_readable(sock: &UdpSocket, timeout: std::time::Duration) -> std::io::Result<bool> {
     use std::os::fd::AsRawFd;
-    let mut fd = libc::pollfd {
-        fd: sock.as_raw_fd(),
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    let ts = libc::timespec {
-        tv_sec: timeout.as_secs() as libc::time_t,
-        tv_nsec: timeout.subsec_nanos() as libc::c_long,
-    };
-    // SAFETY: one valid pollfd, a valid timespec, no signal mask.
-    let n = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
-    if n < 0 {
-        let e = std::io::Error::last_os_error();
-        return if e.kind() == ErrorKind::Interrupted {
-            Ok(false)
-        } else {
-            Err(e)
-        };
-    }
-    Ok(n > 0)
+    crate::poll::wait_readable(sock.as_raw_fd(), timeout)
 }

@@ -332,29 +332,11 @@ impl<T: Topic> Subscribe<T> for UdsSubscriber<T> {
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<bool, TransportError> {
-        // ppoll on the epoll descriptor: a timeout of nanoseconds, not whole milliseconds
-        // (epoll_wait rounds 0.9 ms down to 0, and a SCHED_FIFO caller would spin).
-        let mut fd = libc::pollfd {
-            fd: self.epoll.as_raw_fd(),
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        let ts = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: timeout.subsec_nanos() as libc::c_long,
-        };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask.
-        let n = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
-        if n < 0 {
-            let e = io::Error::last_os_error();
-            return if e.kind() == io::ErrorKind::Interrupted {
-                Ok(false)
-            } else {
-                Err(io_err("wait", T::SERVICE, e))
-            };
-        }
+        // On the epoll descriptor, with a nanosecond timeout.
+        let ready = crate::poll::wait_readable(self.epoll.as_raw_fd(), timeout)
+            .map_err(|e| io_err("wait", T::SERVICE, e))?;
         self.accept_all();
-        Ok(n > 0)
+        Ok(ready)
     }
 
     fn drain_notifications(&mut self) -> Result<(), TransportError> {

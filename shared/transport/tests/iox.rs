@@ -1,18 +1,14 @@
 //! The iceoryx2 transport in one process: zero-copy publish/receive with notification, for
-//! both iceoryx2 service types, and nothing left in /dev/shm after clean-up.
+//! every iceoryx2 service type the loop runs on, and nothing left in /dev/shm after clean-up.
 
 use anyhow::{Result, ensure};
 use iceoryx2::prelude::{ipc, local};
-use iceoryx2::service::Service;
 use minslip_messages::setpoints::Setpoints;
-use minslip_transport::iox::Iox;
+use minslip_transport::iox::{Iox, LoopIpc, LoopService};
 use minslip_transport::{Publish, Subscribe, Transport, cleanup};
 use std::time::Duration;
 
-fn round_trip<S: Service>(prefix: &str) -> Result<()>
-where
-    iceoryx2::port::listener::Listener<S>: iceoryx2::prelude::FileDescriptorBased,
-{
+fn round_trip<S: LoopService>(prefix: &str) -> Result<()> {
     let a = Iox::<S>::new("pub", prefix)?;
     let b = Iox::<S>::new("sub", prefix)?;
     let mut p = a.publisher::<Setpoints>()?;
@@ -31,9 +27,39 @@ where
     }
     ensure!(got == vec![(1, 0.5), (2, 1.0), (3, 1.5)], "{got:?}");
     ensure!(side.try_recv()?.map(|x| x.env.seq) == Some(1));
-    // No more notifications pending once drained: a short wait times out.
+    // No more notifications pending once drained: a short wait times out, having waited.
     s.drain_notifications()?;
+    let t0 = std::time::Instant::now();
     ensure!(!s.wait(Duration::from_millis(20))?);
+    ensure!(
+        t0.elapsed() >= Duration::from_millis(19),
+        "{:?}",
+        t0.elapsed()
+    );
+    // A notification arriving mid-wait wakes it, and the wake-up is consumed. (The other
+    // publisher stays until the sample is read: a publisher's going takes its samples.)
+    let read = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|sc| -> Result<()> {
+        let h = sc.spawn(|| -> Result<()> {
+            let c = Iox::<S>::new("pub2", prefix)?;
+            let mut p = c.publisher::<Setpoints>()?;
+            std::thread::sleep(Duration::from_millis(30));
+            p.publish_with(|x| x.env.seq = 4)?;
+            while !read.load(std::sync::atomic::Ordering::Acquire) {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            Ok(())
+        });
+        let woke = s.wait(Duration::from_secs(5));
+        let got = s.recv_with(|x| x.env.seq);
+        read.store(true, std::sync::atomic::Ordering::Release);
+        h.join()
+            .map_err(|_| anyhow::anyhow!("publisher thread panicked"))??;
+        ensure!(woke?, "not woken mid-wait");
+        ensure!(got? == Some(4));
+        Ok(())
+    })?;
+    ensure!(!s.wait(Duration::from_millis(5))?, "wake-up not consumed");
     Ok(())
 }
 
@@ -108,28 +134,14 @@ fn uds_round_trip_history_and_late_joiners() -> Result<()> {
 
 #[test]
 fn loop_ipc_round_trip_and_cleanup() -> Result<()> {
-    use minslip_transport::iox::LoopIpc;
     let prefix = cleanup::run_prefix("minsliptestloop", std::process::id(), 3);
-    let a = Iox::<LoopIpc>::new("pub", &prefix)?;
-    let b = Iox::<LoopIpc>::new("sub", &prefix)?;
-    let mut p = a.publisher::<Setpoints>()?;
-    let mut s = b.subscriber::<Setpoints>()?;
-    for k in 1..=3u64 {
-        p.publish_with(|x| {
-            x.env.seq = k;
-        })?;
-    }
-    ensure!(s.wait(Duration::from_secs(2))?, "no notification");
-    let mut got = Vec::new();
-    while let Some(v) = s.recv_with(|x| x.env.seq)? {
-        got.push(v);
-    }
-    ensure!(got == vec![1, 2, 3], "{got:?}");
-    let t0 = std::time::Instant::now();
-    ensure!(!s.wait(Duration::from_millis(20))?);
-    ensure!(t0.elapsed() >= Duration::from_millis(19));
-    drop((p, s, a, b));
+    round_trip::<LoopIpc>(&prefix)?;
     cleanup::remove_dead_nodes(&prefix)?;
     cleanup::remove_shm_files(&prefix);
+    ensure!(
+        cleanup::shm_files(&prefix).is_empty(),
+        "{:?}",
+        cleanup::shm_files(&prefix)
+    );
     Ok(())
 }

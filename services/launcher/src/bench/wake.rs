@@ -3,11 +3,13 @@
 //! Two processes on the loop's core at the tick's scheduling ping-pong through a pair of
 //! eventfds (the kernel's cheapest wake-up between two processes: one `write`, one blocking
 //! `read`): the launcher's probe thread writes a ping once per period (half a period out of
-//! phase with the loop's ticks, so it falls between the chain's runs), the child
-//! (`minslip wake-probe`) wakes, and writes back the CLOCK_MONOTONIC time it sent the pong
-//! as the eventfd's value; the probe thread records `now - that`: one process's write to the
-//! other's return from `read`, one wake-up, as a hop's. The hops of the loop are set beside
-//! this figure (`floor.hop_us`, `hop_over_floor_p50`).
+//! phase with the loop's ticks, so it falls between the chain's runs), carrying the
+//! CLOCK_MONOTONIC time it was sent as the eventfd's value; the child (`minslip
+//! wake-probe`), asleep since the last period like a stage of the loop, wakes and answers
+//! with `now - that`: one process's write to the other's return from `read` after a
+//! period's sleep, one wake-up, as a hop's (the direction back, to a thread that ran a
+//! microsecond earlier, is warmer and would flatter the floor: it is not the one measured).
+//! The hops of the loop are set beside this figure (`floor.hop_us`, `hop_over_floor_p50`).
 
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
@@ -135,8 +137,8 @@ pub fn start(
             if !readable(pong.as_raw_fd(), 100) {
                 bail!("the wake-up probe's child did not answer");
             }
-            let sent = take(pong.as_raw_fd())?;
-            h.saturating_record(monotonic_ns().saturating_sub(sent).max(1));
+            let one_way = take(pong.as_raw_fd())?.saturating_sub(1);
+            h.saturating_record(one_way.max(1));
         }
         let _ = put(ping.as_raw_fd(), STOP);
         Ok(h)
@@ -169,8 +171,8 @@ impl WakeProbe {
     }
 }
 
-/// `minslip wake-probe` (internal): the probe's child. Answers every ping with a pong
-/// carrying its send time, until told to stop.
+/// `minslip wake-probe` (internal): the probe's child. Answers every ping with the ping's
+/// one-way latency (+ 1: an eventfd cannot carry 0), until told to stop.
 pub fn child_main(a: &crate::cli::WakeProbeArgs) -> Result<u8> {
     if let Some(c) = a.cpu {
         let _ = rt::set_affinity(&[c]);
@@ -180,10 +182,12 @@ pub fn child_main(a: &crate::cli::WakeProbeArgs) -> Result<u8> {
     }
     let _ = rt::no_timer_slack();
     loop {
-        if take(a.ping_fd)? == STOP {
+        let sent = take(a.ping_fd)?;
+        let now = monotonic_ns();
+        if sent == STOP {
             return Ok(0);
         }
-        put(a.pong_fd, monotonic_ns())?;
+        put(a.pong_fd, now.saturating_sub(sent) + 1)?;
     }
 }
 
@@ -201,14 +205,21 @@ mod tests {
             std::os::fd::AsRawFd::as_raw_fd(&b),
         );
         let t = std::thread::spawn(move || {
-            while super::take(ra).unwrap_or(super::STOP) != super::STOP {
-                let _ = super::put(rb, minslip_transport::clock::monotonic_ns());
+            loop {
+                let sent = super::take(ra).unwrap_or(super::STOP);
+                if sent == super::STOP {
+                    break;
+                }
+                let now = minslip_transport::clock::monotonic_ns();
+                let _ = super::put(rb, now.saturating_sub(sent) + 1);
             }
         });
         for _ in 0..100 {
-            super::put(ra, 12345).unwrap_or_else(|e| panic!("{e}"));
-            let sent = super::take(rb).unwrap_or_else(|e| panic!("{e}"));
-            assert!(sent > 0 && sent <= minslip_transport::clock::monotonic_ns());
+            let t0 = minslip_transport::clock::monotonic_ns();
+            super::put(ra, t0).unwrap_or_else(|e| panic!("{e}"));
+            let one_way = super::take(rb).unwrap_or_else(|e| panic!("{e}")) - 1;
+            // The answer is the ping's latency: at most the whole round trip.
+            assert!(one_way <= minslip_transport::clock::monotonic_ns() - t0);
         }
         super::put(ra, super::STOP).unwrap_or_else(|e| panic!("{e}"));
         assert!(t.join().is_ok());

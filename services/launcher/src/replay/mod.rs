@@ -68,8 +68,11 @@ fn by_seq<T: LoopSample>(log: &Log) -> BTreeMap<u64, T> {
         .collect()
 }
 
+/// The output without what the runtime measured: the stamps, and the flags (which say, for
+/// one, which output was its stage's first).
 fn without_stamps<T: LoopSample>(mut v: T) -> T {
     v.env_mut().stamps = Stamps::default();
+    v.env_mut().flags = 0;
     v
 }
 

@@ -59,13 +59,17 @@ pub struct LoopFigures {
     pub deadline_us: f64,
     /// Ticks whose setpoints missed the deadline (the outage's included).
     pub deadline_misses: u64,
-    /// Ticks the actuators held.
+    /// Ticks the actuators held (the outage's included).
     pub held_ticks: u64,
     /// Of the deadline misses, the periods the tick itself slept through (the emulator woke a
     /// period or more late, so no frame existed for the chain to answer): the platform's share.
     pub overrun_misses: u64,
     /// Of the deadline misses, ticks no actuator side ran: it was dead, hung or restarting.
     pub outage_misses: u64,
+    /// Of the deadline misses, ticks that woke more than half the deadline late (the platform
+    /// left the chain less than half its time). What is left, `deadline_misses -
+    /// overrun_misses - outage_misses - late_wake_misses`, is the chain's own.
+    pub late_wake_misses: u64,
     /// Wake-ups with at least one deadline miss: a stall of N periods counts once, as a floor
     /// probe's late wake-up does (compare with `floor.over_deadline_per_thread` in the bench).
     pub deadline_miss_events: u64,
@@ -76,6 +80,17 @@ pub struct LoopFigures {
     /// The chain alone: raw frame published -> setpoints at the emulator (end to end without
     /// the tick's wake-up lateness).
     pub chain_us: Percentiles,
+}
+
+impl LoopFigures {
+    /// The misses the chain itself was late for: not overruns, not the outage, not a tick
+    /// that woke over half the deadline late.
+    pub fn chain_misses(&self) -> u64 {
+        self.deadline_misses
+            .saturating_sub(self.overrun_misses)
+            .saturating_sub(self.outage_misses)
+            .saturating_sub(self.late_wake_misses)
+    }
 }
 
 /// Whether the command in force was reached.
@@ -214,9 +229,12 @@ fn figures(rig: &Rig, a: Option<&ActuatorStats>, dead: &[Status]) -> LoopFigures
         on_time,
         deadline_us: rig.deploy.control_loop.deadline_us,
         deadline_misses: counted + outage,
-        held_ticks: c.held_ticks,
+        // Nothing moved the legs while no actuator side ran: those ticks were held too, and
+        // an actuator side holds on every miss, so a dead incarnation's misses were holds.
+        held_ticks: c.held_ticks + dead_miss + outage,
         overrun_misses: c.overruns,
         outage_misses: outage,
+        late_wake_misses: c.late_wake_misses,
         deadline_miss_events: c.miss_events + u64::from(outage > 0),
         lost_samples: c.lost_samples,
         e2e_us: hist(a, |a| Some(&a.histograms.e2e.0)),

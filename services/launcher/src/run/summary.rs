@@ -89,13 +89,12 @@ fn deadlines(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     if f.deadline_misses > 0 {
         writeln!(
             w,
-            "  misses: {} wake-ups with a miss (a stall of N periods counts once); {} periods the tick itself overran, {} no actuator side ran (outage), {} the chain was late for",
+            "  misses: {} wake-ups with a miss (a stall of N periods counts once); {} periods the tick itself overran, {} no actuator side ran (outage), {} woke over half the deadline late, {} the chain was late for",
             f.deadline_miss_events,
             f.overrun_misses,
             f.outage_misses,
-            f.deadline_misses
-                .saturating_sub(f.overrun_misses)
-                .saturating_sub(f.outage_misses)
+            f.late_wake_misses,
+            f.chain_misses()
         )?;
     }
     if let Some(fl) = &r.floor {

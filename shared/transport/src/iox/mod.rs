@@ -12,6 +12,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service as IoxService;
 use std::fmt::Display;
+use std::os::fd::RawFd;
 use std::time::Duration;
 
 pub mod futex;
@@ -19,6 +20,31 @@ pub mod pool;
 pub mod service_type;
 
 pub use service_type::LoopIpc;
+
+/// An iceoryx2 service type the loop runs on: how its listeners wait for a deadline.
+pub trait LoopService: IoxService {
+    /// The listener's file descriptor, when its event concept has one: waits then `ppoll` it
+    /// with a nanosecond timeout and drain it after. Without (futex, process-local events),
+    /// `Listener::timed_wait` is already precise. `ipc::Service`'s Unix datagram socket needs
+    /// this: its timed receive sets `SO_RCVTIMEO`, which rounds up to the next jiffy, so the
+    /// emulator, sleeping in it until its tick, woke a median 660 us late at 1 kHz and missed
+    /// 87% of its deadlines (bench, Intel Xeon model 167, Linux 6.18).
+    fn listener_fd(_listener: &Listener<Self>) -> Option<RawFd> {
+        None
+    }
+}
+
+impl LoopService for ipc::Service {
+    fn listener_fd(listener: &Listener<Self>) -> Option<RawFd> {
+        // SAFETY: the descriptor is only polled, never closed or read behind the listener's
+        // back, and the listener outlives the wait it is used in.
+        Some(unsafe { listener.file_descriptor().native_handle() })
+    }
+}
+
+impl LoopService for local::Service {}
+
+impl LoopService for LoopIpc {}
 
 /// Sizing of every topic's services (opening asks for at least these).
 pub mod sizing {
@@ -107,7 +133,7 @@ pub struct IoxSubscriber<S: IoxService, T: Topic> {
     listener: Option<Listener<S>>,
 }
 
-impl<S: IoxService> Transport for Iox<S> {
+impl<S: LoopService> Transport for Iox<S> {
     type Publisher<T: Topic> = IoxPublisher<S, T>;
     type Subscriber<T: Topic> = IoxSubscriber<S, T>;
 
@@ -216,7 +242,7 @@ impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
     }
 }
 
-impl<S: IoxService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
+impl<S: LoopService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
     fn recv_with<R>(&mut self, read: impl FnOnce(&T) -> R) -> Result<Option<R>, TransportError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(read(sample.payload()))),
@@ -234,6 +260,18 @@ impl<S: IoxService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
             std::thread::sleep(timeout);
             return Ok(false);
         };
+        if let Some(fd) = S::listener_fd(listener) {
+            let ready =
+                crate::poll::wait_readable(fd, timeout).map_err(|e| TransportError::Io {
+                    what: "wait",
+                    service: T::SERVICE,
+                    reason: e.to_string(),
+                })?;
+            if ready {
+                self.drain_notifications()?;
+            }
+            return Ok(ready);
+        }
         match listener.timed_wait(|_| {}, timeout) {
             Ok(n) => Ok(n > 0),
             // A signal (e.g. the SIGTERM that stops us) is a wake-up, not a failure.
