@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{json, minslip, num, output_within, scratch};
+use serde_json::Value;
 use std::process::Command;
 use std::time::Duration;
 
@@ -32,92 +33,8 @@ fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
     );
     let mut names = std::collections::BTreeSet::new();
     for c in configs {
-        let name = c["name"].as_str().context("name")?;
-        ensure!(names.insert(name.to_string()), "duplicate {name}");
-        ensure!(table.contains(name), "table lacks {name}");
-        let ticks = num(c, "/ticks")?;
-        ensure!(ticks > 0.0, "{name}: no ticks");
-        ensure!(
-            num(c, "/on_time")? + num(c, "/deadline_misses")? == ticks,
-            "{name}: ticks do not add up"
-        );
-        ensure!(
-            num(c, "/held_ticks")? >= num(c, "/deadline_misses")?,
-            "{name}: misses not held"
-        );
-        ensure!(
-            num(c, "/e2e_us/count")? > 0.0 && num(c, "/floor/wakeup_us/count")? > 0.0,
-            "{name}: empty histograms"
-        );
-        ensure!(
-            num(c, "/e2e_us/p50")? <= num(c, "/e2e_us/p99")?
-                && num(c, "/e2e_us/p99")? <= num(c, "/e2e_us/max")?,
-            "{name}: percentiles out of order"
-        );
-        // The miss breakdown: overruns and events are parts of the misses; any miss is in an
-        // event, and an event holds at least one miss.
-        let (misses, overrun, events) = (
-            num(c, "/deadline_misses")?,
-            num(c, "/overrun_misses")?,
-            num(c, "/deadline_miss_events")?,
-        );
-        ensure!(
-            overrun <= misses && events <= misses && (misses == 0.0) == (events == 0.0),
-            "{name}: misses {misses}, overrun {overrun}, events {events}"
-        );
-        // The floor: one thread per CPU at the loop's period; per-thread figures are the
-        // totals shared out.
-        let threads = num(c, "/floor/threads")?;
-        ensure!(
-            threads == num(&r, "/cpus")?,
-            "{name}: {threads} floor threads"
-        );
-        ensure!(
-            (num(c, "/floor/period_us")? - 1e6 / num(c, "/rate_hz")?).abs() < 1e-6,
-            "{name}: floor period differs from the loop's"
-        );
-        for (total, per) in [
-            ("/floor/over_deadline", "/floor/over_deadline_per_thread"),
-            ("/floor/missed_periods", "/floor/missed_periods_per_thread"),
-        ] {
-            ensure!(
-                (num(c, total)? - num(c, per)? * threads).abs() < 1e-6,
-                "{name}: {per} is not {total} per thread"
-            );
-        }
-        // The wake-up floor beside it, and every hop's ratio to it; the chain's.
-        let wake = num(c, "/floor/hop_us/p50")?;
-        ensure!(
-            wake > 0.0 && num(c, "/floor/hop_us/count")? > 0.0,
-            "{name}: no wake-up floor"
-        );
-        for hop in [
-            "raw_frame",
-            "sensor_sample",
-            "foot_estimate",
-            "leg_targets",
-            "setpoints",
-        ] {
-            let ratio = num(c, &format!("/hop_over_floor_p50/{hop}"))?;
-            ensure!(
-                ratio > 0.0 && ratio.is_finite(),
-                "{name}: {hop} ratio {ratio}"
-            );
-        }
-        ensure!(
-            num(c, "/chain_over_floor_p50")? > 0.0,
-            "{name}: no chain ratio"
-        );
-        // Allocations were counted in every service.
-        let allocs = c["allocs_per_tick"]
-            .as_object()
-            .context("allocs_per_tick")?;
-        ensure!(
-            allocs.len() == 5 && allocs.values().all(|v| v.is_number()),
-            "{name}: {allocs:?}"
-        );
-        let hgrm = c["hgrm"].as_str().context("hgrm")?;
-        ensure!(std::path::Path::new(hgrm).exists(), "{hgrm} missing");
+        let name = check_config(c, &r, &table)?;
+        ensure!(names.insert(name.clone()), "duplicate {name}");
     }
     for t in ["iceoryx2", "uds"] {
         for p in ["one-core", "emulator-own-core", "free"] {
@@ -155,4 +72,94 @@ fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
     ensure!(num(&r, "/ratio_medians/e2e_p50")? > 0.0, "no medians");
     ensure!(std::path::Path::new(r["plot_svg"].as_str().context("plot")?).exists());
     Ok(())
+}
+
+/// One configuration's figures: present, and consistent with each other and the report's.
+fn check_config(c: &Value, r: &Value, table: &str) -> Result<String> {
+    let name = c["name"].as_str().context("name")?;
+    ensure!(table.contains(name), "table lacks {name}");
+    let ticks = num(c, "/ticks")?;
+    ensure!(ticks > 0.0, "{name}: no ticks");
+    ensure!(
+        num(c, "/on_time")? + num(c, "/deadline_misses")? == ticks,
+        "{name}: ticks do not add up"
+    );
+    ensure!(
+        num(c, "/held_ticks")? >= num(c, "/deadline_misses")?,
+        "{name}: misses not held"
+    );
+    ensure!(
+        num(c, "/e2e_us/count")? > 0.0 && num(c, "/floor/wakeup_us/count")? > 0.0,
+        "{name}: empty histograms"
+    );
+    ensure!(
+        num(c, "/e2e_us/p50")? <= num(c, "/e2e_us/p99")?
+            && num(c, "/e2e_us/p99")? <= num(c, "/e2e_us/max")?,
+        "{name}: percentiles out of order"
+    );
+    // The miss breakdown: overruns and events are parts of the misses; any miss is in an
+    // event, and an event holds at least one miss.
+    let (misses, overrun, events) = (
+        num(c, "/deadline_misses")?,
+        num(c, "/overrun_misses")?,
+        num(c, "/deadline_miss_events")?,
+    );
+    ensure!(
+        overrun <= misses && events <= misses && (misses == 0.0) == (events == 0.0),
+        "{name}: misses {misses}, overrun {overrun}, events {events}"
+    );
+    // The floor: one thread per CPU at the loop's period; per-thread figures are the
+    // totals shared out.
+    let threads = num(c, "/floor/threads")?;
+    ensure!(
+        threads == num(&r, "/cpus")?,
+        "{name}: {threads} floor threads"
+    );
+    ensure!(
+        (num(c, "/floor/period_us")? - 1e6 / num(c, "/rate_hz")?).abs() < 1e-6,
+        "{name}: floor period differs from the loop's"
+    );
+    for (total, per) in [
+        ("/floor/over_deadline", "/floor/over_deadline_per_thread"),
+        ("/floor/missed_periods", "/floor/missed_periods_per_thread"),
+    ] {
+        ensure!(
+            (num(c, total)? - num(c, per)? * threads).abs() < 1e-6,
+            "{name}: {per} is not {total} per thread"
+        );
+    }
+    // The wake-up floor beside it, and every hop's ratio to it; the chain's.
+    let wake = num(c, "/floor/hop_us/p50")?;
+    ensure!(
+        wake > 0.0 && num(c, "/floor/hop_us/count")? > 0.0,
+        "{name}: no wake-up floor"
+    );
+    for hop in [
+        "raw_frame",
+        "sensor_sample",
+        "foot_estimate",
+        "leg_targets",
+        "setpoints",
+    ] {
+        let ratio = num(c, &format!("/hop_over_floor_p50/{hop}"))?;
+        ensure!(
+            ratio > 0.0 && ratio.is_finite(),
+            "{name}: {hop} ratio {ratio}"
+        );
+    }
+    ensure!(
+        num(c, "/chain_over_floor_p50")? > 0.0,
+        "{name}: no chain ratio"
+    );
+    // Allocations were counted in every service.
+    let allocs = c["allocs_per_tick"]
+        .as_object()
+        .context("allocs_per_tick")?;
+    ensure!(
+        allocs.len() == 5 && allocs.values().all(|v| v.is_number()),
+        "{name}: {allocs:?}"
+    );
+    let hgrm = c["hgrm"].as_str().context("hgrm")?;
+    ensure!(std::path::Path::new(hgrm).exists(), "{hgrm} missing");
+    Ok(name.to_string())
 }

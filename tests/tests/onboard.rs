@@ -63,7 +63,102 @@ fn install_writes_units_that_systemd_accepts() -> Result<()> {
             out.status.success() && err.trim().is_empty(),
             "systemd-analyze verify: {err}"
         );
+        // The sandboxing: systemd's own exposure score of every service unit (0 safest,
+        // 10 none at all; 9.6 before the units were sandboxed). README.md gives the figures.
+        for u in units.iter().filter(|u| u.ends_with(".service")) {
+            let out = output_within(
+                Command::new("systemd-analyze").args(["security", "--offline=true", u]),
+                Duration::from_secs(60),
+            )?;
+            let text = String::from_utf8_lossy(&out.stdout);
+            let score: f64 = text
+                .lines()
+                .find_map(|l| l.split("Overall exposure level for ").nth(1))
+                .and_then(|l| l.split(": ").nth(1))
+                .and_then(|l| l.split_whitespace().next())
+                .and_then(|x| x.parse().ok())
+                .with_context(|| format!("no exposure score for {u}: {text}"))?;
+            let limit = if u.ends_with("zenoh-bridge.service") {
+                3.0
+            } else {
+                2.0
+            };
+            ensure!(score <= limit, "{u}: exposure {score} over {limit}");
+        }
     }
+    Ok(())
+}
+
+/// Names and paths that are not safe in a unit file or a zenoh key are refused, naming them.
+#[test]
+fn install_refuses_what_would_inject_into_the_units() -> Result<()> {
+    let dir = scratch("install-bad")?;
+    let rig_with = |name: &str| -> Result<String> {
+        let text =
+            minslip_rig::EMBEDDED[0]
+                .2
+                .replacen("name = \"dante\"", &format!("name = {name}"), 1);
+        ensure!(text != minslip_rig::EMBEDDED[0].2, "rig name not replaced");
+        let p = dir.join(format!("r{}.toml", text.len()));
+        std::fs::write(&p, text)?;
+        Ok(p.display().to_string())
+    };
+    let exe = dir.join("min slip");
+    std::fs::copy(minslip()?, &exe)?;
+    let exe_nl = dir.join("minslip\nExecStartPre=x");
+    std::fs::copy(minslip()?, &exe_nl)?;
+    let prefix = dir.join("root").display().to_string();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "--rig".into(),
+                rig_with("\"dan\\nExecStartPre=/bin/false\\nte\"")?,
+            ],
+            "name = \"dan\\nExecStartPre=/bin/false\\nte\": must be one line",
+        ),
+        (
+            vec!["--rig".into(), rig_with("\"a/**/b\"")?],
+            "name: walker name \"a/**/b\": only ASCII letters",
+        ),
+        (
+            vec!["--rig".into(), rig_with("\"dante 2\"")?],
+            "name: walker name \"dante 2\"",
+        ),
+        (
+            vec![
+                "--rig".into(),
+                "dante".into(),
+                "--exe".into(),
+                exe.display().to_string(),
+            ],
+            "cannot go into a systemd unit",
+        ),
+        (
+            vec![
+                "--rig".into(),
+                "dante".into(),
+                "--exe".into(),
+                exe_nl.display().to_string(),
+            ],
+            "'\\n' cannot go into a systemd unit",
+        ),
+    ];
+    for (args, want) in cases {
+        let out = Command::new(minslip()?)
+            .arg("install")
+            .args(&args)
+            .args(["--prefix", &prefix])
+            .output()?;
+        let err = String::from_utf8_lossy(&out.stderr);
+        ensure!(
+            out.status.code() == Some(1),
+            "{args:?}: {:?} {err}",
+            out.status
+        );
+        ensure!(err.contains(want), "{args:?}: '{err}' lacks '{want}'");
+    }
+    // Nothing was written by the refused installs.
+    ensure!(!dir.join("root").exists(), "a refused install wrote files");
     Ok(())
 }
 

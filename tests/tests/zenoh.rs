@@ -1,6 +1,8 @@
-//! Cross-host over zenoh (issue 8): a running group, the zenoh bridge attached to it, and a
-//! ground-station peer on loopback. State crosses to the ground, the ground's attitude command
-//! crosses to the walker, which levels to it; the loop itself stays on iceoryx2.
+//! Cross-host over zenoh: a running group, the zenoh bridge attached to it, and a
+//! ground-station peer on loopback that knows no walker name. It finds the walker by its
+//! liveliness token, queries its state, sends a refused and an accepted command and reads both
+//! replies; state crosses to the ground, the ground's attitude command crosses to the walker,
+//! which levels to it, and the run report measures against it. The loop stays on iceoryx2.
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
@@ -46,13 +48,17 @@ fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
         .stderr(Stdio::null())
         .process_group(0)
         .spawn()?;
+    // No --walker: the ground finds it by liveliness. Two refused commands by query (an
+    // array, a tilt out of range), the accepted one by put (re-sent until in force).
     let ground = output_within(
         Command::new(minslip()?).args([
             "ground",
-            "--walker",
-            "dante",
             "--connect",
             &endpoint,
+            "--send",
+            "[3, -1]",
+            "--send",
+            r#"{"pitch_deg": 80, "roll_deg": 0, "request_id": 5}"#,
             "--pitch-deg",
             "1.5",
             "--roll-deg",
@@ -70,15 +76,53 @@ fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
     ensure!(bridge_out.status.success(), "zenoh-bridge failed");
     let g: Value = serde_json::from_slice(&ground.stdout)
         .with_context(|| String::from_utf8_lossy(&ground.stderr).into_owned())?;
+    // Found by its token alone; the state query named every service.
+    ensure!(
+        g["walker"] == "dante" && g["found_by"] == "liveliness",
+        "{g}"
+    );
+    ensure!(num(&g, "/state_replies")? >= 6.0, "{g}");
+    for s in ["actuator-emulator", "sensor-ingest", "msza-solver"] {
+        ensure!(
+            g["services"]
+                .as_array()
+                .is_some_and(|v| v.iter().any(|x| x == s)),
+            "state query lacks {s}: {g}"
+        );
+    }
     // State crossed to the ground: heartbeats, loop statuses (2 Hz), foot estimates (10 Hz).
     ensure!(num(&g, "/status")? > 10.0, "{g}");
     ensure!(num(&g, "/loop_status")? >= 4.0, "{g}");
     ensure!(num(&g, "/foot_estimate")? > 10.0, "{g}");
+    // Every command got its reply: the two refusals with their reasons, then the accepted one.
+    let replies = g["replies"].as_array().context("replies")?;
+    ensure!(replies.len() >= 3 && num(&g, "/unanswered")? == 0.0, "{g}");
+    ensure!(
+        replies[0]["accepted"] == false && replies[0]["refusal"] == "not-an-object",
+        "{g}"
+    );
+    ensure!(
+        replies[1]["accepted"] == false
+            && replies[1]["refusal"] == "out-of-range"
+            && replies[1]["reason"]
+                .as_str()
+                .is_some_and(|r| r.contains("pitch_deg = 80")),
+        "{g}"
+    );
+    let accepted = replies[2..]
+        .iter()
+        .find(|r| r["accepted"] == true)
+        .context("no accepted reply")?;
+    ensure!(num(accepted, "/pitch_deg")? == 1.5, "{accepted}");
     // The command crossed to the walker and is in force there.
     ensure!(g["acknowledged"] == true, "{g}");
     let b: Value = serde_json::from_slice(&bridge_out.stdout)?;
     ensure!(
-        num(&b, "/commands_in")? >= 1.0 && num(&b, "/commands_refused")? == 0.0,
+        num(&b, "/commands_in")? >= 1.0 && num(&b, "/commands_refused")? == 2.0,
+        "{b}"
+    );
+    ensure!(
+        num(&b, "/replies_out")? >= 3.0 && num(&b, "/queries_answered")? >= 1.0,
         "{b}"
     );
     // The walker levelled to the ground's command, not the launcher's (re-sent) one.
@@ -89,7 +133,97 @@ fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
         "ended at pitch {p}, roll {q}"
     );
     ensure!(num(&r, "/lost_samples")? == 0.0);
+    // The report measures against the ground's command, the last in force.
+    ensure!(
+        r["target_source"] == "ground"
+            && (num(&r, "/target_pitch_deg")? - 1.5).abs() < 1e-9
+            && (num(&r, "/target_roll_deg")? - 0.5).abs() < 1e-9
+            && r["target_command_id"] == accepted["command_id"],
+        "target {} {} from {} (id {})",
+        r["target_pitch_deg"],
+        r["target_roll_deg"],
+        r["target_source"],
+        r["target_command_id"]
+    );
+    ensure!(
+        num(&r, "/final_attitude_error_deg")? < 0.25,
+        "{}",
+        r["final_attitude_error_deg"]
+    );
     let prefix = r["prefix"].as_str().context("prefix")?;
     ensure!(shm_left(prefix).is_empty(), "shared memory left");
     Ok(())
+}
+
+/// The bridge started before (or without) its group waits for it, says so, and still stops
+/// on time and on SIGTERM; a launcher pid that is not running is refused at once.
+#[test]
+fn the_bridge_waits_for_its_group_but_stops_when_told() -> Result<()> {
+    // A live process that never starts a group.
+    let mut sleeper = Command::new("sleep").arg("30").spawn()?;
+    let pid = sleeper.id().to_string();
+    let bridge = |extra: &[&str]| -> Result<std::process::Child> {
+        Ok(Command::new(minslip()?)
+            .args(["zenoh-bridge", "--walker", "dante", "--group", &pid])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()?)
+    };
+    let t0 = std::time::Instant::now();
+    let out = bridge(&["--duration-s", "1"])?.wait_with_output()?;
+    let took = t0.elapsed();
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(out.status.code() == Some(1), "exit {:?}: {err}", out.status);
+    ensure!(err.contains("waiting for group"), "{err}");
+    ensure!(err.contains("no minslip group appeared"), "{err}");
+    ensure!(took < Duration::from_secs(8), "took {took:?}");
+    // SIGTERM while waiting.
+    let child = bridge(&[])?;
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let out = output_within_child(child, Duration::from_secs(10))?;
+    ensure!(
+        out.status.code() == Some(1),
+        "after SIGTERM: {:?}",
+        out.status
+    );
+    // A pid that is not running: refused at once.
+    let out = Command::new(minslip()?)
+        .args(["zenoh-bridge", "--group", "999999", "--duration-s", "5"])
+        .output()?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(
+        out.status.code() == Some(1)
+            && err.contains("--group 999999: no process 999999 is running"),
+        "{err}"
+    );
+    // A walker name that is not one key chunk: refused.
+    let out = Command::new(minslip()?)
+        .args(["zenoh-bridge", "--walker", "a/**/b", "--duration-s", "1"])
+        .output()?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(
+        out.status.code() == Some(1) && err.contains("--walker: walker name \"a/**/b\""),
+        "{err}"
+    );
+    sleeper.kill()?;
+    sleeper.wait()?;
+    Ok(())
+}
+
+fn output_within_child(
+    mut child: std::process::Child,
+    limit: Duration,
+) -> Result<std::process::Output> {
+    let t0 = std::time::Instant::now();
+    while child.try_wait()?.is_none() {
+        if t0.elapsed() > limit {
+            child.kill()?;
+            anyhow::bail!("still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(child.wait_with_output()?)
 }

@@ -314,9 +314,17 @@ pub struct ZenohBridgeArgs {
 /// `minslip ground`.
 #[derive(Debug, Args, Clone)]
 pub struct GroundArgs {
-    /// The walker's name in the zenoh keys.
-    #[arg(long, default_value = "walker")]
-    pub walker: String,
+    /// The walker's name in the zenoh keys (default: the one walker whose liveliness token
+    /// answers).
+    #[arg(long)]
+    pub walker: Option<String>,
+    /// List the walkers whose liveliness tokens answer, and stop.
+    #[arg(long)]
+    pub discover: bool,
+    /// Send this raw JSON as a command query and record the bridge's reply (repeatable;
+    /// e.g. '{"pitch_deg": 1, "roll_deg": 0}'). Refused ones are replied to with the reason.
+    #[arg(long)]
+    pub send: Vec<String>,
     /// zenoh endpoint to connect to (repeatable), e.g. tcp/192.168.1.20:7447.
     #[arg(long)]
     pub connect: Vec<String>,

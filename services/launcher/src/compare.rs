@@ -315,64 +315,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
         PathBuf::from("minslip-reports").join(format!("compare-{secs}-{}", std::process::id()))
     });
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut cases = Vec::new();
-    let planar = base_rig.walker.emulator.planar.is_some();
-    for terrain in TERRAINS {
-        for (name, from, to) in MANEUVERS {
-            if planar && (from.1 != 0.0 || to.1 != 0.0) {
-                continue;
-            }
-            let text = terrain_variant(&base_text, &base_rig, terrain, from)?;
-            let rig = Rig::parse(&text, &dir.join(format!("{terrain}-{name}.toml")))?;
-            for m in Method::ALL {
-                cases.push(run_case(
-                    &rig,
-                    terrain,
-                    name,
-                    m,
-                    None,
-                    Attitude::from_deg(to.0, to.1),
-                ));
-            }
-            // The minimum-slip methods again with the other estimate from foot positions:
-            // the report's Eq 9 / 31, or minslip's line-between-the-feet reading of them.
-            let other = match rig.walker.solver.config.slope_source {
-                SlopeSource::FootLine => SlopeSource::FootPositions,
-                _ => SlopeSource::FootLine,
-            };
-            for m in [Method::Msza, Method::MszaExact] {
-                cases.push(run_case(
-                    &rig,
-                    terrain,
-                    name,
-                    m,
-                    Some(other),
-                    Attitude::from_deg(to.0, to.1),
-                ));
-            }
-        }
-    }
-    // The report's planar cases, on the shipped planar rigs.
-    for (rig_name, maneuver, deg) in [
-        ("planar2", "table1-15deg", 15.0),
-        ("planar3-slope", "tilt-8deg", 8.0),
-    ] {
-        let rig = Rig::embedded(rig_name)?;
-        for m in Method::ALL {
-            cases.push(run_case(
-                &rig,
-                if rig_name == "planar2" {
-                    "flat"
-                } else {
-                    "slope"
-                },
-                maneuver,
-                m,
-                None,
-                Attitude::from_deg(deg, 0.0),
-            ));
-        }
-    }
+    let mut cases = terrain_cases(&dir, &base_rig, &base_text)?;
+    cases.extend(planar_cases()?);
     let widths: Vec<f64> = (1..=50).map(|k| k as f64 * 0.05).collect();
     let figure15 = curves(|m, w| planar_slip_cm(m, 0.2, 1.2, w, 15.0), &widths)
         .into_iter()
@@ -383,7 +327,6 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
         .collect::<Vec<_>>();
     let tilts: Vec<f64> = (1..=50).map(|k| k as f64 * 0.5).collect();
     let slip_vs_tilt = curves(|m, d| planar_slip_cm(m, 0.5, 0.5, 0.5, d), &tilts);
-    let mut files = Vec::new();
     let f15 = dir.join("figure15.svg");
     plot_curves(
         &f15,
@@ -399,14 +342,78 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
         &slip_vs_tilt,
     )?;
     let csv = dir.join("compare.csv");
+    write_csv(&csv, &cases)?;
+    let json = dir.join("compare.json");
+    let files = [f15, svt, csv, json.clone()]
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
+    let report = CompareReport {
+        rig: base_rig.name.clone(),
+        cases,
+        figure15,
+        slip_vs_tilt,
+        files,
+    };
+    std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("{}", json.display()))?;
+    Ok(report)
+}
+
+/// Every terrain x maneuver on the base rig, by every method, and the minimum-slip methods
+/// again with the other estimate from foot positions.
+fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case>> {
+    let mut cases = Vec::new();
+    let planar = base_rig.walker.emulator.planar.is_some();
+    for terrain in TERRAINS {
+        for (name, from, to) in MANEUVERS {
+            if planar && (from.1 != 0.0 || to.1 != 0.0) {
+                continue;
+            }
+            let text = terrain_variant(base_text, base_rig, terrain, from)?;
+            let rig = Rig::parse(&text, &dir.join(format!("{terrain}-{name}.toml")))?;
+            let to = Attitude::from_deg(to.0, to.1);
+            for m in Method::ALL {
+                cases.push(run_case(&rig, terrain, name, m, None, to));
+            }
+            // The report's Eq 9 / 31, or minslip's line-between-the-feet reading of them.
+            let other = match rig.walker.solver.config.slope_source {
+                SlopeSource::FootLine => SlopeSource::FootPositions,
+                _ => SlopeSource::FootLine,
+            };
+            for m in [Method::Msza, Method::MszaExact] {
+                cases.push(run_case(&rig, terrain, name, m, Some(other), to));
+            }
+        }
+    }
+    Ok(cases)
+}
+
+/// The report's planar cases, on the shipped planar rigs.
+fn planar_cases() -> Result<Vec<Case>> {
+    let mut cases = Vec::new();
+    for (rig_name, terrain, maneuver, deg) in [
+        ("planar2", "flat", "table1-15deg", 15.0),
+        ("planar3-slope", "slope", "tilt-8deg", 8.0),
+    ] {
+        let rig = Rig::embedded(rig_name)?;
+        for m in Method::ALL {
+            let to = Attitude::from_deg(deg, 0.0);
+            cases.push(run_case(&rig, terrain, maneuver, m, None, to));
+        }
+    }
+    Ok(cases)
+}
+
+fn write_csv(path: &Path, cases: &[Case]) -> Result<()> {
     let mut w = std::io::BufWriter::new(
-        std::fs::File::create(&csv).with_context(|| format!("{}", csv.display()))?,
+        std::fs::File::create(path).with_context(|| format!("{}", path.display()))?,
     );
     writeln!(
         w,
         "rig,terrain,maneuver,method,attitude_error_deg,slip_max_m,slip_total_m,internal_force_n_max,maneuver_s,error,slopes"
     )?;
-    for c in &cases {
+    for c in cases {
         writeln!(
             w,
             "{},{},{},{},{},{},{},{},{},{},{}",
@@ -423,23 +430,8 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
             c.slopes
         )?;
     }
-    w.flush()?;
-    let json = dir.join("compare.json");
-    files.extend(
-        [f15, svt, csv, json.clone()]
-            .iter()
-            .map(|p| p.display().to_string()),
-    );
-    let report = CompareReport {
-        rig: base_rig.name.clone(),
-        cases,
-        figure15,
-        slip_vs_tilt,
-        files,
-    };
-    std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
-        .with_context(|| format!("{}", json.display()))?;
-    Ok(report)
+    w.flush()
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// `minslip compare`.

@@ -153,6 +153,68 @@ fn evaluate_json_has_the_documented_keys() -> Result<()> {
     Ok(())
 }
 
+/// Command lines (BAD_RIG, BAD_SCENARIO: files the test writes), their exit code and a
+/// fragment of the error they must print.
+const BAD_COMMANDS: &[(&str, i32, &str)] = &[
+    (
+        "solve --rig dante --roll-deg 0 --pitch-deg nan",
+        1,
+        "--pitch-deg NaN: must be a finite angle",
+    ),
+    (
+        "solve --rig dante --roll-deg 0 --pitch-deg 95",
+        1,
+        "--pitch-deg 95: must be a finite angle in (-90, 90]",
+    ),
+    (
+        "solve --rig dante --roll-deg 0 --pitch-deg 1 --method magic",
+        1,
+        "--method 'magic': expected one of",
+    ),
+    (
+        "solve --rig dante --roll-deg 0 --pitch-deg 1 --strategy coin",
+        1,
+        "--strategy 'coin'",
+    ),
+    (
+        "solve --rig dante --roll-deg 0 --pitch-deg 1 --non-slip-foot 8",
+        1,
+        "--non-slip-foot 8: the rig 'dante' has 8 legs (0 to 7)",
+    ),
+    (
+        "solve --rig dante --roll-deg 0 --pitch-deg 1 --max-slip-m -1",
+        1,
+        "--max-slip-m -1: must be",
+    ),
+    (
+        "solve --rig /no/such/rig.toml --pitch-deg 0 --roll-deg 0",
+        1,
+        "/no/such/rig.toml: cannot read",
+    ),
+    (
+        "solve --rig BAD_RIG --pitch-deg 0 --roll-deg 0",
+        1,
+        "bad.toml: body.mass_kg = -3: must be a finite number > 0",
+    ),
+    (
+        "solve --rig dante --pitch-deg x --roll-deg 0",
+        2,
+        "invalid value 'x' for '--pitch-deg",
+    ),
+    ("run --duration-s -4", 1, "--duration-s -4: must be"),
+    (
+        "run --scenario BAD_SCENARIO",
+        1,
+        "bad.scenario.toml: commands[0].pitch_deg = 70",
+    ),
+    (
+        "evaluate --rig planar2 --pitch-deg 0 --roll-deg inf",
+        1,
+        "--roll-deg inf",
+    ),
+    ("frobnicate", 2, "unrecognized subcommand 'frobnicate'"),
+];
+
 #[test]
 fn bad_input_gives_clear_errors() -> Result<()> {
     let dir = std::env::temp_dir().join(format!("minslip-cli-{}", std::process::id()));
@@ -169,109 +231,17 @@ fn bad_input_gives_clear_errors() -> Result<()> {
         "name = \"s\"\n[[commands]]\nat_s = 1.0\npitch_deg = 70.0\nroll_deg = 0.0\n",
     )?;
     let bad_scn = bad_scn.to_string_lossy().into_owned();
-    let base = ["solve", "--rig", "dante", "--roll-deg", "0"];
-    let cases: Vec<(Vec<&str>, i32, &str)> = vec![
-        (
-            [&base[..], &["--pitch-deg", "nan"]].concat(),
-            1,
-            "--pitch-deg NaN: must be a finite angle",
-        ),
-        (
-            [&base[..], &["--pitch-deg", "95"]].concat(),
-            1,
-            "--pitch-deg 95: must be a finite angle in (-90, 90]",
-        ),
-        (
-            [&base[..], &["--pitch-deg", "1", "--method", "magic"]].concat(),
-            1,
-            "--method 'magic': expected one of",
-        ),
-        (
-            [&base[..], &["--pitch-deg", "1", "--strategy", "coin"]].concat(),
-            1,
-            "--strategy 'coin'",
-        ),
-        (
-            [&base[..], &["--pitch-deg", "1", "--non-slip-foot", "8"]].concat(),
-            1,
-            "--non-slip-foot 8: the rig 'dante' has 8 legs (0 to 7)",
-        ),
-        (
-            [&base[..], &["--pitch-deg", "1", "--max-slip-m", "-1"]].concat(),
-            1,
-            "--max-slip-m -1: must be",
-        ),
-        (
-            vec![
-                "solve",
-                "--rig",
-                "/no/such/rig.toml",
-                "--pitch-deg",
-                "0",
-                "--roll-deg",
-                "0",
-            ],
-            1,
-            "/no/such/rig.toml: cannot read",
-        ),
-        (
-            vec![
-                "solve",
-                "--rig",
-                &bad_rig,
-                "--pitch-deg",
-                "0",
-                "--roll-deg",
-                "0",
-            ],
-            1,
-            "bad.toml: body.mass_kg = -3: must be a finite number > 0",
-        ),
-        (
-            vec![
-                "solve",
-                "--rig",
-                "dante",
-                "--pitch-deg",
-                "x",
-                "--roll-deg",
-                "0",
-            ],
-            2,
-            "invalid value 'x' for '--pitch-deg",
-        ),
-        (
-            vec!["run", "--duration-s", "-4"],
-            1,
-            "--duration-s -4: must be",
-        ),
-        (
-            vec!["run", "--scenario", &bad_scn],
-            1,
-            "bad.scenario.toml: commands[0].pitch_deg = 70",
-        ),
-        (
-            vec![
-                "evaluate",
-                "--rig",
-                "planar2",
-                "--pitch-deg",
-                "0",
-                "--roll-deg",
-                "inf",
-            ],
-            1,
-            "--roll-deg inf",
-        ),
-        (
-            vec!["frobnicate"],
-            2,
-            "unrecognized subcommand 'frobnicate'",
-        ),
-    ];
-    for (args, want_code, want) in cases {
+    for (line, want_code, want) in BAD_COMMANDS {
+        let args: Vec<&str> = line
+            .split_whitespace()
+            .map(|a| match a {
+                "BAD_RIG" => bad_rig.as_str(),
+                "BAD_SCENARIO" => bad_scn.as_str(),
+                a => a,
+            })
+            .collect();
         let (code, _, err) = minslip(&args)?;
-        ensure!(code == want_code, "{args:?}: exit {code}, stderr {err}");
+        ensure!(code == *want_code, "{args:?}: exit {code}, stderr {err}");
         ensure!(
             err.contains(want),
             "{args:?}: stderr '{err}' lacks '{want}'"

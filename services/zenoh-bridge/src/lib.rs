@@ -1,26 +1,32 @@
 //! zenoh bridge: carries selected topics of a running group to zenoh, and attitude commands
-//! from zenoh into the group, so a ground station on another machine can watch and command
-//! the walker. The control loop stays on iceoryx2: the bridge reads the status topics and the
-//! foot estimate through side subscribers (no listener: nothing in the loop waits for it or
-//! wakes it) and writes only attitude commands, as the launcher does.
+//! from zenoh into the group, so a ground station on another machine can find, watch and
+//! command the walker. The control loop stays on iceoryx2: the bridge reads the status topics
+//! and the foot estimate through side subscribers (no listener: nothing in the loop waits for
+//! it or wakes it) and writes only attitude commands, as the launcher does.
 //!
-//! # Key expressions (JSON payloads, keys documented in README.md)
+//! # Key expressions (every payload JSON, encoding `application/json`; README.md documents
+//! the keys of each message)
 //!
-//! | key | direction | payload |
+//! | key | kind | payload |
 //! |---|---|---|
-//! | `minslip/<walker>/status/<index>` | out | [`StatusMsg`], every heartbeat received (~100 Hz per service, decimated to [`STATUS_EVERY_NS`]) |
-//! | `minslip/<walker>/loop` | out | [`LoopMsg`], every loop status (2 Hz) |
-//! | `minslip/<walker>/foot_estimate` | out | [`FootMsg`], decimated to [`FOOT_EVERY_NS`] |
-//! | `minslip/<walker>/command/attitude` | in | [`CommandMsg`]: absolute pitch and roll, degrees |
+//! | `minslip/<walker>` | liveliness token | present while the bridge runs: `liveliness().get("minslip/*")` finds every walker |
+//! | `minslip/<walker>/status/<index>` | put, and queryable | [`StatusMsg`], every heartbeat received (~100 Hz per service, decimated to [`STATUS_EVERY_NS`]) |
+//! | `minslip/<walker>/loop` | put, and queryable | [`LoopMsg`], every loop status (2 Hz) |
+//! | `minslip/<walker>/foot_estimate` | put, and queryable | [`FootMsg`], decimated to [`FOOT_EVERY_NS`] |
+//! | `minslip/<walker>/command/attitude` | subscribed, and queryable | in: [`CommandMsg`]; a query carrying one is answered with its [`CommandReply`] |
+//! | `minslip/<walker>/command/reply` | put | [`CommandReply`] to every command put on `command/attitude`, accepted or refused |
+//!
+//! The queryables answer a late joiner: `get("minslip/<walker>/**")` returns the latest status
+//! of every service, the latest loop status and foot estimate.
 
-use minslip_messages::attitude_command::AttitudeCommand;
-use minslip_messages::foot_estimate::FootEstimate;
-use minslip_messages::loop_status::LoopStatus;
-use minslip_messages::status::Status;
-use minslip_transport::{Clock, Publish, Subscribe, Transport, TransportError};
+pub mod bridge;
+pub mod command;
+
+pub use bridge::{BridgeStats, run};
+pub use command::{CommandError, CommandMsg, CommandReply, MAX_COMMAND_DEG};
+
+use minslip_transport::TransportError;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
 use zenoh::Wait;
 
 /// Heartbeats forwarded per service at most this often, ns.
@@ -29,6 +35,9 @@ pub const STATUS_EVERY_NS: u64 = 100_000_000;
 pub const FOOT_EVERY_NS: u64 = 100_000_000;
 /// Command ids from the ground start here (the launcher's scenario ids are small).
 pub const GROUND_COMMAND_BASE: u64 = 1 << 32;
+
+/// The first chunk of every key.
+pub const ROOT: &str = "minslip";
 
 /// A service heartbeat, as published to zenoh.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -94,49 +103,6 @@ pub struct FootMsg {
     pub roll_slope_deg: Vec<f64>,
 }
 
-/// An attitude command from the ground.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct CommandMsg {
-    /// Absolute target pitch, deg.
-    pub pitch_deg: f64,
-    /// Absolute target roll, deg.
-    pub roll_deg: f64,
-}
-
-/// Commands beyond this tilt are refused, deg.
-pub const MAX_COMMAND_DEG: f64 = 45.0;
-
-impl CommandMsg {
-    /// Parses and checks a command payload.
-    pub fn parse(b: &[u8]) -> Result<Self, CommandError> {
-        let c: CommandMsg =
-            serde_json::from_slice(b).map_err(|e| CommandError::Json(e.to_string()))?;
-        for (k, v) in [("pitch_deg", c.pitch_deg), ("roll_deg", c.roll_deg)] {
-            if !v.is_finite() || v.abs() > MAX_COMMAND_DEG {
-                return Err(CommandError::Range { key: k, value: v });
-            }
-        }
-        Ok(c)
-    }
-}
-
-/// Why a ground command was refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CommandError {
-    /// Not the command's JSON.
-    #[error("not an attitude command: {0}")]
-    Json(String),
-    /// Out of range.
-    #[error("{key} = {value}: must be finite and within +-{MAX_COMMAND_DEG} deg")]
-    Range {
-        /// Key.
-        key: &'static str,
-        /// Value.
-        value: f64,
-    },
-}
-
 /// Why the bridge stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
@@ -151,8 +117,57 @@ pub enum BridgeError {
     Json(#[from] serde_json::Error),
 }
 
-fn z(e: impl std::fmt::Display) -> BridgeError {
+pub(crate) fn z(e: impl std::fmt::Display) -> BridgeError {
     BridgeError::Zenoh(e.to_string())
+}
+
+/// Why a walker name cannot be a zenoh key chunk.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("walker name {name:?}: {why}")]
+pub struct WalkerNameError {
+    /// The name.
+    pub name: String,
+    /// Why.
+    pub why: &'static str,
+}
+
+/// Checks that `name` is one plain key chunk: ASCII letters, digits, `-`, `_` and `.`, 1 to
+/// 64 of them. No `/` (it would nest keys), no zenoh wildcards or specials (`*`, `$`, `?`,
+/// `#`), no whitespace or control characters.
+pub fn check_walker(name: &str) -> Result<&str, WalkerNameError> {
+    let err = |why| WalkerNameError {
+        name: name.to_string(),
+        why,
+    };
+    if name.is_empty() || name.len() > 64 {
+        return Err(err("must be 1 to 64 characters"));
+    }
+    if !name
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.'))
+    {
+        return Err(err(
+            "only ASCII letters, digits, '-', '_' and '.' (no '/', wildcards or spaces)",
+        ));
+    }
+    Ok(name)
+}
+
+/// Key of `topic` for `walker`.
+pub fn key(walker: &str, topic: &str) -> String {
+    format!("{ROOT}/{walker}/{topic}")
+}
+
+/// The liveliness token's key of `walker`.
+pub fn token_key(walker: &str) -> String {
+    format!("{ROOT}/{walker}")
+}
+
+/// The walker named by a liveliness token's key (`minslip/<walker>`).
+pub fn walker_of_token(key: &str) -> Option<&str> {
+    key.strip_prefix(ROOT)?
+        .strip_prefix('/')
+        .filter(|w| check_walker(w).is_ok())
 }
 
 /// zenoh session settings.
@@ -183,187 +198,23 @@ pub fn open(c: &ZenohConfig) -> Result<zenoh::Session, BridgeError> {
     zenoh::open(cfg).wait().map_err(z)
 }
 
-/// What the bridge did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct BridgeStats {
-    /// Heartbeats published to zenoh.
-    pub status_out: u64,
-    /// Loop statuses published.
-    pub loop_out: u64,
-    /// Foot estimates published.
-    pub foot_out: u64,
-    /// Attitude commands taken in and sent to the group.
-    pub commands_in: u64,
-    /// Commands refused (bad JSON, out of range).
-    pub commands_refused: u64,
-}
-
-/// Key of `topic` for `walker`.
-pub fn key(walker: &str, topic: &str) -> String {
-    format!("minslip/{walker}/{topic}")
-}
-
-/// Runs the bridge between group `t` and zenoh `session` until `stop`.
-pub fn run<T: Transport, C: Clock>(
-    t: &T,
-    clock: &C,
-    session: &zenoh::Session,
-    walker: &str,
-    stop: &AtomicBool,
-    mut on_refused: impl FnMut(&CommandError),
-) -> Result<BridgeStats, BridgeError> {
-    let mut status = t.side_subscriber::<Status>()?;
-    let mut loops = t.side_subscriber::<LoopStatus>()?;
-    let mut feet = t.side_subscriber::<FootEstimate>()?;
-    let mut targets = t.side_subscriber::<minslip_messages::leg_targets::LegTargets>()?;
-    let mut commands = t.publisher::<AttitudeCommand>()?;
-    let loop_pub = session
-        .declare_publisher(key(walker, "loop"))
-        .wait()
-        .map_err(z)?;
-    let foot_pub = session
-        .declare_publisher(key(walker, "foot_estimate"))
-        .wait()
-        .map_err(z)?;
-    let cmd_sub = session
-        .declare_subscriber(key(walker, "command/attitude"))
-        .wait()
-        .map_err(z)?;
-    let mut st = BridgeStats::default();
-    let mut last_status = [0u64; 8];
-    let mut last_foot = 0u64;
-    let mut in_force = 0u64;
-    while !stop.load(Ordering::SeqCst) {
-        std::thread::sleep(Duration::from_millis(20));
-        let now = clock.now_ns();
-        while let Some(c) = targets.recv_with(|l| l.command_id)? {
-            in_force = c;
-        }
-        while let Some(s) = status.try_recv()? {
-            let Some(id) = s.service.id() else { continue };
-            let i = (id as usize).min(last_status.len() - 1);
-            if now.saturating_sub(last_status[i]) < STATUS_EVERY_NS {
-                continue;
-            }
-            last_status[i] = now;
-            let m = StatusMsg {
-                service: s.service.0,
-                name: id.name().to_string(),
-                state: s.state,
-                state_name: minslip_messages::status::state::name(s.state).to_string(),
-                pid: s.pid,
-                processed: s.processed,
-                last_seq: s.last_seq,
-            };
-            session
-                .put(
-                    key(walker, &format!("status/{}", s.service.0)),
-                    serde_json::to_vec(&m)?,
-                )
-                .wait()
-                .map_err(z)?;
-            st.status_out += 1;
-        }
-        while let Some(l) = loops.try_recv()? {
-            let n = (l.n_legs as usize).min(l.length_m.len());
-            let m = LoopMsg {
-                actuator: l.service.id().map_or("unknown", |s| s.name()).to_string(),
-                ticks: l.ticks,
-                deadline_misses: l.deadline_misses,
-                held_ticks: l.held_ticks,
-                lost_samples: l.lost_samples,
-                e2e_p50_us: l.e2e_ns.p50_ns as f64 / 1e3,
-                e2e_p99_us: l.e2e_ns.p99_ns as f64 / 1e3,
-                e2e_max_us: l.e2e_ns.max_ns as f64 / 1e3,
-                pitch_deg: l.pitch_rad.to_degrees(),
-                roll_deg: l.roll_rad.to_degrees(),
-                length_m: l.length_m[..n].to_vec(),
-                ground_command_id: if in_force >= GROUND_COMMAND_BASE {
-                    in_force
-                } else {
-                    0
-                },
-            };
-            loop_pub.put(serde_json::to_vec(&m)?).wait().map_err(z)?;
-            st.loop_out += 1;
-        }
-        // Only the newest estimate matters: drain, keep the last.
-        let mut newest = None;
-        while let Some(f) = feet.try_recv()? {
-            newest = Some(f);
-        }
-        if let Some(f) = newest
-            && now.saturating_sub(last_foot) >= FOOT_EVERY_NS
-        {
-            last_foot = now;
-            let n = (f.n_legs as usize).min(f.pitch_slope_rad.len());
-            let m = FootMsg {
-                seq: f.env.seq,
-                valid: f.valid != 0,
-                non_slip_foot: f.non_slip_foot,
-                pitch_slope_deg: f.pitch_slope_rad[..n]
-                    .iter()
-                    .map(|x| x.to_degrees())
-                    .collect(),
-                roll_slope_deg: f.roll_slope_rad[..n]
-                    .iter()
-                    .map(|x| x.to_degrees())
-                    .collect(),
-            };
-            foot_pub.put(serde_json::to_vec(&m)?).wait().map_err(z)?;
-            st.foot_out += 1;
-        }
-        while let Some(sample) = cmd_sub.try_recv().map_err(z)? {
-            match CommandMsg::parse(&sample.payload().to_bytes()) {
-                Ok(c) => {
-                    commands.publish(&AttitudeCommand {
-                        command_id: GROUND_COMMAND_BASE + st.commands_in,
-                        issued_ns: clock.now_ns(),
-                        pitch_rad: c.pitch_deg.to_radians(),
-                        roll_rad: c.roll_deg.to_radians(),
-                        source: minslip_messages::attitude_command::source::GROUND,
-                        _pad: 0,
-                    })?;
-                    st.commands_in += 1;
-                }
-                Err(e) => {
-                    st.commands_refused += 1;
-                    on_refused(&e);
-                }
-            }
-        }
-    }
-    Ok(st)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn ground_commands_are_checked() {
-        let ok = CommandMsg::parse(br#"{"pitch_deg": 2.5, "roll_deg": -1}"#);
-        assert_eq!(
-            ok,
-            Ok(CommandMsg {
-                pitch_deg: 2.5,
-                roll_deg: -1.0
-            })
-        );
-        assert_eq!(
-            CommandMsg::parse(br#"{"pitch_deg": 90, "roll_deg": 0}"#),
-            Err(CommandError::Range {
-                key: "pitch_deg",
-                value: 90.0
-            })
-        );
-        assert!(matches!(
-            CommandMsg::parse(br#"{"pitch_deg": 1, "roll_deg": 0, "yaw_deg": 3}"#),
-            Err(CommandError::Json(m)) if m.contains("yaw_deg")
-        ));
-        assert!(matches!(
-            CommandMsg::parse(b"level please"),
-            Err(CommandError::Json(_))
-        ));
+    fn walker_names_are_plain_key_chunks() {
+        for ok in ["dante", "dante-2", "erebus_1.b"] {
+            assert_eq!(check_walker(ok), Ok(ok));
+        }
+        for bad in [
+            "", "a/b", "a/**/b", "*", "da$te", "why?", "a#b", "dan\nte", "a b", "dänte",
+        ] {
+            assert!(check_walker(bad).is_err(), "{bad:?} accepted");
+        }
+        assert!(check_walker(&"x".repeat(65)).is_err());
+        assert_eq!(walker_of_token("minslip/dante"), Some("dante"));
+        assert_eq!(walker_of_token("minslip/a/b"), None);
+        assert_eq!(walker_of_token("other/dante"), None);
     }
 }

@@ -212,6 +212,14 @@ impl Rig {
         if r.name.trim().is_empty() {
             return Err(c.err("name", "\"\"", "must not be empty"));
         }
+        // It goes into reports, unit files and zenoh keys: one printable line.
+        if r.name.chars().any(char::is_control) || r.name.len() > 128 {
+            return Err(c.err(
+                "name",
+                format!("{:?}", r.name),
+                "must be one line of at most 128 printable characters",
+            ));
+        }
         let legs = walker::legs(&c, &r)?;
         let body = walker::body(&c, &r.body)?;
         let emulator = walker::emulator(&c, &r.emulator, &legs.geometry)?;

@@ -90,292 +90,300 @@ fn check(name: &str, from: &str, to: &str, want: &[&str]) {
     }
 }
 
+const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
+    (
+        "newline in the name",
+        "name = \"t\"",
+        "name = \"dan\\nExecStartPre=/bin/false\\nte\"",
+        &["name = \"dan\\nExecStartPre=/bin/false\\nte\"", "one line"],
+    ),
+    (
+        "negative length",
+        "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        "stroke_m = [-0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        &["legs[0].stroke_m[0] = -0.2", "> 0"],
+    ),
+    (
+        "stroke min >= max",
+        "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        "stroke_m = [1.0, 1.0]\n[[legs]]\nname = \"b\"",
+        &["legs[0].stroke_m = [1, 1]", "less than"],
+    ),
+    (
+        "duplicate leg names",
+        "name = \"b\"",
+        "name = \"a\"",
+        &["legs[1].name = \"a\"", "duplicate", "legs[0].name"],
+    ),
+    (
+        "unknown key",
+        "mass_kg = 10.0",
+        "mass_kg = 10.0\ncolour = \"red\"",
+        &["unknown field `colour`"],
+    ),
+    (
+        "unknown top table",
+        "",
+        "\n[wheels]\ncount = 4\n",
+        &["unknown field `wheels`"],
+    ),
+    (
+        "NaN mass",
+        "mass_kg = 10.0",
+        "mass_kg = nan",
+        &["body.mass_kg = NaN", "finite"],
+    ),
+    (
+        "NaN hip",
+        "hip_m = [0.5, 0.5]",
+        "hip_m = [0.5, nan]",
+        &["legs[0].hip_m[1] = NaN"],
+    ),
+    (
+        "infinite stroke",
+        "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        "stroke_m = [0.2, inf]\n[[legs]]\nname = \"b\"",
+        &["legs[0].stroke_m[1] = inf"],
+    ),
+    (
+        "zero mass",
+        "mass_kg = 10.0",
+        "mass_kg = 0.0",
+        &["body.mass_kg = 0"],
+    ),
+    (
+        "empty leg name",
+        "name = \"c\"",
+        "name = \"\"",
+        &["legs[2].name = \"\""],
+    ),
+    (
+        "bad method",
+        "",
+        "[solver]\nmethod = \"magic\"\n",
+        &["solver.method = \"magic\"", "msza-exact"],
+    ),
+    (
+        "bad strategy",
+        "",
+        "[solver]\nstrategy = \"coin\"\n",
+        &["solver.strategy = \"coin\""],
+    ),
+    (
+        "bad slopes",
+        "",
+        "[solver]\nslopes = \"guess\"\n",
+        &["solver.slopes = \"guess\""],
+    ),
+    (
+        "bad planar",
+        "",
+        "[emulator]\nplanar = \"xy\"\n",
+        &["emulator.planar = \"xy\""],
+    ),
+    (
+        "zero rate",
+        "",
+        "[loop]\nrate_hz = 0.0\n",
+        &["loop.rate_hz = 0"],
+    ),
+    (
+        "huge rate",
+        "",
+        "[loop]\nrate_hz = 1e6\n",
+        &["loop.rate_hz = 1000000"],
+    ),
+    (
+        "bad transport",
+        "",
+        "[loop]\ntransport = \"carrier-pigeon\"\n",
+        &["loop.transport = \"carrier-pigeon\""],
+    ),
+    (
+        "bad priority",
+        "",
+        "[processes.msza-solver]\npriority = 150\n",
+        &["processes.msza-solver.priority = 150"],
+    ),
+    (
+        "bad sched",
+        "",
+        "[processes]\nsched = \"deadline\"\n",
+        &["processes.sched = \"deadline\""],
+    ),
+    (
+        "negative mu",
+        "",
+        "[contact]\nmu = -0.1\n",
+        &["contact.mu = -0.1"],
+    ),
+    (
+        "wrong type",
+        "mass_kg = 10.0",
+        "mass_kg = \"heavy\"",
+        &["mass_kg", "invalid type"],
+    ),
+    (
+        "bad terrain kind",
+        "kind = \"plane\"",
+        "kind = \"lava\"",
+        &["lava"],
+    ),
+    (
+        "steep plane",
+        "kind = \"plane\"",
+        "kind = \"plane\"\npitch_slope_deg = 85.0",
+        &["terrain.pitch_slope_deg = 85"],
+    ),
+    (
+        "per-foot count",
+        "kind = \"plane\"",
+        "kind = \"per-foot\"\n[[terrain.feet]]\npitch_slope_deg = 1.0",
+        &["terrain.feet = 1 planes", "one plane per leg (3)"],
+    ),
+    (
+        "height map shape",
+        "kind = \"plane\"",
+        "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0]",
+        &["terrain.nx * terrain.ny = 2 * 2 (3 heights)"],
+    ),
+    (
+        "height map both sources",
+        "kind = \"plane\"",
+        "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0, 0.0]\ncsv = \"x.csv\"",
+        &["exactly one of heights_m and csv"],
+    ),
+    (
+        "height map missing csv",
+        "kind = \"plane\"",
+        "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\ncsv = \"no-such.csv\"",
+        &["terrain.csv = \"no-such.csv\"", "cannot read"],
+    ),
+    (
+        "initial outside stroke",
+        "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        "stroke_m = [0.2, 1.0]\ninitial_length_m = 1.5\n[[legs]]\nname = \"b\"",
+        &["legs[0].initial_length_m = 1.5", "outside"],
+    ),
+    (
+        "initial lengths partial",
+        "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        "stroke_m = [0.2, 1.0]\ninitial_length_m = 0.5\n[[legs]]\nname = \"b\"",
+        &["legs[1].initial_length_m = (missing)"],
+    ),
+    (
+        "body too high",
+        "",
+        "[initial]\nbody_height_m = 3.0\n",
+        &["initial.body_height_m = 3", "outside its stroke"],
+    ),
+    (
+        "initial tilt",
+        "",
+        "[initial]\npitch_deg = 75.0\n",
+        &["initial.pitch_deg = 75"],
+    ),
+    (
+        "missing body",
+        "[body]\nmass_kg = 10.0\n",
+        "",
+        &["missing field `body`"],
+    ),
+    (
+        "zero speed",
+        "",
+        "[actuators]\nv_max_mps = 0.0\n",
+        &["actuators.v_max_mps = 0"],
+    ),
+    (
+        "negative lag",
+        "",
+        "[actuators]\nlag_s = -1.0\n",
+        &["actuators.lag_s = -1"],
+    ),
+    (
+        "negative noise",
+        "",
+        "[sensors]\nforce_noise_n = -2.0\n",
+        &["sensors.force_noise_n = -2"],
+    ),
+    (
+        "zero iterations",
+        "",
+        "[emulator]\nmax_iterations = 0\n",
+        &["emulator.max_iterations = 0"],
+    ),
+    (
+        "zero slip limit",
+        "",
+        "[solver]\nmax_slip_m = 0.0\n",
+        &["solver.max_slip_m = 0"],
+    ),
+    (
+        "absurd stroke",
+        "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        "stroke_m = [0.2, 1e300]\n[[legs]]\nname = \"b\"",
+        &["legs[0].stroke_m[1] = 1e300", "at most 1000 m"],
+    ),
+    (
+        "three stroke values",
+        "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
+        "stroke_m = [0.2, 1.0, 3.0]\n[[legs]]\nname = \"b\"",
+        &["legs[0].stroke_m = [0.2, 1.0, 3.0]", "exactly 2 values"],
+    ),
+    (
+        "three hip values",
+        "hip_m = [0.5, 0.5]",
+        "hip_m = [0.5, 0.5, 9.0]",
+        &["legs[0].hip_m = [0.5, 0.5, 9.0]", "exactly 2 values"],
+    ),
+    (
+        "no cpus",
+        "",
+        "[processes.trajectory]\ncpus = []\n",
+        &["processes.trajectory.cpus = []", "names no CPU"],
+    ),
+    (
+        "unknown service table",
+        "",
+        "[processes.toaster]\ncpus = [0]\n",
+        &["processes.toaster", "unknown key", "msza-solver"],
+    ),
+    (
+        "planar off the plane",
+        "",
+        "[emulator]\nplanar = \"yz\"\n",
+        &["emulator.planar = \"yz\"", "legs[0] (a)", "x = 0.5"],
+    ),
+    (
+        "centre of gravity far away",
+        "mass_kg = 10.0",
+        "mass_kg = 10.0\ncog_m = [50.0, 0.0, 0.0]",
+        &["body.cog_m = [50, 0, 0]", "outside the support polygon"],
+    ),
+    (
+        "two legs cannot stand",
+        "[[legs]]\nname = \"c\"\nhip_m = [0.0, -0.5]\nstroke_m = [0.2, 1.0]\n",
+        "",
+        &["body.cog_m", "2 leg(s) cannot hold a 3-D body"],
+    ),
+    (
+        "legs on one side",
+        "hip_m = [0.0, -0.5]",
+        "hip_m = [0.0, 0.9]",
+        &["body.cog_m", "outside the support polygon"],
+    ),
+    (
+        "absurd mass",
+        "mass_kg = 10.0",
+        "mass_kg = 1e30",
+        &["body.mass_kg = 1e30", "[0, 10000000]"],
+    ),
+];
+
 #[test]
 fn malformed_rigs_name_file_key_and_value() {
-    let cases: &[(&str, &str, &str, &[&str])] = &[
-        (
-            "negative length",
-            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            "stroke_m = [-0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            &["legs[0].stroke_m[0] = -0.2", "> 0"],
-        ),
-        (
-            "stroke min >= max",
-            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            "stroke_m = [1.0, 1.0]\n[[legs]]\nname = \"b\"",
-            &["legs[0].stroke_m = [1, 1]", "less than"],
-        ),
-        (
-            "duplicate leg names",
-            "name = \"b\"",
-            "name = \"a\"",
-            &["legs[1].name = \"a\"", "duplicate", "legs[0].name"],
-        ),
-        (
-            "unknown key",
-            "mass_kg = 10.0",
-            "mass_kg = 10.0\ncolour = \"red\"",
-            &["unknown field `colour`"],
-        ),
-        (
-            "unknown top table",
-            "",
-            "\n[wheels]\ncount = 4\n",
-            &["unknown field `wheels`"],
-        ),
-        (
-            "NaN mass",
-            "mass_kg = 10.0",
-            "mass_kg = nan",
-            &["body.mass_kg = NaN", "finite"],
-        ),
-        (
-            "NaN hip",
-            "hip_m = [0.5, 0.5]",
-            "hip_m = [0.5, nan]",
-            &["legs[0].hip_m[1] = NaN"],
-        ),
-        (
-            "infinite stroke",
-            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            "stroke_m = [0.2, inf]\n[[legs]]\nname = \"b\"",
-            &["legs[0].stroke_m[1] = inf"],
-        ),
-        (
-            "zero mass",
-            "mass_kg = 10.0",
-            "mass_kg = 0.0",
-            &["body.mass_kg = 0"],
-        ),
-        (
-            "empty leg name",
-            "name = \"c\"",
-            "name = \"\"",
-            &["legs[2].name = \"\""],
-        ),
-        (
-            "bad method",
-            "",
-            "[solver]\nmethod = \"magic\"\n",
-            &["solver.method = \"magic\"", "msza-exact"],
-        ),
-        (
-            "bad strategy",
-            "",
-            "[solver]\nstrategy = \"coin\"\n",
-            &["solver.strategy = \"coin\""],
-        ),
-        (
-            "bad slopes",
-            "",
-            "[solver]\nslopes = \"guess\"\n",
-            &["solver.slopes = \"guess\""],
-        ),
-        (
-            "bad planar",
-            "",
-            "[emulator]\nplanar = \"xy\"\n",
-            &["emulator.planar = \"xy\""],
-        ),
-        (
-            "zero rate",
-            "",
-            "[loop]\nrate_hz = 0.0\n",
-            &["loop.rate_hz = 0"],
-        ),
-        (
-            "huge rate",
-            "",
-            "[loop]\nrate_hz = 1e6\n",
-            &["loop.rate_hz = 1000000"],
-        ),
-        (
-            "bad transport",
-            "",
-            "[loop]\ntransport = \"carrier-pigeon\"\n",
-            &["loop.transport = \"carrier-pigeon\""],
-        ),
-        (
-            "bad priority",
-            "",
-            "[processes.msza-solver]\npriority = 150\n",
-            &["processes.msza-solver.priority = 150"],
-        ),
-        (
-            "bad sched",
-            "",
-            "[processes]\nsched = \"deadline\"\n",
-            &["processes.sched = \"deadline\""],
-        ),
-        (
-            "negative mu",
-            "",
-            "[contact]\nmu = -0.1\n",
-            &["contact.mu = -0.1"],
-        ),
-        (
-            "wrong type",
-            "mass_kg = 10.0",
-            "mass_kg = \"heavy\"",
-            &["mass_kg", "invalid type"],
-        ),
-        (
-            "bad terrain kind",
-            "kind = \"plane\"",
-            "kind = \"lava\"",
-            &["lava"],
-        ),
-        (
-            "steep plane",
-            "kind = \"plane\"",
-            "kind = \"plane\"\npitch_slope_deg = 85.0",
-            &["terrain.pitch_slope_deg = 85"],
-        ),
-        (
-            "per-foot count",
-            "kind = \"plane\"",
-            "kind = \"per-foot\"\n[[terrain.feet]]\npitch_slope_deg = 1.0",
-            &["terrain.feet = 1 planes", "one plane per leg (3)"],
-        ),
-        (
-            "height map shape",
-            "kind = \"plane\"",
-            "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0]",
-            &["terrain.nx * terrain.ny = 2 * 2 (3 heights)"],
-        ),
-        (
-            "height map both sources",
-            "kind = \"plane\"",
-            "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\nheights_m = [0.0, 0.0, 0.0, 0.0]\ncsv = \"x.csv\"",
-            &["exactly one of heights_m and csv"],
-        ),
-        (
-            "height map missing csv",
-            "kind = \"plane\"",
-            "kind = \"height-map\"\norigin_m = [0.0, 0.0]\nspacing_m = [1.0, 1.0]\nnx = 2\nny = 2\ncsv = \"no-such.csv\"",
-            &["terrain.csv = \"no-such.csv\"", "cannot read"],
-        ),
-        (
-            "initial outside stroke",
-            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            "stroke_m = [0.2, 1.0]\ninitial_length_m = 1.5\n[[legs]]\nname = \"b\"",
-            &["legs[0].initial_length_m = 1.5", "outside"],
-        ),
-        (
-            "initial lengths partial",
-            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            "stroke_m = [0.2, 1.0]\ninitial_length_m = 0.5\n[[legs]]\nname = \"b\"",
-            &["legs[1].initial_length_m = (missing)"],
-        ),
-        (
-            "body too high",
-            "",
-            "[initial]\nbody_height_m = 3.0\n",
-            &["initial.body_height_m = 3", "outside its stroke"],
-        ),
-        (
-            "initial tilt",
-            "",
-            "[initial]\npitch_deg = 75.0\n",
-            &["initial.pitch_deg = 75"],
-        ),
-        (
-            "missing body",
-            "[body]\nmass_kg = 10.0\n",
-            "",
-            &["missing field `body`"],
-        ),
-        (
-            "zero speed",
-            "",
-            "[actuators]\nv_max_mps = 0.0\n",
-            &["actuators.v_max_mps = 0"],
-        ),
-        (
-            "negative lag",
-            "",
-            "[actuators]\nlag_s = -1.0\n",
-            &["actuators.lag_s = -1"],
-        ),
-        (
-            "negative noise",
-            "",
-            "[sensors]\nforce_noise_n = -2.0\n",
-            &["sensors.force_noise_n = -2"],
-        ),
-        (
-            "zero iterations",
-            "",
-            "[emulator]\nmax_iterations = 0\n",
-            &["emulator.max_iterations = 0"],
-        ),
-        (
-            "zero slip limit",
-            "",
-            "[solver]\nmax_slip_m = 0.0\n",
-            &["solver.max_slip_m = 0"],
-        ),
-        (
-            "absurd stroke",
-            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            "stroke_m = [0.2, 1e300]\n[[legs]]\nname = \"b\"",
-            &["legs[0].stroke_m[1] = 1e300", "at most 1000 m"],
-        ),
-        (
-            "three stroke values",
-            "stroke_m = [0.2, 1.0]\n[[legs]]\nname = \"b\"",
-            "stroke_m = [0.2, 1.0, 3.0]\n[[legs]]\nname = \"b\"",
-            &["legs[0].stroke_m = [0.2, 1.0, 3.0]", "exactly 2 values"],
-        ),
-        (
-            "three hip values",
-            "hip_m = [0.5, 0.5]",
-            "hip_m = [0.5, 0.5, 9.0]",
-            &["legs[0].hip_m = [0.5, 0.5, 9.0]", "exactly 2 values"],
-        ),
-        (
-            "no cpus",
-            "",
-            "[processes.trajectory]\ncpus = []\n",
-            &["processes.trajectory.cpus = []", "names no CPU"],
-        ),
-        (
-            "unknown service table",
-            "",
-            "[processes.toaster]\ncpus = [0]\n",
-            &["processes.toaster", "unknown key", "msza-solver"],
-        ),
-        (
-            "planar off the plane",
-            "",
-            "[emulator]\nplanar = \"yz\"\n",
-            &["emulator.planar = \"yz\"", "legs[0] (a)", "x = 0.5"],
-        ),
-        (
-            "centre of gravity far away",
-            "mass_kg = 10.0",
-            "mass_kg = 10.0\ncog_m = [50.0, 0.0, 0.0]",
-            &["body.cog_m = [50, 0, 0]", "outside the support polygon"],
-        ),
-        (
-            "two legs cannot stand",
-            "[[legs]]\nname = \"c\"\nhip_m = [0.0, -0.5]\nstroke_m = [0.2, 1.0]\n",
-            "",
-            &["body.cog_m", "2 leg(s) cannot hold a 3-D body"],
-        ),
-        (
-            "legs on one side",
-            "hip_m = [0.0, -0.5]",
-            "hip_m = [0.0, 0.9]",
-            &["body.cog_m", "outside the support polygon"],
-        ),
-        (
-            "absurd mass",
-            "mass_kg = 10.0",
-            "mass_kg = 1e30",
-            &["body.mass_kg = 1e30", "[0, 10000000]"],
-        ),
-    ];
+    let cases = BAD_RIGS;
     assert!(cases.len() >= 40);
     for (name, from, to, want) in cases {
         check(name, from, to, want);
@@ -475,73 +483,75 @@ fn height_map_from_csv_next_to_the_rig() {
     );
 }
 
+const BAD_SCENARIOS: &[(&str, &str)] = &[
+    (
+        "[[commands]]\nat_s = -1.0\npitch_deg = 0.0\nroll_deg = 0.0\n",
+        "commands[0].at_s = -1: must be a finite number >= 0",
+    ),
+    (
+        "[[commands]]\nat_s = 2.0\npitch_deg = 0.0\nroll_deg = 0.0\n[[commands]]\nat_s = 1.0\npitch_deg = 0.0\nroll_deg = 0.0\n",
+        "commands[1].at_s = 1: commands must be in time order",
+    ),
+    (
+        "[[commands]]\nat_s = 1.0\npitch_deg = nan\nroll_deg = 0.0\n",
+        "commands[0].pitch_deg = NaN",
+    ),
+    (
+        "[[commands]]\nat_s = 1.0\npitch_deg = 0.0\nroll_deg = 75.0\n",
+        "commands[0].roll_deg = 75: must be a finite angle with |angle| < 60 deg",
+    ),
+    (
+        "[[commands]]\nat_s = 1.0\npitch_deg = 0.0\n",
+        "missing field `roll_deg`",
+    ),
+    (
+        "duration_s = 0.0\n",
+        "duration_s = 0: must be a finite number > 0",
+    ),
+    ("speed = 3\n", "unknown field `speed`"),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"meteor\"\n",
+        "faults[0].kind = \"meteor\": expected kill, stop",
+    ),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"kill\"\n",
+        "faults[0].service = (missing): this kind needs a service",
+    ),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"toaster\"\n",
+        "faults[0].service = \"toaster\": expected one of",
+    ),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 0\n",
+        "faults[0].count = 0: must be at least 1",
+    ),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"nan\"\ncount = 2\nfield = \"colour\"\n",
+        "faults[0].field = \"colour\": expected length, force or pitch",
+    ),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"delay\"\nservice = \"trajectory\"\ncount = 2\ndelay_us = -5.0\n",
+        "faults[0].delay_us = -5: must be in (0, 1e6] us",
+    ),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"stall-actuator\"\n",
+        "faults[0].leg = (missing)",
+    ),
+    (
+        "[[faults]]\nat_s = 2.0\nkind = \"stall-actuator\"\nleg = 1\n[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 1\n",
+        "faults[1].at_s = 1: faults must be in time order",
+    ),
+    (
+        "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"msza-solver\"\nwhen = 3\n",
+        "unknown field `when`",
+    ),
+];
+
 #[test]
 fn malformed_scenarios_name_file_key_and_value() {
     use crate::scenario::{FaultKind, Scenario};
     let head = "name = \"s\"\n";
-    let cases: &[(&str, &str)] = &[
-        (
-            "[[commands]]\nat_s = -1.0\npitch_deg = 0.0\nroll_deg = 0.0\n",
-            "commands[0].at_s = -1: must be a finite number >= 0",
-        ),
-        (
-            "[[commands]]\nat_s = 2.0\npitch_deg = 0.0\nroll_deg = 0.0\n[[commands]]\nat_s = 1.0\npitch_deg = 0.0\nroll_deg = 0.0\n",
-            "commands[1].at_s = 1: commands must be in time order",
-        ),
-        (
-            "[[commands]]\nat_s = 1.0\npitch_deg = nan\nroll_deg = 0.0\n",
-            "commands[0].pitch_deg = NaN",
-        ),
-        (
-            "[[commands]]\nat_s = 1.0\npitch_deg = 0.0\nroll_deg = 75.0\n",
-            "commands[0].roll_deg = 75: must be a finite angle with |angle| < 60 deg",
-        ),
-        (
-            "[[commands]]\nat_s = 1.0\npitch_deg = 0.0\n",
-            "missing field `roll_deg`",
-        ),
-        (
-            "duration_s = 0.0\n",
-            "duration_s = 0: must be a finite number > 0",
-        ),
-        ("speed = 3\n", "unknown field `speed`"),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"meteor\"\n",
-            "faults[0].kind = \"meteor\": expected kill, stop",
-        ),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"kill\"\n",
-            "faults[0].service = (missing): this kind needs a service",
-        ),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"toaster\"\n",
-            "faults[0].service = \"toaster\": expected one of",
-        ),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 0\n",
-            "faults[0].count = 0: must be at least 1",
-        ),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"nan\"\ncount = 2\nfield = \"colour\"\n",
-            "faults[0].field = \"colour\": expected length, force or pitch",
-        ),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"delay\"\nservice = \"trajectory\"\ncount = 2\ndelay_us = -5.0\n",
-            "faults[0].delay_us = -5: must be in (0, 1e6] us",
-        ),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"stall-actuator\"\n",
-            "faults[0].leg = (missing)",
-        ),
-        (
-            "[[faults]]\nat_s = 2.0\nkind = \"stall-actuator\"\nleg = 1\n[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 1\n",
-            "faults[1].at_s = 1: faults must be in time order",
-        ),
-        (
-            "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"msza-solver\"\nwhen = 3\n",
-            "unknown field `when`",
-        ),
-    ];
+    let cases = BAD_SCENARIOS;
     for (text, want) in cases {
         let msg = Scenario::parse(
             &format!("{head}{text}"),

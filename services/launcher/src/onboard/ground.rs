@@ -1,5 +1,6 @@
 //! `minslip zenoh-bridge` (onboard: the group's topics to zenoh, attitude commands back) and
-//! `minslip ground` (a ground-station peer: watches the walker and commands it). The bridge
+//! `minslip ground` (a ground-station peer: finds the walker by its liveliness token, queries
+//! its state, watches it and commands it, reading the reply to every command). The bridge
 //! attaches to a running group as `minslip top` does; the loop itself stays on iceoryx2.
 
 use crate::cli::{GroundArgs, ZenohBridgeArgs};
@@ -7,13 +8,15 @@ use crate::on_transport;
 use anyhow::{Context, Result, anyhow, bail};
 use minslip_node::stop_flag;
 use minslip_transport::{Connect, Monotonic};
-use minslip_zenoh_bridge::{self as zb, CommandMsg, LoopMsg, ZenohConfig};
+use minslip_zenoh_bridge::{self as zb, CommandMsg, CommandReply, LoopMsg, ZenohConfig};
 use serde::Serialize;
 use std::io::Write;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
-fn stop_after(d: Option<f64>) -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+fn stop_after(d: Option<f64>) -> Result<Arc<AtomicBool>> {
     let stop = stop_flag();
     if let Some(d) = d {
         if !(d.is_finite() && d > 0.0) {
@@ -22,36 +25,67 @@ fn stop_after(d: Option<f64>) -> Result<std::sync::Arc<std::sync::atomic::Atomic
         let s = stop.clone();
         std::thread::spawn(move || {
             std::thread::sleep(Duration::from_secs_f64(d));
-            s.store(true, std::sync::atomic::Ordering::SeqCst);
+            s.store(true, Ordering::SeqCst);
         });
     }
     Ok(stop)
 }
 
-/// `minslip zenoh-bridge`.
-pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
-    let stop = stop_after(a.duration_s)?;
-    let cpus = a
-        .cpus
-        .split(',')
+fn say(what: &str, line: std::fmt::Arguments) {
+    let _ = writeln!(std::io::stderr(), "minslip {what}: {line}");
+}
+
+fn cpu_list(flag: &str) -> Result<Vec<usize>> {
+    flag.split(',')
         .filter(|c| !c.trim().is_empty())
         .map(|c| c.trim().parse::<usize>())
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|_| anyhow!("--cpus '{}': expected CPU numbers like 0 or 0,2", a.cpus))?;
+        .map_err(|_| anyhow!("--cpus '{flag}': expected CPU numbers like 0 or 0,2"))
+}
+
+/// Waits for the group until it is there or `stop` (Ctrl-C, SIGTERM, `--duration-s`); says
+/// once that it is waiting. `None` when stopped first.
+fn wait_for_group(group: Option<&str>, stop: &AtomicBool) -> Result<Option<String>> {
+    let t0 = Instant::now();
+    let mut said = false;
+    loop {
+        if let Some(g) = crate::onboard::top::find_group(group)? {
+            return Ok(Some(g));
+        }
+        if stop.load(Ordering::SeqCst) {
+            return Ok(None);
+        }
+        if !said && t0.elapsed() > Duration::from_millis(500) {
+            say(
+                "zenoh-bridge",
+                format_args!(
+                    "waiting for {} to start (Ctrl-C to give up)",
+                    group.map_or("a minslip group".to_string(), |g| format!("group {g}"))
+                ),
+            );
+            said = true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// `minslip zenoh-bridge`.
+pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
+    zb::check_walker(&a.walker).map_err(|e| anyhow!("--walker: {e}"))?;
+    let cpus = cpu_list(&a.cpus)?;
+    let stop = stop_after(a.duration_s)?;
     // Before zenoh starts its threads: they inherit the affinity, SCHED_OTHER.
     if !cpus.is_empty() {
         for w in minslip_node::apply_placement(&cpus, None, false).warnings {
-            let _ = writeln!(std::io::stderr(), "minslip zenoh-bridge: warning: {w}");
+            say("zenoh-bridge", format_args!("warning: {w}"));
         }
     }
-    // The group may be starting: look for it for up to 10 s.
     let t0 = Instant::now();
-    let group = loop {
-        match crate::onboard::top::resolve_group(a.group.as_deref()) {
-            Ok(g) => break g,
-            Err(e) if t0.elapsed() > Duration::from_secs(10) => return Err(e),
-            Err(_) => std::thread::sleep(Duration::from_millis(100)),
-        }
+    let Some(group) = wait_for_group(a.group.as_deref(), &stop)? else {
+        bail!(
+            "no minslip group appeared in {:.1} s (stopped before one started)",
+            t0.elapsed().as_secs_f64()
+        );
     };
     let session = zb::open(&ZenohConfig {
         listen: a.listen.clone(),
@@ -59,16 +93,10 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
         multicast: a.multicast,
     })
     .context("opening the zenoh session")?;
-    let refused = |e: &zb::CommandError| {
-        let _ = writeln!(
-            std::io::stderr(),
-            "minslip zenoh-bridge: command refused: {e}"
-        );
-    };
-    let _ = writeln!(
-        std::io::stderr(),
-        "minslip zenoh-bridge: group {group} as walker '{}' on zenoh",
-        a.walker
+    let refused = |e: &zb::CommandError| say("zenoh-bridge", format_args!("command refused: {e}"));
+    say(
+        "zenoh-bridge",
+        format_args!("group {group} as walker '{}' on zenoh", a.walker),
     );
     let kind = crate::onboard::top::group_transport(a.transport.as_deref())?;
     let st = on_transport!(kind, bridge_on(&group, &session, &a.walker, &stop, refused))?;
@@ -82,7 +110,7 @@ fn bridge_on<T: Connect>(
     group: &str,
     session: &zenoh::Session,
     walker: &str,
-    stop: &std::sync::atomic::AtomicBool,
+    stop: &AtomicBool,
     refused: impl FnMut(&zb::CommandError),
 ) -> Result<zb::BridgeStats> {
     let t = T::connect("minslip-zenoh-bridge", group)
@@ -95,18 +123,100 @@ fn bridge_on<T: Connect>(
 pub struct GroundReport {
     /// Walker name.
     pub walker: String,
+    /// How the walker was found: "liveliness" (its token) or "name" (`--walker`).
+    pub found_by: String,
+    /// Every walker whose liveliness token was seen.
+    pub walkers: Vec<String>,
+    /// Replies to the first state query (`get` of the walker's keys): latest heartbeats,
+    /// loop status and foot estimate.
+    pub state_replies: u64,
+    /// The services the state query named (from the heartbeats' `name`).
+    pub services: Vec<String>,
     /// Heartbeats received.
     pub status: u64,
     /// Loop statuses received.
     pub loop_status: u64,
     /// Foot estimates received.
     pub foot_estimate: u64,
-    /// Commands sent.
+    /// Commands sent (puts of `--pitch-deg/--roll-deg`, queries of `--send`).
     pub commands_sent: u64,
+    /// The reply to every command sent, in order received.
+    pub replies: Vec<CommandReply>,
+    /// `--send` commands that got no reply within 5 s.
+    pub unanswered: u64,
     /// Whether the walker's loop status showed a ground command in force.
     pub acknowledged: bool,
     /// The last loop status.
     pub last: Option<LoopMsg>,
+}
+
+fn zerr(what: &'static str) -> impl Fn(zenoh::Error) -> anyhow::Error {
+    move |e| anyhow!("zenoh {what}: {e}")
+}
+
+/// Walkers whose liveliness tokens answer within `wait`.
+fn discover(session: &zenoh::Session, wait: Duration) -> Result<Vec<String>> {
+    let replies = session
+        .liveliness()
+        .get(format!("{}/*", zb::ROOT))
+        .timeout(wait)
+        .wait()
+        .map_err(zerr("liveliness get"))?;
+    let mut walkers = Vec::new();
+    while let Ok(r) = replies.recv() {
+        if let Ok(s) = r.result()
+            && let Some(w) = zb::walker_of_token(s.key_expr().as_str())
+            && !walkers.iter().any(|x| x == w)
+        {
+            walkers.push(w.to_string());
+        }
+    }
+    walkers.sort();
+    Ok(walkers)
+}
+
+/// Sends `payload` as a query on the walker's command key; the bridge's reply.
+fn query_command(
+    session: &zenoh::Session,
+    walker: &str,
+    payload: &str,
+) -> Result<Option<CommandReply>> {
+    let replies = session
+        .get(zb::key(walker, "command/attitude"))
+        .payload(payload.as_bytes().to_vec())
+        .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .map_err(zerr("get"))?;
+    while let Ok(r) = replies.recv() {
+        if let Ok(s) = r.result() {
+            return Ok(Some(
+                serde_json::from_slice(&s.payload().to_bytes()).context("command reply")?,
+            ));
+        }
+    }
+    Ok(None)
+}
+
+/// Queries the walker's latest state: (replies, service names).
+fn query_state(session: &zenoh::Session, walker: &str) -> Result<(u64, Vec<String>)> {
+    let replies = session
+        .get(zb::key(walker, "**"))
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .map_err(zerr("get"))?;
+    let (mut n, mut names) = (0, Vec::new());
+    while let Ok(r) = replies.recv() {
+        let Ok(s) = r.result() else { continue };
+        n += 1;
+        if s.key_expr().as_str().contains("/status/")
+            && let Ok(m) = serde_json::from_slice::<zb::StatusMsg>(&s.payload().to_bytes())
+        {
+            names.push(m.name);
+        }
+    }
+    names.sort();
+    Ok((n, names))
 }
 
 /// `minslip ground`.
@@ -125,22 +235,78 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
             a.watch_s
         );
     }
+    if let Some(w) = &a.walker {
+        zb::check_walker(w).map_err(|e| anyhow!("--walker: {e}"))?;
+    }
     let session = zb::open(&ZenohConfig {
         listen: a.listen.clone(),
         connect: a.connect.clone(),
         multicast: a.multicast,
     })
     .context("opening the zenoh session")?;
-    let sub = session
-        .declare_subscriber(zb::key(&a.walker, "**"))
-        .wait()
-        .map_err(|e| anyhow!("zenoh subscriber: {e}"))?;
-    let cmd_key = zb::key(&a.walker, "command/attitude");
-    let mut r = GroundReport {
-        walker: a.walker.clone(),
-        ..Default::default()
-    };
     let end = Instant::now() + Duration::from_secs_f64(a.watch_s);
+    let mut r = GroundReport::default();
+    // Find the walker: by its liveliness token, until one answers or the watch ends.
+    loop {
+        r.walkers = discover(&session, Duration::from_millis(500))?;
+        if !r.walkers.is_empty() || Instant::now() >= end {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    r.walker = match (&a.walker, r.walkers.as_slice()) {
+        (Some(w), _) => {
+            r.found_by = if r.walkers.contains(w) {
+                "liveliness"
+            } else {
+                "name"
+            }
+            .into();
+            w.clone()
+        }
+        (None, [one]) => {
+            r.found_by = "liveliness".into();
+            one.clone()
+        }
+        (None, []) => bail!(
+            "no walker answered on zenoh within {} s (no `{}/*` liveliness token)",
+            a.watch_s,
+            zb::ROOT
+        ),
+        (None, many) => bail!(
+            "{} walkers answered ({}): choose one with --walker",
+            many.len(),
+            many.join(", ")
+        ),
+    };
+    if a.discover {
+        return finish(&session, a, &r, None);
+    }
+    (r.state_replies, r.services) = query_state(&session, &r.walker)?;
+    for raw in &a.send {
+        r.commands_sent += 1;
+        match query_command(&session, &r.walker, raw)? {
+            Some(reply) => r.replies.push(reply),
+            None => r.unanswered += 1,
+        }
+    }
+    watch(&session, command.as_ref(), end, &mut r)?;
+    finish(&session, a, &r, command.as_ref())
+}
+
+/// Watches the walker until `end`, putting `command` (again each second while the walker
+/// does not show it in force).
+fn watch(
+    session: &zenoh::Session,
+    command: Option<&CommandMsg>,
+    end: Instant,
+    r: &mut GroundReport,
+) -> Result<()> {
+    let sub = session
+        .declare_subscriber(zb::key(&r.walker, "**"))
+        .wait()
+        .map_err(zerr("subscriber"))?;
+    let cmd_key = zb::key(&r.walker, "command/attitude");
     let mut next_send = Instant::now();
     while Instant::now() < end {
         let Some(s) = sub
@@ -158,40 +324,61 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
             // the scenario may supersede it, and then it is sent again.
             r.acknowledged = m.ground_command_id >= zb::GROUND_COMMAND_BASE;
             r.last = Some(m);
-            // The walker is heard: command it (again each second while it does not show the
-            // command in force).
-            if let Some(c) = &command
+            if let Some(c) = command
                 && !r.acknowledged
                 && Instant::now() >= next_send
             {
                 session
                     .put(&cmd_key, serde_json::to_vec(c)?)
+                    .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
                     .wait()
-                    .map_err(|e| anyhow!("zenoh put: {e}"))?;
+                    .map_err(zerr("put"))?;
                 r.commands_sent += 1;
                 next_send = Instant::now() + Duration::from_secs(1);
             }
+        } else if k.ends_with("/command/reply") {
+            r.replies
+                .push(serde_json::from_slice(&body).context("command reply payload")?);
         } else if k.contains("/status/") {
             r.status += 1;
         } else if k.ends_with("/foot_estimate") {
             r.foot_estimate += 1;
         }
     }
+    Ok(())
+}
+
+fn finish(
+    session: &zenoh::Session,
+    a: &GroundArgs,
+    r: &GroundReport,
+    command: Option<&CommandMsg>,
+) -> Result<u8> {
     let _ = session.close().wait();
     let mut out = std::io::stdout().lock();
     if a.json {
-        crate::output::write_json(&mut out, &r)?;
+        crate::output::write_json(&mut out, r)?;
     } else {
         writeln!(
             out,
-            "minslip ground: walker '{}': {} heartbeats, {} loop statuses, {} foot estimates; {} command(s) sent{}",
+            "minslip ground: walker '{}' (found by {}; walkers seen: {}): {} heartbeats, {} loop statuses, {} foot estimates; {} command(s) sent, {} replied{}",
             r.walker,
+            r.found_by,
+            r.walkers.join(", "),
             r.status,
             r.loop_status,
             r.foot_estimate,
             r.commands_sent,
+            r.replies.len(),
             if r.acknowledged { ", in force" } else { "" }
         )?;
+        for q in &r.replies {
+            match (&q.reason, q.accepted) {
+                (_, true) => writeln!(out, "  accepted as command {}", q.command_id)?,
+                (Some(why), false) => writeln!(out, "  refused: {why}")?,
+                (None, false) => writeln!(out, "  refused")?,
+            }
+        }
         if let Some(l) = &r.last {
             writeln!(
                 out,
@@ -200,9 +387,8 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
             )?;
         }
     }
-    Ok(if command.is_some() && !r.acknowledged {
-        1
-    } else {
-        0
-    })
+    // Not done: a command that never came in force, a command nobody answered.
+    Ok(u8::from(
+        (command.is_some() && !r.acknowledged) || r.unanswered > 0,
+    ))
 }

@@ -91,6 +91,77 @@ impl Unit {
     }
 }
 
+/// What a unit's process may reach beyond shared memory and Unix sockets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reach {
+    /// A loop service on iceoryx2 or UDS: no network at all.
+    Local,
+    /// The hardware bridge (UDP to the controllers) or the zenoh bridge (TCP/UDP to the
+    /// ground): IPv4 and IPv6, and netlink to list interfaces.
+    Network,
+}
+
+/// The sandboxing a real-time service can keep: the whole file system read-only but for
+/// `/tmp` (iceoryx2's `/tmp/iceoryx2`, the UDS transport's `/tmp/minslip-uds`; shared between
+/// the units, so no `PrivateTmp`) and the state directory; `/dev/shm` stays (an API file
+/// system). Capabilities bounded to what SCHED_FIFO (`CAP_SYS_NICE`) and locked memory
+/// (`CAP_IPC_LOCK`) need; no `RestrictRealtime` (the loop is real-time), no `PrivateDevices`
+/// (it would give each unit its own `/dev/shm`).
+pub fn sandbox(reach: Reach) -> Vec<String> {
+    let mut v: Vec<String> = [
+        "NoNewPrivileges=yes",
+        "ProtectSystem=strict",
+        "ReadWritePaths=/tmp",
+        "ProtectHome=yes",
+        "ProtectKernelTunables=yes",
+        "ProtectKernelModules=yes",
+        "ProtectKernelLogs=yes",
+        "ProtectControlGroups=yes",
+        "ProtectClock=yes",
+        "ProtectHostname=yes",
+        "RestrictNamespaces=yes",
+        "RestrictSUIDSGID=yes",
+        "LockPersonality=yes",
+        "MemoryDenyWriteExecute=yes",
+        "KeyringMode=private",
+        "SystemCallArchitectures=native",
+        "SystemCallFilter=@system-service",
+        "SystemCallFilter=~@privileged @debug @mount @reboot @swap @obsolete @cpu-emulation @clock @module @raw-io",
+        "CapabilityBoundingSet=CAP_SYS_NICE CAP_IPC_LOCK",
+        "UMask=0027",
+    ]
+    .map(String::from)
+    .to_vec();
+    match reach {
+        Reach::Local => {
+            v.push("PrivateNetwork=yes".into());
+            v.push("IPAddressDeny=any".into());
+            v.push("RestrictAddressFamilies=AF_UNIX".into());
+        }
+        Reach::Network => {
+            v.push("RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6 AF_NETLINK".into());
+        }
+    }
+    v
+}
+
+/// Checks that `p` can go into a unit file as it is: UTF-8, no whitespace, control characters
+/// (a newline would add a line to the unit), quotes or the characters systemd expands.
+pub fn unit_safe_path(flag: &str, p: &Path) -> Result<()> {
+    let s = p
+        .to_str()
+        .with_context(|| format!("{flag} {}: not UTF-8", p.display()))?;
+    if let Some(c) = s
+        .chars()
+        .find(|c| c.is_control() || c.is_whitespace() || "\"'\\$%;`".contains(*c))
+    {
+        bail!(
+            "{flag} {s:?}: {c:?} cannot go into a systemd unit (no whitespace, control characters, quotes, '\\', '$', '%', ';' or '`')"
+        );
+    }
+    Ok(())
+}
+
 /// Text of one service unit.
 pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> String {
     let p = &rig.deploy.processes.list[index];
@@ -115,6 +186,11 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
         limits.push("LimitMEMLOCK=infinity".into());
     }
     limits.push("StateDirectory=minslip".into());
+    limits.extend(sandbox(if p.service == ServiceId::HardwareBridge {
+        Reach::Network
+    } else {
+        Reach::Local
+    }));
     Unit {
         description: format!("minslip {} (rig {})", p.service, rig.name),
         deps,
@@ -218,7 +294,7 @@ pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohPeers) ->
         restart: "on-failure",
         restart_sec: "1s".into(),
         cpus: spare,
-        limits: Vec::new(),
+        limits: sandbox(Reach::Network),
     }
     .render(rig, env_file)
 }
@@ -259,6 +335,13 @@ fn absolute(p: &Path) -> Result<PathBuf> {
 /// `minslip install`.
 pub fn main(a: &InstallArgs) -> Result<u8> {
     let rig = Rig::load(&a.rig)?;
+    // The name goes into every unit and is the walker's zenoh key.
+    minslip_zenoh_bridge::check_walker(&rig.name).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: name: {e}: it names the units and the walker's zenoh key",
+            rig.source.display()
+        )
+    })?;
     let peers = ZenohPeers {
         listen: a.zenoh_listen.clone(),
         connect: a.zenoh_connect.clone(),
@@ -274,6 +357,8 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
     if !exe.is_file() {
         bail!("--exe {}: no such file", exe.display());
     }
+    unit_safe_path("--exe", &exe)?;
+    unit_safe_path("--prefix", &root)?;
     let etc = root.join("etc/minslip");
     let units_dir = root.join("lib/systemd/system");
     for d in [&etc, &units_dir] {

@@ -99,24 +99,41 @@ pub struct Snapshot {
     pub loop_status: Option<LoopView>,
 }
 
-/// Resolves `--group`: a prefix, a launcher pid, or (none) the only group running.
+/// The group `--group` names (its iceoryx2 prefix or launcher pid), or the only one running;
+/// an error when it cannot be found.
 pub fn resolve_group(group: Option<&str>) -> Result<String> {
+    find_group(group)?.with_context(|| match group {
+        Some(g) => format!("--group {g}: no running minslip group of launcher pid {g}"),
+        None => {
+            "no minslip group is running (start one with `minslip run`, or name it with --group)"
+                .to_string()
+        }
+    })
+}
+
+/// Like [`resolve_group`], but `None` while the group is not (yet) there: a pid that is
+/// running but has no group yet, or no group at all. Errors are what waiting cannot mend: a
+/// pid that is not a running process, several groups and no `--group`.
+pub fn find_group(group: Option<&str>) -> Result<Option<String>> {
     let live = cleanup::live_runs(crate::run::PREFIX_TAG);
     match group {
         Some(g) if g.chars().all(|c| c.is_ascii_digit()) => {
+            let pid: i32 = g
+                .parse()
+                .with_context(|| format!("--group {g}: not a process id"))?;
+            // SAFETY: signal 0 only checks that the process exists.
+            let alive = unsafe { libc::kill(pid, 0) } == 0
+                || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+            if !alive {
+                bail!("--group {g}: no process {g} is running");
+            }
             let tag = format!("{}_{g}_", crate::run::PREFIX_TAG);
-            live.into_iter()
-                .find(|p| p.starts_with(&tag))
-                .with_context(|| {
-                    format!("--group {g}: no running minslip group of launcher pid {g}")
-                })
+            Ok(live.into_iter().find(|p| p.starts_with(&tag)))
         }
-        Some(g) => Ok(g.to_string()),
+        Some(g) => Ok(Some(g.to_string())),
         None => match live.as_slice() {
-            [one] => Ok(one.clone()),
-            [] => bail!(
-                "no minslip group is running (start one with `minslip run`, or name it with --group)"
-            ),
+            [one] => Ok(Some(one.clone())),
+            [] => Ok(None),
             many => bail!(
                 "{} minslip groups are running ({}): choose one with --group",
                 many.len(),

@@ -6,6 +6,7 @@
 
 pub mod files;
 pub mod options;
+pub mod probes;
 pub mod report;
 pub mod summary;
 pub mod timeline;
@@ -25,9 +26,10 @@ use minslip_messages::fault::Fault;
 use minslip_messages::status::Status;
 use minslip_node::ServiceStats;
 use minslip_record::{Header, Recorder};
-use minslip_rig::{Rig, Sched};
+use minslip_rig::Rig;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::{Connect, Publish, cleanup, rt};
+use probes::Probes;
 use report::{Outcome, Stats};
 use std::io::Write;
 use std::path::Path;
@@ -295,9 +297,6 @@ fn run_group<T: Connect>(
 ) -> Result<(Outcome, Option<floor::Floor>)> {
     let rig = &opts.rig;
     let mut status = t.subscriber::<Status>()?;
-    let mut commands = t.publisher::<AttitudeCommand>()?;
-    let mut control = t.publisher::<Control>()?;
-    let mut faults = t.publisher::<Fault>()?;
     let sv = rig.deploy.supervision;
     let timeout_ns =
         (sv.heartbeat_timeout_ticks as u64 * rig.deploy.control_loop.period_ns()).max(30_000_000);
@@ -312,115 +311,23 @@ fn run_group<T: Connect>(
     }
     // Start the loop 20 ms from now; play the scenario against the same origin.
     let start_ns = monotonic_ns() + 20_000_000;
-    let probe = if opts.floor {
-        let prio = (rig.deploy.processes.sched == Sched::Fifo)
-            .then_some(rig.deploy.processes.actuator().priority);
-        let cpus: Vec<usize> = (0..rt::cpus_online()).collect();
-        Some(floor::start(
-            opts.duration_s,
-            &cpus,
-            prio,
-            rig.deploy.control_loop.period_ns(),
-            true,
-        )?)
+    let probes = if opts.floor {
+        Some(Probes::start(rig, opts.duration_s, start_ns)?)
     } else {
         None
     };
-    let wake = if opts.floor {
-        let a = rig.deploy.processes.actuator();
-        let prio = (rig.deploy.processes.sched == Sched::Fifo).then_some(a.priority);
-        let period = rig.deploy.control_loop.period_ns();
-        Some(crate::bench::wake::start(
-            opts.duration_s,
-            a.cpus.first().copied(),
-            prio,
-            start_ns,
-            period,
-            period / 2,
-        )?)
-    } else {
-        None
+    let mut player = Player {
+        t,
+        opts,
+        stop,
+        show_progress,
+        start_ns,
     };
-    let start = Control {
-        command: command::START,
-        _pad: 0,
-        at_ns: start_ns,
-    };
-    control.publish(&start)?;
-    let tty = show_progress && {
-        // SAFETY: isatty on our own stderr.
-        unsafe { libc::isatty(2) == 1 }
-    };
-    let mut timeline = Timeline::new(&opts.scenario);
-    let mut next_refresh = 0u64;
-    let mut last_progress = f64::NEG_INFINITY;
-    let mut err = std::io::stderr();
-    let failure = loop {
-        let now = monotonic_ns();
-        // Late joiners (restarted services) get START and the command in force: the topics
-        // keep their last sample, delivered when the publisher next sends.
-        if now >= next_refresh {
-            control.publish(&start)?;
-            if let Some(c) = &timeline.last_command {
-                commands.publish(c)?;
-            }
-            next_refresh = now + REFRESH_NS;
-        }
-        let elapsed = now.saturating_sub(start_ns) as f64 / 1e9;
-        if now >= start_ns && elapsed >= opts.duration_s {
-            break None;
-        }
-        if stop.load(Ordering::SeqCst) {
-            outcome.interrupted = true;
-            break None;
-        }
-        while let Some((due, event)) = timeline.next_due(elapsed, now) {
-            match due {
-                Due::Command(c) => commands.publish(&c)?,
-                Due::Fault(f) => faults.publish(&f)?,
-                Due::Signal(s, sig) => sup.signal(s, sig),
-            }
-            if let Some((kind, what)) = event {
-                sup.report.events.push(crate::group::Event {
-                    at_s: elapsed,
-                    service: what.clone(),
-                    event: kind,
-                    detail: what,
-                });
-            }
-        }
-        if let Some(f) = sup.turn(now, elapsed, &mut status)? {
-            break Some(f);
-        }
-        if show_progress && elapsed - last_progress >= if tty { 0.25 } else { 5.0 } {
-            progress(&mut err, tty, elapsed.max(0.0), opts.duration_s, &sup)?;
-            last_progress = elapsed;
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    };
-    if tty {
-        writeln!(err)?;
-    }
+    let played = player.play(&mut sup, &mut status, &mut outcome);
     sup.stop();
+    let failure = played?;
     let ok = failure.is_none() && !outcome.interrupted;
-    let mut floor = match probe {
-        Some(p) if ok => Some(floor::finish(p)?),
-        Some(p) => {
-            p.abort();
-            None
-        }
-        None => None,
-    };
-    match wake {
-        Some(w) if ok => {
-            let h = w.finish()?;
-            if let Some(f) = &mut floor {
-                f.hop = Some(h);
-            }
-        }
-        Some(w) => w.abort(),
-        None => {}
-    }
+    let floor = probes.map(|p| p.finish(ok)).transpose()?.flatten();
     outcome.failure = failure.map(|f| f.message);
     outcome.actuator_dead = sup
         .member(rig.actuator())
@@ -428,6 +335,93 @@ fn run_group<T: Connect>(
         .unwrap_or_default();
     outcome.supervision = std::mem::take(&mut sup.report);
     Ok((outcome, floor))
+}
+
+/// Plays a run's scenario against a started group.
+struct Player<'a, T> {
+    t: &'a T,
+    opts: &'a RunOptions,
+    stop: &'a AtomicBool,
+    show_progress: bool,
+    /// The loop's first tick.
+    start_ns: u64,
+}
+
+impl<T: Connect> Player<'_, T> {
+    /// Sends START, then the scenario's commands, faults and signals on time, supervising
+    /// the group, until the run's duration or a stop; the group's failure, if it failed.
+    fn play(
+        &mut self,
+        sup: &mut Supervisor,
+        status: &mut T::Subscriber<Status>,
+        outcome: &mut Outcome,
+    ) -> Result<Option<crate::group::Failure>> {
+        let (opts, start_ns) = (self.opts, self.start_ns);
+        let mut commands = self.t.publisher::<AttitudeCommand>()?;
+        let mut control = self.t.publisher::<Control>()?;
+        let mut faults = self.t.publisher::<Fault>()?;
+        let start = Control {
+            command: command::START,
+            _pad: 0,
+            at_ns: start_ns,
+        };
+        control.publish(&start)?;
+        let tty = self.show_progress && {
+            // SAFETY: isatty on our own stderr.
+            unsafe { libc::isatty(2) == 1 }
+        };
+        let mut timeline = Timeline::new(&opts.scenario);
+        let mut next_refresh = 0u64;
+        let mut last_progress = f64::NEG_INFINITY;
+        let mut err = std::io::stderr();
+        let failure = loop {
+            let now = monotonic_ns();
+            // Late joiners (restarted services) get START and the command in force: the
+            // topics keep their last sample, delivered when the publisher next sends.
+            if now >= next_refresh {
+                control.publish(&start)?;
+                if let Some(c) = &timeline.last_command {
+                    commands.publish(c)?;
+                }
+                next_refresh = now + REFRESH_NS;
+            }
+            let elapsed = now.saturating_sub(start_ns) as f64 / 1e9;
+            if now >= start_ns && elapsed >= opts.duration_s {
+                break None;
+            }
+            if self.stop.load(Ordering::SeqCst) {
+                outcome.interrupted = true;
+                break None;
+            }
+            while let Some((due, event)) = timeline.next_due(elapsed, now) {
+                match due {
+                    Due::Command(c) => commands.publish(&c)?,
+                    Due::Fault(f) => faults.publish(&f)?,
+                    Due::Signal(s, sig) => sup.signal(s, sig),
+                }
+                if let Some((kind, what)) = event {
+                    sup.report.events.push(crate::group::Event {
+                        at_s: elapsed,
+                        service: what.clone(),
+                        event: kind,
+                        detail: what,
+                    });
+                }
+            }
+            if let Some(f) = sup.turn(now, elapsed, status)? {
+                break Some(f);
+            }
+            if self.show_progress && elapsed - last_progress >= if tty { 0.25 } else { 5.0 } {
+                progress(&mut err, tty, elapsed.max(0.0), opts.duration_s, sup)?;
+                last_progress = elapsed;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        };
+        if tty {
+            writeln!(err)?;
+        }
+        Ok(failure)
+    }
 }
 
 fn progress(

@@ -1,0 +1,38 @@
+//! Actuator side (emulator or hardware bridge) -> sensor ingest: the hardware's raw
+//! readings.
+
+use super::prelude::*;
+
+/// Short name.
+pub const NAME: &str = "raw_frame";
+/// Service name.
+pub const SERVICE: &str = "minslip/raw_frame";
+
+/// Raw sensor frame as the hardware reports it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("minslip::RawFrame")]
+pub struct RawFrame {
+    /// Tick and stamps.
+    pub env: Envelope,
+    /// Legs in use.
+    pub n_legs: u32,
+    /// 1 when the actuators held their setpoints this tick (deadline miss or stale input).
+    pub held: u8,
+    /// Padding.
+    pub _pad: [u8; 3],
+    /// Encoder leg lengths, m.
+    pub length_m: [f64; MAX_LEGS],
+    /// Load-cell normal forces, N.
+    pub normal_force_n: [f64; MAX_LEGS],
+    /// Contact switches (0/1).
+    pub contact: [u8; MAX_LEGS],
+    /// IMU pitch, rad.
+    pub pitch_rad: f64,
+    /// IMU roll, rad.
+    pub roll_rad: f64,
+}
+
+impl Topic for RawFrame {
+    const ID: TopicId = TopicId::RawFrame;
+}

@@ -1,0 +1,62 @@
+//! Every service -> launcher (and monitors): heartbeat and state.
+
+use super::prelude::*;
+
+/// Short name.
+pub const NAME: &str = "status";
+/// Service name.
+pub const SERVICE: &str = "minslip/status";
+
+/// Service states.
+pub mod state {
+    /// Ports created, waiting for the loop.
+    pub const READY: u32 = 1;
+    /// Processing.
+    pub const RUNNING: u32 = 2;
+    /// Shutting down; statistics written.
+    pub const STOPPED: u32 = 3;
+    /// Failed.
+    pub const FAILED: u32 = 4;
+
+    /// The name of a state code.
+    pub fn name(code: u32) -> &'static str {
+        match code {
+            READY => "ready",
+            RUNNING => "running",
+            STOPPED => "stopped",
+            FAILED => "failed",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Heartbeat of one service.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("minslip::Status")]
+pub struct Status {
+    /// Which service.
+    pub service: ServiceCode,
+    /// [`state`] value.
+    pub state: u32,
+    /// Process id.
+    pub pid: u32,
+    /// Padding.
+    pub _pad: u32,
+    /// Heartbeat counter.
+    pub heartbeat: u64,
+    /// When sent, ns.
+    pub now_ns: u64,
+    /// Samples processed (the actuator side: ticks checked).
+    pub processed: u64,
+    /// Last tick seen.
+    pub last_seq: u64,
+    /// The actuator side: ticks on time so far (others: 0).
+    pub on_time: u64,
+    /// The actuator side: deadline misses so far (others: 0).
+    pub deadline_misses: u64,
+}
+
+impl Topic for Status {
+    const ID: TopicId = TopicId::Status;
+}
