@@ -112,7 +112,7 @@ fn check_config(c: &Value, r: &Value, table: &str) -> Result<String> {
     // totals shared out.
     let threads = num(c, "/floor/threads")?;
     ensure!(
-        threads == num(&r, "/cpus")?,
+        threads == num(r, "/cpus")?,
         "{name}: {threads} floor threads"
     );
     ensure!(

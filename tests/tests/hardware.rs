@@ -38,8 +38,13 @@ impl Controllers {
 
     /// The controllers in network namespace `ns`, listening on `listen`.
     fn start_in(dir: &Path, ns: Option<&str>, listen: &str) -> Result<Self> {
+        Self::start_rig(dir, ns, listen, "dante")
+    }
+
+    /// Controllers of walker `rig` (it may not be the rig the bridge expects).
+    fn start_rig(dir: &Path, ns: Option<&str>, listen: &str, rig: &str) -> Result<Self> {
         let mut child = minslip_in(ns)?
-            .args(["emulate-hardware", "--rig", "dante", "--listen", listen])
+            .args(["emulate-hardware", "--rig", rig, "--listen", listen])
             .arg("--report")
             .arg(dir.join("controllers.json"))
             .stdout(Stdio::null())
@@ -230,6 +235,41 @@ fn with_no_controllers_the_bridge_keeps_saying_hello() -> Result<()> {
     let hellos = num(&hw, "/counters/hardware-bridge/hellos")?;
     ensure!(hellos >= 10.0, "{hellos} hellos");
     ensure!(num(&hw, "/counters/hardware-bridge/setpoint_frames")? == 0.0);
+    Ok(())
+}
+
+/// Controllers of another walker (2 legs, the rig has 8): every frame is refused by reason,
+/// the loop never runs, and the run says the link never came up (exit 5).
+#[test]
+fn controllers_of_another_walker_are_refused_and_the_run_fails() -> Result<()> {
+    let dir = scratch("hw-wrong-legs")?;
+    let c = Controllers::start_rig(&dir, None, "127.0.0.1:0", "planar2")?;
+    let rig = hardware_rig(&dir, &c.addr)?;
+    let scn = scenario(&dir, "")?;
+    let hw = minslip_tests::run_report_exit(
+        minslip_in(None)?
+            .args(["run", "--rig", &rig, "--duration-s", "1.5", "--scenario"])
+            .arg(&scn)
+            .arg("--report-dir")
+            .arg(dir.join("hw")),
+        &dir.join("hw"),
+        5,
+    )?;
+    ensure!(hw["goal"]["status"] == "no-link", "{}", hw["goal"]);
+    ensure!(num(&hw, "/ticks")? == 0.0, "ticks {}", hw["ticks"]);
+    let counters = &hw["counters"]["hardware-bridge"];
+    let wrong = num(&hw, "/counters/hardware-bridge/wrong_legs")?;
+    ensure!(
+        wrong > 100.0 && num(&hw, "/counters/hardware-bridge/unexpected")? == wrong,
+        "{counters}"
+    );
+    // Nothing ran after start-up, so no allocations per tick can be told.
+    ensure!(
+        hw["allocs_per_tick"]["hardware-bridge"].is_null(),
+        "{}",
+        hw["allocs_per_tick"]
+    );
+    drop(c);
     Ok(())
 }
 

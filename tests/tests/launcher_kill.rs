@@ -6,11 +6,44 @@ use minslip_tests::{minslip, output_within, scratch, shm_left};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// What a run of `prefix` on `transport` leaves: its shared memory files, and its UDS
+/// directories.
+fn left(transport: &str, prefix: &str) -> Vec<String> {
+    let mut v = shm_left(prefix);
+    if transport == "uds" {
+        v.extend(
+            std::fs::read_dir("/tmp/minslip-uds")
+                .map(|d| {
+                    d.filter_map(|e| e.ok()?.file_name().into_string().ok())
+                        .filter(|n| n.starts_with(prefix))
+                        .collect::<Vec<_>>()
+                })
+                .unwrap_or_default(),
+        );
+    }
+    v
+}
+
 #[test]
 fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
-    let dir = scratch("killlauncher")?;
+    // One after the other: a run cleans every dead run's leftovers, the other case's too.
+    for transport in ["iceoryx2", "uds"] {
+        case(transport)?;
+    }
+    Ok(())
+}
+
+fn case(transport: &str) -> Result<()> {
+    let dir = scratch(&format!("killlauncher-{transport}"))?;
     let mut child = Command::new(minslip()?)
-        .args(["run", "--duration-s", "60", "--report-dir"])
+        .args([
+            "run",
+            "--transport",
+            transport,
+            "--duration-s",
+            "60",
+            "--report-dir",
+        ])
         .arg(dir.join("a"))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -19,7 +52,7 @@ fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
     let prefix = format!("minslip_{pid}_");
     // Let the group come up, then SIGKILL the launcher alone.
     let t0 = Instant::now();
-    while shm_left(&prefix).is_empty() && t0.elapsed() < Duration::from_secs(10) {
+    while left(transport, &prefix).is_empty() && t0.elapsed() < Duration::from_secs(10) {
         std::thread::sleep(Duration::from_millis(50));
     }
     std::thread::sleep(Duration::from_secs(2));
@@ -43,12 +76,19 @@ fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
         std::thread::sleep(Duration::from_millis(50));
     }
     ensure!(
-        !shm_left(&prefix).is_empty(),
-        "expected stale files of the killed run"
+        !left(transport, &prefix).is_empty(),
+        "{transport}: expected stale files of the killed run"
     );
     let out = output_within(
         Command::new(minslip()?)
-            .args(["run", "--duration-s", "1", "--report-dir"])
+            .args([
+                "run",
+                "--transport",
+                transport,
+                "--duration-s",
+                "1",
+                "--report-dir",
+            ])
             .arg(dir.join("b")),
         Duration::from_secs(60),
     )?;
@@ -60,9 +100,9 @@ fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
     let err = String::from_utf8_lossy(&out.stderr);
     ensure!(err.contains("removed stale shared memory"), "{err}");
     ensure!(
-        shm_left(&prefix).is_empty(),
-        "stale files remain: {:?}",
-        shm_left(&prefix)
+        left(transport, &prefix).is_empty(),
+        "{transport}: stale files remain: {:?}",
+        left(transport, &prefix)
     );
     Ok(())
 }

@@ -194,7 +194,7 @@ pub fn serve<C: Clock>(
     ctx: &ServiceCtx,
     mut on_bound: impl FnMut(SocketAddr),
 ) -> Result<ServiceStats, ServiceError> {
-    let os = |what| move |source| ServiceError::Os { what, source };
+    let os = |what| move |cause| ServiceError::Os { what, cause };
     let sock = UdpSocket::bind(listen).map_err(os("udp bind"))?;
     sock.set_nonblocking(true).map_err(os("udp nonblocking"))?;
     on_bound(sock.local_addr().map_err(os("udp local address"))?);

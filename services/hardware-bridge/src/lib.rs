@@ -135,6 +135,7 @@ impl Bridge {
         };
         if f.n_legs as usize != self.n {
             self.counters.unexpected += 1;
+            self.counters.wrong_legs += 1;
             return false;
         }
         let c = &mut self.acc.counters;
@@ -331,7 +332,7 @@ pub fn run<T: Transport, C: Clock>(
     rig: &Rig,
     ctx: &ServiceCtx,
 ) -> Result<ServiceStats, ServiceError> {
-    let os = |what| move |source| ServiceError::Os { what, source };
+    let os = |what| move |cause| ServiceError::Os { what, cause };
     let controller = rig.deploy.hardware.controller.ok_or_else(|| {
         ServiceError::Setup("the rig names no [hardware] controller address".into())
     })?;

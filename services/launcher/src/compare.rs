@@ -61,6 +61,26 @@ pub struct Case {
     pub error: Option<String>,
 }
 
+impl Case {
+    /// A case of `rig` that could not be run, and why.
+    fn failed(rig: &Rig, terrain: &str, maneuver: &str, method: Method, why: String) -> Self {
+        Case {
+            rig: rig.name.clone(),
+            terrain: terrain.into(),
+            maneuver: maneuver.into(),
+            method: method.as_str(),
+            slopes: rig.walker.solver.config.slope_source.as_str(),
+            attitude_error_deg: f64::NAN,
+            slip_max_m: f64::NAN,
+            slip_total_m: f64::NAN,
+            slip_per_foot_m: Vec::new(),
+            internal_force_n_max: f64::NAN,
+            maneuver_s: f64::NAN,
+            error: Some(why),
+        }
+    }
+}
+
 /// A curve of the rigid-kinematics figures: (x, slip cm) per method.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Curve {
@@ -186,20 +206,9 @@ fn run_case(
         max_slip_m: None,
         settle_s: SETTLE_S,
     };
-    let mut c = Case {
-        rig: rig.name.clone(),
-        terrain: terrain.into(),
-        maneuver: maneuver.into(),
-        method: method.as_str(),
-        slopes: slope_source.as_str(),
-        attitude_error_deg: f64::NAN,
-        slip_max_m: f64::NAN,
-        slip_total_m: f64::NAN,
-        slip_per_foot_m: Vec::new(),
-        internal_force_n_max: f64::NAN,
-        maneuver_s: f64::NAN,
-        error: None,
-    };
+    let mut c = Case::failed(rig, terrain, maneuver, method, String::new());
+    c.slopes = slope_source.as_str();
+    c.error = None;
     match evaluate(rig, &req) {
         Ok(e) => {
             c.attitude_error_deg = e.attitude_error_deg;
@@ -371,7 +380,20 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
                 continue;
             }
             let text = terrain_variant(base_text, base_rig, terrain, from)?;
-            let rig = Rig::parse(&text, &dir.join(format!("{terrain}-{name}.toml")))?;
+            let rig = match Rig::parse(&text, &dir.join(format!("{terrain}-{name}.toml"))) {
+                Ok(r) => r,
+                // The base rig cannot stand on this terrain at this start: its cases fail,
+                // the comparison goes on.
+                Err(e) => {
+                    let again = [Method::Msza, Method::MszaExact];
+                    for m in Method::ALL.into_iter().chain(again) {
+                        let mut c = Case::failed(base_rig, terrain, name, m, e.to_string());
+                        c.rig = format!("{}-{terrain}", base_rig.name);
+                        cases.push(c);
+                    }
+                    continue;
+                }
+            };
             let to = Attitude::from_deg(to.0, to.1);
             for m in Method::ALL {
                 cases.push(run_case(&rig, terrain, name, m, None, to));
@@ -437,10 +459,22 @@ fn write_csv(path: &Path, cases: &[Case]) -> Result<()> {
 /// `minslip compare`.
 pub fn main(a: &CompareArgs) -> Result<u8> {
     let r = compare(a)?;
+    let failed = r.cases.iter().filter(|c| c.error.is_some()).count();
+    // Cases that could not be run: the comparison is not what was asked for.
+    let code = if failed > 0 {
+        let _ = writeln!(
+            std::io::stderr(),
+            "minslip compare: {failed} of {} cases failed",
+            r.cases.len()
+        );
+        crate::run::EXIT_GOAL
+    } else {
+        0
+    };
     let mut out = std::io::stdout().lock();
     if a.json {
         crate::output::write_json(&mut out, &r)?;
-        return Ok(0);
+        return Ok(code);
     }
     writeln!(
         out,
@@ -486,5 +520,5 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
         }
     }
     writeln!(out, "files: {}", r.files.join(", "))?;
-    Ok(0)
+    Ok(code)
 }

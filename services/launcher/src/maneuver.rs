@@ -227,22 +227,26 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         small_angle_rad: None,
         exact_rad: None,
     });
-    let steps = match (m.max_slip_m, j) {
-        (Some(c), Some(j)) => match split(g, &stance, m.target, &m.config, &ctx, Some(j), c) {
-            Ok(s) => Some(
-                (0..s.count)
-                    .map(|k| StepOut {
-                        index: k,
-                        pitch_deg: s.end[k].pitch_rad.to_degrees(),
-                        roll_deg: s.end[k].roll_rad.to_degrees(),
-                        max_predicted_slip_m: s.max_slip_m[k],
-                    })
-                    .collect(),
-            ),
-            Err(_) => None,
-        },
+    // With a slip limit the maneuver is feasible only if it splits into steps within it:
+    // the same rule `evaluate` and `run` apply.
+    let split_steps = match (m.max_slip_m, j) {
+        (Some(c), Some(j)) => Some(split(g, &stance, m.target, &m.config, &ctx, Some(j), c)),
         _ => None,
     };
+    let split_error = split_steps
+        .as_ref()
+        .and_then(|s| s.as_ref().err())
+        .map(|e| explain(e, g));
+    let steps = split_steps.and_then(Result::ok).map(|s| {
+        (0..s.count)
+            .map(|k| StepOut {
+                index: k,
+                pitch_deg: s.end[k].pitch_rad.to_degrees(),
+                roll_deg: s.end[k].roll_rad.to_degrees(),
+                max_predicted_slip_m: s.max_slip_m[k],
+            })
+            .collect()
+    });
     let duration_s = plan.and_then(|p| {
         minslip_math::Trajectory::new(
             p.n,
@@ -262,8 +266,8 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         non_slip_foot: j,
         non_slip_foot_name: j.map(|j| g.name(j).to_string()),
         non_slip_fallback: plan.is_some_and(|p| p.nonslip_fallback),
-        feasible: plan.is_some(),
-        reason: result.as_ref().err().map(|e| explain(e, g)),
+        feasible: plan.is_some() && split_error.is_none(),
+        reason: result.as_ref().err().map(|e| explain(e, g)).or(split_error),
         start: stance.attitude.into(),
         target: m.target.into(),
         legs,

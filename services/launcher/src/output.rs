@@ -54,45 +54,58 @@ impl Percentiles {
     }
 }
 
-/// Writes HdrHistogram's percentile-distribution text (values in microseconds).
-pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<()> {
-    let mut f = std::io::BufWriter::new(
-        std::fs::File::create(path).with_context(|| format!("{}", path.display()))?,
-    );
-    writeln!(
+/// HdrHistogram's percentile-distribution text of `h` (nanoseconds), in microseconds, as
+/// `outputPercentileDistribution` writes it (5 ticks per half distance): value, percentile,
+/// the running total count (ending at the histogram's count), 1/(1-percentile); then the
+/// Mean/StdDeviation, Max/Total count and Buckets/SubBuckets footer lines.
+pub fn hgrm_text(h: &Histogram<u64>) -> String {
+    use std::fmt::Write as _;
+    let mut f = String::new();
+    let _ = writeln!(
         f,
         "{:>12} {:>14} {:>10} {:>14}\n",
         "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
-    )?;
+    );
+    let mut total = 0u64;
     if !h.is_empty() {
         for v in h.iter_quantiles(5) {
+            total += v.count_since_last_iteration();
             let q = v.quantile_iterated_to();
-            let inv = if q < 1.0 {
-                format!("{:14.2}", 1.0 / (1.0 - q))
+            let value = v.value_iterated_to() as f64 / 1e3;
+            if q < 1.0 {
+                let _ = writeln!(
+                    f,
+                    "{value:12.3} {q:2.12} {total:10} {:14.2}",
+                    1.0 / (1.0 - q)
+                );
             } else {
-                format!("{:>14}", "")
-            };
-            writeln!(
-                f,
-                "{:12.3} {:14.12} {:10} {}",
-                v.value_iterated_to() as f64 / 1e3,
-                q,
-                v.count_since_last_iteration(),
-                inv
-            )?;
+                let _ = writeln!(f, "{value:12.3} {q:1.12} {total:10}");
+            }
         }
     }
     let mean = h.mean() / 1e3;
     let sd = h.stdev() / 1e3;
-    writeln!(f, "#[Mean    = {mean:12.3}, StdDeviation   = {sd:12.3}]")?;
-    writeln!(
+    // Java's sub-bucket count: the power of two at or above 2 x 10^significant figures.
+    let sub_buckets = (2 * 10u64.pow(u32::from(h.sigfig()))).next_power_of_two();
+    let _ = writeln!(f, "#[Mean    = {mean:12.3}, StdDeviation   = {sd:12.3}]");
+    let _ = writeln!(
         f,
         "#[Max     = {:12.3}, Total count    = {:12}]",
         h.max() as f64 / 1e3,
         h.len()
-    )?;
-    f.flush()?;
-    Ok(())
+    );
+    let _ = writeln!(
+        f,
+        "#[Buckets = {:12}, SubBuckets     = {:12}]",
+        h.buckets(),
+        sub_buckets
+    );
+    f
+}
+
+/// Writes [`hgrm_text`] of `h` to `path`.
+pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<()> {
+    std::fs::write(path, hgrm_text(h)).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Plots percentile curves (x: 1/(1-p), log; y: latency in us, log) with the deadline line.
@@ -174,4 +187,59 @@ pub fn plot(
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The data lines' (value, percentile, total count) of an `.hgrm` text.
+    fn rows(text: &str) -> Vec<(f64, f64, u64)> {
+        text.lines()
+            .skip(2)
+            .take_while(|l| !l.starts_with('#'))
+            .map(|l| {
+                let f: Vec<&str> = l.split_whitespace().collect();
+                let num = |i: usize| f[i].parse::<f64>().unwrap_or(f64::NAN);
+                (num(0), num(1), f[2].parse().unwrap_or(u64::MAX))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn hgrm_follows_hdrhistograms_format() {
+        let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
+            .unwrap_or_else(|e| panic!("{e}"));
+        for v in 1..=1000u64 {
+            h.record(v * 1000).unwrap_or_else(|e| panic!("{e}"));
+        }
+        let text = hgrm_text(&h);
+        let r = rows(&text);
+        assert!(r.len() > 20, "{text}");
+        // Running totals, never falling, ending at the count; percentiles rising to 1.
+        assert!(
+            r.windows(2).all(|w| w[0].2 <= w[1].2 && w[0].1 <= w[1].1),
+            "{text}"
+        );
+        let last = r[r.len() - 1];
+        assert_eq!((last.1, last.2), (1.0, 1000), "{text}");
+        assert!((last.0 - 1000.0).abs() < 1.0, "{text}");
+        let footer: Vec<&str> = text.lines().filter(|l| l.starts_with("#[")).collect();
+        assert_eq!(footer.len(), 3, "{text}");
+        assert!(
+            footer[1].contains("Total count    =         1000"),
+            "{text}"
+        );
+        assert!(
+            footer[2].starts_with("#[Buckets = ")
+                && footer[2].contains("SubBuckets     =         2048"),
+            "{text}"
+        );
+        // An empty histogram: the header and the footer only.
+        let e = hgrm_text(&Histogram::<u64>::new(3).unwrap_or_else(|e| panic!("{e}")));
+        assert!(
+            rows(&e).is_empty() && e.contains("Total count    =            0"),
+            "{e}"
+        );
+    }
 }

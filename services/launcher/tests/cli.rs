@@ -324,3 +324,88 @@ fn compare_reproduces_the_reports_orderings() -> Result<()> {
     }
     Ok(())
 }
+
+/// `solve` and `evaluate` agree on what is feasible: a slip limit that needs more steps than
+/// allowed is infeasible for both, with exit 3 and the same reason; a body that cannot stand
+/// is refused by both at the rig, naming it.
+#[test]
+fn solve_and_evaluate_agree_on_feasibility() -> Result<()> {
+    let args = [
+        "--rig",
+        "dante",
+        "--pitch-deg",
+        "5",
+        "--roll-deg",
+        "0",
+        "--max-slip-m",
+        "1e-6",
+    ];
+    let (code, v) = json(&[&["solve", "--json"][..], &args[..]].concat())?;
+    ensure!(
+        code == 3 && v["feasible"] == false,
+        "solve: exit {code}, {v}"
+    );
+    let reason = v["reason"].as_str().context("reason")?;
+    ensure!(reason.contains("more than 64 steps"), "{reason}");
+    let (code, _, err) = minslip(&[&["evaluate"][..], &args[..]].concat())?;
+    ensure!(
+        code == 3 && err.contains(reason),
+        "evaluate: exit {code}, {err}"
+    );
+    // A loose limit: feasible for both, in the steps solve lists.
+    let ok = [
+        "--rig",
+        "dante",
+        "--pitch-deg",
+        "5",
+        "--roll-deg",
+        "0",
+        "--max-slip-m",
+        "0.01",
+    ];
+    let (code, v) = json(&[&["solve", "--json"][..], &ok[..]].concat())?;
+    let steps = v["steps"].as_array().map_or(0, Vec::len);
+    ensure!(
+        code == 0 && v["feasible"] == true && steps >= 1,
+        "solve: exit {code}, {v}"
+    );
+    let (code, e) = json(&[&["evaluate", "--json"][..], &ok[..]].concat())?;
+    ensure!(
+        code == 0 && e["steps"].as_u64() == Some(steps as u64),
+        "evaluate: {e}"
+    );
+    Ok(())
+}
+
+/// Cases that cannot be run are failed cases, the comparison goes on, and the exit status
+/// says it did not do what was asked (5).
+#[test]
+fn compare_with_failed_cases_exits_5() -> Result<()> {
+    let dir = std::env::temp_dir().join(format!("minslip-compare-tight-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../rigs/dante.toml"
+    ))?;
+    let tight = text.replace("stroke_m = [0.5, 1.7]", "stroke_m = [0.95, 1.25]");
+    ensure!(tight != text);
+    let rig = dir.join("tight.toml");
+    std::fs::write(&rig, tight)?;
+    let (code, _, err) = minslip(&[
+        "compare",
+        "--rig",
+        &rig.to_string_lossy(),
+        "--report-dir",
+        &dir.join("out").to_string_lossy(),
+    ])?;
+    ensure!(code == 5, "exit {code}: {err}");
+    let n: Vec<u64> = err
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    ensure!(
+        err.contains("cases failed") && n.len() == 2 && n[0] > 0 && n[1] == 98,
+        "{err}"
+    );
+    Ok(())
+}

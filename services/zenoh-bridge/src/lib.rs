@@ -114,7 +114,14 @@ pub enum BridgeError {
     Zenoh(String),
     /// Encoding a message.
     #[error("json: {0}")]
-    Json(#[from] serde_json::Error),
+    Json(serde_json::Error),
+}
+
+// The message carries the cause (no `source()` chain, so `{:#}` does not say it twice).
+impl From<serde_json::Error> for BridgeError {
+    fn from(e: serde_json::Error) -> Self {
+        Self::Json(e)
+    }
 }
 
 pub(crate) fn z(e: impl std::fmt::Display) -> BridgeError {

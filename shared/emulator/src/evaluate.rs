@@ -14,16 +14,35 @@ use minslip_rig::Rig;
 pub enum EvaluateError {
     /// The emulator failed.
     #[error("emulator: {0}")]
-    Emulator(#[from] EmulatorError),
+    Emulator(EmulatorError),
     /// The maneuver could not be planned.
     #[error("plan: {0}")]
-    Plan(#[from] PlanError),
+    Plan(PlanError),
     /// The trajectory could not be built.
     #[error("trajectory: {0}")]
-    Trajectory(#[from] TrajectoryError),
+    Trajectory(TrajectoryError),
     /// The sensors gave no frame.
     #[error("the emulator gave no sensor frame")]
     NoFrame,
+}
+
+// The messages carry the cause (no `source()` chain, so `{:#}` does not say it twice).
+impl From<EmulatorError> for EvaluateError {
+    fn from(e: EmulatorError) -> Self {
+        Self::Emulator(e)
+    }
+}
+
+impl From<PlanError> for EvaluateError {
+    fn from(e: PlanError) -> Self {
+        Self::Plan(e)
+    }
+}
+
+impl From<TrajectoryError> for EvaluateError {
+    fn from(e: TrajectoryError) -> Self {
+        Self::Trajectory(e)
+    }
 }
 
 /// What to evaluate.

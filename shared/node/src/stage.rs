@@ -26,19 +26,26 @@ pub enum ServiceError {
     #[error(transparent)]
     Transport(#[from] TransportError),
     /// OS call failure.
-    #[error("{what}: {source}")]
+    #[error("{what}: {cause}")]
     Os {
         /// What was attempted.
         what: &'static str,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A histogram could not be made.
     #[error("histogram: {0}")]
-    Histogram(#[from] hdrhistogram::CreationError),
+    Histogram(hdrhistogram::CreationError),
     /// Set-up failure (emulator, configuration, ...).
     #[error("{0}")]
     Setup(String),
+}
+
+// The message carries the cause (no `source()` chain, so `{:#}` does not say it twice).
+impl From<hdrhistogram::CreationError> for ServiceError {
+    fn from(e: hdrhistogram::CreationError) -> Self {
+        Self::Histogram(e)
+    }
 }
 
 /// The logic of one stage of the chain: one input that wakes it, one output per input.

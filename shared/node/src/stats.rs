@@ -95,14 +95,11 @@ impl Allocs {
         }
     }
 
-    /// Allocations per iteration, if counted.
+    /// Allocations per iteration, if counted (not when the loop never got past its warm-up:
+    /// start-up allocations are not per iteration).
     pub fn per_iteration(&self) -> Option<f64> {
         let n = self.after_start?;
-        Some(if self.iterations == 0 {
-            n as f64
-        } else {
-            n as f64 / self.iterations as f64
-        })
+        (self.iterations > 0).then(|| n as f64 / self.iterations as f64)
     }
 }
 
@@ -278,6 +275,9 @@ pub struct BridgeCounters {
     pub refused: u64,
     /// Well-formed frames refused: wrong leg count, or not a sensor frame.
     pub unexpected: u64,
+    /// Of those, sensor frames of another leg count than the rig's (controllers of another
+    /// walker).
+    pub wrong_legs: u64,
     /// Sends that failed.
     pub send_errors: u64,
 }
@@ -402,12 +402,12 @@ pub struct ServiceStats {
 #[derive(Debug, thiserror::Error)]
 pub enum StatsError {
     /// File IO.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// File.
         path: PathBuf,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Encoding, decoding or the version.
     #[error("{path}: {reason}")]
@@ -507,15 +507,15 @@ impl ServiceStats {
                 }
             })?;
         let tmp = path.with_extension("stats.tmp");
-        if let Err(source) = std::fs::write(&tmp, bytes) {
+        if let Err(cause) = std::fs::write(&tmp, bytes) {
             let _ = std::fs::remove_file(&tmp);
-            return Err(StatsError::Io { path: tmp, source });
+            return Err(StatsError::Io { path: tmp, cause });
         }
-        std::fs::rename(&tmp, &path).map_err(|source| {
+        std::fs::rename(&tmp, &path).map_err(|cause| {
             let _ = std::fs::remove_file(&tmp);
             StatsError::Io {
                 path: path.clone(),
-                source,
+                cause,
             }
         })?;
         Ok(path)
@@ -524,9 +524,9 @@ impl ServiceStats {
     /// Reads `<dir>/<service>.stats` (bounded; the version must be [`STATS_VERSION`]).
     pub fn read(dir: &Path, service: ServiceId) -> Result<Self, StatsError> {
         let path = Self::path(dir, service);
-        let io = |source| StatsError::Io {
+        let io = |cause| StatsError::Io {
             path: path.clone(),
-            source,
+            cause,
         };
         let mut bytes = Vec::new();
         std::fs::File::open(&path)

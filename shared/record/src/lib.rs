@@ -148,12 +148,12 @@ pub struct Damage {
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// File IO.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// File.
         path: PathBuf,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Not a minslip log, or one this minslip cannot read.
     #[error("{path}: {reason}")]

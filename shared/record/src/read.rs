@@ -51,16 +51,30 @@ fn u32_at(b: &[u8], at: usize) -> u32 {
 impl LogReader<BufReader<std::fs::File>> {
     /// Opens `path`; checks its magic and reads its header.
     pub fn open(path: &Path) -> Result<(Header, Self), LogError> {
-        let io = |source| LogError::Io {
+        let io = |cause| LogError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
-        let f = std::fs::File::open(path).map_err(io)?;
-        if f.metadata().map_err(io)?.is_dir() {
+        use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+        let kind = std::fs::metadata(path).map_err(io)?.file_type();
+        if kind.is_dir() {
             return Err(LogError::Format {
                 path: path.to_path_buf(),
                 reason: "is a directory, not a minslip log".into(),
             });
+        }
+        // A FIFO is read as a stream; opened without blocking, so one nobody writes to is an
+        // empty input, not a hang.
+        let mut o = std::fs::OpenOptions::new();
+        o.read(true);
+        if kind.is_fifo() {
+            o.custom_flags(libc::O_NONBLOCK);
+        }
+        let f = o.open(path).map_err(io)?;
+        if kind.is_fifo() {
+            use std::os::fd::AsRawFd;
+            // SAFETY: fcntl on a descriptor we own; back to blocking reads.
+            unsafe { libc::fcntl(f.as_raw_fd(), libc::F_SETFL, 0) };
         }
         Self::from_reader(BufReader::with_capacity(1 << 20, f), path)
     }
@@ -73,9 +87,9 @@ impl<R: Read> LogReader<R> {
             path: path.to_path_buf(),
             reason,
         };
-        let io = |source| LogError::Io {
+        let io = |cause| LogError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
         let mut magic = [0u8; 8];
         let n = fill(&mut r, &mut magic).map_err(io)?;
@@ -88,6 +102,8 @@ impl<R: Read> LogReader<R> {
                     m[7]
                 )));
             }
+            _ if n == 0 => return Err(bad("empty, not a minslip log".into())),
+            _ if n < 8 => return Err(bad(format!("{n} bytes, not a minslip log"))),
             _ => return Err(bad("not a minslip log (bad magic)".into())),
         };
         let mut len = [0u8; 4];

@@ -32,6 +32,10 @@ pub const POLL: Duration = Duration::from_millis(2);
 /// zstd level: 1 compresses a run's samples about 7:1 at a few percent of one core.
 pub const LEVEL: i32 = 1;
 
+/// Free space the recorder leaves on the log's file system for the run's statistics and
+/// report: recording stops before a chunk would take it.
+pub const RESERVE_BYTES: u64 = 4 << 20;
+
 /// A log being written.
 #[derive(Debug)]
 pub struct LogWriter {
@@ -50,9 +54,9 @@ pub struct LogWriter {
 impl LogWriter {
     /// Creates `path` and writes the magic and `header`; the file may grow to `max_bytes`.
     pub fn create(path: &Path, header: &Header, max_bytes: u64) -> Result<Self, LogError> {
-        let io = |source| LogError::Io {
+        let io = |cause| LogError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
         let f = std::fs::File::create(path).map_err(io)?;
         let hb =
@@ -116,9 +120,9 @@ impl LogWriter {
         if self.in_chunk == 0 {
             return Ok(());
         }
-        let io = |source| LogError::Io {
+        let io = |cause| LogError::Io {
             path: self.path.clone(),
-            source,
+            cause,
         };
         let comp = zstd::bulk::compress(&self.chunk, LEVEL).map_err(io)?;
         let total = (CHUNK_HEADER + comp.len()) as u64;
@@ -128,6 +132,18 @@ impl LogWriter {
                 reason: format!(
                     "the log reached its size limit ({} MB): recording stopped",
                     self.max_bytes / 1_000_000
+                ),
+            });
+        }
+        if let Some(free) = rt::free_bytes(&self.path)
+            && free < total + RESERVE_BYTES
+        {
+            return Err(LogError::Format {
+                path: self.path.clone(),
+                reason: format!(
+                    "its file system has {} KB free, under the {} MB kept for the run's statistics and report",
+                    free / 1024,
+                    RESERVE_BYTES >> 20
                 ),
             });
         }
@@ -292,7 +308,7 @@ impl Recorder {
         let thread = std::thread::spawn(move || -> Result<RecordOutcome, LogError> {
             let _ = rt::set_affinity(&c2);
             let transport_err = |e: minslip_transport::TransportError| LogError::Format {
-                path: PathBuf::from("<recorder>"),
+                path: PathBuf::from("recorder"),
                 reason: e.to_string(),
             };
             let t = open().map_err(transport_err)?;
@@ -318,12 +334,23 @@ impl Recorder {
             }
         });
         // The subscribers must exist before the loop starts, or its first samples are missed.
-        ready_rx
-            .recv_timeout(Duration::from_secs(10))
-            .map_err(|_| LogError::Format {
+        if let Err(e) = ready_rx.recv_timeout(Duration::from_secs(10)) {
+            stop.store(true, Ordering::SeqCst);
+            // The poller gave up (its transport would not open): its reason, not ours.
+            let why = match e {
+                std::sync::mpsc::RecvTimeoutError::Disconnected => match thread.join() {
+                    Ok(Err(e)) => e.to_string(),
+                    _ => "the recorder's poller stopped".to_string(),
+                },
+                std::sync::mpsc::RecvTimeoutError::Timeout => {
+                    "the recorder did not start within 10 s".to_string()
+                }
+            };
+            return Err(LogError::Format {
                 path: path.to_path_buf(),
-                reason: "the recorder did not start".into(),
-            })?;
+                reason: format!("recording could not start: {why}"),
+            });
+        }
         Ok(Self {
             stop,
             thread,

@@ -71,12 +71,12 @@ pub const MAX_ATTACHMENT_BYTES: u64 = 256 << 20;
 #[derive(Debug, thiserror::Error)]
 pub enum RigError {
     /// The file could not be read.
-    #[error("{file}: cannot read: {source}")]
+    #[error("{file}: cannot read: {cause}")]
     Read {
         /// File.
         file: PathBuf,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Not valid TOML, an unknown key, or a value of the wrong type.
     #[error("{file}: {message}")]
@@ -168,7 +168,7 @@ impl Rig {
                     Some((_, file, text)) => Self::parse(text, &Path::new("<embedded>").join(file)),
                     None => Err(RigError::Read {
                         file: path.to_path_buf(),
-                        source: e,
+                        cause: e,
                     }),
                 }
             }
@@ -292,9 +292,9 @@ impl Rig {
                 .find(|(_, file, _)| Path::new(file) == f)
                 .map(|(_, _, t)| t.to_string())
                 .unwrap_or_default()),
-            Err(_) => read_bounded(&self.source, MAX_RIG_BYTES).map_err(|source| RigError::Read {
+            Err(_) => read_bounded(&self.source, MAX_RIG_BYTES).map_err(|cause| RigError::Read {
                 file: self.source.clone(),
-                source,
+                cause,
             }),
         }
     }

@@ -227,7 +227,7 @@ impl Scenario {
                     Some((_, file, text)) => Self::parse(text, &Path::new("<embedded>").join(file)),
                     None => Err(RigError::Read {
                         file: path.to_path_buf(),
-                        source: e,
+                        cause: e,
                     }),
                 }
             }

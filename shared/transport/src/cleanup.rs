@@ -76,12 +76,21 @@ pub fn run_prefix(tag: &str, pid: u32, nonce: u64) -> String {
 }
 
 /// Removes what runs of dead launchers left (prefixes `<tag>_<pid>_<nonce>_` whose pid is
-/// gone): their dead nodes' resources, then their `/dev/shm` files. Returns the prefixes
-/// cleaned.
+/// gone): their dead nodes' resources, their `/dev/shm` files and their UDS directories
+/// under `/tmp/minslip-uds`. Returns the prefixes cleaned.
 pub fn remove_stale_runs(tag: &str) -> Vec<String> {
+    // Shared memory files and UDS directories both start with the run's prefix.
+    let uds: Vec<String> = std::fs::read_dir(crate::uds::Uds::root_for(""))
+        .map(|d| {
+            d.filter_map(|e| e.ok()?.file_name().into_string().ok())
+                .collect()
+        })
+        .unwrap_or_default();
     let mut prefixes: Vec<String> = Vec::new();
-    for name in shm_files(&format!("{tag}_")) {
-        let rest = &name[tag.len() + 1..];
+    for name in shm_files(&format!("{tag}_")).into_iter().chain(uds) {
+        let Some(rest) = name.strip_prefix(tag).and_then(|r| r.strip_prefix('_')) else {
+            continue;
+        };
         let mut parts = rest.splitn(3, '_');
         let (Some(pid), Some(nonce)) = (parts.next(), parts.next()) else {
             continue;
@@ -100,6 +109,7 @@ pub fn remove_stale_runs(tag: &str) -> Vec<String> {
     for p in &prefixes {
         let _ = remove_dead_nodes(p);
         remove_shm_files(p);
+        let _ = std::fs::remove_dir_all(crate::uds::Uds::root_for(p));
     }
     prefixes
 }

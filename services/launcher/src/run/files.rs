@@ -31,21 +31,25 @@ pub fn curves(rig: &Rig, stats: &Stats) -> BTreeMap<String, Histogram<u64>> {
 }
 
 /// Writes the `.hgrm` files and the plot into `dir`, then `report.json` (the report notes
-/// every file, so it goes last).
+/// every file, so it goes last). A curve or the plot that cannot be written (a full disk) is
+/// a note in the report, not a reason to lose it; only `report.json` itself is an error.
 pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport) -> Result<()> {
     let mut curves = curves(rig, stats);
+    if let Some(h) = &r.floor_histogram {
+        curves.insert("floor".to_string(), h.clone());
+    }
+    let mut failed = Vec::new();
     for (name, h) in &curves {
         let path = dir.join(format!("{name}.hgrm"));
-        write_hgrm(&path, h)?;
-        r.files.hgrm.push(path.display().to_string());
+        match write_hgrm(&path, h) {
+            Ok(()) => r.files.hgrm.push(path.display().to_string()),
+            Err(e) => failed.push(format!("{e:#}")),
+        }
     }
-    if let Some(h) = &r.floor_histogram {
-        let path = dir.join("floor.hgrm");
-        write_hgrm(&path, h)?;
-        r.files.hgrm.push(path.display().to_string());
+    if let Some(h) = curves.remove("floor") {
         curves.insert(
             format!("floor ({})", r.floor.as_ref().map_or("probe", |f| f.source)),
-            h.clone(),
+            h,
         );
     }
     let svg = dir.join("latency.svg");
@@ -53,9 +57,16 @@ pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport) -> Result<
         "minslip {} on {}: loop latency, {} ticks at {} Hz",
         r.scenario, r.rig, r.figures.ticks, r.rate_hz
     );
-    plot(&svg, &title, &curves, r.figures.deadline_us)
-        .with_context(|| format!("plotting {}", svg.display()))?;
-    r.files.plot_svg = svg.display().to_string();
+    match plot(&svg, &title, &curves, r.figures.deadline_us) {
+        Ok(()) => r.files.plot_svg = svg.display().to_string(),
+        Err(e) => {
+            let _ = std::fs::remove_file(&svg);
+            failed.push(format!("plotting {}: {e:#}", svg.display()));
+        }
+    }
+    for f in failed {
+        r.notes.push(format!("not written: {f}"));
+    }
     write_json(dir, r)
 }
 
@@ -65,5 +76,13 @@ pub fn write_json(dir: &Path, r: &mut RunReport) -> Result<()> {
     r.files.report_json = json.display().to_string();
     r.files.dir = dir.display().to_string();
     let text = serde_json::to_string_pretty(r)? + "\n";
-    std::fs::write(&json, text).with_context(|| format!("writing {}", json.display()))
+    // Whole or not at all: a full disk leaves no empty or cut report behind.
+    let tmp = dir.join(".report.json.tmp");
+    let done = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, &json));
+    if let Err(e) = done {
+        let _ = std::fs::remove_file(&tmp);
+        r.files.report_json.clear();
+        return Err(e).with_context(|| format!("writing {}", json.display()));
+    }
+    Ok(())
 }

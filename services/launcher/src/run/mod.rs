@@ -66,8 +66,17 @@ pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
         summary::summary(&mut out, &report)?;
     }
     drop(out);
+    if let Some(e) = &report.report_error {
+        let _ = writeln!(
+            std::io::stderr(),
+            "minslip: error: the run's report could not be written: {e}"
+        );
+    }
     if let Some(f) = &report.failure {
         let _ = writeln!(std::io::stderr(), "minslip: error: {f}");
+        return Ok(1);
+    }
+    if report.report_error.is_some() {
         return Ok(1);
     }
     if !report.goal_met() {
@@ -214,13 +223,10 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         }
         r.files.log = Some(dir.join(LOG_FILE).display().to_string());
     }
-    files::write(dir, &opts.rig, &stats, &mut r).map_err(|e| {
-        anyhow::anyhow!(
-            "the run ended ({}), but its report could not be written to {}: {e:#}",
-            r.failure.as_deref().unwrap_or("no failure"),
-            dir.display()
-        )
-    })?;
+    // A report that cannot be written (a full disk) is still returned, to be shown.
+    if let Err(e) = files::write(dir, &opts.rig, &stats, &mut r) {
+        r.report_error = Some(format!("{e:#}"));
+    }
     Ok(r)
 }
 
@@ -234,8 +240,17 @@ fn gather(rig: &Rig, dir: &Path, spawner: &Spawner, o: &mut Outcome) -> Stats {
                 stats.insert(id, s);
             }
             Err(e) => {
+                let full = minslip_transport::rt::free_bytes(dir)
+                    .filter(|&f| f < 1 << 20)
+                    .map(|f| {
+                        format!(
+                            " (its file system has {f} bytes free: the service could not write them)"
+                        )
+                    })
+                    .unwrap_or_default();
+                // The error names the file and the OS error once.
                 let why = format!(
-                    "service {id} left no statistics ({e}); its log: {}",
+                    "service {id} left no statistics: {e}{full}; its log: {}",
                     crate::group::spawn::log_tail(&spawner.log(id))
                 );
                 if o.failure.is_none() {

@@ -162,6 +162,9 @@ pub struct RunReport {
     pub interrupted: bool,
     /// Why the run failed (null: it did not): a service gave up, statistics are missing, ...
     pub failure: Option<String>,
+    /// Why `report.json` (or the report directory) could not be written, with the path and
+    /// the OS error (null: it was written). Shown on stderr; the run then exits 1.
+    pub report_error: Option<String>,
     /// The platform floor in the loop's window (with `--floor`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub floor: Option<FloorReport>,

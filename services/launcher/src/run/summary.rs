@@ -199,13 +199,22 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     if let Some(f) = &r.failure {
         writeln!(w, "FAILED: {f}")?;
     }
-    writeln!(
-        w,
-        "report: {} (plot {}, {} .hgrm files)",
-        r.files.report_json,
-        r.files.plot_svg,
-        r.files.hgrm.len()
-    )?;
+    match &r.report_error {
+        Some(e) => writeln!(w, "report: NOT WRITTEN: {e}")?,
+        None => {
+            let plot = if r.files.plot_svg.is_empty() {
+                "no plot".to_string()
+            } else {
+                format!("plot {}", r.files.plot_svg)
+            };
+            writeln!(
+                w,
+                "report: {} ({plot}, {} .hgrm files)",
+                r.files.report_json,
+                r.files.hgrm.len()
+            )?;
+        }
+    }
     if let Some(l) = &r.files.log {
         writeln!(
             w,

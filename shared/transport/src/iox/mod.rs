@@ -72,6 +72,27 @@ fn open_err(what: &'static str, service: &'static str, e: impl Display) -> Trans
     }
 }
 
+/// Why node creation may have failed, when iceoryx2's root directory is not writable here
+/// (another user's `/tmp/iceoryx2`, say); empty otherwise.
+fn root_hint() -> String {
+    let root = "/tmp/iceoryx2";
+    let Ok(c) = std::ffi::CString::new(root) else {
+        return String::new();
+    };
+    // SAFETY: access() on a NUL-terminated path.
+    let writable = unsafe { libc::access(c.as_ptr(), libc::W_OK | libc::X_OK) } == 0;
+    match std::fs::metadata(root) {
+        Ok(m) if !writable => {
+            use std::os::unix::fs::MetadataExt;
+            format!(
+                " ({root} is not writable by this user: it belongs to uid {}; run as that user, or remove it as root)",
+                m.uid()
+            )
+        }
+        _ => String::new(),
+    }
+}
+
 /// The iceoryx2 configuration for a run prefix (a file-name-safe string).
 pub fn config(prefix: &str) -> Result<Config, TransportError> {
     let mut cfg = Config::default();
@@ -103,7 +124,7 @@ impl<S: IoxService> Iox<S> {
             .create::<S>()
             .map_err(|e| TransportError::Node {
                 node: name.into(),
-                reason: e.to_string(),
+                reason: format!("{e}{}", root_hint()),
             })?;
         Ok(Self { node })
     }
