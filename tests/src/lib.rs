@@ -146,3 +146,67 @@ pub fn output_within_pid(cmd: &mut Command, limit: std::time::Duration) -> Resul
         child.id(),
     ))
 }
+
+/// A Python with the third-party readers of `tests/python/requirements.txt` (MCAP,
+/// HdrHistogram, a Foxglove WebSocket client): `$MINSLIP_PYTHON` when set, else the venv
+/// `target/minslip-pyenv`, made (once, from the package registry) when missing.
+pub fn python() -> Result<PathBuf> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    if let Some(p) = std::env::var_os("MINSLIP_PYTHON") {
+        return Ok(PathBuf::from(p));
+    }
+    let _held = LOCK
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let reqs = root.join("python").join("requirements.txt");
+    let venv = minslip()?
+        .parent()
+        .and_then(Path::parent)
+        .context("no target dir")?
+        .join("minslip-pyenv");
+    let py = venv.join("bin").join("python");
+    let stamp = venv.join("requirements.txt");
+    let want = std::fs::read_to_string(&reqs).with_context(|| format!("{}", reqs.display()))?;
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str()) && py.exists() {
+        return Ok(py);
+    }
+    let ok = |c: &mut Command, what: &str| -> Result<()> {
+        let o = c.output().with_context(|| what.to_string())?;
+        if !o.status.success() {
+            bail!("{what} failed: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        Ok(())
+    };
+    ok(
+        Command::new("python3").args(["-m", "venv"]).arg(&venv),
+        "python3 -m venv (install python3-venv, or set MINSLIP_PYTHON)",
+    )?;
+    ok(
+        Command::new(&py)
+            .args(["-m", "pip", "install", "-q", "-r"])
+            .arg(&reqs),
+        "pip install -r tests/python/requirements.txt",
+    )?;
+    std::fs::write(&stamp, want)?;
+    Ok(py)
+}
+
+/// Runs `tests/python/<script>` with [`python`], returning its JSON output.
+pub fn python_json(script: &str, args: &[&std::ffi::OsStr]) -> Result<serde_json::Value> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("python")
+        .join(script);
+    let o = Command::new(python()?)
+        .arg(&path)
+        .args(args)
+        .output()
+        .with_context(|| format!("running {}", path.display()))?;
+    if !o.status.success() {
+        bail!(
+            "{script} failed: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        );
+    }
+    serde_json::from_slice(&o.stdout).with_context(|| format!("{script}: output is not JSON"))
+}

@@ -364,12 +364,16 @@ pub fn run<T: Transport, C: Clock>(
     let mut act = Actuators::new(rig)?;
     let period = rig.deploy.control_loop.period_ns();
     let mut frame = RawFrame::default();
+    act.acc.hlog = ctx.interval_log();
     ctx.enter_loop();
     hb.ready(clock)?;
     // No launcher: the first tick is one period from now.
     let mut ticker = ctx
         .autostart
         .then(|| Ticker::starting(clock.now_ns(), period, clock.now_ns(), 1));
+    if let (Some(t), Some(l)) = (&ticker, &act.acc.hlog) {
+        l.set_origin(t.due(0));
+    }
     // The chain is answering the last frame: nothing else may run before its setpoints (the
     // emulator has the highest priority on the loop's core), unless they are overdue.
     let mut in_flight: Option<u64> = None;
@@ -379,7 +383,11 @@ pub fn run<T: Transport, C: Clock>(
         if in_flight.is_none_or(|due| now >= due + half_deadline) {
             while let Some(c) = control.try_recv()? {
                 if c.command == command::START && ticker.is_none() {
-                    ticker = Some(Ticker::starting(c.at_ns, period, clock.now_ns(), 0));
+                    let t = Ticker::starting(c.at_ns, period, clock.now_ns(), 0);
+                    if let Some(l) = &act.acc.hlog {
+                        l.set_origin(c.at_ns);
+                    }
+                    ticker = Some(t);
                 }
             }
             while let Some(f) = faults.poll()? {
@@ -424,7 +432,11 @@ pub fn run<T: Transport, C: Clock>(
         tk.next = k + 1;
         Allocs::warm(act.acc.counters.ticks);
     }
-    Ok(act.stats(ctx, Allocs::now(act.acc.counters.ticks)))
+    let allocs = Allocs::now(act.acc.counters.ticks);
+    let hlog = act.acc.take_hlog(clock.now_ns());
+    let mut st = act.stats(ctx, allocs);
+    minslip_node::hlog::finish_into(hlog, &mut st.notes);
+    Ok(st)
 }
 
 #[cfg(test)]

@@ -350,6 +350,10 @@ pub fn run<T: Transport, C: Clock>(
         b.start_at(k.saturating_add(1));
     }
     drop(history);
+    b.acc.hlog = ctx.interval_log();
+    if let Some(l) = &b.acc.hlog {
+        l.set_origin(clock.now_ns());
+    }
     ctx.enter_loop();
     hb.ready(clock)?;
     let mut rx = [0u8; 2048];
@@ -415,7 +419,10 @@ pub fn run<T: Transport, C: Clock>(
         }
     }
     let allocs = Allocs::now(b.acc.counters.ticks);
-    Ok(b.stats(ctx, allocs))
+    let hlog = b.acc.take_hlog(clock.now_ns());
+    let mut st = b.stats(ctx, allocs);
+    minslip_node::hlog::finish_into(hlog, &mut st.notes);
+    Ok(st)
 }
 
 #[cfg(test)]

@@ -39,6 +39,8 @@ pub enum Command {
     ZenohBridge(ZenohBridgeArgs),
     /// A ground-station peer on zenoh: watch the walker, optionally command an attitude.
     Ground(GroundArgs),
+    /// Serve a running group live to Foxglove (its WebSocket protocol), off the loop's CPU.
+    Foxglove(FoxgloveArgs),
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
     #[command(hide = true)]
     Service(ServiceArgs),
@@ -96,6 +98,14 @@ pub struct RunArgs {
     /// loop's window, at the tick's scheduling: JSON `floor`, and a line in the summary.
     #[arg(long)]
     pub floor: bool,
+    /// Also write the run's log as MCAP (`<report-dir>/run.mcap`, with the supervision events)
+    /// for Foxglove, after the run.
+    #[arg(long)]
+    pub mcap: bool,
+    /// Serve the run live to Foxglove on HOST:PORT (e.g. 127.0.0.1:8765), from a side process
+    /// on the CPUs the loop does not use (`minslip foxglove`).
+    #[arg(long, value_name = "ADDR")]
+    pub foxglove: Option<String>,
 }
 
 /// `minslip bench`.
@@ -163,6 +173,10 @@ pub struct LogArgs {
     /// Write the CSV here instead of stdout.
     #[arg(long)]
     pub csv: Option<PathBuf>,
+    /// Write the log as MCAP here (every topic as a channel, the walker as a 3-D scene,
+    /// events as foxglove.Log), for Foxglove.
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
 }
 
 /// Maneuver selection shared by `solve` and `evaluate`.
@@ -304,6 +318,30 @@ pub struct ZenohBridgeArgs {
     pub multicast: bool,
     /// CPUs the bridge (and zenoh's threads) may run on, comma-separated; keep it off the
     /// loop's CPU (the default rig runs the loop on CPU 1). Empty: any.
+    #[arg(long, default_value = "0")]
+    pub cpus: String,
+    /// Stop after this many seconds (default: at Ctrl-C or SIGTERM).
+    #[arg(long, allow_hyphen_values = true)]
+    pub duration_s: Option<f64>,
+}
+
+/// `minslip foxglove`.
+#[derive(Debug, Args, Clone)]
+pub struct FoxgloveArgs {
+    /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
+    #[arg(long)]
+    pub group: Option<String>,
+    /// Transport of the group: iceoryx2, iceoryx2-socket or uds (default iceoryx2).
+    #[arg(long)]
+    pub transport: Option<String>,
+    /// The group's rig (file or shipped name), for the walker's shape in the 3-D scene.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Address to serve on, HOST:PORT (port 0: any free port, said on stderr and in the JSON).
+    #[arg(long, default_value = "127.0.0.1:8765")]
+    pub listen: String,
+    /// CPUs the view may run on, comma-separated; keep it off the loop's CPU (the default rig
+    /// runs the loop on CPU 1). Empty: any.
     #[arg(long, default_value = "0")]
     pub cpus: String,
     /// Stop after this many seconds (default: at Ctrl-C or SIGTERM).

@@ -281,6 +281,7 @@ fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<(
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 20))
         .margin(15)
+        .margin_right(30)
         .x_label_area_size(40)
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..x_max, 0.0..y_max)?;
@@ -289,17 +290,37 @@ fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<(
         .x_desc(x_desc)
         .y_desc("slip (cm)")
         .draw()?;
-    let colors = [&BLUE, &MAGENTA, &GREEN];
+    let colors = [&BLUE, &MAGENTA, &GREEN, &BLACK];
+    // Curves drawn later cover earlier ones: a curve equal to a later one is drawn wider
+    // beneath it, and the legend says so.
+    let same = |a: &Curve, b: &Curve| {
+        a.points.len() == b.points.len()
+            && a.points.iter().zip(&b.points).all(|(p, q)| {
+                (p.0 - q.0).abs() <= 1e-9 * p.0.abs().max(1.0)
+                    && (p.1 - q.1).abs() <= 1e-9 * p.1.abs().max(1.0)
+            })
+    };
     for (k, c) in cs.iter().enumerate() {
         let color = colors[k % colors.len()];
-        let style = if c.method == "msza" {
-            color.stroke_width(2)
+        let covered_by: Vec<&str> = cs[k + 1..]
+            .iter()
+            .filter(|o| same(c, o))
+            .map(|o| o.method)
+            .collect();
+        let covers = cs[..k].iter().any(|o| same(c, o));
+        let label = if covered_by.is_empty() {
+            c.method.to_string()
         } else {
-            color.stroke_width(3)
+            format!("{} (same as {}, under it)", c.method, covered_by.join(", "))
+        };
+        let width = if covered_by.is_empty() && !covers {
+            2
+        } else {
+            2 + 3 * covered_by.len() as u32
         };
         chart
-            .draw_series(LineSeries::new(c.points.clone(), style))?
-            .label(c.method)
+            .draw_series(LineSeries::new(c.points.clone(), color.stroke_width(width)))?
+            .label(label)
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });

@@ -78,6 +78,7 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         placement: Arc::new(Mutex::new(placement)),
         fifo_priority: (rig.deploy.processes.sched == Sched::Fifo).then_some(p.priority),
         autostart: a.autostart,
+        interval_log: true,
     };
     // Onboard (no launcher), a unit restarted by systemd after a SIGKILL cleans up what the
     // dead process left. Under a launcher only the launcher cleans, before it restarts a

@@ -108,7 +108,31 @@ pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<()> {
     std::fs::write(path, hgrm_text(h)).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Plots percentile curves (x: 1/(1-p), log; y: latency in us, log) with the deadline line.
+/// The label of percentile axis position `x` = 1/(1-p), in percent, with as many decimals as
+/// the position needs (1 -> "0%", 10 -> "90%", 1000 -> "99.9%", 2e4 -> "99.995%").
+pub fn percent_label(x: f64) -> String {
+    if !(x.is_finite() && x >= 1.0) {
+        return String::new();
+    }
+    let p = 100.0 * (1.0 - 1.0 / x);
+    let decimals = (x.log10().ceil() as i64 - 2).clamp(0, 7) as usize + 1;
+    let t = format!("{p:.decimals$}");
+    let t = t.trim_end_matches('0').trim_end_matches('.');
+    format!("{t}%")
+}
+
+/// The percentile axis' end: the next power of ten at or past the curves' last point.
+fn x_end(curves: &BTreeMap<String, Histogram<u64>>) -> f64 {
+    let last = curves
+        .values()
+        .filter(|h| !h.is_empty())
+        .map(|h| h.len() as f64)
+        .fold(10.0, f64::max);
+    10f64.powf(last.log10().ceil()).max(10.0)
+}
+
+/// Plots percentile curves (x: percentile on HdrHistogram's 1/(1-p) log axis, labelled in
+/// percent and cut where the data ends; y: latency in us, log) with the deadline line.
 pub fn plot(
     path: &Path,
     title: &str,
@@ -118,20 +142,26 @@ pub fn plot(
     let root = SVGBackend::new(path, (1000, 640)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut y_max = deadline_us * 2.0;
+    let mut y_min = deadline_us;
     for h in curves.values() {
         if !h.is_empty() {
             y_max = y_max.max(h.max() as f64 / 1e3 * 1.5);
+            y_min = y_min.min(h.min() as f64 / 1e3 * 0.7);
         }
     }
+    let y_min = 10f64.powf(y_min.max(0.01).log10().floor());
+    let x_max = x_end(curves);
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(15)
+        .margin_right(45)
         .x_label_area_size(45)
         .y_label_area_size(70)
-        .build_cartesian_2d((1.0f64..1e6f64).log_scale(), (0.5f64..y_max).log_scale())?;
+        .build_cartesian_2d((1.0f64..x_max).log_scale(), (y_min..y_max).log_scale())?;
     chart
         .configure_mesh()
-        .x_desc("percentile (1/(1-p): 10 = p90, 100 = p99, 1000 = p99.9)")
+        .x_desc("percentile")
+        .x_label_formatter(&|x| percent_label(*x))
         .y_desc("latency (us)")
         .draw()?;
     // Eleven distinct colours (Tableau's ten without its red, which is the deadline's, plus
@@ -160,10 +190,10 @@ pub fn plot(
             .map(|v| {
                 (
                     1.0 / (1.0 - v.quantile_iterated_to()),
-                    (v.value_iterated_to() as f64 / 1e3).max(0.5),
+                    (v.value_iterated_to() as f64 / 1e3).max(y_min),
                 )
             })
-            .filter(|(x, _)| *x <= 1e6)
+            .filter(|(x, _)| *x <= x_max)
             .collect();
         chart
             .draw_series(LineSeries::new(pts, color.stroke_width(2)))?
@@ -174,7 +204,7 @@ pub fn plot(
     }
     chart
         .draw_series(LineSeries::new(
-            vec![(1.0, deadline_us), (1e6, deadline_us)],
+            vec![(1.0, deadline_us), (x_max, deadline_us)],
             RED.stroke_width(2),
         ))?
         .label(format!("deadline {deadline_us:.0} us"))
@@ -204,6 +234,23 @@ mod tests {
                 (num(0), num(1), f[2].parse().unwrap_or(u64::MAX))
             })
             .collect()
+    }
+
+    #[test]
+    fn the_percentile_axis_reads_in_percent() {
+        for (x, want) in [
+            (1.0, "0%"),
+            (2.0, "50%"),
+            (10.0, "90%"),
+            (100.0, "99%"),
+            (1000.0, "99.9%"),
+            (1e4, "99.99%"),
+            (2e4, "99.995%"),
+            (1e6, "99.9999%"),
+        ] {
+            assert_eq!(percent_label(x), want, "{x}");
+        }
+        assert_eq!(percent_label(0.5), "");
     }
 
     #[test]

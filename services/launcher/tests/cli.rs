@@ -213,6 +213,36 @@ const BAD_COMMANDS: &[(&str, i32, &str)] = &[
         "--roll-deg inf",
     ),
     ("frobnicate", 2, "unrecognized subcommand 'frobnicate'"),
+    (
+        "run --mcap --no-record",
+        1,
+        "--mcap with --no-record: the MCAP file is written from the run's log",
+    ),
+    (
+        "run --foxglove 8765",
+        1,
+        "--foxglove '8765': expected HOST:PORT",
+    ),
+    (
+        "foxglove --listen 127.0.0.1:99999 --duration-s 1",
+        1,
+        "port '99999' is not a number in 0..=65535",
+    ),
+    (
+        "foxglove --duration-s 0",
+        1,
+        "--duration-s 0: must be a positive number of seconds",
+    ),
+    (
+        "foxglove --cpus a,b --duration-s 1",
+        1,
+        "--cpus 'a,b': expected CPU numbers",
+    ),
+    (
+        "log /nonexistent.mslog --mcap /tmp/x.mcap",
+        1,
+        "/nonexistent.mslog",
+    ),
 ];
 
 #[test]

@@ -30,6 +30,11 @@ impl LoopWindow {
         })
     }
 
+    /// When the window started.
+    pub fn start_ns(&self) -> u64 {
+        self.start_ns
+    }
+
     /// Whether the window is over at `now_ns`.
     pub fn due(&self, now_ns: u64) -> bool {
         now_ns >= self.start_ns.saturating_add(LoopStatus::PERIOD_NS)
@@ -86,6 +91,8 @@ pub struct LoopAccounting {
     pub last_tick: u64,
     /// The command in force at the solver, as the last setpoints' targets showed it.
     pub command_id: u64,
+    /// Where the windows go as an interval log, if anywhere.
+    pub hlog: Option<crate::hlog::IntervalLog>,
 }
 
 fn rec(h: &mut Histogram<u64>, ns: u64) {
@@ -111,6 +118,7 @@ impl LoopAccounting {
             window: LoopWindow::new(now_ns)?,
             last_tick: 0,
             command_id: 0,
+            hlog: None,
         })
     }
 
@@ -156,6 +164,13 @@ impl LoopAccounting {
         }
     }
 
+    /// The interval log, with the window open at `now_ns` (the loop's last) handed to it.
+    pub fn take_hlog(&mut self, now_ns: u64) -> Option<crate::hlog::IntervalLog> {
+        let mut l = self.hlog.take()?;
+        l.offer(&self.window, now_ns);
+        Some(l)
+    }
+
     /// What the heartbeat says.
     pub fn progress(&self) -> Progress {
         Progress {
@@ -175,6 +190,9 @@ impl LoopAccounting {
         lengths_m: &[f64],
         out: &mut LoopStatus,
     ) {
+        if let Some(l) = &mut self.hlog {
+            l.offer(&self.window, now_ns);
+        }
         self.window.close(now_ns, out);
         let c = &self.counters;
         let n = lengths_m.len().min(MAX_LEGS);

@@ -89,6 +89,8 @@ pub struct ServiceCtx {
     /// Start the loop without waiting for a launcher's START (onboard units; the actuator
     /// emulator arms its tick at once).
     pub autostart: bool,
+    /// The actuator side writes its status windows to `<report_dir>/latency.hlog`.
+    pub interval_log: bool,
 }
 
 impl ServiceCtx {
@@ -101,7 +103,17 @@ impl ServiceCtx {
             placement: Arc::default(),
             fifo_priority: None,
             autostart: false,
+            interval_log: false,
         }
+    }
+
+    /// The interval log of an actuator side, when asked for (started before the loop: it
+    /// allocates). A log that cannot start is a warning, never a failure of the service.
+    pub fn interval_log(&self) -> Option<crate::hlog::IntervalLog> {
+        if !self.interval_log {
+            return None;
+        }
+        crate::hlog::IntervalLog::start(&self.report_dir.join(crate::hlog::FILE)).ok()
     }
 
     /// Whether the service should stop.

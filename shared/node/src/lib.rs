@@ -9,6 +9,7 @@
 //!   envelope: its tick and stamps);
 //! - [`accounting`]: the actuator side's loop accounting, one implementation for the
 //!   emulator, the hardware bridge and the emulated controllers;
+//! - [`hlog`]: the status windows as an HdrHistogram interval log, written off the loop;
 //! - [`stats`]: the typed, versioned statistics each process writes at stop;
 //! - [`alloc`]: the counting allocator that shows the loop allocates nothing;
 //! - [`convert`]: message arrays to the math crate's types, at the edge.
@@ -23,6 +24,7 @@ pub mod convert;
 pub mod ctx;
 pub mod faults;
 pub mod heartbeat;
+pub mod hlog;
 pub mod stage;
 pub mod stats;
 

@@ -91,6 +91,43 @@ pub struct Header {
     /// The files the rig names (a height map's CSV): (name, text), so the log alone rebuilds
     /// the rig.
     pub rig_files: Vec<(String, String)>,
+    /// One instant on both clocks, so the records' monotonic stamps map to dates (MCAP
+    /// export). Encoded after the header's other fields in the same checksummed block, so a
+    /// log written without it still reads (`None`).
+    #[serde(skip)]
+    pub wall_anchor: Option<WallAnchor>,
+}
+
+/// The same instant on `CLOCK_MONOTONIC` and on the Unix clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct WallAnchor {
+    /// Monotonic ns.
+    pub monotonic_ns: u64,
+    /// ns since the Unix epoch.
+    pub unix_ns: u64,
+}
+
+impl WallAnchor {
+    /// Now.
+    pub fn now() -> Self {
+        let monotonic_ns = minslip_transport::clock::monotonic_ns();
+        let unix_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        Self {
+            monotonic_ns,
+            unix_ns,
+        }
+    }
+
+    /// The Unix time of monotonic instant `mono_ns`.
+    pub fn unix_of(&self, mono_ns: u64) -> u64 {
+        if mono_ns >= self.monotonic_ns {
+            self.unix_ns.saturating_add(mono_ns - self.monotonic_ns)
+        } else {
+            self.unix_ns.saturating_sub(self.monotonic_ns - mono_ns)
+        }
+    }
 }
 
 /// The header of a version-1 log (no rig files).
@@ -118,6 +155,7 @@ impl From<HeaderV1> for Header {
             prefix: h.prefix,
             placement: h.placement,
             rig_files: Vec::new(),
+            wall_anchor: None,
         }
     }
 }

@@ -139,8 +139,18 @@ impl<R: Read> LogReader<R> {
             )
             .map(|(h, _)| h.into())
         } else {
-            bincode::serde::decode_from_slice::<Header, _>(&hb, bincode::config::standard())
-                .map(|(h, _)| h)
+            bincode::serde::decode_from_slice::<Header, _>(&hb, bincode::config::standard()).map(
+                |(mut h, used)| {
+                    // The extension after the fields, when the writer put one.
+                    h.wall_anchor = bincode::serde::decode_from_slice::<crate::WallAnchor, _>(
+                        &hb[used..],
+                        bincode::config::standard(),
+                    )
+                    .ok()
+                    .map(|(a, _)| a);
+                    h
+                },
+            )
         }
         .map_err(|e| bad(format!("bad header: {e}")))?;
         if header.version != version {

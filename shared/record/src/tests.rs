@@ -16,6 +16,10 @@ fn header() -> Header {
         prefix: "p_".into(),
         placement: vec![("trajectory".into(), vec![1], "fifo".into(), 74)],
         rig_files: vec![("hm.csv".into(), "0, 1".into())],
+        wall_anchor: Some(WallAnchor {
+            monotonic_ns: 5,
+            unix_ns: 1_700_000_000_000_000_000,
+        }),
     }
 }
 
@@ -108,12 +112,10 @@ fn flipped_bytes_cost_one_chunk_counted_with_its_offset() {
     );
     // A corrupted chunk header is skipped to the next chunk.
     let mut b2 = std::fs::read(&p).unwrap_or_default();
-    let first_chunk = 8
-        + 4
-        + bincode::serde::encode_to_vec(header(), bincode::config::standard())
-            .map(|v| v.len())
-            .unwrap_or(0)
-        + 4;
+    let first_chunk = b2
+        .windows(4)
+        .position(|w| w == CHUNK_MAGIC)
+        .unwrap_or_else(|| panic!("no chunk"));
     b2[first_chunk + 5] ^= 0x55;
     std::fs::write(&bad, &b2).unwrap_or_else(|e| panic!("{e}"));
     let l = read(&bad).unwrap_or_else(|e| panic!("{e}"));

@@ -59,13 +59,15 @@ impl LogWriter {
             cause,
         };
         let f = std::fs::File::create(path).map_err(io)?;
-        let hb =
-            bincode::serde::encode_to_vec(header, bincode::config::standard()).map_err(|e| {
-                LogError::Format {
-                    path: path.to_path_buf(),
-                    reason: format!("cannot encode the header: {e}"),
-                }
-            })?;
+        let enc = |e: bincode::error::EncodeError| LogError::Format {
+            path: path.to_path_buf(),
+            reason: format!("cannot encode the header: {e}"),
+        };
+        let mut hb =
+            bincode::serde::encode_to_vec(header, bincode::config::standard()).map_err(enc)?;
+        if let Some(a) = &header.wall_anchor {
+            hb.extend(bincode::serde::encode_to_vec(a, bincode::config::standard()).map_err(enc)?);
+        }
         let mut w = BufWriter::with_capacity(1 << 20, f);
         w.write_all(&MAGIC).map_err(io)?;
         w.write_all(&(hb.len() as u32).to_le_bytes()).map_err(io)?;

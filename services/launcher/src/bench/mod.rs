@@ -191,6 +191,9 @@ fn run_config(
         report_dir: run_dir.clone(),
         record: false,
         record_max_mb: crate::run::options::DEFAULT_RECORD_MAX_MB,
+        mcap: false,
+        foxglove: None,
+        rig_arg: None,
         floor: true,
     };
     let hog = (c.load == "hog").then(load::Hog::start);

@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
-fn stop_after(d: Option<f64>) -> Result<Arc<AtomicBool>> {
+pub(crate) fn stop_after(d: Option<f64>) -> Result<Arc<AtomicBool>> {
     let stop = stop_flag();
     if let Some(d) = d {
         if !(d.is_finite() && d > 0.0) {
@@ -31,11 +31,11 @@ fn stop_after(d: Option<f64>) -> Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-fn say(what: &str, line: std::fmt::Arguments) {
+pub(crate) fn say(what: &str, line: std::fmt::Arguments) {
     let _ = writeln!(std::io::stderr(), "minslip {what}: {line}");
 }
 
-fn cpu_list(flag: &str) -> Result<Vec<usize>> {
+pub(crate) fn cpu_list(flag: &str) -> Result<Vec<usize>> {
     flag.split(',')
         .filter(|c| !c.trim().is_empty())
         .map(|c| c.trim().parse::<usize>())
@@ -45,7 +45,11 @@ fn cpu_list(flag: &str) -> Result<Vec<usize>> {
 
 /// Waits for the group until it is there or `stop` (Ctrl-C, SIGTERM, `--duration-s`); says
 /// once that it is waiting. `None` when stopped first.
-fn wait_for_group(group: Option<&str>, stop: &AtomicBool) -> Result<Option<String>> {
+pub(crate) fn wait_for_group(
+    what: &str,
+    group: Option<&str>,
+    stop: &AtomicBool,
+) -> Result<Option<String>> {
     let t0 = Instant::now();
     let mut said = false;
     loop {
@@ -57,7 +61,7 @@ fn wait_for_group(group: Option<&str>, stop: &AtomicBool) -> Result<Option<Strin
         }
         if !said && t0.elapsed() > Duration::from_millis(500) {
             say(
-                "zenoh-bridge",
+                what,
                 format_args!(
                     "waiting for {} to start (Ctrl-C to give up)",
                     group.map_or("a minslip group".to_string(), |g| format!("group {g}"))
@@ -81,7 +85,7 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
         }
     }
     let t0 = Instant::now();
-    let Some(group) = wait_for_group(a.group.as_deref(), &stop)? else {
+    let Some(group) = wait_for_group("zenoh-bridge", a.group.as_deref(), &stop)? else {
         bail!(
             "no minslip group appeared in {:.1} s (stopped before one started)",
             t0.elapsed().as_secs_f64()

@@ -31,6 +31,9 @@ pub struct Installed {
     pub env_file: String,
     /// The rig copy the units use.
     pub rig_file: String,
+    /// iceoryx2's configuration for the group (`cd <dir> && iox2 service list`, with `<dir>`
+    /// the directory above its `config/`).
+    pub iceoryx2_config: String,
 }
 
 /// The unit's name for `service`.
@@ -372,6 +375,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
     let group = cleanup::onboard_prefix(crate::run::PREFIX_TAG);
     let env = etc.join("minslip.env");
     write(&env, &env_file(&rig, &rig_file, &group))?;
+    let iox2 = crate::run::files::write_iceoryx2_config(&etc, &group)?;
     let mut units = Vec::new();
     for (i, id) in rig.group().into_iter().enumerate() {
         let p = units_dir.join(unit_name(id));
@@ -392,6 +396,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         units,
         env_file: env.display().to_string(),
         rig_file: rig_file.display().to_string(),
+        iceoryx2_config: iox2.display().to_string(),
     };
     let mut out = std::io::stdout().lock();
     if a.json {
@@ -401,7 +406,11 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         for u in &r.units {
             writeln!(out, "  {u}")?;
         }
-        writeln!(out, "  {}\n  {}", r.env_file, r.rig_file)?;
+        writeln!(
+            out,
+            "  {}\n  {}\n  {}",
+            r.env_file, r.rig_file, r.iceoryx2_config
+        )?;
         writeln!(
             out,
             "enable: systemctl daemon-reload && systemctl enable --now minslip.target (units in {})",

@@ -107,11 +107,7 @@ fn deg(v: &[f64]) -> impl Iterator<Item = f64> + '_ {
 }
 
 fn names_of(flags: u32) -> String {
-    let v: Vec<&str> = reject::NAMES
-        .iter()
-        .filter(|(f, _)| flags & f != 0)
-        .map(|(_, n)| *n)
-        .collect();
+    let v: Vec<&str> = reject::names(flags).collect();
     if v.is_empty() {
         "none".into()
     } else {
@@ -428,6 +424,11 @@ pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
 /// `minslip log`.
 pub fn main(a: &LogArgs) -> Result<u8> {
     let log = read(&a.log)?;
+    if let Some(out) = &a.mcap {
+        let s = super::mcap::write(&log, &a.log, out, &[])?;
+        super::mcap::summary(&mut std::io::stdout().lock(), &s)?;
+        return Ok(0);
+    }
     if let Some(topic) = &a.topic {
         match &a.csv {
             Some(p) => {

@@ -10,6 +10,7 @@
 
 pub mod live;
 pub mod log;
+pub mod mcap;
 
 use crate::cli::ReplayArgs;
 use anyhow::{Result, bail};

@@ -70,6 +70,29 @@ pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport) -> Result<
     write_json(dir, r)
 }
 
+/// Where iceoryx2's tools find a configuration when started in `dir`: iceoryx2 looks for
+/// `config/iceoryx2.toml` under the working directory first.
+pub fn iceoryx2_config_path(dir: &Path) -> std::path::PathBuf {
+    dir.join("config").join("iceoryx2.toml")
+}
+
+/// Writes iceoryx2's configuration for group `prefix` where its tools find it from `dir`
+/// (`cd dir && iox2 service list`); returns the file.
+pub fn write_iceoryx2_config(dir: &Path, prefix: &str) -> Result<std::path::PathBuf> {
+    let path = iceoryx2_config_path(dir);
+    let cfg = minslip_transport::iox::config(prefix)?;
+    let text = format!(
+        "# iceoryx2's configuration for the minslip group {prefix}: run iceoryx2's tools from\n# {} (e.g. `iox2 service list`, `iox2 node list`) to see the group.\n{}",
+        dir.display(),
+        toml::to_string(&cfg).context("encoding the iceoryx2 configuration")?
+    );
+    if let Some(d) = path.parent() {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
 /// Writes (or rewrites) `report.json` in `dir`.
 pub fn write_json(dir: &Path, r: &mut RunReport) -> Result<()> {
     let json = dir.join("report.json");

@@ -47,6 +47,9 @@ pub const REFRESH_NS: u64 = 50_000_000;
 /// The run's log file in the report directory.
 pub const LOG_FILE: &str = "run.mslog";
 
+/// The run's log as MCAP (`run --mcap`), in the report directory.
+pub const MCAP_FILE: &str = "run.mcap";
+
 /// Exit code of a run (or `compare`) that finished but did not do what was asked: the command
 /// in force was not reached, the walker was never heard, cases failed.
 pub const EXIT_GOAL: u8 = 5;
@@ -149,6 +152,7 @@ fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
             })
             .collect(),
         rig_files: opts.rig.files.clone(),
+        wall_anchor: Some(minslip_record::WallAnchor::now()),
     })
 }
 
@@ -164,6 +168,8 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
     }
     let _ = std::fs::remove_file(dir.join("report.json"));
+    // The actuator side appends its windows: a previous run's must go.
+    let _ = std::fs::remove_file(dir.join(minslip_node::hlog::FILE));
     let stale = cleanup::remove_stale_runs(PREFIX_TAG);
     if !stale.is_empty() {
         let _ = writeln!(
@@ -173,6 +179,12 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         );
     }
     let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
+    // Written first, so iceoryx2's tools can watch the group while it runs.
+    let iox2_config = if opts.transport == minslip_rig::TransportKind::Uds {
+        None
+    } else {
+        files::write_iceoryx2_config(dir, &prefix).ok()
+    };
     let spawner = Spawner::new(&opts.rig, &prefix, opts.transport, dir)?;
     let g = on_transport!(
         opts.transport,
@@ -195,6 +207,9 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         &outcome,
     );
     r.prefix = prefix;
+    r.files.iceoryx2_config = iox2_config.map(|p| p.display().to_string());
+    let hlog = dir.join(minslip_node::hlog::FILE);
+    r.files.hlog = hlog.exists().then(|| hlog.display().to_string());
     r.transport = opts.transport.as_str().to_string();
     r.floor = g
         .floor
@@ -222,12 +237,50 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
             ));
         }
         r.files.log = Some(dir.join(LOG_FILE).display().to_string());
+        if opts.mcap {
+            mcap(dir, &outcome, &mut r);
+        }
+    }
+    match outcome.view.take() {
+        Some(Ok(v)) => r.foxglove = Some(v),
+        Some(Err(e)) => r.notes.push(format!("foxglove live view: {e}")),
+        None => {}
     }
     // A report that cannot be written (a full disk) is still returned, to be shown.
     if let Err(e) = files::write(dir, &opts.rig, &stats, &mut r) {
         r.report_error = Some(format!("{e:#}"));
     }
     Ok(r)
+}
+
+/// Writes the run's log as MCAP beside it, with the supervision events; a failure is a note.
+fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport) {
+    let log_path = dir.join(LOG_FILE);
+    let out = dir.join(MCAP_FILE);
+    let written = minslip_record::read(&log_path)
+        .with_context(|| format!("reading {}", log_path.display()))
+        .and_then(|log| {
+            let anchor = log.header.wall_anchor;
+            let events = outcome
+                .supervision
+                .events
+                .iter()
+                .map(|e| {
+                    let at = outcome.start_ns as i64 + (e.at_s * 1e9) as i64;
+                    minslip_foxglove_bridge::export::Event {
+                        unix_ns: anchor.map_or(0, |a| a.unix_of(at.max(0) as u64)),
+                        error: matches!(e.event.as_str(), "died" | "hung" | "gave-up"),
+                        name: e.service.clone(),
+                        message: format!("{}: {}", e.event, e.detail),
+                    }
+                })
+                .collect::<Vec<_>>();
+            crate::replay::mcap::write(&log, &log_path, &out, &events)
+        });
+    match written {
+        Ok(_) => r.files.mcap = Some(out.display().to_string()),
+        Err(e) => r.notes.push(format!("mcap not written: {e:#}")),
+    }
 }
 
 /// The statistics of every member; a missing or unreadable file is a note (and a failure
@@ -326,6 +379,17 @@ fn run_group<T: Connect>(
     }
     // Start the loop 20 ms from now; play the scenario against the same origin.
     let start_ns = monotonic_ns() + 20_000_000;
+    outcome.start_ns = start_ns;
+    let view = opts.foxglove.as_ref().map(|listen| {
+        crate::onboard::foxglove::spawn(
+            listen,
+            &spawner.prefix,
+            opts.transport.as_str(),
+            opts.rig_arg.as_deref(),
+            &rig.deploy.processes.spare_cpus(rt::cpus_online()),
+            &opts.report_dir,
+        )
+    });
     let probes = if opts.floor {
         Some(Probes::start(rig, opts.duration_s, start_ns)?)
     } else {
@@ -340,6 +404,7 @@ fn run_group<T: Connect>(
     };
     let played = player.play(&mut sup, &mut status, &mut outcome);
     sup.stop();
+    outcome.view = view.map(|v| v.and_then(|v| v.stop()).map_err(|e| format!("{e:#}")));
     let failure = played?;
     let ok = failure.is_none() && !outcome.interrupted;
     let floor = probes.map(|p| p.finish(ok)).transpose()?.flatten();

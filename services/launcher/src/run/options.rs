@@ -25,6 +25,12 @@ pub struct RunOptions {
     pub record_max_mb: f64,
     /// Measure the platform floor in the loop's window (`--floor`).
     pub floor: bool,
+    /// Write the log as MCAP too (`--mcap`).
+    pub mcap: bool,
+    /// Serve the run live to Foxglove on this HOST:PORT (`--foxglove`).
+    pub foxglove: Option<String>,
+    /// The `--rig` flag as given, for side processes that load the same rig.
+    pub rig_arg: Option<PathBuf>,
 }
 
 /// The default report directory: `minslip-reports/run-<time>-<pid>`.
@@ -63,6 +69,9 @@ impl RunOptions {
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= 86_400.0) {
             bail!("--duration-s {duration_s}: must be a finite number of seconds in (0, 86400]");
         }
+        if a.mcap && a.no_record {
+            bail!("--mcap with --no-record: the MCAP file is written from the run's log");
+        }
         let record_max_mb = a.record_max_mb.unwrap_or(DEFAULT_RECORD_MAX_MB);
         if !(record_max_mb.is_finite() && record_max_mb >= 1.0) {
             bail!("--record-max-mb {record_max_mb}: must be a number of megabytes >= 1");
@@ -76,6 +85,15 @@ impl RunOptions {
             record: !a.no_record,
             record_max_mb,
             floor: a.floor,
+            mcap: a.mcap,
+            foxglove: a
+                .foxglove
+                .as_deref()
+                .map(|f| {
+                    crate::onboard::foxglove::parse_listen("--foxglove", f).map(|_| f.to_string())
+                })
+                .transpose()?,
+            rig_arg: a.rig.clone(),
         })
     }
 }

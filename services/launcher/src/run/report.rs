@@ -44,6 +44,14 @@ pub struct Files {
     pub logs: Vec<String>,
     /// The recorded log of every sample (`minslip replay`, `minslip log`).
     pub log: Option<String>,
+    /// The loop's latency over time: one interval per status window, HdrHistogram's
+    /// interval-log format (`latency.hlog`).
+    pub hlog: Option<String>,
+    /// The log as MCAP, for Foxglove (`--mcap`).
+    pub mcap: Option<String>,
+    /// iceoryx2's configuration for the run's group, where `iox2` finds it when started in
+    /// the report directory (`config/iceoryx2.toml`).
+    pub iceoryx2_config: Option<String>,
 }
 
 /// The loop's deadline accounting and end-to-end figures (flattened into the run and bench
@@ -186,6 +194,10 @@ pub struct RunReport {
     pub supervision: SupervisionReport,
     /// Records written to the log.
     pub records: u64,
+    /// With `--foxglove`: what the live view served (its URL, most clients, messages per
+    /// channel).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub foxglove: Option<crate::onboard::foxglove::ViewReport>,
     /// Files written.
     pub files: Files,
 }
@@ -201,6 +213,11 @@ pub struct Outcome {
     pub failure: Option<String>,
     /// Ctrl-C.
     pub interrupted: bool,
+    /// The loop's first tick (monotonic ns; 0: it never started): supervision events' `at_s`
+    /// count from it.
+    pub start_ns: u64,
+    /// The live view's account (`--foxglove`), or why it has none.
+    pub view: Option<Result<crate::onboard::foxglove::ViewReport, String>>,
 }
 
 /// The statistics a run gathered, by service.

@@ -222,5 +222,19 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
             r.records
         )?;
     }
+    if let Some(m) = &r.files.mcap {
+        writeln!(w, "mcap: {m} (open it in Foxglove)")?;
+    }
+    if let Some(h) = &r.files.hlog {
+        writeln!(w, "latency over time: {h} (HdrHistogram interval log)")?;
+    }
+    if let Some(v) = &r.foxglove {
+        let sent: u64 = v.messages.values().sum();
+        writeln!(
+            w,
+            "foxglove: served {} ({} messages, at most {} clients)",
+            v.url, sent, v.clients_max
+        )?;
+    }
     Ok(())
 }

@@ -31,6 +31,14 @@ pub mod reject {
         (LEG_COUNT, "leg_count"),
         (OUT_OF_ORDER, "out_of_order"),
     ];
+
+    /// The names of the reasons set in `mask`, in bit order.
+    pub fn names(mask: u32) -> impl Iterator<Item = &'static str> {
+        NAMES
+            .iter()
+            .filter(move |(f, _)| mask & f != 0)
+            .map(|(_, n)| *n)
+    }
 }
 
 /// A validated sensor sample.

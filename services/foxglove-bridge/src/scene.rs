@@ -1,0 +1,279 @@
+//! The walker as a 3-D scene: `/tf` (world -> body: the body's attitude at its starting
+//! height) and `/minslip/scene` (the body, each leg from hip to foot, the feet, the terrain
+//! plane under each foot as the foot estimate gives it, and each foot's slip since the first
+//! frame as an arrow). Frames: `world` (z up, at the ground under the body's start) and
+//! `body` (the rig's body frame: x forward, y left, z up; hips at z = 0).
+
+use foxglove::messages::{
+    ArrowPrimitive, Color, CubePrimitive, FrameTransform, LinePrimitive, Point3, Pose, Quaternion,
+    SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+};
+use minslip_math::{Attitude, Geometry, rotation};
+use minslip_messages::MAX_LEGS;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3 as V3};
+
+/// A Foxglove timestamp of `unix_ns`.
+pub fn stamp(unix_ns: u64) -> Timestamp {
+    Timestamp::new(
+        (unix_ns / 1_000_000_000).min(u64::from(u32::MAX)) as u32,
+        (unix_ns % 1_000_000_000) as u32,
+    )
+}
+
+fn v3(v: V3<f64>) -> Vector3 {
+    Vector3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+fn quat(r: &Matrix3<f64>) -> Quaternion {
+    let q = UnitQuaternion::from_matrix(r);
+    Quaternion {
+        x: q.i,
+        y: q.j,
+        z: q.k,
+        w: q.w,
+    }
+}
+
+fn pose(at: V3<f64>, r: &Matrix3<f64>) -> Option<Pose> {
+    Some(Pose {
+        position: Some(v3(at)),
+        orientation: Some(quat(r)),
+    })
+}
+
+fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+/// The state the scene is drawn from: one sensor reading and, when there is one, the latest
+/// foot estimate's slopes.
+#[derive(Debug, Clone, Copy)]
+pub struct Pose3 {
+    /// Legs in use.
+    pub n: usize,
+    /// Leg lengths, m.
+    pub length_m: [f64; MAX_LEGS],
+    /// Contacts.
+    pub contact: [bool; MAX_LEGS],
+    /// Attitude.
+    pub attitude: Attitude,
+}
+
+/// Draws the walker of one rig.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    g: Geometry,
+    /// The body's height over the world origin: its first frame's mean leg length.
+    height_m: Option<f64>,
+    /// Each foot's world position in the first frame.
+    start: Option<[V3<f64>; MAX_LEGS]>,
+    /// Pitch and roll slope per foot, rad (the latest estimate).
+    slopes: [(f64, f64); MAX_LEGS],
+}
+
+impl Scene {
+    /// The scene of walker `g`.
+    pub fn new(g: Geometry) -> Self {
+        Self {
+            g,
+            height_m: None,
+            start: None,
+            slopes: [(0.0, 0.0); MAX_LEGS],
+        }
+    }
+
+    /// Takes the latest estimate's slopes (pitch, roll per foot, rad).
+    pub fn set_slopes(&mut self, pitch_rad: &[f64], roll_rad: &[f64]) {
+        for (i, s) in self.slopes.iter_mut().enumerate() {
+            *s = (
+                pitch_rad.get(i).copied().unwrap_or(0.0),
+                roll_rad.get(i).copied().unwrap_or(0.0),
+            );
+        }
+    }
+
+    fn feet(&self, p: &Pose3, h: f64) -> [V3<f64>; MAX_LEGS] {
+        let r = rotation(p.attitude);
+        let mut out = [V3::zeros(); MAX_LEGS];
+        for (i, o) in out.iter_mut().enumerate().take(p.n.min(self.g.len())) {
+            let hip = self.g.hip(i);
+            *o = r * V3::new(hip.x, hip.y, -p.length_m[i]) + V3::new(0.0, 0.0, h);
+        }
+        out
+    }
+
+    /// The transform and the scene of `p` at `unix_ns`.
+    pub fn draw(&mut self, p: &Pose3, unix_ns: u64) -> (FrameTransform, SceneUpdate) {
+        let n = p.n.min(self.g.len());
+        let h = *self
+            .height_m
+            .get_or_insert_with(|| p.length_m[..n].iter().sum::<f64>() / n.max(1) as f64);
+        let feet = self.feet(p, h);
+        let start = *self.start.get_or_insert(feet);
+        let r = rotation(p.attitude);
+        let ts = Some(stamp(unix_ns));
+        let tf = FrameTransform {
+            timestamp: ts,
+            parent_frame_id: "world".into(),
+            child_frame_id: "body".into(),
+            translation: Some(v3(V3::new(0.0, 0.0, h))),
+            rotation: Some(quat(&r)),
+        };
+        let (span_x, span_y) = (0..n).fold((0.2f64, 0.2f64), |(x, y), i| {
+            let hip = self.g.hip(i);
+            (x.max(2.0 * hip.x.abs()), y.max(2.0 * hip.y.abs()))
+        });
+        let eye = Matrix3::identity();
+        let body = SceneEntity {
+            timestamp: ts,
+            frame_id: "body".into(),
+            id: "body".into(),
+            cubes: vec![CubePrimitive {
+                pose: pose(V3::new(0.0, 0.0, 0.05), &eye),
+                size: Some(v3(V3::new(span_x, span_y, 0.1))),
+                color: rgba(0.3, 0.45, 0.7, 0.6),
+            }],
+            lines: vec![LinePrimitive {
+                r#type: foxglove::messages::line_primitive::Type::LineList as i32,
+                pose: pose(V3::zeros(), &eye),
+                thickness: 0.03,
+                scale_invariant: false,
+                points: (0..n)
+                    .flat_map(|i| {
+                        let hip = self.g.hip(i);
+                        [
+                            Point3 {
+                                x: hip.x,
+                                y: hip.y,
+                                z: 0.0,
+                            },
+                            Point3 {
+                                x: hip.x,
+                                y: hip.y,
+                                z: -p.length_m[i],
+                            },
+                        ]
+                    })
+                    .collect(),
+                color: rgba(0.1, 0.1, 0.1, 1.0),
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        let mut ground = SceneEntity {
+            timestamp: ts,
+            frame_id: "world".into(),
+            id: "feet".into(),
+            ..Default::default()
+        };
+        for i in 0..n {
+            let f = feet[i];
+            let color = if p.contact[i] {
+                rgba(0.1, 0.6, 0.1, 1.0)
+            } else {
+                rgba(0.8, 0.3, 0.1, 1.0)
+            };
+            ground.spheres.push(SpherePrimitive {
+                pose: pose(f, &eye),
+                size: Some(v3(V3::new(0.08, 0.08, 0.08))),
+                color,
+            });
+            // The terrain plane under the foot: tilted by the estimate's slopes.
+            let (sp, sr) = self.slopes[i];
+            let plane = rotation(Attitude {
+                pitch_rad: -sp,
+                roll_rad: sr,
+            });
+            ground.cubes.push(CubePrimitive {
+                pose: pose(f - V3::new(0.0, 0.0, 0.01), &plane),
+                size: Some(v3(V3::new(0.35, 0.35, 0.01))),
+                color: rgba(0.55, 0.45, 0.3, 0.5),
+            });
+            // Slip since the first frame, along the ground.
+            let d = V3::new(f.x - start[i].x, f.y - start[i].y, 0.0);
+            let len = d.norm();
+            if len > 1e-4 {
+                let dir = UnitQuaternion::rotation_between(&V3::x(), &d)
+                    .unwrap_or_else(UnitQuaternion::identity);
+                ground.arrows.push(ArrowPrimitive {
+                    pose: Some(Pose {
+                        position: Some(v3(start[i])),
+                        orientation: Some(Quaternion {
+                            x: dir.i,
+                            y: dir.j,
+                            z: dir.k,
+                            w: dir.w,
+                        }),
+                    }),
+                    shaft_length: len * 0.7,
+                    shaft_diameter: 0.01,
+                    head_length: len * 0.3,
+                    head_diameter: 0.03,
+                    color: rgba(0.9, 0.1, 0.1, 1.0),
+                });
+            }
+        }
+        (
+            tf,
+            SceneUpdate {
+                deletions: Vec::new(),
+                entities: vec![body, ground],
+            },
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use minslip_math::Leg;
+
+    fn square() -> Geometry {
+        let leg = |n: &str, x: f64, y: f64| Leg {
+            name: n.into(),
+            x_m: x,
+            y_m: y,
+            l_min_m: 0.5,
+            l_max_m: 1.5,
+        };
+        Geometry::new(vec![
+            leg("a", 1.0, 1.0),
+            leg("b", 1.0, -1.0),
+            leg("c", -1.0, 1.0),
+            leg("d", -1.0, -1.0),
+        ])
+        .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn a_level_walker_stands_on_its_feet_and_a_moved_foot_shows_its_slip() {
+        let mut s = Scene::new(square());
+        let mut p = Pose3 {
+            n: 4,
+            length_m: [1.0; MAX_LEGS],
+            contact: [true; MAX_LEGS],
+            attitude: Attitude::default(),
+        };
+        let (tf, sc) = s.draw(&p, 1_700_000_000_123_000_000);
+        let t = tf.translation.unwrap_or_default();
+        assert!((t.z - 1.0).abs() < 1e-12 && tf.child_frame_id == "body");
+        let feet = &sc.entities[1];
+        assert_eq!(feet.spheres.len(), 4);
+        for f in &feet.spheres {
+            let z = f.pose.and_then(|p| p.position).map_or(f64::NAN, |v| v.z);
+            assert!(z.abs() < 1e-12, "foot at z {z}");
+        }
+        assert!(feet.arrows.is_empty());
+        assert_eq!(sc.entities[0].lines[0].points.len(), 8);
+        // Pitched: the feet move; each slip is an arrow.
+        p.attitude = Attitude::from_deg(5.0, 0.0);
+        let (_, sc) = s.draw(&p, 1_700_000_000_124_000_000);
+        assert!(!sc.entities[1].arrows.is_empty());
+        let ts = sc.entities[1].timestamp.unwrap_or_default();
+        assert_eq!((ts.sec(), ts.nsec()), (1_700_000_000, 124_000_000));
+    }
+}

@@ -1,0 +1,201 @@
+//! `minslip foxglove`: a running group, live in Foxglove. A side process like the zenoh
+//! bridge: it attaches to the group with listener-less subscribers (nothing in the loop waits
+//! for it or wakes it), runs on CPUs the loop does not use, and serves Foxglove's WebSocket
+//! protocol with the channels of `minslip log --mcap` ([`minslip_foxglove_bridge::live`]).
+//! `minslip run --foxglove ADDR` starts it with the run ([`spawn`]).
+
+use super::ground::{cpu_list, say, stop_after, wait_for_group};
+use crate::cli::FoxgloveArgs;
+use crate::on_transport;
+use anyhow::{Context, Result, anyhow, bail};
+use minslip_foxglove_bridge::live::{self, LiveStats};
+use minslip_math::Geometry;
+use minslip_rig::Rig;
+use minslip_transport::Connect;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// What the view did (`minslip foxglove` prints it as JSON; `run --foxglove` reports it as
+/// `foxglove`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct ViewReport {
+    /// The WebSocket URL it served on.
+    pub url: String,
+    /// Most clients connected at once.
+    pub clients_max: usize,
+    /// Messages sent per channel.
+    pub messages: BTreeMap<String, u64>,
+}
+
+/// `HOST:PORT` of flag `name`, checked.
+pub fn parse_listen(name: &str, flag: &str) -> Result<(String, u16)> {
+    let (host, port) = flag
+        .rsplit_once(':')
+        .ok_or_else(|| anyhow!("{name} '{flag}': expected HOST:PORT, e.g. 127.0.0.1:8765"))?;
+    let port: u16 = port
+        .parse()
+        .map_err(|_| anyhow!("{name} '{flag}': port '{port}' is not a number in 0..=65535"))?;
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    if host.is_empty() {
+        bail!("{name} '{flag}': no host (use 127.0.0.1, or 0.0.0.0 to serve the network)");
+    }
+    Ok((host.to_string(), port))
+}
+
+/// `minslip foxglove`.
+pub fn main(a: &FoxgloveArgs) -> Result<u8> {
+    let (host, port) = parse_listen("--listen", &a.listen)?;
+    let cpus = cpu_list(&a.cpus)?;
+    let rig = match &a.rig {
+        Some(p) => Rig::load(p)?,
+        None => Rig::default_rig()?,
+    };
+    let kind = crate::onboard::top::group_transport(a.transport.as_deref())?;
+    let stop = stop_after(a.duration_s)?;
+    if !cpus.is_empty() {
+        for w in minslip_node::apply_placement(&cpus, None, false).warnings {
+            say("foxglove", format_args!("warning: {w}"));
+        }
+    }
+    let Some(group) = wait_for_group("foxglove", a.group.as_deref(), &stop)? else {
+        bail!("no minslip group appeared (stopped before one started)");
+    };
+    let g = rig.walker.geometry.clone();
+    let st = on_transport!(kind, view_on(&group, g, &host, port, &stop))?;
+    let r = ViewReport {
+        url: url(&host, st.port),
+        clients_max: st.clients_max,
+        messages: st.messages,
+    };
+    crate::output::write_json(&mut std::io::stdout().lock(), &r)?;
+    Ok(0)
+}
+
+fn url(host: &str, port: u16) -> String {
+    if host.contains(':') {
+        format!("ws://[{host}]:{port}")
+    } else {
+        format!("ws://{host}:{port}")
+    }
+}
+
+fn view_on<T: Connect>(
+    group: &str,
+    g: Geometry,
+    host: &str,
+    port: u16,
+    stop: &AtomicBool,
+) -> Result<LiveStats> {
+    let t = T::connect("minslip-foxglove", group)
+        .with_context(|| format!("attaching to group {group}"))?;
+    let on_start = |p: u16| {
+        say(
+            "foxglove",
+            format_args!(
+                "group {group} on {} (Foxglove: Open connection > Foxglove WebSocket)",
+                url(host, p)
+            ),
+        );
+    };
+    live::serve(&t, g, host, port, stop, on_start)
+        .with_context(|| format!("serving Foxglove on {host}:{port}"))
+}
+
+/// The view a run started (`run --foxglove`).
+#[derive(Debug)]
+pub struct Spawned {
+    child: std::process::Child,
+    out: std::path::PathBuf,
+}
+
+/// Starts `minslip foxglove` for group `prefix` on `cpus`, its output in `dir/logs`.
+pub fn spawn(
+    listen: &str,
+    prefix: &str,
+    transport: &str,
+    rig: Option<&Path>,
+    cpus: &[usize],
+    dir: &Path,
+) -> Result<Spawned> {
+    let exe = std::env::current_exe().context("finding the minslip executable")?;
+    let out = dir.join("logs").join("foxglove.json");
+    let err = dir.join("logs").join("foxglove.log");
+    let mut cmd = std::process::Command::new(exe);
+    cmd.arg("foxglove")
+        .args([
+            "--group",
+            prefix,
+            "--transport",
+            transport,
+            "--listen",
+            listen,
+        ])
+        .arg("--cpus")
+        .arg(
+            cpus.iter()
+                .map(|c| c.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
+    if let Some(r) = rig {
+        cmd.arg("--rig").arg(r);
+    }
+    let create =
+        |p: &Path| std::fs::File::create(p).with_context(|| format!("creating {}", p.display()));
+    let child = cmd
+        .stdout(create(&out)?)
+        .stderr(create(&err)?)
+        .spawn()
+        .context("starting `minslip foxglove`")?;
+    Ok(Spawned { child, out })
+}
+
+impl Spawned {
+    /// Stops the view (SIGTERM) and reads what it did.
+    pub fn stop(mut self) -> Result<ViewReport> {
+        // SAFETY: a signal to our own child, by its pid.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let st = self
+            .child
+            .wait()
+            .context("waiting for `minslip foxglove`")?;
+        let text = std::fs::read_to_string(&self.out)
+            .with_context(|| format!("reading {}", self.out.display()))?;
+        serde_json::from_str(&text).with_context(|| {
+            format!(
+                "`minslip foxglove` ended {st} without its report; its log: {}",
+                crate::group::spawn::log_tail(&self.out.with_file_name("foxglove.log"))
+            )
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn listen_addresses_are_checked() {
+        let ok = |f: &str, h: &str, p: u16| {
+            let (host, port) = parse_listen("--listen", f).map_err(|e| e.to_string())?;
+            if (host.as_str(), port) == (h, p) {
+                Ok(())
+            } else {
+                Err(format!("{f}: got {host}:{port}"))
+            }
+        };
+        assert_eq!(ok("127.0.0.1:8765", "127.0.0.1", 8765), Ok(()));
+        assert_eq!(ok("0.0.0.0:0", "0.0.0.0", 0), Ok(()));
+        assert_eq!(ok("[::1]:9000", "::1", 9000), Ok(()));
+        for bad in ["8765", "host:", ":8765", "127.0.0.1:70000", "127.0.0.1:x"] {
+            let e = parse_listen("--listen", bad).err().map(|e| e.to_string());
+            assert!(
+                e.as_deref().is_some_and(|e| e.contains(bad)),
+                "{bad}: {e:?}"
+            );
+        }
+        assert_eq!(url("::1", 1), "ws://[::1]:1");
+    }
+}

@@ -1,0 +1,55 @@
+"""A Foxglove WebSocket client (protocol `foxglove.sdk.v1`, the one Foxglove speaks) for
+ARGV[2] seconds: subscribes to every advertised channel and counts the binary message data
+frames (op 0x01: u8 op, u32 subscription id, u64 log time, payload) per topic."""
+import asyncio
+import json
+import struct
+import sys
+import time
+
+import websockets
+
+
+async def main(url: str, seconds: float) -> dict:
+    out = {"server": None, "channels": {}, "messages": {}, "bytes": {}}
+    deadline = time.monotonic() + seconds
+    # The server may start after us: retry the connection until the deadline.
+    while True:
+        try:
+            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.1)
+    async with ws:
+        out["subprotocol"] = ws.subprotocol
+        subs = {}
+        while time.monotonic() < deadline:
+            try:
+                m = await asyncio.wait_for(ws.recv(), 0.2)
+            except asyncio.TimeoutError:
+                continue
+            except websockets.exceptions.ConnectionClosed:
+                break
+            if isinstance(m, str):
+                j = json.loads(m)
+                if j["op"] == "serverInfo":
+                    out["server"] = j["name"]
+                elif j["op"] == "advertise":
+                    new = []
+                    for c in j["channels"]:
+                        out["channels"][c["topic"]] = [c["encoding"], c.get("schemaName", "")]
+                        sid = len(subs) + 1
+                        subs[sid] = c["topic"]
+                        new.append({"id": sid, "channelId": c["id"]})
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+            elif m[0] == 1:
+                sid, _t = struct.unpack_from("<IQ", m, 1)
+                topic = subs.get(sid, "?")
+                out["messages"][topic] = out["messages"].get(topic, 0) + 1
+                out["bytes"][topic] = out["bytes"].get(topic, 0) + len(m) - 13
+    return out
+
+
+json.dump(asyncio.run(main(sys.argv[1], float(sys.argv[2]))), sys.stdout)

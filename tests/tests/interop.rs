@@ -1,0 +1,266 @@
+//! A run opened with the tools robotics people already have, none written here: the `mcap`
+//! reader decoding every message with its protobuf schema, a Foxglove WebSocket client
+//! (subprotocol `foxglove.sdk.v1`) subscribed to the live view while the run goes on,
+//! python-hdrh's `HistogramLogReader` on the interval log, HdrHistogram's percentile format
+//! in the `.hgrm` files, iceoryx2's configuration file for `iox2`. Each figure they read is
+//! checked against what minslip itself reports.
+
+use anyhow::{Context, Result, ensure};
+use minslip_tests::{minslip, num, output_within, python, python_json, run_report, scratch};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::ffi::OsStr;
+use std::path::Path;
+use std::process::Command;
+
+/// Samples per topic, as `minslip log` counts them.
+fn log_counts(log: &Path) -> Result<BTreeMap<String, u64>> {
+    let out = Command::new(minslip()?).arg("log").arg(log).output()?;
+    ensure!(out.status.success(), "minslip log failed");
+    let text = String::from_utf8(out.stdout)?;
+    let mut counts = BTreeMap::new();
+    for line in text.lines() {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        if let [topic, n, "samples", ..] = w.as_slice() {
+            counts.insert(format!("/minslip/{topic}"), n.parse()?);
+        }
+    }
+    ensure!(counts.len() >= 6, "no topic counts in: {text}");
+    Ok(counts)
+}
+
+/// The `.hgrm` percentile format as HdrHistogram writes it: cumulative TotalCount ending at
+/// the histogram's count, and the Mean/Max/Buckets footer.
+fn check_hgrm(path: &Path, count: u64) -> Result<()> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let rows: Vec<(f64, f64, u64)> = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with('#') && !l.contains("Percentile"))
+        .filter_map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            Some((
+                w.first()?.parse().ok()?,
+                w.get(1)?.parse().ok()?,
+                w.get(2)?.parse().ok()?,
+            ))
+        })
+        .collect();
+    ensure!(rows.len() > 10, "{}: {} rows", path.display(), rows.len());
+    for w in rows.windows(2) {
+        ensure!(
+            w[1].0 >= w[0].0 && w[1].1 >= w[0].1 && w[1].2 >= w[0].2,
+            "{}: not cumulative at {:?} -> {:?}",
+            path.display(),
+            w[0],
+            w[1]
+        );
+    }
+    let last = rows.last().context("rows")?;
+    ensure!(
+        last.2 == count && last.1 == 1.0,
+        "{}: ends at {last:?}, not count {count} at 1.0",
+        path.display()
+    );
+    ensure!(text.contains(&format!("Total count    = {count:>12}]")));
+    ensure!(
+        text.contains("#[Buckets ="),
+        "{}: no Buckets footer",
+        path.display()
+    );
+    Ok(())
+}
+
+#[test]
+fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
+    let py = python()?;
+    let dir = scratch("interop")?;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let url = format!("ws://{listen}");
+    // The client connects while the run starts, stays 3 s, and counts what it got.
+    let client = std::thread::spawn({
+        let url = url.clone();
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/foxglove_client.py");
+        move || {
+            Command::new(py)
+                .arg(script)
+                .args([url.as_str(), "4"])
+                .output()
+        }
+    });
+    let mut cmd = Command::new(minslip()?);
+    cmd.args(["run", "--duration-s", "4", "--mcap", "--foxglove", &listen])
+        .arg("--report-dir")
+        .arg(&dir);
+    let r = run_report(&mut cmd, &dir)?;
+    let out = client
+        .join()
+        .map_err(|_| anyhow::anyhow!("client thread"))??;
+    ensure!(
+        out.status.success(),
+        "foxglove client: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let live: Value = serde_json::from_slice(&out.stdout)?;
+
+    // Live: Foxglove's protocol, every channel advertised, the loop's topics at its rate.
+    ensure!(live["server"] == "minslip", "{live}");
+    ensure!(live["subprotocol"] == "foxglove.sdk.v1", "{live}");
+    let topics = |v: &Value| -> Vec<String> {
+        v.as_object()
+            .map(|o| o.keys().cloned().collect())
+            .unwrap_or_default()
+    };
+    let advertised = topics(&live["channels"]);
+    for t in [
+        "raw_frame",
+        "sensor_sample",
+        "foot_estimate",
+        "leg_targets",
+        "setpoints",
+    ] {
+        let ch = format!("/minslip/{t}");
+        ensure!(
+            advertised.contains(&ch),
+            "{ch} not advertised: {advertised:?}"
+        );
+        let n = num(&live, &format!("/messages/~1minslip~1{t}"))?;
+        ensure!(n > 500.0, "{ch}: {n} messages live in ~3 s of a 1 kHz loop");
+    }
+    for ch in [
+        "/tf",
+        "/minslip/scene",
+        "/minslip/status",
+        "/minslip/loop_status",
+    ] {
+        ensure!(
+            live["messages"][ch].as_u64().unwrap_or(0) > 0,
+            "{ch}: none live: {live}"
+        );
+    }
+    ensure!(live["channels"]["/tf"][1] == "foxglove.FrameTransform");
+    ensure!(live["channels"]["/minslip/scene"][1] == "foxglove.SceneUpdate");
+    ensure!(r["foxglove"]["url"] == url.as_str(), "{}", r["foxglove"]);
+    ensure!(r["foxglove"]["clients_max"] == 1, "{}", r["foxglove"]);
+
+    // MCAP: a channel per recorded topic with as many messages as the log, each decoded.
+    let mcap = dir.join("run.mcap");
+    ensure!(r["files"]["mcap"] == mcap.to_string_lossy().as_ref());
+    let m = python_json("read_mcap.py", &[mcap.as_os_str()])?;
+    ensure!(m.get("out_of_order").is_none(), "log times go back: {m}");
+    for (ch, n) in log_counts(&dir.join("run.mslog"))? {
+        let got = m["channels"][&ch].as_u64().unwrap_or(0);
+        ensure!(got == n, "{ch}: {got} messages in the MCAP, {n} in the log");
+    }
+    ensure!(m["decoded"] == m["message_count"], "not all decoded: {m}");
+    ensure!(m["schemas"]["/minslip/events"][0] == "foxglove.Log");
+    ensure!(m["schemas"]["/minslip/sensor_sample"][1] == "protobuf");
+    let sensor = m["first"]["/minslip/sensor_sample"]["text"]
+        .as_str()
+        .context("sensor text")?;
+    ensure!(sensor.contains("pitch_deg:") && sensor.contains("length_m:"));
+    // Dates: the samples' clocks through the wall anchor, so within this run's minutes.
+    let now_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)?
+        .as_nanos() as f64;
+    let t0 = num(&m, "/first/~1minslip~1raw_frame/log_time_ns")?;
+    ensure!(
+        (now_ns - t0).abs() < 300e9,
+        "first log time {t0} vs now {now_ns}"
+    );
+    // 4 s of sample time, a scene every 20 ms.
+    let scenes = m["channels"]["/minslip/scene"].as_u64().unwrap_or(0);
+    ensure!((150..=210).contains(&scenes), "{scenes} scenes");
+    let events: Vec<&str> = m["events"]
+        .as_array()
+        .context("events")?
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    ensure!(
+        events
+            .iter()
+            .any(|e| e.starts_with("command 1 from scenario")),
+        "{events:?}"
+    );
+    ensure!(m["metadata"]["minslip"]["rig"] == "dante");
+    ensure!(m["attachments"][0][0] == "rig.toml");
+
+    // The interval log: python-hdrh reads every interval; its counts add up to the report's.
+    let hlog = dir.join("latency.hlog");
+    ensure!(r["files"]["hlog"] == hlog.to_string_lossy().as_ref());
+    let h = python_json("read_hlog.py", &[hlog.as_os_str()])?;
+    let e2e_count = num(&r, "/e2e_us/count")?;
+    let tags = &h["tags"];
+    ensure!(num(tags, "/e2e/count")? == e2e_count, "{h} vs {e2e_count}");
+    ensure!(num(tags, "/e2e/intervals")? >= 6.0, "{h}");
+    ensure!(num(tags, "/raw_frame/count")? == e2e_count, "{h}");
+    ensure!(num(&h, "/base_time_s")? > 1.7e9, "{h}");
+
+    // .hgrm as HdrHistogram writes it.
+    check_hgrm(&dir.join("e2e.hgrm"), e2e_count as u64)?;
+    check_hgrm(&dir.join("hop-raw_frame.hgrm"), e2e_count as u64)?;
+
+    // iceoryx2's tools find the group through the configuration beside the report.
+    let cfg = std::fs::read_to_string(dir.join("config/iceoryx2.toml"))?;
+    let prefix = r["prefix"].as_str().context("prefix")?;
+    ensure!(cfg.contains(&format!("prefix = \"{prefix}\"")), "{cfg}");
+    Ok(())
+}
+
+#[test]
+fn a_recorded_log_converts_to_mcap_and_a_bad_one_leaves_none() -> Result<()> {
+    let dir = scratch("interop-log")?;
+    let mut cmd = Command::new(minslip()?);
+    cmd.args(["run", "--duration-s", "1.5"])
+        .arg("--report-dir")
+        .arg(&dir);
+    run_report(&mut cmd, &dir)?;
+    let log = dir.join("run.mslog");
+    let out_path = dir.join("again.mcap");
+    let out = output_within(
+        Command::new(minslip()?)
+            .arg("log")
+            .arg(&log)
+            .arg("--mcap")
+            .arg(&out_path),
+        std::time::Duration::from_secs(60),
+    )?;
+    ensure!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = python_json("read_mcap.py", &[OsStr::new(&out_path)])?;
+    for (ch, n) in log_counts(&log)? {
+        ensure!(m["channels"][&ch].as_u64().unwrap_or(0) == n, "{ch}: {m}");
+    }
+    // A log that is not one: a clear error, and no MCAP file left behind.
+    let bad = dir.join("bad.mslog");
+    std::fs::write(&bad, b"not a minslip log at all")?;
+    let bad_out = dir.join("bad.mcap");
+    let out = Command::new(minslip()?)
+        .arg("log")
+        .arg(&bad)
+        .arg("--mcap")
+        .arg(&bad_out)
+        .output()?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(out.status.code() == Some(1), "{err}");
+    ensure!(err.contains("bad.mslog"), "{err}");
+    ensure!(!bad_out.exists(), "a half-written MCAP was left");
+    // An MCAP path that cannot be written: named, exit 1.
+    let out = Command::new(minslip()?)
+        .arg("log")
+        .arg(&log)
+        .args(["--mcap", "/nonexistent-dir/x.mcap"])
+        .output()?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(
+        out.status.code() == Some(1) && err.contains("/nonexistent-dir/x.mcap"),
+        "{err}"
+    );
+    Ok(())
+}
