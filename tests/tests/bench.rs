@@ -163,3 +163,65 @@ fn check_config(c: &Value, r: &Value, table: &str) -> Result<String> {
     ensure!(std::path::Path::new(hgrm).exists(), "{hgrm} missing");
     Ok(name.to_string())
 }
+
+#[test]
+fn payload_bench_moves_every_size_whole_on_every_transport() -> Result<()> {
+    let dir = scratch("bench-payload")?;
+    let out = output_within(
+        Command::new(minslip()?)
+            .args(["bench", "--payload", "--quick", "--json", "--report-dir"])
+            .arg(&dir),
+        Duration::from_secs(600),
+    )?;
+    ensure!(
+        out.status.success(),
+        "bench --payload failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_slice(&out.stdout)?;
+    // The bench report's other keys stay.
+    for k in [
+        "rig",
+        "cpu_model",
+        "kernel",
+        "configs",
+        "ratios",
+        "report_json",
+    ] {
+        ensure!(r.get(k).is_some(), "no {k}");
+    }
+    let rows = r["payload"].as_array().context("payload")?;
+    ensure!(rows.len() == 18, "{} rows", rows.len());
+    let memcpy = num(&r, "/memcpy_gb_s")?;
+    ensure!(memcpy > 0.0, "memcpy {memcpy}");
+    for t in ["iceoryx2", "uds", "zenoh"] {
+        for bytes in [64u64, 1024, 16384, 262_144, 1_048_576, 4_194_304] {
+            let row = rows
+                .iter()
+                .find(|x| x["transport"] == t && x["bytes"] == bytes)
+                .with_context(|| format!("no {t} {bytes}"))?;
+            let what = format!("{t} {bytes} B: {row}");
+            // Every sample arrived, whole, and was timed.
+            ensure!(row["samples"] == 100 && row["lost"] == 0, "{what}");
+            ensure!(row["corrupt"] == 0, "{what}");
+            ensure!(num(row, "/one_way_us/count")? == 100.0, "{what}");
+            let (p50, p99, max) = (
+                num(row, "/one_way_us/p50")?,
+                num(row, "/one_way_us/p99")?,
+                num(row, "/one_way_us/max")?,
+            );
+            ensure!(0.0 < p50 && p50 <= p99 && p99 <= max, "{what}");
+            ensure!(num(row, "/cpu_us_per_sample")? > 0.0, "{what}");
+            let copy = num(row, "/memcpy_us")?;
+            ensure!(
+                (copy - bytes as f64 / (memcpy * 1e3)).abs() < 1e-6 * copy.max(1.0),
+                "{what}"
+            );
+        }
+    }
+    let svg = r["payload_svg"].as_str().context("payload_svg")?;
+    ensure!(std::fs::read_to_string(svg)?.contains("iceoryx2 p50"));
+    // Nothing of the pairs stays in shared memory.
+    ensure!(minslip_tests::shm_left("minslip_payload_").is_empty());
+    Ok(())
+}

@@ -47,6 +47,41 @@ pub enum Command {
     /// The wake-up floor probe's second process (used by `run --floor` and `bench`).
     #[command(hide = true)]
     WakeProbe(WakeProbeArgs),
+    /// One side of the payload benchmark (used by `bench --payload`).
+    #[command(hide = true)]
+    PayloadPeer(PayloadPeerArgs),
+}
+
+/// `minslip payload-peer` (internal).
+#[derive(Debug, Args, Clone)]
+pub struct PayloadPeerArgs {
+    /// pub or sub.
+    #[arg(long)]
+    pub role: String,
+    /// iceoryx2, uds or zenoh.
+    #[arg(long)]
+    pub transport: String,
+    /// Sample size, bytes.
+    #[arg(long)]
+    pub bytes: usize,
+    /// The iceoryx2 prefix / socket name of the pair.
+    #[arg(long)]
+    pub name: String,
+    /// zenoh's TCP port on loopback.
+    #[arg(long, default_value_t = 0)]
+    pub port: u16,
+    /// CPU to run on.
+    #[arg(long)]
+    pub cpu: usize,
+    /// SCHED_FIFO priority (0: keep the default policy).
+    #[arg(long, default_value_t = 0)]
+    pub priority: i32,
+    /// Samples per second (publisher).
+    #[arg(long, default_value_t = 250.0)]
+    pub rate_hz: f64,
+    /// Samples measured, after the warm-up (publisher).
+    #[arg(long, default_value_t = 500)]
+    pub samples: u64,
 }
 
 /// `minslip wake-probe` (internal).
@@ -117,6 +152,10 @@ pub struct BenchArgs {
     /// Seconds per configuration (default 10; 2 with --quick).
     #[arg(long, allow_hyphen_values = true)]
     pub duration_s: Option<f64>,
+    /// Only the payload benchmark: iceoryx2, UDS and zenoh from 64 B to 4 MB beside memcpy
+    /// (the full bench runs it after the matrix).
+    #[arg(long)]
+    pub payload: bool,
     /// Short runs: the whole matrix in about two minutes.
     #[arg(long)]
     pub quick: bool,

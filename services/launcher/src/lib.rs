@@ -74,5 +74,6 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Foxglove(a)) => onboard::foxglove::main(&a),
         Some(Command::Service(a)) => host::main(&a),
         Some(Command::WakeProbe(a)) => bench::wake::child_main(&a),
+        Some(Command::PayloadPeer(a)) => bench::payload::peer_main(&a),
     }
 }

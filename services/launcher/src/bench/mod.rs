@@ -6,6 +6,7 @@
 pub mod floor;
 pub mod load;
 pub mod matrix;
+pub mod payload;
 pub mod table;
 pub mod wake;
 
@@ -111,6 +112,10 @@ pub struct BenchReport {
     pub ratios: Vec<Ratio>,
     /// Their medians.
     pub ratio_medians: RatioMedians,
+    /// The payload benchmark (`payload`, `memcpy_gb_s`, ...): in the full bench and with
+    /// `--payload`.
+    #[serde(flatten)]
+    pub payload: Option<payload::PayloadReport>,
     /// Files.
     pub plot_svg: String,
     /// The JSON report.
@@ -310,7 +315,11 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         dir,
         duration_s,
     };
-    let configs = matrix(plan.base_rig.legs());
+    let configs = if a.payload {
+        Vec::new()
+    } else {
+        matrix(plan.base_rig.legs())
+    };
     let mut err = std::io::stderr();
     let mut results = Vec::new();
     let mut curves = BTreeMap::new();
@@ -333,17 +342,39 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         results.push(r);
     }
     progress(&mut err, configs.len(), configs.len(), "done")?;
+    // The payload benchmark on the loop's CPU (the emulator's first), in the full bench.
+    let payload = if a.payload || !a.quick {
+        let samples = if a.quick {
+            payload::QUICK_SAMPLES
+        } else {
+            payload::SAMPLES
+        };
+        let cpu = plan
+            .base_rig
+            .deploy
+            .processes
+            .list
+            .iter()
+            .find(|p| p.service == plan.base_rig.actuator())
+            .and_then(|p| p.cpus.first().copied())
+            .unwrap_or(rt::cpus_online().saturating_sub(1));
+        Some(payload::run(&plan.dir, cpu, samples, &mut err)?)
+    } else {
+        None
+    };
     let (ratios, ratio_medians) = ratios(&results, plan.base_rig.legs());
     let svg = plan.dir.join("bench.svg");
-    plot(
-        &svg,
-        &format!(
-            "minslip bench on {}: e2e at 1 kHz, SCHED_FIFO, idle",
-            plan.base_rig.name
-        ),
-        &curves,
-        plan.base_rig.deploy.control_loop.deadline_us,
-    )?;
+    if !curves.is_empty() {
+        plot(
+            &svg,
+            &format!(
+                "minslip bench on {}: e2e at 1 kHz, SCHED_FIFO, idle",
+                plan.base_rig.name
+            ),
+            &curves,
+            plan.base_rig.deploy.control_loop.deadline_us,
+        )?;
+    }
     let json = plan.dir.join("bench.json");
     let report = BenchReport {
         rig: plan.base_rig.name.clone(),
@@ -355,6 +386,7 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         configs: results,
         ratios,
         ratio_medians,
+        payload,
         plot_svg: svg.display().to_string(),
         report_json: json.display().to_string(),
     };

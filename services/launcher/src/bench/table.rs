@@ -14,6 +14,12 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
         "minslip bench: rig {}, {} s per configuration, {} CPUs ({}), kernel {}",
         r.rig, r.duration_s, r.cpus, r.cpu_model, r.kernel
     )?;
+    if r.configs.is_empty() {
+        if let Some(p) = &r.payload {
+            payload(w, p)?;
+        }
+        return writeln!(w, "report: {}", r.report_json);
+    }
     writeln!(
         w,
         "{:<48} {:>7} {:>8} {:>9} {:>9} {:>6} {:>7} {:>6} {:>6} {:>8} {:>6} {:>7} {:>5} {:>7} {:>6} {:>6}",
@@ -62,6 +68,9 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
             opt(c.chain_over_floor_p50)
         )?;
     }
+    if let Some(p) = &r.payload {
+        payload(w, p)?;
+    }
     writeln!(w)?;
     writeln!(
         w,
@@ -101,4 +110,39 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
     )?;
     writeln!(w, "report: {} (plot {})", r.report_json, r.plot_svg)?;
     Ok(())
+}
+
+/// The payload benchmark's table: one-way latency per size and transport, beside memcpy.
+fn payload(w: &mut impl Write, p: &super::payload::PayloadReport) -> std::io::Result<()> {
+    writeln!(w)?;
+    writeln!(
+        w,
+        "payload: one publisher and one subscriber on CPU {}, {} samples at {} Hz per row; memcpy {:.1} GB/s",
+        p.payload_cpu, p.payload_samples, p.payload_rate_hz, p.memcpy_gb_s
+    )?;
+    writeln!(
+        w,
+        "{:<10} {:>9} {:>10} {:>10} {:>10} {:>10} {:>10} {:>6} {:>7}",
+        "transport", "bytes", "p50", "p99", "max", "cpu/smp", "memcpy", "lost", "corrupt"
+    )?;
+    for r in &p.payload {
+        writeln!(
+            w,
+            "{:<10} {:>9} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.2} {:>6} {:>7}",
+            r.transport,
+            r.bytes,
+            r.one_way_us.p50,
+            r.one_way_us.p99,
+            r.one_way_us.max,
+            r.cpu_us_per_sample,
+            r.memcpy_us,
+            r.lost,
+            r.corrupt
+        )?;
+    }
+    writeln!(
+        w,
+        "one-way latency and CPU time (publisher + subscriber) per sample in us; memcpy = one copy of the sample at the measured bandwidth. Plot: {}",
+        p.payload_svg
+    )
 }
