@@ -70,42 +70,8 @@ fn check_hgrm(path: &Path, count: u64) -> Result<()> {
     Ok(())
 }
 
-#[test]
-fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
-    let py = python()?;
-    let dir = scratch("interop")?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
-    let listen = format!("127.0.0.1:{port}");
-    let url = format!("ws://{listen}");
-    // The client connects while the run starts, stays 3 s, and counts what it got.
-    let client = std::thread::spawn({
-        let url = url.clone();
-        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/foxglove_client.py");
-        move || {
-            Command::new(py)
-                .arg(script)
-                .args([url.as_str(), "4"])
-                .output()
-        }
-    });
-    let mut cmd = Command::new(minslip()?);
-    cmd.args(["run", "--duration-s", "4", "--mcap", "--foxglove", &listen])
-        .arg("--report-dir")
-        .arg(&dir);
-    let r = run_report(&mut cmd, &dir)?;
-    let out = client
-        .join()
-        .map_err(|_| anyhow::anyhow!("client thread"))??;
-    ensure!(
-        out.status.success(),
-        "foxglove client: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let live: Value = serde_json::from_slice(&out.stdout)?;
-
-    // Live: Foxglove's protocol, every channel advertised, the loop's topics at its rate.
+/// Live: Foxglove's protocol, every channel advertised, the loop's topics at its rate.
+fn check_live(live: &Value, r: &Value, url: &str) -> Result<()> {
     ensure!(live["server"] == "minslip", "{live}");
     ensure!(live["subprotocol"] == "foxglove.sdk.v1", "{live}");
     let topics = |v: &Value| -> Vec<String> {
@@ -126,7 +92,7 @@ fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
             advertised.contains(&ch),
             "{ch} not advertised: {advertised:?}"
         );
-        let n = num(&live, &format!("/messages/~1minslip~1{t}"))?;
+        let n = num(live, &format!("/messages/~1minslip~1{t}"))?;
         ensure!(n > 500.0, "{ch}: {n} messages live in ~3 s of a 1 kHz loop");
     }
     for ch in [
@@ -142,10 +108,14 @@ fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
     }
     ensure!(live["channels"]["/tf"][1] == "foxglove.FrameTransform");
     ensure!(live["channels"]["/minslip/scene"][1] == "foxglove.SceneUpdate");
-    ensure!(r["foxglove"]["url"] == url.as_str(), "{}", r["foxglove"]);
+    ensure!(r["foxglove"]["url"] == url, "{}", r["foxglove"]);
     ensure!(r["foxglove"]["clients_max"] == 1, "{}", r["foxglove"]);
 
-    // MCAP: a channel per recorded topic with as many messages as the log, each decoded.
+    Ok(())
+}
+
+/// MCAP: a channel per recorded topic with as many messages as the log, each decoded.
+fn check_mcap(dir: &Path, r: &Value) -> Result<()> {
     let mcap = dir.join("run.mcap");
     ensure!(r["files"]["mcap"] == mcap.to_string_lossy().as_ref());
     let m = python_json("read_mcap.py", &[mcap.as_os_str()])?;
@@ -188,6 +158,46 @@ fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
     ensure!(m["metadata"]["minslip"]["rig"] == "dante");
     ensure!(m["attachments"][0][0] == "rig.toml");
 
+    Ok(())
+}
+
+#[test]
+fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
+    let py = python()?;
+    let dir = scratch("interop")?;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let url = format!("ws://{listen}");
+    // The client connects while the run starts, stays 3 s, and counts what it got.
+    let client = std::thread::spawn({
+        let url = url.clone();
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/foxglove_client.py");
+        move || {
+            Command::new(py)
+                .arg(script)
+                .args([url.as_str(), "4"])
+                .output()
+        }
+    });
+    let mut cmd = Command::new(minslip()?);
+    cmd.args(["run", "--duration-s", "4", "--mcap", "--foxglove", &listen])
+        .arg("--report-dir")
+        .arg(&dir);
+    let r = run_report(&mut cmd, &dir)?;
+    let out = client
+        .join()
+        .map_err(|_| anyhow::anyhow!("client thread"))??;
+    ensure!(
+        out.status.success(),
+        "foxglove client: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let live: Value = serde_json::from_slice(&out.stdout)?;
+
+    check_live(&live, &r, &url)?;
+    check_mcap(&dir, &r)?;
     // The interval log: python-hdrh reads every interval; its counts add up to the report's.
     let hlog = dir.join("latency.hlog");
     ensure!(r["files"]["hlog"] == hlog.to_string_lossy().as_ref());

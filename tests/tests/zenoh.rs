@@ -11,6 +11,49 @@ use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+/// What the ground saw: the walker found by its token alone, its state, and a reply to every
+/// command (two refusals with their reasons, then the accepted one, returned).
+fn check_ground(g: &Value) -> Result<Value> {
+    ensure!(
+        g["walker"] == "dante" && g["found_by"] == "liveliness",
+        "{g}"
+    );
+    ensure!(num(g, "/state_replies")? >= 6.0, "{g}");
+    for s in ["actuator-emulator", "sensor-ingest", "msza-solver"] {
+        ensure!(
+            g["services"]
+                .as_array()
+                .is_some_and(|v| v.iter().any(|x| x == s)),
+            "state query lacks {s}: {g}"
+        );
+    }
+    // State crossed to the ground: heartbeats, loop statuses (2 Hz), foot estimates (10 Hz).
+    ensure!(num(g, "/status")? > 10.0, "{g}");
+    ensure!(num(g, "/loop_status")? >= 4.0, "{g}");
+    ensure!(num(g, "/foot_estimate")? > 10.0, "{g}");
+    // Every command got its reply: the two refusals with their reasons, then the accepted one.
+    let replies = g["replies"].as_array().context("replies")?;
+    ensure!(replies.len() >= 3 && num(g, "/unanswered")? == 0.0, "{g}");
+    ensure!(
+        replies[0]["accepted"] == false && replies[0]["refusal"] == "not-an-object",
+        "{g}"
+    );
+    ensure!(
+        replies[1]["accepted"] == false
+            && replies[1]["refusal"] == "out-of-range"
+            && replies[1]["reason"]
+                .as_str()
+                .is_some_and(|r| r.contains("pitch_deg = 80")),
+        "{g}"
+    );
+    let accepted = replies[2..]
+        .iter()
+        .find(|r| r["accepted"] == true)
+        .context("no accepted reply")?;
+    ensure!(num(accepted, "/pitch_deg")? == 1.5, "{accepted}");
+    Ok(accepted.clone())
+}
+
 #[test]
 fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
     let dir = scratch("zenoh")?;
@@ -76,44 +119,7 @@ fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
     ensure!(bridge_out.status.success(), "zenoh-bridge failed");
     let g: Value = serde_json::from_slice(&ground.stdout)
         .with_context(|| String::from_utf8_lossy(&ground.stderr).into_owned())?;
-    // Found by its token alone; the state query named every service.
-    ensure!(
-        g["walker"] == "dante" && g["found_by"] == "liveliness",
-        "{g}"
-    );
-    ensure!(num(&g, "/state_replies")? >= 6.0, "{g}");
-    for s in ["actuator-emulator", "sensor-ingest", "msza-solver"] {
-        ensure!(
-            g["services"]
-                .as_array()
-                .is_some_and(|v| v.iter().any(|x| x == s)),
-            "state query lacks {s}: {g}"
-        );
-    }
-    // State crossed to the ground: heartbeats, loop statuses (2 Hz), foot estimates (10 Hz).
-    ensure!(num(&g, "/status")? > 10.0, "{g}");
-    ensure!(num(&g, "/loop_status")? >= 4.0, "{g}");
-    ensure!(num(&g, "/foot_estimate")? > 10.0, "{g}");
-    // Every command got its reply: the two refusals with their reasons, then the accepted one.
-    let replies = g["replies"].as_array().context("replies")?;
-    ensure!(replies.len() >= 3 && num(&g, "/unanswered")? == 0.0, "{g}");
-    ensure!(
-        replies[0]["accepted"] == false && replies[0]["refusal"] == "not-an-object",
-        "{g}"
-    );
-    ensure!(
-        replies[1]["accepted"] == false
-            && replies[1]["refusal"] == "out-of-range"
-            && replies[1]["reason"]
-                .as_str()
-                .is_some_and(|r| r.contains("pitch_deg = 80")),
-        "{g}"
-    );
-    let accepted = replies[2..]
-        .iter()
-        .find(|r| r["accepted"] == true)
-        .context("no accepted reply")?;
-    ensure!(num(accepted, "/pitch_deg")? == 1.5, "{accepted}");
+    let accepted = check_ground(&g)?;
     // The command crossed to the walker and is in force there.
     ensure!(g["acknowledged"] == true, "{g}");
     let b: Value = serde_json::from_slice(&bridge_out.stdout)?;

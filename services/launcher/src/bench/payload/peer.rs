@@ -193,20 +193,17 @@ fn ready() -> Result<()> {
     Ok(())
 }
 
-fn iox_service(
-    name: &str,
-) -> Result<(
+type IoxPorts = (
     minslip_transport::iox::Iox<LoopIpc>,
-    iceoryx2::prelude::ServiceName,
-)> {
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<LoopIpc, [u8], ()>,
+    iceoryx2::service::port_factory::event::PortFactory<LoopIpc>,
+);
+
+/// The pair's node and its `[u8]` publish-subscribe and event services.
+fn iox_services(name: &str) -> Result<IoxPorts> {
     let iox = minslip_transport::iox::Iox::<LoopIpc>::new("minslip-payload", name)?;
     let sn = iceoryx2::prelude::ServiceName::new("minslip/payload")
         .map_err(|e| anyhow!("service name: {e:?}"))?;
-    Ok((iox, sn))
-}
-
-fn iox_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
-    let (iox, sn) = iox_service(name)?;
     let ps = iox
         .node()
         .service_builder(&sn)
@@ -214,16 +211,21 @@ fn iox_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
         .subscriber_max_buffer_size(4)
         .open_or_create()
         .map_err(|e| anyhow!("payload service: {e}"))?;
-    let sub = ps
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow!("subscriber: {e}"))?;
     let ev = iox
         .node()
         .service_builder(&sn)
         .event()
         .open_or_create()
         .map_err(|e| anyhow!("event service: {e}"))?;
+    Ok((iox, ps, ev))
+}
+
+fn iox_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
+    let (_iox, ps, ev) = iox_services(name)?;
+    let sub = ps
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("subscriber: {e}"))?;
     let listener = ev
         .listener_builder()
         .create()
@@ -251,25 +253,12 @@ fn iox_pub(
     samples: u64,
     fifo: impl Fn(),
 ) -> Result<PeerResult> {
-    let (iox, sn) = iox_service(name)?;
-    let ps = iox
-        .node()
-        .service_builder(&sn)
-        .publish_subscribe::<[u8]>()
-        .subscriber_max_buffer_size(4)
-        .open_or_create()
-        .map_err(|e| anyhow!("payload service: {e}"))?;
+    let (_iox, ps, ev) = iox_services(name)?;
     let publisher = ps
         .publisher_builder()
         .initial_max_slice_len(bytes)
         .create()
         .map_err(|e| anyhow!("publisher: {e}"))?;
-    let ev = iox
-        .node()
-        .service_builder(&sn)
-        .event()
-        .open_or_create()
-        .map_err(|e| anyhow!("event service: {e}"))?;
     let notifier = ev
         .notifier_builder()
         .create()
