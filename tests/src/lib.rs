@@ -210,3 +210,16 @@ pub fn python_json(script: &str, args: &[&std::ffi::OsStr]) -> Result<serde_json
     }
     serde_json::from_slice(&o.stdout).with_context(|| format!("{script}: output is not JSON"))
 }
+
+/// [`output_within`] for a command that must succeed: its stderr is the error otherwise.
+pub fn ok_within(cmd: &mut Command, limit: std::time::Duration) -> Result<Output> {
+    let out = output_within(cmd, limit)?;
+    if !out.status.success() {
+        bail!(
+            "{cmd:?} exited with {:?}: {}",
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(out)
+}

@@ -167,6 +167,10 @@ fn check_config(c: &Value, r: &Value, table: &str) -> Result<String> {
 #[test]
 fn payload_bench_moves_every_size_whole_on_every_transport() -> Result<()> {
     let dir = scratch("bench-payload")?;
+    let before: Vec<String> = std::fs::read_dir("/dev/shm")?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
     let out = output_within(
         Command::new(minslip()?)
             .args(["bench", "--payload", "--quick", "--json", "--report-dir"])
@@ -191,10 +195,10 @@ fn payload_bench_moves_every_size_whole_on_every_transport() -> Result<()> {
         ensure!(r.get(k).is_some(), "no {k}");
     }
     let rows = r["payload"].as_array().context("payload")?;
-    ensure!(rows.len() == 18, "{} rows", rows.len());
+    ensure!(rows.len() == 24, "{} rows", rows.len());
     let memcpy = num(&r, "/memcpy_gb_s")?;
     ensure!(memcpy > 0.0, "memcpy {memcpy}");
-    for t in ["iceoryx2", "uds", "zenoh"] {
+    for t in ["iceoryx2", "uds", "zenoh", "zenoh-shm"] {
         for bytes in [64u64, 1024, 16384, 262_144, 1_048_576, 4_194_304] {
             let row = rows
                 .iter()
@@ -221,7 +225,14 @@ fn payload_bench_moves_every_size_whole_on_every_transport() -> Result<()> {
     }
     let svg = r["payload_svg"].as_str().context("payload_svg")?;
     ensure!(std::fs::read_to_string(svg)?.contains("iceoryx2 p50"));
-    // Nothing of the pairs stays in shared memory.
+    // Nothing of the pairs stays in shared memory (zenoh's pools included).
     ensure!(minslip_tests::shm_left("minslip_payload_").is_empty());
+    let zenoh_left: Vec<String> = std::fs::read_dir("/dev/shm")?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".zenoh"))
+        .filter(|n| before.iter().all(|b| b != n))
+        .collect();
+    ensure!(zenoh_left.is_empty(), "zenoh left {zenoh_left:?}");
     Ok(())
 }

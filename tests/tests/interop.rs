@@ -6,7 +6,7 @@
 //! checked against what minslip itself reports.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{minslip, num, output_within, python, python_json, run_report, scratch};
+use minslip_tests::{minslip, num, ok_within, python, python_json, run_report, scratch};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
@@ -230,7 +230,7 @@ fn a_recorded_log_converts_to_mcap_and_a_bad_one_leaves_none() -> Result<()> {
     run_report(&mut cmd, &dir)?;
     let log = dir.join("run.mslog");
     let out_path = dir.join("again.mcap");
-    let out = output_within(
+    let _out = ok_within(
         Command::new(minslip()?)
             .arg("log")
             .arg(&log)
@@ -238,11 +238,6 @@ fn a_recorded_log_converts_to_mcap_and_a_bad_one_leaves_none() -> Result<()> {
             .arg(&out_path),
         std::time::Duration::from_secs(60),
     )?;
-    ensure!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let m = python_json("read_mcap.py", &[OsStr::new(&out_path)])?;
     for (ch, n) in log_counts(&log)? {
         ensure!(m["channels"][&ch].as_u64().unwrap_or(0) == n, "{ch}: {m}");
@@ -272,5 +267,25 @@ fn a_recorded_log_converts_to_mcap_and_a_bad_one_leaves_none() -> Result<()> {
         out.status.code() == Some(1) && err.contains("/nonexistent-dir/x.mcap"),
         "{err}"
     );
+    Ok(())
+}
+
+#[test]
+fn a_busy_foxglove_port_is_refused_before_the_run() -> Result<()> {
+    let dir = scratch("interop-busy")?;
+    let busy = std::net::TcpListener::bind("127.0.0.1:0")?;
+    let listen = busy.local_addr()?.to_string();
+    let out = Command::new(minslip()?)
+        .args(["run", "--duration-s", "1", "--foxglove", &listen])
+        .arg("--report-dir")
+        .arg(&dir)
+        .output()?;
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(out.status.code() == Some(1), "{err}");
+    ensure!(
+        err.contains(&format!("--foxglove {listen}: cannot listen there")),
+        "{err}"
+    );
+    ensure!(!dir.join("report.json").exists(), "a run started");
     Ok(())
 }

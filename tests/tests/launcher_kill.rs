@@ -2,7 +2,7 @@
 //! binary of its own, so no other test's run cleans the stale files first.
 
 use anyhow::{Result, ensure};
-use minslip_tests::{minslip, output_within, scratch, shm_left};
+use minslip_tests::{minslip, ok_within, scratch, shm_left};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -79,7 +79,7 @@ fn case(transport: &str) -> Result<()> {
         !left(transport, &prefix).is_empty(),
         "{transport}: expected stale files of the killed run"
     );
-    let out = output_within(
+    let out = ok_within(
         Command::new(minslip()?)
             .args([
                 "run",
@@ -92,11 +92,6 @@ fn case(transport: &str) -> Result<()> {
             .arg(dir.join("b")),
         Duration::from_secs(60),
     )?;
-    ensure!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let err = String::from_utf8_lossy(&out.stderr);
     ensure!(err.contains("removed stale shared memory"), "{err}");
     ensure!(

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, ensure};
 use minslip_messages::ServiceId;
 use minslip_node::ServiceStats;
-use minslip_tests::{minslip, num, output_within, scratch, shm_left};
+use minslip_tests::{minslip, num, ok_within, output_within, scratch, shm_left};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -12,18 +12,13 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 fn install(dir: &Path) -> Result<Value> {
-    let out = output_within(
+    let out = ok_within(
         Command::new(minslip()?)
             .args(["install", "--rig", "dante", "--json"])
             .args(["--zenoh-listen", "tcp/0.0.0.0:7447", "--prefix"])
             .arg(dir),
         Duration::from_secs(30),
     )?;
-    ensure!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     Ok(serde_json::from_slice(&out.stdout)?)
 }
 

@@ -5,28 +5,23 @@
 use anyhow::{Context, Result, ensure};
 use minslip_messages::TopicId;
 use minslip_record::{LogWriter, MAGIC, read};
-use minslip_tests::{json, minslip, num, output_within, output_within_pid, scratch};
+use minslip_tests::{json, minslip, num, ok_within, output_within, output_within_pid, scratch};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 #[test]
 fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     let dir = scratch("replay")?;
-    let out = output_within(
+    let _out = ok_within(
         Command::new(minslip()?)
             .args(["run", "--duration-s", "4", "--report-dir"])
             .arg(&dir),
         Duration::from_secs(120),
     )?;
-    ensure!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let r = json(&dir.join("report.json"))?;
     let log = r["files"]["log"].as_str().context("log path")?.to_string();
     ensure!(num(&r, "/records")? > 10_000.0);
-    let out = output_within(
+    let out = ok_within(
         Command::new(minslip()?).args(["replay", &log, "--json"]),
         Duration::from_secs(120),
     )?;
@@ -168,11 +163,6 @@ fn a_log_cut_short_by_kill_9_is_readable() -> Result<()> {
         Command::new(minslip()?).args(["log"]).arg(&cut),
         Duration::from_secs(60),
     )?;
-    ensure!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     ensure!(String::from_utf8_lossy(&out.stdout).contains("torn last record ignored"));
     Ok(())
 }

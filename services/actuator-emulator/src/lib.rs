@@ -25,7 +25,8 @@ use minslip_messages::status::state;
 use minslip_messages::{Envelope, ServiceId, envelope_flags};
 use minslip_node::stats::{ActuatorStats, Allocs, EmulatorCounters, FootEnd};
 use minslip_node::{
-    Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceStats, faults::Injector,
+    Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
+    faults::Injector,
 };
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
@@ -349,12 +350,7 @@ impl Ticker {
 
 /// Runs the emulator service until stopped: waits for the launcher's START (or starts at
 /// once with `--autostart`), then ticks.
-pub fn run<T: Transport, C: Clock>(
-    t: &T,
-    clock: &C,
-    rig: &Rig,
-    ctx: &ServiceCtx,
-) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut frames = t.publisher::<RawFrame>()?;
     let mut setpoints = t.subscriber::<Setpoints>()?;
     let mut control = t.side_subscriber::<Control>()?;

@@ -11,7 +11,7 @@ use minslip_messages::foot_estimate::{FootEstimate, origin};
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_node::convert::stance;
 use minslip_node::stats::EstimatorCounters;
-use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 
@@ -143,12 +143,7 @@ impl<S: Subscribe<AttitudeCommand>> StageLogic<SensorSample, FootEstimate> for W
 }
 
 /// Runs the estimator service until stopped.
-pub fn run<T: Transport, C: Clock>(
-    t: &T,
-    clock: &C,
-    rig: &Rig,
-    ctx: &ServiceCtx,
-) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut est = Estimator::new(rig);
     let mut logic = WithCommands {
         est: &mut est,

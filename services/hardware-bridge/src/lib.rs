@@ -24,7 +24,9 @@ use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_messages::{Envelope, ServiceId};
 use minslip_node::stats::{ActuatorStats, Allocs, BridgeCounters, FootEnd};
-use minslip_node::{Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceStats};
+use minslip_node::{
+    Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
+};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Publish, Subscribe, Transport, udp};
 use std::net::UdpSocket;
@@ -326,12 +328,7 @@ impl Bridge {
 }
 
 /// Runs the bridge until stopped.
-pub fn run<T: Transport, C: Clock>(
-    t: &T,
-    clock: &C,
-    rig: &Rig,
-    ctx: &ServiceCtx,
-) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let os = |what| move |cause| ServiceError::Os { what, cause };
     let controller = rig.deploy.hardware.controller.ok_or_else(|| {
         ServiceError::Setup("the rig names no [hardware] controller address".into())

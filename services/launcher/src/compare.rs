@@ -325,14 +325,7 @@ fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()?;
-    root.present()?;
-    Ok(())
+    crate::output::legend_and_write(&mut chart, &root)
 }
 
 /// Runs the comparison.

@@ -209,6 +209,15 @@ pub fn plot(
         ))?
         .label(format!("deadline {deadline_us:.0} us"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
+    legend_and_write(&mut chart, &root)
+}
+
+/// Draws a chart's legend (upper left, on white) and writes its file: how every plot of
+/// minslip ends.
+pub fn legend_and_write<'a, X: Ranged, Y: Ranged>(
+    chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
+    root: &DrawingArea<SVGBackend<'a>, plotters::coord::Shift>,
+) -> Result<()> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))

@@ -16,7 +16,7 @@ use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
 use minslip_node::stats::{CommandInForce, SolverCounters, SolverStats};
-use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 
@@ -379,12 +379,7 @@ impl Solver {
 }
 
 /// Runs the solver service until stopped.
-pub fn run<T: Transport, C: Clock>(
-    t: &T,
-    clock: &C,
-    rig: &Rig,
-    ctx: &ServiceCtx,
-) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut solver = Solver::new(rig);
     let mut logic = WithCommands {
         solver: &mut solver,

@@ -9,7 +9,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_node::stats::IngestCounters;
-use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Transport};
 
@@ -207,12 +207,7 @@ impl StageLogic<RawFrame, SensorSample> for Ingest {
 }
 
 /// Runs the ingest service until stopped.
-pub fn run<T: Transport, C: Clock>(
-    t: &T,
-    clock: &C,
-    rig: &Rig,
-    ctx: &ServiceCtx,
-) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut ingest = Ingest::new(rig);
     let st = run_stage(t, clock, ctx, &mut ingest)?;
     let mut c = ingest.counters();

@@ -6,7 +6,7 @@ use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::setpoints::Setpoints;
 use minslip_node::stats::TrajectoryCounters;
-use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Transport};
 
@@ -97,12 +97,7 @@ impl StageLogic<LegTargets, Setpoints> for Generator {
 }
 
 /// Runs the trajectory service until stopped.
-pub fn run<T: Transport, C: Clock>(
-    t: &T,
-    clock: &C,
-    rig: &Rig,
-    ctx: &ServiceCtx,
-) -> Result<ServiceStats, ServiceError> {
+pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut generator = Generator::new(rig);
     let st = run_stage(t, clock, ctx, &mut generator)?;
     let c = TrajectoryCounters {

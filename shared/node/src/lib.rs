@@ -31,5 +31,7 @@ pub mod stats;
 pub use accounting::{LoopAccounting, LoopWindow};
 pub use ctx::{Placement, ServiceCtx, apply_placement, stop_flag};
 pub use heartbeat::{HEARTBEAT_NS, Heartbeat, Progress};
-pub use stage::{ServiceError, StageLogic, StageStats, WAIT, run_stage, stage_output};
+pub use stage::{
+    ServiceError, ServiceResult, StageLogic, StageStats, WAIT, run_stage, stage_output,
+};
 pub use stats::{Detail, ServiceStats, new_histogram, new_histograms};

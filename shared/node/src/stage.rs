@@ -19,6 +19,9 @@ use std::time::Duration;
 /// heartbeat (one futex wait with a timeout: a wake-up costs the same either way).
 pub const WAIT: Duration = Duration::from_millis(5);
 
+/// What a service's `run()` returns: its statistics, or why it stopped with an error.
+pub type ServiceResult = Result<ServiceStats, ServiceError>;
+
 /// Why a service stopped with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {

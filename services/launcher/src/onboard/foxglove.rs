@@ -161,15 +161,32 @@ impl Spawned {
             .child
             .wait()
             .context("waiting for `minslip foxglove`")?;
+        let log = self.out.with_file_name("foxglove.log");
+        if !st.success() {
+            bail!(
+                "`minslip foxglove` failed ({st}): {}",
+                crate::group::spawn::log_tail(&log)
+            );
+        }
         let text = std::fs::read_to_string(&self.out)
             .with_context(|| format!("reading {}", self.out.display()))?;
         serde_json::from_str(&text).with_context(|| {
             format!(
-                "`minslip foxglove` ended {st} without its report; its log: {}",
-                crate::group::spawn::log_tail(&self.out.with_file_name("foxglove.log"))
+                "`minslip foxglove` left no report in {}; its log: {}",
+                self.out.display(),
+                crate::group::spawn::log_tail(&log)
             )
         })
     }
+}
+
+/// Whether the view could listen on `listen` (checked before a run starts, so a busy port
+/// is said at once, not after the run).
+pub fn check_listen(flag: &str, listen: &str) -> Result<()> {
+    let (host, port) = parse_listen(flag, listen)?;
+    std::net::TcpListener::bind((host.as_str(), port))
+        .map(drop)
+        .with_context(|| format!("{flag} {listen}: cannot listen there"))
 }
 
 #[cfg(test)]

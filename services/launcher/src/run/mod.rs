@@ -164,6 +164,9 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("creating {}", dir.display()))?;
     let _lock = DirLock::take(dir)?;
+    if let Some(listen) = &opts.foxglove {
+        crate::onboard::foxglove::check_listen("--foxglove", listen)?;
+    }
     for svc in opts.rig.group() {
         let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
     }

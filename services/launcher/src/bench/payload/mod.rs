@@ -11,8 +11,10 @@
 //!   is the honest way): the sample filled in the publisher's buffer, copied into the kernel
 //!   and out again into the subscriber's;
 //! - `zenoh`: the middleware a user would otherwise pick (dora-rs builds on it), two peers on
-//!   loopback TCP, congestion control `Block`, express: its shared-memory transport is behind
-//!   its `unstable` and `shared-memory` features, not built here (see BENCHMARKS.md).
+//!   loopback TCP, congestion control `Block`, express, the sample copied into a message;
+//! - `zenoh-shm`: the same peers with zenoh's shared-memory transport: the sample allocated
+//!   in zenoh's POSIX shared-memory pool (`ShmProvider`), filled there and put, so a peer on
+//!   the same host gets a reference instead of the bytes.
 //!
 //! Each side's CPU time (user + system, every thread: zenoh's runtime included) over the
 //! samples is reported per sample, beside the machine's memcpy bandwidth measured in the same
@@ -33,7 +35,7 @@ use std::time::Instant;
 /// Sample sizes, bytes.
 pub const SIZES: [usize; 6] = [64, 1 << 10, 16 << 10, 256 << 10, 1 << 20, 4 << 20];
 /// Transports compared.
-pub const TRANSPORTS: [&str; 3] = ["iceoryx2", "uds", "zenoh"];
+pub const TRANSPORTS: [&str; 4] = ["iceoryx2", "uds", "zenoh", "zenoh-shm"];
 /// Samples measured per size and transport (after [`WARMUP`]; `--quick`: [`QUICK_SAMPLES`]).
 pub const SAMPLES: u64 = 500;
 /// Samples measured per row with `bench --quick`.
@@ -200,6 +202,10 @@ fn row(transport: &str, bytes: usize, cpu: usize, samples: u64, memcpy: f64) -> 
     let s = finish(sub, &format!("the {transport} subscriber"))?;
     let p = p?;
     minslip_transport::cleanup::remove_shm_files(&name);
+    if transport == "zenoh-shm" {
+        // zenoh leaves its peers' pool segments in /dev/shm after they exit.
+        zenoh::shm::cleanup_orphaned_shm_segments();
+    }
     let us = |i: usize| s.one_way_ns.get(i).copied().unwrap_or(0) as f64 / 1e3;
     let per = |c: f64, n: u64| if n > 0 { c * 1e6 / n as f64 } else { 0.0 };
     let (pc, sc) = (per(p.cpu_s, p.samples), per(s.cpu_s, s.samples));
@@ -289,7 +295,7 @@ fn plot(path: &Path, rows: &[PayloadRow]) -> Result<()> {
             b => format!("{b:.0} B"),
         })
         .draw()?;
-    let colors = [RED, BLUE, GREEN];
+    let colors = [RED, BLUE, GREEN, MAGENTA];
     for (t, c) in TRANSPORTS.iter().zip(colors) {
         let pts = |f: fn(&PayloadRow) -> f64| -> Vec<(f64, f64)> {
             rows.iter()
@@ -320,12 +326,5 @@ fn plot(path: &Path, rows: &[PayloadRow]) -> Result<()> {
         .draw_series(LineSeries::new(memcpy, BLACK.stroke_width(1)))?
         .label("one memcpy")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(1)));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()?;
-    root.present()?;
-    Ok(())
+    crate::output::legend_and_write(&mut chart, &root)
 }

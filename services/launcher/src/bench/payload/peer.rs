@@ -120,7 +120,30 @@ impl Tally {
     }
 }
 
-/// Publishes `WARMUP + SAMPLES` samples then the end, at `rate_hz`.
+/// When a subscriber gives up: 60 s without a first sample, or 3 s of silence after one (a
+/// publisher gone without its end marker: what it sent is still counted).
+struct Idle {
+    last: Instant,
+    any: bool,
+}
+
+impl Idle {
+    fn new() -> Self {
+        Self {
+            last: Instant::now(),
+            any: false,
+        }
+    }
+    fn heard(&mut self) {
+        self.last = Instant::now();
+        self.any = true;
+    }
+    fn over(&self) -> bool {
+        self.last.elapsed() > Duration::from_secs(if self.any { 3 } else { 60 })
+    }
+}
+
+/// Publishes `WARMUP + samples` samples then the end, at `rate_hz`.
 fn publish_all(
     rate_hz: f64,
     samples: u64,
@@ -178,9 +201,12 @@ pub fn peer_main(a: &PayloadPeerArgs) -> Result<u8> {
         ("iceoryx2", "pub") => iox_pub(&a.name, bytes, a.rate_hz, a.samples, fifo)?,
         ("uds", "sub") => uds_sub(&a.name, bytes, fifo)?,
         ("uds", "pub") => uds_pub(&a.name, bytes, a.rate_hz, a.samples, fifo)?,
-        ("zenoh", "sub") => zenoh_sub(a.port, bytes, fifo)?,
-        ("zenoh", "pub") => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, fifo)?,
-        (t, r) => bail!("--transport {t} --role {r}: expected iceoryx2|uds|zenoh and pub|sub"),
+        ("zenoh" | "zenoh-shm", "sub") => zenoh_sub(a.port, bytes, fifo)?,
+        ("zenoh", "pub") => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, false, fifo)?,
+        ("zenoh-shm", "pub") => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, true, fifo)?,
+        (t, r) => {
+            bail!("--transport {t} --role {r}: expected iceoryx2|uds|zenoh|zenoh-shm and pub|sub")
+        }
     };
     crate::output::write_json(&mut std::io::stdout().lock(), &out)?;
     Ok(0)
@@ -233,11 +259,12 @@ fn iox_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
     let mut t = Tally::new()?;
     fifo();
     ready()?;
-    let t_end = Instant::now() + Duration::from_secs(60);
-    'run: while Instant::now() < t_end {
+    let mut idle = Idle::new();
+    'run: while !idle.over() {
         let _ = listener.timed_wait(|_| {}, Duration::from_millis(100));
         while let Some(s) = sub.receive().map_err(|e| anyhow!("receive: {e}"))? {
             let now = monotonic_ns();
+            idle.heard();
             if !t.take(s.payload(), now, bytes) {
                 break 'run;
             }
@@ -343,8 +370,8 @@ fn zenoh_sub(port: u16, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
     let mut t = Tally::new()?;
     fifo();
     ready()?;
-    let t_end = Instant::now() + Duration::from_secs(60);
-    while Instant::now() < t_end {
+    let mut idle = Idle::new();
+    while !idle.over() {
         let Some(sample) = sub
             .recv_timeout(Duration::from_millis(100))
             .map_err(|e| anyhow!("zenoh receive: {e}"))?
@@ -353,6 +380,7 @@ fn zenoh_sub(port: u16, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
         };
         let data = sample.payload().to_bytes();
         let now = monotonic_ns();
+        idle.heard();
         if !t.take(&data, now, bytes) {
             break;
         }
@@ -367,10 +395,12 @@ fn zenoh_pub(
     bytes: usize,
     rate_hz: f64,
     samples: u64,
+    shm: bool,
     fifo: impl Fn(),
 ) -> Result<PeerResult> {
     use zenoh::Wait;
     use zenoh::qos::CongestionControl;
+    use zenoh::shm::{BlockOn, GarbageCollect, ShmProviderBuilder};
     let session = zenoh_session(vec![], vec![zenoh_endpoint(port)])?;
     let publisher = session
         .declare_publisher(ZENOH_KEY)
@@ -378,6 +408,17 @@ fn zenoh_pub(
         .express(true)
         .wait()
         .map_err(|e| anyhow!("zenoh publisher: {e}"))?;
+    // zenoh's shared-memory transport: samples allocated in its POSIX shared-memory pool (room
+    // for a few in flight) are passed to a peer on the same host by reference.
+    let provider = if shm {
+        Some(
+            ShmProviderBuilder::default_backend(bytes * 8 + 4096)
+                .wait()
+                .map_err(|e| anyhow!("zenoh shared-memory provider: {e}"))?,
+        )
+    } else {
+        None
+    };
     let t0 = Instant::now();
     while !publisher
         .matching_status()
@@ -391,12 +432,28 @@ fn zenoh_pub(
         std::thread::sleep(Duration::from_millis(10));
     }
     fifo();
-    publish_all(rate_hz, samples, |seq| {
-        let mut buf = vec![0u8; bytes];
-        fill(&mut buf, seq);
-        publisher
-            .put(buf)
-            .wait()
-            .map_err(|e| anyhow!("zenoh put: {e}"))
-    })
+    let r = publish_all(rate_hz, samples, |seq| {
+        let put = match &provider {
+            Some(p) => {
+                let mut buf = p
+                    .alloc(bytes)
+                    .with_policy::<BlockOn<GarbageCollect>>()
+                    .wait()
+                    .map_err(|e| anyhow!("zenoh shared-memory alloc: {e:?}"))?;
+                fill(&mut buf, seq);
+                publisher.put(buf).wait()
+            }
+            None => {
+                let mut buf = vec![0u8; bytes];
+                fill(&mut buf, seq);
+                publisher.put(buf).wait()
+            }
+        };
+        put.map_err(|e| anyhow!("zenoh put: {e}"))
+    });
+    // The last samples (the end marker among them) may still be on their way, or in this
+    // process's shared memory: close the session in order before the process goes.
+    std::thread::sleep(Duration::from_millis(200));
+    let _ = session.close().wait();
+    r
 }
