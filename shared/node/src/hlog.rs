@@ -68,13 +68,8 @@ impl std::fmt::Debug for IntervalLog {
 
 /// Wall-clock time of monotonic instant `mono_ns`.
 fn wall_of(mono_ns: u64) -> SystemTime {
-    let now_mono = minslip_transport::clock::monotonic_ns();
-    let now = SystemTime::now();
-    if now_mono >= mono_ns {
-        now - Duration::from_nanos(now_mono - mono_ns)
-    } else {
-        now + Duration::from_nanos(mono_ns - now_mono)
-    }
+    let unix_ns = minslip_transport::clock::WallAnchor::now().unix_of(mono_ns);
+    SystemTime::UNIX_EPOCH + Duration::from_nanos(unix_ns)
 }
 
 impl IntervalLog {

@@ -98,37 +98,7 @@ pub struct Header {
     pub wall_anchor: Option<WallAnchor>,
 }
 
-/// The same instant on `CLOCK_MONOTONIC` and on the Unix clock.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct WallAnchor {
-    /// Monotonic ns.
-    pub monotonic_ns: u64,
-    /// ns since the Unix epoch.
-    pub unix_ns: u64,
-}
-
-impl WallAnchor {
-    /// Now.
-    pub fn now() -> Self {
-        let monotonic_ns = minslip_transport::clock::monotonic_ns();
-        let unix_ns = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
-        Self {
-            monotonic_ns,
-            unix_ns,
-        }
-    }
-
-    /// The Unix time of monotonic instant `mono_ns`.
-    pub fn unix_of(&self, mono_ns: u64) -> u64 {
-        if mono_ns >= self.monotonic_ns {
-            self.unix_ns.saturating_add(mono_ns - self.monotonic_ns)
-        } else {
-            self.unix_ns.saturating_sub(self.monotonic_ns - mono_ns)
-        }
-    }
-}
+pub use minslip_transport::clock::WallAnchor;
 
 /// The header of a version-1 log (no rig files).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

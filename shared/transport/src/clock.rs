@@ -56,3 +56,35 @@ impl Clock for ManualClock {
         self.0.load(Ordering::SeqCst)
     }
 }
+
+/// The same instant on `CLOCK_MONOTONIC` and on the Unix clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct WallAnchor {
+    /// Monotonic ns.
+    pub monotonic_ns: u64,
+    /// ns since the Unix epoch.
+    pub unix_ns: u64,
+}
+
+impl WallAnchor {
+    /// Now.
+    pub fn now() -> Self {
+        let monotonic_ns = monotonic_ns();
+        let unix_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        Self {
+            monotonic_ns,
+            unix_ns,
+        }
+    }
+
+    /// The Unix time of monotonic instant `mono_ns`.
+    pub fn unix_of(&self, mono_ns: u64) -> u64 {
+        if mono_ns >= self.monotonic_ns {
+            self.unix_ns.saturating_add(mono_ns - self.monotonic_ns)
+        } else {
+            self.unix_ns.saturating_sub(self.monotonic_ns - mono_ns)
+        }
+    }
+}
