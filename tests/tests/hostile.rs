@@ -572,6 +572,8 @@ fn recording_stops_at_its_size_limit() -> Result<()> {
                 "8",
                 "--record-max-mb",
                 "1",
+                // Loop samples only: the estimate of their bytes below is theirs.
+                "--no-mapper",
                 "--report-dir",
             ])
             .arg(&report),

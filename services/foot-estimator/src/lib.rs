@@ -1,19 +1,32 @@
 //! Foot estimator: from each valid sensor sample, the terrain slope at every foot and the
 //! foot presumed not to slip (report section 4.1.1, the rig's strategy), published with the
 //! stance they were computed from: the one input the solver plans with.
+//!
+//! With the terrain mapper, the estimator fits a plane to the newest live map around each
+//! foot ([`minslip_math::elevation`]) and publishes those slopes beside its own; with
+//! `solver.slopes = "terrain-map"` the plan uses them. The map is a side input, held in place
+//! in shared memory and never waited for. A map older than `mapper.max_age_ms`, a foot
+//! outside it or too few known cells give no plane: that foot falls back to `foot-line`
+//! (Eq 9 / Eq 31 along the line between the feet), counted by reason and said in the
+//! estimate.
 
+use minslip_math::elevation::{FitError, GridView};
 use minslip_math::nonslip::Choice;
 use minslip_math::plan::non_slip_foot;
-use minslip_math::slopes::{FootSlope, SlopeContext, SlopeOrigin, foot_slopes};
-use minslip_math::{Attitude, MAX_LEGS, SolverConfig};
+use minslip_math::slopes::{
+    Dir, FootSlope, SlopeContext, SlopeOrigin, SlopeSource, foot_slopes, ground_feet,
+};
+use minslip_math::{Attitude, MAX_LEGS, SolverConfig, Stance};
 use minslip_messages::attitude_command::AttitudeCommand;
-use minslip_messages::foot_estimate::{FootEstimate, origin};
+use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
 use minslip_messages::sensor_sample::SensorSample;
+use minslip_messages::terrain_map::TerrainMap;
 use minslip_node::convert::stance;
-use minslip_node::stats::EstimatorCounters;
+use minslip_node::stats::{EstimatorCounters, EstimatorStats, Hist, new_histogram};
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
+use nalgebra::Vector3;
 
 /// The estimator logic, without transport.
 #[derive(Debug, Clone)]
@@ -23,8 +36,15 @@ pub struct Estimator {
     target: Attitude,
     slopes: [FootSlope; MAX_LEGS],
     command_id: u64,
+    /// Whether it fits the live map (the mapper is on).
+    reads_map: bool,
+    /// Whether the plan takes its slopes from those fits (`terrain-map` with the mapper on).
+    live_map: bool,
+    max_age_ticks: u64,
     /// Estimates that failed (no contact, bad sample), by count.
     pub failures: u64,
+    /// The map's counters (the `map_*` fields of [`EstimatorCounters`]).
+    pub map: EstimatorCounters,
 }
 
 /// The message code of a slope origin.
@@ -47,8 +67,26 @@ impl Estimator {
             target: Attitude::default(),
             slopes: [FootSlope::default(); MAX_LEGS],
             command_id: 0,
+            reads_map: rig.walker.mapper.enabled,
+            live_map: rig.walker.mapper.enabled
+                && rig.walker.solver.config.slope_source == SlopeSource::TerrainMap,
+            max_age_ticks: rig
+                .walker
+                .mapper
+                .max_age_ticks(rig.deploy.control_loop.rate_hz),
             failures: 0,
+            map: EstimatorCounters::default(),
         }
+    }
+
+    /// Whether the plan takes its slopes from the live terrain map.
+    pub fn uses_live_map(&self) -> bool {
+        self.live_map
+    }
+
+    /// Whether it reads the live terrain map (the rig runs the mapper).
+    pub fn reads_map(&self) -> bool {
+        self.reads_map
     }
 
     /// The latest attitude command (for the tilt-axis strategy).
@@ -61,6 +99,16 @@ impl Estimator {
     }
 
     fn ctx(&self) -> SlopeContext<'_> {
+        if self.live_map {
+            // The live map stands in for the rig's terrain, which the estimator then does not
+            // read: where the map cannot serve a foot, `foot-line` does.
+            return SlopeContext {
+                source: SlopeSource::FootLine,
+                terrain: None,
+                body_position_m: self.rig.walker.initial.body_position_m,
+                degenerate_tol_m: self.cfg.degenerate_tol_m,
+            };
+        }
         SlopeContext {
             source: self.cfg.slope_source,
             terrain: Some(&self.rig.walker.terrain),
@@ -69,8 +117,88 @@ impl Estimator {
         }
     }
 
-    /// Estimates for sample `s` into `out` (its envelope is the runtime's). Allocation-free.
-    pub fn on_sample(&mut self, s: &SensorSample, out: &mut FootEstimate) {
+    /// Fits `map` around each foot into `out` (or says why not); in live-map mode the fits
+    /// replace the slopes, the others keep the `foot-line` slope. Allocation-free.
+    fn slopes_from_map(
+        &mut self,
+        st: &Stance,
+        seq: u64,
+        map: Option<&TerrainMap>,
+        out: &mut FootEstimate,
+    ) {
+        let mut feet = [Vector3::zeros(); MAX_LEGS];
+        ground_feet(&self.rig.walker.geometry, st, &mut feet);
+        let m = &self.rig.walker.mapper;
+        let (all, grid) = match map {
+            None => (map_fallback::NO_MAP, None),
+            Some(map) => {
+                out.map_published_ns = map.published_ns;
+                out.map_age_ticks = seq.saturating_sub(map.seq);
+                let cells = map.cells();
+                let grid = GridView {
+                    nx: (map.nx as usize).min(minslip_messages::terrain_map::MAX_SIDE),
+                    ny: (map.ny as usize).min(minslip_messages::terrain_map::MAX_SIDE),
+                    cell_m: map.cell_m,
+                    origin_x_m: map.origin_x_m,
+                    origin_y_m: map.origin_y_m,
+                    height_m: &map.height_m[..cells],
+                };
+                if out.map_age_ticks > self.max_age_ticks {
+                    (map_fallback::STALE, None)
+                } else {
+                    (map_fallback::NONE, Some(grid))
+                }
+            }
+        };
+        for i in 0..st.n {
+            let reason = match grid {
+                None => all,
+                Some(g) => match g.fit_plane(feet[i].x, feet[i].y, m.fit_radius_m, m.min_cells) {
+                    Ok(f) => {
+                        // theta_F rises along +y; gamma_F = atan(-dz/dx) (Eq 31's sign).
+                        let fit = FootSlope {
+                            pitch: Dir::from_tan(f.dz_dy),
+                            roll: Dir::from_tan(-f.dz_dx),
+                            pitch_origin: SlopeOrigin::TerrainMap,
+                            roll_origin: SlopeOrigin::TerrainMap,
+                        };
+                        out.map_pitch_slope_rad[i] = fit.pitch.angle() as f32;
+                        out.map_roll_slope_rad[i] = fit.roll.angle() as f32;
+                        if self.live_map {
+                            self.slopes[i] = fit;
+                        }
+                        out.map_cells[i] = f.cells.min(u32::from(u16::MAX)) as u16;
+                        out.map_residual_m[i] = f.residual_m as f32;
+                        map_fallback::NONE
+                    }
+                    Err(FitError::Outside) => map_fallback::OUTSIDE,
+                    Err(FitError::TooFewCells { .. }) => map_fallback::TOO_FEW_CELLS,
+                },
+            };
+            out.map_fallback[i] = reason;
+            if reason != map_fallback::NONE {
+                out.map_pitch_slope_rad[i] = f32::NAN;
+                out.map_roll_slope_rad[i] = f32::NAN;
+            }
+            let c = &mut self.map;
+            match reason {
+                map_fallback::NONE => c.map_slopes += 1,
+                map_fallback::NO_MAP => c.map_fallback_no_map += 1,
+                map_fallback::STALE => c.map_fallback_stale += 1,
+                map_fallback::OUTSIDE => c.map_fallback_outside += 1,
+                _ => c.map_fallback_too_few_cells += 1,
+            }
+        }
+    }
+
+    /// Estimates for sample `s` into `out` (its envelope is the runtime's), with the newest
+    /// terrain map when there is one. Allocation-free.
+    pub fn on_sample(
+        &mut self,
+        s: &SensorSample,
+        map: Option<&TerrainMap>,
+        out: &mut FootEstimate,
+    ) {
         out.n_legs = s.n_legs;
         out.sample_valid = s.valid;
         out.command_id = self.command_id;
@@ -105,6 +233,9 @@ impl Estimator {
             &mut slopes,
         );
         self.slopes = slopes;
+        if self.reads_map {
+            self.slopes_from_map(&st, s.env.seq, map, out);
+        }
         for i in 0..st.n {
             out.pitch_slope_rad[i] = self.slopes[i].pitch.angle();
             out.roll_slope_rad[i] = self.slopes[i].roll.angle();
@@ -117,45 +248,100 @@ impl Estimator {
     }
 }
 
-impl StageLogic<SensorSample, FootEstimate> for Estimator {
+/// The estimator with the map it saw for each input: the replay's stage logic.
+#[derive(Debug)]
+pub struct WithMap<'a> {
+    /// The estimator.
+    pub est: Estimator,
+    /// The map for the next input (a replay sets it from the recorded estimate).
+    pub map: Option<&'a TerrainMap>,
+}
+
+impl StageLogic<SensorSample, FootEstimate> for WithMap<'_> {
     fn on_input(&mut self, s: &SensorSample, _now_ns: u64, out: &mut FootEstimate) {
-        self.on_sample(s, out);
+        self.est.on_sample(s, self.map, out);
     }
 }
 
-/// The estimator with its side input, the attitude command (for the tilt-axis strategy).
-struct WithCommands<'a, S> {
+/// The live estimator with its side inputs: the attitude command (for the tilt-axis
+/// strategy) and the newest terrain map, held in place.
+struct Live<'a, C, S, M: Subscribe<TerrainMap>> {
     est: &'a mut Estimator,
+    clock: &'a C,
     commands: S,
+    maps: Option<M>,
+    map: Option<M::Held>,
+    period_ns: u64,
+    map_hop: hdrhistogram::Histogram<u64>,
+    map_age: hdrhistogram::Histogram<u64>,
 }
 
-impl<S: Subscribe<AttitudeCommand>> StageLogic<SensorSample, FootEstimate> for WithCommands<'_, S> {
+impl<C: Clock, S: Subscribe<AttitudeCommand>, M: Subscribe<TerrainMap>>
+    StageLogic<SensorSample, FootEstimate> for Live<'_, C, S, M>
+{
     fn before_input(&mut self) -> Result<(), TransportError> {
         while let Some(c) = self.commands.try_recv()? {
             self.est.set_target(&c);
+        }
+        if let Some(maps) = &mut self.maps
+            && let Some(m) = maps.take_latest()?
+        {
+            let now = self.clock.now_ns();
+            self.map_hop
+                .saturating_record(now.saturating_sub(m.published_ns).max(1));
+            self.est.map.maps_received += 1;
+            // The previous map goes back to the mapper's pool here.
+            self.map = Some(m);
         }
         Ok(())
     }
 
     fn on_input(&mut self, s: &SensorSample, _now_ns: u64, out: &mut FootEstimate) {
-        self.est.on_sample(s, out);
+        self.est.on_sample(s, self.map.as_deref(), out);
+        if out.map_published_ns != 0
+            && out.map_fallback[..(out.n_legs as usize).min(MAX_LEGS)]
+                .iter()
+                .any(|r| *r == map_fallback::NONE)
+        {
+            self.map_age
+                .saturating_record((out.map_age_ticks * self.period_ns).max(1));
+        }
     }
 }
 
 /// Runs the estimator service until stopped.
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut est = Estimator::new(rig);
-    let mut logic = WithCommands {
+    let live_map = est.reads_map();
+    let mut logic = Live {
         est: &mut est,
+        clock,
         commands: t.side_subscriber::<AttitudeCommand>()?,
+        maps: if live_map {
+            Some(t.side_subscriber::<TerrainMap>()?)
+        } else {
+            None
+        },
+        map: None,
+        period_ns: (1e9 / rig.deploy.control_loop.rate_hz) as u64,
+        map_hop: new_histogram()?,
+        map_age: new_histogram()?,
     };
     let st = run_stage(t, clock, ctx, &mut logic)?;
+    let (map_hop, map_age) = (logic.map_hop, logic.map_age);
+    drop(logic.map);
     let c = EstimatorCounters {
         samples: st.processed,
         delayed_by_fault: st.delayed,
         estimate_failures: est.failures,
+        ..est.map
     };
-    Ok(st.into_stats(ctx, Detail::Estimator(c)))
+    let e = EstimatorStats {
+        counters: c,
+        map_hop: live_map.then(|| Hist(map_hop)),
+        map_age: live_map.then(|| Hist(map_age)),
+    };
+    Ok(st.into_stats(ctx, Detail::Estimator(Box::new(e))))
 }
 
 #[cfg(test)]
@@ -179,7 +365,7 @@ mod tests {
             s.normal_force_n[i] = 400.0 + i as f64;
         }
         let mut out = FootEstimate::default();
-        est.on_sample(&s, &mut out);
+        est.on_sample(&s, None, &mut out);
         assert_eq!((out.valid, out.sample_valid), (1, 1));
         assert!(out.non_slip_foot < 8);
         assert!(
@@ -201,7 +387,7 @@ mod tests {
         );
         s.valid = 0;
         let mut out = FootEstimate::default();
-        est.on_sample(&s, &mut out);
+        est.on_sample(&s, None, &mut out);
         assert_eq!((out.valid, out.sample_valid, est.failures), (0, 0, 1));
     }
 }

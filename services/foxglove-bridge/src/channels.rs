@@ -1,14 +1,19 @@
 //! The channels a run shows in Foxglove, on one SDK context: one per recorded topic
 //! (`/minslip/<topic>`), the live-only `/minslip/loop_status` and `/minslip/status`, the
-//! scene (`/tf`, `/minslip/scene`, decimated to [`SCENE_EVERY_NS`]) and `/minslip/events`
-//! (`foxglove.Log`: deadline misses, commands, faults, supervision events).
+//! scene (`/tf`, `/minslip/scene`, decimated to [`SCENE_EVERY_NS`]), `/minslip/events`
+//! (`foxglove.Log`: deadline misses, commands, faults, supervision events) and the terrain map
+//! (`/minslip/terrain_map`, `foxglove.Grid`: fields `elevation` and `variance`, float32, in
+//! the scene's `world` frame; unknown cells NaN).
 
 use crate::msgs::{
     AttitudeCommandMsg, FaultMsg, FootEstimateMsg, LegTargetsMsg, LoopStatusMsg, RawFrameMsg,
     SensorSampleMsg, SetpointsMsg, StatusMsg,
 };
 use crate::scene::{Pose3, Scene, stamp};
-use foxglove::messages::{FrameTransform, Log, SceneUpdate, log::Level};
+use foxglove::messages::{
+    FrameTransform, Grid, Log, PackedElementField, Pose, Quaternion, SceneUpdate, Vector2, Vector3,
+    log::Level, packed_element_field::NumericType,
+};
 use foxglove::{Channel, Context, Encode};
 use minslip_math::{Attitude, Geometry};
 use minslip_messages::attitude_command::{AttitudeCommand, source};
@@ -20,6 +25,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::Status;
+use minslip_messages::terrain_map::TerrainMap;
 use minslip_messages::{MAX_LEGS, TopicId};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -71,6 +77,10 @@ pub struct Channels {
     tf: Counted<FrameTransform>,
     scene: Counted<SceneUpdate>,
     events: Counted<Log>,
+    terrain_map: Counted<Grid>,
+    /// The body's height in the scene's world frame, last drawn (the map's heights are the
+    /// body's).
+    body_z_m: f64,
     drawer: Scene,
     last_scene_ns: Option<u64>,
     held: bool,
@@ -101,6 +111,8 @@ impl Channels {
             tf: Counted::new(ctx, TF.into()),
             scene: Counted::new(ctx, SCENE.into()),
             events: Counted::new(ctx, EVENTS.into()),
+            terrain_map: Counted::new(ctx, t(TopicId::TerrainMap)),
+            body_z_m: 0.0,
             drawer: Scene::new(g),
             last_scene_ns: None,
             held: false,
@@ -123,6 +135,7 @@ impl Channels {
             (TF.into(), self.tf.n),
             (SCENE.into(), self.scene.n),
             (EVENTS.into(), self.events.n),
+            (t(TopicId::TerrainMap), self.terrain_map.n),
         ]
         .into_iter()
         .collect()
@@ -180,8 +193,51 @@ impl Channels {
             },
             unix_ns,
         );
+        self.body_z_m = tf.translation.as_ref().map_or(0.0, |t| t.z);
         self.tf.log(&tf, unix_ns);
         self.scene.log(&scene, unix_ns);
+    }
+
+    /// A terrain map, as a grid of elevation and variance in the world frame.
+    pub fn terrain_map(&mut self, m: &TerrainMap, unix_ns: u64) {
+        let cells = m.cells();
+        let mut data = Vec::with_capacity(cells * 8);
+        for k in 0..cells {
+            data.extend_from_slice(&m.height_m[k].to_le_bytes());
+            data.extend_from_slice(&m.variance_m2[k].to_le_bytes());
+        }
+        let field = |name: &str, offset| PackedElementField {
+            name: name.into(),
+            offset,
+            r#type: NumericType::Float32 as i32,
+        };
+        let grid = Grid {
+            timestamp: Some(stamp(unix_ns)),
+            frame_id: "world".into(),
+            pose: Some(Pose {
+                position: Some(Vector3 {
+                    x: m.origin_x_m,
+                    y: m.origin_y_m,
+                    z: self.body_z_m,
+                }),
+                orientation: Some(Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                }),
+            }),
+            column_count: m.nx,
+            cell_size: Some(Vector2 {
+                x: m.cell_m,
+                y: m.cell_m,
+            }),
+            row_stride: m.nx * 8,
+            cell_stride: 8,
+            fields: vec![field("elevation", 0), field("variance", 4)],
+            data: data.into(),
+        };
+        self.terrain_map.log(&grid, unix_ns);
     }
 
     /// A sensor sample.

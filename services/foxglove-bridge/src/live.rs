@@ -16,6 +16,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::Status;
+use minslip_messages::terrain_map::TerrainMap;
 use minslip_record::WallAnchor;
 use minslip_transport::{Subscribe, Transport};
 use std::collections::{BTreeMap, BTreeSet};
@@ -55,6 +56,7 @@ pub fn serve<T: Transport>(
     let mut faults = t.side_subscriber::<Fault>()?;
     let mut loops = t.side_subscriber::<LoopStatus>()?;
     let mut status = t.side_subscriber::<Status>()?;
+    let mut maps = t.side_subscriber::<TerrainMap>()?;
     let ctx = Context::new();
     let mut ch = Channels::new(&ctx, g);
     let server = WebSocketServer::new()
@@ -100,6 +102,10 @@ pub fn serve<T: Transport>(
         }
         while let Some(s) = status.try_recv()? {
             ch.status(&s, at(s.now_ns));
+        }
+        // The newest map only, read in place.
+        if let Some(m) = maps.take_latest()? {
+            ch.terrain_map(&m, at(m.published_ns));
         }
     }
     st.messages = ch.counts();

@@ -141,6 +141,10 @@ pub struct RunArgs {
     /// on the CPUs the loop does not use (`minslip foxglove`).
     #[arg(long, value_name = "ADDR")]
     pub foxglove: Option<String>,
+    /// Run the group without the terrain mapper, whatever the rig's `mapper.enabled` (an
+    /// estimator set for the live map then falls back to `foot-line`, counted as `no_map`).
+    #[arg(long)]
+    pub no_mapper: bool,
 }
 
 /// `minslip bench`.

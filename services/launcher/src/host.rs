@@ -31,6 +31,7 @@ pub fn run_service<T: Transport, C: Clock>(
         ServiceId::FootEstimator => minslip_foot_estimator::run(t, clock, rig, ctx),
         ServiceId::MszaSolver => minslip_msza_solver::run(t, clock, rig, ctx),
         ServiceId::Trajectory => minslip_trajectory::run(t, clock, rig, ctx),
+        ServiceId::TerrainMapper => minslip_terrain_mapper::run(t, clock, rig, ctx),
     }
 }
 
@@ -76,7 +77,9 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         stop,
         report_dir: a.report_dir.clone(),
         placement: Arc::new(Mutex::new(placement)),
-        fifo_priority: (rig.deploy.processes.sched == Sched::Fifo).then_some(p.priority),
+        // The mapper never takes the loop's policy: it must not preempt the loop.
+        fifo_priority: (rig.deploy.processes.sched == Sched::Fifo && id.is_realtime())
+            .then_some(p.priority),
         autostart: a.autostart,
         interval_log: true,
     };

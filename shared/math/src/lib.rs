@@ -11,6 +11,8 @@
 //!   43-45) and the closed-form 3-D `msza-exact`;
 //! - [`slopes`]: terrain slope at each foot from foot positions (Eq 9, 31), a terrain map or a
 //!   least-squares plane, with clean fall-backs for the divide-by-zero cases;
+//! - [`elevation`]: a foot's local plane from a live elevation grid, and the rays a range
+//!   sensor casts on the terrain;
 //! - [`nonslip`]: the four non-slip foot strategies of section 4.1.1;
 //! - [`altitude`]: altitude selection and stroke checks (Eq 46-53);
 //! - [`slip`]: predicted slip (Eq 20, vector form), rigid planar outcome (Eq 60) and slip
@@ -24,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod altitude;
+pub mod elevation;
 pub mod geometry;
 pub mod methods;
 pub mod nonslip;

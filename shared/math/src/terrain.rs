@@ -146,6 +146,11 @@ impl HeightMap {
         self.heights[iy * self.nx + ix]
     }
 
+    /// The finer of the two grid spacings, m.
+    pub fn cell_min_m(&self) -> f64 {
+        self.dx.min(self.dy)
+    }
+
     /// Bilinear height at (x, y).
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
         let (ix, iy, u, v) = self.cell(x, y);

@@ -44,17 +44,21 @@ pub enum ServiceId {
     MszaSolver,
     /// Per-tick setpoints.
     Trajectory,
+    /// Emulated scanning range sensor and elevation map (off the loop's path: the estimator
+    /// reads its newest map without waiting for it).
+    TerrainMapper,
 }
 
 impl ServiceId {
     /// Every service.
-    pub const ALL: [ServiceId; 6] = [
+    pub const ALL: [ServiceId; 7] = [
         ServiceId::ActuatorEmulator,
         ServiceId::HardwareBridge,
         ServiceId::SensorIngest,
         ServiceId::FootEstimator,
         ServiceId::MszaSolver,
         ServiceId::Trajectory,
+        ServiceId::TerrainMapper,
     ];
 
     /// The four stages between the actuator side's raw frame and its setpoints, in order.
@@ -74,6 +78,7 @@ impl ServiceId {
             ServiceId::FootEstimator => "foot-estimator",
             ServiceId::MszaSolver => "msza-solver",
             ServiceId::Trajectory => "trajectory",
+            ServiceId::TerrainMapper => "terrain-mapper",
         }
     }
 
@@ -93,6 +98,13 @@ impl ServiceId {
             self,
             ServiceId::ActuatorEmulator | ServiceId::HardwareBridge
         )
+    }
+
+    /// Whether it is on the loop's path and takes the loop's real-time priority (the
+    /// actuator side and the chain); the terrain mapper is not: it runs at the default
+    /// policy, off the loop's core, and nothing on the loop waits for it.
+    pub const fn is_realtime(self) -> bool {
+        !matches!(self, ServiceId::TerrainMapper)
     }
 
     /// Its code on the wire.
@@ -201,11 +213,13 @@ pub enum TopicId {
     LoopStatus,
     /// [`control::Control`].
     Control,
+    /// [`terrain_map::TerrainMap`].
+    TerrainMap,
 }
 
 impl TopicId {
     /// Every topic.
-    pub const ALL: [TopicId; 10] = [
+    pub const ALL: [TopicId; 11] = [
         TopicId::RawFrame,
         TopicId::SensorSample,
         TopicId::FootEstimate,
@@ -216,10 +230,11 @@ impl TopicId {
         TopicId::Status,
         TopicId::LoopStatus,
         TopicId::Control,
+        TopicId::TerrainMap,
     ];
 
     /// The topics a run records, in tag order.
-    pub const RECORDED: [TopicId; 7] = [
+    pub const RECORDED: [TopicId; 8] = [
         TopicId::RawFrame,
         TopicId::SensorSample,
         TopicId::FootEstimate,
@@ -227,6 +242,7 @@ impl TopicId {
         TopicId::Setpoints,
         TopicId::AttitudeCommand,
         TopicId::Fault,
+        TopicId::TerrainMap,
     ];
 
     /// Short name, as used in reports and logs.
@@ -242,6 +258,7 @@ impl TopicId {
             TopicId::Status => status::NAME,
             TopicId::LoopStatus => loop_status::NAME,
             TopicId::Control => control::NAME,
+            TopicId::TerrainMap => terrain_map::NAME,
         }
     }
 
@@ -258,6 +275,7 @@ impl TopicId {
             TopicId::Status => status::SERVICE,
             TopicId::LoopStatus => loop_status::SERVICE,
             TopicId::Control => control::SERVICE,
+            TopicId::TerrainMap => terrain_map::SERVICE,
         }
     }
 
@@ -301,6 +319,7 @@ impl TopicId {
             TopicId::Status => size_of::<status::Status>(),
             TopicId::LoopStatus => size_of::<loop_status::LoopStatus>(),
             TopicId::Control => size_of::<control::Control>(),
+            TopicId::TerrainMap => size_of::<terrain_map::TerrainMap>(),
         }
     }
 }
@@ -313,6 +332,10 @@ pub trait Topic: Copy + Default + core::fmt::Debug + ZeroCopySend + Send + 'stat
     const SERVICE: &'static str = Self::ID.service();
     /// Short name, as used in reports and logs.
     const NAME: &'static str = Self::ID.name();
+    /// Samples a subscriber queues (beyond, the oldest are overwritten): enough for a
+    /// consumer the platform stalls for 256 periods; a large topic whose newest sample is all
+    /// that matters asks for fewer, or its shared memory grows with every queued sample.
+    const BUFFER: usize = 256;
 }
 
 /// Per-hop CLOCK_MONOTONIC timestamps of one tick's journey round the loop, ns (0: not yet).

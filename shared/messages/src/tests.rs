@@ -58,7 +58,7 @@ fn names_and_codes_round_trip() {
     }
     // The log tags of the recorded topics are the ones every log version used.
     let tags: Vec<u8> = TopicId::RECORDED.iter().map(|t| t.tag()).collect();
-    assert_eq!(tags, [0, 1, 2, 3, 4, 5, 6]);
+    assert_eq!(tags, [0, 1, 2, 3, 4, 5, 6, 10]);
     for (i, h) in Hop::ALL.iter().enumerate() {
         assert_eq!(h.index(), i);
     }

@@ -15,7 +15,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 /// Version of the statistics record; a reader refuses any other.
-pub const STATS_VERSION: u32 = 2;
+pub const STATS_VERSION: u32 = 3;
 
 /// Largest statistics file read, bytes.
 pub const MAX_STATS_BYTES: u64 = 64 << 20;
@@ -135,6 +135,55 @@ pub struct EstimatorCounters {
     pub delayed_by_fault: u64,
     /// Estimates that failed (no contact, bad sample).
     pub estimate_failures: u64,
+    /// Terrain maps taken (the newest, when one came).
+    pub maps_received: u64,
+    /// Foot planes fitted from the live map (used with `solver.slopes = "terrain-map"`).
+    pub map_slopes: u64,
+    /// Feet the map gave no plane for (with `terrain-map`: fell back to `foot-line`): no map
+    /// yet.
+    pub map_fallback_no_map: u64,
+    /// ... the map was older than `mapper.max_age_ms`.
+    pub map_fallback_stale: u64,
+    /// ... the foot lay outside the map.
+    pub map_fallback_outside: u64,
+    /// ... too few known cells around the foot.
+    pub map_fallback_too_few_cells: u64,
+}
+
+/// The foot estimator's figures: its counters and, with the terrain mapper, the map's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EstimatorStats {
+    /// Counters.
+    pub counters: EstimatorCounters,
+    /// The `terrain_map` hop: the mapper's publish to the estimator's first read of the map, ns.
+    pub map_hop: Option<Hist>,
+    /// The age of the map at each estimate that used it (from the sample its pose came from),
+    /// ns at the loop's rate.
+    pub map_age: Option<Hist>,
+}
+
+/// The terrain mapper's counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct MapperCounters {
+    /// Maps published.
+    pub maps: u64,
+    /// Rays cast.
+    pub rays: u64,
+    /// Returns that fell in the grid.
+    pub hits: u64,
+    /// Scans skipped: no sensor sample (no pose) yet, or no foot in contact.
+    pub no_pose: u64,
+    /// Known cells of the last map.
+    pub known_cells: u64,
+}
+
+/// The terrain mapper's figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapperStats {
+    /// Counters.
+    pub counters: MapperCounters,
+    /// Time per scan (cast, fuse, write the map in place, publish), ns.
+    pub scan: Option<Hist>,
 }
 
 /// The solver's counters.
@@ -370,11 +419,13 @@ pub enum Detail {
     /// Sensor ingest.
     Ingest(IngestCounters),
     /// Foot estimator.
-    Estimator(EstimatorCounters),
+    Estimator(Box<EstimatorStats>),
     /// Solver.
     Solver(SolverStats),
     /// Trajectory.
     Trajectory(TrajectoryCounters),
+    /// Terrain mapper.
+    Mapper(Box<MapperStats>),
 }
 
 /// Everything one service reports at stop.
@@ -449,6 +500,22 @@ impl ServiceStats {
         }
     }
 
+    /// The estimator's figures, if these are its.
+    pub fn estimator(&self) -> Option<&EstimatorStats> {
+        match &self.detail {
+            Detail::Estimator(e) => Some(e),
+            _ => None,
+        }
+    }
+
+    /// The mapper's figures, if these are its.
+    pub fn mapper(&self) -> Option<&MapperStats> {
+        match &self.detail {
+            Detail::Mapper(m) => Some(m),
+            _ => None,
+        }
+    }
+
     /// The solver's figures, if these are its.
     pub fn solver(&self) -> Option<&SolverStats> {
         match &self.detail {
@@ -483,7 +550,8 @@ impl ServiceStats {
                 }
             }
             Detail::Ingest(c) => add(serde_json::to_value(c)),
-            Detail::Estimator(c) => add(serde_json::to_value(c)),
+            Detail::Estimator(e) => add(serde_json::to_value(e.counters)),
+            Detail::Mapper(m) => add(serde_json::to_value(m.counters)),
             Detail::Solver(s) => add(serde_json::to_value(s.counters)),
             Detail::Trajectory(c) => add(serde_json::to_value(c)),
         }

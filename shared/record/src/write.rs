@@ -200,6 +200,7 @@ struct Subs<T: Transport> {
     setpoints: T::Subscriber<minslip_messages::setpoints::Setpoints>,
     command: T::Subscriber<minslip_messages::attitude_command::AttitudeCommand>,
     fault: T::Subscriber<minslip_messages::fault::Fault>,
+    map: T::Subscriber<minslip_messages::terrain_map::TerrainMap>,
 }
 
 impl<T: Transport> Subs<T> {
@@ -213,6 +214,7 @@ impl<T: Transport> Subs<T> {
             setpoints: t.side_subscriber()?,
             command: t.side_subscriber()?,
             fault: t.side_subscriber()?,
+            map: t.side_subscriber()?,
         })
     }
 
@@ -226,6 +228,7 @@ impl<T: Transport> Subs<T> {
                 TopicId::Setpoints => drain(&mut self.setpoints, q)?,
                 TopicId::AttitudeCommand => drain(&mut self.command, q)?,
                 TopicId::Fault => drain(&mut self.fault, q)?,
+                TopicId::TerrainMap => drain(&mut self.map, q)?,
                 TopicId::Status | TopicId::LoopStatus | TopicId::Control => {}
             }
         }
@@ -242,11 +245,12 @@ fn drain<T: Topic, S: Subscribe<T>>(
     sub: &mut S,
     q: &Queue,
 ) -> Result<(), minslip_transport::TransportError> {
-    while let Some(v) = sub.try_recv()? {
+    // Read in place: a terrain map (0.5 MB) is copied once, into its record.
+    while let Some(payload) = sub.recv_with(|v| crate::bytes_of(v).to_vec())? {
         let r = Record {
             topic: T::ID.tag(),
             recorded_ns: monotonic_ns(),
-            payload: crate::bytes_of(&v).to_vec(),
+            payload,
         };
         if q.tx.try_send(r).is_err() {
             q.full.set(q.full.get() + 1);

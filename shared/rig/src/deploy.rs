@@ -178,17 +178,16 @@ impl Processes {
     /// loop service is pinned to (empty when a service may run anywhere): where the
     /// launcher's own helpers (the recorder, the zenoh bridge) belong.
     pub fn spare_cpus(&self, online: usize) -> Vec<usize> {
-        if self.list.iter().any(|p| p.cpus.is_empty()) {
+        let rt = || self.list.iter().filter(|p| p.service.is_realtime());
+        if rt().any(|p| p.cpus.is_empty()) {
             return Vec::new();
         }
-        let named = self
-            .list
-            .iter()
+        let named = rt()
             .flat_map(|p| p.cpus.iter().map(|c| c + 1))
             .max()
             .unwrap_or(0);
         (0..online.max(named))
-            .filter(|c| !self.list.iter().any(|p| p.cpus.contains(c)))
+            .filter(|c| !rt().any(|p| p.cpus.contains(c)))
             .collect()
     }
 }
@@ -248,14 +247,20 @@ pub fn default_priority(s: ServiceId) -> i32 {
         ServiceId::FootEstimator => 72,
         ServiceId::MszaSolver => 73,
         ServiceId::Trajectory => 74,
+        // Never used: the mapper runs at the default policy (`ServiceId::is_realtime`).
+        ServiceId::TerrainMapper => 1,
     }
 }
 
-pub(crate) fn deployment(c: &Ctx<'_>, r: &raw::RawRig) -> Result<Deployment, RigError> {
+pub(crate) fn deployment(
+    c: &Ctx<'_>,
+    r: &raw::RawRig,
+    mapper: bool,
+) -> Result<Deployment, RigError> {
     let hardware = hardware(c, &r.hardware)?;
     Ok(Deployment {
         control_loop: control_loop(c, &r.control_loop)?,
-        processes: processes(c, &r.processes, hardware.backend)?,
+        processes: processes(c, &r.processes, hardware.backend, mapper)?,
         supervision: supervision(c, &r.supervision)?,
         hardware,
     })
@@ -339,7 +344,8 @@ fn placement(
 ) -> Result<Process, RigError> {
     let mut p = Process {
         service,
-        cpus: vec![1],
+        // The loop on CPU 1; the mapper beside the launcher's helpers, off the loop's core.
+        cpus: vec![if service.is_realtime() { 1 } else { 0 }],
         priority: default_priority(service),
     };
     let Some(g) = g else { return Ok(p) };
@@ -370,7 +376,12 @@ fn placement(
     Ok(p)
 }
 
-fn processes(c: &Ctx<'_>, p: &raw::RawProcesses, backend: Backend) -> Result<Processes, RigError> {
+fn processes(
+    c: &Ctx<'_>,
+    p: &raw::RawProcesses,
+    backend: Backend,
+    mapper: bool,
+) -> Result<Processes, RigError> {
     let sched = match p.sched.as_deref() {
         None | Some("fifo") => Sched::Fifo,
         Some("other") => Sched::Other,
@@ -403,7 +414,16 @@ fn processes(c: &Ctx<'_>, p: &raw::RawProcesses, backend: Backend) -> Result<Pro
         })?;
         tables.insert(s, t);
     }
-    let members = std::iter::once(backend.service()).chain(ServiceId::CHAIN);
+    if !mapper && tables.contains_key(&ServiceId::TerrainMapper) {
+        return Err(c.err(
+            "processes.terrain-mapper",
+            "(table)",
+            "places a service the rig does not run: set mapper.enabled = true",
+        ));
+    }
+    let members = std::iter::once(backend.service())
+        .chain(ServiceId::CHAIN)
+        .chain(mapper.then_some(ServiceId::TerrainMapper));
     let list = members
         .map(|s| placement(c, s, tables.get(&s)))
         .collect::<Result<Vec<_>, _>>()?;

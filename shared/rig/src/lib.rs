@@ -13,6 +13,7 @@
 mod check;
 pub mod deploy;
 pub mod ground;
+pub mod mapper;
 mod raw;
 pub mod scenario;
 pub mod walker;
@@ -229,15 +230,16 @@ impl Rig {
         let walker = Walker {
             body,
             initial,
-            terrain,
             contact: walker::contact(&c, &r.contact, legs.mu)?,
             actuators: walker::actuators(&c, &r.actuators, legs.v_max_mps)?,
             sensors: walker::sensors(&c, &r.sensors)?,
             solver: walker::solver(&c, &r.solver)?,
             emulator,
+            mapper: mapper::mapper(&c, &r.mapper, &terrain)?,
+            terrain,
             geometry: legs.geometry,
         };
-        let deploy = deploy::deployment(&c, &r)?;
+        let deploy = deploy::deployment(&c, &r, walker.mapper.enabled)?;
         let names = Self::names_in(text, file)?;
         let files = names
             .into_iter()

@@ -34,6 +34,8 @@ pub(crate) struct RawRig {
     pub supervision: RawSupervision,
     #[serde(default)]
     pub hardware: RawHardware,
+    #[serde(default)]
+    pub mapper: crate::mapper::RawMapper,
 }
 
 #[derive(Debug, Deserialize)]

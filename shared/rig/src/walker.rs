@@ -142,6 +142,8 @@ pub struct Walker {
     pub solver: SolverParams,
     /// Emulator.
     pub emulator: EmulatorParams,
+    /// The terrain mapper (`[mapper]`).
+    pub mapper: crate::mapper::Mapper,
 }
 
 /// What the leg tables give beyond the geometry: per-leg friction and speed.

@@ -61,6 +61,13 @@ pub trait Publish<T: Topic> {
     /// and notifies the listeners.
     fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError>;
 
+    /// Loans a sample, zeroes it where it lies, lets `fill` write it and sends it: for samples
+    /// too large to build on the stack and move in (a terrain map). Copying transports build
+    /// it from `T::default()` like [`Publish::publish_with`].
+    fn publish_in_place(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError> {
+        self.publish_with(fill)
+    }
+
     /// Publishes a copy of `value`.
     fn publish(&mut self, value: &T) -> Result<(), TransportError> {
         self.publish_with(|s| *s = *value)
@@ -69,6 +76,14 @@ pub trait Publish<T: Topic> {
 
 /// Receives samples of one topic.
 pub trait Subscribe<T: Topic> {
+    /// A received sample kept for as long as the receiver likes: in place in shared memory
+    /// on iceoryx2 (the publisher's slot stays lent until it is dropped), a copy elsewhere.
+    type Held: core::ops::Deref<Target = T>;
+
+    /// The newest pending sample, kept (the older pending ones are released); `None` when
+    /// nothing is pending. For a side input whose latest value is all that counts.
+    fn take_latest(&mut self) -> Result<Option<Self::Held>, TransportError>;
+
     /// Reads the oldest pending sample in place with `read`; `None` when there is none.
     fn recv_with<R>(&mut self, read: impl FnOnce(&T) -> R) -> Result<Option<R>, TransportError>;
 

@@ -301,6 +301,17 @@ impl<T: Topic> Drop for UdsSubscriber<T> {
 }
 
 impl<T: Topic> Subscribe<T> for UdsSubscriber<T> {
+    /// A copy: this transport has no shared memory to keep a sample in.
+    type Held = Box<T>;
+
+    fn take_latest(&mut self) -> Result<Option<Box<T>>, TransportError> {
+        let mut newest = None;
+        while let Some(v) = self.recv_with(|v| Box::new(*v))? {
+            newest = Some(v);
+        }
+        Ok(newest)
+    }
+
     fn recv_with<R>(&mut self, read: impl FnOnce(&T) -> R) -> Result<Option<R>, TransportError> {
         self.accept_all();
         let n = self.conns.len();

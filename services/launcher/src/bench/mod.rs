@@ -181,7 +181,13 @@ fn run_config(
     let file = p.dir.join("rigs").join(format!("{stem}.toml"));
     std::fs::write(&file, variant(&p.base_text, &p.base_rig, c)?)
         .with_context(|| format!("{}", file.display()))?;
-    let rig = Rig::load(&file)?;
+    let mut rig = Rig::load(&file)?;
+    // Transports compared on the same group: the mapper (which UDS cannot carry) stays out;
+    // `run` with and without it measures what it costs the loop.
+    let transport = TransportKind::parse(c.transport).context("transport")?;
+    let notes = crate::run::options::without_mapper(&mut rig, true, transport)
+        .into_iter()
+        .collect();
     let scenario = if rig.name == minslip_rig::DEFAULT_RIG && c.legs == p.base_rig.legs() {
         Scenario::load(Path::new("level-then-tilt"))?
     } else {
@@ -189,8 +195,9 @@ fn run_config(
     };
     let run_dir = p.dir.join("runs").join(&stem);
     let opts = RunOptions {
-        transport: TransportKind::parse(c.transport).context("transport")?,
+        transport,
         rig,
+        notes,
         scenario,
         duration_s: p.duration_s,
         report_dir: run_dir.clone(),

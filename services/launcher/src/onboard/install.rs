@@ -175,7 +175,7 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
         deps.push("After=network-online.target".into());
     }
     let mut limits = Vec::new();
-    if rig.deploy.processes.sched == Sched::Fifo {
+    if rig.deploy.processes.sched == Sched::Fifo && p.service.is_realtime() {
         // Not CPUSchedulingPolicy: that would run the start-up (loading, opening ports,
         // faulting in locked memory) at the loop's priority, starving the running services
         // on a shared core after a restart. The service takes it when its loop starts.
@@ -480,7 +480,7 @@ mod tests {
             "CPUAffinity=0",
             "Restart=on-failure",
             "PartOf=minslip.target",
-            "After=network-online.target minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service",
+            "After=network-online.target minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service minslip-terrain-mapper.service",
         ] {
             assert!(u.lines().any(|l| l == line), "missing {line:?} in\n{u}");
         }

@@ -1,6 +1,6 @@
-//! `minslip replay LOG --live`: the recorded raw frames (and commands) re-injected into a
-//! live group of the four chain services, at the recorded pace divided by `--speed`, in the
-//! actuator side's place; the setpoints the group answers with are compared with the
+//! `minslip replay LOG --live`: the recorded raw frames (and commands and terrain maps)
+//! re-injected into a live group of the four chain services, at the recorded pace divided by
+//! `--speed`, in the actuator side's and the mapper's place; the setpoints the group answers with are compared with the
 //! recorded ones. The group is started and watched by the same supervisor as `run`'s.
 
 use super::{rig_of, same_output};
@@ -12,6 +12,7 @@ use minslip_messages::attitude_command::{AttitudeCommand, source};
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::Status;
+use minslip_messages::terrain_map::TerrainMap;
 use minslip_messages::{ServiceId, Stamps};
 use minslip_record::read;
 use minslip_rig::{Rig, TransportKind};
@@ -80,6 +81,8 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
         .into_iter()
         .map(|s| (s.env.seq, s))
         .collect();
+    let mut maps = log.samples::<TerrainMap>();
+    maps.sort_by_key(|m| m.published_ns);
     let mut commands = log.samples::<AttitudeCommand>();
     commands.sort_by_key(|c| c.command_id);
     commands.dedup_by_key(|c| c.command_id);
@@ -94,6 +97,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
         let mut status = t.subscriber::<Status>()?;
         let mut frames_pub = t.publisher::<RawFrame>()?;
         let mut cmd_pub = t.publisher::<AttitudeCommand>()?;
+        let mut map_pub = t.publisher::<TerrainMap>()?;
         let mut sp_sub = t.side_subscriber::<Setpoints>()?;
         let mut sup = Supervisor::start(
             spawner.clone(),
@@ -113,7 +117,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
         };
         let start = monotonic_ns() + 20_000_000;
         let at = |ns: u64| start + ((ns.saturating_sub(first_tick)) as f64 / speed) as u64;
-        let mut next_cmd = 0;
+        let (mut next_cmd, mut next_map) = (0, 0);
         let check = |sp: &Setpoints, rep: &mut LiveReport| {
             rep.setpoints += 1;
             if let Some(want) = recorded.get(&sp.env.seq) {
@@ -131,6 +135,11 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
                 c.source = source::REPLAY;
                 cmd_pub.publish(&c)?;
                 next_cmd += 1;
+            }
+            // Each map when it was published, as it was (its publish time is its name).
+            while next_map < maps.len() && at(maps[next_map].published_ns) <= due {
+                map_pub.publish_in_place(|m| *m = maps[next_map])?;
+                next_map += 1;
             }
             let now = monotonic_ns();
             if due > now {

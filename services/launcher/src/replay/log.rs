@@ -10,11 +10,12 @@ use crate::cli::LogArgs;
 use anyhow::{Context, Result, bail};
 use minslip_messages::attitude_command::{self, AttitudeCommand};
 use minslip_messages::fault::{self, Fault};
-use minslip_messages::foot_estimate::{FootEstimate, origin};
+use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
 use minslip_messages::leg_targets::{LegTargets, refusal};
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::setpoints::Setpoints;
+use minslip_messages::terrain_map::TerrainMap;
 use minslip_messages::{LoopSample, ServiceCode, TopicId};
 use minslip_record::{Log, from_bytes, read};
 use serde::Serialize;
@@ -40,6 +41,24 @@ fn seqs<T: LoopSample>(log: &Log) -> Vec<u64> {
     v
 }
 
+/// The ticks of the first and last map's poses.
+fn map_ticks(log: &Log) -> Option<(u64, u64)> {
+    let tag = TopicId::TerrainMap.tag();
+    let seq = |r: &minslip_record::Record| {
+        // The tick is the map's first field: read it, not the whole 0.5 MB.
+        r.payload
+            .get(..8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
+    };
+    let mut it = log
+        .records
+        .iter()
+        .filter(|r| r.topic == tag)
+        .filter_map(seq);
+    let first = it.next()?;
+    Some((first, it.last().unwrap_or(first)))
+}
+
 /// Summary of a log.
 pub fn summary(log: &Log) -> Vec<TopicSummary> {
     TopicId::RECORDED
@@ -55,6 +74,11 @@ pub fn summary(log: &Log) -> Vec<TopicSummary> {
             };
             let range = s.first().zip(s.last()).map(|(a, b)| (*a, *b));
             let gaps = range.map_or(0, |(a, b)| (b - a + 1).saturating_sub(s.len() as u64));
+            // A map per scan, named by the tick of its pose: its ticks have no gaps to count.
+            let range = match id {
+                TopicId::TerrainMap => map_ticks(log),
+                _ => range,
+            };
             TopicSummary {
                 topic: id.name(),
                 samples: log.records.iter().filter(|r| r.topic == id.tag()).count() as u64,
@@ -234,7 +258,24 @@ fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
         .cells(cols("roll_slope_deg", n))?
         .cells(cols("pitch_slope_origin", n))?
         .cells(cols("roll_slope_origin", n))?
+        .cells(["map_published_ns", "map_age_ticks"])?
+        .cells(cols("map_fallback", n))?
+        .cells(cols("map_pitch_slope_deg", n))?
+        .cells(cols("map_roll_slope_deg", n))?
+        .cells(cols("map_cells", n))?
+        .cells(cols("map_residual_m", n))?
         .end()?;
+    let fallback = |c: u8| {
+        map_fallback::NAMES
+            .iter()
+            .find(|(k, _)| *k == c)
+            .map_or("none", |(_, n)| n)
+    };
+    let deg32 = |v: &[f32]| {
+        v.iter()
+            .map(|x| f64::from(*x).to_degrees())
+            .collect::<Vec<_>>()
+    };
     for (e, rec) in rows::<FootEstimate>(log) {
         Row::new(w)
             .cells([
@@ -254,6 +295,60 @@ fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
             .cells(deg(&e.roll_slope_rad[..n]))?
             .cells(e.pitch_slope_origin[..n].iter().map(|o| origin::name(*o)))?
             .cells(e.roll_slope_origin[..n].iter().map(|o| origin::name(*o)))?
+            .cells([e.map_published_ns, e.map_age_ticks])?
+            .cells(e.map_fallback[..n].iter().map(|c| fallback(*c)))?
+            .cells(deg32(&e.map_pitch_slope_rad[..n]))?
+            .cells(deg32(&e.map_roll_slope_rad[..n]))?
+            .cells(&e.map_cells[..n])?
+            .cells(&e.map_residual_m[..n])?
+            .end()?;
+    }
+    Ok(())
+}
+
+/// One row per map: its header and the range of its known heights (not its 131072 cells).
+fn maps(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    Row::new(w)
+        .cells([
+            "seq",
+            "published_ns",
+            "t_s",
+            "recorded_ns",
+            "scans",
+            "nx",
+            "ny",
+        ])?
+        .cells([
+            "cell_m",
+            "origin_x_m",
+            "origin_y_m",
+            "known_cells",
+            "rays",
+            "hits",
+        ])?
+        .cells(["height_min_m", "height_max_m", "variance_median_m2"])?
+        .end()?;
+    let tag = TopicId::TerrainMap.tag();
+    let mut var = Vec::new();
+    for r in log.records.iter().filter(|r| r.topic == tag) {
+        let Some(m) = from_bytes::<TerrainMap>(&r.payload).map(Box::new) else {
+            continue;
+        };
+        let cells = m.cells();
+        let known = || m.height_m[..cells].iter().filter(|h| h.is_finite());
+        let lo = known().fold(f32::INFINITY, |a, b| a.min(*b));
+        let hi = known().fold(f32::NEG_INFINITY, |a, b| a.max(*b));
+        var.clear();
+        var.extend(m.variance_m2[..cells].iter().filter(|v| v.is_finite()));
+        var.sort_by(f32::total_cmp);
+        let med = var.get(var.len() / 2).copied().unwrap_or(f32::NAN);
+        Row::new(w)
+            .cells([m.seq, m.published_ns])?
+            .cell(c.t_s(r.recorded_ns))?
+            .cells([r.recorded_ns, m.scans, u64::from(m.nx), u64::from(m.ny)])?
+            .cells([m.cell_m, m.origin_x_m, m.origin_y_m])?
+            .cells([m.known_cells, m.rays, m.hits])?
+            .cells([lo, hi, med])?
             .end()?;
     }
     Ok(())
@@ -413,6 +508,7 @@ pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
         Some(TopicId::Setpoints) => setpoints(log, &c, w),
         Some(TopicId::AttitudeCommand) => commands(log, &c, w),
         Some(TopicId::Fault) => faults(log, &c, w),
+        Some(TopicId::TerrainMap) => maps(log, &c, w),
         _ => {
             let names: Vec<&str> = TopicId::RECORDED.iter().map(|t| t.name()).collect();
             bail!("--topic '{topic}': expected one of {}", names.join(", "));

@@ -14,12 +14,13 @@ pub mod mcap;
 
 use crate::cli::ReplayArgs;
 use anyhow::{Result, bail};
-use minslip_foot_estimator::Estimator;
+use minslip_foot_estimator::{Estimator, WithMap};
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
+use minslip_messages::terrain_map::TerrainMap;
 use minslip_messages::{LoopSample, Stamps, Topic};
 use minslip_msza_solver::Solver;
 use minslip_node::{StageLogic, stage_output};
@@ -94,13 +95,15 @@ pub fn same_output<T: LoopSample>(got: T, want: T) -> Option<usize> {
 }
 
 /// Replays one stage: for every recorded input (by tick) with a recorded output, `prepare`
-/// sets up what the live stage saw beside the input (the command in force), then the
-/// runtime's `stage_output` computes the output afresh at the recorded receive time.
+/// sets up what the live stage saw beside the input (the command in force, the terrain map),
+/// then the runtime's `stage_output` computes the output afresh at the recorded receive time.
+/// When `prepare` cannot (the map the output names is not in the log: lost to damage), the
+/// input is unmatched, not a difference.
 fn replay_stage<I: LoopSample, O: LoopSample, L: StageLogic<I, O>>(
     logic: &mut L,
     inputs: &BTreeMap<u64, I>,
     outputs: &BTreeMap<u64, O>,
-    mut prepare: impl FnMut(&mut L, &O),
+    mut prepare: impl FnMut(&mut L, &O) -> bool,
 ) -> StageReplay {
     let mut st = StageReplay {
         stage: O::NAME,
@@ -114,7 +117,10 @@ fn replay_stage<I: LoopSample, O: LoopSample, L: StageLogic<I, O>>(
             st.unmatched += 1;
             continue;
         };
-        prepare(logic, want);
+        if !prepare(logic, want) {
+            st.unmatched += 1;
+            continue;
+        }
         let recv = want.env().stamps.received(I::HOP);
         let got = stage_output::<I, O, L>(logic, input, recv);
         st.compared += 1;
@@ -166,11 +172,22 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
             );
         }
     }
-    let mut est = Estimator::new(&rig);
+    // The maps the estimator saw, by the publish time its estimates name them by.
+    let maps: BTreeMap<u64, TerrainMap> = log
+        .samples::<TerrainMap>()
+        .into_iter()
+        .map(|m| (m.published_ns, m))
+        .collect();
+    let mut est = WithMap {
+        est: Estimator::new(&rig),
+        map: None,
+    };
     let st_e = replay_stage(&mut est, &samples, &estimates, |est, want| {
         if let Some(c) = commands.get(&want.command_id) {
-            est.set_target(c);
+            est.est.set_target(c);
         }
+        est.map = maps.get(&want.map_published_ns);
+        want.map_published_ns == 0 || est.map.is_some()
     });
     let mut solver = Solver::new(&rig);
     let st_s = replay_stage(&mut solver, &estimates, &targets, |solver, want| {
@@ -179,9 +196,10 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         {
             solver.on_command(c);
         }
+        true
     });
     let mut generator = Generator::new(&rig);
-    let st_t = replay_stage(&mut generator, &targets, &setpoints, |_, _| {});
+    let st_t = replay_stage(&mut generator, &targets, &setpoints, |_, _| true);
     let stages = vec![st_e, st_s, st_t];
     let identical = stages
         .iter()

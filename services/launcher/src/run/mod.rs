@@ -9,6 +9,7 @@ pub mod options;
 pub mod probes;
 pub mod report;
 pub mod summary;
+pub mod terrain;
 pub mod timeline;
 
 pub use options::RunOptions;
@@ -143,10 +144,15 @@ fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
             .list
             .iter()
             .map(|p| {
+                let sched = if p.service.is_realtime() {
+                    opts.rig.deploy.processes.sched
+                } else {
+                    minslip_rig::Sched::Other
+                };
                 (
                     p.service.name().to_string(),
                     p.cpus.clone(),
-                    opts.rig.deploy.processes.sched.as_str().to_string(),
+                    sched.as_str().to_string(),
                     p.priority,
                 )
             })
@@ -210,6 +216,7 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         &outcome,
     );
     r.prefix = prefix;
+    r.notes.extend(opts.notes.iter().cloned());
     r.files.iceoryx2_config = iox2_config.map(|p| p.display().to_string());
     let hlog = dir.join(minslip_node::hlog::FILE);
     r.files.hlog = hlog.exists().then(|| hlog.display().to_string());

@@ -31,6 +31,32 @@ pub struct RunOptions {
     pub foxglove: Option<String>,
     /// The `--rig` flag as given, for side processes that load the same rig.
     pub rig_arg: Option<PathBuf>,
+    /// What the options changed and the report should say (the mapper left out).
+    pub notes: Vec<String>,
+}
+
+/// The rig without its terrain mapper: when `--no-mapper` asks, or when the transport cannot
+/// carry a map (UDS SOCK_SEQPACKET packets stop far below a map's 0.5 MB); why, if it did.
+pub fn without_mapper(rig: &mut Rig, asked: bool, transport: TransportKind) -> Option<String> {
+    use minslip_messages::ServiceId;
+    let list = &mut rig.deploy.processes.list;
+    if !list.iter().any(|p| p.service == ServiceId::TerrainMapper) {
+        return None;
+    }
+    let why = if asked {
+        "terrain mapper left out (--no-mapper)".to_string()
+    } else if transport == TransportKind::Uds {
+        format!(
+            "terrain mapper left out: the uds transport cannot carry its {} KB maps (one SOCK_SEQPACKET packet each); run it on iceoryx2",
+            size_of::<minslip_messages::terrain_map::TerrainMap>() / 1024
+        )
+    } else {
+        return None;
+    };
+    list.retain(|p| p.service != ServiceId::TerrainMapper);
+    Some(format!(
+        "{why}; the estimator's live-map slopes fall back to foot-line (no_map)"
+    ))
 }
 
 /// The default report directory: `minslip-reports/run-<time>-<pid>`.
@@ -76,9 +102,15 @@ impl RunOptions {
         if !(record_max_mb.is_finite() && record_max_mb >= 1.0) {
             bail!("--record-max-mb {record_max_mb}: must be a number of megabytes >= 1");
         }
+        let transport = transport_flag(a.transport.as_deref(), &rig)?;
+        let mut rig = rig;
+        let notes = without_mapper(&mut rig, a.no_mapper, transport)
+            .into_iter()
+            .collect();
         Ok(Self {
-            transport: transport_flag(a.transport.as_deref(), &rig)?,
+            transport,
             rig,
+            notes,
             scenario,
             duration_s,
             report_dir: a.report_dir.clone().unwrap_or_else(|| default_dir("run")),

@@ -192,6 +192,9 @@ pub struct RunReport {
     pub transport: String,
     /// Supervision: policy, restarts, events (deaths, hangs, restarts, injected faults).
     pub supervision: SupervisionReport,
+    /// The terrain map's figures (with the terrain mapper or a live-map estimator).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub terrain_map: Option<super::terrain::MapReport>,
     /// Records written to the log.
     pub records: u64,
     /// With `--foxglove`: what the live view served (its URL, most clients, messages per
@@ -309,6 +312,7 @@ impl RunReport {
                 .extend(s.notes.iter().map(|n| format!("{name}: {n}")));
         }
         r.leveling(rig, stats, a);
+        r.terrain_map = super::terrain::MapReport::of(stats);
         r
     }
 

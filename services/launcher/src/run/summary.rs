@@ -176,6 +176,9 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     latency(w, r)?;
     writeln!(w)?;
     deadlines(w, r)?;
+    if let Some(m) = &r.terrain_map {
+        m.summary(w)?;
+    }
     supervision(w, r)?;
     for (svc, cpus) in &r.cpus {
         writeln!(

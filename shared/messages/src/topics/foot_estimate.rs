@@ -15,7 +15,7 @@ pub mod origin {
     pub const FOOT_POSITIONS: u8 = 1;
     /// The line to the non-slipping foot.
     pub const FOOT_LINE: u8 = 2;
-    /// The rig's terrain map.
+    /// A terrain map: the live map (with the terrain mapper), else the rig's terrain.
     pub const TERRAIN_MAP: u8 = 3;
     /// A least-squares plane through the contact feet.
     pub const LEAST_SQUARES: u8 = 4;
@@ -38,6 +38,29 @@ pub mod origin {
             .find(|(c, _)| *c == code)
             .map_or("unknown", |(_, n)| n)
     }
+}
+
+/// Why the live terrain map gave no plane for a foot ([`FootEstimate::map_fallback`]); with
+/// `solver.slopes = "terrain-map"` that foot's slope came from `foot-line` instead.
+pub mod map_fallback {
+    /// The map gave a plane (or the group runs no mapper).
+    pub const NONE: u8 = 0;
+    /// No map yet (the mapper has not published, or is not running).
+    pub const NO_MAP: u8 = 1;
+    /// The newest map is older than `mapper.max_age_ms`.
+    pub const STALE: u8 = 2;
+    /// The foot lies outside the map.
+    pub const OUTSIDE: u8 = 3;
+    /// Too few known cells around the foot.
+    pub const TOO_FEW_CELLS: u8 = 4;
+
+    /// Every reason with its name.
+    pub const NAMES: [(u8, &str); 4] = [
+        (NO_MAP, "no_map"),
+        (STALE, "stale"),
+        (OUTSIDE, "outside"),
+        (TOO_FEW_CELLS, "too_few_cells"),
+    ];
 }
 
 /// Slopes and the predicted non-slip foot for one sensor sample.
@@ -81,6 +104,22 @@ pub struct FootEstimate {
     pub roll_slope_origin: [u8; MAX_LEGS],
     /// The attitude command in force when it was computed (0: none).
     pub command_id: u64,
+    /// The terrain map the estimate saw, by its publish time (0: none): what a replay feeds
+    /// back.
+    pub map_published_ns: u64,
+    /// Its age in ticks, from the sample whose pose its scan used.
+    pub map_age_ticks: u64,
+    /// Per foot, why the map gave no plane ([`map_fallback`] codes).
+    pub map_fallback: [u8; MAX_LEGS],
+    /// Per foot, the pitch-plane slope of the map's plane, rad (NaN: none), whether or not
+    /// the plan used it (`*_slope_origin` says what it used).
+    pub map_pitch_slope_rad: [f32; MAX_LEGS],
+    /// Per foot, the roll-plane slope of the map's plane, rad (NaN: none).
+    pub map_roll_slope_rad: [f32; MAX_LEGS],
+    /// Per foot, the known cells the map's plane fit used (0: no fit).
+    pub map_cells: [u16; MAX_LEGS],
+    /// Per foot, the fit's RMS residual, m.
+    pub map_residual_m: [f32; MAX_LEGS],
 }
 
 impl Topic for FootEstimate {

@@ -16,3 +16,4 @@ pub mod raw_frame;
 pub mod sensor_sample;
 pub mod setpoints;
 pub mod status;
+pub mod terrain_map;

@@ -48,7 +48,7 @@ impl LoopService for LoopIpc {}
 
 /// Sizing of every topic's services (opening asks for at least these).
 pub mod sizing {
-    /// Samples a subscriber buffers: a consumer the platform does not run for up to this many
+    /// Samples a subscriber buffers (the default of `Topic::BUFFER`, which a topic may lower): a consumer the platform does not run for up to this many
     /// periods (256 ms at 1 kHz; this VM stalls one vCPU for tens of ms, at times over 100,
     /// while the other runs the tick) loses nothing; beyond, the oldest are overwritten (safe overflow)
     /// and show as sequence gaps (at 64, one full bench run lost 21 and 40 raw frames so in
@@ -195,7 +195,7 @@ impl<S: IoxService> Iox<S> {
         self.node
             .service_builder(&Self::service_name::<T>()?)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(sizing::BUFFER)
+            .subscriber_max_buffer_size(T::BUFFER)
             .history_size(sizing::HISTORY)
             .max_publishers(sizing::PUBLISHERS)
             .max_subscribers(sizing::SUBSCRIBERS)
@@ -246,24 +246,69 @@ impl<S: IoxService> Iox<S> {
 
 impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
     fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError> {
-        let io = |what, e: &dyn Display| TransportError::Io {
-            what,
-            service: T::SERVICE,
-            reason: e.to_string(),
-        };
         let mut sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| io("loan", &e))?
+            .map_err(|e| Self::io("loan", &e))?
             .write_payload(T::default());
         fill(sample.payload_mut());
-        sample.send().map_err(|e| io("send", &e))?;
-        self.notifier.notify().map_err(|e| io("notify", &e))?;
+        sample.send().map_err(|e| Self::io("send", &e))?;
+        self.notifier.notify().map_err(|e| Self::io("notify", &e))?;
+        Ok(())
+    }
+
+    fn publish_in_place(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError> {
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| Self::io("loan", &e))?;
+        // SAFETY: the loaned payload is valid for writes of one T; all-zero bytes are a valid
+        // value of every minslip message (plain data: the messages crate's wire rules), so the
+        // payload is initialized before it is read or handed out. No T is built on the stack
+        // and moved in: the sample is written where its subscribers read it.
+        let mut sample = unsafe {
+            core::ptr::write_bytes(sample.payload_mut().as_mut_ptr(), 0, 1);
+            sample.assume_init()
+        };
+        fill(sample.payload_mut());
+        sample.send().map_err(|e| Self::io("send", &e))?;
+        self.notifier.notify().map_err(|e| Self::io("notify", &e))?;
         Ok(())
     }
 }
 
+impl<S: IoxService, T: Topic> IoxPublisher<S, T> {
+    fn io(what: &'static str, e: &dyn Display) -> TransportError {
+        TransportError::Io {
+            what,
+            service: T::SERVICE,
+            reason: e.to_string(),
+        }
+    }
+}
+
 impl<S: LoopService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
+    type Held = iceoryx2::sample::Sample<S, T, ()>;
+
+    fn take_latest(&mut self) -> Result<Option<Self::Held>, TransportError> {
+        let io = |e: &dyn Display| TransportError::Io {
+            what: "receive",
+            service: T::SERVICE,
+            reason: e.to_string(),
+        };
+        let mut newest = None;
+        // An older one goes back to its publisher before the next is taken, so a receiver
+        // that holds one sample borrows at most two (iceoryx2's default limit).
+        while self.subscriber.has_samples().map_err(|e| io(&e))? {
+            drop(newest.take());
+            match self.subscriber.receive().map_err(|e| io(&e))? {
+                Some(sample) => newest = Some(sample),
+                None => break,
+            }
+        }
+        Ok(newest)
+    }
+
     fn recv_with<R>(&mut self, read: impl FnOnce(&T) -> R) -> Result<Option<R>, TransportError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(read(sample.payload()))),

@@ -1,0 +1,383 @@
+//! The scanner and the grid it fuses into, without transport: the body's pose from a sensor
+//! sample, a scan of rays cast on the rig's terrain, each return fused into its cell, and the
+//! grid written into a [`TerrainMap`] where it lies.
+//!
+//! Pose: the attitude is the sample's (the IMU's); the body's height puts the contact feet,
+//! at the sample's leg lengths, on the terrain; its horizontal position is the rig's initial
+//! one (the walker levels in place). The emulated scanner casts from that pose, so its
+//! returns carry the sensors' noise as a real scanner's would carry the pose estimate's.
+//!
+//! Grid: world-aligned cells around the initial body position. A cell keeps a running mean
+//! and variance of its returns' heights over its last [`CELL_MEMORY`] returns; a cell never
+//! hit stays unknown (NaN in the map). Each scan's ray pattern is shifted by a random
+//! fraction of the angular step (a dither), so repeated scans from a still body land on new
+//! points of every cell instead of the same ones.
+
+use minslip_math::elevation::ray_hit;
+use minslip_math::slopes::ground_feet;
+use minslip_math::{Attitude, Geometry, MAX_LEGS, Terrain, rotation};
+use minslip_messages::sensor_sample::SensorSample;
+use minslip_messages::terrain_map::{MAX_CELLS, TerrainMap};
+use minslip_node::convert::stance;
+use minslip_node::stats::MapperCounters;
+use minslip_rig::Rig;
+use minslip_rig::mapper::Mapper;
+use nalgebra::{Matrix3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+/// Returns a cell averages over at most (older ones fade out).
+pub const CELL_MEMORY: u16 = 64;
+
+/// The body's pose for one scan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// The tick of the sample it came from.
+    pub seq: u64,
+    /// Body to ground-frame rotation.
+    pub rotation: Matrix3<f64>,
+    /// World position of the body reference point, m.
+    pub position_m: Vector3<f64>,
+}
+
+/// Why a scanner could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScannerError {
+    /// The rig's grid exceeds the message's.
+    #[error("mapper.cells {nx} x {ny} exceeds the map message's {MAX_CELLS} cells")]
+    GridTooLarge {
+        /// Columns.
+        nx: usize,
+        /// Rows.
+        ny: usize,
+    },
+    /// The noise setting is not a distribution.
+    #[error("mapper.noise_m {0}: not a valid standard deviation")]
+    Noise(f64),
+}
+
+/// The emulated scanner and its grid.
+#[derive(Debug)]
+pub struct Scanner {
+    cfg: Mapper,
+    terrain: Terrain,
+    geometry: Geometry,
+    body_xy: [f64; 2],
+    nx: usize,
+    ny: usize,
+    corner: [f64; 2],
+    mean: Vec<f32>,
+    var: Vec<f32>,
+    count: Vec<u16>,
+    tan_u: Vec<f64>,
+    tan_v: Vec<f64>,
+    rng: ChaCha8Rng,
+    noise: Normal<f64>,
+    /// What it did.
+    pub counters: MapperCounters,
+}
+
+impl Scanner {
+    /// A scanner for `rig`'s `[mapper]` over its terrain; every buffer is made here.
+    pub fn new(rig: &Rig) -> Result<Self, ScannerError> {
+        let cfg = rig.walker.mapper.clone();
+        let [nx, ny] = cfg.cells;
+        if nx * ny > MAX_CELLS {
+            return Err(ScannerError::GridTooLarge { nx, ny });
+        }
+        let b = rig.walker.initial.body_position_m;
+        let side = (cfg.fov_rad / cfg.resolution_rad).floor() as usize + 1;
+        Ok(Self {
+            terrain: rig.walker.terrain.clone(),
+            geometry: rig.walker.geometry.clone(),
+            body_xy: [b.x, b.y],
+            corner: [
+                b.x - nx as f64 * cfg.cell_m / 2.0,
+                b.y - ny as f64 * cfg.cell_m / 2.0,
+            ],
+            nx,
+            ny,
+            mean: vec![0.0; nx * ny],
+            var: vec![0.0; nx * ny],
+            count: vec![0; nx * ny],
+            tan_u: vec![0.0; side],
+            tan_v: vec![0.0; side],
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+            noise: Normal::new(0.0, cfg.noise_m).map_err(|_| ScannerError::Noise(cfg.noise_m))?,
+            cfg,
+            counters: MapperCounters::default(),
+        })
+    }
+
+    /// The body's pose a sample implies, if it has a foot in contact and valid readings.
+    pub fn pose(&self, s: &SensorSample) -> Option<Pose> {
+        if s.valid == 0 || s.n_legs as usize != self.geometry.len() {
+            return None;
+        }
+        let st = stance(s);
+        let mut feet = [Vector3::zeros(); MAX_LEGS];
+        ground_feet(&self.geometry, &st, &mut feet);
+        let (mut z, mut n) = (0.0, 0.0);
+        for i in 0..st.n {
+            if st.contact[i] {
+                let (x, y) = (self.body_xy[0] + feet[i].x, self.body_xy[1] + feet[i].y);
+                z += self.terrain.height_at(i, x, y) - feet[i].z;
+                n += 1.0;
+            }
+        }
+        let z = z / n;
+        (n > 0.0 && z.is_finite()).then(|| Pose {
+            seq: s.env.seq,
+            rotation: rotation(Attitude {
+                pitch_rad: s.pitch_rad,
+                roll_rad: s.roll_rad,
+            }),
+            position_m: Vector3::new(self.body_xy[0], self.body_xy[1], z),
+        })
+    }
+
+    /// Casts one scan from `pose` and fuses its returns. Allocation-free; returns the rays
+    /// cast and the returns that fell in the grid.
+    pub fn scan(&mut self, pose: &Pose) -> (u32, u32) {
+        let (res, half) = (self.cfg.resolution_rad, self.cfg.fov_rad / 2.0);
+        let (du, dv): (f64, f64) = (self.rng.random(), self.rng.random());
+        for (k, t) in self.tan_u.iter_mut().enumerate() {
+            *t = (-half + (k as f64 + du) * res).min(half).tan();
+        }
+        for (k, t) in self.tan_v.iter_mut().enumerate() {
+            *t = (-half + (k as f64 + dv) * res).min(half).tan();
+        }
+        let origin = pose.position_m + pose.rotation * self.cfg.mount_m;
+        let (mut rays, mut hits) = (0u32, 0u32);
+        for iu in 0..self.tan_u.len() {
+            for iv in 0..self.tan_v.len() {
+                let dir =
+                    pose.rotation * Vector3::new(self.tan_u[iu], self.tan_v[iv], -1.0).normalize();
+                rays += 1;
+                let Some(d) = ray_hit(&self.terrain, origin, dir, self.cfg.range_m) else {
+                    continue;
+                };
+                let p = origin + dir * (d + self.noise.sample(&mut self.rng));
+                hits += u32::from(self.fuse(p));
+            }
+        }
+        self.counters.rays += u64::from(rays);
+        self.counters.hits += u64::from(hits);
+        (rays, hits)
+    }
+
+    /// Fuses one return at world point `p`; false when it falls outside the grid.
+    fn fuse(&mut self, p: Vector3<f64>) -> bool {
+        let fx = (p.x - self.corner[0]) / self.cfg.cell_m;
+        let fy = (p.y - self.corner[1]) / self.cfg.cell_m;
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+            return false;
+        }
+        let k = fy as usize * self.nx + fx as usize;
+        let n = (self.count[k] + 1).min(CELL_MEMORY);
+        let z = p.z as f32;
+        if self.count[k] == 0 {
+            self.mean[k] = z;
+            self.var[k] = 0.0;
+        } else {
+            // Welford's update with a capped count: an exponential memory of the last returns.
+            let delta = z - self.mean[k];
+            self.mean[k] += delta / f32::from(n);
+            self.var[k] += (delta * (z - self.mean[k]) - self.var[k]) / f32::from(n);
+        }
+        self.count[k] = n;
+        true
+    }
+
+    /// Writes the grid into `out` (zeroed, in place) in the body ground frame of `pose`.
+    pub fn write(&mut self, pose: &Pose, (rays, hits): (u32, u32), out: &mut TerrainMap) {
+        let cells = self.nx * self.ny;
+        out.seq = pose.seq;
+        out.nx = self.nx as u32;
+        out.ny = self.ny as u32;
+        out.cell_m = self.cfg.cell_m;
+        out.origin_x_m = self.corner[0] - pose.position_m.x;
+        out.origin_y_m = self.corner[1] - pose.position_m.y;
+        let floor = (self.cfg.noise_m * self.cfg.noise_m) as f32;
+        let bz = pose.position_m.z as f32;
+        let mut known = 0u32;
+        for k in 0..cells {
+            let n = self.count[k];
+            if n == 0 {
+                out.height_m[k] = f32::NAN;
+                out.variance_m2[k] = f32::NAN;
+            } else {
+                known += 1;
+                out.height_m[k] = self.mean[k] - bz;
+                out.variance_m2[k] = self.var[k].max(floor) / f32::from(n);
+            }
+        }
+        self.counters.maps += 1;
+        self.counters.known_cells = u64::from(known);
+        out.scans = self.counters.maps;
+        out.known_cells = known;
+        out.rays = rays;
+        out.hits = hits;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use minslip_foot_estimator::Estimator;
+    use minslip_math::SlopeSource;
+    use minslip_math::slopes::Dir;
+    use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
+
+    /// The sensor sample of the rig's initial stance, every foot in contact.
+    fn initial_sample(rig: &Rig, seq: u64) -> SensorSample {
+        let mut s = SensorSample {
+            n_legs: rig.legs() as u32,
+            valid: 1,
+            pitch_rad: rig.walker.initial.attitude.pitch_rad,
+            roll_rad: rig.walker.initial.attitude.roll_rad,
+            ..Default::default()
+        };
+        s.env.seq = seq;
+        for i in 0..rig.legs() {
+            s.length_m[i] = rig.walker.initial.lengths_m[i];
+            s.contact[i] = 1;
+            s.normal_force_n[i] = 500.0;
+        }
+        s
+    }
+
+    fn rig(name: &str) -> Rig {
+        let mut rig = Rig::load(std::path::Path::new(name)).unwrap_or_else(|e| panic!("{e}"));
+        rig.walker.solver.config.slope_source = SlopeSource::TerrainMap;
+        rig.walker.mapper.enabled = true;
+        rig
+    }
+
+    /// Scans `scans` times from the initial stance and returns the map.
+    fn map_of(rig: &Rig, scans: usize) -> Box<TerrainMap> {
+        let mut sc = Scanner::new(rig).unwrap_or_else(|e| panic!("{e}"));
+        let s = initial_sample(rig, 1000);
+        let pose = sc.pose(&s).unwrap_or_else(|| panic!("no pose"));
+        let mut map = Box::<TerrainMap>::default();
+        for _ in 0..scans {
+            let cast = sc.scan(&pose);
+            assert!(cast.1 > cast.0 / 4, "{cast:?}");
+            sc.write(&pose, cast, &mut map);
+        }
+        map
+    }
+
+    #[test]
+    fn live_map_slopes_match_the_true_planes_under_the_feet() {
+        // The shipped 3-D rigs with uneven ground, noise on (5 mm): every foot within 0.3 deg.
+        for name in ["dante", "ambler"] {
+            let rig = rig(name);
+            let map = map_of(&rig, 10);
+            assert!(
+                map.known_cells as usize > map.cells() / 2,
+                "{name}: {map:?}"
+            );
+            let mut est = Estimator::new(&rig);
+            assert!(est.uses_live_map());
+            let mut out = FootEstimate::default();
+            est.on_sample(&initial_sample(&rig, 1010), Some(&map), &mut out);
+            assert_eq!(out.valid, 1, "{name}");
+            assert_eq!(out.map_published_ns, map.published_ns);
+            assert_eq!(out.map_age_ticks, 10);
+            let b = rig.walker.initial.body_position_m;
+            let mut worst: f64 = 0.0;
+            for i in 0..rig.legs() {
+                assert_eq!(out.map_fallback[i], map_fallback::NONE, "{name} foot {i}");
+                assert_eq!(out.pitch_slope_origin[i], origin::TERRAIN_MAP);
+                assert!(
+                    out.map_cells[i] >= 24,
+                    "{name} foot {i}: {}",
+                    out.map_cells[i]
+                );
+                // The true plane under the foot.
+                let st = stance(&initial_sample(&rig, 0));
+                let mut feet = [Vector3::zeros(); MAX_LEGS];
+                ground_feet(&rig.walker.geometry, &st, &mut feet);
+                let n = rig
+                    .walker
+                    .terrain
+                    .normal_at(i, b.x + feet[i].x, b.y + feet[i].y);
+                let pitch = Dir::from_rise_run(-n.y, n.z).angle();
+                let roll = Dir::from_rise_run(n.x, n.z).angle();
+                let e = (out.pitch_slope_rad[i] - pitch)
+                    .abs()
+                    .max((out.roll_slope_rad[i] - roll).abs())
+                    .to_degrees();
+                worst = worst.max(e);
+                assert!(e < 0.3, "{name} foot {i}: {e:.3} deg off");
+            }
+            assert!(worst > 0.0, "{name}: noise on, yet exact");
+            // Planning with foot-line, the estimate carries the same map planes beside.
+            let mut fl = rig.clone();
+            fl.walker.solver.config.slope_source = SlopeSource::FootLine;
+            let mut est = Estimator::new(&fl);
+            assert!(est.reads_map() && !est.uses_live_map());
+            let mut beside = FootEstimate::default();
+            est.on_sample(&initial_sample(&fl, 1010), Some(&map), &mut beside);
+            assert_eq!(
+                beside.map_pitch_slope_rad, out.map_pitch_slope_rad,
+                "{name}"
+            );
+            assert_eq!(beside.map_roll_slope_rad, out.map_roll_slope_rad, "{name}");
+            let j = beside.non_slip_foot as usize;
+            for i in (0..rig.legs()).filter(|i| *i != j) {
+                assert_eq!(
+                    beside.pitch_slope_origin[i],
+                    origin::FOOT_LINE,
+                    "{name} {i}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn stale_outside_and_sparse_maps_fall_back_to_foot_line_by_reason() {
+        let rig = rig("dante");
+        let map = map_of(&rig, 3);
+        let s = initial_sample(&rig, 1000);
+        let check = |map: Option<&TerrainMap>, seq: u64, want: u8| {
+            let mut est = Estimator::new(&rig);
+            let mut out = FootEstimate::default();
+            let mut s = s;
+            s.env.seq = seq;
+            est.on_sample(&s, map, &mut out);
+            assert_eq!(out.valid, 1);
+            for i in 0..rig.legs() {
+                assert_eq!(out.map_fallback[i], want, "foot {i}");
+                if want != map_fallback::NONE {
+                    assert_ne!(out.pitch_slope_origin[i], origin::TERRAIN_MAP, "foot {i}");
+                }
+            }
+            let c = est.map;
+            let n = rig.legs() as u64;
+            let counted = match want {
+                map_fallback::NONE => c.map_slopes,
+                map_fallback::NO_MAP => c.map_fallback_no_map,
+                map_fallback::STALE => c.map_fallback_stale,
+                map_fallback::OUTSIDE => c.map_fallback_outside,
+                _ => c.map_fallback_too_few_cells,
+            };
+            assert_eq!(counted, n, "{want}: {c:?}");
+        };
+        check(Some(&map), 1000, map_fallback::NONE);
+        check(None, 1000, map_fallback::NO_MAP);
+        // 500 ms at 1 kHz: 500 ticks is still fresh, 501 is stale.
+        check(Some(&map), 1500, map_fallback::NONE);
+        check(Some(&map), 1501, map_fallback::STALE);
+        // A map shifted away from the walker: every foot outside it.
+        let mut far = map.clone();
+        far.origin_x_m += 100.0;
+        check(Some(&far), 1000, map_fallback::OUTSIDE);
+        // A map that knows nothing.
+        let mut blank = map.clone();
+        blank.height_m.fill(f32::NAN);
+        check(Some(&blank), 1000, map_fallback::TOO_FEW_CELLS);
+    }
+}
