@@ -299,9 +299,7 @@ impl<C: Clock, S: Subscribe<AttitudeCommand>, M: Subscribe<TerrainMap>>
     fn on_input(&mut self, s: &SensorSample, _now_ns: u64, out: &mut FootEstimate) {
         self.est.on_sample(s, self.map.as_deref(), out);
         if out.map_published_ns != 0
-            && out.map_fallback[..(out.n_legs as usize).min(MAX_LEGS)]
-                .iter()
-                .any(|r| *r == map_fallback::NONE)
+            && out.map_fallback[..(out.n_legs as usize).min(MAX_LEGS)].contains(&map_fallback::NONE)
         {
             self.map_age
                 .saturating_record((out.map_age_ticks * self.period_ns).max(1));
@@ -338,8 +336,8 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     };
     let e = EstimatorStats {
         counters: c,
-        map_hop: live_map.then(|| Hist(map_hop)),
-        map_age: live_map.then(|| Hist(map_age)),
+        map_hop: live_map.then_some(Hist(map_hop)),
+        map_age: live_map.then_some(Hist(map_age)),
     };
     Ok(st.into_stats(ctx, Detail::Estimator(Box::new(e))))
 }

@@ -8,11 +8,16 @@
 use crate::cli::CompareArgs;
 use anyhow::{Context, Result};
 use minslip_emulator::evaluate::{Request, evaluate};
+use minslip_foot_estimator::Estimator;
+use minslip_math::Terrain;
 use minslip_math::geometry::Leg;
 use minslip_math::slip::planar_outcome;
-use minslip_math::slopes::SlopeContext;
+use minslip_math::slopes::{SlopeContext, ground_feet};
+use minslip_math::terrain::Plane;
 use minslip_math::{Attitude, Geometry, Method, SlopeSource, SolverConfig, Stance, solve};
+use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
 use minslip_rig::Rig;
+use minslip_terrain_mapper::scan::{initial_map, initial_sample};
 use nalgebra::Vector3;
 use plotters::prelude::*;
 use serde::Serialize;
@@ -186,6 +191,36 @@ fn terrain_variant(base: &str, rig: &Rig, terrain: &str, from: (f64, f64)) -> Re
     Ok(toml::to_string(&t)?)
 }
 
+/// The per-foot planes the estimator fits to the terrain mapper's map of `rig`'s terrain
+/// (ten scans, 1 s at 10 Hz, from the initial stance, the rig's range noise), as a terrain in
+/// world coordinates: what `slopes = "terrain-map"` plans with in the loop. `None` when the
+/// map gives some foot no plane.
+fn live_map_planes(rig: &Rig) -> Option<Terrain> {
+    let mut r = rig.clone();
+    r.walker.mapper.enabled = true;
+    r.walker.solver.config.slope_source = SlopeSource::TerrainMap;
+    let map = initial_map(&r, 10).ok()??;
+    let s = initial_sample(&r, 1000);
+    let mut out = FootEstimate::default();
+    Estimator::new(&r).on_sample(&s, Some(&map), &mut out);
+    let st = minslip_node::convert::stance(&s);
+    let mut feet = [Vector3::zeros(); minslip_math::MAX_LEGS];
+    ground_feet(&r.walker.geometry, &st, &mut feet);
+    let b = r.walker.initial.body_position_m;
+    (0..r.legs())
+        .map(|i| {
+            (out.map_fallback[i] == map_fallback::NONE).then_some(())?;
+            Plane::from_slopes(
+                b + feet[i],
+                f64::from(out.map_pitch_slope_rad[i]),
+                f64::from(out.map_roll_slope_rad[i]),
+            )
+            .ok()
+        })
+        .collect::<Option<Vec<Plane>>>()
+        .map(Terrain::PerFoot)
+}
+
 fn run_case(
     rig: &Rig,
     terrain: &str,
@@ -193,6 +228,18 @@ fn run_case(
     method: Method,
     slopes: Option<SlopeSource>,
     target: Attitude,
+) -> Case {
+    run_case_with(rig, terrain, maneuver, method, slopes, target, None)
+}
+
+fn run_case_with(
+    rig: &Rig,
+    terrain: &str,
+    maneuver: &str,
+    method: Method,
+    slopes: Option<SlopeSource>,
+    target: Attitude,
+    slope_terrain: Option<Terrain>,
 ) -> Case {
     let slope_source = slopes.unwrap_or(rig.walker.solver.config.slope_source);
     let req = Request {
@@ -205,6 +252,7 @@ fn run_case(
         non_slip_foot: None,
         max_slip_m: None,
         settle_s: SETTLE_S,
+        slope_terrain,
     };
     let mut c = Case::failed(rig, terrain, maneuver, method, String::new());
     c.slopes = slope_source.as_str();
@@ -384,7 +432,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
 }
 
 /// Every terrain x maneuver on the base rig, by every method, and the minimum-slip methods
-/// again with the other estimate from foot positions.
+/// again with the other estimate from foot positions, and (3-D rigs) with the live map's.
 fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case>> {
     let mut cases = Vec::new();
     let planar = base_rig.walker.emulator.planar.is_some();
@@ -400,9 +448,15 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
                 // the comparison goes on.
                 Err(e) => {
                     let again = [Method::Msza, Method::MszaExact];
-                    for m in Method::ALL.into_iter().chain(again) {
+                    let live = if planar { &[][..] } else { &again[..] };
+                    let all = Method::ALL.into_iter().chain(again).map(|m| (m, None));
+                    let live = live.iter().map(|m| (*m, Some(SlopeSource::TerrainMap)));
+                    for (m, slopes) in all.chain(live) {
                         let mut c = Case::failed(base_rig, terrain, name, m, e.to_string());
                         c.rig = format!("{}-{terrain}", base_rig.name);
+                        if let Some(s) = slopes {
+                            c.slopes = s.as_str();
+                        }
                         cases.push(c);
                     }
                     continue;
@@ -419,6 +473,23 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
             };
             for m in [Method::Msza, Method::MszaExact] {
                 cases.push(run_case(&rig, terrain, name, m, Some(other), to));
+            }
+            // And with the slopes of the terrain mapper's live map (3-D rigs: a planar rig's
+            // walker has no second axis for the map's planes to add).
+            if !planar {
+                let live = live_map_planes(&rig);
+                for m in [Method::Msza, Method::MszaExact] {
+                    let src = Some(SlopeSource::TerrainMap);
+                    cases.push(match &live {
+                        Some(t) => run_case_with(&rig, terrain, name, m, src, to, Some(t.clone())),
+                        None => {
+                            let why = "the live map gave some foot no plane".to_string();
+                            let mut c = Case::failed(&rig, terrain, name, m, why);
+                            c.slopes = SlopeSource::TerrainMap.as_str();
+                            c
+                        }
+                    });
+                }
             }
         }
     }

@@ -424,6 +424,7 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
         non_slip_foot: m.non_slip_foot,
         max_slip_m: m.max_slip_m,
         settle_s: 0.5,
+        slope_terrain: None,
     };
     let e = match evaluate::evaluate(&m.rig, &req) {
         Ok(e) => e,

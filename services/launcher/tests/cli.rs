@@ -287,8 +287,20 @@ fn compare_reproduces_the_reports_orderings() -> Result<()> {
     ensure!(code == 0);
     let cases = v["cases"].as_array().context("cases")?;
     // 5 terrains x 3 maneuvers x (4 methods + MSZA and msza-exact with the other slope
-    // estimate), plus the two planar cases x 4 methods.
-    ensure!(cases.len() == 98, "{} cases", cases.len());
+    // estimate and with the terrain mapper's live map), plus the two planar cases x 4 methods.
+    ensure!(cases.len() == 128, "{} cases", cases.len());
+    // The live map served every foot on every terrain of the set, and levelled within 0.1 deg.
+    let live: Vec<_> = cases
+        .iter()
+        .filter(|c| c["slopes"] == "terrain-map")
+        .collect();
+    ensure!(live.len() == 30, "{} live-map cases", live.len());
+    for c in live {
+        ensure!(
+            c["error"].is_null() && f(c, "/attitude_error_deg")? < 0.1,
+            "{c}"
+        );
+    }
     let case = |rig: &str, method: &str| {
         cases
             .iter()
@@ -434,7 +446,7 @@ fn compare_with_failed_cases_exits_5() -> Result<()> {
         .filter_map(|w| w.parse().ok())
         .collect();
     ensure!(
-        err.contains("cases failed") && n.len() == 2 && n[0] > 0 && n[1] == 98,
+        err.contains("cases failed") && n.len() == 2 && n[0] > 0 && n[1] == 128,
         "{err}"
     );
     Ok(())

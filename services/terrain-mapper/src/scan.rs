@@ -222,6 +222,39 @@ impl Scanner {
     }
 }
 
+/// The sensor sample of the rig's initial stance (every foot in contact) at tick `seq`.
+pub fn initial_sample(rig: &Rig, seq: u64) -> SensorSample {
+    let mut s = SensorSample {
+        n_legs: rig.legs() as u32,
+        valid: 1,
+        pitch_rad: rig.walker.initial.attitude.pitch_rad,
+        roll_rad: rig.walker.initial.attitude.roll_rad,
+        ..Default::default()
+    };
+    s.env.seq = seq;
+    for i in 0..rig.legs() {
+        s.length_m[i] = rig.walker.initial.lengths_m[i];
+        s.contact[i] = 1;
+        s.normal_force_n[i] = 500.0;
+    }
+    s
+}
+
+/// The map `scans` scans from the rig's initial stance make (the pose's tick: 1000), on the
+/// heap; `None` when the stance gives no pose.
+pub fn initial_map(rig: &Rig, scans: usize) -> Result<Option<Box<TerrainMap>>, ScannerError> {
+    let mut sc = Scanner::new(rig)?;
+    let Some(pose) = sc.pose(&initial_sample(rig, 1000)) else {
+        return Ok(None);
+    };
+    let mut map = Box::<TerrainMap>::default();
+    for _ in 0..scans {
+        let cast = sc.scan(&pose);
+        sc.write(&pose, cast, &mut map);
+    }
+    Ok(Some(map))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -230,24 +263,6 @@ mod tests {
     use minslip_math::slopes::Dir;
     use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
 
-    /// The sensor sample of the rig's initial stance, every foot in contact.
-    fn initial_sample(rig: &Rig, seq: u64) -> SensorSample {
-        let mut s = SensorSample {
-            n_legs: rig.legs() as u32,
-            valid: 1,
-            pitch_rad: rig.walker.initial.attitude.pitch_rad,
-            roll_rad: rig.walker.initial.attitude.roll_rad,
-            ..Default::default()
-        };
-        s.env.seq = seq;
-        for i in 0..rig.legs() {
-            s.length_m[i] = rig.walker.initial.lengths_m[i];
-            s.contact[i] = 1;
-            s.normal_force_n[i] = 500.0;
-        }
-        s
-    }
-
     fn rig(name: &str) -> Rig {
         let mut rig = Rig::load(std::path::Path::new(name)).unwrap_or_else(|e| panic!("{e}"));
         rig.walker.solver.config.slope_source = SlopeSource::TerrainMap;
@@ -255,17 +270,11 @@ mod tests {
         rig
     }
 
-    /// Scans `scans` times from the initial stance and returns the map.
     fn map_of(rig: &Rig, scans: usize) -> Box<TerrainMap> {
-        let mut sc = Scanner::new(rig).unwrap_or_else(|e| panic!("{e}"));
-        let s = initial_sample(rig, 1000);
-        let pose = sc.pose(&s).unwrap_or_else(|| panic!("no pose"));
-        let mut map = Box::<TerrainMap>::default();
-        for _ in 0..scans {
-            let cast = sc.scan(&pose);
-            assert!(cast.1 > cast.0 / 4, "{cast:?}");
-            sc.write(&pose, cast, &mut map);
-        }
+        let map = initial_map(rig, scans)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .unwrap_or_else(|| panic!("no pose"));
+        assert!(map.hits > map.rays / 4, "{map:?}");
         map
     }
 

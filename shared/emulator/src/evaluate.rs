@@ -46,7 +46,7 @@ impl From<TrajectoryError> for EvaluateError {
 }
 
 /// What to evaluate.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Request {
     /// Solver settings (method, strategy, ...).
     pub config: SolverConfig,
@@ -58,6 +58,9 @@ pub struct Request {
     pub max_slip_m: Option<f64>,
     /// Settling time after the last step, s.
     pub settle_s: f64,
+    /// The terrain the slope estimate looks up under `slopes = "terrain-map"` instead of the
+    /// rig's true terrain: per-foot planes fitted to a live map, say (`minslip compare`).
+    pub slope_terrain: Option<minslip_math::Terrain>,
 }
 
 /// One foot's result.
@@ -125,7 +128,10 @@ pub fn slope_context<'a>(rig: &'a Rig, cfg: &SolverConfig) -> SlopeContext<'a> {
 /// Runs the evaluation.
 pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     let mut emu = Emulator::new(rig)?;
-    let ctx = slope_context(rig, &req.config);
+    let mut ctx = slope_context(rig, &req.config);
+    if let Some(t) = &req.slope_terrain {
+        ctx.terrain = Some(t);
+    }
     let first = emu.frame().ok_or(EvaluateError::NoFrame)?;
     let stance = stance_from_frame(&first);
     let first_plan = solve(

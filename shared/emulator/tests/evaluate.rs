@@ -23,6 +23,7 @@ fn run(rig: &Rig, method: Method, target: Attitude) -> Result<Evaluation> {
         non_slip_foot: None,
         max_slip_m: None,
         settle_s: 0.2,
+        slope_terrain: None,
     };
     evaluate(rig, &req).with_context(|| format!("{} on {}", method.as_str(), rig.name))
 }
@@ -108,6 +109,7 @@ fn table1_evaluation_matches_prediction_on_planar2() -> Result<()> {
             non_slip_foot: None,
             max_slip_m: None,
             settle_s: 0.1,
+            slope_terrain: None,
         },
     )?;
     ensure!(e.plan.non_slip_foot == 0 || e.plan.non_slip_foot == 1);
@@ -139,6 +141,7 @@ fn slip_limit_splits_the_maneuver_and_each_step_stays_under() -> Result<()> {
             non_slip_foot: Some(0),
             max_slip_m: Some(0.005),
             settle_s: 0.1,
+            slope_terrain: None,
         },
     )?;
     ensure!(e.steps >= 2, "steps {}", e.steps);

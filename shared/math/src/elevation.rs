@@ -75,7 +75,7 @@ impl GridView<'_> {
         radius_m: f64,
         min_cells: u32,
     ) -> Result<PlaneFit, FitError> {
-        if !(x.is_finite() && y.is_finite()) || !self.contains(x, y) || self.cell_m <= 0.0 {
+        if !(x.is_finite() && y.is_finite() && self.contains(x, y)) || self.cell_m <= 0.0 {
             return Err(FitError::Outside);
         }
         let span = (radius_m / self.cell_m).ceil() as i64;
@@ -125,7 +125,8 @@ impl GridView<'_> {
         let cyz = syz / n - my * mz;
         let czz = szz / n - mz * mz;
         let det = cxx * cyy - cxy * cxy;
-        if !(det > 1e-6 * (cxx + cyy) * (cxx + cyy)) {
+        // NaN-safe: a NaN determinant is refused too.
+        if det.is_nan() || det <= 1e-6 * (cxx + cyy) * (cxx + cyy) {
             return Err(too_few);
         }
         let a = (cxz * cyy - cyz * cxy) / det;

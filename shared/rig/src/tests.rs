@@ -35,6 +35,17 @@ fn shipped_rigs_load() {
     let d = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(d.legs(), 8);
     assert!(matches!(d.walker.terrain, Terrain::PerFoot(_)));
+    // Uneven ground: the mapper runs, last in the group, off the loop's CPU.
+    assert!(d.walker.mapper.enabled);
+    let last = d
+        .deploy
+        .processes
+        .list
+        .last()
+        .map(|p| (p.service, p.cpus.clone()));
+    assert_eq!(last, Some((ServiceId::TerrainMapper, vec![0])));
+    assert_eq!(d.deploy.processes.spare_cpus(2), vec![0]);
+    assert_eq!(d.walker.mapper.max_age_ticks(1000.0), 500);
     let p = Rig::embedded("planar2").unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(p.walker.initial.lengths_m, vec![0.5, 0.5]);
     assert_eq!(p.walker.emulator.planar, Some(PlanarMode::Yz));
@@ -60,6 +71,8 @@ fn defaults_apply() {
     assert_eq!(rig.deploy.control_loop.deadline_us, 1000.0);
     assert_eq!(rig.walker.solver.config.method, Method::Msza);
     assert_eq!(rig.walker.contact.mu, vec![0.6; 3]);
+    // A level plane: no terrain mapper unless asked for.
+    assert!(!rig.walker.mapper.enabled);
     assert_eq!(rig.deploy.processes.list.len(), 5);
     // Body height defaults to ground + mid-stroke: every leg at 0.6.
     assert!(
@@ -378,6 +391,60 @@ const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
         "mass_kg = 10.0",
         "mass_kg = 1e30",
         &["body.mass_kg = 1e30", "[0, 10000000]"],
+    ),
+    (
+        "mapper: unknown key",
+        "",
+        "\n[mapper]\nrange = 5.0\n",
+        &["unknown field `range`"],
+    ),
+    (
+        "mapper: cells not a pair",
+        "",
+        "\n[mapper]\ncells = [256]\n",
+        &["mapper.cells = [256]", "two cell counts"],
+    ),
+    (
+        "mapper: cells beyond the message",
+        "",
+        "\n[mapper]\ncells = [512, 256]\n",
+        &["mapper.cells = [512, 256]", "2 to 256"],
+    ),
+    (
+        "mapper: NaN range",
+        "",
+        "\n[mapper]\nrange_m = nan\n",
+        &["mapper.range_m = NaN"],
+    ),
+    (
+        "mapper: field of view too wide",
+        "",
+        "\n[mapper]\nfov_deg = 180.0\n",
+        &["mapper.fov_deg = 180", "[1, 170]"],
+    ),
+    (
+        "mapper: too many rays",
+        "",
+        "\n[mapper]\nresolution_deg = 0.05\n",
+        &["mapper.resolution_deg = 0.05", "at most 2000"],
+    ),
+    (
+        "mapper: a window that cannot hold min_cells",
+        "",
+        "\n[mapper]\nfit_radius_m = 0.02\nmin_cells = 50\n",
+        &["mapper.min_cells = 50", "at most the 3 cells"],
+    ),
+    (
+        "mapper: negative noise",
+        "",
+        "\n[mapper]\nnoise_m = -0.01\n",
+        &["mapper.noise_m = -0.01"],
+    ),
+    (
+        "mapper placed but off",
+        "",
+        "\n[mapper]\nenabled = false\n[processes.terrain-mapper]\ncpus = [0]\n",
+        &["processes.terrain-mapper", "mapper.enabled = true"],
     ),
 ];
 

@@ -56,7 +56,7 @@ fn map_ticks(log: &Log) -> Option<(u64, u64)> {
         .filter(|r| r.topic == tag)
         .filter_map(seq);
     let first = it.next()?;
-    Some((first, it.last().unwrap_or(first)))
+    Some((first, it.next_back().unwrap_or(first)))
 }
 
 /// Summary of a log.

@@ -1,0 +1,217 @@
+//! The terrain mapper in the real group (issue 16): a run planning with the live map replays
+//! byte for byte with its recorded maps; a killed mapper is restarted while the estimator falls
+//! back to foot-line (stale map) and then returns to the new mapper's maps; transports that
+//! cannot carry a map leave the mapper out and say so.
+
+use anyhow::{Context, Result, ensure};
+use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
+use minslip_messages::terrain_map::TerrainMap;
+use minslip_record::{from_bytes, read};
+use minslip_rig::Rig;
+use minslip_tests::{minslip, num, ok_within, run_report, scratch};
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+/// The default rig planning with the live map, its map's age limit `max_age_ms`.
+fn map_rig(dir: &Path, max_age_ms: &str) -> Result<PathBuf> {
+    let text = Rig::embedded("dante")?.text()?;
+    let (slopes, age) = ("slopes = \"foot-line\"", "max_age_ms = 500.0");
+    ensure!(text.contains(slopes) && text.contains(age));
+    let text = text
+        .replace(slopes, "slopes = \"terrain-map\"")
+        .replace(age, &format!("max_age_ms = {max_age_ms}"));
+    let path = dir.join("dante-map.toml");
+    std::fs::write(&path, text)?;
+    Ok(path)
+}
+
+/// Runs `rig` with `scenario` (TOML) for `secs`; the report.
+fn run(dir: &Path, rig: &Path, secs: &str, scenario: &str) -> Result<serde_json::Value> {
+    let scn = dir.join("s.scenario.toml");
+    std::fs::write(
+        &scn,
+        format!(
+            "name = \"map\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n{scenario}"
+        ),
+    )?;
+    let report = dir.join("report");
+    run_report(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", secs, "--rig"])
+            .arg(rig)
+            .arg("--scenario")
+            .arg(&scn)
+            .arg("--report-dir")
+            .arg(&report),
+        &report,
+    )
+}
+
+/// The recorded maps' publish times and the estimates, in tick order.
+fn recorded(report: &serde_json::Value) -> Result<(BTreeSet<u64>, Vec<FootEstimate>)> {
+    let log = read(Path::new(
+        report["files"]["log"].as_str().context("no log")?,
+    ))?;
+    let maps: BTreeSet<u64> = log
+        .records
+        .iter()
+        .filter(|r| r.topic == minslip_messages::TopicId::TerrainMap.tag())
+        .filter_map(|r| from_bytes::<TerrainMap>(&r.payload).map(Box::new))
+        .map(|m| m.published_ns)
+        .collect();
+    let mut est = log.samples::<FootEstimate>();
+    est.sort_by_key(|e| e.env.seq);
+    Ok((maps, est))
+}
+
+#[test]
+fn a_run_planning_with_the_live_map_replays_byte_for_byte_with_its_maps() -> Result<()> {
+    let dir = scratch("terrain-replay")?;
+    let r = run(&dir, &map_rig(&dir, "500.0")?, "4", "")?;
+    let m = &r["terrain_map"];
+    ensure!(num(m, "/maps_published")? >= 25.0, "{m}");
+    ensure!(num(m, "/sample_bytes")? > 500_000.0, "{m}");
+    ensure!(num(m, "/hop_us/count")? >= 25.0, "{m}");
+    // Every foot of nearly every estimate planned with the map (the first ones had none yet).
+    let est = num(&r, "/counters/foot-estimator/samples")?;
+    ensure!(num(m, "/map_slopes")? > 0.9 * 8.0 * est, "{m}");
+    ensure!(num(&r, "/final_attitude_error_deg")? < 0.25);
+
+    let (maps, est) = recorded(&r)?;
+    ensure!(maps.len() >= 25, "{} maps recorded", maps.len());
+    let used: Vec<&FootEstimate> = est.iter().filter(|e| e.map_published_ns != 0).collect();
+    ensure!(
+        used.len() > est.len() * 9 / 10,
+        "{} of {}",
+        used.len(),
+        est.len()
+    );
+    ensure!(
+        used.iter().all(|e| maps.contains(&e.map_published_ns)),
+        "an estimate names a map the log does not have"
+    );
+    ensure!(
+        used.iter()
+            .all(|e| e.map_fallback[..8].iter().all(|f| *f == map_fallback::NONE)),
+        "a fresh map gave no plane"
+    );
+
+    let log = r["files"]["log"].as_str().context("log")?.to_string();
+    let out = ok_within(
+        Command::new(minslip()?).args(["replay", &log, "--json"]),
+        Duration::from_secs(120),
+    )?;
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    ensure!(rep["identical"] == true, "{rep}");
+    let e = &rep["stages"][0];
+    ensure!(
+        e["stage"] == "foot_estimate" && num(e, "/unmatched")? == 0.0,
+        "{e}"
+    );
+    ensure!(num(e, "/compared")? > 2000.0, "{e}");
+
+    // The log summarises the maps and exports them as CSV, one row per map.
+    let csv = dir.join("maps.csv");
+    ok_within(
+        Command::new(minslip()?)
+            .args(["log", &log, "--topic", "terrain_map", "--csv"])
+            .arg(&csv),
+        Duration::from_secs(60),
+    )?;
+    let text = std::fs::read_to_string(&csv)?;
+    ensure!(text.starts_with("seq,published_ns,t_s,recorded_ns,scans,nx,ny,cell_m"));
+    ensure!(text.lines().count() == maps.len() + 1);
+    Ok(())
+}
+
+#[test]
+fn a_killed_mapper_is_restarted_and_the_estimator_falls_back_then_returns() -> Result<()> {
+    let dir = scratch("terrain-kill")?;
+    // A map is stale after 120 ms: the restart's gap (backoff, start-up, first scan) is longer.
+    let rig = map_rig(&dir, "120.0")?;
+    let r = run(
+        &dir,
+        &rig,
+        "5",
+        "[[faults]]\nat_s = 2.0\nkind = \"kill\"\nservice = \"terrain-mapper\"\n",
+    )?;
+    let ev = r["supervision"]["events"].as_array().context("events")?;
+    let of = |what: &str| {
+        ev.iter()
+            .filter(|e| e["service"] == "terrain-mapper" && e["event"] == what)
+            .count()
+    };
+    ensure!(
+        of("died") == 1 && of("restarted") == 1,
+        "{}",
+        r["supervision"]
+    );
+    ensure!(
+        num(&r, "/counters/foot-estimator/map_fallback_stale")? > 0.0,
+        "{}",
+        r["counters"]
+    );
+    // The loop went on planning: it levelled.
+    ensure!(num(&r, "/final_attitude_error_deg")? < 0.25);
+
+    let (maps, est) = recorded(&r)?;
+    let stale: Vec<usize> = (0..est.len())
+        .filter(|&i| est[i].map_fallback[0] == map_fallback::STALE)
+        .collect();
+    let (first, last) = (
+        *stale.first().context("no stale estimate")?,
+        *stale.last().context("no stale estimate")?,
+    );
+    // Before: fresh maps; after: maps of the restarted mapper, published after the kill.
+    let before = est[first - 1].map_published_ns;
+    ensure!(est[first - 1].map_fallback[0] == map_fallback::NONE);
+    let after = &est[last + 1..];
+    ensure!(
+        after.len() > 1000,
+        "only {} estimates after the restart",
+        after.len()
+    );
+    ensure!(
+        after
+            .iter()
+            .all(|e| e.map_fallback[..8].iter().all(|f| *f == map_fallback::NONE)),
+        "the estimator did not return to the map"
+    );
+    ensure!(after.iter().all(|e| e.map_published_ns > before));
+    ensure!(after.iter().all(|e| maps.contains(&e.map_published_ns)));
+    Ok(())
+}
+
+#[test]
+fn transports_that_cannot_carry_a_map_leave_the_mapper_out_and_say_so() -> Result<()> {
+    for (flag, why) in [("--no-mapper", "(--no-mapper)"), ("uds", "uds transport")] {
+        let dir = scratch(&format!("terrain-out-{}", flag.trim_start_matches('-')))?;
+        let report = dir.join("r");
+        let mut cmd = Command::new(minslip()?);
+        cmd.args(["run", "--duration-s", "1.5", "--no-record", "--report-dir"])
+            .arg(&report);
+        if flag == "uds" {
+            cmd.args(["--transport", "uds"]);
+        } else {
+            cmd.arg(flag);
+        }
+        let r = run_report(&mut cmd, &report)?;
+        ensure!(
+            r["cpus"].get("terrain-mapper").is_none(),
+            "{flag}: {}",
+            r["cpus"]
+        );
+        let notes = r["notes"].to_string();
+        ensure!(notes.contains(why), "{flag}: {notes}");
+        // The estimator of a mapped rig had no map: every foot said so.
+        ensure!(
+            num(&r, "/counters/foot-estimator/map_fallback_no_map")?
+                == 8.0 * num(&r, "/counters/foot-estimator/samples")?,
+            "{flag}: {}",
+            r["counters"]["foot-estimator"]
+        );
+    }
+    Ok(())
+}
