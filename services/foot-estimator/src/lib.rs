@@ -10,7 +10,7 @@
 //! (Eq 9 / Eq 31 along the line between the feet), counted by reason and said in the
 //! estimate.
 
-use minslip_math::elevation::{FitError, GridView};
+use minslip_math::elevation::{FitError, GridView, PlaneFit};
 use minslip_math::nonslip::Choice;
 use minslip_math::plan::non_slip_foot;
 use minslip_math::slopes::{
@@ -45,6 +45,10 @@ pub struct Estimator {
     pub failures: u64,
     /// The map's counters (the `map_*` fields of [`EstimatorCounters`]).
     pub map: EstimatorCounters,
+    /// Per foot, the last fit and what it was of: (map publish time, the foot's cell). A fit
+    /// depends on nothing else, so it is redone only when a new map comes or the foot moves
+    /// to another cell (about ten times a second, not at every tick).
+    fits: [Option<(u64, (usize, usize), Result<PlaneFit, FitError>)>; MAX_LEGS],
 }
 
 /// The message code of a slope origin.
@@ -76,6 +80,7 @@ impl Estimator {
                 .max_age_ticks(rig.deploy.control_loop.rate_hz),
             failures: 0,
             map: EstimatorCounters::default(),
+            fits: [None; MAX_LEGS],
         }
     }
 
@@ -128,7 +133,6 @@ impl Estimator {
     ) {
         let mut feet = [Vector3::zeros(); MAX_LEGS];
         ground_feet(&self.rig.walker.geometry, st, &mut feet);
-        let m = &self.rig.walker.mapper;
         let (all, grid) = match map {
             None => (map_fallback::NO_MAP, None),
             Some(map) => {
@@ -153,7 +157,7 @@ impl Estimator {
         for i in 0..st.n {
             let reason = match grid {
                 None => all,
-                Some(g) => match g.fit_plane(feet[i].x, feet[i].y, m.fit_radius_m, m.min_cells) {
+                Some(g) => match self.fit(i, &g, out.map_published_ns, feet[i]) {
                     Ok(f) => {
                         // theta_F rises along +y; gamma_F = atan(-dz/dx) (Eq 31's sign).
                         let fit = FootSlope {
@@ -189,6 +193,28 @@ impl Estimator {
                 _ => c.map_fallback_too_few_cells += 1,
             }
         }
+    }
+
+    /// The map's plane around foot `i` at ground-frame `at`, from the cache when it holds the
+    /// fit of this map and this cell.
+    fn fit(
+        &mut self,
+        i: usize,
+        g: &GridView<'_>,
+        map_ns: u64,
+        at: Vector3<f64>,
+    ) -> Result<PlaneFit, FitError> {
+        let cell = g.cell_of(at.x, at.y).ok_or(FitError::Outside)?;
+        if let Some((ns, c, fit)) = self.fits[i]
+            && ns == map_ns
+            && c == cell
+        {
+            return fit;
+        }
+        let m = &self.rig.walker.mapper;
+        let fit = g.fit_plane(at.x, at.y, m.fit_radius_m, m.min_cells);
+        self.fits[i] = Some((map_ns, cell, fit));
+        fit
     }
 
     /// Estimates for sample `s` into `out` (its envelope is the runtime's), with the newest

@@ -66,8 +66,20 @@ impl GridView<'_> {
         fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64
     }
 
-    /// Least-squares plane through the known cells whose centres lie within `radius_m` of
-    /// `(x, y)`; at least `min_cells` of them (and not all on a line). Allocation-free.
+    /// The cell `(ix, iy)` holding `(x, y)`, if it lies on the grid.
+    pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        (x.is_finite() && y.is_finite() && self.contains(x, y) && self.cell_m > 0.0).then(|| {
+            (
+                ((x - self.origin_x_m) / self.cell_m) as usize,
+                ((y - self.origin_y_m) / self.cell_m) as usize,
+            )
+        })
+    }
+
+    /// Least-squares plane through the known cells whose centres lie within `radius_m` of the
+    /// centre of the cell holding `(x, y)`; at least `min_cells` of them (and not all on a
+    /// line). A function of the map and that cell only, so a caller may keep a fit for as
+    /// long as the point stays in its cell. Allocation-free.
     pub fn fit_plane(
         &self,
         x: f64,
@@ -75,12 +87,12 @@ impl GridView<'_> {
         radius_m: f64,
         min_cells: u32,
     ) -> Result<PlaneFit, FitError> {
-        if !(x.is_finite() && y.is_finite() && self.contains(x, y)) || self.cell_m <= 0.0 {
-            return Err(FitError::Outside);
-        }
+        let (cx, cy) = self.cell_of(x, y).ok_or(FitError::Outside)?;
+        let (cx, cy) = (cx as i64, cy as i64);
+        // The window's centre: the cell's.
+        let x = self.origin_x_m + (cx as f64 + 0.5) * self.cell_m;
+        let y = self.origin_y_m + (cy as f64 + 0.5) * self.cell_m;
         let span = (radius_m / self.cell_m).ceil() as i64;
-        let cx = ((x - self.origin_x_m) / self.cell_m).floor() as i64;
-        let cy = ((y - self.origin_y_m) / self.cell_m).floor() as i64;
         let r2 = radius_m * radius_m;
         // Sums about (x, y), so the normal equations stay well conditioned.
         let (mut n, mut sx, mut sy, mut sz) = (0.0, 0.0, 0.0, 0.0);
@@ -274,7 +286,7 @@ mod tests {
                 "{f:?}"
             );
             assert!(f.residual_m < 1e-5, "{f:?}");
-            assert!((50..=80).contains(&f.cells), "{f:?}");
+            assert!((45..=80).contains(&f.cells), "{f:?}");
         };
         check(0.0, 0.0, (0.0, 0.0));
         check(0.2, -0.1, (0.3, -0.2));
