@@ -45,11 +45,14 @@ pub struct Estimator {
     pub failures: u64,
     /// The map's counters (the `map_*` fields of [`EstimatorCounters`]).
     pub map: EstimatorCounters,
-    /// Per foot, the last fit and what it was of: (map publish time, the foot's cell). A fit
+    /// Per foot, the last fit and what it was of. A fit
     /// depends on nothing else, so it is redone only when a new map comes or the foot moves
     /// to another cell (about ten times a second, not at every tick).
-    fits: [Option<(u64, (usize, usize), Result<PlaneFit, FitError>)>; MAX_LEGS],
+    fits: [Option<CachedFit>; MAX_LEGS],
 }
+
+/// A foot's map fit and what it was of: (map publish time, the foot's cell, the fit).
+type CachedFit = (u64, (usize, usize), Result<PlaneFit, FitError>);
 
 /// The message code of a slope origin.
 pub fn origin_code(o: SlopeOrigin) -> u8 {

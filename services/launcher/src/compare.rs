@@ -228,17 +228,6 @@ fn run_case(
     method: Method,
     slopes: Option<SlopeSource>,
     target: Attitude,
-) -> Case {
-    run_case_with(rig, terrain, maneuver, method, slopes, target, None)
-}
-
-fn run_case_with(
-    rig: &Rig,
-    terrain: &str,
-    maneuver: &str,
-    method: Method,
-    slopes: Option<SlopeSource>,
-    target: Attitude,
     slope_terrain: Option<Terrain>,
 ) -> Case {
     let slope_source = slopes.unwrap_or(rig.walker.solver.config.slope_source);
@@ -464,7 +453,7 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
             };
             let to = Attitude::from_deg(to.0, to.1);
             for m in Method::ALL {
-                cases.push(run_case(&rig, terrain, name, m, None, to));
+                cases.push(run_case(&rig, terrain, name, m, None, to, None));
             }
             // The report's Eq 9 / 31, or minslip's line-between-the-feet reading of them.
             let other = match rig.walker.solver.config.slope_source {
@@ -472,7 +461,7 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
                 _ => SlopeSource::FootLine,
             };
             for m in [Method::Msza, Method::MszaExact] {
-                cases.push(run_case(&rig, terrain, name, m, Some(other), to));
+                cases.push(run_case(&rig, terrain, name, m, Some(other), to, None));
             }
             // And with the slopes of the terrain mapper's live map (3-D rigs: a planar rig's
             // walker has no second axis for the map's planes to add).
@@ -481,7 +470,7 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
                 for m in [Method::Msza, Method::MszaExact] {
                     let src = Some(SlopeSource::TerrainMap);
                     cases.push(match &live {
-                        Some(t) => run_case_with(&rig, terrain, name, m, src, to, Some(t.clone())),
+                        Some(t) => run_case(&rig, terrain, name, m, src, to, Some(t.clone())),
                         None => {
                             let why = "the live map gave some foot no plane".to_string();
                             let mut c = Case::failed(&rig, terrain, name, m, why);
@@ -506,7 +495,7 @@ fn planar_cases() -> Result<Vec<Case>> {
         let rig = Rig::embedded(rig_name)?;
         for m in Method::ALL {
             let to = Attitude::from_deg(deg, 0.0);
-            cases.push(run_case(&rig, terrain, maneuver, m, None, to));
+            cases.push(run_case(&rig, terrain, maneuver, m, None, to, None));
         }
     }
     Ok(cases)

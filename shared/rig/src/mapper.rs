@@ -88,13 +88,12 @@ pub(crate) fn mapper(c: &Ctx<'_>, m: &RawMapper, terrain: &Terrain) -> Result<Ma
             ));
         }
     };
-    let fov_deg = c.within("mapper.fov_deg", m.fov_deg.unwrap_or(140.0), 1.0, 170.0)?;
-    let resolution_deg = c.within(
-        "mapper.resolution_deg",
-        m.resolution_deg.unwrap_or(0.5),
-        0.05,
-        10.0,
-    )?;
+    // A value, its default when not given, and its range.
+    let val = |key: &str, v: Option<f64>, default: f64, lo: f64, hi: f64| {
+        c.within(key, v.unwrap_or(default), lo, hi)
+    };
+    let fov_deg = val("mapper.fov_deg", m.fov_deg, 140.0, 1.0, 170.0)?;
+    let resolution_deg = val("mapper.resolution_deg", m.resolution_deg, 0.5, 0.05, 10.0)?;
     if fov_deg / resolution_deg > 2000.0 {
         return Err(c.err(
             "mapper.resolution_deg",
@@ -105,13 +104,8 @@ pub(crate) fn mapper(c: &Ctx<'_>, m: &RawMapper, terrain: &Terrain) -> Result<Ma
             ),
         ));
     }
-    let cell_m = c.within("mapper.cell_m", m.cell_m.unwrap_or(0.02), 0.001, 1.0)?;
-    let fit_radius_m = c.within(
-        "mapper.fit_radius_m",
-        m.fit_radius_m.unwrap_or(0.12),
-        0.005,
-        5.0,
-    )?;
+    let cell_m = val("mapper.cell_m", m.cell_m, 0.02, 0.001, 1.0)?;
+    let fit_radius_m = val("mapper.fit_radius_m", m.fit_radius_m, 0.12, 0.005, 5.0)?;
     let min_cells = m.min_cells.unwrap_or(24);
     let window = std::f64::consts::PI * (fit_radius_m / cell_m).powi(2);
     if !(3..=100_000).contains(&min_cells) || f64::from(min_cells) > window {
@@ -125,23 +119,18 @@ pub(crate) fn mapper(c: &Ctx<'_>, m: &RawMapper, terrain: &Terrain) -> Result<Ma
     }
     Ok(Mapper {
         enabled: m.enabled.unwrap_or_else(|| uneven(terrain)),
-        rate_hz: c.within("mapper.rate_hz", m.rate_hz.unwrap_or(10.0), 0.1, 100.0)?,
+        rate_hz: val("mapper.rate_hz", m.rate_hz, 10.0, 0.1, 100.0)?,
         range_m: c.distance("mapper.range_m", m.range_m.unwrap_or(6.0))?,
         fov_rad: fov_deg.to_radians(),
         resolution_rad: resolution_deg.to_radians(),
-        noise_m: c.within("mapper.noise_m", m.noise_m.unwrap_or(0.005), 0.0, 1.0)?,
+        noise_m: val("mapper.noise_m", m.noise_m, 0.005, 0.0, 1.0)?,
         mount_m: match &m.mount_m {
             Some(v) => c.vec3("mapper.mount_m", v)?,
             None => Vector3::zeros(),
         },
         cells,
         cell_m,
-        max_age_ms: c.within(
-            "mapper.max_age_ms",
-            m.max_age_ms.unwrap_or(500.0),
-            1.0,
-            60_000.0,
-        )?,
+        max_age_ms: val("mapper.max_age_ms", m.max_age_ms, 500.0, 1.0, 60_000.0)?,
         fit_radius_m,
         min_cells,
         seed: m.seed.unwrap_or(0x6d61_7070),
