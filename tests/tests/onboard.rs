@@ -32,8 +32,21 @@ fn install_writes_units_that_systemd_accepts() -> Result<()> {
         .iter()
         .filter_map(Value::as_str)
         .collect();
-    // Five loop services, the zenoh bridge, the target.
-    ensure!(units.len() == 7, "{units:?}");
+    // Five loop services, the terrain mapper (the default rig's ground is uneven), the zenoh
+    // bridge, the target.
+    ensure!(units.len() == 8, "{units:?}");
+    ensure!(
+        units
+            .iter()
+            .any(|u| u.ends_with("minslip-terrain-mapper.service"))
+    );
+    let mapper =
+        std::fs::read_to_string(dir.join("lib/systemd/system/minslip-terrain-mapper.service"))?;
+    // Off the loop's CPU, and never given the loop's real-time priority.
+    ensure!(
+        mapper.contains("CPUAffinity=0") && !mapper.contains("LimitRTPRIO"),
+        "{mapper}"
+    );
     let target = std::fs::read_to_string(dir.join("lib/systemd/system/minslip.target"))?;
     ensure!(
         target.contains("Wants=minslip-actuator-emulator.service")

@@ -280,8 +280,8 @@ mod tests {
 
     #[test]
     fn live_map_slopes_match_the_true_planes_under_the_feet() {
-        // The shipped 3-D rigs with uneven ground, noise on (5 mm): every foot within 0.3 deg.
-        for name in ["dante", "ambler"] {
+        // The shipped rigs with sloped ground, noise on (5 mm): every foot within 0.3 deg.
+        for name in ["dante", "ambler", "planar3-slope"] {
             let rig = rig(name);
             let map = map_of(&rig, 10);
             assert!(
