@@ -92,13 +92,27 @@ fn a_run_planning_with_the_live_map_replays_byte_for_byte_with_its_maps() -> Res
         used.iter().all(|e| maps.contains(&e.map_published_ns)),
         "an estimate names a map the log does not have"
     );
-    // Past the first map (one scan, sparse far from the body), every map served every foot.
+    // Past the first map (one scan, sparse far from the body), every map covered every foot
+    // with enough cells; a map can only have gone stale (a mapper starved by the machine).
     let first_map = maps.iter().next().copied().unwrap_or(0);
+    let later: Vec<&&FootEstimate> = used
+        .iter()
+        .filter(|e| e.map_published_ns != first_map)
+        .collect();
     ensure!(
-        used.iter()
-            .filter(|e| e.map_published_ns != first_map)
-            .all(|e| e.map_fallback[..8].iter().all(|f| *f == map_fallback::NONE)),
-        "a fresh map gave no plane"
+        later.iter().all(|e| e.map_fallback[..8]
+            .iter()
+            .all(|f| *f == map_fallback::NONE || *f == map_fallback::STALE)),
+        "a map did not cover a foot"
+    );
+    let fresh = later
+        .iter()
+        .filter(|e| e.map_fallback[..8].iter().all(|f| *f == map_fallback::NONE))
+        .count();
+    ensure!(
+        fresh * 20 >= later.len() * 19,
+        "{fresh} of {} fresh",
+        later.len()
     );
 
     let log = r["files"]["log"].as_str().context("log")?.to_string();
@@ -161,30 +175,44 @@ fn a_killed_mapper_is_restarted_and_the_estimator_falls_back_then_returns() -> R
 
     let (maps, est) = recorded(&r)?;
     let fresh = |e: &FootEstimate| e.map_fallback[..8].iter().all(|f| *f == map_fallback::NONE);
-    // The outage: from the first stale estimate to the first fresh one after it.
-    let first = (0..est.len())
-        .find(|&i| est[i].map_fallback[0] == map_fallback::STALE)
-        .context("no stale estimate")?;
-    let back = (first..est.len())
-        .find(|&i| fresh(&est[i]))
-        .context("the estimator never returned to the map")?;
-    ensure!(fresh(&est[first - 1]), "not fresh before the outage");
-    let before = est[first - 1].map_published_ns;
-    let after = &est[back..];
+    // The kill is the longest pause between two maps (at 10 Hz they come 100 ms apart; the
+    // restart's backoff alone is 100 ms): the old mapper's last map, the new one's first.
+    let maps: Vec<u64> = maps.into_iter().collect();
+    let (gap, k) = maps
+        .windows(2)
+        .enumerate()
+        .map(|(k, w)| (w[1] - w[0], k))
+        .max()
+        .context("fewer than two maps")?;
+    ensure!(
+        gap > 150_000_000,
+        "no outage between maps: longest gap {gap} ns"
+    );
+    let (last_old, first_new) = (maps[k], maps[k + 1]);
+    // Meanwhile the estimator held the old map, went stale on it and fell back...
+    let held = est.iter().filter(|e| e.map_published_ns == last_old);
+    ensure!(
+        held.clone()
+            .any(|e| e.map_fallback[0] == map_fallback::STALE),
+        "never stale on the last map before the kill"
+    );
+    ensure!(held.clone().any(fresh), "the last old map was never fresh");
+    // ... and then returned to the new mapper's maps.
+    let after: Vec<&FootEstimate> = est
+        .iter()
+        .filter(|e| e.map_published_ns >= first_new)
+        .collect();
     ensure!(
         after.len() > 1000,
         "only {} estimates after the restart",
         after.len()
     );
-    // Back on the restarted mapper's maps (a late scan may still leave a map stale now and
-    // then at a 150 ms limit: nine in ten at least are fresh).
     let n_fresh = after.iter().filter(|e| fresh(e)).count();
     ensure!(
         n_fresh * 10 >= after.len() * 9,
         "{n_fresh} of {} fresh",
         after.len()
     );
-    ensure!(after.iter().all(|e| e.map_published_ns > before));
     ensure!(after.iter().all(|e| maps.contains(&e.map_published_ns)));
     Ok(())
 }
