@@ -25,6 +25,7 @@ pub mod ctx;
 pub mod faults;
 pub mod heartbeat;
 pub mod hlog;
+pub mod map_stats;
 pub mod stage;
 pub mod stats;
 

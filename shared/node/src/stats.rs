@@ -14,6 +14,8 @@ use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+pub use crate::map_stats::{EstimatorStats, MapperCounters, MapperStats};
+
 /// Version of the statistics record; a reader refuses any other.
 pub const STATS_VERSION: u32 = 3;
 
@@ -148,42 +150,6 @@ pub struct EstimatorCounters {
     pub map_fallback_outside: u64,
     /// ... too few known cells around the foot.
     pub map_fallback_too_few_cells: u64,
-}
-
-/// The foot estimator's figures: its counters and, with the terrain mapper, the map's.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EstimatorStats {
-    /// Counters.
-    pub counters: EstimatorCounters,
-    /// The `terrain_map` hop: the mapper's publish to the estimator's first read of the map, ns.
-    pub map_hop: Option<Hist>,
-    /// The age of the map at each estimate that used it (from the sample its pose came from),
-    /// ns at the loop's rate.
-    pub map_age: Option<Hist>,
-}
-
-/// The terrain mapper's counters.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct MapperCounters {
-    /// Maps published.
-    pub maps: u64,
-    /// Rays cast.
-    pub rays: u64,
-    /// Returns that fell in the grid.
-    pub hits: u64,
-    /// Scans skipped: no sensor sample (no pose) yet, or no foot in contact.
-    pub no_pose: u64,
-    /// Known cells of the last map.
-    pub known_cells: u64,
-}
-
-/// The terrain mapper's figures.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MapperStats {
-    /// Counters.
-    pub counters: MapperCounters,
-    /// Time per scan (cast, fuse, write the map in place, publish), ns.
-    pub scan: Option<Hist>,
 }
 
 /// The solver's counters.
