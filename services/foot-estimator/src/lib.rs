@@ -187,14 +187,7 @@ impl Estimator {
                 out.map_pitch_slope_rad[i] = f32::NAN;
                 out.map_roll_slope_rad[i] = f32::NAN;
             }
-            let c = &mut self.map;
-            match reason {
-                map_fallback::NONE => c.map_slopes += 1,
-                map_fallback::NO_MAP => c.map_fallback_no_map += 1,
-                map_fallback::STALE => c.map_fallback_stale += 1,
-                map_fallback::OUTSIDE => c.map_fallback_outside += 1,
-                _ => c.map_fallback_too_few_cells += 1,
-            }
+            *self.map.map_count_mut(reason) += 1;
         }
     }
 

@@ -366,13 +366,7 @@ mod tests {
             }
             let c = est.map;
             let n = rig.legs() as u64;
-            let counted = match want {
-                map_fallback::NONE => c.map_slopes,
-                map_fallback::NO_MAP => c.map_fallback_no_map,
-                map_fallback::STALE => c.map_fallback_stale,
-                map_fallback::OUTSIDE => c.map_fallback_outside,
-                _ => c.map_fallback_too_few_cells,
-            };
+            let counted = c.map_count(want);
             assert_eq!(counted, n, "{want}: {c:?}");
         };
         check(Some(&map), 1000, map_fallback::NONE);

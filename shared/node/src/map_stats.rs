@@ -39,3 +39,24 @@ pub struct MapperStats {
     /// Time per scan (cast, fuse, write the map in place, publish), ns.
     pub scan: Option<Hist>,
 }
+
+impl EstimatorCounters {
+    /// The counter of map fall-back `code` (`foot_estimate::map_fallback`; `NONE`: the planes
+    /// fitted, `map_slopes`).
+    pub fn map_count_mut(&mut self, code: u8) -> &mut u64 {
+        use minslip_messages::foot_estimate::map_fallback as f;
+        match code {
+            f::NONE => &mut self.map_slopes,
+            f::NO_MAP => &mut self.map_fallback_no_map,
+            f::STALE => &mut self.map_fallback_stale,
+            f::OUTSIDE => &mut self.map_fallback_outside,
+            _ => &mut self.map_fallback_too_few_cells,
+        }
+    }
+
+    /// The count of map fall-back `code`, as [`EstimatorCounters::map_count_mut`].
+    pub fn map_count(&self, code: u8) -> u64 {
+        let mut c = *self;
+        *c.map_count_mut(code)
+    }
+}

@@ -265,12 +265,6 @@ fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
         .cells(cols("map_cells", n))?
         .cells(cols("map_residual_m", n))?
         .end()?;
-    let fallback = |c: u8| {
-        map_fallback::NAMES
-            .iter()
-            .find(|(k, _)| *k == c)
-            .map_or("none", |(_, n)| n)
-    };
     let deg32 = |v: &[f32]| {
         v.iter()
             .map(|x| f64::from(*x).to_degrees())
@@ -296,7 +290,7 @@ fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
             .cells(e.pitch_slope_origin[..n].iter().map(|o| origin::name(*o)))?
             .cells(e.roll_slope_origin[..n].iter().map(|o| origin::name(*o)))?
             .cells([e.map_published_ns, e.map_age_ticks])?
-            .cells(e.map_fallback[..n].iter().map(|c| fallback(*c)))?
+            .cells(e.map_fallback[..n].iter().map(|c| map_fallback::name(*c)))?
             .cells(deg32(&e.map_pitch_slope_rad[..n]))?
             .cells(deg32(&e.map_roll_slope_rad[..n]))?
             .cells(&e.map_cells[..n])?

@@ -76,13 +76,7 @@ impl MapReport {
                 .map(|h| Percentiles::of(&h.0))
                 .unwrap_or_default();
             for (code, name) in map_fallback::NAMES {
-                let n = match code {
-                    map_fallback::NO_MAP => c.map_fallback_no_map,
-                    map_fallback::STALE => c.map_fallback_stale,
-                    map_fallback::OUTSIDE => c.map_fallback_outside,
-                    _ => c.map_fallback_too_few_cells,
-                };
-                r.fallbacks.insert(name.to_string(), n);
+                r.fallbacks.insert(name.to_string(), c.map_count(code));
             }
         }
         Some(r)

@@ -61,6 +61,14 @@ pub mod map_fallback {
         (OUTSIDE, "outside"),
         (TOO_FEW_CELLS, "too_few_cells"),
     ];
+
+    /// The name of a code ("none" for [`NONE`] and any unknown code).
+    pub fn name(code: u8) -> &'static str {
+        NAMES
+            .iter()
+            .find(|(c, _)| *c == code)
+            .map_or("none", |(_, n)| n)
+    }
 }
 
 /// Slopes and the predicted non-slip foot for one sensor sample.
