@@ -15,7 +15,7 @@ use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
-use minslip_messages::terrain_map::TerrainMap;
+use minslip_messages::terrain_map::{self, TerrainMap};
 use minslip_record::{Log, Record, WallAnchor, from_bytes};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
@@ -67,12 +67,8 @@ fn sample_ns(r: &Record) -> u64 {
         Some(TopicId::AttitudeCommand) => {
             from_bytes::<AttitudeCommand>(&r.payload).map(|c| c.issued_ns)
         }
-        // Its publish time, the second field: read without decoding the 0.5 MB.
-        Some(TopicId::TerrainMap) => r
-            .payload
-            .get(8..16)
-            .and_then(|b| b.try_into().ok())
-            .map(u64::from_le_bytes),
+        // Its publish time, read without decoding the 0.5 MB.
+        Some(TopicId::TerrainMap) => terrain_map::ids_of(&r.payload).map(|(_, ns)| ns),
         _ => None,
     }
     .map_or(r.recorded_ns, tick)

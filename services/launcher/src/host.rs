@@ -8,7 +8,7 @@ use crate::on_transport;
 use anyhow::{Context, Result, bail};
 use minslip_messages::ServiceId;
 use minslip_node::{ServiceCtx, ServiceError, ServiceStats, apply_placement, stop_flag};
-use minslip_rig::{Rig, Sched};
+use minslip_rig::Rig;
 use minslip_transport::{Clock, Connect, Monotonic, Transport};
 use std::io::Write;
 use std::sync::{Arc, Mutex};
@@ -77,9 +77,7 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         stop,
         report_dir: a.report_dir.clone(),
         placement: Arc::new(Mutex::new(placement)),
-        // The mapper never takes the loop's policy: it must not preempt the loop.
-        fifo_priority: (rig.deploy.processes.sched == Sched::Fifo && id.is_realtime())
-            .then_some(p.priority),
+        fifo_priority: rig.deploy.processes.fifo_priority(id),
         autostart: a.autostart,
         interval_log: true,
     };

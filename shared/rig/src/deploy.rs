@@ -164,6 +164,24 @@ impl Processes {
         self.list.iter().map(|p| p.service)
     }
 
+    /// The scheduling class `s` runs with: the rig's `processes.sched` for the loop's
+    /// services, always `other` for the terrain mapper ([`ServiceId::is_realtime`]), which must
+    /// never preempt the loop.
+    pub fn sched_of(&self, s: ServiceId) -> Sched {
+        if s.is_realtime() {
+            self.sched
+        } else {
+            Sched::Other
+        }
+    }
+
+    /// The SCHED_FIFO priority `s` takes when its loop starts, if it runs SCHED_FIFO.
+    pub fn fifo_priority(&self, s: ServiceId) -> Option<i32> {
+        (self.sched_of(s) == Sched::Fifo)
+            .then(|| self.get(s).map(|p| p.priority))
+            .flatten()
+    }
+
     /// The placement of `s`, if it is a member.
     pub fn get(&self, s: ServiceId) -> Option<&Process> {
         self.list.iter().find(|p| p.service == s)

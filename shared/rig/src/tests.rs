@@ -45,6 +45,11 @@ fn shipped_rigs_load() {
         .map(|p| (p.service, p.cpus.clone()));
     assert_eq!(last, Some((ServiceId::TerrainMapper, vec![0])));
     assert_eq!(d.deploy.processes.spare_cpus(2), vec![0]);
+    // The loop at SCHED_FIFO, the mapper never.
+    let procs = &d.deploy.processes;
+    assert_eq!(procs.fifo_priority(ServiceId::Trajectory), Some(74));
+    assert_eq!(procs.fifo_priority(ServiceId::TerrainMapper), None);
+    assert_eq!(procs.sched_of(ServiceId::TerrainMapper), Sched::Other);
     assert_eq!(d.walker.mapper.max_age_ticks(1000.0), 500);
     let p = Rig::embedded("planar2").unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(p.walker.initial.lengths_m, vec![0.5, 0.5]);

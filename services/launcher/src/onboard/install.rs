@@ -11,7 +11,7 @@
 use crate::cli::InstallArgs;
 use anyhow::{Context, Result, bail};
 use minslip_messages::ServiceId;
-use minslip_rig::{Restart, Rig, Sched};
+use minslip_rig::{Restart, Rig};
 use minslip_transport::cleanup;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -175,15 +175,15 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
         deps.push("After=network-online.target".into());
     }
     let mut limits = Vec::new();
-    if rig.deploy.processes.sched == Sched::Fifo && p.service.is_realtime() {
+    if let Some(prio) = rig.deploy.processes.fifo_priority(p.service) {
         // Not CPUSchedulingPolicy: that would run the start-up (loading, opening ports,
         // faulting in locked memory) at the loop's priority, starving the running services
         // on a shared core after a restart. The service takes it when its loop starts.
         limits.push(format!(
             "# SCHED_FIFO {}: taken by the service itself when its loop starts (rig processes.sched)",
-            p.priority
+            prio
         ));
-        limits.push(format!("LimitRTPRIO={}", p.priority));
+        limits.push(format!("LimitRTPRIO={}", prio));
     }
     if rig.deploy.processes.lock_memory {
         limits.push("LimitMEMLOCK=infinity".into());

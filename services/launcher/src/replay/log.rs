@@ -15,7 +15,7 @@ use minslip_messages::leg_targets::{LegTargets, refusal};
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::setpoints::Setpoints;
-use minslip_messages::terrain_map::TerrainMap;
+use minslip_messages::terrain_map::{self, TerrainMap};
 use minslip_messages::{LoopSample, ServiceCode, TopicId};
 use minslip_record::{Log, from_bytes, read};
 use serde::Serialize;
@@ -44,12 +44,8 @@ fn seqs<T: LoopSample>(log: &Log) -> Vec<u64> {
 /// The ticks of the first and last map's poses.
 fn map_ticks(log: &Log) -> Option<(u64, u64)> {
     let tag = TopicId::TerrainMap.tag();
-    let seq = |r: &minslip_record::Record| {
-        // The tick is the map's first field: read it, not the whole 0.5 MB.
-        r.payload
-            .get(..8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])))
-    };
+    // The tick is the map's first field: read it, not the whole 0.5 MB.
+    let seq = |r: &minslip_record::Record| terrain_map::ids_of(&r.payload).map(|(s, _)| s);
     let mut it = log
         .records
         .iter()

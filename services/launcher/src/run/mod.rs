@@ -144,11 +144,7 @@ fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
             .list
             .iter()
             .map(|p| {
-                let sched = if p.service.is_realtime() {
-                    opts.rig.deploy.processes.sched
-                } else {
-                    minslip_rig::Sched::Other
-                };
+                let sched = opts.rig.deploy.processes.sched_of(p.service);
                 (
                     p.service.name().to_string(),
                     p.cpus.clone(),

@@ -104,6 +104,23 @@ impl Topic for TerrainMap {
     const BUFFER: usize = 2;
 }
 
+/// A map's identity read from its bytes without decoding the 0.5 MB: `(seq, published_ns)`,
+/// its first two fields (native byte order, as every message travels); `None` when `bytes`
+/// is shorter.
+pub fn ids_of(bytes: &[u8]) -> Option<(u64, u64)> {
+    const _: () = assert!(
+        core::mem::offset_of!(TerrainMap, seq) == 0
+            && core::mem::offset_of!(TerrainMap, published_ns) == 8
+    );
+    let word = |at: usize| {
+        bytes
+            .get(at..at + 8)
+            .and_then(|b| b.try_into().ok())
+            .map(u64::from_ne_bytes)
+    };
+    Some((word(0)?, word(8)?))
+}
+
 impl TerrainMap {
     /// Cells in use, `nx * ny`, at most [`MAX_CELLS`] whatever the header says.
     pub fn cells(&self) -> usize {
