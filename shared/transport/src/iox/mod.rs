@@ -252,9 +252,7 @@ impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
             .map_err(|e| Self::io("loan", &e))?
             .write_payload(T::default());
         fill(sample.payload_mut());
-        sample.send().map_err(|e| Self::io("send", &e))?;
-        self.notifier.notify().map_err(|e| Self::io("notify", &e))?;
-        Ok(())
+        self.send(sample)
     }
 
     fn publish_in_place(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError> {
@@ -271,13 +269,21 @@ impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
             sample.assume_init()
         };
         fill(sample.payload_mut());
-        sample.send().map_err(|e| Self::io("send", &e))?;
-        self.notifier.notify().map_err(|e| Self::io("notify", &e))?;
-        Ok(())
+        self.send(sample)
     }
 }
 
 impl<S: IoxService, T: Topic> IoxPublisher<S, T> {
+    /// Sends a written sample and wakes the listeners.
+    fn send(
+        &self,
+        sample: iceoryx2::sample_mut::SampleMut<S, T, ()>,
+    ) -> Result<(), TransportError> {
+        sample.send().map_err(|e| Self::io("send", &e))?;
+        self.notifier.notify().map_err(|e| Self::io("notify", &e))?;
+        Ok(())
+    }
+
     fn io(what: &'static str, e: &dyn Display) -> TransportError {
         TransportError::Io {
             what,
