@@ -5,8 +5,8 @@ use minslip_math::geometry::Leg;
 use minslip_math::slopes::SlopeContext;
 use minslip_math::terrain::Plane;
 use minslip_math::{
-    Attitude, Geometry, LegBuf, MAX_LEGS, Method, SlopeSource, SolverConfig, Stance, Terrain,
-    Trajectory, solve,
+    Attitude, Geometry, LegBuf, MAX_LEGS, Method, Problem, SlopeSource, SolverConfig, Stance,
+    Terrain, Trajectory, solve,
 };
 use nalgebra::Vector3;
 
@@ -59,7 +59,7 @@ pub fn per_tick(
         body_position_m: Vector3::zeros(),
         degenerate_tol_m: 0.01,
     };
-    match solve(g, st, Attitude::default(), &cfg, &ctx, None) {
+    match solve(&Problem::new(g, st, Attitude::default(), &cfg, &ctx), None) {
         Ok(plan) => match Trajectory::new(
             plan.n,
             &plan.start_m,

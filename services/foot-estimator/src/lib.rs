@@ -12,10 +12,8 @@
 
 use minslip_math::elevation::{FitError, GridView, PlaneFit};
 use minslip_math::nonslip::Choice;
-use minslip_math::plan::non_slip_foot;
-use minslip_math::slopes::{
-    Dir, FootSlope, SlopeContext, SlopeOrigin, SlopeSource, foot_slopes, ground_feet,
-};
+use minslip_math::plan::{Problem, non_slip_foot};
+use minslip_math::slopes::{Dir, FootSlope, SlopeContext, SlopeOrigin, SlopeSource, ground_feet};
 use minslip_math::{Attitude, MAX_LEGS, SolverConfig, Stance};
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
@@ -235,26 +233,13 @@ impl Estimator {
             return;
         }
         let st = stance(s);
-        let Ok(choice): Result<Choice, _> = non_slip_foot(
-            &self.rig.walker.geometry,
-            &st,
-            self.target,
-            &self.cfg,
-            &self.ctx(),
-            None,
-        ) else {
+        let ctx = self.ctx();
+        let problem = Problem::new(&self.rig.walker.geometry, &st, self.target, &self.cfg, &ctx);
+        let Ok(choice): Result<Choice, _> = non_slip_foot(&problem, None) else {
             self.failures += 1;
             return;
         };
-        let mut slopes = self.slopes;
-        foot_slopes(
-            &self.rig.walker.geometry,
-            &st,
-            choice.foot,
-            &self.ctx(),
-            &mut slopes,
-        );
-        self.slopes = slopes;
+        self.slopes = problem.slopes(choice.foot);
         if self.reads_map {
             self.slopes_from_map(&st, s.env.seq, map, out);
         }

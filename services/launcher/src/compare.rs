@@ -14,7 +14,7 @@ use minslip_math::geometry::Leg;
 use minslip_math::slip::planar_outcome;
 use minslip_math::slopes::{SlopeContext, ground_feet};
 use minslip_math::terrain::Plane;
-use minslip_math::{Attitude, Geometry, Method, SlopeSource, SolverConfig, Stance, solve};
+use minslip_math::{Attitude, Geometry, Method, Problem, SlopeSource, SolverConfig, Stance, solve};
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
 use minslip_rig::Rig;
 use minslip_terrain_mapper::scan::{initial_map, initial_sample};
@@ -288,7 +288,8 @@ pub fn planar_slip_cm(method: Method, l1: f64, l2: f64, w: f64, deg: f64) -> Opt
         nominal_length_m: Some(0.5 * (l1 + l2)),
         ..SolverConfig::default()
     };
-    let p = solve(&g, &st, Attitude::from_deg(deg, 0.0), &cfg, &ctx, Some(0)).ok()?;
+    let target = Attitude::from_deg(deg, 0.0);
+    let p = solve(&Problem::new(&g, &st, target, &cfg, &ctx), Some(0)).ok()?;
     let o = planar_outcome(w, l1, l2, p.target_m[0], p.target_m[1], 0.0)?;
     Some(o.slip_m.abs() * 100.0)
 }

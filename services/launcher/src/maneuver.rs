@@ -8,7 +8,7 @@ use minslip_emulator::Emulator;
 use minslip_emulator::evaluate::{self, Request, slope_context};
 use minslip_math::altitude::StrokeError;
 use minslip_math::methods::MethodError;
-use minslip_math::plan::{SlipLimits, slip_limits, split};
+use minslip_math::plan::{Problem, SlipLimits, slip_limits, split};
 use minslip_math::{Attitude, Geometry, Method, Plan, PlanError, SolverConfig, Strategy, solve};
 use minslip_rig::Rig;
 use serde::Serialize;
@@ -202,7 +202,8 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         ),
     };
     let ctx = slope_context(rig, &m.config);
-    let result = solve(g, &stance, m.target, &m.config, &ctx, m.non_slip_foot);
+    let problem = Problem::new(g, &stance, m.target, &m.config, &ctx);
+    let result = solve(&problem, m.non_slip_foot);
     let plan: Option<&Plan> = result.as_ref().ok();
     let legs = (0..rig.legs())
         .map(|i| LegOut {
@@ -220,7 +221,7 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         .collect();
     let j = plan.map(|p| p.non_slip_foot);
     let limits = match (m.max_slip_m, j) {
-        (Some(c), Some(j)) => slip_limits(g, &stance, m.target, &m.config, &ctx, j, c).ok(),
+        (Some(c), Some(j)) => slip_limits(&problem, j, c).ok(),
         _ => None,
     };
     let limits = limits.unwrap_or(SlipLimits {
@@ -230,7 +231,7 @@ fn solve_out(m: &Maneuver) -> SolveOut {
     // With a slip limit the maneuver is feasible only if it splits into steps within it:
     // the same rule `evaluate` and `run` apply.
     let split_steps = match (m.max_slip_m, j) {
-        (Some(c), Some(j)) => Some(split(g, &stance, m.target, &m.config, &ctx, Some(j), c)),
+        (Some(c), Some(j)) => Some(split(&problem, Some(j), c)),
         _ => None,
     };
     let split_error = split_steps

@@ -9,7 +9,7 @@
 //! Time is the tick count (`seq`), so the same inputs give the same outputs (replay).
 
 use minslip_math::nonslip::Choice;
-use minslip_math::plan::{MAX_STEPS, Steps, split};
+use minslip_math::plan::{MAX_STEPS, Problem, Steps, split};
 use minslip_math::slopes::{Dir, FootSlope, SlopeContext};
 use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Stance, Trajectory, solve_given};
 use minslip_messages::attitude_command::AttitudeCommand;
@@ -161,14 +161,9 @@ impl Solver {
             foot: e.non_slip_foot as usize,
             fallback: e.fallback != 0,
         };
-        let plan = solve_given(
-            &self.rig.walker.geometry,
-            &st,
-            end,
-            &self.rig.walker.solver.config,
-            choice,
-            &slopes,
-        )?;
+        let (w, ctx) = (&self.rig.walker, self.ctx());
+        let problem = Problem::new(&w.geometry, &st, end, &w.solver.config, &ctx);
+        let plan = solve_given(&problem, choice, &slopes)?;
         let traj = Trajectory::new(
             st.n,
             &plan.start_m,
@@ -209,15 +204,9 @@ impl Solver {
         let target = self.target();
         self.steps = None;
         if let Some(c) = self.rig.walker.solver.max_slip_m {
-            let steps = split(
-                &self.rig.walker.geometry,
-                &self.stance,
-                target,
-                &self.rig.walker.solver.config,
-                &self.ctx(),
-                Some(e.non_slip_foot as usize),
-                c,
-            )?;
+            let (w, ctx) = (&self.rig.walker, self.ctx());
+            let problem = Problem::new(&w.geometry, &self.stance, target, &w.solver.config, &ctx);
+            let steps = split(&problem, Some(e.non_slip_foot as usize), c)?;
             if steps.count > 1 {
                 let first = steps.end[0];
                 self.steps = Some((steps, 1));

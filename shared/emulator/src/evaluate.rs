@@ -2,7 +2,7 @@
 //! emulator in-process at the rig's tick rate, and compare emulated with predicted slip.
 
 use crate::{Emulator, EmulatorError, Frame};
-use minslip_math::plan::{PlanError, split};
+use minslip_math::plan::{PlanError, Problem, split};
 use minslip_math::slopes::SlopeContext;
 use minslip_math::{
     Attitude, MAX_LEGS, Plan, SolverConfig, Stance, Trajectory, TrajectoryError, solve,
@@ -134,26 +134,12 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     }
     let first = emu.frame().ok_or(EvaluateError::NoFrame)?;
     let stance = stance_from_frame(&first);
-    let first_plan = solve(
-        &rig.walker.geometry,
-        &stance,
-        req.target,
-        &req.config,
-        &ctx,
-        req.non_slip_foot,
-    )?;
+    let problem = Problem::new(&rig.walker.geometry, &stance, req.target, &req.config, &ctx);
+    let first_plan = solve(&problem, req.non_slip_foot)?;
     let j = first_plan.non_slip_foot;
     let ends = match req.max_slip_m {
         Some(c) => {
-            let s = split(
-                &rig.walker.geometry,
-                &stance,
-                req.target,
-                &req.config,
-                &ctx,
-                Some(j),
-                c,
-            )?;
+            let s = split(&problem, Some(j), c)?;
             s.end[..s.count].to_vec()
         }
         None => vec![req.target],
@@ -165,14 +151,7 @@ pub fn evaluate(rig: &Rig, req: &Request) -> Result<Evaluation, EvaluateError> {
     for end in &ends {
         // Closed loop between steps: plan from what the sensors say now.
         let f = emu.frame().ok_or(EvaluateError::NoFrame)?;
-        let plan = solve(
-            &rig.walker.geometry,
-            &stance_from_frame(&f),
-            *end,
-            &req.config,
-            &ctx,
-            Some(j),
-        )?;
+        let plan = solve(&problem.from_stance(&stance_from_frame(&f), *end), Some(j))?;
         for (p, s) in predicted.iter_mut().zip(plan.predicted_slip_m.iter()) {
             *p += s;
         }

@@ -2,7 +2,7 @@
 
 use super::*;
 use minslip_math::slip::planar_outcome;
-use minslip_math::{Method, SolverConfig, Stance, solve};
+use minslip_math::{Method, Problem, SolverConfig, Stance, solve};
 
 fn rig(name: &str) -> Rig {
     Rig::embedded(name).unwrap_or_else(|e| panic!("{e}"))
@@ -35,12 +35,9 @@ fn table1_lengths(method: Method, deg: f64) -> LegBuf {
         ..SolverConfig::default()
     };
     let ctx = evaluate::slope_context(&r, &cfg);
+    let target = Attitude::from_deg(deg, 0.0);
     solve(
-        &r.walker.geometry,
-        &st,
-        Attitude::from_deg(deg, 0.0),
-        &cfg,
-        &ctx,
+        &Problem::new(&r.walker.geometry, &st, target, &cfg, &ctx),
         Some(0),
     )
     .unwrap_or_else(|e| panic!("{e}"))

@@ -351,8 +351,8 @@ mod tests {
                 plane.height_at(x, y)
             })
             .collect();
-        let m =
-            HeightMap::new(-5.0, -5.0, 0.05, 0.05, n, n, heights).unwrap_or_else(|e| panic!("{e}"));
+        let m = HeightMap::new((-5.0, -5.0), (0.05, 0.05), (n, n), heights)
+            .unwrap_or_else(|e| panic!("{e}"));
         let d = ray_hit(&Terrain::HeightMap(m), o, down, 10.0).unwrap_or_else(|| panic!("miss"));
         let q = o + down * d;
         assert!((q.z - plane.height_at(q.x, q.y)).abs() < 1e-6, "{q:?}");

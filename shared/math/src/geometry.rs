@@ -19,6 +19,23 @@ pub struct Leg {
     pub l_max_m: f64,
 }
 
+impl Leg {
+    /// A leg with its hip at `(x_m, y_m)` and its stroke `l_min_m..=l_max_m`.
+    pub fn new(
+        name: impl Into<String>,
+        (x_m, y_m): (f64, f64),
+        (l_min_m, l_max_m): (f64, f64),
+    ) -> Self {
+        Self {
+            name: name.into(),
+            x_m,
+            y_m,
+            l_min_m,
+            l_max_m,
+        }
+    }
+}
+
 /// Why a geometry was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GeometryError {
@@ -183,6 +200,18 @@ pub fn rotation(a: Attitude) -> Matrix3<f64> {
     let (sg, cg) = a.roll_rad.sin_cos();
     // Rx(t) * Ry(g), multiplied out.
     Matrix3::new(cg, 0.0, sg, st * sg, ct, -st * cg, -ct * sg, st, ct * cg)
+}
+
+/// A maneuver: a walker, the stance it starts from and the absolute attitude it is to reach
+/// (the inputs of every leveling method).
+#[derive(Debug, Clone, Copy)]
+pub struct Maneuver<'a> {
+    /// The walker.
+    pub geometry: &'a Geometry,
+    /// Where it starts.
+    pub stance: &'a Stance,
+    /// The absolute attitude to reach.
+    pub target: Attitude,
 }
 
 /// What one sensor sample says about the legs: lengths, contacts, normal forces, attitude.

@@ -36,10 +36,10 @@ pub mod slopes;
 pub mod terrain;
 pub mod trajectory;
 
-pub use geometry::{Attitude, Geometry, GeometryError, Leg, Stance, rotation};
+pub use geometry::{Attitude, Geometry, GeometryError, Leg, Maneuver, Stance, rotation};
 pub use methods::Method;
 pub use nonslip::Strategy;
-pub use plan::{Plan, PlanError, SolverConfig, solve, solve_given};
+pub use plan::{Plan, PlanError, Problem, SolverConfig, solve, solve_given};
 pub use slopes::SlopeSource;
 pub use terrain::{Terrain, TerrainError};
 pub use trajectory::{Profile, Trajectory, TrajectoryError};

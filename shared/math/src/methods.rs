@@ -1,9 +1,9 @@
 //! The z-axes attitude control methods: leg length changes for a body rotation from the
 //! stance's attitude to a target attitude (leveling-math.md §2-§4).
 
-use crate::geometry::{Attitude, Geometry, Stance, foot_body, rotation};
-use crate::slopes::{Dir, FootSlope};
-use crate::{LegBuf, MAX_LEGS};
+use crate::LegBuf;
+use crate::geometry::{Attitude, Geometry, Maneuver, foot_body, rotation};
+use crate::slopes::{Dir, Slopes};
 use nalgebra::Vector3;
 
 /// Below this `cos` of the final angle to the local slope the body is ~90 deg from the slope:
@@ -66,7 +66,8 @@ pub enum MethodError {
 
 /// SZA, Eq 3: `dl_i = y_i sin(dtheta) - x_i sin(dgamma)` (small-angle; lands near, not at,
 /// the target).
-pub fn sza(g: &Geometry, stance: &Stance, target: Attitude, out: &mut LegBuf) {
+pub fn sza(m: &Maneuver<'_>, out: &mut LegBuf) {
+    let (g, stance, target) = (m.geometry, m.stance, m.target);
     let st = (target.pitch_rad - stance.attitude.pitch_rad).sin();
     let sg = (target.roll_rad - stance.attitude.roll_rad).sin();
     for (i, leg) in g.legs().iter().enumerate().take(stance.n) {
@@ -76,12 +77,8 @@ pub fn sza(g: &Geometry, stance: &Stance, target: Attitude, out: &mut LegBuf) {
 
 /// IAZA, Eq 6-8, with `z_1i = -l_i` (the foot's body-frame z, negative) and `dl_i = -dz_i`
 /// (leveling-math.md §3 fixes the report's mixed sign conventions).
-pub fn iaza(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    out: &mut LegBuf,
-) -> Result<(), MethodError> {
+pub fn iaza(m: &Maneuver<'_>, out: &mut LegBuf) -> Result<(), MethodError> {
+    let (g, stance, target) = (m.geometry, m.stance, m.target);
     let (s1, c1) = stance.attitude.pitch_rad.sin_cos();
     let (s2, c2) = target.pitch_rad.sin_cos();
     let (sg1, cg1) = stance.attitude.roll_rad.sin_cos();
@@ -119,14 +116,8 @@ pub fn lambda_planar(w: f64, lj: f64, li: f64, t1: (f64, f64), t2: (f64, f64), s
 /// MSZA by superposition (Eq 43-45): `dl_i = dl_j - Lambda_i(pitch) - Lambda_i(roll)` with
 /// `dl_j = 0`; [`crate::altitude`] then shifts all legs. Feet in the air are moved the same way,
 /// on the slope their entry in `slopes` presumes.
-pub fn msza(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    j: usize,
-    slopes: &[FootSlope; MAX_LEGS],
-    out: &mut LegBuf,
-) -> Result<(), MethodError> {
+pub fn msza(m: &Maneuver, j: usize, slopes: &Slopes, out: &mut LegBuf) -> Result<(), MethodError> {
+    let (g, stance, target) = (m.geometry, m.stance, m.target);
     let (s1, c1) = stance.attitude.pitch_rad.sin_cos();
     let (s2, c2) = target.pitch_rad.sin_cos();
     let (sg1, cg1) = stance.attitude.roll_rad.sin_cos();
@@ -159,13 +150,12 @@ pub fn msza(
 /// `(l_j' - l_i') = [n_i.R1 (d + (l_j - l_i) e_z) - n_i.R2 d] / (n_i.R2 e_z)`.
 /// Output as for [`msza`]: `dl_i` with `dl_j = 0`.
 pub fn msza_exact(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
+    m: &Maneuver,
     j: usize,
-    slopes: &[FootSlope; MAX_LEGS],
+    slopes: &Slopes,
     out: &mut LegBuf,
 ) -> Result<(), MethodError> {
+    let (g, stance, target) = (m.geometry, m.stance, m.target);
     let r1 = rotation(stance.attitude);
     let r2 = rotation(target);
     let lj = stance.length_m[j];
@@ -200,16 +190,12 @@ pub fn relative_foot(g: &Geometry, a: Attitude, l: &LegBuf, i: usize, j: usize) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::Leg;
+    use crate::MAX_LEGS;
+    use crate::geometry::{Leg, Stance};
+    use crate::slopes::FootSlope;
 
     fn planar2() -> Geometry {
-        let leg = |name: &str, y_m| Leg {
-            name: name.into(),
-            x_m: 0.0,
-            y_m,
-            l_min_m: 0.1,
-            l_max_m: 1.0,
-        };
+        let leg = |name: &str, y_m| Leg::new(name, (0.0, y_m), (0.1, 1.0));
         Geometry::new(vec![leg("left", 0.25), leg("right", -0.25)])
             .unwrap_or_else(|e| panic!("{e}"))
     }
@@ -220,9 +206,14 @@ mod tests {
         let st = Stance::uniform(&[0.5, 0.5], Attitude::default());
         let target = Attitude::from_deg(15.0, 0.0);
         let mut dl = [0.0; MAX_LEGS];
-        sza(&g, &st, target, &mut dl);
+        let m = Maneuver {
+            geometry: &g,
+            stance: &st,
+            target,
+        };
+        sza(&m, &mut dl);
         assert!((dl[0] - dl[1] - 0.5 * 15f64.to_radians().sin()).abs() < 1e-12);
-        iaza(&g, &st, target, &mut dl).unwrap_or_else(|e| panic!("{e}"));
+        iaza(&m, &mut dl).unwrap_or_else(|e| panic!("{e}"));
         assert!((dl[0] - dl[1] - 0.5 * 15f64.to_radians().tan()).abs() < 1e-12);
         // IAZA keeps the body reference point at constant height above both feet.
         let t = 15f64.to_radians();
@@ -234,13 +225,7 @@ mod tests {
 
     #[test]
     fn msza_exact_keeps_every_foot_on_its_plane() {
-        let leg = |x_m, y_m| Leg {
-            name: format!("{x_m},{y_m}"),
-            x_m,
-            y_m,
-            l_min_m: 0.1,
-            l_max_m: 2.0,
-        };
+        let leg = |x_m, y_m| Leg::new(format!("{x_m},{y_m}"), (x_m, y_m), (0.1, 2.0));
         let g = Geometry::new(vec![
             leg(0.6, 0.4),
             leg(0.6, -0.4),
@@ -256,7 +241,12 @@ mod tests {
         }
         let target = Attitude::from_deg(-6.0, 5.0);
         let mut dl = [0.0; MAX_LEGS];
-        msza_exact(&g, &st, target, 1, &slopes, &mut dl).unwrap_or_else(|e| panic!("{e}"));
+        let m = Maneuver {
+            geometry: &g,
+            stance: &st,
+            target,
+        };
+        msza_exact(&m, 1, &slopes, &mut dl).unwrap_or_else(|e| panic!("{e}"));
         let mut l2 = st.length_m;
         for i in 0..4 {
             l2[i] += dl[i];
@@ -278,17 +268,15 @@ mod tests {
         let mut slopes = [FootSlope::default(); MAX_LEGS];
         slopes[1].pitch = Dir::from_tan(-1e9);
         let mut dl = [0.0; MAX_LEGS];
-        let r = msza(
-            &g,
-            &st,
-            Attitude {
+        let m = Maneuver {
+            geometry: &g,
+            stance: &st,
+            target: Attitude {
                 pitch_rad: std::f64::consts::FRAC_PI_2,
                 roll_rad: 0.0,
             },
-            0,
-            &slopes,
-            &mut dl,
-        );
+        };
+        let r = msza(&m, 0, &slopes, &mut dl);
         assert!(matches!(r, Err(MethodError::TiltTooSteep { leg: 1, .. })));
     }
 }

@@ -189,18 +189,14 @@ pub fn choose(
 
 #[cfg(test)]
 mod tests {
+    use super::NonSlipError::NoContact;
+    use super::Strategy::{ClosestToMean, MaxForceTrimmed, MaxTraction, TiltAxis};
     use super::*;
     use crate::geometry::Leg;
     use crate::slopes::Dir;
 
     fn square() -> Geometry {
-        let leg = |x_m, y_m| Leg {
-            name: format!("{x_m},{y_m}"),
-            x_m,
-            y_m,
-            l_min_m: 0.1,
-            l_max_m: 2.0,
-        };
+        let leg = |x_m, y_m| Leg::new(format!("{x_m},{y_m}"), (x_m, y_m), (0.1, 2.0));
         Geometry::new(vec![
             leg(0.5, 0.5),
             leg(0.5, -0.5),
@@ -211,187 +207,53 @@ mod tests {
         .unwrap_or_else(|e| panic!("{e}"))
     }
 
-    struct Case {
-        name: &'static str,
-        strategy: Strategy,
-        lengths: [f64; 5],
-        forces: [f64; 5],
-        contact: [bool; 5],
-        target: (f64, f64),
-        slopes: [f64; 5],
-        want: Result<(usize, bool), NonSlipError>,
-    }
+    /// Name, strategy, lengths, forces, contacts, target (pitch, roll deg), pitch slope
+    /// tangents, the choice.
+    type Case = (
+        &'static str,
+        Strategy,
+        [f64; 5],
+        [f64; 5],
+        [bool; 5],
+        (f64, f64),
+        [f64; 5],
+        Result<(usize, bool), NonSlipError>,
+    );
 
-    fn check(c: &Case) {
+    fn check(&(name, strategy, lengths, forces, contact, target, tangents, want): &Case) {
         let g = square();
-        let mut st = Stance::uniform(&c.lengths, Attitude::default());
-        st.normal_force_n[..5].copy_from_slice(&c.forces);
-        st.contact[..5].copy_from_slice(&c.contact);
+        let mut st = Stance::uniform(&lengths, Attitude::default());
+        st.normal_force_n[..5].copy_from_slice(&forces);
+        st.contact[..5].copy_from_slice(&contact);
         let mut slopes = [FootSlope::default(); MAX_LEGS];
-        for (s, t) in slopes.iter_mut().zip(c.slopes) {
+        for (s, t) in slopes.iter_mut().zip(tangents) {
             s.pitch = Dir::from_tan(t);
         }
-        let got = choose(
-            &g,
-            &st,
-            c.strategy,
-            Traction::default(),
-            &slopes,
-            Attitude::from_deg(c.target.0, c.target.1),
-        );
-        assert_eq!(
-            got.map(|ch| (ch.foot, ch.fallback)),
-            c.want,
-            "case {}",
-            c.name
-        );
+        let target = Attitude::from_deg(target.0, target.1);
+        let got = choose(&g, &st, strategy, Traction::default(), &slopes, target);
+        assert_eq!(got.map(|ch| (ch.foot, ch.fallback)), want, "case {name}");
     }
 
     const ALL_IN: [bool; 5] = [true; 5];
     const FLAT: [f64; 5] = [0.0; 5];
 
     /// Crafted samples with the foot each strategy must choose.
+    #[rustfmt::skip]
     const CRAFTED: &[Case] = &[
-        Case {
-            name: "mean: leg 4 is the mean",
-            strategy: Strategy::ClosestToMean,
-            lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
-            forces: [1.0; 5],
-            contact: ALL_IN,
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((4, false)),
-        },
-        Case {
-            name: "mean: mean leg in the air is skipped",
-            strategy: Strategy::ClosestToMean,
-            lengths: [0.8, 1.2, 0.95, 1.1, 1.0],
-            forces: [1.0; 5],
-            contact: [true, true, true, true, false],
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((2, false)),
-        },
-        Case {
-            name: "mean: tie breaks low",
-            strategy: Strategy::ClosestToMean,
-            lengths: [0.9, 1.1, 0.9, 1.1, 5.0],
-            forces: [1.0; 5],
-            contact: [true, true, true, true, false],
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((0, false)),
-        },
-        Case {
-            name: "trimmed: heaviest is the longest, dropped",
-            strategy: Strategy::MaxForceTrimmed,
-            lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
-            forces: [100.0, 500.0, 200.0, 300.0, 250.0],
-            contact: ALL_IN,
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((3, false)),
-        },
-        Case {
-            name: "trimmed: shortest dropped too",
-            strategy: Strategy::MaxForceTrimmed,
-            lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
-            forces: [900.0, 500.0, 200.0, 300.0, 250.0],
-            contact: ALL_IN,
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((3, false)),
-        },
-        Case {
-            name: "trimmed: two contacts fall back to max force",
-            strategy: Strategy::MaxForceTrimmed,
-            lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
-            forces: [100.0, 500.0, 900.0, 300.0, 250.0],
-            contact: [true, true, false, false, false],
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((1, true)),
-        },
-        Case {
-            name: "trimmed: one contact",
-            strategy: Strategy::MaxForceTrimmed,
-            lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
-            forces: [100.0, 500.0, 900.0, 300.0, 250.0],
-            contact: [false, false, false, true, false],
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((3, true)),
-        },
-        Case {
-            name: "trimmed: no contact",
-            strategy: Strategy::MaxForceTrimmed,
-            lengths: [1.0; 5],
-            forces: [1.0; 5],
-            contact: [false; 5],
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Err(NonSlipError::NoContact),
-        },
-        Case {
-            name: "trimmed: equal force ties low",
-            strategy: Strategy::MaxForceTrimmed,
-            lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
-            forces: [1.0; 5],
-            contact: ALL_IN,
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((2, false)),
-        },
-        Case {
-            name: "traction: steep heavy foot loses to a flat lighter one",
-            strategy: Strategy::MaxTraction,
-            lengths: [1.0; 5],
-            forces: [300.0, 250.0, 100.0, 100.0, 100.0],
-            contact: ALL_IN,
-            target: (5.0, 0.0),
-            slopes: [0.5, 0.0, 0.0, 0.0, 0.0],
-            want: Ok((1, false)),
-        },
-        Case {
-            name: "traction: air foot never chosen",
-            strategy: Strategy::MaxTraction,
-            lengths: [1.0; 5],
-            forces: [300.0, 250.0, 100.0, 100.0, 900.0],
-            contact: [true, true, true, true, false],
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((0, false)),
-        },
-        Case {
-            name: "tilt-axis: pitch turns about the x axis through the middle",
-            strategy: Strategy::TiltAxis,
-            lengths: [1.0; 5],
-            forces: [1.0; 5],
-            contact: ALL_IN,
-            target: (5.0, 0.0),
-            slopes: FLAT,
-            want: Ok((4, false)),
-        },
-        Case {
-            name: "tilt-axis: centre foot lifted, ties break low",
-            strategy: Strategy::TiltAxis,
-            lengths: [1.0; 5],
-            forces: [1.0; 5],
-            contact: [true, true, true, true, false],
-            target: (0.0, 5.0),
-            slopes: FLAT,
-            want: Ok((0, false)),
-        },
-        Case {
-            name: "tilt-axis: no rotation falls back to closest-to-mean",
-            strategy: Strategy::TiltAxis,
-            lengths: [0.8, 1.2, 0.9, 1.1, 1.0],
-            forces: [1.0; 5],
-            contact: ALL_IN,
-            target: (0.0, 0.0),
-            slopes: FLAT,
-            want: Ok((4, true)),
-        },
+        ("mean: leg 4 is the mean", ClosestToMean, [0.8, 1.2, 0.9, 1.1, 1.0], [1.0; 5], ALL_IN, (5.0, 0.0), FLAT, Ok((4, false))),
+        ("mean: mean leg in the air is skipped", ClosestToMean, [0.8, 1.2, 0.95, 1.1, 1.0], [1.0; 5], [true, true, true, true, false], (5.0, 0.0), FLAT, Ok((2, false))),
+        ("mean: tie breaks low", ClosestToMean, [0.9, 1.1, 0.9, 1.1, 5.0], [1.0; 5], [true, true, true, true, false], (5.0, 0.0), FLAT, Ok((0, false))),
+        ("trimmed: heaviest is the longest, dropped", MaxForceTrimmed, [0.8, 1.2, 0.9, 1.1, 1.0], [100.0, 500.0, 200.0, 300.0, 250.0], ALL_IN, (5.0, 0.0), FLAT, Ok((3, false))),
+        ("trimmed: shortest dropped too", MaxForceTrimmed, [0.8, 1.2, 0.9, 1.1, 1.0], [900.0, 500.0, 200.0, 300.0, 250.0], ALL_IN, (5.0, 0.0), FLAT, Ok((3, false))),
+        ("trimmed: two contacts fall back to max force", MaxForceTrimmed, [0.8, 1.2, 0.9, 1.1, 1.0], [100.0, 500.0, 900.0, 300.0, 250.0], [true, true, false, false, false], (5.0, 0.0), FLAT, Ok((1, true))),
+        ("trimmed: one contact", MaxForceTrimmed, [0.8, 1.2, 0.9, 1.1, 1.0], [100.0, 500.0, 900.0, 300.0, 250.0], [false, false, false, true, false], (5.0, 0.0), FLAT, Ok((3, true))),
+        ("trimmed: no contact", MaxForceTrimmed, [1.0; 5], [1.0; 5], [false; 5], (5.0, 0.0), FLAT, Err(NoContact)),
+        ("trimmed: equal force ties low", MaxForceTrimmed, [0.8, 1.2, 0.9, 1.1, 1.0], [1.0; 5], ALL_IN, (5.0, 0.0), FLAT, Ok((2, false))),
+        ("traction: steep heavy foot loses to a flat lighter one", MaxTraction, [1.0; 5], [300.0, 250.0, 100.0, 100.0, 100.0], ALL_IN, (5.0, 0.0), [0.5, 0.0, 0.0, 0.0, 0.0], Ok((1, false))),
+        ("traction: air foot never chosen", MaxTraction, [1.0; 5], [300.0, 250.0, 100.0, 100.0, 900.0], [true, true, true, true, false], (5.0, 0.0), FLAT, Ok((0, false))),
+        ("tilt-axis: pitch turns about the x axis through the middle", TiltAxis, [1.0; 5], [1.0; 5], ALL_IN, (5.0, 0.0), FLAT, Ok((4, false))),
+        ("tilt-axis: centre foot lifted, ties break low", TiltAxis, [1.0; 5], [1.0; 5], [true, true, true, true, false], (0.0, 5.0), FLAT, Ok((0, false))),
+        ("tilt-axis: no rotation falls back to closest-to-mean", TiltAxis, [0.8, 1.2, 0.9, 1.1, 1.0], [1.0; 5], ALL_IN, (0.0, 0.0), FLAT, Ok((4, true))),
     ];
 
     #[test]

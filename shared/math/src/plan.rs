@@ -3,7 +3,7 @@
 //! maneuver into steps under a maximum slip (section 6).
 
 use crate::altitude::{self, Altitude, StrokeError};
-use crate::geometry::{Attitude, Geometry, Stance};
+use crate::geometry::{Attitude, Geometry, Maneuver, Stance};
 use crate::methods::{self, Method, MethodError};
 use crate::nonslip::{self, Choice, NonSlipError, Strategy, Traction};
 use crate::slip;
@@ -161,46 +161,125 @@ impl Plan {
     }
 }
 
-fn validate(g: &Geometry, stance: &Stance, target: Attitude) -> Result<(), PlanError> {
-    if stance.n != g.len() {
-        return Err(PlanError::LegCount {
-            got: stance.n,
-            want: g.len(),
-        });
-    }
-    for i in 0..stance.n {
-        let l = stance.length_m[i];
-        if !(l.is_finite() && l > 0.0) {
-            return Err(PlanError::BadLength { leg: i, value: l });
+/// One planning question (the inputs of Figure 13): the walker, where it stands, the absolute
+/// attitude asked of it, the solver's settings and what the slope estimate may use. Every
+/// planning function takes one.
+#[derive(Debug, Clone, Copy)]
+pub struct Problem<'a> {
+    /// The walker.
+    pub geometry: &'a Geometry,
+    /// Where it stands.
+    pub stance: &'a Stance,
+    /// The absolute attitude asked for.
+    pub target: Attitude,
+    /// Method, strategy and the rest of `[solver]`.
+    pub config: &'a SolverConfig,
+    /// What the slope estimate may use besides the stance.
+    pub terrain: &'a SlopeContext<'a>,
+}
+
+impl<'a> Problem<'a> {
+    /// The question of reaching `target` from `stance`.
+    pub fn new(
+        geometry: &'a Geometry,
+        stance: &'a Stance,
+        target: Attitude,
+        config: &'a SolverConfig,
+        terrain: &'a SlopeContext<'a>,
+    ) -> Self {
+        Self {
+            geometry,
+            stance,
+            target,
+            config,
+            terrain,
         }
-        if !stance.normal_force_n[i].is_finite() {
-            return Err(PlanError::BadForce {
-                leg: i,
-                value: stance.normal_force_n[i],
+    }
+
+    /// The same question from another stance towards another target.
+    pub fn from_stance<'b>(&self, stance: &'b Stance, target: Attitude) -> Problem<'b>
+    where
+        'a: 'b,
+    {
+        Problem {
+            stance,
+            target,
+            ..*self
+        }
+    }
+
+    fn maneuver(&self) -> Maneuver<'a> {
+        Maneuver {
+            geometry: self.geometry,
+            stance: self.stance,
+            target: self.target,
+        }
+    }
+
+    fn validate(&self) -> Result<(), PlanError> {
+        let (g, stance) = (self.geometry, self.stance);
+        if stance.n != g.len() {
+            return Err(PlanError::LegCount {
+                got: stance.n,
+                want: g.len(),
             });
         }
-    }
-    for (which, a) in [("current", stance.attitude), ("target", target)] {
-        if !a.is_valid() {
-            return Err(PlanError::BadAttitude {
-                which,
-                pitch_deg: a.pitch_rad.to_degrees(),
-                roll_deg: a.roll_rad.to_degrees(),
-            });
+        for i in 0..stance.n {
+            let l = stance.length_m[i];
+            if !(l.is_finite() && l > 0.0) {
+                return Err(PlanError::BadLength { leg: i, value: l });
+            }
+            if !stance.normal_force_n[i].is_finite() {
+                return Err(PlanError::BadForce {
+                    leg: i,
+                    value: stance.normal_force_n[i],
+                });
+            }
         }
+        for (which, a) in [("current", stance.attitude), ("target", self.target)] {
+            if !a.is_valid() {
+                return Err(PlanError::BadAttitude {
+                    which,
+                    pitch_deg: a.pitch_rad.to_degrees(),
+                    roll_deg: a.roll_rad.to_degrees(),
+                });
+            }
+        }
+        Ok(())
     }
-    Ok(())
+
+    /// The slopes at every foot with `j` the non-slip foot (Eq 9 / 31, or as configured).
+    pub fn slopes(&self, j: usize) -> [FootSlope; MAX_LEGS] {
+        let mut slopes = [FootSlope::default(); MAX_LEGS];
+        foot_slopes(self.geometry, self.stance, j, self.terrain, &mut slopes);
+        slopes
+    }
+
+    /// Length changes of the method with `dl_j = 0` for minimum-slip methods.
+    fn deltas(&self, j: usize, slopes: &[FootSlope; MAX_LEGS]) -> Result<LegBuf, MethodError> {
+        let (m, mut dl) = (self.maneuver(), [0.0; MAX_LEGS]);
+        match self.config.method {
+            Method::Sza => methods::sza(&m, &mut dl),
+            Method::Iaza => methods::iaza(&m, &mut dl)?,
+            Method::Msza => methods::msza(&m, j, slopes, &mut dl)?,
+            Method::MszaExact => methods::msza_exact(&m, j, slopes, &mut dl)?,
+        }
+        Ok(dl)
+    }
+
+    /// Predicted slip and off-terrain motion of each foot for the lengths `l2` (Eq 20).
+    fn predict(&self, j: usize, l2: &LegBuf, slopes: &[FootSlope; MAX_LEGS]) -> (LegBuf, LegBuf) {
+        let (mut s, mut o) = ([0.0; MAX_LEGS], [0.0; MAX_LEGS]);
+        let (g, st) = (self.geometry, self.stance);
+        let (from, to) = ((st.attitude, &st.length_m), (self.target, l2));
+        slip::predicted(g, st.n, j, from, to, slopes, &mut s, &mut o);
+        (s, o)
+    }
 }
 
 /// Picks the non-slip foot: the override when given (checked), else the strategy.
-pub fn non_slip_foot(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    cfg: &SolverConfig,
-    ctx: &SlopeContext<'_>,
-    non_slip: Option<usize>,
-) -> Result<Choice, PlanError> {
+pub fn non_slip_foot(p: &Problem<'_>, non_slip: Option<usize>) -> Result<Choice, PlanError> {
+    let stance = p.stance;
     if let Some(foot) = non_slip {
         if foot >= stance.n {
             return Err(PlanError::NoSuchFoot {
@@ -216,11 +295,14 @@ pub fn non_slip_foot(
             fallback: false,
         });
     }
-    let mut pre = [FootSlope::default(); MAX_LEGS];
-    if cfg.strategy == Strategy::MaxTraction {
+    let cfg = p.config;
+    let pre = if cfg.strategy == Strategy::MaxTraction {
         // Slopes independent of the (unknown) non-slip foot: map or least-squares plane.
-        foot_slopes(g, stance, usize::MAX, ctx, &mut pre);
-    }
+        p.slopes(usize::MAX)
+    } else {
+        [FootSlope::default(); MAX_LEGS]
+    };
+    let (g, target) = (p.geometry, p.target);
     Ok(nonslip::choose(
         g,
         stance,
@@ -231,56 +313,25 @@ pub fn non_slip_foot(
     )?)
 }
 
-/// Length changes of `method` with `dl_j = 0` for minimum-slip methods.
-fn deltas(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    method: Method,
-    j: usize,
-    slopes: &[FootSlope; MAX_LEGS],
-    dl: &mut LegBuf,
-) -> Result<(), MethodError> {
-    match method {
-        Method::Sza => {
-            methods::sza(g, stance, target, dl);
-            Ok(())
-        }
-        Method::Iaza => methods::iaza(g, stance, target, dl),
-        Method::Msza => methods::msza(g, stance, target, j, slopes, dl),
-        Method::MszaExact => methods::msza_exact(g, stance, target, j, slopes, dl),
-    }
-}
-
-/// Plans one maneuver from `stance` to the absolute attitude `target` (Figure 13): slopes,
-/// non-slip foot (`non_slip` overrides the strategy), length changes, altitude and stroke,
-/// predicted slip. Allocation-free.
-pub fn solve(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    cfg: &SolverConfig,
-    ctx: &SlopeContext<'_>,
-    non_slip: Option<usize>,
-) -> Result<Plan, PlanError> {
-    validate(g, stance, target)?;
-    let choice = non_slip_foot(g, stance, target, cfg, ctx, non_slip)?;
-    let mut slopes = [FootSlope::default(); MAX_LEGS];
-    foot_slopes(g, stance, choice.foot, ctx, &mut slopes);
-    solve_given(g, stance, target, cfg, choice, &slopes)
+/// Plans one maneuver to the problem's absolute attitude (Figure 13): slopes, non-slip foot
+/// (`non_slip` overrides the strategy), length changes, altitude and stroke, predicted slip.
+/// Allocation-free.
+pub fn solve(p: &Problem<'_>, non_slip: Option<usize>) -> Result<Plan, PlanError> {
+    p.validate()?;
+    let choice = non_slip_foot(p, non_slip)?;
+    let slopes = p.slopes(choice.foot);
+    solve_given(p, choice, &slopes)
 }
 
 /// [`solve`] with the non-slip foot and the slopes already estimated (by the foot-estimator
 /// service): length changes, altitude and stroke, predicted slip. Allocation-free.
 pub fn solve_given(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    cfg: &SolverConfig,
+    p: &Problem<'_>,
     choice: Choice,
     slopes: &[FootSlope; MAX_LEGS],
 ) -> Result<Plan, PlanError> {
-    validate(g, stance, target)?;
+    p.validate()?;
+    let (g, stance, cfg) = (p.geometry, p.stance, p.config);
     let j = choice.foot;
     if j >= stance.n {
         return Err(PlanError::NoSuchFoot {
@@ -288,101 +339,60 @@ pub fn solve_given(
             legs: stance.n,
         });
     }
-    let mut plan = Plan {
+    let dl = p.deltas(j, slopes)?;
+    let mut target_m = [0.0; MAX_LEGS];
+    for i in 0..stance.n {
+        target_m[i] = stance.length_m[i] + dl[i];
+    }
+    let altitude = if cfg.method.is_minimum_slip() {
+        Some(altitude::select(
+            g,
+            stance.n,
+            &mut target_m,
+            cfg.nominal_length_m,
+        )?)
+    } else {
+        altitude::check(g, stance.n, &target_m)?;
+        None
+    };
+    let (predicted_slip_m, off_terrain_m) = p.predict(j, &target_m, slopes);
+    Ok(Plan {
         method: cfg.method,
         n: stance.n,
         non_slip_foot: j,
         nonslip_fallback: choice.fallback,
         start_attitude: stance.attitude,
-        target_attitude: target,
+        target_attitude: p.target,
         start_m: stance.length_m,
-        target_m: [0.0; MAX_LEGS],
-        predicted_slip_m: [0.0; MAX_LEGS],
-        off_terrain_m: [0.0; MAX_LEGS],
+        target_m,
+        predicted_slip_m,
+        off_terrain_m,
         slopes: *slopes,
-        altitude: None,
-    };
-    let mut dl = [0.0; MAX_LEGS];
-    deltas(g, stance, target, cfg.method, j, &plan.slopes, &mut dl)?;
-    for i in 0..stance.n {
-        plan.target_m[i] = stance.length_m[i] + dl[i];
-    }
-    if cfg.method.is_minimum_slip() {
-        plan.altitude = Some(altitude::select(
-            g,
-            stance.n,
-            &mut plan.target_m,
-            cfg.nominal_length_m,
-        )?);
-    } else {
-        altitude::check(g, stance.n, &plan.target_m)?;
-    }
-    slip::predicted(
-        g,
-        stance.n,
-        j,
-        stance.attitude,
-        &stance.length_m,
-        target,
-        &plan.target_m,
-        &plan.slopes,
-        &mut plan.predicted_slip_m,
-        &mut plan.off_terrain_m,
-    );
-    Ok(plan)
+        altitude,
+    })
 }
 
-/// Largest predicted slip of the method from `stance` to `target` with foot `j` fixed,
+/// Largest predicted slip of the method from the stance to `target` with foot `j` fixed,
 /// ignoring the altitude step (a common shift does not change relative foot motion).
 /// Infinite when the method cannot reach `target`.
-fn max_slip_to(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    cfg: &SolverConfig,
-    ctx: &SlopeContext<'_>,
-    j: usize,
-) -> f64 {
-    let mut slopes = [FootSlope::default(); MAX_LEGS];
-    foot_slopes(g, stance, j, ctx, &mut slopes);
-    let mut dl = [0.0; MAX_LEGS];
-    if deltas(g, stance, target, cfg.method, j, &slopes, &mut dl).is_err() {
+fn max_slip_to(p: &Problem<'_>, target: Attitude, j: usize) -> f64 {
+    let p = p.from_stance(p.stance, target);
+    let slopes = p.slopes(j);
+    let Ok(dl) = p.deltas(j, &slopes) else {
         return f64::INFINITY;
-    }
-    let mut l2 = stance.length_m;
-    for i in 0..stance.n {
+    };
+    let mut l2 = p.stance.length_m;
+    for i in 0..p.stance.n {
         l2[i] += dl[i];
     }
-    let (mut s, mut o) = ([0.0; MAX_LEGS], [0.0; MAX_LEGS]);
-    slip::predicted(
-        g,
-        stance.n,
-        j,
-        stance.attitude,
-        &stance.length_m,
-        target,
-        &l2,
-        &slopes,
-        &mut s,
-        &mut o,
-    );
-    s[..stance.n].iter().fold(0.0, |a, b| a.max(*b))
+    let (s, _) = p.predict(j, &l2, &slopes);
+    s[..p.stance.n].iter().fold(0.0, |a, b| a.max(*b))
 }
 
-/// Largest fraction `s` of the way from the stance's attitude towards `target` (up to
+/// Largest fraction `s` of the way from the stance's attitude towards the target (up to
 /// `s_max`) whose predicted slip stays within `c`; `None` if even `s_max` stays within.
-#[allow(clippy::too_many_arguments)]
-fn largest_fraction(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    cfg: &SolverConfig,
-    ctx: &SlopeContext<'_>,
-    j: usize,
-    c: f64,
-    s_max: f64,
-) -> Option<f64> {
-    let f = |s: f64| max_slip_to(g, stance, stance.attitude.lerp(target, s), cfg, ctx, j);
+fn largest_fraction(p: &Problem<'_>, j: usize, c: f64, s_max: f64) -> Option<f64> {
+    let f = |s: f64| max_slip_to(p, p.stance.attitude.lerp(p.target, s), j);
     // Scan for the first crossing, then bisect it.
     const SCAN: usize = 64;
     let mut lo = 0.0;
@@ -415,16 +425,9 @@ pub struct SlipLimits {
 }
 
 /// Slip limits for the maneuver from `stance` towards `target` with foot `j` fixed.
-pub fn slip_limits(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    cfg: &SolverConfig,
-    ctx: &SlopeContext<'_>,
-    j: usize,
-    c: f64,
-) -> Result<SlipLimits, PlanError> {
-    validate(g, stance, target)?;
+pub fn slip_limits(p: &Problem<'_>, j: usize, c: f64) -> Result<SlipLimits, PlanError> {
+    p.validate()?;
+    let (stance, target) = (p.stance, p.target);
     if !(c.is_finite() && c > 0.0) {
         return Err(PlanError::BadSlipLimit { value: c });
     }
@@ -452,7 +455,7 @@ pub fn slip_limits(
         }
     };
     let s_max = reach(stance.attitude.pitch_rad, dp).min(reach(stance.attitude.roll_rad, dr));
-    let exact = largest_fraction(g, stance, target, cfg, ctx, j, c, s_max).map(|s| s * mag);
+    let exact = largest_fraction(p, j, c, s_max).map(|s| s * mag);
     Ok(SlipLimits {
         small_angle_rad: small,
         exact_rad: exact,
@@ -478,20 +481,13 @@ pub struct Steps {
 /// Splits the maneuver into the fewest steps, greedily taking the largest step whose
 /// predicted slip stays within `c` from where the previous step ends. The non-slip foot is
 /// chosen once, on the initial stance (or given).
-pub fn split(
-    g: &Geometry,
-    stance: &Stance,
-    target: Attitude,
-    cfg: &SolverConfig,
-    ctx: &SlopeContext<'_>,
-    non_slip: Option<usize>,
-    c: f64,
-) -> Result<Steps, PlanError> {
-    validate(g, stance, target)?;
+pub fn split(p: &Problem<'_>, non_slip: Option<usize>, c: f64) -> Result<Steps, PlanError> {
+    p.validate()?;
+    let (stance, target) = (p.stance, p.target);
     if !(c.is_finite() && c > 0.0) {
         return Err(PlanError::BadSlipLimit { value: c });
     }
-    let j = non_slip_foot(g, stance, target, cfg, ctx, non_slip)?.foot;
+    let j = non_slip_foot(p, non_slip)?.foot;
     let mut steps = Steps {
         count: 0,
         end: [Attitude::default(); MAX_STEPS],
@@ -500,11 +496,11 @@ pub fn split(
     };
     let mut cur = *stance;
     while steps.count < MAX_STEPS {
-        let full = solve(g, &cur, target, cfg, ctx, Some(j))?;
+        let full = solve(&p.from_stance(&cur, target), Some(j))?;
         let (end, plan) = if full.max_slip_m() <= c {
             (target, full)
         } else {
-            let s = largest_fraction(g, &cur, target, cfg, ctx, j, c, 1.0).unwrap_or(1.0);
+            let s = largest_fraction(&p.from_stance(&cur, target), j, c, 1.0).unwrap_or(1.0);
             if s <= 1e-9 {
                 return Err(PlanError::TooManySteps {
                     max: MAX_STEPS,
@@ -512,7 +508,7 @@ pub fn split(
                 });
             }
             let end = cur.attitude.lerp(target, s);
-            (end, solve(g, &cur, end, cfg, ctx, Some(j))?)
+            (end, solve(&p.from_stance(&cur, end), Some(j))?)
         };
         steps.end[steps.count] = end;
         steps.max_slip_m[steps.count] = plan.max_slip_m();

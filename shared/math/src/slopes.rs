@@ -165,6 +165,9 @@ impl FootSlope {
     }
 }
 
+/// The slope at every foot, as the planning functions take it.
+pub type Slopes = [FootSlope; MAX_LEGS];
+
 /// What the slope estimate may use besides the stance.
 #[derive(Debug, Clone, Copy)]
 pub struct SlopeContext<'a> {
@@ -252,12 +255,9 @@ pub fn foot_slopes(
             SlopeSource::LeastSquares => lsq.or(from_map).unwrap_or_default(),
             SlopeSource::FootPositions | SlopeSource::FootLine => fallback,
         };
-        if ctx.source == SlopeSource::FootPositions
-            && i != j
-            && j < stance.n
-            && stance.contact[i]
-            && stance.contact[j]
-        {
+        // Relative to the non-slip foot, when both stand on the ground.
+        let both_down = i != j && j < stance.n && stance.contact[i] && stance.contact[j];
+        if ctx.source == SlopeSource::FootPositions && both_down {
             let d = feet[i] - feet[j];
             if d.y.abs() >= ctx.degenerate_tol_m {
                 // Eq 9: theta_F = atan((z_i - z_j) / (y_i - y_j)).
@@ -270,12 +270,7 @@ pub fn foot_slopes(
                 s.roll_origin = SlopeOrigin::FootPositions;
             }
         }
-        if ctx.source == SlopeSource::FootLine
-            && i != j
-            && j < stance.n
-            && stance.contact[i]
-            && stance.contact[j]
-        {
+        if ctx.source == SlopeSource::FootLine && both_down {
             let d = feet[i] - feet[j];
             let r2 = d.x * d.x + d.y * d.y;
             if r2.sqrt() >= ctx.degenerate_tol_m {

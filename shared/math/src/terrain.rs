@@ -99,14 +99,12 @@ pub enum TerrainError {
 }
 
 impl HeightMap {
-    /// Checks and builds a grid.
+    /// Checks and builds a grid: its origin and spacing (x, y), metres, its size (columns,
+    /// rows) and the heights, row-major.
     pub fn new(
-        origin_x: f64,
-        origin_y: f64,
-        dx: f64,
-        dy: f64,
-        nx: usize,
-        ny: usize,
+        (origin_x, origin_y): (f64, f64),
+        (dx, dy): (f64, f64),
+        (nx, ny): (usize, usize),
         heights: Vec<f64>,
     ) -> Result<Self, TerrainError> {
         if nx < 2 || ny < 2 || heights.len() != nx * ny {
@@ -142,8 +140,12 @@ impl HeightMap {
         (ix, iy, fx - ix as f64, fy - iy as f64)
     }
 
-    fn h(&self, ix: usize, iy: usize) -> f64 {
-        self.heights[iy * self.nx + ix]
+    /// The cell's corner heights `(h00, h10, h01, h11)` and the position `(u, v)` inside it.
+    fn corners(&self, x: f64, y: f64) -> ([f64; 4], f64, f64) {
+        let (ix, iy, u, v) = self.cell(x, y);
+        let h = |ix: usize, iy: usize| self.heights[iy * self.nx + ix];
+        let c = [h(ix, iy), h(ix + 1, iy), h(ix, iy + 1), h(ix + 1, iy + 1)];
+        (c, u, v)
     }
 
     /// The finer of the two grid spacings, m.
@@ -153,25 +155,13 @@ impl HeightMap {
 
     /// Bilinear height at (x, y).
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
-        let (ix, iy, u, v) = self.cell(x, y);
-        let (h00, h10, h01, h11) = (
-            self.h(ix, iy),
-            self.h(ix + 1, iy),
-            self.h(ix, iy + 1),
-            self.h(ix + 1, iy + 1),
-        );
+        let ([h00, h10, h01, h11], u, v) = self.corners(x, y);
         h00 * (1.0 - u) * (1.0 - v) + h10 * u * (1.0 - v) + h01 * (1.0 - u) * v + h11 * u * v
     }
 
     /// Unit upward normal of the bilinear patch at (x, y).
     pub fn normal_at(&self, x: f64, y: f64) -> Vector3<f64> {
-        let (ix, iy, u, v) = self.cell(x, y);
-        let (h00, h10, h01, h11) = (
-            self.h(ix, iy),
-            self.h(ix + 1, iy),
-            self.h(ix, iy + 1),
-            self.h(ix + 1, iy + 1),
-        );
+        let ([h00, h10, h01, h11], u, v) = self.corners(x, y);
         let dhdx = ((h10 - h00) * (1.0 - v) + (h11 - h01) * v) / self.dx;
         let dhdy = ((h01 - h00) * (1.0 - u) + (h11 - h10) * u) / self.dy;
         Vector3::new(-dhdx, -dhdy, 1.0).normalize()
@@ -254,7 +244,7 @@ mod tests {
                 h.push(0.1 * ix as f64 * 0.5 + 0.2 * (iy as f64 * 0.5 - 1.0));
             }
         }
-        let m = HeightMap::new(0.0, -1.0, 0.5, 0.5, 3, 4, h).map_err(|e| e.to_string());
+        let m = HeightMap::new((0.0, -1.0), (0.5, 0.5), (3, 4), h).map_err(|e| e.to_string());
         let m = match m {
             Ok(m) => m,
             Err(e) => panic!("{e}"),
@@ -272,11 +262,11 @@ mod tests {
             Err(TerrainError::NormalNotUp { nz: -1.0 })
         );
         assert!(matches!(
-            HeightMap::new(0.0, 0.0, 1.0, 1.0, 2, 2, vec![0.0; 3]),
+            HeightMap::new((0.0, 0.0), (1.0, 1.0), (2, 2), vec![0.0; 3]),
             Err(TerrainError::GridShape { .. })
         ));
         assert_eq!(
-            HeightMap::new(0.0, 0.0, 0.0, 1.0, 2, 2, vec![0.0; 4]),
+            HeightMap::new((0.0, 0.0), (0.0, 1.0), (2, 2), vec![0.0; 4]),
             Err(TerrainError::GridValue)
         );
     }

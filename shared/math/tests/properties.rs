@@ -7,8 +7,8 @@ use minslip_math::nonslip::Strategy;
 use minslip_math::slopes::SlopeContext;
 use minslip_math::terrain::{LEVEL, Plane};
 use minslip_math::{
-    Attitude, Geometry, MAX_LEGS, Method, SlopeSource, SolverConfig, Stance, Terrain, rotation,
-    solve,
+    Attitude, Geometry, MAX_LEGS, Method, Plan, PlanError, Problem, SlopeSource, SolverConfig,
+    Stance, Terrain, rotation, solve,
 };
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -17,13 +17,7 @@ fn geometry(hips: &[(f64, f64)]) -> Geometry {
     let legs = hips
         .iter()
         .enumerate()
-        .map(|(i, &(x, y))| Leg {
-            name: format!("leg{i}"),
-            x_m: x,
-            y_m: y,
-            l_min_m: 0.02,
-            l_max_m: 6.0,
-        })
+        .map(|(i, &hip)| Leg::new(format!("leg{i}"), hip, (0.02, 6.0)))
         .collect();
     Geometry::new(legs).unwrap_or_else(|e| panic!("{e}"))
 }
@@ -57,7 +51,7 @@ fn targets(
     c: &SlopeContext<'_>,
     j: usize,
 ) -> Option<Vec<f64>> {
-    solve(g, st, to, cfg, c, Some(j))
+    solve(&Problem::new(g, st, to, cfg, c), Some(j))
         .ok()
         .map(|p| p.target_m[..st.n].to_vec())
 }
@@ -188,7 +182,7 @@ proptest! {
         let sources = [SlopeSource::FootPositions, SlopeSource::FootLine, SlopeSource::TerrainMap, SlopeSource::LeastSquares];
         let cfg = SolverConfig { method: Method::ALL[method], strategy: Strategy::ALL[strategy], ..SolverConfig::default() };
         let c = ctx(sources[source], Some(&terrain));
-        if let Ok(p) = solve(&g, &st, Attitude::from_deg(to.0, to.1), &cfg, &c, None) {
+        if let Ok(p) = solve(&Problem::new(&g, &st, Attitude::from_deg(to.0, to.1), &cfg, &c), None) {
             for i in 0..n {
                 prop_assert!(p.target_m[i].is_finite() && p.predicted_slip_m[i].is_finite() && p.off_terrain_m[i].is_finite());
                 prop_assert!(p.slopes[i].pitch.angle().is_finite() && p.slopes[i].roll.angle().is_finite());
@@ -198,24 +192,34 @@ proptest! {
     }
 }
 
+/// Every method's plan pitching `st` by `deg` with foot 0 fixed, slopes from foot positions.
+fn pitch_with_every_method(
+    g: &Geometry,
+    st: &Stance,
+    deg: f64,
+) -> Vec<(Method, Result<Plan, PlanError>)> {
+    let c = ctx(SlopeSource::FootPositions, None);
+    let target = Attitude::from_deg(deg, 0.0);
+    Method::ALL
+        .map(|method| {
+            let cfg = SolverConfig {
+                method,
+                ..SolverConfig::default()
+            };
+            (
+                method,
+                solve(&Problem::new(g, st, target, &cfg, &c), Some(0)),
+            )
+        })
+        .to_vec()
+}
+
 #[test]
 fn degenerate_equal_hip_y_gives_finite_sensible_lengths() {
     // Two hips on the same y (side by side along x): pitching cannot use Eq 9 between them.
     let g = geometry(&[(0.5, 0.0), (-0.5, 0.0), (0.0, 0.6)]);
     let st = Stance::uniform(&[1.0, 1.0, 1.0], Attitude::default());
-    for method in Method::ALL {
-        let cfg = SolverConfig {
-            method,
-            ..SolverConfig::default()
-        };
-        let p = solve(
-            &g,
-            &st,
-            Attitude::from_deg(8.0, 0.0),
-            &cfg,
-            &ctx(SlopeSource::FootPositions, None),
-            Some(0),
-        );
+    for (method, p) in pitch_with_every_method(&g, &st, 8.0) {
         let p = p.unwrap_or_else(|e| panic!("{}: {e}", method.as_str()));
         assert!(p.target_m[..3].iter().all(|l| l.is_finite()));
         // The two equal-y legs keep equal lengths; the left leg extends by about y tan(8 deg).
@@ -234,20 +238,8 @@ fn degenerate_equal_hip_y_gives_finite_sensible_lengths() {
     // A two-leg walker whose hips share y, asked to pitch: both legs stay equal, finite.
     let g = geometry(&[(0.5, 0.0), (-0.5, 0.0)]);
     let st = Stance::uniform(&[1.0, 1.0], Attitude::default());
-    for method in Method::ALL {
-        let cfg = SolverConfig {
-            method,
-            ..SolverConfig::default()
-        };
-        let p = solve(
-            &g,
-            &st,
-            Attitude::from_deg(10.0, 0.0),
-            &cfg,
-            &ctx(SlopeSource::FootPositions, None),
-            Some(0),
-        )
-        .unwrap_or_else(|e| panic!("{}: {e}", method.as_str()));
+    for (method, p) in pitch_with_every_method(&g, &st, 10.0) {
+        let p = p.unwrap_or_else(|e| panic!("{}: {e}", method.as_str()));
         assert!((p.target_m[0] - p.target_m[1]).abs() < 1e-12 && p.target_m[0].is_finite());
     }
 }

@@ -6,7 +6,7 @@ use anyhow::{Context, Result, ensure};
 use minslip_math::geometry::Leg;
 use minslip_math::slip::{eq60_tilt, planar_outcome};
 use minslip_math::slopes::SlopeContext;
-use minslip_math::{Attitude, Geometry, Method, SlopeSource, SolverConfig, Stance, solve};
+use minslip_math::{Attitude, Geometry, Method, Problem, SlopeSource, SolverConfig, Stance, solve};
 use nalgebra::Vector3;
 
 /// (commanded, SZA tilt, SZA slip cm, IAZA tilt, IAZA slip cm, MSZA tilt, MSZA slip cm).
@@ -21,13 +21,7 @@ const TABLE1: [[f64; 7]; 7] = [
 ];
 
 fn walker() -> Result<Geometry> {
-    let leg = |name: &str, y_m| Leg {
-        name: name.into(),
-        x_m: 0.0,
-        y_m,
-        l_min_m: 0.1,
-        l_max_m: 1.0,
-    };
+    let leg = |name: &str, y_m| Leg::new(name, (0.0, y_m), (0.1, 1.0));
     // Foot 1 (index 0, the fixed one) on the right, foot 2 on the left: W = y2 - y1 = 0.5.
     Ok(Geometry::new(vec![
         leg("foot1", -0.25),
@@ -49,15 +43,9 @@ fn outcome(method: Method, deg: f64) -> Result<(f64, f64, f64)> {
         body_position_m: Vector3::zeros(),
         degenerate_tol_m: 0.01,
     };
-    let plan = solve(
-        &g,
-        &stance,
-        Attitude::from_deg(deg, 0.0),
-        &cfg,
-        &ctx,
-        Some(0),
-    )
-    .with_context(|| format!("{} at {deg} deg", method.as_str()))?;
+    let target = Attitude::from_deg(deg, 0.0);
+    let plan = solve(&Problem::new(&g, &stance, target, &cfg, &ctx), Some(0))
+        .with_context(|| format!("{} at {deg} deg", method.as_str()))?;
     let (l1, l2) = (plan.target_m[0], plan.target_m[1]);
     let o = planar_outcome(0.5, 0.5, 0.5, l1, l2, 0.0).context("no rigid outcome")?;
     Ok((
@@ -119,14 +107,8 @@ fn predicted_slip_equals_the_rigid_slip_for_minimum_slip_methods() -> Result<()>
         degenerate_tol_m: 0.01,
     };
     for row in &TABLE1 {
-        let plan = solve(
-            &g,
-            &stance,
-            Attitude::from_deg(row[0], 0.0),
-            &SolverConfig::default(),
-            &ctx,
-            Some(0),
-        )?;
+        let (target, cfg) = (Attitude::from_deg(row[0], 0.0), SolverConfig::default());
+        let plan = solve(&Problem::new(&g, &stance, target, &cfg, &ctx), Some(0))?;
         ensure!(
             (plan.predicted_slip_m[1] * 100.0 - row[6]).abs() <= 0.01,
             "row {}: {}",

@@ -23,6 +23,9 @@
 //!   and are checked where they are read ([`ServiceCode::id`], [`TopicId::from_tag`]).
 #![warn(missing_docs)]
 
+#[macro_use]
+mod macros;
+
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Most legs a sample carries; the one limit of the project (rig files, UDP frames and
@@ -190,49 +193,59 @@ impl Hop {
     }
 }
 
-/// Every topic.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub enum TopicId {
-    /// [`raw_frame::RawFrame`].
-    RawFrame,
-    /// [`sensor_sample::SensorSample`].
-    SensorSample,
-    /// [`foot_estimate::FootEstimate`].
-    FootEstimate,
-    /// [`leg_targets::LegTargets`].
-    LegTargets,
-    /// [`setpoints::Setpoints`].
-    Setpoints,
-    /// [`attitude_command::AttitudeCommand`].
-    AttitudeCommand,
-    /// [`fault::Fault`].
-    Fault,
-    /// [`status::Status`].
-    Status,
-    /// [`loop_status::LoopStatus`].
-    LoopStatus,
-    /// [`control::Control`].
-    Control,
-    /// [`terrain_map::TerrainMap`].
-    TerrainMap,
+/// Declares [`TopicId`] from one list: the variants in tag order, [`TopicId::ALL`], and each
+/// topic's name, service name and sample size from its module.
+macro_rules! topic_ids {
+    ($($id:ident => $module:ident,)+) => {
+        /// Every topic.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        pub enum TopicId {
+            $(#[doc = concat!("[`", stringify!($module), "::", stringify!($id), "`].")] $id,)+
+        }
+
+        impl TopicId {
+            /// Every topic, in tag order.
+            pub const ALL: [TopicId; [$(TopicId::$id),+].len()] = [$(TopicId::$id),+];
+
+            /// Short name, as used in reports and logs.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $(TopicId::$id => $module::NAME,)+
+                }
+            }
+
+            /// The iceoryx2 service name (also the event service's).
+            pub const fn service(self) -> &'static str {
+                match self {
+                    $(TopicId::$id => $module::SERVICE,)+
+                }
+            }
+
+            /// Bytes of one sample.
+            pub const fn size(self) -> usize {
+                match self {
+                    $(TopicId::$id => size_of::<$module::$id>(),)+
+                }
+            }
+        }
+    };
+}
+
+topic_ids! {
+    RawFrame => raw_frame,
+    SensorSample => sensor_sample,
+    FootEstimate => foot_estimate,
+    LegTargets => leg_targets,
+    Setpoints => setpoints,
+    AttitudeCommand => attitude_command,
+    Fault => fault,
+    Status => status,
+    LoopStatus => loop_status,
+    Control => control,
+    TerrainMap => terrain_map,
 }
 
 impl TopicId {
-    /// Every topic.
-    pub const ALL: [TopicId; 11] = [
-        TopicId::RawFrame,
-        TopicId::SensorSample,
-        TopicId::FootEstimate,
-        TopicId::LegTargets,
-        TopicId::Setpoints,
-        TopicId::AttitudeCommand,
-        TopicId::Fault,
-        TopicId::Status,
-        TopicId::LoopStatus,
-        TopicId::Control,
-        TopicId::TerrainMap,
-    ];
-
     /// The topics a run records, in tag order.
     pub const RECORDED: [TopicId; 8] = [
         TopicId::RawFrame,
@@ -244,40 +257,6 @@ impl TopicId {
         TopicId::Fault,
         TopicId::TerrainMap,
     ];
-
-    /// Short name, as used in reports and logs.
-    pub const fn name(self) -> &'static str {
-        match self {
-            TopicId::RawFrame => raw_frame::NAME,
-            TopicId::SensorSample => sensor_sample::NAME,
-            TopicId::FootEstimate => foot_estimate::NAME,
-            TopicId::LegTargets => leg_targets::NAME,
-            TopicId::Setpoints => setpoints::NAME,
-            TopicId::AttitudeCommand => attitude_command::NAME,
-            TopicId::Fault => fault::NAME,
-            TopicId::Status => status::NAME,
-            TopicId::LoopStatus => loop_status::NAME,
-            TopicId::Control => control::NAME,
-            TopicId::TerrainMap => terrain_map::NAME,
-        }
-    }
-
-    /// The iceoryx2 service name (also the event service's).
-    pub const fn service(self) -> &'static str {
-        match self {
-            TopicId::RawFrame => raw_frame::SERVICE,
-            TopicId::SensorSample => sensor_sample::SERVICE,
-            TopicId::FootEstimate => foot_estimate::SERVICE,
-            TopicId::LegTargets => leg_targets::SERVICE,
-            TopicId::Setpoints => setpoints::SERVICE,
-            TopicId::AttitudeCommand => attitude_command::SERVICE,
-            TopicId::Fault => fault::SERVICE,
-            TopicId::Status => status::SERVICE,
-            TopicId::LoopStatus => loop_status::SERVICE,
-            TopicId::Control => control::SERVICE,
-            TopicId::TerrainMap => terrain_map::SERVICE,
-        }
-    }
 
     /// Its tag in a recorded log (stable: logs of every version keep these numbers).
     pub const fn tag(self) -> u8 {
@@ -303,23 +282,6 @@ impl TopicId {
             TopicId::LegTargets => Some(Hop::LegTargets),
             TopicId::Setpoints => Some(Hop::Setpoints),
             _ => None,
-        }
-    }
-
-    /// Bytes of one sample.
-    pub const fn size(self) -> usize {
-        match self {
-            TopicId::RawFrame => size_of::<raw_frame::RawFrame>(),
-            TopicId::SensorSample => size_of::<sensor_sample::SensorSample>(),
-            TopicId::FootEstimate => size_of::<foot_estimate::FootEstimate>(),
-            TopicId::LegTargets => size_of::<leg_targets::LegTargets>(),
-            TopicId::Setpoints => size_of::<setpoints::Setpoints>(),
-            TopicId::AttitudeCommand => size_of::<attitude_command::AttitudeCommand>(),
-            TopicId::Fault => size_of::<fault::Fault>(),
-            TopicId::Status => size_of::<status::Status>(),
-            TopicId::LoopStatus => size_of::<loop_status::LoopStatus>(),
-            TopicId::Control => size_of::<control::Control>(),
-            TopicId::TerrainMap => size_of::<terrain_map::TerrainMap>(),
         }
     }
 }
@@ -476,6 +438,7 @@ loop_sample!(
     setpoints::Setpoints => Hop::Setpoints
 );
 
+pub mod codes;
 pub mod seq;
 mod topics;
 pub use topics::*;

@@ -79,3 +79,51 @@ fn samples_are_fixed_size_and_aligned() {
         assert_eq!(t.size() % 8, 0, "{}", t.name());
     }
 }
+
+#[test]
+fn every_code_has_its_own_name_and_others_get_the_default() {
+    use foot_estimate::{map_fallback, origin};
+    use leg_targets::refusal;
+    // (listed names, name of an unlisted code, the default it must get)
+    let tables: [(Vec<&str>, &str, &str); 4] = [
+        (
+            origin::NAMES.map(|(c, _)| origin::name(c)).to_vec(),
+            origin::name(99),
+            "unknown",
+        ),
+        (
+            map_fallback::NAMES
+                .map(|(c, _)| map_fallback::name(c))
+                .to_vec(),
+            map_fallback::name(99),
+            "none",
+        ),
+        (
+            refusal::NAMES.map(|(c, _)| refusal::name(c)).to_vec(),
+            refusal::name(99),
+            "unknown",
+        ),
+        (
+            status::state::NAMES
+                .map(|(c, _)| status::state::name(c))
+                .to_vec(),
+            status::state::name(0),
+            "unknown",
+        ),
+    ];
+    for (names, unlisted, default) in tables {
+        let mut unique = names.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), names.len(), "{names:?}");
+        assert!(!names.contains(&"unknown"), "{names:?}");
+        assert_eq!(unlisted, default);
+    }
+    assert_eq!(refusal::name(refusal::NONE), "none");
+    assert_eq!(origin::name(origin::FOOT_LINE), "foot-line");
+    let set = sensor_sample::reject::TOO_OLD | sensor_sample::reject::NOT_FINITE;
+    assert_eq!(
+        sensor_sample::reject::names(set).collect::<Vec<_>>(),
+        ["not_finite", "too_old"]
+    );
+}

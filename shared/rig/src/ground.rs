@@ -138,7 +138,7 @@ fn height_map(
             format!("at most {MAX_CELLS} cells"),
         ));
     }
-    HeightMap::new(ox, oy, sx, sy, m.nx, m.ny, heights).map_err(|e| {
+    HeightMap::new((ox, oy), (sx, sy), (m.nx, m.ny), heights).map_err(|e| {
         c.err(
             "terrain.nx * terrain.ny",
             format!("{} * {} ({len} heights)", m.nx, m.ny),

@@ -76,6 +76,9 @@ impl MapReport {
                 .map(|h| Percentiles::of(&h.0))
                 .unwrap_or_default();
             for (code, name) in map_fallback::NAMES {
+                if code == map_fallback::NONE {
+                    continue;
+                }
                 r.fallbacks.insert(name.to_string(), c.map_count(code));
             }
         }

@@ -3,30 +3,9 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "attitude_command";
-/// Service name.
-pub const SERVICE: &str = "minslip/attitude_command";
+pub use crate::codes::source;
 
-/// Who issued a command ([`AttitudeCommand::source`]).
-pub mod source {
-    /// The run's scenario (the launcher).
-    pub const SCENARIO: u32 = 1;
-    /// A ground station, through the zenoh bridge.
-    pub const GROUND: u32 = 2;
-    /// A live replay re-injecting a recorded command.
-    pub const REPLAY: u32 = 3;
-
-    /// The name of a source code.
-    pub fn name(code: u32) -> &'static str {
-        match code {
-            SCENARIO => "scenario",
-            GROUND => "ground",
-            REPLAY => "replay",
-            _ => "unknown",
-        }
-    }
-}
+topic!(AttitudeCommand, "attitude_command");
 
 /// An absolute attitude command.
 #[repr(C)]
@@ -45,8 +24,4 @@ pub struct AttitudeCommand {
     pub source: u32,
     /// Padding.
     pub _pad: u32,
-}
-
-impl Topic for AttitudeCommand {
-    const ID: TopicId = TopicId::AttitudeCommand;
 }

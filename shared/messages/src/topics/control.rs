@@ -2,16 +2,9 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "control";
-/// Service name.
-pub const SERVICE: &str = "minslip/control";
+pub use crate::codes::command;
 
-/// Commands.
-pub mod command {
-    /// Start ticking at `at_ns`.
-    pub const START: u32 = 1;
-}
+topic!(Control, "control");
 
 /// A run-control message.
 #[repr(C)]
@@ -24,8 +17,4 @@ pub struct Control {
     pub _pad: u32,
     /// When to act, CLOCK_MONOTONIC ns.
     pub at_ns: u64,
-}
-
-impl Topic for Control {
-    const ID: TopicId = TopicId::Control;
 }

@@ -2,37 +2,9 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "fault";
-/// Service name.
-pub const SERVICE: &str = "minslip/fault";
+pub use crate::codes::kind;
 
-/// Fault kinds.
-pub mod kind {
-    /// Actuator `target` stops moving (until [`UNSTALL`]).
-    pub const STALL_ACTUATOR: u32 = 1;
-    /// Actuator `target` moves again.
-    pub const UNSTALL: u32 = 2;
-    /// The emulator drops its next `count` frames.
-    pub const DROP_FRAMES: u32 = 3;
-    /// The emulator puts NaN in field `target` (0 length, 1 force, 2 pitch) of `count` frames.
-    pub const NAN_FIELD: u32 = 4;
-    /// Service `target` (a [`crate::ServiceCode`]) delays its next `count` samples by
-    /// `value` us.
-    pub const DELAY: u32 = 5;
-
-    /// The name of a kind code.
-    pub fn name(code: u32) -> &'static str {
-        match code {
-            STALL_ACTUATOR => "stall-actuator",
-            UNSTALL => "unstall-actuator",
-            DROP_FRAMES => "drop-frames",
-            NAN_FIELD => "nan",
-            DELAY => "delay",
-            _ => "unknown",
-        }
-    }
-}
+topic!(Fault, "fault");
 
 /// One injected fault.
 #[repr(C)]
@@ -51,8 +23,4 @@ pub struct Fault {
     pub _pad: u32,
     /// Kind-specific value (delay in us).
     pub value: f64,
-}
-
-impl Topic for Fault {
-    const ID: TopicId = TopicId::Fault;
 }

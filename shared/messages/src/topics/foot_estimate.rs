@@ -4,72 +4,9 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "foot_estimate";
-/// Service name.
-pub const SERVICE: &str = "minslip/foot_estimate";
+pub use crate::codes::{map_fallback, origin};
 
-/// Where a foot's slope came from ([`FootEstimate::pitch_slope_origin`], ...).
-pub mod origin {
-    /// Relative foot elevations (Eq 9 / 31).
-    pub const FOOT_POSITIONS: u8 = 1;
-    /// The line to the non-slipping foot.
-    pub const FOOT_LINE: u8 = 2;
-    /// A terrain map: the live map (with the terrain mapper), else the rig's terrain.
-    pub const TERRAIN_MAP: u8 = 3;
-    /// A least-squares plane through the contact feet.
-    pub const LEAST_SQUARES: u8 = 4;
-    /// Level (no estimate possible).
-    pub const LEVEL: u8 = 5;
-
-    /// Every origin with its name.
-    pub const NAMES: [(u8, &str); 5] = [
-        (FOOT_POSITIONS, "foot-positions"),
-        (FOOT_LINE, "foot-line"),
-        (TERRAIN_MAP, "terrain-map"),
-        (LEAST_SQUARES, "least-squares"),
-        (LEVEL, "level"),
-    ];
-
-    /// The name of a code ("unknown" for any other).
-    pub fn name(code: u8) -> &'static str {
-        NAMES
-            .iter()
-            .find(|(c, _)| *c == code)
-            .map_or("unknown", |(_, n)| n)
-    }
-}
-
-/// Why the live terrain map gave no plane for a foot ([`FootEstimate::map_fallback`]); with
-/// `solver.slopes = "terrain-map"` that foot's slope came from `foot-line` instead.
-pub mod map_fallback {
-    /// The map gave a plane (or the group runs no mapper).
-    pub const NONE: u8 = 0;
-    /// No map yet (the mapper has not published, or is not running).
-    pub const NO_MAP: u8 = 1;
-    /// The newest map is older than `mapper.max_age_ms`.
-    pub const STALE: u8 = 2;
-    /// The foot lies outside the map.
-    pub const OUTSIDE: u8 = 3;
-    /// Too few known cells around the foot.
-    pub const TOO_FEW_CELLS: u8 = 4;
-
-    /// Every reason with its name.
-    pub const NAMES: [(u8, &str); 4] = [
-        (NO_MAP, "no_map"),
-        (STALE, "stale"),
-        (OUTSIDE, "outside"),
-        (TOO_FEW_CELLS, "too_few_cells"),
-    ];
-
-    /// The name of a code ("none" for [`NONE`] and any unknown code).
-    pub fn name(code: u8) -> &'static str {
-        NAMES
-            .iter()
-            .find(|(c, _)| *c == code)
-            .map_or("none", |(_, n)| n)
-    }
-}
+topic!(FootEstimate, "foot_estimate");
 
 /// Slopes and the predicted non-slip foot for one sensor sample.
 #[repr(C)]
@@ -128,8 +65,4 @@ pub struct FootEstimate {
     pub map_cells: [u16; MAX_LEGS],
     /// Per foot, the fit's RMS residual, m.
     pub map_residual_m: [f32; MAX_LEGS],
-}
-
-impl Topic for FootEstimate {
-    const ID: TopicId = TopicId::FootEstimate;
 }

@@ -2,10 +2,9 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "leg_targets";
-/// Service name.
-pub const SERVICE: &str = "minslip/leg_targets";
+pub use crate::codes::refusal;
+
+topic!(LegTargets, "leg_targets");
 
 /// The maneuver in force.
 #[repr(C)]
@@ -42,40 +41,4 @@ pub struct LegTargets {
     pub refusal: u32,
     /// Padding.
     pub _pad3: u32,
-}
-
-/// Why the solver refused a tick.
-pub mod refusal {
-    /// No sensor sample of the estimate's tick.
-    pub const NO_SAMPLE: u32 = 1;
-    /// The sample was invalid.
-    pub const INVALID_SAMPLE: u32 = 2;
-    /// The estimate was invalid.
-    pub const INVALID_ESTIMATE: u32 = 3;
-    /// Inputs older than the age limit.
-    pub const STALE: u32 = 4;
-    /// No attitude command yet.
-    pub const NO_COMMAND: u32 = 5;
-
-    /// Every refusal with its name (0: none).
-    pub const NAMES: [(u32, &str); 6] = [
-        (0, "none"),
-        (NO_SAMPLE, "no_sample"),
-        (INVALID_SAMPLE, "invalid_sample"),
-        (INVALID_ESTIMATE, "invalid_estimate"),
-        (STALE, "stale"),
-        (NO_COMMAND, "no_command"),
-    ];
-
-    /// The name of a refusal code.
-    pub fn name(code: u32) -> &'static str {
-        NAMES
-            .iter()
-            .find(|(c, _)| *c == code)
-            .map_or("unknown", |(_, n)| n)
-    }
-}
-
-impl Topic for LegTargets {
-    const ID: TopicId = TopicId::LegTargets;
 }

@@ -4,10 +4,7 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "loop_status";
-/// Service name.
-pub const SERVICE: &str = "minslip/loop_status";
+topic!(LoopStatus, "loop_status");
 
 /// Latency percentiles over a window, ns (all 0: no samples).
 #[repr(C)]
@@ -66,8 +63,4 @@ pub struct LoopStatus {
 impl LoopStatus {
     /// How often it is published, ns.
     pub const PERIOD_NS: u64 = 500_000_000;
-}
-
-impl Topic for LoopStatus {
-    const ID: TopicId = TopicId::LoopStatus;
 }

@@ -3,10 +3,7 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "raw_frame";
-/// Service name.
-pub const SERVICE: &str = "minslip/raw_frame";
+topic!(RawFrame, "raw_frame");
 
 /// Raw sensor frame as the hardware reports it.
 #[repr(C)]
@@ -31,8 +28,4 @@ pub struct RawFrame {
     pub pitch_rad: f64,
     /// IMU roll, rad.
     pub roll_rad: f64,
-}
-
-impl Topic for RawFrame {
-    const ID: TopicId = TopicId::RawFrame;
 }

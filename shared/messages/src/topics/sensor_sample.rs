@@ -2,44 +2,9 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "sensor_sample";
-/// Service name.
-pub const SERVICE: &str = "minslip/sensor_sample";
+pub use crate::codes::reject;
 
-/// Why ingest marked a sample invalid (bit flags in [`SensorSample::reject`]).
-pub mod reject {
-    /// A value is NaN or infinite.
-    pub const NOT_FINITE: u32 = 1;
-    /// A value is outside its physical range.
-    pub const OUT_OF_RANGE: u32 = 2;
-    /// Frames were lost before this one.
-    pub const SEQUENCE_GAP: u32 = 4;
-    /// The frame is older than the age limit.
-    pub const TOO_OLD: u32 = 8;
-    /// The leg count does not match the rig.
-    pub const LEG_COUNT: u32 = 16;
-    /// The frame's tick repeats or goes back (a duplicate or a reordered frame).
-    pub const OUT_OF_ORDER: u32 = 32;
-
-    /// Every flag with its name, for reports and CSV.
-    pub const NAMES: [(u32, &str); 6] = [
-        (NOT_FINITE, "not_finite"),
-        (OUT_OF_RANGE, "out_of_range"),
-        (SEQUENCE_GAP, "sequence_gap"),
-        (TOO_OLD, "too_old"),
-        (LEG_COUNT, "leg_count"),
-        (OUT_OF_ORDER, "out_of_order"),
-    ];
-
-    /// The names of the reasons set in `mask`, in bit order.
-    pub fn names(mask: u32) -> impl Iterator<Item = &'static str> {
-        NAMES
-            .iter()
-            .filter(move |(f, _)| mask & f != 0)
-            .map(|(_, n)| *n)
-    }
-}
+topic!(SensorSample, "sensor_sample");
 
 /// A validated sensor sample.
 #[repr(C)]
@@ -68,8 +33,4 @@ pub struct SensorSample {
     pub pitch_rad: f64,
     /// Roll, rad.
     pub roll_rad: f64,
-}
-
-impl Topic for SensorSample {
-    const ID: TopicId = TopicId::SensorSample;
 }

@@ -2,10 +2,7 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "setpoints";
-/// Service name.
-pub const SERVICE: &str = "minslip/setpoints";
+topic!(Setpoints, "setpoints");
 
 /// Actuator setpoints for one tick.
 #[repr(C)]
@@ -22,8 +19,4 @@ pub struct Setpoints {
     pub _pad: [u8; 3],
     /// Setpoints, m.
     pub length_m: [f64; MAX_LEGS],
-}
-
-impl Topic for Setpoints {
-    const ID: TopicId = TopicId::Setpoints;
 }

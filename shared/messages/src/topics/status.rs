@@ -2,33 +2,9 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "status";
-/// Service name.
-pub const SERVICE: &str = "minslip/status";
+pub use crate::codes::state;
 
-/// Service states.
-pub mod state {
-    /// Ports created, waiting for the loop.
-    pub const READY: u32 = 1;
-    /// Processing.
-    pub const RUNNING: u32 = 2;
-    /// Shutting down; statistics written.
-    pub const STOPPED: u32 = 3;
-    /// Failed.
-    pub const FAILED: u32 = 4;
-
-    /// The name of a state code.
-    pub fn name(code: u32) -> &'static str {
-        match code {
-            READY => "ready",
-            RUNNING => "running",
-            STOPPED => "stopped",
-            FAILED => "failed",
-            _ => "unknown",
-        }
-    }
-}
+topic!(Status, "status");
 
 /// Heartbeat of one service.
 #[repr(C)]
@@ -55,8 +31,4 @@ pub struct Status {
     pub on_time: u64,
     /// The actuator side: deadline misses so far (others: 0).
     pub deadline_misses: u64,
-}
-
-impl Topic for Status {
-    const ID: TopicId = TopicId::Status;
 }

@@ -10,10 +10,8 @@
 
 use super::prelude::*;
 
-/// Short name.
-pub const NAME: &str = "terrain_map";
-/// Service name.
-pub const SERVICE: &str = "minslip/terrain_map";
+// Only the newest map matters: two queued, not 256 (each is 0.5 MB).
+topic!(TerrainMap, "terrain_map", buffer = 2);
 
 /// Cells per side at most.
 pub const MAX_SIDE: usize = 256;
@@ -96,12 +94,6 @@ impl core::fmt::Debug for TerrainMap {
             .field("known_cells", &self.known_cells)
             .finish_non_exhaustive()
     }
-}
-
-impl Topic for TerrainMap {
-    const ID: TopicId = TopicId::TerrainMap;
-    /// Only the newest map matters: two queued, not 256 (each is 0.5 MB).
-    const BUFFER: usize = 2;
 }
 
 /// A map's identity read from its bytes without decoding the 0.5 MB: `(seq, published_ns)`,

@@ -1,0 +1,52 @@
+//! The two declarations every topic module makes, written once: [`topic!`] (a topic's names
+//! and its [`crate::Topic`] impl) and [`codes!`] (a module of wire codes with their names).
+
+/// Declares the topic whose sample type is `$ty` and whose short name is `$name`: the
+/// module's `NAME`, its iceoryx2 service name `SERVICE` (`minslip/<name>`) and the type's
+/// [`crate::Topic`] impl with [`crate::TopicId`]`::$ty`. A topic whose newest sample is all
+/// that matters gives its subscriber queue with `buffer = N`.
+macro_rules! topic {
+    ($ty:ident, $name:literal $(, buffer = $buffer:expr)?) => {
+        /// Short name.
+        pub const NAME: &str = $name;
+        /// Service name (also the event service's).
+        pub const SERVICE: &str = concat!("minslip/", $name);
+
+        impl Topic for $ty {
+            const ID: TopicId = TopicId::$ty;
+            $(const BUFFER: usize = $buffer;)?
+        }
+    };
+}
+
+/// Declares a module of wire codes of one integer type from one list, so that a code and its
+/// name cannot drift apart: a constant per code, `NAMES` (every code with its name, in the
+/// order listed) and `name()` (the name of a code, `$other` for a code not listed). Items
+/// after a `;` go into the module too.
+macro_rules! codes {
+    (
+        $(#[$doc:meta])*
+        pub mod $module:ident: $ty:ty, other = $other:literal {
+            $($(#[$code_doc:meta])* $code:ident = $value:literal => $text:literal),+ $(,)?
+            $(; $($extra:item)*)?
+        }
+    ) => {
+        $(#[$doc])*
+        pub mod $module {
+            $($(#[$code_doc])* pub const $code: $ty = $value;)+
+
+            /// Every code with its name.
+            pub const NAMES: [($ty, &str); [$($value),+].len()] = [$(($code, $text)),+];
+
+            #[doc = concat!("The name of a code (\"", $other, "\" for any other).")]
+            pub fn name(code: $ty) -> &'static str {
+                NAMES
+                    .iter()
+                    .find(|(c, _)| *c == code)
+                    .map_or($other, |(_, n)| n)
+            }
+
+            $($($extra)*)?
+        }
+    };
+}
