@@ -5,6 +5,16 @@ use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The chain's hops as reports name them (a documented contract, so spelled out here rather
+/// than taken from the code under test).
+pub const CHAIN_HOPS: [&str; 5] = [
+    "raw_frame",
+    "sensor_sample",
+    "foot_estimate",
+    "leg_targets",
+    "setpoints",
+];
+
 /// The `minslip` binary next to the test executable (`target/<profile>/minslip`).
 pub fn minslip() -> Result<PathBuf> {
     let exe = std::env::current_exe()?;
@@ -36,6 +46,35 @@ pub fn run(args: &[&str]) -> Result<Output> {
         .args(args)
         .output()
         .with_context(|| format!("running minslip {}", args.join(" ")))
+}
+
+/// Writes `<dir>/<name>.scenario.toml`: level at 0.3 s, then `rest` (more commands and
+/// faults, TOML); returns its path.
+pub fn level_scenario(dir: &Path, name: &str, rest: &str) -> Result<PathBuf> {
+    let path = dir.join(format!("{name}.scenario.toml"));
+    let text = format!(
+        "name = \"{name}\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n{rest}"
+    );
+    std::fs::write(&path, text).with_context(|| format!("{}", path.display()))?;
+    Ok(path)
+}
+
+/// `minslip run --duration-s SECONDS --report-dir DIR` on the default rig.
+pub fn minslip_run(seconds: &str, report_dir: &Path) -> Result<Command> {
+    let mut cmd = Command::new(minslip()?);
+    cmd.args(["run", "--duration-s", seconds, "--report-dir"])
+        .arg(report_dir);
+    Ok(cmd)
+}
+
+/// The strings of the JSON array at `key`, or an error naming the key.
+pub fn strings<'a>(v: &'a serde_json::Value, key: &str) -> Result<Vec<&'a str>> {
+    Ok(v[key]
+        .as_array()
+        .with_context(|| format!("no array {key} in {v}"))?
+        .iter()
+        .filter_map(serde_json::Value::as_str)
+        .collect())
 }
 
 /// Reads a JSON file.

@@ -2,7 +2,7 @@
 //! configuration present, counts add up). Not that it is fast: timings are not asserted.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, output_within, scratch};
+use minslip_tests::{CHAIN_HOPS, json, minslip, num, ok_within, scratch};
 use serde_json::Value;
 use std::process::Command;
 use std::time::Duration;
@@ -10,17 +10,12 @@ use std::time::Duration;
 #[test]
 fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
     let dir = scratch("bench")?;
-    let out = output_within(
+    let out = ok_within(
         Command::new(minslip()?)
             .args(["bench", "--quick", "--duration-s", "1", "--report-dir"])
             .arg(&dir),
         Duration::from_secs(900),
     )?;
-    ensure!(
-        out.status.success(),
-        "bench failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let table = String::from_utf8_lossy(&out.stdout);
     let r = json(&dir.join("bench.json"))?;
     let configs = r["configs"].as_array().context("configs")?;
@@ -134,13 +129,7 @@ fn check_config(c: &Value, r: &Value, table: &str) -> Result<String> {
         wake > 0.0 && num(c, "/floor/hop_us/count")? > 0.0,
         "{name}: no wake-up floor"
     );
-    for hop in [
-        "raw_frame",
-        "sensor_sample",
-        "foot_estimate",
-        "leg_targets",
-        "setpoints",
-    ] {
+    for hop in CHAIN_HOPS {
         let ratio = num(c, &format!("/hop_over_floor_p50/{hop}"))?;
         ensure!(
             ratio > 0.0 && ratio.is_finite(),
@@ -171,17 +160,12 @@ fn payload_bench_moves_every_size_whole_on_every_transport() -> Result<()> {
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
-    let out = output_within(
+    let out = ok_within(
         Command::new(minslip()?)
             .args(["bench", "--payload", "--quick", "--json", "--report-dir"])
             .arg(&dir),
         Duration::from_secs(600),
     )?;
-    ensure!(
-        out.status.success(),
-        "bench --payload failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let r: Value = serde_json::from_slice(&out.stdout)?;
     // The bench report's other keys stay.
     for k in [

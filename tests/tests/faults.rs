@@ -2,7 +2,7 @@
 //! service, and every injected fault with its documented reaction and count (issue 6).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, run_report, scratch, shm_left};
+use minslip_tests::{json, level_scenario, minslip, num, run_report, scratch, shm_left};
 use serde_json::Value;
 use std::process::Command;
 use std::time::Duration;
@@ -10,13 +10,7 @@ use std::time::Duration;
 /// Runs the default rig with `faults` (TOML `[[faults]]` entries) for `secs`.
 fn run_with(name: &str, secs: f64, faults: &str) -> Result<Value> {
     let dir = scratch(name)?;
-    let scn = dir.join("s.scenario.toml");
-    std::fs::write(
-        &scn,
-        format!(
-            "name = \"{name}\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n{faults}"
-        ),
-    )?;
+    let scn = level_scenario(&dir, name, faults)?;
     let r = run_report(
         Command::new(minslip()?)
             .args(["run", "--duration-s", &secs.to_string(), "--scenario"])
@@ -100,29 +94,22 @@ fn kill_case(service: &str) -> Result<()> {
     Ok(())
 }
 
-#[test]
-fn kill_9_actuator_emulator() -> Result<()> {
-    kill_case("actuator-emulator")
+/// One test per chain process and the actuator side: kill -9 it mid-run (see [`kill_case`]).
+macro_rules! kill_9 {
+    ($($test:ident: $service:literal),+ $(,)?) => {$(
+        #[test]
+        fn $test() -> Result<()> {
+            kill_case($service)
+        }
+    )+};
 }
 
-#[test]
-fn kill_9_sensor_ingest() -> Result<()> {
-    kill_case("sensor-ingest")
-}
-
-#[test]
-fn kill_9_foot_estimator() -> Result<()> {
-    kill_case("foot-estimator")
-}
-
-#[test]
-fn kill_9_msza_solver() -> Result<()> {
-    kill_case("msza-solver")
-}
-
-#[test]
-fn kill_9_trajectory() -> Result<()> {
-    kill_case("trajectory")
+kill_9! {
+    kill_9_actuator_emulator: "actuator-emulator",
+    kill_9_sensor_ingest: "sensor-ingest",
+    kill_9_foot_estimator: "foot-estimator",
+    kill_9_msza_solver: "msza-solver",
+    kill_9_trajectory: "trajectory",
 }
 
 #[test]

@@ -4,7 +4,7 @@
 //! rules when the bridge dies.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, run_report, scratch};
+use minslip_tests::{json, level_scenario, minslip, num, run_report, scratch};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
@@ -79,15 +79,8 @@ impl Drop for Controllers {
 }
 
 fn scenario(dir: &Path, extra: &str) -> Result<std::path::PathBuf> {
-    let p = dir.join("s.scenario.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "name = \"hw\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n\
-             [[commands]]\nat_s = 3.0\npitch_deg = 2.0\nroll_deg = -1.0\n{extra}"
-        ),
-    )?;
-    Ok(p)
+    let rest = format!("[[commands]]\nat_s = 3.0\npitch_deg = 2.0\nroll_deg = -1.0\n{extra}");
+    level_scenario(dir, "hw", &rest)
 }
 
 fn run(dir: &Path, rig: &str, scn: &Path, secs: f64, name: &str) -> Result<Value> {
@@ -211,17 +204,13 @@ fn when_the_bridge_dies_the_controllers_hold_and_the_loop_resumes() -> Result<()
     Ok(())
 }
 
-#[test]
-fn with_no_controllers_the_bridge_keeps_saying_hello() -> Result<()> {
-    let dir = scratch("hw-silent")?;
-    // A port nobody listens on.
-    let free = std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?;
-    let rig = hardware_rig(&dir, &free.to_string())?;
-    let scn = scenario(&dir, "")?;
-    // It never hears the walker: the job was not done, and the exit code says so (5).
+/// A 1.5 s run on the hardware rig `rig` whose link never comes up: it exits 5 and its
+/// report's goal says `no-link`.
+fn run_without_link(dir: &Path, rig: &str) -> Result<Value> {
+    let scn = scenario(dir, "")?;
     let hw = minslip_tests::run_report_exit(
         minslip_in(None)?
-            .args(["run", "--rig", &rig, "--duration-s", "1.5", "--scenario"])
+            .args(["run", "--rig", rig, "--duration-s", "1.5", "--scenario"])
             .arg(&scn)
             .arg("--report-dir")
             .arg(dir.join("hw")),
@@ -229,6 +218,17 @@ fn with_no_controllers_the_bridge_keeps_saying_hello() -> Result<()> {
         5,
     )?;
     ensure!(hw["goal"]["status"] == "no-link", "{}", hw["goal"]);
+    Ok(hw)
+}
+
+#[test]
+fn with_no_controllers_the_bridge_keeps_saying_hello() -> Result<()> {
+    let dir = scratch("hw-silent")?;
+    // A port nobody listens on.
+    let free = std::net::UdpSocket::bind("127.0.0.1:0")?.local_addr()?;
+    let rig = hardware_rig(&dir, &free.to_string())?;
+    // It never hears the walker: the job was not done, and the exit code says so (5).
+    let hw = run_without_link(&dir, &rig)?;
     ensure!(num(&hw, "/ticks")? == 0.0);
     ensure!(num(&hw, "/counters/hardware-bridge/frames")? == 0.0);
     // One hello per 100 ms while the link is down.
@@ -245,17 +245,7 @@ fn controllers_of_another_walker_are_refused_and_the_run_fails() -> Result<()> {
     let dir = scratch("hw-wrong-legs")?;
     let c = Controllers::start_rig(&dir, None, "127.0.0.1:0", "planar2")?;
     let rig = hardware_rig(&dir, &c.addr)?;
-    let scn = scenario(&dir, "")?;
-    let hw = minslip_tests::run_report_exit(
-        minslip_in(None)?
-            .args(["run", "--rig", &rig, "--duration-s", "1.5", "--scenario"])
-            .arg(&scn)
-            .arg("--report-dir")
-            .arg(dir.join("hw")),
-        &dir.join("hw"),
-        5,
-    )?;
-    ensure!(hw["goal"]["status"] == "no-link", "{}", hw["goal"]);
+    let hw = run_without_link(&dir, &rig)?;
     ensure!(num(&hw, "/ticks")? == 0.0, "ticks {}", hw["ticks"]);
     let counters = &hw["counters"]["hardware-bridge"];
     let wrong = num(&hw, "/counters/hardware-bridge/wrong_legs")?;

@@ -1,7 +1,9 @@
 //! The real five-process group, end to end (issue 4's must-show list).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, output_within_pid, run_report, scratch, shm_left};
+use minslip_tests::{
+    CHAIN_HOPS, json, minslip, minslip_run, num, output_within_pid, run_report, scratch, shm_left,
+};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -27,13 +29,7 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
     for key in ["e2e_us", "chain_us", "jitter_us"] {
         ensure!(num(&r, &format!("/{key}/count"))? > 0.0, "{key} empty");
     }
-    for hop in [
-        "raw_frame",
-        "sensor_sample",
-        "foot_estimate",
-        "leg_targets",
-        "setpoints",
-    ] {
+    for hop in CHAIN_HOPS {
         ensure!(
             num(&r, &format!("/hops/{hop}/p50"))? > 0.0,
             "hop {hop} empty"
@@ -116,9 +112,7 @@ fn planar2_table1_maneuver_slips_as_predicted() -> Result<()> {
 fn ctrl_c_stops_everything_and_leaves_no_shared_memory() -> Result<()> {
     use std::os::unix::process::CommandExt;
     let dir = scratch("ctrlc")?;
-    let mut child = Command::new(minslip()?)
-        .args(["run", "--duration-s", "60", "--report-dir"])
-        .arg(&dir)
+    let mut child = minslip_run("60", &dir)?
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .process_group(0)
@@ -157,10 +151,7 @@ fn a_service_that_fails_to_start_is_named() -> Result<()> {
     let dir = scratch("failstart")?;
     let t0 = Instant::now();
     let (out, pid) = output_within_pid(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", "5", "--report-dir"])
-            .arg(&dir)
-            .env("MINSLIP_FAIL_START", "foot-estimator"),
+        minslip_run("5", &dir)?.env("MINSLIP_FAIL_START", "foot-estimator"),
         Duration::from_secs(60),
     )?;
     ensure!(

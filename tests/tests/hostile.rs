@@ -5,7 +5,9 @@
 
 use anyhow::{Context, Result, bail, ensure};
 use minslip_hwproto as hw;
-use minslip_tests::{json, minslip, num, ok_within, output_within, scratch};
+use minslip_tests::{
+    json, level_scenario, minslip, minslip_run, num, ok_within, output_within, scratch,
+};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
@@ -263,12 +265,7 @@ fn a_full_disk_stops_recording_cleanly_and_keeps_or_names_the_report() -> Result
     // 200 KB: recording stops at once (the recorder keeps 4 MB free), the report is written.
     let small = Tmpfs::mount(&dir.join("small"), "200k")?;
     let report = small.0.join("r");
-    let out = ok_within(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", "2", "--report-dir"])
-            .arg(&report),
-        Duration::from_secs(60),
-    )?;
+    let out = ok_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
     let so = String::from_utf8_lossy(&out.stdout);
     ensure!(
         out.status.success(),
@@ -315,12 +312,7 @@ fn a_full_disk_stops_recording_cleanly_and_keeps_or_names_the_report() -> Result
     // exits 1, and leaves no empty report.json.
     let tiny = Tmpfs::mount(&dir.join("tiny"), "16k")?;
     let report = tiny.0.join("r");
-    let out = output_within(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", "1", "--report-dir"])
-            .arg(&report),
-        Duration::from_secs(60),
-    )?;
+    let out = output_within(&mut minslip_run("1", &report)?, Duration::from_secs(60))?;
     let err = String::from_utf8_lossy(&out.stderr);
     let so = String::from_utf8_lossy(&out.stdout);
     ensure!(out.status.code() == Some(1), "{so}{err}");
@@ -355,11 +347,10 @@ fn rig_with(dir: &Path, name: &str, extra: &str) -> Result<PathBuf> {
 #[test]
 fn restarts_that_run_out_still_write_the_report() -> Result<()> {
     let dir = scratch("hostile-restarts")?;
-    let scn = dir.join("k.scenario.toml");
-    std::fs::write(
-        &scn,
-        "name = \"k\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n\
-         [[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"msza-solver\"\n\
+    let scn = level_scenario(
+        &dir,
+        "k",
+        "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"msza-solver\"\n\
          [[faults]]\nat_s = 2.0\nkind = \"kill\"\nservice = \"msza-solver\"\n",
     )?;
     for (rig, extra, says) in [
@@ -411,9 +402,7 @@ fn restarts_that_run_out_still_write_the_report() -> Result<()> {
 fn a_report_dir_in_use_is_refused() -> Result<()> {
     let dir = scratch("hostile-lock")?;
     let report = dir.join("r");
-    let first = Command::new(minslip()?)
-        .args(["run", "--duration-s", "3", "--report-dir"])
-        .arg(&report)
+    let first = minslip_run("3", &report)?
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()?;
@@ -447,12 +436,7 @@ fn a_report_dir_in_use_is_refused() -> Result<()> {
 fn corrupted_logs_are_read_around_their_damage() -> Result<()> {
     let dir = scratch("hostile-logs")?;
     let report = dir.join("r");
-    let _out = output_within(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", "2", "--report-dir"])
-            .arg(&report),
-        Duration::from_secs(60),
-    )?;
+    let _out = output_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
     let good = std::fs::read(report.join("run.mslog"))?;
     let first_chunk = good
         .windows(4)

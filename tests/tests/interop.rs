@@ -6,7 +6,7 @@
 //! checked against what minslip itself reports.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{minslip, num, ok_within, python, python_json, run_report, scratch};
+use minslip_tests::{minslip, num, ok_within, python, python_json, run_report, scratch, strings};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
@@ -143,12 +143,7 @@ fn check_mcap(dir: &Path, r: &Value) -> Result<()> {
     // 4 s of sample time, a scene every 20 ms.
     let scenes = m["channels"]["/minslip/scene"].as_u64().unwrap_or(0);
     ensure!((150..=210).contains(&scenes), "{scenes} scenes");
-    let events: Vec<&str> = m["events"]
-        .as_array()
-        .context("events")?
-        .iter()
-        .filter_map(Value::as_str)
-        .collect();
+    let events: Vec<&str> = strings(&m, "events")?;
     ensure!(
         events
             .iter()

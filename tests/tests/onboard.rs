@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, ensure};
 use minslip_messages::ServiceId;
 use minslip_node::ServiceStats;
-use minslip_tests::{minslip, num, ok_within, output_within, scratch, shm_left};
+use minslip_tests::{minslip, num, ok_within, output_within, scratch, shm_left, strings};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -26,12 +26,7 @@ fn install(dir: &Path) -> Result<Value> {
 fn install_writes_units_that_systemd_accepts() -> Result<()> {
     let dir = scratch("install")?;
     let r = install(&dir)?;
-    let units: Vec<&str> = r["units"]
-        .as_array()
-        .context("units")?
-        .iter()
-        .filter_map(Value::as_str)
-        .collect();
+    let units: Vec<&str> = strings(&r, "units")?;
     // Five loop services, the terrain mapper (the default rig's ground is uneven), the zenoh
     // bridge, the target.
     ensure!(units.len() == 8, "{units:?}");
@@ -62,7 +57,7 @@ fn install_writes_units_that_systemd_accepts() -> Result<()> {
         .output()
         .is_ok()
     {
-        let out = output_within(
+        let out = ok_within(
             Command::new("systemd-analyze").arg("verify").args(&units),
             Duration::from_secs(60),
         )?;
@@ -241,11 +236,6 @@ fn the_installed_units_run_the_group_and_top_watches_it() -> Result<()> {
         Command::new(minslip()?).args(["top", "--once", "--json", "--group", &group]),
         Duration::from_secs(30),
     )?;
-    ensure!(
-        out.status.success(),
-        "top: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let top: Value = serde_json::from_slice(&out.stdout)?;
     let services = top["services"].as_array().context("services")?;
     ensure!(services.len() == 5, "{top}");

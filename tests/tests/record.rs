@@ -5,19 +5,16 @@
 use anyhow::{Context, Result, ensure};
 use minslip_messages::TopicId;
 use minslip_record::{LogWriter, MAGIC, read};
-use minslip_tests::{json, minslip, num, ok_within, output_within, output_within_pid, scratch};
+use minslip_tests::{
+    json, minslip, minslip_run, num, ok_within, output_within, output_within_pid, scratch,
+};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 #[test]
 fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     let dir = scratch("replay")?;
-    let _out = ok_within(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", "4", "--report-dir"])
-            .arg(&dir),
-        Duration::from_secs(120),
-    )?;
+    let _out = ok_within(&mut minslip_run("4", &dir)?, Duration::from_secs(120))?;
     let r = json(&dir.join("report.json"))?;
     let log = r["files"]["log"].as_str().context("log path")?.to_string();
     ensure!(num(&r, "/records")? > 10_000.0);
@@ -39,7 +36,7 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
         );
     }
     // Summary and CSV export.
-    let out = output_within(
+    let out = ok_within(
         Command::new(minslip()?).args(["log", &log]),
         Duration::from_secs(60),
     )?;
@@ -72,11 +69,6 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
             .arg(&live_dir),
         Duration::from_secs(120),
     )?;
-    ensure!(
-        out.status.success(),
-        "live: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let lv: serde_json::Value = serde_json::from_slice(&out.stdout)?;
     let frames = num(&lv, "/frames")?;
     ensure!(frames > 2000.0, "{lv}");
@@ -126,9 +118,7 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
 #[test]
 fn a_log_cut_short_by_kill_9_is_readable() -> Result<()> {
     let dir = scratch("killlog")?;
-    let mut child = Command::new(minslip()?)
-        .args(["run", "--duration-s", "60", "--report-dir"])
-        .arg(&dir)
+    let mut child = minslip_run("60", &dir)?
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()?;

@@ -8,7 +8,7 @@ use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_record::{from_bytes, read};
 use minslip_rig::Rig;
-use minslip_tests::{minslip, num, ok_within, run_report, scratch};
+use minslip_tests::{level_scenario, minslip, num, ok_within, run_report, scratch};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -29,13 +29,7 @@ fn map_rig(dir: &Path, max_age_ms: &str) -> Result<PathBuf> {
 
 /// Runs `rig` with `scenario` (TOML) for `secs`; the report.
 fn run(dir: &Path, rig: &Path, secs: &str, scenario: &str) -> Result<serde_json::Value> {
-    let scn = dir.join("s.scenario.toml");
-    std::fs::write(
-        &scn,
-        format!(
-            "name = \"map\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n{scenario}"
-        ),
-    )?;
+    let scn = level_scenario(dir, "map", scenario)?;
     let report = dir.join("report");
     run_report(
         Command::new(minslip()?)

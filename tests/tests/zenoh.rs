@@ -5,7 +5,7 @@
 //! which levels to it, and the run report measures against it. The loop stays on iceoryx2.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, minslip, num, output_within, scratch, shm_left};
+use minslip_tests::{json, level_scenario, minslip, num, output_within, scratch, shm_left};
 use serde_json::Value;
 use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
@@ -57,12 +57,8 @@ fn check_ground(g: &Value) -> Result<Value> {
 #[test]
 fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
     let dir = scratch("zenoh")?;
-    let scn = dir.join("s.scenario.toml");
     // The launcher levels at 0.3 s; the ground then asks for another attitude.
-    std::fs::write(
-        &scn,
-        "name = \"ground\"\n[[commands]]\nat_s = 0.3\npitch_deg = 0.0\nroll_deg = 0.0\n",
-    )?;
+    let scn = level_scenario(&dir, "ground", "")?;
     let mut run = Command::new(minslip()?)
         .args(["run", "--duration-s", "12", "--scenario"])
         .arg(&scn)

@@ -9,6 +9,7 @@
 //! the legs hold their current lengths. Malformed frames are counted by reason and ignored.
 
 use crate::Actuators;
+use crate::Wake;
 use minslip_hwproto::{self as hw, Frame, SensorFrame, flags};
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::seq::{SeqClass, SeqTracker};
@@ -122,31 +123,24 @@ impl Controller {
         }
     }
 
-    /// Tick `k` (due at `due_ns`, woken at `now_ns` after `expirations` periods): runs the
-    /// physics and writes the sensor frame into `buf`; returns its length (0: no frame, the
+    /// Tick `wake.k`: runs the physics and writes the sensor frame into `buf`; returns its length (0: no frame, the
     /// dropped-frame fault).
     pub fn on_tick(
         &mut self,
-        k: u64,
-        due_ns: u64,
-        now_ns: u64,
-        expirations: u64,
+        wake: Wake,
         clock: &impl Clock,
         buf: &mut [u8; hw::MAX_FRAME],
     ) -> usize {
         let mut raw = RawFrame::default();
-        if !self
-            .act
-            .on_tick(k, due_ns, now_ns, expirations, clock, &mut raw)
-        {
+        if !self.act.on_tick(wake, clock, &mut raw) {
             return 0;
         }
         let mut f = SensorFrame {
             seq: self.seq,
             flags: if raw.held != 0 { flags::HELD } else { 0 },
             n_legs: self.n as u8,
-            tick: k,
-            sample_ns: now_ns,
+            tick: wake.k,
+            sample_ns: wake.now_ns,
             answered_tick: hw::NONE,
             pitch_rad: raw.pitch_rad,
             roll_rad: raw.roll_rad,
@@ -246,7 +240,7 @@ pub fn serve<C: Clock>(
             let now = clock.now_ns();
             let kk = k + exp.saturating_sub(1);
             let due = tt.due_ns(kk);
-            let len = c.on_tick(kk, due, now, exp, clock, &mut tx);
+            let len = c.on_tick(Wake::new(kk, due, now, exp), clock, &mut tx);
             if len > 0
                 && let Some(p) = peer
             {

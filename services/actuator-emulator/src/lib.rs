@@ -32,6 +32,32 @@ use minslip_rig::Rig;
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
 use std::time::Duration;
 
+/// One wake-up of the tick timer: tick `k`, due at `due_ns`, woken at `now_ns`,
+/// `expirations` periods since the last wake (more than 1: overrun).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Wake {
+    /// Tick number.
+    pub k: u64,
+    /// When it was due, CLOCK_MONOTONIC ns.
+    pub due_ns: u64,
+    /// When the timer woke, ns.
+    pub now_ns: u64,
+    /// Periods since the last wake.
+    pub expirations: u64,
+}
+
+impl Wake {
+    /// Tick `k` due at `due_ns`, woken at `now_ns` after `expirations` periods.
+    pub fn new(k: u64, due_ns: u64, now_ns: u64, expirations: u64) -> Self {
+        Self {
+            k,
+            due_ns,
+            now_ns,
+            expirations,
+        }
+    }
+}
+
 /// Consecutive deadline misses after which the actuators hold their current lengths.
 pub const SAFE_HOLD_AFTER: u32 = 2;
 
@@ -159,18 +185,15 @@ impl Actuators {
         }
     }
 
-    /// Tick `k` (due at `due_ns`, woken at `now_ns`, `expirations` periods since the last
-    /// wake): applies setpoints or holds, runs the physics, and fills the frame to publish
-    /// (false when the dropped-frame fault swallows it).
-    pub fn on_tick(
-        &mut self,
-        k: u64,
-        due_ns: u64,
-        now_ns: u64,
-        expirations: u64,
-        clock: &impl Clock,
-        out: &mut RawFrame,
-    ) -> bool {
+    /// Tick `wake.k`: applies setpoints or holds, runs the physics, and fills the frame to
+    /// publish (false when the dropped-frame fault swallows it).
+    pub fn on_tick(&mut self, wake: Wake, clock: &impl Clock, out: &mut RawFrame) -> bool {
+        let Wake {
+            k,
+            due_ns,
+            now_ns,
+            expirations,
+        } = wake;
         let missed = expirations.saturating_sub(1);
         let first = self.last_published.is_none();
         let c = &mut self.acc.counters;
@@ -418,7 +441,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         // The tick: periods that passed without a wake-up are overruns.
         let exp = 1 + (now - due) / period;
         let k = tk.next + exp - 1;
-        if act.on_tick(k, tk.due(k), now, exp, clock, &mut frame) {
+        if act.on_tick(Wake::new(k, tk.due(k), now, exp), clock, &mut frame) {
             frames.publish_with(|f| {
                 *f = frame;
                 f.env.stamps.emulator_pub_ns = clock.now_ns();

@@ -11,7 +11,7 @@ fn deadline_accounting_and_safe_hold() {
     let mut frame = RawFrame::default();
     let ms = 1_000_000;
     // Tick 0: nothing to check yet.
-    assert!(act.on_tick(0, ms, ms + 20_000, 1, &clock, &mut frame));
+    assert!(act.on_tick(Wake::new(0, ms, ms + 20_000, 1), &clock, &mut frame));
     assert_eq!(
         (
             frame.env.seq,
@@ -32,7 +32,7 @@ fn deadline_accounting_and_safe_hold() {
         sp.length_m[i] = rig.walker.initial.lengths_m[i] + 0.01;
     }
     act.on_setpoints(&sp, ms + 90_000);
-    assert!(act.on_tick(1, 2 * ms, 2 * ms + 10_000, 1, &clock, &mut frame));
+    assert!(act.on_tick(Wake::new(1, 2 * ms, 2 * ms + 10_000, 1), &clock, &mut frame));
     assert_eq!(
         (act.acc.counters.on_time, act.acc.counters.deadline_misses),
         (1, 0)
@@ -41,7 +41,7 @@ fn deadline_accounting_and_safe_hold() {
     assert!(act.acc.e2e.equivalent(act.acc.e2e.max(), 90_000));
     // No setpoints for tick 1: a miss, the last setpoints kept (the legs still move).
     let before = *act.emulator().lengths();
-    assert!(act.on_tick(2, 3 * ms, 3 * ms + 10_000, 1, &clock, &mut frame));
+    assert!(act.on_tick(Wake::new(2, 3 * ms, 3 * ms + 10_000, 1), &clock, &mut frame));
     assert_eq!(
         (
             act.acc.counters.deadline_misses,
@@ -52,7 +52,7 @@ fn deadline_accounting_and_safe_hold() {
     );
     assert!(act.emulator().lengths()[0] > before[0]);
     // Second miss in a row: safe hold, nothing moves.
-    act.on_tick(3, 4 * ms, 4 * ms + 10_000, 1, &clock, &mut frame);
+    act.on_tick(Wake::new(3, 4 * ms, 4 * ms + 10_000, 1), &clock, &mut frame);
     assert_eq!(
         (
             act.acc.counters.safe_hold_ticks,
@@ -64,7 +64,7 @@ fn deadline_accounting_and_safe_hold() {
     act.on_setpoints(&sp, 5 * ms);
     assert_eq!(act.acc.counters.late_setpoints, 1);
     // An overrun: the timer fired 3 periods at once: 2 more missed ticks.
-    act.on_tick(6, 7 * ms, 7 * ms + 10_000, 3, &clock, &mut frame);
+    act.on_tick(Wake::new(6, 7 * ms, 7 * ms + 10_000, 3), &clock, &mut frame);
     assert_eq!(act.acc.counters.overruns, 2);
     // Misses so far: ticks 2 and 3, then 3 at once in one late wake-up: 5 misses, 3 events.
     assert_eq!(
@@ -86,7 +86,7 @@ fn deadline_accounting_and_safe_hold() {
     };
     hold.env.seq = 6;
     act.on_setpoints(&hold, 7 * ms + 200_000);
-    act.on_tick(7, 8 * ms, 8 * ms + 10_000, 1, &clock, &mut frame);
+    act.on_tick(Wake::new(7, 8 * ms, 8 * ms + 10_000, 1), &clock, &mut frame);
     assert_eq!(act.acc.counters.hold_commanded, 1);
 }
 
@@ -97,7 +97,7 @@ fn setpoints_with_a_nan_or_the_wrong_legs_are_refused_and_never_move_a_leg() {
     let clock = ManualClock::new(0);
     let mut frame = RawFrame::default();
     let ms = 1_000_000;
-    act.on_tick(0, ms, ms, 1, &clock, &mut frame);
+    act.on_tick(Wake::new(0, ms, ms, 1), &clock, &mut frame);
     let mut sp = Setpoints {
         n_legs: 8,
         valid: 1,
@@ -107,7 +107,7 @@ fn setpoints_with_a_nan_or_the_wrong_legs_are_refused_and_never_move_a_leg() {
     sp.length_m[3] = f64::NAN;
     act.on_setpoints(&sp, ms + 50_000);
     assert_eq!(act.acc.counters.refused_setpoints, 1);
-    act.on_tick(1, 2 * ms, 2 * ms, 1, &clock, &mut frame);
+    act.on_tick(Wake::new(1, 2 * ms, 2 * ms, 1), &clock, &mut frame);
     // Refused: the tick missed its deadline, and leg 3 is still a number.
     assert_eq!(act.acc.counters.deadline_misses, 1);
     assert!(act.emulator().lengths()[3].is_finite());
@@ -115,7 +115,7 @@ fn setpoints_with_a_nan_or_the_wrong_legs_are_refused_and_never_move_a_leg() {
     sp.length_m[3] = rig.walker.initial.lengths_m[3];
     sp.env.seq = 1;
     act.on_setpoints(&sp, 2 * ms + 50_000);
-    act.on_tick(2, 3 * ms, 3 * ms, 1, &clock, &mut frame);
+    act.on_tick(Wake::new(2, 3 * ms, 3 * ms, 1), &clock, &mut frame);
     assert_eq!(act.acc.counters.on_time, 1);
     // The wrong leg count is refused too.
     sp.n_legs = 2;

@@ -231,17 +231,14 @@ fn run_case(
     slope_terrain: Option<Terrain>,
 ) -> Case {
     let slope_source = slopes.unwrap_or(rig.walker.solver.config.slope_source);
+    let config = SolverConfig {
+        method,
+        slope_source,
+        ..rig.walker.solver.config
+    };
     let req = Request {
-        config: SolverConfig {
-            method,
-            slope_source,
-            ..rig.walker.solver.config
-        },
-        target,
-        non_slip_foot: None,
-        max_slip_m: None,
-        settle_s: SETTLE_S,
         slope_terrain,
+        ..Request::new(config, target, SETTLE_S)
     };
     let mut c = Case::failed(rig, terrain, maneuver, method, String::new());
     c.slopes = slope_source.as_str();

@@ -21,6 +21,11 @@ fn json(args: &[&str]) -> Result<(i32, serde_json::Value)> {
     Ok((code, v))
 }
 
+/// [`json`] with the words of `line` (split at spaces) as its arguments.
+fn json_line(line: &str) -> Result<(i32, serde_json::Value)> {
+    json(&line.split(' ').collect::<Vec<_>>())
+}
+
 fn f(v: &serde_json::Value, ptr: &str) -> Result<f64> {
     v.pointer(ptr)
         .and_then(serde_json::Value::as_f64)
@@ -29,20 +34,9 @@ fn f(v: &serde_json::Value, ptr: &str) -> Result<f64> {
 
 #[test]
 fn solve_json_has_the_documented_keys_and_table1_values() -> Result<()> {
-    let (code, v) = json(&[
-        "solve",
-        "--rig",
-        "planar2",
-        "--method",
-        "sza",
-        "--pitch-deg",
-        "15",
-        "--roll-deg",
-        "0",
-        "--non-slip-foot",
-        "0",
-        "--json",
-    ])?;
+    let (code, v) = json_line(
+        "solve --rig planar2 --method sza --pitch-deg 15 --roll-deg 0 --non-slip-foot 0 --json",
+    )?;
     ensure!(code == 0);
     ensure!(v["method"] == "sza" && v["non_slip_foot"] == 0 && v["feasible"] == true);
     ensure!(v["reason"].is_null());
@@ -70,18 +64,8 @@ fn solve_json_has_the_documented_keys_and_table1_values() -> Result<()> {
 
 #[test]
 fn solve_with_a_slip_limit_reports_bounds_and_steps() -> Result<()> {
-    let (code, v) = json(&[
-        "solve",
-        "--rig",
-        "dante",
-        "--pitch-deg",
-        "0",
-        "--roll-deg",
-        "0",
-        "--max-slip-m",
-        "0.005",
-        "--json",
-    ])?;
+    let (code, v) =
+        json_line("solve --rig dante --pitch-deg 0 --roll-deg 0 --max-slip-m 0.005 --json")?;
     ensure!(code == 0);
     let small = f(&v, "/slip_limit_deg/small_angle")?;
     let exact = f(&v, "/slip_limit_deg/exact")?;
@@ -100,16 +84,7 @@ fn solve_with_a_slip_limit_reports_bounds_and_steps() -> Result<()> {
 
 #[test]
 fn infeasible_maneuver_names_the_legs_and_exits_3() -> Result<()> {
-    let (code, v) = json(&[
-        "solve",
-        "--rig",
-        "dante",
-        "--pitch-deg",
-        "45",
-        "--roll-deg",
-        "0",
-        "--json",
-    ])?;
+    let (code, v) = json_line("solve --rig dante --pitch-deg 45 --roll-deg 0 --json")?;
     ensure!(code == 3, "exit {code}");
     ensure!(v["feasible"] == false);
     let reason = v["reason"].as_str().context("reason")?;
@@ -124,16 +99,7 @@ fn infeasible_maneuver_names_the_legs_and_exits_3() -> Result<()> {
 
 #[test]
 fn evaluate_json_has_the_documented_keys() -> Result<()> {
-    let (code, v) = json(&[
-        "evaluate",
-        "--rig",
-        "planar2",
-        "--pitch-deg",
-        "15",
-        "--roll-deg",
-        "0",
-        "--json",
-    ])?;
+    let (code, v) = json_line("evaluate --rig planar2 --pitch-deg 15 --roll-deg 0 --json")?;
     ensure!(code == 0);
     for key in [
         "final_pitch_deg",

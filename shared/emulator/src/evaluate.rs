@@ -63,6 +63,21 @@ pub struct Request {
     pub slope_terrain: Option<minslip_math::Terrain>,
 }
 
+impl Request {
+    /// Reaching `target` with `config`, settling `settle_s` after it: the strategy's foot, no
+    /// slip limit, the rig's own terrain for the slopes.
+    pub fn new(config: SolverConfig, target: Attitude, settle_s: f64) -> Self {
+        Self {
+            config,
+            target,
+            non_slip_foot: None,
+            max_slip_m: None,
+            settle_s,
+            slope_terrain: None,
+        }
+    }
+}
+
 /// One foot's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FootResult {

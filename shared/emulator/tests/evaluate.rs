@@ -14,17 +14,11 @@ use minslip_math::{Attitude, Method, SolverConfig};
 use minslip_rig::Rig;
 
 fn run(rig: &Rig, method: Method, target: Attitude) -> Result<Evaluation> {
-    let req = Request {
-        config: SolverConfig {
-            method,
-            ..rig.walker.solver.config
-        },
-        target,
-        non_slip_foot: None,
-        max_slip_m: None,
-        settle_s: 0.2,
-        slope_terrain: None,
+    let config = SolverConfig {
+        method,
+        ..rig.walker.solver.config
     };
+    let req = Request::new(config, target, 0.2);
     evaluate(rig, &req).with_context(|| format!("{} on {}", method.as_str(), rig.name))
 }
 
@@ -103,14 +97,7 @@ fn table1_evaluation_matches_prediction_on_planar2() -> Result<()> {
     let rig = Rig::embedded("planar2")?;
     let e = evaluate(
         &rig,
-        &Request {
-            config: rig.walker.solver.config,
-            target: Attitude::from_deg(15.0, 0.0),
-            non_slip_foot: None,
-            max_slip_m: None,
-            settle_s: 0.1,
-            slope_terrain: None,
-        },
+        &Request::new(rig.walker.solver.config, Attitude::from_deg(15.0, 0.0), 0.1),
     )?;
     ensure!(e.plan.non_slip_foot == 0 || e.plan.non_slip_foot == 1);
     ensure!(
@@ -136,12 +123,9 @@ fn slip_limit_splits_the_maneuver_and_each_step_stays_under() -> Result<()> {
     let e = evaluate(
         &rig,
         &Request {
-            config: rig.walker.solver.config,
-            target: Attitude::from_deg(15.0, 0.0),
             non_slip_foot: Some(0),
             max_slip_m: Some(0.005),
-            settle_s: 0.1,
-            slope_terrain: None,
+            ..Request::new(rig.walker.solver.config, Attitude::from_deg(15.0, 0.0), 0.1)
         },
     )?;
     ensure!(e.steps >= 2, "steps {}", e.steps);

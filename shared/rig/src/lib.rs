@@ -121,6 +121,30 @@ pub struct Rig {
     pub files: Vec<(String, String)>,
 }
 
+/// The embedded file that a `path` which could not be read names: `[rigs/]<name><suffixes>`
+/// looked up by name in `table` (name, file, text); its text and the path it is known by
+/// (`<embedded>/<file>`), or the read error `cause`.
+pub(crate) fn embedded_file(
+    path: &Path,
+    suffixes: &[&str],
+    table: &[(&str, &str, &'static str)],
+    cause: std::io::Error,
+) -> Result<(&'static str, PathBuf), RigError> {
+    let name = path.to_string_lossy();
+    let mut stem: &str = &name;
+    for suffix in suffixes {
+        stem = stem.strip_suffix(suffix).unwrap_or(stem);
+    }
+    let stem = stem.strip_prefix("rigs/").unwrap_or(stem);
+    match table.iter().find(|(n, _, _)| *n == stem) {
+        Some((_, file, text)) => Ok((text, Path::new("<embedded>").join(file))),
+        None => Err(RigError::Read {
+            file: path.to_path_buf(),
+            cause,
+        }),
+    }
+}
+
 /// Reads at most `limit` bytes of `path` as text; a longer file, a directory or a FIFO that
 /// never ends is refused by size, not read to its end.
 pub fn read_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
@@ -162,16 +186,8 @@ impl Rig {
                 Self::parse_with(&text, path, &files)
             }
             Err(e) => {
-                let name = path.to_string_lossy();
-                let stem = name.strip_suffix(".toml").unwrap_or(&name);
-                let stem = stem.strip_prefix("rigs/").unwrap_or(stem);
-                match EMBEDDED.iter().find(|(n, _, _)| *n == stem) {
-                    Some((_, file, text)) => Self::parse(text, &Path::new("<embedded>").join(file)),
-                    None => Err(RigError::Read {
-                        file: path.to_path_buf(),
-                        cause: e,
-                    }),
-                }
+                let (text, known_as) = embedded_file(path, &[".toml"], &EMBEDDED, e)?;
+                Self::parse(text, &known_as)
             }
         }
     }

@@ -220,16 +220,9 @@ impl Scenario {
         match read_bounded(path, MAX_RIG_BYTES) {
             Ok(t) => Self::parse(&t, path),
             Err(e) => {
-                let name = path.to_string_lossy();
-                let stem = name.trim_end_matches(".toml").trim_end_matches(".scenario");
-                let stem = stem.strip_prefix("rigs/").unwrap_or(stem);
-                match EMBEDDED.iter().find(|(n, _, _)| *n == stem) {
-                    Some((_, file, text)) => Self::parse(text, &Path::new("<embedded>").join(file)),
-                    None => Err(RigError::Read {
-                        file: path.to_path_buf(),
-                        cause: e,
-                    }),
-                }
+                let (text, known_as) =
+                    crate::embedded_file(path, &[".toml", ".scenario"], &EMBEDDED, e)?;
+                Self::parse(text, &known_as)
             }
         }
     }

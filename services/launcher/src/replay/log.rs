@@ -186,6 +186,21 @@ impl Line<'_> {
     }
 }
 
+/// The columns a raw frame and a sensor sample share (their fields have the same names).
+macro_rules! reading {
+    ($x:expr, $rec:expr) => {
+        Line {
+            env: &$x.env,
+            p: $x.pitch_rad,
+            r: $x.roll_rad,
+            l: &$x.length_m,
+            f: &$x.normal_force_n,
+            ct: &$x.contact,
+            rec: $rec,
+        }
+    };
+}
+
 fn frames(log: &Log, c: &Ctx, w: &mut impl Write, raw: bool) -> std::io::Result<()> {
     let n = c.n;
     let mut h = Row::new(w);
@@ -202,30 +217,12 @@ fn frames(log: &Log, c: &Ctx, w: &mut impl Write, raw: bool) -> std::io::Result<
     h.end()?;
     if raw {
         for (x, rec) in rows::<RawFrame>(log) {
-            let l = Line {
-                env: &x.env,
-                p: x.pitch_rad,
-                r: x.roll_rad,
-                l: &x.length_m,
-                f: &x.normal_force_n,
-                ct: &x.contact,
-                rec,
-            };
-            l.write(w, c)?;
+            reading!(x, rec).write(w, c)?;
             Row { w, first: false }.cell(x.held)?.end()?;
         }
     } else {
         for (x, rec) in rows::<SensorSample>(log) {
-            let l = Line {
-                env: &x.env,
-                p: x.pitch_rad,
-                r: x.roll_rad,
-                l: &x.length_m,
-                f: &x.normal_force_n,
-                ct: &x.contact,
-                rec,
-            };
-            l.write(w, c)?;
+            reading!(x, rec).write(w, c)?;
             Row { w, first: false }
                 .cells([u64::from(x.valid), u64::from(x.reject)])?
                 .cell(names_of(x.reject))?
