@@ -451,8 +451,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         tk.next = k + 1;
         Allocs::warm(act.acc.counters.ticks);
     }
-    let allocs = Allocs::now(act.acc.counters.ticks);
-    let hlog = act.acc.take_hlog(clock.now_ns());
+    let (allocs, hlog) = act.acc.end_of_run(clock.now_ns());
     let mut st = act.stats(ctx, allocs);
     minslip_node::hlog::finish_into(hlog, &mut st.notes);
     Ok(st)

@@ -415,8 +415,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             status.publish_with(|s| b.loop_status(now, s))?;
         }
     }
-    let allocs = Allocs::now(b.acc.counters.ticks);
-    let hlog = b.acc.take_hlog(clock.now_ns());
+    let (allocs, hlog) = b.acc.end_of_run(clock.now_ns());
     let mut st = b.stats(ctx, allocs);
     minslip_node::hlog::finish_into(hlog, &mut st.notes);
     Ok(st)

@@ -295,99 +295,7 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 pub fn solve_main(a: &SolveArgs) -> Result<u8> {
     let m = parse(&a.maneuver)?;
     let out = solve_out(&m);
-    let mut w = std::io::stdout().lock();
-    if a.maneuver.json {
-        crate::output::write_json(&mut w, &out)?;
-    } else {
-        writeln!(
-            w,
-            "rig {} ({} legs), method {}, strategy {}, slopes {}",
-            out.rig,
-            out.legs.len(),
-            out.method,
-            out.strategy,
-            out.slopes
-        )?;
-        writeln!(
-            w,
-            "attitude: pitch {:.3} -> {:.3} deg, roll {:.3} -> {:.3} deg",
-            out.start.pitch_deg, out.target.pitch_deg, out.start.roll_deg, out.target.roll_deg
-        )?;
-        match (&out.non_slip_foot, &out.non_slip_foot_name) {
-            (Some(j), Some(n)) => writeln!(
-                w,
-                "non-slip foot: {j} ({n}){}",
-                if out.non_slip_fallback {
-                    " [strategy fall-back]"
-                } else {
-                    ""
-                }
-            )?,
-            _ => writeln!(w, "non-slip foot: -")?,
-        }
-        writeln!(
-            w,
-            "{:>3}  {:<10} {:>10} {:>13} {:>10} {:>17} {:>10}",
-            "#", "leg", "length_m", "new_length_m", "delta_m", "predicted_slip_m", "slope_deg"
-        )?;
-        for l in &out.legs {
-            writeln!(
-                w,
-                "{:>3}  {:<10} {:>10.4} {:>13} {:>10} {:>17} {:>10}",
-                l.index,
-                l.name,
-                l.length_m,
-                opt(l.new_length_m, 4),
-                opt(l.delta_m, 4),
-                opt(l.predicted_slip_m, 5),
-                opt(l.slope_pitch_deg, 2)
-            )?;
-        }
-        if let Some(a) = &out.altitude {
-            writeln!(
-                w,
-                "altitude: nominal {:.4} m, shift {:+.4} m{}",
-                a.nominal_m,
-                a.shift_m,
-                if a.limited {
-                    " (moved inside the strokes)"
-                } else {
-                    ""
-                }
-            )?;
-        }
-        if let Some(d) = out.duration_s {
-            writeln!(w, "duration at the speed limit: {d:.3} s")?;
-        }
-        let sl = &out.slip_limit_deg;
-        match sl.max_slip_m {
-            Some(c) => writeln!(
-                w,
-                "slip limit {c} m: small-angle bound {} deg, exact bound {} deg",
-                opt(sl.small_angle, 3),
-                opt(sl.exact, 3)
-            )?,
-            None => writeln!(w, "slip limit: none (give --max-slip-m)")?,
-        }
-        if let Some(steps) = &out.steps
-            && steps.len() > 1
-        {
-            writeln!(w, "split into {} steps:", steps.len())?;
-            for s in steps {
-                writeln!(
-                    w,
-                    "  step {}: to pitch {:.3}, roll {:.3} deg, max predicted slip {:.5} m",
-                    s.index + 1,
-                    s.pitch_deg,
-                    s.roll_deg,
-                    s.max_predicted_slip_m
-                )?;
-            }
-        }
-        if let Some(r) = &out.reason {
-            writeln!(w, "INFEASIBLE: {r}")?;
-        }
-    }
+    crate::output::emit(a.maneuver.json, &out, print_solve)?;
     Ok(if out.feasible { 0 } else { EXIT_INFEASIBLE })
 }
 
@@ -464,37 +372,130 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
         duration_s: e.duration_s,
         ticks: e.ticks,
     };
-    let mut w = std::io::stdout().lock();
-    if a.maneuver.json {
-        crate::output::write_json(&mut w, &out)?;
-    } else {
+    crate::output::emit(a.maneuver.json, &out, print_evaluate)?;
+    Ok(0)
+}
+
+/// `minslip solve`'s human view.
+fn print_solve(w: &mut impl Write, out: &SolveOut) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "rig {} ({} legs), method {}, strategy {}, slopes {}",
+        out.rig,
+        out.legs.len(),
+        out.method,
+        out.strategy,
+        out.slopes
+    )?;
+    writeln!(
+        w,
+        "attitude: pitch {:.3} -> {:.3} deg, roll {:.3} -> {:.3} deg",
+        out.start.pitch_deg, out.target.pitch_deg, out.start.roll_deg, out.target.roll_deg
+    )?;
+    match (&out.non_slip_foot, &out.non_slip_foot_name) {
+        (Some(j), Some(n)) => writeln!(
+            w,
+            "non-slip foot: {j} ({n}){}",
+            if out.non_slip_fallback {
+                " [strategy fall-back]"
+            } else {
+                ""
+            }
+        )?,
+        _ => writeln!(w, "non-slip foot: -")?,
+    }
+    writeln!(
+        w,
+        "{:>3}  {:<10} {:>10} {:>13} {:>10} {:>17} {:>10}",
+        "#", "leg", "length_m", "new_length_m", "delta_m", "predicted_slip_m", "slope_deg"
+    )?;
+    for l in &out.legs {
         writeln!(
             w,
-            "rig {}, method {}, non-slip foot {}, {} step(s), {:.3} s emulated ({} ticks)",
-            out.rig, out.method, out.non_slip_foot, out.steps, out.duration_s, out.ticks
+            "{:>3}  {:<10} {:>10.4} {:>13} {:>10} {:>17} {:>10}",
+            l.index,
+            l.name,
+            l.length_m,
+            opt(l.new_length_m, 4),
+            opt(l.delta_m, 4),
+            opt(l.predicted_slip_m, 5),
+            opt(l.slope_pitch_deg, 2)
         )?;
+    }
+    if let Some(a) = &out.altitude {
         writeln!(
             w,
-            "final attitude: pitch {:.4} deg (target {:.4}), roll {:.4} deg (target {:.4}); error {:.4} deg",
-            out.final_pitch_deg,
-            out.target.pitch_deg,
-            out.final_roll_deg,
-            out.target.roll_deg,
-            out.attitude_error_deg
+            "altitude: nominal {:.4} m, shift {:+.4} m{}",
+            a.nominal_m,
+            a.shift_m,
+            if a.limited {
+                " (moved inside the strokes)"
+            } else {
+                ""
+            }
         )?;
-        writeln!(w, "peak internal force {:.1} N", out.internal_force_n_max)?;
-        writeln!(
+    }
+    if let Some(d) = out.duration_s {
+        writeln!(w, "duration at the speed limit: {d:.3} s")?;
+    }
+    let sl = &out.slip_limit_deg;
+    match sl.max_slip_m {
+        Some(c) => writeln!(
             w,
-            "{:>3}  {:<10} {:>12} {:>14} {:>17}",
-            "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m"
-        )?;
-        for f in &out.feet {
+            "slip limit {c} m: small-angle bound {} deg, exact bound {} deg",
+            opt(sl.small_angle, 3),
+            opt(sl.exact, 3)
+        )?,
+        None => writeln!(w, "slip limit: none (give --max-slip-m)")?,
+    }
+    if let Some(steps) = &out.steps
+        && steps.len() > 1
+    {
+        writeln!(w, "split into {} steps:", steps.len())?;
+        for s in steps {
             writeln!(
                 w,
-                "{:>3}  {:<10} {:>12.5} {:>14.5} {:>17.5}",
-                f.index, f.name, f.slip_m, f.slip_path_m, f.predicted_slip_m
+                "  step {}: to pitch {:.3}, roll {:.3} deg, max predicted slip {:.5} m",
+                s.index + 1,
+                s.pitch_deg,
+                s.roll_deg,
+                s.max_predicted_slip_m
             )?;
         }
     }
-    Ok(0)
+    if let Some(r) = &out.reason {
+        writeln!(w, "INFEASIBLE: {r}")?;
+    }
+    Ok(())
+}
+
+/// `minslip evaluate`'s human view.
+fn print_evaluate(w: &mut impl Write, out: &EvaluateOut) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "rig {}, method {}, non-slip foot {}, {} step(s), {:.3} s emulated ({} ticks)",
+        out.rig, out.method, out.non_slip_foot, out.steps, out.duration_s, out.ticks
+    )?;
+    writeln!(
+        w,
+        "final attitude: pitch {:.4} deg (target {:.4}), roll {:.4} deg (target {:.4}); error {:.4} deg",
+        out.final_pitch_deg,
+        out.target.pitch_deg,
+        out.final_roll_deg,
+        out.target.roll_deg,
+        out.attitude_error_deg
+    )?;
+    writeln!(w, "peak internal force {:.1} N", out.internal_force_n_max)?;
+    let feet = out.feet.iter().map(|f| {
+        let (slip, path, predicted) = (f.slip_m, f.slip_path_m, f.predicted_slip_m);
+        (
+            f.index,
+            f.name.as_str(),
+            Some(slip),
+            Some(path),
+            Some(predicted),
+        )
+    });
+    crate::output::write_feet(w, "", feet)?;
+    Ok(())
 }

@@ -16,6 +16,21 @@ pub fn write_json(w: &mut impl Write, v: &impl Serialize) -> Result<()> {
     Ok(())
 }
 
+/// Writes a command's result on stdout: `v` as JSON with `--json` (`json`), else its human
+/// view, as `human` writes it.
+pub fn emit<T: Serialize>(
+    json: bool,
+    v: &T,
+    human: impl FnOnce(&mut std::io::StdoutLock<'static>, &T) -> std::io::Result<()>,
+) -> Result<()> {
+    let mut w = std::io::stdout().lock();
+    if json {
+        write_json(&mut w, v)
+    } else {
+        Ok(human(&mut w, v)?)
+    }
+}
+
 /// Percentiles of a latency histogram, microseconds.
 #[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
 pub struct Percentiles {
@@ -109,6 +124,32 @@ pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<()> {
 }
 
 /// The label of percentile axis position `x` = 1/(1-p), in percent, with as many decimals as
+/// One foot's row of the slip table: index, name, slip, slip path and predicted slip, m.
+pub type FootRow<'a> = (usize, &'a str, Option<f64>, Option<f64>, Option<f64>);
+
+/// The per-foot slip table of `minslip evaluate` and of a run's summary, indented by
+/// `indent`; a missing value prints as `-`.
+pub fn write_feet<'a>(
+    w: &mut impl Write,
+    indent: &str,
+    feet: impl IntoIterator<Item = FootRow<'a>>,
+) -> std::io::Result<()> {
+    let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.5}"));
+    writeln!(
+        w,
+        "{indent}{:>3} {:<10} {:>12} {:>14} {:>17}",
+        "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m"
+    )?;
+    for (index, name, slip, path, predicted) in feet {
+        let (slip, path, predicted) = (opt(slip), opt(path), opt(predicted));
+        writeln!(
+            w,
+            "{indent}{index:>3} {name:<10} {slip:>12} {path:>14} {predicted:>17}"
+        )?;
+    }
+    Ok(())
+}
+
 /// the position needs (1 -> "0%", 10 -> "90%", 1000 -> "99.9%", 2e4 -> "99.995%").
 pub fn percent_label(x: f64) -> String {
     if !(x.is_finite() && x >= 1.0) {

@@ -338,46 +338,28 @@ fn compare_reproduces_the_reports_orderings() -> Result<()> {
 /// is refused by both at the rig, naming it.
 #[test]
 fn solve_and_evaluate_agree_on_feasibility() -> Result<()> {
-    let args = [
-        "--rig",
-        "dante",
-        "--pitch-deg",
-        "5",
-        "--roll-deg",
-        "0",
-        "--max-slip-m",
-        "1e-6",
-    ];
-    let (code, v) = json(&[&["solve", "--json"][..], &args[..]].concat())?;
+    let args = "--rig dante --pitch-deg 5 --roll-deg 0 --max-slip-m 1e-6";
+    let (code, v) = json_line(&format!("solve --json {args}"))?;
     ensure!(
         code == 3 && v["feasible"] == false,
         "solve: exit {code}, {v}"
     );
     let reason = v["reason"].as_str().context("reason")?;
     ensure!(reason.contains("more than 64 steps"), "{reason}");
-    let (code, _, err) = minslip(&[&["evaluate"][..], &args[..]].concat())?;
+    let (code, _, err) = minslip(&format!("evaluate {args}").split(' ').collect::<Vec<_>>())?;
     ensure!(
         code == 3 && err.contains(reason),
         "evaluate: exit {code}, {err}"
     );
     // A loose limit: feasible for both, in the steps solve lists.
-    let ok = [
-        "--rig",
-        "dante",
-        "--pitch-deg",
-        "5",
-        "--roll-deg",
-        "0",
-        "--max-slip-m",
-        "0.01",
-    ];
-    let (code, v) = json(&[&["solve", "--json"][..], &ok[..]].concat())?;
+    let ok = "--rig dante --pitch-deg 5 --roll-deg 0 --max-slip-m 0.01";
+    let (code, v) = json_line(&format!("solve --json {ok}"))?;
     let steps = v["steps"].as_array().map_or(0, Vec::len);
     ensure!(
         code == 0 && v["feasible"] == true && steps >= 1,
         "solve: exit {code}, {v}"
     );
-    let (code, e) = json(&[&["evaluate", "--json"][..], &ok[..]].concat())?;
+    let (code, e) = json_line(&format!("evaluate --json {ok}"))?;
     ensure!(
         code == 0 && e["steps"].as_u64() == Some(steps as u64),
         "evaluate: {e}"

@@ -171,6 +171,19 @@ impl LoopAccounting {
         Some(l)
     }
 
+    /// The end of the run: the allocations counted over its ticks, and the interval log
+    /// flushed to `now_ns` (finish it with [`crate::hlog::finish_into`] into the statistics'
+    /// notes).
+    pub fn end_of_run(
+        &mut self,
+        now_ns: u64,
+    ) -> (crate::stats::Allocs, Option<crate::hlog::IntervalLog>) {
+        (
+            crate::stats::Allocs::now(self.counters.ticks),
+            self.take_hlog(now_ns),
+        )
+    }
+
     /// What the heartbeat says.
     pub fn progress(&self) -> Progress {
         Progress {

@@ -147,16 +147,7 @@ fn version_1_logs_are_still_read() {
     let p = d.join("old.mslog");
     let mut f = std::fs::File::create(&p).unwrap_or_else(|e| panic!("{e}"));
     let h = header();
-    let h1 = HeaderV1 {
-        version: 1,
-        minslip: h.minslip,
-        rig: h.rig,
-        rig_text: h.rig_text,
-        scenario: h.scenario,
-        transport: h.transport,
-        prefix: h.prefix,
-        placement: h.placement,
-    };
+    let h1 = HeaderV1::without_rig_files(h);
     let enc = |v: &dyn erased::Enc| v.bytes();
     let hb = enc(&h1);
     f.write_all(&MAGIC_V1).unwrap_or_default();

@@ -30,6 +30,26 @@ pub(crate) struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// The value that `value` names among `choices` (name, value) for `key`, or an error naming
+    /// the key and the value and listing the names.
+    pub fn choice<T: Copy>(
+        &self,
+        key: &str,
+        value: &str,
+        choices: &[(&str, T)],
+    ) -> Result<T, RigError> {
+        if let Some((_, v)) = choices.iter().find(|(n, _)| *n == value) {
+            return Ok(*v);
+        }
+        let names: Vec<String> = choices.iter().map(|(n, _)| format!("\"{n}\"")).collect();
+        let listed = match names.split_last() {
+            Some((last, [])) => last.clone(),
+            Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+            None => String::new(),
+        };
+        Err(self.err(key, format!("\"{value}\""), format!("expected {listed}")))
+    }
+
     pub fn err(
         &self,
         key: impl Into<String>,

@@ -319,17 +319,14 @@ fn hardware(c: &Ctx<'_>, h: &raw::RawHardware) -> Result<Hardware, RigError> {
             )
         })
     };
-    let backend = match h.backend.as_str() {
-        "emulator" => Backend::Emulator,
-        "hardware" => Backend::Hardware,
-        o => {
-            return Err(c.err(
-                "hardware.backend",
-                format!("\"{o}\""),
-                "expected \"emulator\" or \"hardware\"",
-            ));
-        }
-    };
+    let backend = c.choice(
+        "hardware.backend",
+        &h.backend,
+        &[
+            ("emulator", Backend::Emulator),
+            ("hardware", Backend::Hardware),
+        ],
+    )?;
     let controller = match &h.controller {
         Some(v) => Some(addr("hardware.controller", v)?),
         None if backend == Backend::Hardware => {
@@ -401,15 +398,12 @@ fn processes(
     mapper: bool,
 ) -> Result<Processes, RigError> {
     let sched = match p.sched.as_deref() {
-        None | Some("fifo") => Sched::Fifo,
-        Some("other") => Sched::Other,
-        Some(o) => {
-            return Err(c.err(
-                "processes.sched",
-                format!("\"{o}\""),
-                "expected \"fifo\" or \"other\"",
-            ));
-        }
+        None => Sched::Fifo,
+        Some(o) => c.choice(
+            "processes.sched",
+            o,
+            &[("fifo", Sched::Fifo), ("other", Sched::Other)],
+        )?,
     };
     let mut tables = std::collections::BTreeMap::new();
     for (name, v) in &p.services {
@@ -453,17 +447,14 @@ fn processes(
 }
 
 fn supervision(c: &Ctx<'_>, sv: &raw::RawSupervision) -> Result<Supervision, RigError> {
-    let restart = match sv.restart.as_str() {
-        "never" => Restart::Never,
-        "on-failure" => Restart::OnFailure,
-        o => {
-            return Err(c.err(
-                "supervision.restart",
-                format!("\"{o}\""),
-                "expected \"never\" or \"on-failure\"",
-            ));
-        }
-    };
+    let restart = c.choice(
+        "supervision.restart",
+        &sv.restart,
+        &[
+            ("never", Restart::Never),
+            ("on-failure", Restart::OnFailure),
+        ],
+    )?;
     if sv.heartbeat_timeout_ticks < 20 {
         return Err(c.err(
             "supervision.heartbeat_timeout_ticks",

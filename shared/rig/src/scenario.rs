@@ -187,6 +187,19 @@ pub struct Scenario {
     pub faults: Vec<Fault>,
 }
 
+/// Checks every entry of a list whose entries must come in time order: `check` gets the
+/// entry's index and the latest time so far.
+fn in_time_order<R, T>(
+    list: &[R],
+    mut check: impl FnMut(usize, &R, &mut f64) -> Result<T, RigError>,
+) -> Result<Vec<T>, RigError> {
+    let mut last = f64::NEG_INFINITY;
+    list.iter()
+        .enumerate()
+        .map(|(i, r)| check(i, r, &mut last))
+        .collect()
+}
+
 /// Builds the refusals of one scenario file.
 struct Bad<'a>(&'a Path);
 
@@ -259,20 +272,8 @@ impl Scenario {
                 "must be a finite number > 0 (at most 86400)",
             ));
         }
-        let mut last = f64::NEG_INFINITY;
-        let commands = raw
-            .commands
-            .iter()
-            .enumerate()
-            .map(|(i, c)| command(&bad, i, c, &mut last))
-            .collect::<Result<Vec<_>, _>>()?;
-        let mut last = f64::NEG_INFINITY;
-        let faults = raw
-            .faults
-            .iter()
-            .enumerate()
-            .map(|(i, f)| fault(&bad, i, f, &mut last))
-            .collect::<Result<Vec<_>, _>>()?;
+        let commands = in_time_order(&raw.commands, |i, c, last| command(&bad, i, c, last))?;
+        let faults = in_time_order(&raw.faults, |i, f, last| fault(&bad, i, f, last))?;
         Ok(Scenario {
             name: raw.name,
             description: raw.description,

@@ -358,15 +358,11 @@ pub(crate) fn emulator(
 ) -> Result<EmulatorParams, RigError> {
     let planar = match e.planar.as_deref() {
         None => None,
-        Some("yz") => Some(PlanarMode::Yz),
-        Some("xz") => Some(PlanarMode::Xz),
-        Some(o) => {
-            return Err(c.err(
-                "emulator.planar",
-                format!("\"{o}\""),
-                "expected \"yz\" or \"xz\"",
-            ));
-        }
+        Some(o) => Some(c.choice(
+            "emulator.planar",
+            o,
+            &[("yz", PlanarMode::Yz), ("xz", PlanarMode::Xz)],
+        )?),
     };
     // A planar walker's legs lie in its plane: the Y-Z plane holds x = 0, the X-Z plane y = 0.
     if let Some(p) = planar {

@@ -8,24 +8,44 @@ use minslip_transport::iox::{Iox, LoopIpc, LoopService};
 use minslip_transport::{Publish, Subscribe, Transport, cleanup};
 use std::time::Duration;
 
+/// Publishes ticks 1..=3 with leg `leg`'s length set to the tick, waits for the subscriber's
+/// wake-up and checks it reads the three in order.
+fn three_in_order(
+    p: &mut impl Publish<Setpoints>,
+    s: &mut impl Subscribe<Setpoints>,
+    leg: usize,
+) -> Result<()> {
+    for k in 1..=3u64 {
+        p.publish_with(|x| {
+            x.env.seq = k;
+            x.length_m[leg] = k as f64;
+        })?;
+    }
+    ensure!(s.wait(Duration::from_secs(2))?, "no wake-up");
+    let mut got = Vec::new();
+    while let Some(v) = s.recv_with(|x| (x.env.seq, x.length_m[leg]))? {
+        got.push(v);
+    }
+    ensure!(got == vec![(1, 1.0), (2, 2.0), (3, 3.0)], "{got:?}");
+    Ok(())
+}
+
+/// Removes the run `prefix`'s dead nodes and files and checks nothing of it is left.
+fn removed_entirely(prefix: &str) -> Result<()> {
+    cleanup::remove_dead_nodes(prefix)?;
+    cleanup::remove_shm_files(prefix);
+    let left = cleanup::shm_files(prefix);
+    ensure!(left.is_empty(), "{left:?}");
+    Ok(())
+}
+
 fn round_trip<S: LoopService>(prefix: &str) -> Result<()> {
     let a = Iox::<S>::new("pub", prefix)?;
     let b = Iox::<S>::new("sub", prefix)?;
     let mut p = a.publisher::<Setpoints>()?;
     let mut s = b.subscriber::<Setpoints>()?;
     let mut side = b.side_subscriber::<Setpoints>()?;
-    for k in 1..=3u64 {
-        p.publish_with(|x| {
-            x.env.seq = k;
-            x.length_m[2] = k as f64 * 0.5;
-        })?;
-    }
-    ensure!(s.wait(Duration::from_secs(2))?, "no notification");
-    let mut got = Vec::new();
-    while let Some(v) = s.recv_with(|x| (x.env.seq, x.length_m[2]))? {
-        got.push(v);
-    }
-    ensure!(got == vec![(1, 0.5), (2, 1.0), (3, 1.5)], "{got:?}");
+    three_in_order(&mut p, &mut s, 2)?;
     ensure!(side.try_recv()?.map(|x| x.env.seq) == Some(1));
     // No more notifications pending once drained: a short wait times out, having waited.
     s.drain_notifications()?;
@@ -67,13 +87,7 @@ fn round_trip<S: LoopService>(prefix: &str) -> Result<()> {
 fn ipc_round_trip_and_cleanup() -> Result<()> {
     let prefix = cleanup::run_prefix("minsliptest", std::process::id(), 1);
     round_trip::<ipc::Service>(&prefix)?;
-    cleanup::remove_dead_nodes(&prefix)?;
-    cleanup::remove_shm_files(&prefix);
-    ensure!(
-        cleanup::shm_files(&prefix).is_empty(),
-        "{:?}",
-        cleanup::shm_files(&prefix)
-    );
+    removed_entirely(&prefix)?;
     Ok(())
 }
 
@@ -105,18 +119,7 @@ fn uds_round_trip_history_and_late_joiners() -> Result<()> {
     let t = Uds::new(&root)?;
     let mut s = t.subscriber::<Setpoints>()?;
     let mut p = t.publisher::<Setpoints>()?;
-    for k in 1..=3u64 {
-        p.publish_with(|x| {
-            x.env.seq = k;
-            x.length_m[15] = k as f64;
-        })?;
-    }
-    ensure!(s.wait(Duration::from_secs(2))?, "no wake-up");
-    let mut got = Vec::new();
-    while let Some(v) = s.recv_with(|x| (x.env.seq, x.length_m[15]))? {
-        got.push(v);
-    }
-    ensure!(got == vec![(1, 1.0), (2, 2.0), (3, 3.0)], "{got:?}");
+    three_in_order(&mut p, &mut s, 15)?;
     // A late subscriber gets the last sample when the publisher next finds it.
     let mut late = t.subscriber::<Setpoints>()?;
     std::thread::sleep(Duration::from_millis(25));
@@ -136,12 +139,6 @@ fn uds_round_trip_history_and_late_joiners() -> Result<()> {
 fn loop_ipc_round_trip_and_cleanup() -> Result<()> {
     let prefix = cleanup::run_prefix("minsliptestloop", std::process::id(), 3);
     round_trip::<LoopIpc>(&prefix)?;
-    cleanup::remove_dead_nodes(&prefix)?;
-    cleanup::remove_shm_files(&prefix);
-    ensure!(
-        cleanup::shm_files(&prefix).is_empty(),
-        "{:?}",
-        cleanup::shm_files(&prefix)
-    );
+    removed_entirely(&prefix)?;
     Ok(())
 }

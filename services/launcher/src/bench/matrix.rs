@@ -97,11 +97,7 @@ pub(crate) fn variant(base: &str, base_rig: &Rig, c: &Config) -> Result<String> 
         procs.insert(s.name().into(), p.into());
     }
     t.insert("processes".into(), procs.into());
-    let mut lp = t
-        .get("loop")
-        .and_then(|v| v.as_table())
-        .cloned()
-        .unwrap_or_default();
+    let mut lp = table_of(&t, "loop");
     lp.insert("rate_hz".into(), c.rate_hz.into());
     lp.remove("deadline_us");
     lp.insert("transport".into(), c.transport.into());
@@ -133,11 +129,7 @@ pub(crate) fn variant(base: &str, base_rig: &Rig, c: &Config) -> Result<String> 
         terrain.insert("pitch_slope_deg".into(), 5.0.into());
         terrain.insert("roll_slope_deg".into(), (-3.0).into());
         t.insert("terrain".into(), terrain.into());
-        let mut init = t
-            .get("initial")
-            .and_then(|v| v.as_table())
-            .cloned()
-            .unwrap_or_default();
+        let mut init = table_of(&t, "initial");
         init.insert(
             "body_height_m".into(),
             (0.5 * (stroke[0] + stroke[1])).into(),
@@ -145,4 +137,12 @@ pub(crate) fn variant(base: &str, base_rig: &Rig, c: &Config) -> Result<String> 
         t.insert("initial".into(), init.into());
     }
     Ok(toml::to_string(&t)?)
+}
+
+/// A copy of the rig's table `key` (empty when the rig has none).
+fn table_of(t: &toml::Table, key: &str) -> toml::Table {
+    t.get(key)
+        .and_then(|v| v.as_table())
+        .cloned()
+        .unwrap_or_default()
 }

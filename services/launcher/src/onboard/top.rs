@@ -231,8 +231,7 @@ pub fn render(w: &mut impl Write, s: &Snapshot) -> std::io::Result<()> {
     writeln!(w, "minslip top: group {}", s.group)?;
     writeln!(
         w,
-        "  {:<18} {:<8} {:>8} {:>10} {:>10}",
-        "service", "state", "pid", "rate/s", "beat age"
+        "  service            state         pid     rate/s   beat age"
     )?;
     for v in &s.services {
         writeln!(

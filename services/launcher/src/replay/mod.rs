@@ -219,34 +219,35 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
         return live::main(a);
     }
     let r = replay(&a.log)?;
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        crate::output::write_json(&mut out, &r)?;
-    } else {
-        writeln!(out, "replay of {} (rig {})", r.log, r.rig)?;
-        for s in &r.stages {
-            let diff = s.first_difference.map_or_else(
-                || "none".to_string(),
-                |(seq, off)| format!("tick {seq}, byte {off}"),
-            );
-            writeln!(
-                out,
-                "  {:<15} compared {:>7}  identical {:>7}  unmatched {:>4}  first difference: {diff}",
-                s.stage, s.compared, s.identical, s.unmatched
-            )?;
-        }
-        for d in &r.damage {
-            writeln!(out, "  skipped at byte {}: {}", d.offset, d.what)?;
-        }
+    crate::output::emit(a.json, &r, print_replay)?;
+    Ok(if r.identical { 0 } else { crate::EXIT_DIFFER })
+}
+
+/// `minslip replay`'s human view.
+fn print_replay(out: &mut impl Write, r: &ReplayReport) -> std::io::Result<()> {
+    writeln!(out, "replay of {} (rig {})", r.log, r.rig)?;
+    for s in &r.stages {
+        let diff = s.first_difference.map_or_else(
+            || "none".to_string(),
+            |(seq, off)| format!("tick {seq}, byte {off}"),
+        );
         writeln!(
             out,
-            "{}",
-            if r.identical {
-                "outputs byte-identical"
-            } else {
-                "OUTPUTS DIFFER"
-            }
+            "  {:<15} compared {:>7}  identical {:>7}  unmatched {:>4}  first difference: {diff}",
+            s.stage, s.compared, s.identical, s.unmatched
         )?;
     }
-    Ok(if r.identical { 0 } else { crate::EXIT_DIFFER })
+    for d in &r.damage {
+        writeln!(out, "  skipped at byte {}: {}", d.offset, d.what)?;
+    }
+    writeln!(
+        out,
+        "{}",
+        if r.identical {
+            "outputs byte-identical"
+        } else {
+            "OUTPUTS DIFFER"
+        }
+    )?;
+    Ok(())
 }

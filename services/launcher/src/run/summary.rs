@@ -13,10 +13,6 @@ fn row(w: &mut impl Write, name: &str, p: &Percentiles) -> std::io::Result<()> {
     )
 }
 
-fn opt(v: Option<f64>) -> String {
-    v.map_or_else(|| "-".to_string(), |v| format!("{v:.5}"))
-}
-
 fn leveling(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     writeln!(
         w,
@@ -30,22 +26,11 @@ fn leveling(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         r.goal.status,
         r.goal.tolerance_deg
     )?;
-    writeln!(
-        w,
-        "  {:>3} {:<10} {:>12} {:>14} {:>17}",
-        "#", "foot", "slip_m", "slip_path_m", "predicted_slip_m"
-    )?;
-    for f in &r.feet {
-        writeln!(
-            w,
-            "  {:>3} {:<10} {:>12} {:>14} {:>17}",
-            f.index,
-            f.name,
-            opt(f.slip_m),
-            opt(f.slip_path_m),
-            opt(f.predicted_slip_m)
-        )?;
-    }
+    let feet = r.feet.iter().map(|f| {
+        let (slip, path, predicted) = (f.slip_m, f.slip_path_m, f.predicted_slip_m);
+        (f.index, f.name.as_str(), slip, path, predicted)
+    });
+    crate::output::write_feet(w, "  ", feet)?;
     if let Some(n) = r.internal_force_n_max {
         writeln!(w, "  peak internal force {n:.1} N")?;
     }

@@ -198,9 +198,9 @@ pub fn peer_main(a: &PayloadPeerArgs) -> Result<u8> {
     }
     let out = match (a.transport.as_str(), a.role.as_str()) {
         ("iceoryx2", "sub") => iox_sub(&a.name, bytes, fifo)?,
-        ("iceoryx2", "pub") => iox_pub(&a.name, bytes, a.rate_hz, a.samples, fifo)?,
+        ("iceoryx2", "pub") => iox_pub(a, fifo)?,
         ("uds", "sub") => uds_sub(&a.name, bytes, fifo)?,
-        ("uds", "pub") => uds_pub(&a.name, bytes, a.rate_hz, a.samples, fifo)?,
+        ("uds", "pub") => uds_pub(a, fifo)?,
         ("zenoh" | "zenoh-shm", "sub") => zenoh_sub(a.port, bytes, fifo)?,
         ("zenoh", "pub") => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, false, fifo)?,
         ("zenoh-shm", "pub") => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, true, fifo)?,
@@ -225,6 +225,11 @@ type IoxPorts = (
     iceoryx2::service::port_factory::event::PortFactory<LoopIpc>,
 );
 
+/// `r`, or its error as "`what`: error".
+fn made<T, E: std::fmt::Display>(r: Result<T, E>, what: &str) -> Result<T> {
+    r.map_err(|e| anyhow!("{what}: {e}"))
+}
+
 /// The pair's node and its `[u8]` publish-subscribe and event services.
 fn iox_services(name: &str) -> Result<IoxPorts> {
     let iox = minslip_transport::iox::Iox::<LoopIpc>::new("minslip-payload", name)?;
@@ -248,14 +253,8 @@ fn iox_services(name: &str) -> Result<IoxPorts> {
 
 fn iox_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
     let (_iox, ps, ev) = iox_services(name)?;
-    let sub = ps
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow!("subscriber: {e}"))?;
-    let listener = ev
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow!("listener: {e}"))?;
+    let sub = made(ps.subscriber_builder().create(), "subscriber")?;
+    let listener = made(ev.listener_builder().create(), "listener")?;
     let mut t = Tally::new()?;
     fifo();
     ready()?;
@@ -273,28 +272,19 @@ fn iox_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
     Ok(t.result())
 }
 
-fn iox_pub(
-    name: &str,
-    bytes: usize,
-    rate_hz: f64,
-    samples: u64,
-    fifo: impl Fn(),
-) -> Result<PeerResult> {
+/// The publishing side: `a.samples` samples of `a.bytes` at `a.rate_hz`.
+fn iox_pub(a: &PayloadPeerArgs, fifo: impl Fn()) -> Result<PeerResult> {
+    let (name, bytes, rate_hz, samples) = (a.name.as_str(), a.bytes, a.rate_hz, a.samples);
     let (_iox, ps, ev) = iox_services(name)?;
     let publisher = ps
         .publisher_builder()
         .initial_max_slice_len(bytes)
         .create()
         .map_err(|e| anyhow!("publisher: {e}"))?;
-    let notifier = ev
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow!("notifier: {e}"))?;
+    let notifier = made(ev.notifier_builder().create(), "notifier")?;
     fifo();
     publish_all(rate_hz, samples, |seq| {
-        let mut s = publisher
-            .loan_slice_uninit(bytes)
-            .map_err(|e| anyhow!("loan: {e}"))?;
+        let mut s = made(publisher.loan_slice_uninit(bytes), "loan")?;
         let p = s.payload_mut();
         // SAFETY: `p` is the loan's `bytes >= HEADER` bytes; `fill_raw` writes every one, so
         // the sample is initialised when `assume_init` is called.
@@ -333,13 +323,9 @@ fn uds_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
     Ok(t.result())
 }
 
-fn uds_pub(
-    name: &str,
-    bytes: usize,
-    rate_hz: f64,
-    samples: u64,
-    fifo: impl Fn(),
-) -> Result<PeerResult> {
+/// The publishing side: `a.samples` samples of `a.bytes` at `a.rate_hz`.
+fn uds_pub(a: &PayloadPeerArgs, fifo: impl Fn()) -> Result<PeerResult> {
+    let (name, bytes, rate_hz, samples) = (a.name.as_str(), a.bytes, a.rate_hz, a.samples);
     let path = uds_path(name);
     let mut s = std::os::unix::net::UnixStream::connect(&path)
         .with_context(|| format!("connecting to {}", path.display()))?;
@@ -363,10 +349,10 @@ fn zenoh_session(listen: Vec<String>, connect: Vec<String>) -> Result<zenoh::Ses
 fn zenoh_sub(port: u16, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
     use zenoh::Wait;
     let session = zenoh_session(vec![zenoh_endpoint(port)], vec![])?;
-    let sub = session
-        .declare_subscriber(ZENOH_KEY)
-        .wait()
-        .map_err(|e| anyhow!("zenoh subscriber: {e}"))?;
+    let sub = made(
+        session.declare_subscriber(ZENOH_KEY).wait(),
+        "zenoh subscriber",
+    )?;
     let mut t = Tally::new()?;
     fifo();
     ready()?;
