@@ -77,6 +77,20 @@ pub fn strings<'a>(v: &'a serde_json::Value, key: &str) -> Result<Vec<&'a str>> 
         .collect())
 }
 
+/// Starts `cmd` in its own process group (so a test can kill the whole group), its stdout
+/// discarded and its stderr to `stderr`.
+pub fn spawn_group(
+    cmd: &mut Command,
+    stderr: impl Into<std::process::Stdio>,
+) -> Result<std::process::Child> {
+    use std::os::unix::process::CommandExt;
+    cmd.stdout(std::process::Stdio::null())
+        .stderr(stderr)
+        .process_group(0)
+        .spawn()
+        .with_context(|| format!("starting {cmd:?}"))
+}
+
 /// Reads a JSON file.
 pub fn json(path: &Path) -> Result<serde_json::Value> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;

@@ -7,15 +7,22 @@ use serde_json::Value;
 use std::process::Command;
 use std::time::Duration;
 
+/// `minslip bench ARGS --report-dir DIR`, which must succeed within `limit_s`.
+fn bench(args: &[&str], dir: &std::path::Path, limit_s: u64) -> Result<std::process::Output> {
+    ok_within(
+        Command::new(minslip()?)
+            .arg("bench")
+            .args(args)
+            .arg("--report-dir")
+            .arg(dir),
+        Duration::from_secs(limit_s),
+    )
+}
+
 #[test]
 fn quick_bench_report_is_complete_and_consistent() -> Result<()> {
     let dir = scratch("bench")?;
-    let out = ok_within(
-        Command::new(minslip()?)
-            .args(["bench", "--quick", "--duration-s", "1", "--report-dir"])
-            .arg(&dir),
-        Duration::from_secs(900),
-    )?;
+    let out = bench(&["--quick", "--duration-s", "1"], &dir, 900)?;
     let table = String::from_utf8_lossy(&out.stdout);
     let r = json(&dir.join("bench.json"))?;
     let configs = r["configs"].as_array().context("configs")?;
@@ -160,12 +167,7 @@ fn payload_bench_moves_every_size_whole_on_every_transport() -> Result<()> {
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
-    let out = ok_within(
-        Command::new(minslip()?)
-            .args(["bench", "--payload", "--quick", "--json", "--report-dir"])
-            .arg(&dir),
-        Duration::from_secs(600),
-    )?;
+    let out = bench(&["--payload", "--quick", "--json"], &dir, 600)?;
     let r: Value = serde_json::from_slice(&out.stdout)?;
     // The bench report's other keys stay.
     for k in [

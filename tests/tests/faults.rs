@@ -2,7 +2,9 @@
 //! service, and every injected fault with its documented reaction and count (issue 6).
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, level_scenario, minslip, num, run_report, scratch, shm_left};
+use minslip_tests::{
+    json, level_scenario, minslip, num, run_report, scratch, shm_left, spawn_group,
+};
 use serde_json::Value;
 use std::process::Command;
 use std::time::Duration;
@@ -148,13 +150,10 @@ fn a_hung_service_is_detected_within_the_timeout() -> Result<()> {
 
 #[test]
 fn injected_faults_give_their_documented_reactions() -> Result<()> {
-    let r = run_with(
-        "faults",
-        5.0,
-        "[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 5\n\
+    let faults = "[[faults]]\nat_s = 1.0\nkind = \"drop-frames\"\ncount = 5\n\
          [[faults]]\nat_s = 2.0\nkind = \"nan\"\nfield = \"length\"\ncount = 3\n\
-         [[faults]]\nat_s = 3.0\nkind = \"delay\"\nservice = \"msza-solver\"\ncount = 4\ndelay_us = 3000.0\n",
-    )?;
+         [[faults]]\nat_s = 3.0\nkind = \"delay\"\nservice = \"msza-solver\"\ncount = 4\ndelay_us = 3000.0\n";
+    let r = run_with("faults", 5.0, faults)?;
     let c = |p: &str| num(&r, &format!("/counters/{p}"));
     // Dropped frames: the emulator counts them, ingest sees the gap, they are not transport losses.
     ensure!(c("actuator-emulator/dropped_frames")? == 5.0);
@@ -199,11 +198,8 @@ fn injected_faults_give_their_documented_reactions() -> Result<()> {
 
 #[test]
 fn a_stalled_actuator_is_counted_and_re_planned_around() -> Result<()> {
-    let r = run_with(
-        "stall",
-        5.0,
-        "[[faults]]\nat_s = 0.1\nkind = \"stall-actuator\"\nleg = 2\n",
-    )?;
+    let stall = "[[faults]]\nat_s = 0.1\nkind = \"stall-actuator\"\nleg = 2\n";
+    let r = run_with("stall", 5.0, stall)?;
     ensure!(num(&r, "/counters/actuator-emulator/stalled_ticks")? > 1000.0);
     // The leg does not follow, the body misses the target, the solver re-plans from what
     // the sensors say.
@@ -220,16 +216,13 @@ fn a_stalled_actuator_is_counted_and_re_planned_around() -> Result<()> {
 /// so none is declared hung or restarted, and the launcher reports the stall it lived through.
 #[test]
 fn a_stall_of_the_whole_group_is_not_mistaken_for_hung_services() -> Result<()> {
-    use std::os::unix::process::CommandExt;
-    use std::process::Stdio;
     let dir = scratch("group-stall")?;
-    let mut child = Command::new(minslip()?)
-        .args(["run", "--duration-s", "4", "--no-record", "--report-dir"])
-        .arg(dir.join("report"))
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(dir.join("stderr.txt"))?)
-        .process_group(0)
-        .spawn()?;
+    let mut child = spawn_group(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", "4", "--no-record", "--report-dir"])
+            .arg(dir.join("report")),
+        std::fs::File::create(dir.join("stderr.txt"))?,
+    )?;
     let pgid = child.id() as i32;
     let t0 = std::time::Instant::now();
     // Well into the run (start-up takes well under a second), stop everything at once.

@@ -4,10 +4,9 @@
 //! rules when the bridge dies.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, level_scenario, minslip, num, run_report, scratch};
+use minslip_tests::{json, level_scenario, minslip, num, run_report, scratch, spawn_group};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
-use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
@@ -43,14 +42,13 @@ impl Controllers {
 
     /// Controllers of walker `rig` (it may not be the rig the bridge expects).
     fn start_rig(dir: &Path, ns: Option<&str>, listen: &str, rig: &str) -> Result<Self> {
-        let mut child = minslip_in(ns)?
-            .args(["emulate-hardware", "--rig", rig, "--listen", listen])
-            .arg("--report")
-            .arg(dir.join("controllers.json"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .process_group(0)
-            .spawn()?;
+        let mut child = spawn_group(
+            minslip_in(ns)?
+                .args(["emulate-hardware", "--rig", rig, "--listen", listen])
+                .arg("--report")
+                .arg(dir.join("controllers.json")),
+            Stdio::piped(),
+        )?;
         let mut line = String::new();
         BufReader::new(child.stderr.take().context("stderr")?).read_line(&mut line)?;
         let addr = line

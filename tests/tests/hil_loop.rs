@@ -3,6 +3,7 @@
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{
     CHAIN_HOPS, json, minslip, minslip_run, num, output_within_pid, run_report, scratch, shm_left,
+    spawn_group,
 };
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -110,13 +111,8 @@ fn planar2_table1_maneuver_slips_as_predicted() -> Result<()> {
 
 #[test]
 fn ctrl_c_stops_everything_and_leaves_no_shared_memory() -> Result<()> {
-    use std::os::unix::process::CommandExt;
     let dir = scratch("ctrlc")?;
-    let mut child = minslip_run("60", &dir)?
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .process_group(0)
-        .spawn()?;
+    let mut child = spawn_group(&mut minslip_run("60", &dir)?, Stdio::piped())?;
     // Wait until the loop runs (services write their logs at start), then Ctrl-C the group.
     std::thread::sleep(Duration::from_secs(3));
     let pgid = child.id() as i32;

@@ -5,7 +5,9 @@
 //! which levels to it, and the run report measures against it. The loop stays on iceoryx2.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{json, level_scenario, minslip, num, output_within, scratch, shm_left};
+use minslip_tests::{
+    json, level_scenario, minslip, num, output_within, scratch, shm_left, spawn_group,
+};
 use serde_json::Value;
 use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
@@ -59,15 +61,14 @@ fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
     let dir = scratch("zenoh")?;
     // The launcher levels at 0.3 s; the ground then asks for another attitude.
     let scn = level_scenario(&dir, "ground", "")?;
-    let mut run = Command::new(minslip()?)
-        .args(["run", "--duration-s", "12", "--scenario"])
-        .arg(&scn)
-        .arg("--report-dir")
-        .arg(dir.join("report"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .process_group(0)
-        .spawn()?;
+    let mut run = spawn_group(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", "12", "--scenario"])
+            .arg(&scn)
+            .arg("--report-dir")
+            .arg(dir.join("report")),
+        Stdio::null(),
+    )?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port();

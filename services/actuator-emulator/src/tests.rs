@@ -3,12 +3,16 @@
 use super::*;
 use minslip_transport::ManualClock;
 
+/// The default rig's actuator side at time 0, and a frame to fill.
+fn fixture() -> (Rig, Actuators, ManualClock, RawFrame) {
+    let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+    let act = Actuators::new(&rig).unwrap_or_else(|e| panic!("{e}"));
+    (rig, act, ManualClock::new(0), RawFrame::default())
+}
+
 #[test]
 fn deadline_accounting_and_safe_hold() {
-    let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
-    let mut act = Actuators::new(&rig).unwrap_or_else(|e| panic!("{e}"));
-    let clock = ManualClock::new(0);
-    let mut frame = RawFrame::default();
+    let (rig, mut act, clock, mut frame) = fixture();
     let ms = 1_000_000;
     // Tick 0: nothing to check yet.
     assert!(act.on_tick(Wake::new(0, ms, ms + 20_000, 1), &clock, &mut frame));
@@ -92,10 +96,7 @@ fn deadline_accounting_and_safe_hold() {
 
 #[test]
 fn setpoints_with_a_nan_or_the_wrong_legs_are_refused_and_never_move_a_leg() {
-    let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
-    let mut act = Actuators::new(&rig).unwrap_or_else(|e| panic!("{e}"));
-    let clock = ManualClock::new(0);
-    let mut frame = RawFrame::default();
+    let (rig, mut act, clock, mut frame) = fixture();
     let ms = 1_000_000;
     act.on_tick(Wake::new(0, ms, ms, 1), &clock, &mut frame);
     let mut sp = Setpoints {

@@ -22,6 +22,11 @@ fn sensor(b: &Bridge, seq: u32, tick: u64) -> Vec<u8> {
         contact_mask: 0b11,
         ..SensorFrame::default()
     };
+    encoded(&mut f)
+}
+
+/// `f`'s datagram, leg 0 at 0.7 m.
+fn encoded(f: &mut SensorFrame) -> Vec<u8> {
     f.length_m[0] = 0.7;
     let mut buf = [0; hw::MAX_FRAME];
     let n = f.encode(&mut buf);
@@ -131,10 +136,7 @@ fn the_wire_round_trip_comes_from_the_echo() {
         answer_tx_ns: 10_000,
         ..SensorFrame::default()
     };
-    f.length_m[0] = 0.7;
-    let mut buf = [0; hw::MAX_FRAME];
-    let n = f.encode(&mut buf);
-    assert!(b.on_datagram(&buf[..n], 2_000_000, &mut raw));
+    assert!(b.on_datagram(&encoded(&mut f), 2_000_000, &mut raw));
     let a = &b.acc;
     let udp = a.udp.as_ref().unwrap_or_else(|| panic!("no udp histogram"));
     assert_eq!((a.e2e.len(), udp.len()), (1, 1));

@@ -215,18 +215,19 @@ const BAD_COMMANDS: &[(&str, i32, &str)] = &[
 fn bad_input_gives_clear_errors() -> Result<()> {
     let dir = std::env::temp_dir().join(format!("minslip-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let bad_rig = dir.join("bad.toml");
-    std::fs::write(
-        &bad_rig,
+    let write = |name: &str, text: &str| -> Result<String> {
+        let p = dir.join(name);
+        std::fs::write(&p, text)?;
+        Ok(p.to_string_lossy().into_owned())
+    };
+    let bad_rig = write(
+        "bad.toml",
         "name = \"x\"\n[body]\nmass_kg = -3.0\n[[legs]]\nname = \"a\"\nhip_m = [0.0, 0.0]\nstroke_m = [0.1, 1.0]\n[terrain]\nkind = \"plane\"\n",
     )?;
-    let bad_rig = bad_rig.to_string_lossy().into_owned();
-    let bad_scn = dir.join("bad.scenario.toml");
-    std::fs::write(
-        &bad_scn,
+    let bad_scn = write(
+        "bad.scenario.toml",
         "name = \"s\"\n[[commands]]\nat_s = 1.0\npitch_deg = 70.0\nroll_deg = 0.0\n",
     )?;
-    let bad_scn = bad_scn.to_string_lossy().into_owned();
     for (line, want_code, want) in BAD_COMMANDS {
         let args: Vec<&str> = line
             .split_whitespace()

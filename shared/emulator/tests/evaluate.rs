@@ -92,13 +92,17 @@ fn methods_on_sloped_rigs() -> Result<()> {
     Ok(())
 }
 
+/// Table 1's first row on planar2 (pitch 15 deg, settle 0.1 s), the request changed by `edit`.
+fn planar2_to_15_deg(edit: impl FnOnce(&mut Request)) -> Result<Evaluation> {
+    let rig = Rig::embedded("planar2")?;
+    let mut req = Request::new(rig.walker.solver.config, Attitude::from_deg(15.0, 0.0), 0.1);
+    edit(&mut req);
+    Ok(evaluate(&rig, &req)?)
+}
+
 #[test]
 fn table1_evaluation_matches_prediction_on_planar2() -> Result<()> {
-    let rig = Rig::embedded("planar2")?;
-    let e = evaluate(
-        &rig,
-        &Request::new(rig.walker.solver.config, Attitude::from_deg(15.0, 0.0), 0.1),
-    )?;
+    let e = planar2_to_15_deg(|_| {})?;
     ensure!(e.plan.non_slip_foot == 0 || e.plan.non_slip_foot == 1);
     ensure!(
         e.attitude_error_deg < 0.02,
@@ -119,15 +123,10 @@ fn table1_evaluation_matches_prediction_on_planar2() -> Result<()> {
 
 #[test]
 fn slip_limit_splits_the_maneuver_and_each_step_stays_under() -> Result<()> {
-    let rig = Rig::embedded("planar2")?;
-    let e = evaluate(
-        &rig,
-        &Request {
-            non_slip_foot: Some(0),
-            max_slip_m: Some(0.005),
-            ..Request::new(rig.walker.solver.config, Attitude::from_deg(15.0, 0.0), 0.1)
-        },
-    )?;
+    let e = planar2_to_15_deg(|r| {
+        r.non_slip_foot = Some(0);
+        r.max_slip_m = Some(0.005);
+    })?;
     ensure!(e.steps >= 2, "steps {}", e.steps);
     ensure!(
         e.attitude_error_deg < 0.02,

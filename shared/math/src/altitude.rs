@@ -134,6 +134,13 @@ mod tests {
     use crate::MAX_LEGS;
     use crate::geometry::Leg;
 
+    /// Leg lengths `l0`, `l1` in a per-leg buffer.
+    fn two_lengths(l0: f64, l1: f64) -> [f64; MAX_LEGS] {
+        let mut xi = [0.0; MAX_LEGS];
+        xi[..2].copy_from_slice(&[l0, l1]);
+        xi
+    }
+
     fn two(l_min_m: f64, l_max_m: f64) -> Geometry {
         let leg = |name: &str| Leg {
             name: name.into(),
@@ -149,17 +156,13 @@ mod tests {
     fn eq51_to_53_example() {
         assert!((increment(0.7, 0.2, 0.5) - 0.35).abs() < 1e-15);
         let g = two(0.3, 1.1); // mid-stroke 0.7
-        let mut xi = [0.0; MAX_LEGS];
-        xi[0] = 0.2;
-        xi[1] = 0.5;
+        let mut xi = two_lengths(0.2, 0.5);
         let a = select(&g, 2, &mut xi, None).unwrap_or_else(|e| panic!("{e}"));
         assert!((a.shift_m - 0.35).abs() < 1e-12 && !a.limited);
         assert!((xi[0] - 0.55).abs() < 1e-12 && (xi[1] - 0.85).abs() < 1e-12);
         // Same with the nominal given explicitly on a different stroke.
         let g = two(0.1, 2.0);
-        let mut xi = [0.0; MAX_LEGS];
-        xi[0] = 0.2;
-        xi[1] = 0.5;
+        let mut xi = two_lengths(0.2, 0.5);
         select(&g, 2, &mut xi, Some(0.7)).unwrap_or_else(|e| panic!("{e}"));
         assert!((xi[0] - 0.55).abs() < 1e-12 && (xi[1] - 0.85).abs() < 1e-12);
     }
@@ -167,9 +170,7 @@ mod tests {
     #[test]
     fn span_beyond_stroke_names_both_legs() {
         let g = two(0.3, 0.6);
-        let mut xi = [0.0; MAX_LEGS];
-        xi[0] = 0.2;
-        xi[1] = 0.6;
+        let mut xi = two_lengths(0.2, 0.6);
         let e = select(&g, 2, &mut xi, None);
         assert!(
             matches!(
@@ -192,9 +193,7 @@ mod tests {
     #[test]
     fn nominal_override_is_moved_inside_the_stroke() {
         let g = two(0.3, 0.9);
-        let mut xi = [0.0; MAX_LEGS];
-        xi[0] = 0.4;
-        xi[1] = 0.6;
+        let mut xi = two_lengths(0.4, 0.6);
         let a = select(&g, 2, &mut xi, Some(0.85)).unwrap_or_else(|e| panic!("{e}"));
         assert!(a.limited);
         assert!((xi[1] - 0.9).abs() < 1e-12 && (xi[0] - 0.7).abs() < 1e-12);

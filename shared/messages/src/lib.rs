@@ -328,28 +328,29 @@ pub struct Stamps {
 }
 
 impl Stamps {
-    /// The publish stamp of `hop`'s sender (None: the wire, not stamped here).
-    pub fn published_mut(&mut self, hop: Hop) -> Option<&mut u64> {
+    /// The stamps of `hop`: its sender's publish and its receiver's receive (None: the
+    /// actuator side's receive of the setpoints is its measurement, not a stamp); None for the
+    /// wire, which is not stamped here.
+    fn hop_mut(&mut self, hop: Hop) -> Option<(&mut u64, Option<&mut u64>)> {
         Some(match hop {
-            Hop::RawFrame => &mut self.emulator_pub_ns,
-            Hop::SensorSample => &mut self.ingest_pub_ns,
-            Hop::FootEstimate => &mut self.estimator_pub_ns,
-            Hop::LegTargets => &mut self.solver_pub_ns,
-            Hop::Setpoints => &mut self.trajectory_pub_ns,
+            Hop::RawFrame => (&mut self.emulator_pub_ns, Some(&mut self.ingest_recv_ns)),
+            Hop::SensorSample => (&mut self.ingest_pub_ns, Some(&mut self.estimator_recv_ns)),
+            Hop::FootEstimate => (&mut self.estimator_pub_ns, Some(&mut self.solver_recv_ns)),
+            Hop::LegTargets => (&mut self.solver_pub_ns, Some(&mut self.trajectory_recv_ns)),
+            Hop::Setpoints => (&mut self.trajectory_pub_ns, None),
             Hop::Udp => return None,
         })
+    }
+
+    /// The publish stamp of `hop`'s sender (None: the wire, not stamped here).
+    pub fn published_mut(&mut self, hop: Hop) -> Option<&mut u64> {
+        self.hop_mut(hop).map(|(published, _)| published)
     }
 
     /// The receive stamp of `hop`'s receiver (None: the actuator side's receive of the
     /// setpoints is its measurement, not a stamp).
     pub fn received_mut(&mut self, hop: Hop) -> Option<&mut u64> {
-        Some(match hop {
-            Hop::RawFrame => &mut self.ingest_recv_ns,
-            Hop::SensorSample => &mut self.estimator_recv_ns,
-            Hop::FootEstimate => &mut self.solver_recv_ns,
-            Hop::LegTargets => &mut self.trajectory_recv_ns,
-            Hop::Setpoints | Hop::Udp => return None,
-        })
+        self.hop_mut(hop).and_then(|(_, received)| received)
     }
 
     /// The receive stamp of `hop`'s receiver, 0 when not stamped.

@@ -113,33 +113,6 @@ pub(crate) struct HeaderV1 {
     pub placement: Vec<(String, Vec<usize>, String, i32)>,
 }
 
-#[cfg(test)]
-impl HeaderV1 {
-    /// `h` as a version-1 log wrote it (for tests of the v1 reader).
-    pub(crate) fn without_rig_files(h: Header) -> Self {
-        let Header {
-            minslip,
-            rig,
-            rig_text,
-            scenario,
-            transport,
-            prefix,
-            placement,
-            ..
-        } = h;
-        Self {
-            version: 1,
-            minslip,
-            rig,
-            rig_text,
-            scenario,
-            transport,
-            prefix,
-            placement,
-        }
-    }
-}
-
 impl From<HeaderV1> for Header {
     fn from(h: HeaderV1) -> Self {
         Self {

@@ -146,9 +146,12 @@ fn version_1_logs_are_still_read() {
     let d = dir("v1");
     let p = d.join("old.mslog");
     let mut f = std::fs::File::create(&p).unwrap_or_else(|e| panic!("{e}"));
-    let h = header();
-    let h1 = HeaderV1::without_rig_files(h);
     let enc = |v: &dyn erased::Enc| v.bytes();
+    // A version-1 header holds the fields a version-2 header starts with: read them from one.
+    let (mut h1, _): (HeaderV1, usize) =
+        bincode::serde::decode_from_slice(&enc(&header()), bincode::config::standard())
+            .unwrap_or_else(|e| panic!("{e}"));
+    h1.version = 1;
     let hb = enc(&h1);
     f.write_all(&MAGIC_V1).unwrap_or_default();
     f.write_all(&(hb.len() as u32).to_le_bytes())

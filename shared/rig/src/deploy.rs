@@ -309,6 +309,12 @@ fn control_loop(c: &Ctx<'_>, lp: &raw::RawLoop) -> Result<Loop, RigError> {
     })
 }
 
+/// The names `hardware.backend` takes.
+const BACKENDS: [(&str, Backend); 2] = [
+    ("emulator", Backend::Emulator),
+    ("hardware", Backend::Hardware),
+];
+
 fn hardware(c: &Ctx<'_>, h: &raw::RawHardware) -> Result<Hardware, RigError> {
     let addr = |key: &str, v: &str| {
         v.parse::<std::net::SocketAddr>().map_err(|_| {
@@ -319,14 +325,7 @@ fn hardware(c: &Ctx<'_>, h: &raw::RawHardware) -> Result<Hardware, RigError> {
             )
         })
     };
-    let backend = c.choice(
-        "hardware.backend",
-        &h.backend,
-        &[
-            ("emulator", Backend::Emulator),
-            ("hardware", Backend::Hardware),
-        ],
-    )?;
+    let backend = c.choice("hardware.backend", &h.backend, &BACKENDS)?;
     let controller = match &h.controller {
         Some(v) => Some(addr("hardware.controller", v)?),
         None if backend == Backend::Hardware => {
@@ -391,6 +390,9 @@ fn placement(
     Ok(p)
 }
 
+/// The names `processes.sched` takes.
+const SCHEDS: [(&str, Sched); 2] = [("fifo", Sched::Fifo), ("other", Sched::Other)];
+
 fn processes(
     c: &Ctx<'_>,
     p: &raw::RawProcesses,
@@ -399,11 +401,7 @@ fn processes(
 ) -> Result<Processes, RigError> {
     let sched = match p.sched.as_deref() {
         None => Sched::Fifo,
-        Some(o) => c.choice(
-            "processes.sched",
-            o,
-            &[("fifo", Sched::Fifo), ("other", Sched::Other)],
-        )?,
+        Some(o) => c.choice("processes.sched", o, &SCHEDS)?,
     };
     let mut tables = std::collections::BTreeMap::new();
     for (name, v) in &p.services {
@@ -446,15 +444,14 @@ fn processes(
     })
 }
 
+/// The names `supervision.restart` takes.
+const RESTARTS: [(&str, Restart); 2] = [
+    ("never", Restart::Never),
+    ("on-failure", Restart::OnFailure),
+];
+
 fn supervision(c: &Ctx<'_>, sv: &raw::RawSupervision) -> Result<Supervision, RigError> {
-    let restart = c.choice(
-        "supervision.restart",
-        &sv.restart,
-        &[
-            ("never", Restart::Never),
-            ("on-failure", Restart::OnFailure),
-        ],
-    )?;
+    let restart = c.choice("supervision.restart", &sv.restart, &RESTARTS)?;
     if sv.heartbeat_timeout_ticks < 20 {
         return Err(c.err(
             "supervision.heartbeat_timeout_ticks",

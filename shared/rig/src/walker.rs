@@ -351,6 +351,9 @@ pub(crate) fn solver(c: &Ctx<'_>, sv: &raw::RawSolver) -> Result<SolverParams, R
     })
 }
 
+/// The names `emulator.planar` takes.
+const PLANAR_MODES: [(&str, PlanarMode); 2] = [("yz", PlanarMode::Yz), ("xz", PlanarMode::Xz)];
+
 pub(crate) fn emulator(
     c: &Ctx<'_>,
     e: &raw::RawEmulator,
@@ -358,11 +361,7 @@ pub(crate) fn emulator(
 ) -> Result<EmulatorParams, RigError> {
     let planar = match e.planar.as_deref() {
         None => None,
-        Some(o) => Some(c.choice(
-            "emulator.planar",
-            o,
-            &[("yz", PlanarMode::Yz), ("xz", PlanarMode::Xz)],
-        )?),
+        Some(o) => Some(c.choice("emulator.planar", o, &PLANAR_MODES)?),
     };
     // A planar walker's legs lie in its plane: the Y-Z plane holds x = 0, the X-Z plane y = 0.
     if let Some(p) = planar {

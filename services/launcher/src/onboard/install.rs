@@ -424,6 +424,13 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
 mod tests {
     use super::*;
 
+    /// Checks the unit `u` has every one of `lines`.
+    fn has_lines(u: &str, lines: &[&str]) {
+        for line in lines {
+            assert!(u.lines().any(|l| l == *line), "missing {line:?} in\n{u}");
+        }
+    }
+
     #[test]
     fn units_carry_the_rigs_placement_and_policy() {
         let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
@@ -433,18 +440,19 @@ mod tests {
             Path::new("/usr/bin/minslip"),
             Path::new("/etc/minslip/minslip.env"),
         );
-        for line in [
-            "ExecStart=/usr/bin/minslip service actuator-emulator --rig ${MINSLIP_RIG} --prefix ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --report-dir ${MINSLIP_STATE_DIR} --autostart",
-            "CPUAffinity=1",
-            "LimitRTPRIO=80",
-            "LimitMEMLOCK=infinity",
-            "Restart=on-failure",
-            "RestartSec=100ms",
-            "StartLimitBurst=4",
-            "PartOf=minslip.target",
-        ] {
-            assert!(u.lines().any(|l| l == line), "missing {line:?} in\n{u}");
-        }
+        has_lines(
+            &u,
+            &[
+                "ExecStart=/usr/bin/minslip service actuator-emulator --rig ${MINSLIP_RIG} --prefix ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --report-dir ${MINSLIP_STATE_DIR} --autostart",
+                "CPUAffinity=1",
+                "LimitRTPRIO=80",
+                "LimitMEMLOCK=infinity",
+                "Restart=on-failure",
+                "RestartSec=100ms",
+                "StartLimitBurst=4",
+                "PartOf=minslip.target",
+            ],
+        );
         // The policy is the service's own, once its loop starts (not systemd's, at exec).
         assert!(!u.contains("CPUScheduling"), "{u}");
         let u = service_unit(&rig, 3, Path::new("/usr/bin/minslip"), Path::new("/e"));
@@ -475,15 +483,16 @@ mod tests {
         };
         assert!(peers.wanted() && peers.check().is_ok());
         let u = zenoh_unit(&rig, Path::new("/usr/bin/minslip"), Path::new("/e"), &peers);
-        for line in [
-            "ExecStart=/usr/bin/minslip zenoh-bridge --group ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --walker dante --cpus=0 --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.2:7447 --multicast",
-            "CPUAffinity=0",
-            "Restart=on-failure",
-            "PartOf=minslip.target",
-            "After=network-online.target minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service minslip-terrain-mapper.service",
-        ] {
-            assert!(u.lines().any(|l| l == line), "missing {line:?} in\n{u}");
-        }
+        has_lines(
+            &u,
+            &[
+                "ExecStart=/usr/bin/minslip zenoh-bridge --group ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --walker dante --cpus=0 --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.2:7447 --multicast",
+                "CPUAffinity=0",
+                "Restart=on-failure",
+                "PartOf=minslip.target",
+                "After=network-online.target minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service minslip-terrain-mapper.service",
+            ],
+        );
         assert!(!u.contains("LimitRTPRIO"), "{u}");
         assert!(target_unit(&rig, true).contains(" minslip-zenoh-bridge.service\n"));
         assert!(!ZenohPeers::default().wanted());

@@ -117,22 +117,32 @@ impl FutexMgmt {
     }
 }
 
-/// The notifier side: a pointer to the listener's [`FutexMgmt`].
-#[derive(Debug)]
-pub struct FutexHandle<E, S> {
-    mgmt: *const FutexMgmt,
-    _p: PhantomData<(E, S)>,
+/// Declares a port's pointer to a [`FutexMgmt`] in the event service's shared memory.
+macro_rules! mgmt_pointer {
+    ($(#[$doc:meta])* $name:ident) => {
+        $(#[$doc])*
+        #[derive(Debug)]
+        pub struct $name<E, S> {
+            mgmt: *const FutexMgmt,
+            _p: PhantomData<(E, S)>,
+        }
+
+        // SAFETY: the pointer is into shared memory that the port owning it keeps mapped;
+        // the futex word and counters are atomics, safe to use from any thread.
+        unsafe impl<E, S> Send for $name<E, S> {}
+        // SAFETY: as above.
+        unsafe impl<E, S> Sync for $name<E, S> {}
+
+        impl<E, S> Abandonable for $name<E, S> {
+            unsafe fn abandon_in_place(_this: NonNull<Self>) {}
+        }
+    };
 }
 
-// SAFETY: the pointer is into shared memory that the owning `Handle` keeps mapped; the
-// futex word and counters are atomics, safe to use from any thread.
-unsafe impl<E, S> Send for FutexHandle<E, S> {}
-// SAFETY: as above.
-unsafe impl<E, S> Sync for FutexHandle<E, S> {}
-
-impl<E, S> Abandonable for FutexHandle<E, S> {
-    unsafe fn abandon_in_place(_this: NonNull<Self>) {}
-}
+mgmt_pointer!(
+    /// The notifier side: a pointer to the listener's [`FutexMgmt`].
+    FutexHandle
+);
 
 impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> HandlerInterface<E, FutexMgmt, S>
     for FutexHandle<E, S>
@@ -155,21 +165,10 @@ impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> HandlerInterface<E, 
     }
 }
 
-/// The listener side: a pointer to its own [`FutexMgmt`].
-#[derive(Debug)]
-pub struct FutexWaiter<E, S> {
-    mgmt: *const FutexMgmt,
-    _p: PhantomData<(E, S)>,
-}
-
-// SAFETY: see `FutexHandle`.
-unsafe impl<E, S> Send for FutexWaiter<E, S> {}
-// SAFETY: see `FutexHandle`.
-unsafe impl<E, S> Sync for FutexWaiter<E, S> {}
-
-impl<E, S> Abandonable for FutexWaiter<E, S> {
-    unsafe fn abandon_in_place(_this: NonNull<Self>) {}
-}
+mgmt_pointer!(
+    /// The listener side: a pointer to its own [`FutexMgmt`].
+    FutexWaiter
+);
 
 impl<E, S> FutexWaiter<E, S> {
     fn m(&self) -> &FutexMgmt {
