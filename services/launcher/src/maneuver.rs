@@ -9,24 +9,23 @@ use minslip_emulator::evaluate::{self, Request, slope_context};
 use minslip_math::altitude::StrokeError;
 use minslip_math::methods::MethodError;
 use minslip_math::plan::{Problem, SlipLimits, slip_limits, split};
-use minslip_math::{Attitude, Geometry, Method, Plan, PlanError, SolverConfig, Strategy, solve};
+use minslip_math::{Attitude, Geometry, Method, Plan, PlanError, Strategy, solve};
 use minslip_rig::Rig;
 use serde::Serialize;
 use std::io::Write;
 
-/// A checked maneuver request.
+/// `minslip evaluate` settles this long after the last step, s.
+const EVALUATE_SETTLE_S: f64 = 0.5;
+
+/// A checked maneuver request: the rig and what `minslip evaluate` hands the emulator (its
+/// settling time, 0.5 s, unused by `solve`).
 #[derive(Debug, Clone)]
 pub struct Maneuver {
     /// The rig.
     pub rig: Rig,
-    /// Solver settings with the flags applied.
-    pub config: SolverConfig,
-    /// Absolute target.
-    pub target: Attitude,
-    /// Non-slip foot override.
-    pub non_slip_foot: Option<usize>,
-    /// Slip limit (flag, else the rig's).
-    pub max_slip_m: Option<f64>,
+    /// Solver settings with the flags applied, target, non-slip foot override, slip limit
+    /// (the flag, else the rig's).
+    pub request: Request,
 }
 
 fn angle_flag(flag: &str, v: f64) -> Result<f64> {
@@ -68,13 +67,12 @@ pub fn parse(a: &ManeuverArgs) -> Result<Maneuver> {
     {
         bail!("--max-slip-m {c}: must be a finite number of metres > 0");
     }
-    Ok(Maneuver {
-        max_slip_m: a.max_slip_m.or(rig.walker.solver.max_slip_m),
-        config,
-        target,
+    let request = Request {
         non_slip_foot: a.non_slip_foot,
-        rig,
-    })
+        max_slip_m: a.max_slip_m.or(rig.walker.solver.max_slip_m),
+        ..Request::new(config, target, EVALUATE_SETTLE_S)
+    };
+    Ok(Maneuver { rig, request })
 }
 
 fn leg(g: &Geometry, i: usize) -> String {
@@ -201,9 +199,9 @@ fn solve_out(m: &Maneuver) -> SolveOut {
             rig.walker.initial.attitude,
         ),
     };
-    let ctx = slope_context(rig, &m.config);
-    let problem = Problem::new(g, &stance, m.target, &m.config, &ctx);
-    let result = solve(&problem, m.non_slip_foot);
+    let ctx = slope_context(rig, &m.request.config);
+    let problem = Problem::new(g, &stance, m.request.target, &m.request.config, &ctx);
+    let result = solve(&problem, m.request.non_slip_foot);
     let plan: Option<&Plan> = result.as_ref().ok();
     let legs = (0..rig.legs())
         .map(|i| LegOut {
@@ -220,7 +218,7 @@ fn solve_out(m: &Maneuver) -> SolveOut {
         })
         .collect();
     let j = plan.map(|p| p.non_slip_foot);
-    let limits = match (m.max_slip_m, j) {
+    let limits = match (m.request.max_slip_m, j) {
         (Some(c), Some(j)) => slip_limits(&problem, j, c).ok(),
         _ => None,
     };
@@ -230,7 +228,7 @@ fn solve_out(m: &Maneuver) -> SolveOut {
     });
     // With a slip limit the maneuver is feasible only if it splits into steps within it:
     // the same rule `evaluate` and `run` apply.
-    let split_steps = match (m.max_slip_m, j) {
+    let split_steps = match (m.request.max_slip_m, j) {
         (Some(c), Some(j)) => Some(split(&problem, Some(j), c)),
         _ => None,
     };
@@ -261,16 +259,16 @@ fn solve_out(m: &Maneuver) -> SolveOut {
     });
     SolveOut {
         rig: rig.name.clone(),
-        method: m.config.method.as_str(),
-        strategy: m.config.strategy.as_str(),
-        slopes: m.config.slope_source.as_str(),
+        method: m.request.config.method.as_str(),
+        strategy: m.request.config.strategy.as_str(),
+        slopes: m.request.config.slope_source.as_str(),
         non_slip_foot: j,
         non_slip_foot_name: j.map(|j| g.name(j).to_string()),
         non_slip_fallback: plan.is_some_and(|p| p.nonslip_fallback),
         feasible: plan.is_some() && split_error.is_none(),
         reason: result.as_ref().err().map(|e| explain(e, g)).or(split_error),
         start: stance.attitude.into(),
-        target: m.target.into(),
+        target: m.request.target.into(),
         legs,
         altitude: plan.and_then(|p| p.altitude).map(|a| AltitudeOut {
             nominal_m: a.nominal_m,
@@ -278,7 +276,7 @@ fn solve_out(m: &Maneuver) -> SolveOut {
             limited: a.limited,
         }),
         slip_limit_deg: SlipLimitOut {
-            max_slip_m: m.max_slip_m,
+            max_slip_m: m.request.max_slip_m,
             small_angle: limits.small_angle_rad.map(f64::to_degrees),
             exact: limits.exact_rad.map(f64::to_degrees),
         },
@@ -327,15 +325,8 @@ struct EvaluateOut {
 /// `minslip evaluate`.
 pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
     let m = parse(&a.maneuver)?;
-    let req = Request {
-        config: m.config,
-        target: m.target,
-        non_slip_foot: m.non_slip_foot,
-        max_slip_m: m.max_slip_m,
-        settle_s: 0.5,
-        slope_terrain: None,
-    };
-    let e = match evaluate::evaluate(&m.rig, &req) {
+    let req = &m.request;
+    let e = match evaluate::evaluate(&m.rig, req) {
         Ok(e) => e,
         Err(evaluate::EvaluateError::Plan(p)) => {
             let mut w = std::io::stderr().lock();
@@ -350,10 +341,10 @@ pub fn evaluate_main(a: &EvaluateArgs) -> Result<u8> {
     };
     let out = EvaluateOut {
         rig: m.rig.name.clone(),
-        method: m.config.method.as_str(),
+        method: m.request.config.method.as_str(),
         non_slip_foot: e.plan.non_slip_foot,
         steps: e.steps,
-        target: m.target.into(),
+        target: m.request.target.into(),
         final_pitch_deg: e.final_attitude.pitch_rad.to_degrees(),
         final_roll_deg: e.final_attitude.roll_rad.to_degrees(),
         attitude_error_deg: e.attitude_error_deg,
