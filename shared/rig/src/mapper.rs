@@ -113,7 +113,7 @@ pub(crate) fn mapper(c: &Ctx<'_>, m: &RawMapper, terrain: &Terrain) -> Result<Ma
             "mapper.min_cells",
             min_cells,
             format!(
-                "must be 3 to 100000 and at most the {window:.0} cells a window of                  mapper.fit_radius_m {fit_radius_m} m holds at mapper.cell_m {cell_m} m"
+                "must be 3 to 100000 and at most the {window:.0} cells a window of mapper.fit_radius_m {fit_radius_m} m holds at mapper.cell_m {cell_m} m"
             ),
         ));
     }

@@ -437,7 +437,10 @@ const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
         "mapper: a window that cannot hold min_cells",
         "",
         "\n[mapper]\nfit_radius_m = 0.02\nmin_cells = 50\n",
-        &["mapper.min_cells = 50", "at most the 3 cells"],
+        &[
+            "mapper.min_cells = 50",
+            "at most the 3 cells a window of mapper.fit_radius_m 0.02 m holds",
+        ],
     ),
     (
         "mapper: negative noise",
