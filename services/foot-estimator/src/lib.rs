@@ -14,7 +14,7 @@ use minslip_math::elevation::{FitError, GridView, PlaneFit};
 use minslip_math::nonslip::Choice;
 use minslip_math::plan::{Problem, non_slip_foot};
 use minslip_math::slopes::{Dir, FootSlope, SlopeContext, SlopeOrigin, SlopeSource, ground_feet};
-use minslip_math::{Attitude, MAX_LEGS, SolverConfig, Stance};
+use minslip_math::{Attitude, MAX_LEGS, SolverConfig};
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
 use minslip_messages::sensor_sample::SensorSample;
@@ -123,17 +123,16 @@ impl Estimator {
         }
     }
 
-    /// Fits `map` around each foot into `out` (or says why not); in live-map mode the fits
+    /// Fits `map` around each of the `n` feet (ground frame) into `out` (or says why not); in live-map mode the fits
     /// replace the slopes, the others keep the `foot-line` slope. Allocation-free.
     fn slopes_from_map(
         &mut self,
-        st: &Stance,
+        feet: &[Vector3<f64>; MAX_LEGS],
+        n: usize,
         seq: u64,
         map: Option<&TerrainMap>,
         out: &mut FootEstimate,
     ) {
-        let mut feet = [Vector3::zeros(); MAX_LEGS];
-        ground_feet(&self.rig.walker.geometry, st, &mut feet);
         let (all, grid) = match map {
             None => (map_fallback::NO_MAP, None),
             Some(map) => {
@@ -155,7 +154,7 @@ impl Estimator {
                 }
             }
         };
-        for i in 0..st.n {
+        for i in 0..n {
             let reason = match grid {
                 None => all,
                 Some(g) => match self.fit(i, &g, out.map_published_ns, feet[i]) {
@@ -239,9 +238,12 @@ impl Estimator {
             self.failures += 1;
             return;
         };
-        self.slopes = problem.slopes(choice.foot);
+        // The feet in the ground frame, once: for the slopes and for the map's look-ups.
+        let mut feet = [Vector3::zeros(); MAX_LEGS];
+        ground_feet(&self.rig.walker.geometry, &st, &mut feet);
+        self.slopes = problem.slopes_at(&feet, choice.foot);
         if self.reads_map {
-            self.slopes_from_map(&st, s.env.seq, map, out);
+            self.slopes_from_map(&feet, st.n, s.env.seq, map, out);
         }
         for i in 0..st.n {
             out.pitch_slope_rad[i] = self.slopes[i].pitch.angle();

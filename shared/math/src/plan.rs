@@ -7,8 +7,9 @@ use crate::geometry::{Attitude, Geometry, Maneuver, Stance};
 use crate::methods::{self, Method, MethodError};
 use crate::nonslip::{self, Choice, NonSlipError, Strategy, Traction};
 use crate::slip;
-use crate::slopes::{FootSlope, SlopeContext, SlopeSource, foot_slopes};
+use crate::slopes::{FootSlope, SlopeContext, SlopeSource, foot_slopes, slopes_at_feet};
 use crate::{LegBuf, MAX_LEGS};
+use nalgebra::Vector3;
 
 /// Solver settings (from the rig file's `[solver]` table).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -252,6 +253,14 @@ impl<'a> Problem<'a> {
     pub fn slopes(&self, j: usize) -> [FootSlope; MAX_LEGS] {
         let mut slopes = [FootSlope::default(); MAX_LEGS];
         foot_slopes(self.geometry, self.stance, j, self.terrain, &mut slopes);
+        slopes
+    }
+
+    /// [`Problem::slopes`] for the stance's feet already placed in the ground frame
+    /// ([`crate::slopes::ground_feet`]).
+    pub fn slopes_at(&self, feet: &[Vector3<f64>; MAX_LEGS], j: usize) -> [FootSlope; MAX_LEGS] {
+        let mut slopes = [FootSlope::default(); MAX_LEGS];
+        slopes_at_feet(feet, self.stance, j, self.terrain, &mut slopes);
         slopes
     }
 

@@ -237,7 +237,19 @@ pub fn foot_slopes(
 ) {
     let mut feet = [Vector3::zeros(); MAX_LEGS];
     ground_feet(g, stance, &mut feet);
-    let plane = contact_plane(&feet, stance);
+    slopes_at_feet(&feet, stance, j, ctx, out);
+}
+
+/// [`foot_slopes`] for feet already placed in the ground frame ([`ground_feet`]): for a
+/// caller that needs the feet too.
+pub fn slopes_at_feet(
+    feet: &[Vector3<f64>; MAX_LEGS],
+    stance: &Stance,
+    j: usize,
+    ctx: &SlopeContext<'_>,
+    out: &mut [FootSlope; MAX_LEGS],
+) {
+    let plane = contact_plane(feet, stance);
     let lsq = plane.map(|(a, b)| FootSlope {
         pitch: Dir::from_tan(b),
         roll: Dir::from_tan(-a),
