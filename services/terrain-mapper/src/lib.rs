@@ -38,9 +38,10 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let mut latest: Option<SensorSample> = None;
     let (mut next, mut iterations, mut last_seq) = (clock.now_ns(), 0u64, 0u64);
     while !ctx.stopping() {
-        // The newest sample's pose (a copy of 0.5 KB; the queue holds a few hundred).
-        while let Some(s) = samples.try_recv()? {
-            latest = Some(s);
+        // The newest sample (the older pending ones are released unread): one copy of 0.5 KB
+        // per look, not one per pending sample.
+        if let Some(s) = samples.take_latest()? {
+            latest = Some(*s);
         }
         let now = clock.now_ns();
         if now >= next {

@@ -13,9 +13,9 @@
 //! fraction of the angular step (a dither), so repeated scans from a still body land on new
 //! points of every cell instead of the same ones.
 
-use minslip_math::elevation::ray_hit;
+use minslip_math::elevation::{cell_index, ray_hit};
 use minslip_math::slopes::ground_feet;
-use minslip_math::{Attitude, Geometry, MAX_LEGS, Terrain, rotation};
+use minslip_math::{Geometry, MAX_LEGS, Terrain, rotation};
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::terrain_map::{MAX_CELLS, TerrainMap};
 use minslip_node::convert::stance;
@@ -129,10 +129,7 @@ impl Scanner {
         let z = z / n;
         (n > 0.0 && z.is_finite()).then(|| Pose {
             seq: s.env.seq,
-            rotation: rotation(Attitude {
-                pitch_rad: s.pitch_rad,
-                roll_rad: s.roll_rad,
-            }),
+            rotation: rotation(st.attitude),
             position_m: Vector3::new(self.body_xy[0], self.body_xy[1], z),
         })
     }
@@ -169,12 +166,12 @@ impl Scanner {
 
     /// Fuses one return at world point `p`; false when it falls outside the grid.
     fn fuse(&mut self, p: Vector3<f64>) -> bool {
-        let fx = (p.x - self.corner[0]) / self.cfg.cell_m;
-        let fy = (p.y - self.corner[1]) / self.cfg.cell_m;
-        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64) {
+        let corner = (self.corner[0], self.corner[1]);
+        let at = (p.x, p.y);
+        let Some((ix, iy)) = cell_index(corner, self.cfg.cell_m, (self.nx, self.ny), at) else {
             return false;
-        }
-        let k = fy as usize * self.nx + fx as usize;
+        };
+        let k = iy * self.nx + ix;
         let n = (self.count[k] + 1).min(CELL_MEMORY);
         let z = p.z as f32;
         if self.count[k] == 0 {

@@ -56,24 +56,25 @@ pub enum FitError {
     },
 }
 
-impl GridView<'_> {
-    /// Whether world point `(x, y)` lies on the grid.
-    pub fn contains(&self, x: f64, y: f64) -> bool {
-        let (fx, fy) = (
-            (x - self.origin_x_m) / self.cell_m,
-            (y - self.origin_y_m) / self.cell_m,
-        );
-        fx >= 0.0 && fy >= 0.0 && fx < self.nx as f64 && fy < self.ny as f64
-    }
+/// The cell `(ix, iy)` of a grid with low corner `(x0, y0)`, square cells of `cell_m` and
+/// `nx` x `ny` cells that holds `(x, y)`; `None` off the grid (or for a non-finite point).
+pub fn cell_index(
+    (x0, y0): (f64, f64),
+    cell_m: f64,
+    (nx, ny): (usize, usize),
+    (x, y): (f64, f64),
+) -> Option<(usize, usize)> {
+    let (fx, fy) = ((x - x0) / cell_m, (y - y0) / cell_m);
+    // NaN fails every comparison, so a non-finite point or cell size is off the grid.
+    (cell_m > 0.0 && fx >= 0.0 && fy >= 0.0 && fx < nx as f64 && fy < ny as f64)
+        .then(|| (fx as usize, fy as usize))
+}
 
+impl GridView<'_> {
     /// The cell `(ix, iy)` holding `(x, y)`, if it lies on the grid.
     pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
-        (x.is_finite() && y.is_finite() && self.contains(x, y) && self.cell_m > 0.0).then(|| {
-            (
-                ((x - self.origin_x_m) / self.cell_m) as usize,
-                ((y - self.origin_y_m) / self.cell_m) as usize,
-            )
-        })
+        let origin = (self.origin_x_m, self.origin_y_m);
+        cell_index(origin, self.cell_m, (self.nx, self.ny), (x, y))
     }
 
     /// Least-squares plane through the known cells whose centres lie within `radius_m` of the
