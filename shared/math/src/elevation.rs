@@ -67,7 +67,7 @@ pub fn cell_index(
     let (fx, fy) = ((x - x0) / cell_m, (y - y0) / cell_m);
     // NaN fails every comparison, so a non-finite point or cell size is off the grid.
     (cell_m > 0.0 && fx >= 0.0 && fy >= 0.0 && fx < nx as f64 && fy < ny as f64)
-        .then(|| (fx as usize, fy as usize))
+        .then_some((fx as usize, fy as usize))
 }
 
 impl GridView<'_> {
