@@ -305,10 +305,15 @@ impl<T: Topic> Subscribe<T> for UdsSubscriber<T> {
     type Held = Box<T>;
 
     fn take_latest(&mut self) -> Result<Option<Box<T>>, TransportError> {
-        let mut newest = None;
-        while let Some(v) = self.recv_with(|v| Box::new(*v))? {
-            newest = Some(v);
-        }
+        // One box, overwritten by each newer sample: one allocation a call, not one a sample.
+        let mut newest: Option<Box<T>> = None;
+        while self
+            .recv_with(|v| match &mut newest {
+                Some(b) => **b = *v,
+                None => newest = Some(Box::new(*v)),
+            })?
+            .is_some()
+        {}
         Ok(newest)
     }
 

@@ -30,6 +30,18 @@ fn three_in_order(
     Ok(())
 }
 
+/// Publishes ticks 10..=12 and checks that `take_latest` hands over the newest alone, the
+/// older ones released, and nothing after it.
+fn newest_only(p: &mut impl Publish<Setpoints>, s: &mut impl Subscribe<Setpoints>) -> Result<()> {
+    for k in 10..=12u64 {
+        p.publish_with(|x| x.env.seq = k)?;
+    }
+    let got = s.take_latest()?.map(|x| x.env.seq);
+    ensure!(got == Some(12), "{got:?}");
+    ensure!(s.take_latest()?.is_none(), "older samples left pending");
+    Ok(())
+}
+
 /// Removes the run `prefix`'s dead nodes and files and checks nothing of it is left.
 fn removed_entirely(prefix: &str) -> Result<()> {
     cleanup::remove_dead_nodes(prefix)?;
@@ -80,6 +92,9 @@ fn round_trip<S: LoopService>(prefix: &str) -> Result<()> {
         Ok(())
     })?;
     ensure!(!s.wait(Duration::from_millis(5))?, "wake-up not consumed");
+    // A side input's newest sample, held in place.
+    let mut newest = b.side_subscriber::<Setpoints>()?;
+    newest_only(&mut p, &mut newest)?;
     Ok(())
 }
 
@@ -130,6 +145,8 @@ fn uds_round_trip_history_and_late_joiners() -> Result<()> {
         seen.push(v);
     }
     ensure!(seen == vec![3, 4], "{seen:?}");
+    // The newest sample, copied out (after the one the late joiner was given, 4).
+    newest_only(&mut p, &mut late)?;
     drop((s, late, p));
     let _ = std::fs::remove_dir_all(&root);
     Ok(())

@@ -72,6 +72,15 @@ fn open_err(what: &'static str, service: &'static str, e: impl Display) -> Trans
     }
 }
 
+/// A port operation `what` on topic `T`'s service failed with `e`.
+fn io_err<T: Topic>(what: &'static str, e: impl Display) -> TransportError {
+    TransportError::Io {
+        what,
+        service: T::SERVICE,
+        reason: e.to_string(),
+    }
+}
+
 /// Why node creation may have failed, when iceoryx2's root directory is not writable here
 /// (another user's `/tmp/iceoryx2`, say); empty otherwise.
 fn root_hint() -> String {
@@ -249,7 +258,7 @@ impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
         let mut sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| Self::io("loan", &e))?
+            .map_err(|e| io_err::<T>("loan", e))?
             .write_payload(T::default());
         fill(sample.payload_mut());
         self.send(sample)
@@ -259,7 +268,7 @@ impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
         let mut sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| Self::io("loan", &e))?;
+            .map_err(|e| io_err::<T>("loan", e))?;
         // SAFETY: the loaned payload is valid for writes of one T; all-zero bytes are a valid
         // value of every minslip message (plain data: the messages crate's wire rules), so the
         // payload is initialized before it is read or handed out. No T is built on the stack
@@ -279,17 +288,11 @@ impl<S: IoxService, T: Topic> IoxPublisher<S, T> {
         &self,
         sample: iceoryx2::sample_mut::SampleMut<S, T, ()>,
     ) -> Result<(), TransportError> {
-        sample.send().map_err(|e| Self::io("send", &e))?;
-        self.notifier.notify().map_err(|e| Self::io("notify", &e))?;
+        sample.send().map_err(|e| io_err::<T>("send", e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| io_err::<T>("notify", e))?;
         Ok(())
-    }
-
-    fn io(what: &'static str, e: &dyn Display) -> TransportError {
-        TransportError::Io {
-            what,
-            service: T::SERVICE,
-            reason: e.to_string(),
-        }
     }
 }
 
@@ -297,17 +300,20 @@ impl<S: LoopService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
     type Held = iceoryx2::sample::Sample<S, T, ()>;
 
     fn take_latest(&mut self) -> Result<Option<Self::Held>, TransportError> {
-        let io = |e: &dyn Display| TransportError::Io {
-            what: "receive",
-            service: T::SERVICE,
-            reason: e.to_string(),
-        };
         let mut newest = None;
         // An older one goes back to its publisher before the next is taken, so a receiver
         // that holds one sample borrows at most two (iceoryx2's default limit).
-        while self.subscriber.has_samples().map_err(|e| io(&e))? {
+        while self
+            .subscriber
+            .has_samples()
+            .map_err(|e| io_err::<T>("receive", e))?
+        {
             drop(newest.take());
-            match self.subscriber.receive().map_err(|e| io(&e))? {
+            match self
+                .subscriber
+                .receive()
+                .map_err(|e| io_err::<T>("receive", e))?
+            {
                 Some(sample) => newest = Some(sample),
                 None => break,
             }
@@ -319,11 +325,7 @@ impl<S: LoopService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(read(sample.payload()))),
             Ok(None) => Ok(None),
-            Err(e) => Err(TransportError::Io {
-                what: "receive",
-                service: T::SERVICE,
-                reason: e.to_string(),
-            }),
+            Err(e) => Err(io_err::<T>("receive", e)),
         }
     }
 
@@ -334,11 +336,7 @@ impl<S: LoopService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
         };
         if let Some(fd) = S::listener_fd(listener) {
             let ready =
-                crate::poll::wait_readable(fd, timeout).map_err(|e| TransportError::Io {
-                    what: "wait",
-                    service: T::SERVICE,
-                    reason: e.to_string(),
-                })?;
+                crate::poll::wait_readable(fd, timeout).map_err(|e| io_err::<T>("wait", e))?;
             if ready {
                 self.drain_notifications()?;
             }
@@ -348,11 +346,7 @@ impl<S: LoopService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
             Ok(n) => Ok(n > 0),
             // A signal (e.g. the SIGTERM that stops us) is a wake-up, not a failure.
             Err(ListenerWaitError::InterruptSignal) => Ok(false),
-            Err(e) => Err(TransportError::Io {
-                what: "wait",
-                service: T::SERVICE,
-                reason: e.to_string(),
-            }),
+            Err(e) => Err(io_err::<T>("wait", e)),
         }
     }
 
@@ -362,11 +356,7 @@ impl<S: LoopService, T: Topic> Subscribe<T> for IoxSubscriber<S, T> {
         };
         match listener.try_wait(|_| {}) {
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(TransportError::Io {
-                what: "wait",
-                service: T::SERVICE,
-                reason: e.to_string(),
-            }),
+            Err(e) => Err(io_err::<T>("wait", e)),
         }
     }
 }
