@@ -39,10 +39,9 @@ pub struct Estimator {
     /// Whether the plan takes its slopes from those fits (`terrain-map` with the mapper on).
     live_map: bool,
     max_age_ticks: u64,
-    /// Estimates that failed (no contact, bad sample), by count.
-    pub failures: u64,
-    /// The map's counters (the `map_*` fields of [`EstimatorCounters`]).
-    pub map: EstimatorCounters,
+    /// What it counted: failed estimates (no contact, bad sample) and the map's figures; the
+    /// runtime adds the samples it handled.
+    pub counters: EstimatorCounters,
     /// Per foot, the last fit and what it was of. A fit
     /// depends on nothing else, so it is redone only when a new map comes or the foot moves
     /// to another cell (about ten times a second, not at every tick).
@@ -79,8 +78,7 @@ impl Estimator {
                 .walker
                 .mapper
                 .max_age_ticks(rig.deploy.control_loop.rate_hz),
-            failures: 0,
-            map: EstimatorCounters::default(),
+            counters: EstimatorCounters::default(),
             fits: [None; MAX_LEGS],
         }
     }
@@ -184,7 +182,7 @@ impl Estimator {
                 out.map_pitch_slope_rad[i] = f32::NAN;
                 out.map_roll_slope_rad[i] = f32::NAN;
             }
-            *self.map.map_count_mut(reason) += 1;
+            *self.counters.map_count_mut(reason) += 1;
         }
     }
 
@@ -228,14 +226,14 @@ impl Estimator {
         out.pitch_rad = s.pitch_rad;
         out.roll_rad = s.roll_rad;
         if s.valid == 0 || s.n_legs as usize != self.rig.legs() {
-            self.failures += 1;
+            self.counters.estimate_failures += 1;
             return;
         }
         let st = stance(s);
         let ctx = self.ctx();
         let problem = Problem::new(&self.rig.walker.geometry, &st, self.target, &self.cfg, &ctx);
         let Ok(choice): Result<Choice, _> = non_slip_foot(&problem, None) else {
-            self.failures += 1;
+            self.counters.estimate_failures += 1;
             return;
         };
         // The feet in the ground frame, once: for the slopes and for the map's look-ups.
@@ -298,7 +296,7 @@ impl<C: Clock, S: Subscribe<AttitudeCommand>, M: Subscribe<TerrainMap>>
             let now = self.clock.now_ns();
             self.map_hop
                 .saturating_record(now.saturating_sub(m.published_ns).max(1));
-            self.est.map.maps_received += 1;
+            self.est.counters.maps_received += 1;
             // The previous map goes back to the mapper's pool here.
             self.map = Some(m);
         }
@@ -340,8 +338,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let c = EstimatorCounters {
         samples: st.processed,
         delayed_by_fault: st.delayed,
-        estimate_failures: est.failures,
-        ..est.map
+        ..est.counters
     };
     let e = EstimatorStats {
         counters: c,
@@ -395,6 +392,9 @@ mod tests {
         s.valid = 0;
         let mut out = FootEstimate::default();
         est.on_sample(&s, None, &mut out);
-        assert_eq!((out.valid, out.sample_valid, est.failures), (0, 0, 1));
+        assert_eq!(
+            (out.valid, out.sample_valid, est.counters.estimate_failures),
+            (0, 0, 1)
+        );
     }
 }

@@ -361,7 +361,7 @@ mod tests {
                     assert_ne!(out.pitch_slope_origin[i], origin::TERRAIN_MAP, "foot {i}");
                 }
             }
-            let c = est.map;
+            let c = est.counters;
             let n = rig.legs() as u64;
             let counted = c.map_count(want);
             assert_eq!(counted, n, "{want}: {c:?}");
