@@ -193,44 +193,6 @@ impl Hop {
     }
 }
 
-/// Declares [`TopicId`] from one list: the variants in tag order, [`TopicId::ALL`], and each
-/// topic's name, service name and sample size from its module.
-macro_rules! topic_ids {
-    ($($id:ident => $module:ident,)+) => {
-        /// Every topic.
-        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
-        pub enum TopicId {
-            $(#[doc = concat!("[`", stringify!($module), "::", stringify!($id), "`].")] $id,)+
-        }
-
-        impl TopicId {
-            /// Every topic, in tag order.
-            pub const ALL: [TopicId; [$(TopicId::$id),+].len()] = [$(TopicId::$id),+];
-
-            /// Short name, as used in reports and logs.
-            pub const fn name(self) -> &'static str {
-                match self {
-                    $(TopicId::$id => $module::NAME,)+
-                }
-            }
-
-            /// The iceoryx2 service name (also the event service's).
-            pub const fn service(self) -> &'static str {
-                match self {
-                    $(TopicId::$id => $module::SERVICE,)+
-                }
-            }
-
-            /// Bytes of one sample.
-            pub const fn size(self) -> usize {
-                match self {
-                    $(TopicId::$id => size_of::<$module::$id>(),)+
-                }
-            }
-        }
-    };
-}
-
 topic_ids! {
     RawFrame => raw_frame,
     SensorSample => sensor_sample,

@@ -1,5 +1,6 @@
-//! The two declarations every topic module makes, written once: [`topic!`] (a topic's names
-//! and its [`crate::Topic`] impl) and [`codes!`] (a module of wire codes with their names).
+//! The declarations the contract makes over and over, written once: `topic!` (a topic's
+//! names and its [`crate::Topic`] impl), `codes!` (a module of wire codes with their names)
+//! and `topic_ids!` ([`crate::TopicId`] from the list of topics).
 
 /// Declares the topic whose sample type is `$ty` and whose short name is `$name`: the
 /// module's `NAME`, its iceoryx2 service name `SERVICE` (`minslip/<name>`) and the type's
@@ -47,6 +48,44 @@ macro_rules! codes {
             }
 
             $($($extra)*)?
+        }
+    };
+}
+
+/// Declares [`crate::TopicId`] from one list: the variants in tag order, `TopicId::ALL`, and each
+/// topic's name, service name and sample size from its module.
+macro_rules! topic_ids {
+    ($($id:ident => $module:ident,)+) => {
+        /// Every topic.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+        pub enum TopicId {
+            $(#[doc = concat!("[`", stringify!($module), "::", stringify!($id), "`].")] $id,)+
+        }
+
+        impl TopicId {
+            /// Every topic, in tag order.
+            pub const ALL: [TopicId; [$(TopicId::$id),+].len()] = [$(TopicId::$id),+];
+
+            /// Short name, as used in reports and logs.
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $(TopicId::$id => $module::NAME,)+
+                }
+            }
+
+            /// The iceoryx2 service name (also the event service's).
+            pub const fn service(self) -> &'static str {
+                match self {
+                    $(TopicId::$id => $module::SERVICE,)+
+                }
+            }
+
+            /// Bytes of one sample.
+            pub const fn size(self) -> usize {
+                match self {
+                    $(TopicId::$id => size_of::<$module::$id>(),)+
+                }
+            }
         }
     };
 }
