@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, ensure};
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
 use minslip_messages::terrain_map::TerrainMap;
-use minslip_record::{from_bytes, read};
+use minslip_record::{from_bytes_boxed, read};
 use minslip_rig::Rig;
 use minslip_tests::{level_scenario, minslip, num, ok_within, run_report, scratch};
 use std::collections::BTreeSet;
@@ -52,7 +52,7 @@ fn recorded(report: &serde_json::Value) -> Result<(BTreeSet<u64>, Vec<FootEstima
         .records
         .iter()
         .filter(|r| r.topic == minslip_messages::TopicId::TerrainMap.tag())
-        .filter_map(|r| from_bytes::<TerrainMap>(&r.payload).map(Box::new))
+        .filter_map(|r| from_bytes_boxed::<TerrainMap>(&r.payload))
         .map(|m| m.published_ns)
         .collect();
     let mut est = log.samples::<FootEstimate>();

@@ -16,7 +16,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::terrain_map::{self, TerrainMap};
-use minslip_record::{Log, Record, WallAnchor, from_bytes};
+use minslip_record::{Log, Record, WallAnchor, from_bytes, from_bytes_boxed};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -138,9 +138,9 @@ pub fn export(
                 ch.attitude_command(&c, at, first);
             }),
             Some(TopicId::Fault) => from_bytes::<Fault>(&r.payload).map(|f| ch.fault(&f, at)),
-            Some(TopicId::TerrainMap) => from_bytes::<TerrainMap>(&r.payload)
-                .map(Box::new)
-                .map(|m| ch.terrain_map(&m, at)),
+            Some(TopicId::TerrainMap) => {
+                from_bytes_boxed::<TerrainMap>(&r.payload).map(|m| ch.terrain_map(&m, at))
+            }
             _ => None,
         };
         skipped += u64::from(ok.is_none());

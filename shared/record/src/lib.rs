@@ -191,6 +191,21 @@ pub fn from_bytes<T: Topic>(b: &[u8]) -> Option<T> {
     Some(unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) })
 }
 
+/// [`from_bytes`] straight onto the heap: for a sample too large to pass through the stack
+/// (a 0.5 MB terrain map).
+pub fn from_bytes_boxed<T: Topic>(b: &[u8]) -> Option<Box<T>> {
+    if b.len() != std::mem::size_of::<T>() {
+        return None;
+    }
+    let mut boxed = Box::<T>::new_uninit();
+    // SAFETY: as in `from_bytes`; the bytes are copied into the allocation, which they fill
+    // (the length matches), so it holds a valid T when `assume_init` is called.
+    unsafe {
+        std::ptr::copy_nonoverlapping(b.as_ptr(), boxed.as_mut_ptr().cast::<u8>(), b.len());
+        Some(boxed.assume_init())
+    }
+}
+
 /// The CRC of one record's fields, as written after it.
 pub(crate) fn record_crc(topic: u8, recorded_ns: u64, payload: &[u8]) -> u32 {
     let mut h = crc32fast::Hasher::new();

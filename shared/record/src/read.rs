@@ -481,4 +481,14 @@ impl Log {
             .filter_map(|r| from_bytes::<T>(&r.payload))
             .collect()
     }
+
+    /// [`Log::samples`] on the heap, one box a sample: for a topic too large for the stack.
+    pub fn boxed_samples<T: Topic>(&self) -> Vec<Box<T>> {
+        let tag = T::ID.tag();
+        self.records
+            .iter()
+            .filter(|r| r.topic == tag)
+            .filter_map(|r| crate::from_bytes_boxed::<T>(&r.payload))
+            .collect()
+    }
 }

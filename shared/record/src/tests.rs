@@ -260,3 +260,17 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_sample_read_onto_the_heap_is_the_sample_read_onto_the_stack() {
+    use minslip_messages::leg_targets::LegTargets;
+    let mut t = LegTargets {
+        plan_id: 7,
+        ..LegTargets::default()
+    };
+    t.target_m[3] = 0.25;
+    let bytes = bytes_of(&t).to_vec();
+    assert_eq!(from_bytes_boxed::<LegTargets>(&bytes).map(|b| *b), Some(t));
+    assert_eq!(from_bytes::<LegTargets>(&bytes), Some(t));
+    assert!(from_bytes_boxed::<LegTargets>(&bytes[1..]).is_none());
+}

@@ -81,7 +81,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
         .into_iter()
         .map(|s| (s.env.seq, s))
         .collect();
-    let mut maps = log.samples::<TerrainMap>();
+    let mut maps = log.boxed_samples::<TerrainMap>();
     maps.sort_by_key(|m| m.published_ns);
     let mut commands = log.samples::<AttitudeCommand>();
     commands.sort_by_key(|c| c.command_id);
@@ -138,7 +138,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
             }
             // Each map when it was published, as it was (its publish time is its name).
             while next_map < maps.len() && at(maps[next_map].published_ns) <= due {
-                map_pub.publish_in_place(|m| *m = maps[next_map])?;
+                map_pub.publish_in_place(|m| *m = *maps[next_map])?;
                 next_map += 1;
             }
             let now = monotonic_ns();

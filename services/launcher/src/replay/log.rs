@@ -17,7 +17,7 @@ use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::terrain_map::{self, TerrainMap};
 use minslip_messages::{LoopSample, ServiceCode, TopicId};
-use minslip_record::{Log, from_bytes, read};
+use minslip_record::{Log, from_bytes, from_bytes_boxed, read};
 use serde::Serialize;
 use std::io::Write;
 
@@ -318,7 +318,7 @@ fn maps(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
     let tag = TopicId::TerrainMap.tag();
     let mut var = Vec::new();
     for r in log.records.iter().filter(|r| r.topic == tag) {
-        let Some(m) = from_bytes::<TerrainMap>(&r.payload).map(Box::new) else {
+        let Some(m) = from_bytes_boxed::<TerrainMap>(&r.payload) else {
             continue;
         };
         let cells = m.cells();

@@ -173,8 +173,8 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         }
     }
     // The maps the estimator saw, by the publish time its estimates name them by.
-    let maps: BTreeMap<u64, TerrainMap> = log
-        .samples::<TerrainMap>()
+    let maps: BTreeMap<u64, Box<TerrainMap>> = log
+        .boxed_samples::<TerrainMap>()
         .into_iter()
         .map(|m| (m.published_ns, m))
         .collect();
@@ -186,7 +186,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         if let Some(c) = commands.get(&want.command_id) {
             est.est.set_target(c);
         }
-        est.map = maps.get(&want.map_published_ns);
+        est.map = maps.get(&want.map_published_ns).map(|m| &**m);
         want.map_published_ns == 0 || est.map.is_some()
     });
     let mut solver = Solver::new(&rig);
