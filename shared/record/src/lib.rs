@@ -100,36 +100,6 @@ pub struct Header {
 
 pub use minslip_transport::clock::WallAnchor;
 
-/// The header of a version-1 log (no rig files).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub(crate) struct HeaderV1 {
-    pub version: u32,
-    pub minslip: String,
-    pub rig: String,
-    pub rig_text: String,
-    pub scenario: String,
-    pub transport: String,
-    pub prefix: String,
-    pub placement: Vec<(String, Vec<usize>, String, i32)>,
-}
-
-impl From<HeaderV1> for Header {
-    fn from(h: HeaderV1) -> Self {
-        Self {
-            version: h.version,
-            minslip: h.minslip,
-            rig: h.rig,
-            rig_text: h.rig_text,
-            scenario: h.scenario,
-            transport: h.transport,
-            prefix: h.prefix,
-            placement: h.placement,
-            rig_files: Vec::new(),
-            wall_anchor: None,
-        }
-    }
-}
-
 /// One recorded sample.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Record {

@@ -9,6 +9,10 @@ use std::collections::VecDeque;
 use std::io::{BufReader, ErrorKind, Read};
 use std::path::{Path, PathBuf};
 
+/// An empty list as bincode's standard configuration writes it: its length, 0, as one varint
+/// byte.
+pub(crate) const EMPTY_LIST: u8 = 0;
+
 /// Most payload bytes [`read`] collects in memory (a longer log is streamed with
 /// [`LogReader`]).
 pub const MAX_COLLECT: u64 = 4 << 30;
@@ -132,13 +136,12 @@ impl<R: Read> LogReader<R> {
             }
             offset += 4;
         }
-        let header: Header = if version == 1 {
-            bincode::serde::decode_from_slice::<crate::HeaderV1, _>(
-                &hb,
-                bincode::config::standard(),
-            )
-            .map(|(h, _)| h.into())
-        } else {
+        if version == 1 {
+            // A version-1 header is a version-2 one without its last field, the rig files:
+            // it reads as one with that list empty.
+            hb.push(EMPTY_LIST);
+        }
+        let header: Header = {
             bincode::serde::decode_from_slice::<Header, _>(&hb, bincode::config::standard()).map(
                 |(mut h, used)| {
                     // The extension after the fields, when the writer put one.

@@ -147,12 +147,19 @@ fn version_1_logs_are_still_read() {
     let p = d.join("old.mslog");
     let mut f = std::fs::File::create(&p).unwrap_or_else(|e| panic!("{e}"));
     let enc = |v: &dyn erased::Enc| v.bytes();
-    // A version-1 header holds the fields a version-2 header starts with: read them from one.
-    let (mut h1, _): (HeaderV1, usize) =
-        bincode::serde::decode_from_slice(&enc(&header()), bincode::config::standard())
-            .unwrap_or_else(|e| panic!("{e}"));
-    h1.version = 1;
-    let hb = enc(&h1);
+    // A version-1 header: the fields a version-2 one starts with, in order, no rig files.
+    let h = header();
+    let v1 = (
+        1u32,
+        &h.minslip,
+        &h.rig,
+        &h.rig_text,
+        &h.scenario,
+        &h.transport,
+        &h.prefix,
+        &h.placement,
+    );
+    let hb = enc(&v1);
     f.write_all(&MAGIC_V1).unwrap_or_default();
     f.write_all(&(hb.len() as u32).to_le_bytes())
         .unwrap_or_default();
@@ -166,8 +173,20 @@ fn version_1_logs_are_still_read() {
     drop(f);
     let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((l.version, l.records.len()), (1, 10));
-    assert!(l.header.rig_files.is_empty());
+    let want = Header {
+        version: 1,
+        rig_files: Vec::new(),
+        wall_anchor: None,
+        ..header()
+    };
+    assert_eq!(l.header, want);
     assert_eq!(l.records[3], rec(3));
+}
+
+#[test]
+fn an_empty_list_is_one_byte() {
+    let empty: Vec<(String, String)> = Vec::new();
+    assert_eq!(erased::Enc::bytes(&empty), [read::EMPTY_LIST]);
 }
 
 mod erased {
