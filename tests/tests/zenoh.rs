@@ -6,7 +6,7 @@
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{
-    json, level_scenario, minslip, num, output_within, scratch, shm_left, spawn_group,
+    json, level_scenario, minslip, minslip_run, num, output_within, scratch, shm_left, spawn_group,
 };
 use serde_json::Value;
 use std::os::unix::process::CommandExt;
@@ -62,11 +62,9 @@ fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
     // The launcher levels at 0.3 s; the ground then asks for another attitude.
     let scn = level_scenario(&dir, "ground", "")?;
     let mut run = spawn_group(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", "12", "--scenario"])
-            .arg(&scn)
-            .arg("--report-dir")
-            .arg(dir.join("report")),
+        minslip_run("12", &dir.join("report"))?
+            .arg("--scenario")
+            .arg(&scn),
         Stdio::null(),
     )?;
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
@@ -211,6 +209,25 @@ fn the_bridge_waits_for_its_group_but_stops_when_told() -> Result<()> {
         out.status.code() == Some(1) && err.contains("--walker: walker name \"a/**/b\""),
         "{err}"
     );
+    // An endpoint that is not one: refused by its flag before any group is waited for.
+    for args in [
+        [
+            "zenoh-bridge",
+            "--listen",
+            "0.0.0.0:7447",
+            "--duration-s",
+            "30",
+        ],
+        ["ground", "--connect", "tcp/a b", "--watch-s", "30"],
+    ] {
+        let out = Command::new(minslip()?).args(args).output()?;
+        let err = String::from_utf8_lossy(&out.stderr);
+        let want = format!("{} '{}': expected a zenoh endpoint", args[1], args[2]);
+        ensure!(
+            out.status.code() == Some(1) && err.contains(&want),
+            "{args:?}: {err}"
+        );
+    }
     sleeper.kill()?;
     sleeper.wait()?;
     Ok(())

@@ -338,6 +338,20 @@ pub struct InstallArgs {
     pub json: bool,
 }
 
+/// A zenoh session's peers, as `zenoh-bridge` and `ground` take them.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ZenohArgs {
+    /// zenoh endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// zenoh endpoint to connect to (repeatable), e.g. tcp/192.168.1.20:7447.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Find peers by multicast scouting too.
+    #[arg(long)]
+    pub multicast: bool,
+}
+
 /// `minslip zenoh-bridge`.
 #[derive(Debug, Args, Clone)]
 pub struct ZenohBridgeArgs {
@@ -350,15 +364,9 @@ pub struct ZenohBridgeArgs {
     /// The walker's name in the zenoh keys (`minslip/<walker>/...`).
     #[arg(long, default_value = "walker")]
     pub walker: String,
-    /// zenoh endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
-    #[arg(long)]
-    pub listen: Vec<String>,
-    /// zenoh endpoint to connect to (repeatable).
-    #[arg(long)]
-    pub connect: Vec<String>,
-    /// Find peers by multicast scouting too.
-    #[arg(long)]
-    pub multicast: bool,
+    /// Its zenoh peers.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
     /// CPUs the bridge (and zenoh's threads) may run on, comma-separated; keep it off the
     /// loop's CPU (the default rig runs the loop on CPU 1). Empty: any.
     #[arg(long, default_value = "0")]
@@ -406,15 +414,9 @@ pub struct GroundArgs {
     /// e.g. '{"pitch_deg": 1, "roll_deg": 0}'). Refused ones are replied to with the reason.
     #[arg(long)]
     pub send: Vec<String>,
-    /// zenoh endpoint to connect to (repeatable), e.g. tcp/192.168.1.20:7447.
-    #[arg(long)]
-    pub connect: Vec<String>,
-    /// zenoh endpoint to listen on (repeatable).
-    #[arg(long)]
-    pub listen: Vec<String>,
-    /// Find peers by multicast scouting too.
-    #[arg(long)]
-    pub multicast: bool,
+    /// Its zenoh peers.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
     /// Command this absolute pitch, degrees (with --roll-deg); the command is sent again
     /// whenever the walker does not show it in force.
     #[arg(long, allow_hyphen_values = true)]

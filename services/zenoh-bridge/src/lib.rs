@@ -188,6 +188,48 @@ pub struct ZenohConfig {
     pub multicast: bool,
 }
 
+impl ZenohConfig {
+    /// Whether it names any peer at all: an endpoint, or multicast scouting.
+    pub fn wanted(&self) -> bool {
+        !self.listen.is_empty() || !self.connect.is_empty() || self.multicast
+    }
+
+    /// Every endpoint, with whether it is one to listen on (else one to connect to).
+    pub fn endpoints(&self) -> impl Iterator<Item = (bool, &String)> {
+        let listen = self.listen.iter().map(|e| (true, e));
+        listen.chain(self.connect.iter().map(|e| (false, e)))
+    }
+
+    /// Checks every endpoint looks like `<protocol>/<address>`, with no white space or control
+    /// characters in it.
+    pub fn check(&self) -> Result<(), EndpointError> {
+        for (listen, e) in self.endpoints() {
+            let ok = e.split_once('/').is_some_and(|(p, a)| {
+                !p.is_empty() && !a.is_empty() && p.chars().all(|c| c.is_ascii_alphanumeric())
+            }) && !e.chars().any(|c| c.is_whitespace() || c.is_control());
+            if !ok {
+                return Err(EndpointError {
+                    listen,
+                    endpoint: e.clone(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// An endpoint that is not one.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "'{endpoint}': expected a zenoh endpoint like tcp/0.0.0.0:7447 (protocol/address, no spaces)"
+)]
+pub struct EndpointError {
+    /// A listen endpoint (else a connect one).
+    pub listen: bool,
+    /// The endpoint as given.
+    pub endpoint: String,
+}
+
 /// Opens a zenoh peer session.
 pub fn open(c: &ZenohConfig) -> Result<zenoh::Session, BridgeError> {
     let mut cfg = zenoh::Config::default();

@@ -3,7 +3,7 @@
 //! its state, watches it and commands it, reading the reply to every command). The bridge
 //! attaches to a running group as `minslip top` does; the loop itself stays on iceoryx2.
 
-use crate::cli::{GroundArgs, ZenohBridgeArgs};
+use crate::cli::{GroundArgs, ZenohArgs, ZenohBridgeArgs};
 use crate::on_transport;
 use anyhow::{Context, Result, anyhow, bail};
 use minslip_node::stop_flag;
@@ -73,9 +73,24 @@ pub(crate) fn wait_for_group(
     }
 }
 
+/// The session's peers from `--listen`, `--connect` and `--multicast`, each endpoint checked.
+fn zenoh_peers(a: &ZenohArgs) -> Result<ZenohConfig> {
+    let c = ZenohConfig {
+        listen: a.listen.clone(),
+        connect: a.connect.clone(),
+        multicast: a.multicast,
+    };
+    c.check().map_err(|e| {
+        let flag = if e.listen { "--listen" } else { "--connect" };
+        anyhow!("{flag} {e}")
+    })?;
+    Ok(c)
+}
+
 /// `minslip zenoh-bridge`.
 pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
     zb::check_walker(&a.walker).map_err(|e| anyhow!("--walker: {e}"))?;
+    let peers = zenoh_peers(&a.zenoh)?;
     let cpus = cpu_list(&a.cpus)?;
     let stop = stop_after(a.duration_s)?;
     // Before zenoh starts its threads: they inherit the affinity, SCHED_OTHER.
@@ -91,12 +106,7 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
             t0.elapsed().as_secs_f64()
         );
     };
-    let session = zb::open(&ZenohConfig {
-        listen: a.listen.clone(),
-        connect: a.connect.clone(),
-        multicast: a.multicast,
-    })
-    .context("opening the zenoh session")?;
+    let session = zb::open(&peers).context("opening the zenoh session")?;
     let refused = |e: &zb::CommandError| say("zenoh-bridge", format_args!("command refused: {e}"));
     say(
         "zenoh-bridge",
@@ -242,12 +252,8 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
     if let Some(w) = &a.walker {
         zb::check_walker(w).map_err(|e| anyhow!("--walker: {e}"))?;
     }
-    let session = zb::open(&ZenohConfig {
-        listen: a.listen.clone(),
-        connect: a.connect.clone(),
-        multicast: a.multicast,
-    })
-    .context("opening the zenoh session")?;
+    let peers = zenoh_peers(&a.zenoh)?;
+    let session = zb::open(&peers).context("opening the zenoh session")?;
     let end = Instant::now() + Duration::from_secs_f64(a.watch_s);
     let mut r = GroundReport::default();
     // Find the walker: by its liveliness token, until one answers or the watch ends.
@@ -359,10 +365,7 @@ fn finish(
     command: Option<&CommandMsg>,
 ) -> Result<u8> {
     let _ = session.close().wait();
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        crate::output::write_json(&mut out, r)?;
-    } else {
+    crate::output::emit(a.json, r, |out, r| {
         writeln!(
             out,
             "minslip ground: walker '{}' (found by {}; walkers seen: {}): {} heartbeats, {} loop statuses, {} foot estimates; {} command(s) sent, {} replied{}",
@@ -390,7 +393,8 @@ fn finish(
                 l.pitch_deg, l.roll_deg, l.ticks, l.deadline_misses, l.e2e_p50_us, l.e2e_p99_us
             )?;
         }
-    }
+        Ok(())
+    })?;
     // Not done: a command that never came in force, a command nobody answered.
     Ok(u8::from(
         (command.is_some() && !r.acknowledged) || r.unanswered > 0,

@@ -13,6 +13,7 @@ use anyhow::{Context, Result, bail};
 use minslip_messages::ServiceId;
 use minslip_rig::{Restart, Rig};
 use minslip_transport::cleanup;
+use minslip_zenoh_bridge::ZenohConfig;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::io::Write;
@@ -154,15 +155,20 @@ pub fn unit_safe_path(flag: &str, p: &Path) -> Result<()> {
     let s = p
         .to_str()
         .with_context(|| format!("{flag} {}: not UTF-8", p.display()))?;
-    if let Some(c) = s
-        .chars()
-        .find(|c| c.is_control() || c.is_whitespace() || "\"'\\$%;`".contains(*c))
-    {
-        bail!(
-            "{flag} {s:?}: {c:?} cannot go into a systemd unit (no whitespace, control characters, quotes, '\\', '$', '%', ';' or '`')"
-        );
+    if let Some(c) = unit_unsafe(s) {
+        bail!("{flag} {s:?}: {c:?} {UNIT_UNSAFE}");
     }
     Ok(())
+}
+
+/// Why a character cannot go into a unit.
+const UNIT_UNSAFE: &str = "cannot go into a systemd unit (no whitespace, control characters, quotes, '\\', '$', '%', ';' or '`')";
+
+/// The first character of `s` that cannot go into a unit file as it is: whitespace, control
+/// characters (a newline would add a line to the unit), quotes or what systemd expands.
+fn unit_unsafe(s: &str) -> Option<char> {
+    s.chars()
+        .find(|c| c.is_control() || c.is_whitespace() || "\"'\\$%;`".contains(*c))
 }
 
 /// Text of one service unit.
@@ -218,50 +224,30 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
 /// The zenoh bridge's unit file name.
 pub const ZENOH_UNIT: &str = "minslip-zenoh-bridge.service";
 
-/// How the installed zenoh bridge reaches the ground station.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ZenohPeers {
-    /// Endpoints to listen on.
-    pub listen: Vec<String>,
-    /// Endpoints to connect to.
-    pub connect: Vec<String>,
-    /// Multicast scouting.
-    pub multicast: bool,
-}
-
-impl ZenohPeers {
-    /// Whether a zenoh bridge unit is asked for at all.
-    pub fn wanted(&self) -> bool {
-        !self.listen.is_empty() || !self.connect.is_empty() || self.multicast
-    }
-
-    /// Checks every endpoint looks like `<protocol>/<address>` and fits on a unit's command
-    /// line (no white space or quotes).
-    pub fn check(&self) -> Result<()> {
-        for (flag, eps) in [
-            ("--zenoh-listen", &self.listen),
-            ("--zenoh-connect", &self.connect),
-        ] {
-            for e in eps {
-                let ok = e.split_once('/').is_some_and(|(p, a)| {
-                    !p.is_empty() && !a.is_empty() && p.chars().all(|c| c.is_ascii_alphanumeric())
-                }) && !e
-                    .chars()
-                    .any(|c| c.is_whitespace() || "\"'\\$;".contains(c));
-                if !ok {
-                    bail!(
-                        "{flag} '{e}': expected a zenoh endpoint like tcp/0.0.0.0:7447 (protocol/address, no spaces or quotes)"
-                    );
-                }
-            }
+/// Checks the zenoh bridge's endpoints (`--zenoh-listen`, `--zenoh-connect`) are endpoints
+/// and can go into its unit as they are.
+pub fn check_peers(peers: &ZenohConfig) -> Result<()> {
+    let flag = |listen| {
+        if listen {
+            "--zenoh-listen"
+        } else {
+            "--zenoh-connect"
         }
-        Ok(())
+    };
+    peers
+        .check()
+        .map_err(|e| anyhow::anyhow!("{} {e}", flag(e.listen)))?;
+    for (l, e) in peers.endpoints() {
+        if let Some(c) = unit_unsafe(e) {
+            bail!("{} '{e}': {c:?} {UNIT_UNSAFE}", flag(l));
+        }
     }
+    Ok(())
 }
 
 /// Text of the zenoh bridge's unit: after the loop's units, on the CPUs the loop does not use,
 /// at the default policy, restarted on failure (it also retries while the group is not up).
-pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohPeers) -> String {
+pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohConfig) -> String {
     let loop_units: Vec<String> = rig.group().into_iter().map(unit_name).collect();
     let spare = rig
         .deploy
@@ -345,12 +331,12 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
             rig.source.display()
         )
     })?;
-    let peers = ZenohPeers {
+    let peers = ZenohConfig {
         listen: a.zenoh_listen.clone(),
         connect: a.zenoh_connect.clone(),
         multicast: a.zenoh_multicast,
     };
-    peers.check()?;
+    check_peers(&peers)?;
     let text = rig.text()?;
     let root = absolute(&a.prefix)?;
     let exe = match &a.exe {
@@ -398,10 +384,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         rig_file: rig_file.display().to_string(),
         iceoryx2_config: iox2.display().to_string(),
     };
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        crate::output::write_json(&mut out, &r)?;
-    } else {
+    crate::output::emit(a.json, &r, |out, r| {
         writeln!(out, "minslip install: rig {} as group {}", r.rig, r.group)?;
         for u in &r.units {
             writeln!(out, "  {u}")?;
@@ -416,7 +399,8 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
             "enable: systemctl daemon-reload && systemctl enable --now minslip.target (units in {})",
             units_dir.display()
         )?;
-    }
+        Ok(())
+    })?;
     Ok(0)
 }
 
@@ -476,12 +460,12 @@ mod tests {
     #[test]
     fn the_zenoh_unit_runs_the_bridge_off_the_loops_cpus() {
         let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
-        let peers = ZenohPeers {
+        let peers = ZenohConfig {
             listen: vec!["tcp/0.0.0.0:7447".into()],
             connect: vec!["tcp/10.0.0.2:7447".into()],
             multicast: true,
         };
-        assert!(peers.wanted() && peers.check().is_ok());
+        assert!(peers.wanted() && check_peers(&peers).is_ok());
         let u = zenoh_unit(&rig, Path::new("/usr/bin/minslip"), Path::new("/e"), &peers);
         has_lines(
             &u,
@@ -495,19 +479,45 @@ mod tests {
         );
         assert!(!u.contains("LimitRTPRIO"), "{u}");
         assert!(target_unit(&rig, true).contains(" minslip-zenoh-bridge.service\n"));
-        assert!(!ZenohPeers::default().wanted());
-        for (bad, flag) in [
-            ("0.0.0.0:7447", "--zenoh-listen '0.0.0.0:7447'"),
-            ("tcp/", "--zenoh-listen 'tcp/'"),
-            ("tcp/a b", "--zenoh-listen 'tcp/a b'"),
-            ("tcp/$(x)", "--zenoh-listen 'tcp/$(x)'"),
+        assert!(!ZenohConfig::default().wanted());
+        for (bad, want) in [
+            (
+                "0.0.0.0:7447",
+                "--zenoh-listen '0.0.0.0:7447': expected a zenoh endpoint",
+            ),
+            ("tcp/", "--zenoh-listen 'tcp/': expected a zenoh endpoint"),
+            (
+                "tcp/a b",
+                "--zenoh-listen 'tcp/a b': expected a zenoh endpoint",
+            ),
+            (
+                "tcp/$(x)",
+                "--zenoh-listen 'tcp/$(x)': '$' cannot go into a systemd unit",
+            ),
+            (
+                "tcp/[fe80::1%eth0]:7447",
+                "--zenoh-listen 'tcp/[fe80::1%eth0]:7447': '%' cannot",
+            ),
+            ("tcp/a`b`", "--zenoh-listen 'tcp/a`b`': '`' cannot"),
         ] {
-            let p = ZenohPeers {
+            let p = ZenohConfig {
                 listen: vec![bad.into()],
                 ..Default::default()
             };
-            let e = p.check().err().map(|e| e.to_string()).unwrap_or_default();
-            assert!(e.starts_with(flag), "{bad}: {e}");
+            let e = check_peers(&p)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            assert!(e.starts_with(want), "{bad}: {e}");
         }
+        let p = ZenohConfig {
+            connect: vec!["udp:1".into()],
+            ..Default::default()
+        };
+        let e = check_peers(&p)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.starts_with("--zenoh-connect 'udp:1'"), "{e}");
     }
 }
