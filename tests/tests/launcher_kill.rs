@@ -1,5 +1,5 @@
-//! kill -9 of the launcher: no service outlives it and the next run starts cleanly. In a test
-//! binary of its own, so no other test's run cleans the stale files first.
+//! kill -9 of the launcher: no service or probe outlives it and the next run starts cleanly.
+//! In a test binary of its own, so no other test's run cleans the stale files first.
 
 use anyhow::{Result, ensure};
 use minslip_tests::{minslip, ok_within, scratch, shm_left};
@@ -24,6 +24,35 @@ fn left(transport: &str, prefix: &str) -> Vec<String> {
     v
 }
 
+/// The processes whose parent is `pid`, with their command lines.
+fn children(pid: u32) -> Vec<(u32, String)> {
+    let Ok(d) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    d.filter_map(|e| {
+        let e = e.ok()?;
+        let p: u32 = e.file_name().to_str()?.parse().ok()?;
+        let stat = std::fs::read_to_string(e.path().join("stat")).ok()?;
+        // After the command's closing parenthesis: the state, then the parent's pid.
+        let ppid: u32 = stat[stat.rfind(')')? + 2..]
+            .split(' ')
+            .nth(1)?
+            .parse()
+            .ok()?;
+        let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+        (ppid == pid).then(|| (p, String::from_utf8_lossy(&cmd).replace('\0', " ")))
+    })
+    .collect()
+}
+
+/// Whether `pid` runs (a zombie does not).
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| Some(s[s.rfind(')')? + 2..].starts_with('Z')))
+        .is_some_and(|zombie| !zombie)
+}
+
 #[test]
 fn kill_9_of_the_launcher_then_the_next_run_starts_cleanly() -> Result<()> {
     // One after the other: a run cleans every dead run's leftovers, the other case's too.
@@ -42,6 +71,7 @@ fn case(transport: &str) -> Result<()> {
             transport,
             "--duration-s",
             "60",
+            "--floor",
             "--report-dir",
         ])
         .arg(dir.join("a"))
@@ -55,23 +85,35 @@ fn case(transport: &str) -> Result<()> {
     while left(transport, &prefix).is_empty() && t0.elapsed() < Duration::from_secs(10) {
         std::thread::sleep(Duration::from_millis(50));
     }
-    std::thread::sleep(Duration::from_secs(2));
+    // The floor's probes start with the loop: the wake-up probe is a process of its own (and
+    // so is cyclictest, where it is installed).
+    let mut kids = children(pid);
+    while !kids.iter().any(|(_, c)| c.contains("wake-probe")) {
+        ensure!(
+            t0.elapsed() < Duration::from_secs(20),
+            "{transport}: no wake-up probe among the launcher's children: {kids:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+        kids = children(pid);
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    let kids = children(pid);
+    ensure!(
+        kids.iter().filter(|(_, c)| c.contains(&prefix)).count() >= 5,
+        "{transport}: expected the group's services among {kids:?}"
+    );
     child.kill()?;
     child.wait()?;
-    // No service outlives its launcher (they get SIGTERM on its death).
+    // No service or probe outlives its launcher (they get SIGTERM on its death).
     let t1 = Instant::now();
     loop {
-        let orphans = std::fs::read_dir("/proc")?
-            .filter_map(|e| e.ok())
-            .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
-            .filter(|c| String::from_utf8_lossy(c).contains(&prefix))
-            .count();
-        if orphans == 0 {
+        let orphans: Vec<_> = kids.iter().filter(|(p, _)| running(*p)).collect();
+        if orphans.is_empty() {
             break;
         }
         ensure!(
             t1.elapsed() < Duration::from_secs(10),
-            "{orphans} services outlived the launcher"
+            "{transport}: these outlived the launcher: {orphans:?}"
         );
         std::thread::sleep(Duration::from_millis(50));
     }

@@ -149,7 +149,10 @@ pub fn start(
         let list: Vec<String> = cpus.iter().map(|c| c.to_string()).collect();
         // cyclictest runs whole seconds.
         let secs = duration_s.ceil().max(1.0) as u64;
-        let child = Command::new("cyclictest")
+        let mut cmd = Command::new("cyclictest");
+        // At SCHED_FIFO on the loop's CPUs: it must not outlive a killed launcher.
+        crate::group::spawn::stop_with_launcher(&mut cmd);
+        let child = cmd
             .args(["-m", "-q", "-h", "20000"])
             .args(["-i", &(period_ns / 1_000).to_string()])
             .args(["-p", &priority.unwrap_or(0).to_string()])

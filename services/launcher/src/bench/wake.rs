@@ -15,6 +15,7 @@ use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
 use minslip_node::new_histogram;
 use minslip_transport::clock::monotonic_ns;
+use minslip_transport::poll::wait_readable;
 use minslip_transport::rt;
 use minslip_transport::timer::TickTimer;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
@@ -22,6 +23,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
+use std::time::Duration;
 
 /// The value that tells the child to stop (a ping's value is a time, never 1).
 const STOP: u64 = 1;
@@ -61,17 +63,6 @@ fn take(fd: RawFd) -> std::io::Result<u64> {
     }
 }
 
-/// Whether `fd` is readable within `ms` milliseconds.
-fn readable(fd: RawFd, ms: i32) -> bool {
-    let mut p = libc::pollfd {
-        fd,
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    // SAFETY: one valid pollfd.
-    unsafe { libc::poll(&mut p, 1, ms) > 0 }
-}
-
 /// A running wake-up probe.
 #[derive(Debug)]
 pub struct WakeProbe {
@@ -90,7 +81,6 @@ pub fn start(
     period_ns: u64,
     phase_ns: u64,
 ) -> Result<WakeProbe> {
-    use std::os::unix::process::CommandExt;
     let (ping, pong) = (eventfd()?, eventfd()?);
     let exe = std::env::current_exe().context("locating the minslip executable")?;
     let mut cmd = Command::new(exe);
@@ -105,15 +95,7 @@ pub fn start(
     cmd.stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null());
-    // SAFETY: prctl is async-signal-safe: the child stops if the launcher dies.
-    unsafe {
-        cmd.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+    crate::group::spawn::stop_with_launcher(&mut cmd);
     let child = cmd.spawn().context("starting the wake-up probe")?;
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
@@ -134,7 +116,7 @@ pub fn start(
             k += t.wait()?;
             put(ping.as_raw_fd(), monotonic_ns().max(2))?;
             // A child that died must not hang the run: give up after 100 ms.
-            if !readable(pong.as_raw_fd(), 100) {
+            if !wait_readable(pong.as_raw_fd(), Duration::from_millis(100)).unwrap_or(false) {
                 bail!("the wake-up probe's child did not answer");
             }
             let one_way = take(pong.as_raw_fd())?.saturating_sub(1);

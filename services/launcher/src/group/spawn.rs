@@ -49,7 +49,6 @@ impl Spawner {
 
     /// Starts `service`, appending its stderr to its log.
     pub fn spawn(&self, service: ServiceId) -> Result<Child> {
-        use std::os::unix::process::CommandExt;
         let log = self.log(service);
         let file = std::fs::OpenOptions::new()
             .create(true)
@@ -72,18 +71,25 @@ impl Spawner {
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::from(file));
-        // SAFETY: prctl is async-signal-safe; it makes the service stop (SIGTERM) if the
-        // launcher dies, even by SIGKILL, so no service outlives its launcher.
-        unsafe {
-            cmd.pre_exec(|| {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
-            });
-        }
+        stop_with_launcher(&mut cmd);
         cmd.spawn()
             .with_context(|| format!("starting service {service} ({})", self.exe.display()))
+    }
+}
+
+/// Makes the process `cmd` starts stop (SIGTERM) when the launcher dies, even by SIGKILL, so
+/// no child of the launcher outlives it (a parent-death signal, set between fork and exec).
+pub fn stop_with_launcher(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs in the child between fork and exec and calls only prctl,
+    // which is async-signal-safe.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
     }
 }
 

@@ -142,6 +142,7 @@ pub fn spawn(
     if let Some(r) = rig {
         cmd.arg("--rig").arg(r);
     }
+    crate::group::spawn::stop_with_launcher(&mut cmd);
     let create =
         |p: &Path| std::fs::File::create(p).with_context(|| format!("creating {}", p.display()));
     let child = cmd

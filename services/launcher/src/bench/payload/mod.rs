@@ -129,8 +129,9 @@ struct Pair<'a> {
 fn spawn(p: &Pair<'_>, role: &str, priority: i32) -> Result<Child> {
     let transport = p.transport;
     let exe = std::env::current_exe().context("finding the minslip executable")?;
-    Command::new(exe)
-        .arg("payload-peer")
+    let mut cmd = Command::new(exe);
+    crate::group::spawn::stop_with_launcher(&mut cmd);
+    cmd.arg("payload-peer")
         .args(["--role", role, "--transport", transport, "--name", p.name])
         .args([
             "--bytes",
@@ -275,15 +276,8 @@ fn plot(path: &Path, rows: &[PayloadRow]) -> Result<()> {
         .map(|r| r.one_way_us.p50.min(r.memcpy_us).max(0.001))
         .fold(f64::INFINITY, f64::min)
         / 2.0;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "one-way latency against sample size (p50, p99 dashed)",
-            ("sans-serif", 22),
-        )
-        .margin(15)
-        .margin_right(45)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+    let title = "one-way latency against sample size (p50, p99 dashed)";
+    let mut chart = crate::output::log_log_chart(&root, title)
         .build_cartesian_2d((32f64..8e6).log_scale(), (y_min..y_max).log_scale())?;
     chart
         .configure_mesh()
