@@ -10,6 +10,10 @@ use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
+/// The least share of the ticks on time whose answer the controllers echo back (see
+/// `the_loop_closes_through_the_hardware_bridge_over_udp`): well below one on a noisy host.
+const ECHOED: f64 = 0.5;
+
 const DANTE: &str = include_str!("../../rigs/dante.toml");
 
 /// The emulated controllers, listening on a free loopback port.
@@ -154,9 +158,13 @@ fn the_loop_closes_through_the_hardware_bridge_over_udp() -> Result<()> {
     let e2e = num(&hw, "/e2e_us/count")?;
     let ticks = num(&hw, "/ticks")?;
     ensure!(ticks > 3000.0, "{ticks} frames");
+    // Every echo gives its wire time; not every tick gets an echo: a sensor frame carries only
+    // the last tick answered, so two ticks answered between two frames (setpoints sent late
+    // and in a burst, which this host's scheduling noise makes common) echo once.
+    let on_time = num(&hw, "/on_time")?;
     ensure!(
-        udp > 0.9 * e2e && e2e > 0.9 * num(&hw, "/on_time")?,
-        "udp {udp}, e2e {e2e}"
+        udp > 0.9 * e2e && e2e > ECHOED * on_time,
+        "udp {udp}, e2e {e2e}, on time {on_time}"
     );
     ensure!(num(&hw, "/on_time")? + num(&hw, "/deadline_misses")? == ticks);
     ensure!(num(&hw, "/counters/hardware-bridge/refused")? == 0.0);
@@ -343,7 +351,8 @@ fn the_loop_closes_across_a_network_between_two_hosts() -> Result<()> {
     let ticks = num(&hw, "/ticks")?;
     ensure!(ticks > 2500.0, "{ticks} frames crossed the link");
     ensure!(num(&hw, "/on_time")? + num(&hw, "/deadline_misses")? == ticks);
-    ensure!(num(&hw, "/hops/udp/count")? > 0.9 * num(&hw, "/on_time")?);
+    let (udp, on_time) = (num(&hw, "/hops/udp/count")?, num(&hw, "/on_time")?);
+    ensure!(udp > ECHOED * on_time, "udp {udp}, on time {on_time}");
     ensure!(num(&hw, "/counters/hardware-bridge/refused")? == 0.0);
     ensure!(num(&hw, "/counters/hardware-bridge/lost_samples")? == 0.0);
     ensure!(num(&c, "/counters/moved_on_stale")? == 0.0);
