@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{
-    json, level_scenario, minslip, num, run_report, scratch, shm_left, spawn_group,
+    json, level_scenario, minslip, minslip_run, num, run_report, scratch, shm_left, spawn_group,
 };
 use serde_json::Value;
 use std::process::Command;
@@ -14,11 +14,9 @@ fn run_with(name: &str, secs: f64, faults: &str) -> Result<Value> {
     let dir = scratch(name)?;
     let scn = level_scenario(&dir, name, faults)?;
     let r = run_report(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", &secs.to_string(), "--scenario"])
-            .arg(&scn)
-            .arg("--report-dir")
-            .arg(dir.join("report")),
+        minslip_run(&secs.to_string(), &dir.join("report"))?
+            .arg("--scenario")
+            .arg(&scn),
         &dir.join("report"),
     )
     .with_context(|| name.to_string())?;

@@ -368,13 +368,11 @@ fn restarts_that_run_out_still_write_the_report() -> Result<()> {
         let rig = rig_with(&dir, rig, extra)?;
         let report = dir.join(format!("out-{}", rig.display().to_string().len()));
         let out = output_within(
-            Command::new(minslip()?)
-                .args(["run", "--duration-s", "4", "--rig"])
+            minslip_run("4", &report)?
+                .arg("--rig")
                 .arg(&rig)
                 .arg("--scenario")
-                .arg(&scn)
-                .arg("--report-dir")
-                .arg(&report),
+                .arg(&scn),
             Duration::from_secs(60),
         )?;
         let err = String::from_utf8_lossy(&out.stderr);

@@ -6,7 +6,9 @@
 //! checked against what minslip itself reports.
 
 use anyhow::{Context, Result, ensure};
-use minslip_tests::{minslip, num, ok_within, python, python_json, run_report, scratch, strings};
+use minslip_tests::{
+    CHAIN_HOPS, minslip, num, ok_within, python, python_json, run_report, scratch, strings,
+};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
@@ -80,13 +82,7 @@ fn check_live(live: &Value, r: &Value, url: &str) -> Result<()> {
             .unwrap_or_default()
     };
     let advertised = topics(&live["channels"]);
-    for t in [
-        "raw_frame",
-        "sensor_sample",
-        "foot_estimate",
-        "leg_targets",
-        "setpoints",
-    ] {
+    for t in CHAIN_HOPS {
         let ch = format!("/minslip/{t}");
         ensure!(
             advertised.contains(&ch),

@@ -8,7 +8,7 @@ use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_record::{from_bytes_boxed, read};
 use minslip_rig::Rig;
-use minslip_tests::{level_scenario, minslip, num, ok_within, run_report, scratch};
+use minslip_tests::{level_scenario, minslip, minslip_run, num, ok_within, run_report, scratch};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -32,13 +32,11 @@ fn run(dir: &Path, rig: &Path, secs: &str, scenario: &str) -> Result<serde_json:
     let scn = level_scenario(dir, "map", scenario)?;
     let report = dir.join("report");
     run_report(
-        Command::new(minslip()?)
-            .args(["run", "--duration-s", secs, "--rig"])
+        minslip_run(secs, &report)?
+            .arg("--rig")
             .arg(rig)
             .arg("--scenario")
-            .arg(&scn)
-            .arg("--report-dir")
-            .arg(&report),
+            .arg(&scn),
         &report,
     )
 }

@@ -22,7 +22,7 @@ use nalgebra::Vector3;
 use plotters::prelude::*;
 use serde::Serialize;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Terrains of the set.
 pub const TERRAINS: [&str; 5] = ["flat", "slope", "mixed", "step", "low-friction"];
@@ -366,12 +366,10 @@ fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<(
 /// Runs the comparison.
 pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
     let (base_rig, base_text) = crate::bench::base_rig(a.rig.as_deref())?;
-    let dir = a.report_dir.clone().unwrap_or_else(|| {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        PathBuf::from("minslip-reports").join(format!("compare-{secs}-{}", std::process::id()))
-    });
+    let dir = a
+        .report_dir
+        .clone()
+        .unwrap_or_else(|| crate::run::options::default_dir("compare"));
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut cases = terrain_cases(&dir, &base_rig, &base_text)?;
     cases.extend(planar_cases()?);
@@ -543,11 +541,12 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
     } else {
         0
     };
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        crate::output::write_json(&mut out, &r)?;
-        return Ok(code);
-    }
+    crate::output::emit(a.json, &r, print_compare)?;
+    Ok(code)
+}
+
+/// The comparison as a table.
+fn print_compare(out: &mut impl Write, r: &CompareReport) -> std::io::Result<()> {
     writeln!(
         out,
         "minslip compare: base rig {}, {} cases (emulated, in-process)",
@@ -591,6 +590,5 @@ pub fn main(a: &CompareArgs) -> Result<u8> {
             )?,
         }
     }
-    writeln!(out, "files: {}", r.files.join(", "))?;
-    Ok(code)
+    writeln!(out, "files: {}", r.files.join(", "))
 }

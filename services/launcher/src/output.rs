@@ -31,6 +31,21 @@ pub fn emit<T: Serialize>(
     }
 }
 
+/// The SVG plots' log-log chart, to build over its ranges: `title` above, room for the axes'
+/// labels (a latency plot and the payload sweep's).
+pub fn log_log_chart<'a, 'b, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut b = ChartBuilder::on(root);
+    b.caption(title, ("sans-serif", 22))
+        .margin(15)
+        .margin_right(45)
+        .x_label_area_size(45)
+        .y_label_area_size(70);
+    b
+}
+
 /// Percentiles of a latency histogram, microseconds.
 #[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
 pub struct Percentiles {
@@ -192,12 +207,7 @@ pub fn plot(
     }
     let y_min = 10f64.powf(y_min.max(0.01).log10().floor());
     let x_max = x_end(curves);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(15)
-        .margin_right(45)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
+    let mut chart = log_log_chart(&root, title)
         .build_cartesian_2d((1.0f64..x_max).log_scale(), (y_min..y_max).log_scale())?;
     chart
         .configure_mesh()

@@ -32,6 +32,22 @@ pub struct Rejects {
     pub out_of_order: u64,
 }
 
+impl Rejects {
+    /// Counts one frame refused for the [`reject`] flags in `why` (each flag its counter).
+    pub fn count(&mut self, why: u32) {
+        let counters = [
+            (reject::NOT_FINITE, &mut self.not_finite),
+            (reject::OUT_OF_RANGE, &mut self.out_of_range),
+            (reject::TOO_OLD, &mut self.too_old),
+            (reject::LEG_COUNT, &mut self.leg_count),
+            (reject::OUT_OF_ORDER, &mut self.out_of_order),
+        ];
+        for (flag, n) in counters {
+            *n += u64::from(why & flag != 0);
+        }
+    }
+}
+
 /// The ingest logic, without transport.
 #[derive(Debug, Clone)]
 pub struct Ingest {
@@ -161,21 +177,7 @@ impl Ingest {
             why |= reject::TOO_OLD;
         }
         let invalid = why & !reject::SEQUENCE_GAP;
-        if invalid & reject::NOT_FINITE != 0 {
-            self.rejects.not_finite += 1;
-        }
-        if invalid & reject::OUT_OF_RANGE != 0 {
-            self.rejects.out_of_range += 1;
-        }
-        if invalid & reject::TOO_OLD != 0 {
-            self.rejects.too_old += 1;
-        }
-        if invalid & reject::LEG_COUNT != 0 {
-            self.rejects.leg_count += 1;
-        }
-        if invalid & reject::OUT_OF_ORDER != 0 {
-            self.rejects.out_of_order += 1;
-        }
+        self.rejects.count(invalid);
         out.n_legs = self.n as u32;
         out.valid = u8::from(invalid == 0);
         out.reject = why;
@@ -320,6 +322,22 @@ mod tests {
             false,
             reject::LEG_COUNT,
         );
+    }
+
+    #[test]
+    fn each_reject_flag_counts_its_own_reason() {
+        let mut r = Rejects::default();
+        r.count(reject::NOT_FINITE | reject::TOO_OLD);
+        r.count(reject::OUT_OF_ORDER | reject::TOO_OLD);
+        r.count(reject::LEG_COUNT | reject::OUT_OF_RANGE);
+        let want = Rejects {
+            not_finite: 1,
+            out_of_range: 1,
+            too_old: 2,
+            leg_count: 1,
+            out_of_order: 1,
+        };
+        assert_eq!(r, want);
     }
 
     #[test]

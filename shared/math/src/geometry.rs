@@ -214,6 +214,21 @@ pub struct Maneuver<'a> {
     pub target: Attitude,
 }
 
+impl Maneuver<'_> {
+    /// (sin, cos) of the start's pitch `theta_1`, the target's pitch `theta_2`, the start's
+    /// roll `gamma_1` and the target's roll `gamma_2`, in that order: what Eq 6-7, 17 and
+    /// 39 are written in.
+    pub fn sin_cos(&self) -> [(f64, f64); 4] {
+        let (start, target) = (self.stance.attitude, self.target);
+        [
+            start.pitch_rad.sin_cos(),
+            target.pitch_rad.sin_cos(),
+            start.roll_rad.sin_cos(),
+            target.roll_rad.sin_cos(),
+        ]
+    }
+}
+
 /// What one sensor sample says about the legs: lengths, contacts, normal forces, attitude.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stance {

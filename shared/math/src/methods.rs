@@ -78,11 +78,8 @@ pub fn sza(m: &Maneuver<'_>, out: &mut LegBuf) {
 /// IAZA, Eq 6-8, with `z_1i = -l_i` (the foot's body-frame z, negative) and `dl_i = -dz_i`
 /// (leveling-math.md §3 fixes the report's mixed sign conventions).
 pub fn iaza(m: &Maneuver<'_>, out: &mut LegBuf) -> Result<(), MethodError> {
-    let (g, stance, target) = (m.geometry, m.stance, m.target);
-    let (s1, c1) = stance.attitude.pitch_rad.sin_cos();
-    let (s2, c2) = target.pitch_rad.sin_cos();
-    let (sg1, cg1) = stance.attitude.roll_rad.sin_cos();
-    let (sg2, cg2) = target.roll_rad.sin_cos();
+    let (g, stance) = (m.geometry, m.stance);
+    let [(s1, c1), (s2, c2), (sg1, cg1), (sg2, cg2)] = m.sin_cos();
     for (i, leg) in g.legs().iter().enumerate().take(stance.n) {
         if c2 < MIN_COS || cg2 < MIN_COS {
             return Err(MethodError::TiltTooSteep {
@@ -117,11 +114,8 @@ pub fn lambda_planar(w: f64, lj: f64, li: f64, t1: (f64, f64), t2: (f64, f64), s
 /// `dl_j = 0`; [`crate::altitude`] then shifts all legs. Feet in the air are moved the same way,
 /// on the slope their entry in `slopes` presumes.
 pub fn msza(m: &Maneuver, j: usize, slopes: &Slopes, out: &mut LegBuf) -> Result<(), MethodError> {
-    let (g, stance, target) = (m.geometry, m.stance, m.target);
-    let (s1, c1) = stance.attitude.pitch_rad.sin_cos();
-    let (s2, c2) = target.pitch_rad.sin_cos();
-    let (sg1, cg1) = stance.attitude.roll_rad.sin_cos();
-    let (sg2, cg2) = target.roll_rad.sin_cos();
+    let (g, stance) = (m.geometry, m.stance);
+    let [(s1, c1), (s2, c2), (sg1, cg1), (sg2, cg2)] = m.sin_cos();
     let (lj, hj) = (stance.length_m[j], g.hip(j));
     for i in 0..stance.n {
         if i == j {

@@ -155,12 +155,7 @@ fn progress(w: &mut impl Write, k: usize, n: usize, name: &str) -> std::io::Resu
 /// `minslip bench`.
 pub fn main(a: &BenchArgs) -> Result<u8> {
     let report = bench(a)?;
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        crate::output::write_json(&mut out, &report)?;
-    } else {
-        table::table(&mut out, &report)?;
-    }
+    crate::output::emit(a.json, &report, table::table)?;
     Ok(0)
 }
 

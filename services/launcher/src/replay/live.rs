@@ -178,10 +178,7 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
         .clone()
         .unwrap_or_else(|| a.log.with_extension("live"));
     let r = live(&a.log, a.speed, &dir)?;
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        crate::output::write_json(&mut out, &r)?;
-    } else {
+    crate::output::emit(a.json, &r, |out, r| {
         writeln!(
             out,
             "live replay of {} at {}x: {} frames injected in {:.2} s, {} setpoints answered, {} identical to the recording (first difference: {})",
@@ -194,6 +191,7 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
             r.first_difference
                 .map_or_else(|| "none".to_string(), |s| format!("tick {s}"))
         )?;
-    }
+        Ok(())
+    })?;
     Ok(0)
 }

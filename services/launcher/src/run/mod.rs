@@ -63,13 +63,7 @@ pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
     ctrlc::set_handler(move || s.store(true, Ordering::SeqCst))
         .context("installing the Ctrl-C handler")?;
     let report = run(&opts, &stop, true)?;
-    let mut out = std::io::stdout().lock();
-    if a.json {
-        crate::output::write_json(&mut out, &report)?;
-    } else {
-        summary::summary(&mut out, &report)?;
-    }
-    drop(out);
+    crate::output::emit(a.json, &report, summary::summary)?;
     if let Some(e) = &report.report_error {
         let _ = writeln!(
             std::io::stderr(),

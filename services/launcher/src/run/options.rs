@@ -59,7 +59,8 @@ pub fn without_mapper(rig: &mut Rig, asked: bool, transport: TransportKind) -> O
     ))
 }
 
-/// The default report directory: `minslip-reports/run-<time>-<pid>`.
+/// The default report directory of a `kind` of command (`run`, `bench`, `compare`):
+/// `minslip-reports/<kind>-<time>-<pid>`.
 pub fn default_dir(kind: &str) -> PathBuf {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
