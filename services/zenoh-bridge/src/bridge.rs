@@ -240,11 +240,10 @@ pub fn run<T: Transport, C: Clock>(
         last_foot_ns: 0,
         stats: BridgeStats::default(),
     };
-    let _token = session
-        .liveliness()
-        .declare_token(token_key(walker))
-        .wait()
-        .map_err(z)?;
+    // Declared once the loop is heard (its first loop status): every service of the group is
+    // up by then and beating, so a ground that finds the walker by its token finds a running
+    // loop, and its first `get` returns every service's status, not the first few heard.
+    let mut token = None;
     let cmd_sub = session
         .declare_subscriber(&b.command_key)
         .wait()
@@ -268,6 +267,10 @@ pub fn run<T: Transport, C: Clock>(
         }
         while let Some(l) = loops.try_recv()? {
             b.on_loop(&l)?;
+        }
+        if token.is_none() && b.latest.loop_msg.is_some() {
+            let t = session.liveliness().declare_token(token_key(walker));
+            token = Some(t.wait().map_err(z)?);
         }
         // Only the newest estimate matters: drain, keep the last.
         let mut newest = None;

@@ -9,7 +9,7 @@
 //!
 //! | key | kind | payload |
 //! |---|---|---|
-//! | `minslip/<walker>` | liveliness token | present while the bridge runs: `liveliness().get("minslip/*")` finds every walker |
+//! | `minslip/<walker>` | liveliness token | present from the first loop status the bridge hears (the group is up, its loop runs) until the bridge stops: `liveliness().get("minslip/*")` finds every walker |
 //! | `minslip/<walker>/status/<index>` | put, and queryable | [`StatusMsg`], every heartbeat received (~100 Hz per service, decimated to [`STATUS_EVERY_NS`]) |
 //! | `minslip/<walker>/loop` | put, and queryable | [`LoopMsg`], every loop status (2 Hz) |
 //! | `minslip/<walker>/foot_estimate` | put, and queryable | [`FootMsg`], decimated to [`FOOT_EVERY_NS`] |
