@@ -194,22 +194,23 @@ impl ZenohConfig {
         !self.listen.is_empty() || !self.connect.is_empty() || self.multicast
     }
 
-    /// Every endpoint, with whether it is one to listen on (else one to connect to).
-    pub fn endpoints(&self) -> impl Iterator<Item = (bool, &String)> {
-        let listen = self.listen.iter().map(|e| (true, e));
-        listen.chain(self.connect.iter().map(|e| (false, e)))
+    /// Every endpoint, after its kind: `"listen"` or `"connect"` (what the flags that take
+    /// them are named after).
+    pub fn endpoints(&self) -> impl Iterator<Item = (&'static str, &String)> {
+        let listen = self.listen.iter().map(|e| ("listen", e));
+        listen.chain(self.connect.iter().map(|e| ("connect", e)))
     }
 
     /// Checks every endpoint looks like `<protocol>/<address>`, with no white space or control
     /// characters in it.
     pub fn check(&self) -> Result<(), EndpointError> {
-        for (listen, e) in self.endpoints() {
+        for (kind, e) in self.endpoints() {
             let ok = e.split_once('/').is_some_and(|(p, a)| {
                 !p.is_empty() && !a.is_empty() && p.chars().all(|c| c.is_ascii_alphanumeric())
             }) && !e.chars().any(|c| c.is_whitespace() || c.is_control());
             if !ok {
                 return Err(EndpointError {
-                    listen,
+                    kind,
                     endpoint: e.clone(),
                 });
             }
@@ -224,8 +225,8 @@ impl ZenohConfig {
     "'{endpoint}': expected a zenoh endpoint like tcp/0.0.0.0:7447 (protocol/address, no spaces)"
 )]
 pub struct EndpointError {
-    /// A listen endpoint (else a connect one).
-    pub listen: bool,
+    /// `"listen"` or `"connect"`.
+    pub kind: &'static str,
     /// The endpoint as given.
     pub endpoint: String,
 }

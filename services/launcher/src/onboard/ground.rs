@@ -80,10 +80,7 @@ fn zenoh_peers(a: &ZenohArgs) -> Result<ZenohConfig> {
         connect: a.connect.clone(),
         multicast: a.multicast,
     };
-    c.check().map_err(|e| {
-        let flag = if e.listen { "--listen" } else { "--connect" };
-        anyhow!("{flag} {e}")
-    })?;
+    c.check().map_err(|e| anyhow!("--{} {e}", e.kind))?;
     Ok(c)
 }
 

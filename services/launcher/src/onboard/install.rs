@@ -227,19 +227,12 @@ pub const ZENOH_UNIT: &str = "minslip-zenoh-bridge.service";
 /// Checks the zenoh bridge's endpoints (`--zenoh-listen`, `--zenoh-connect`) are endpoints
 /// and can go into its unit as they are.
 pub fn check_peers(peers: &ZenohConfig) -> Result<()> {
-    let flag = |listen| {
-        if listen {
-            "--zenoh-listen"
-        } else {
-            "--zenoh-connect"
-        }
-    };
     peers
         .check()
-        .map_err(|e| anyhow::anyhow!("{} {e}", flag(e.listen)))?;
-    for (l, e) in peers.endpoints() {
+        .map_err(|e| anyhow::anyhow!("--zenoh-{} {e}", e.kind))?;
+    for (kind, e) in peers.endpoints() {
         if let Some(c) = unit_unsafe(e) {
-            bail!("{} '{e}': {c:?} {UNIT_UNSAFE}", flag(l));
+            bail!("--zenoh-{kind} '{e}': {c:?} {UNIT_UNSAFE}");
         }
     }
     Ok(())
