@@ -116,7 +116,9 @@ pub fn start(
             k += t.wait()?;
             put(ping.as_raw_fd(), monotonic_ns().max(2))?;
             // A child that died must not hang the run: give up after 100 ms.
-            if !wait_readable(pong.as_raw_fd(), Duration::from_millis(100)).unwrap_or(false) {
+            let answered = wait_readable(pong.as_raw_fd(), Duration::from_millis(100))
+                .context("waiting for the wake-up probe's answer")?;
+            if !answered {
                 bail!("the wake-up probe's child did not answer");
             }
             let one_way = take(pong.as_raw_fd())?.saturating_sub(1);
