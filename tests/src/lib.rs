@@ -264,6 +264,19 @@ pub fn python_json(script: &str, args: &[&std::ffi::OsStr]) -> Result<serde_json
     serde_json::from_slice(&o.stdout).with_context(|| format!("{script}: output is not JSON"))
 }
 
+/// `minslip ARGS` within 30 s: (exit code, stdout, stderr).
+pub fn minslip_out(args: &[&str]) -> Result<(i32, String, String)> {
+    let out = output_within(
+        Command::new(minslip()?).args(args),
+        std::time::Duration::from_secs(30),
+    )?;
+    Ok((
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    ))
+}
+
 /// [`output_within`] for a command that must succeed: its stderr is the error otherwise.
 pub fn ok_within(cmd: &mut Command, limit: std::time::Duration) -> Result<Output> {
     let out = output_within(cmd, limit)?;

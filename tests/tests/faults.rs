@@ -112,6 +112,49 @@ kill_9! {
     kill_9_trajectory: "trajectory",
 }
 
+/// What a service counted before a kill -9 is not lost: every incarnation's counts are in the
+/// report (the dead one's from its last heartbeat, at most one 10 ms beat behind). The maps
+/// the mapper published (over its two lives) are the maps the estimator received, and the
+/// frames ingest took (over its two) the samples the estimator got.
+#[test]
+fn counters_survive_a_kill() -> Result<()> {
+    let r = run_with(
+        "kill-counters",
+        6.0,
+        "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"terrain-mapper\"\n\
+         [[faults]]\nat_s = 2.0\nkind = \"kill\"\nservice = \"sensor-ingest\"\n",
+    )?;
+    for s in ["terrain-mapper", "sensor-ingest"] {
+        ensure!(
+            events(&r, s, "restarted").len() == 1,
+            "{s}: {}",
+            r["supervision"]
+        );
+    }
+    let c = &r["counters"];
+    let published = num(c, "/terrain-mapper/maps")?;
+    let received = num(c, "/foot-estimator/maps_received")?;
+    // About ten maps a second: the first life's ten must be there.
+    ensure!(published >= 40.0, "{c}");
+    ensure!(
+        (published - received).abs() <= 2.0,
+        "maps published {published}, received {received}"
+    );
+    let frames = num(c, "/sensor-ingest/frames")?;
+    let samples = num(c, "/foot-estimator/samples")?;
+    ensure!(
+        (frames - samples).abs() <= 12.0 && frames > 5000.0,
+        "ingest took {frames} frames, the estimator got {samples} samples"
+    );
+    // The gauge is the last map's, not a sum over lives.
+    ensure!(
+        num(c, "/terrain-mapper/known_cells")? <= 65536.0,
+        "{}",
+        c["terrain-mapper"]
+    );
+    Ok(())
+}
+
 #[test]
 fn a_hung_service_is_detected_within_the_timeout() -> Result<()> {
     let r = run_with(

@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, bail, ensure};
 use minslip_hwproto as hw;
 use minslip_tests::{
-    json, level_scenario, minslip, minslip_run, num, ok_within, output_within, scratch,
+    json, level_scenario, minslip, minslip_out, minslip_run, num, ok_within, output_within, scratch,
 };
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
@@ -14,16 +14,6 @@ use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// `minslip ARGS` within 30 s: (exit code, stdout, stderr).
-fn minslip_out(args: &[&str]) -> Result<(i32, String, String)> {
-    let out = output_within(Command::new(minslip()?).args(args), Duration::from_secs(30))?;
-    Ok((
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    ))
-}
 
 #[test]
 fn endless_and_foreign_inputs_are_refused_at_once() -> Result<()> {
@@ -308,6 +298,24 @@ fn a_full_disk_stops_recording_cleanly_and_keeps_or_names_the_report() -> Result
         ensure!(!csv.exists(), "partial CSV left");
     }
     drop(small);
+    // 64 KB: the loop's figures and report.json fit; the interval log, the log, the curves and
+    // the plot leave them the room (each said in the notes), so the goal is the loop's, not
+    // `no-link` for want of the statistics.
+    let mid = Tmpfs::mount(&dir.join("mid"), "64k")?;
+    let report = mid.0.join("r");
+    let out = ok_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
+    let r = json(&report.join("report.json"))?;
+    ensure!(
+        r["goal"]["status"] != "no-link" && num(&r, "/ticks")? > 1000.0,
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let notes = r["notes"].to_string();
+    ensure!(
+        notes.contains("interval log") && notes.contains("kept for the run's statistics"),
+        "{notes}"
+    );
+    drop(mid);
     // 16 KB: nothing fits. The run says so, naming the report's path and the OS error once,
     // exits 1, and leaves no empty report.json.
     let tiny = Tmpfs::mount(&dir.join("tiny"), "16k")?;
@@ -472,9 +480,11 @@ fn corrupted_logs_are_read_around_their_damage() -> Result<()> {
             .and_then(|n| n.parse().ok())
             .context(text.clone())?;
         ensure!(samples > 1500, "only {samples} raw frames read: {text}");
+        // Records were lost with the damage: a partial replay, never "identical" (exit 5),
+        // and what it could compare is identical.
         let (code, text) = lines(&["replay", log])?;
         ensure!(
-            code == 0 && text.contains("outputs byte-identical"),
+            code == 5 && text.contains("PARTIAL REPLAY") && !text.contains("DIFFER"),
             "{text}"
         );
     }
@@ -486,7 +496,12 @@ fn corrupted_logs_are_read_around_their_damage() -> Result<()> {
     // A record of a topic this minslip does not know: counted and said, the rest read.
     let h = minslip_record::read(Path::new(&report.join("run.mslog")))?;
     let p = dir.join("unknown.mslog");
-    let mut w = minslip_record::LogWriter::create(&p, &h.header, u64::MAX)?;
+    let mut w = minslip_record::LogWriter::create(
+        &p,
+        &h.header,
+        u64::MAX,
+        &minslip_outfile::Rules::default(),
+    )?;
     for (i, r) in h.records.iter().enumerate() {
         if i == 10 {
             w.push(&minslip_record::Record {

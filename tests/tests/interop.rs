@@ -7,7 +7,7 @@
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{
-    CHAIN_HOPS, minslip, num, ok_within, python, python_json, run_report, scratch, strings,
+    CHAIN_HOPS, json, minslip, num, ok_within, python, python_json, run_report, scratch, strings,
 };
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -277,6 +277,11 @@ fn a_busy_foxglove_port_is_refused_before_the_run() -> Result<()> {
         err.contains(&format!("--foxglove {listen}: cannot listen there")),
         "{err}"
     );
-    ensure!(!dir.join("report.json").exists(), "a run started");
+    // Refused before the run: its report says it never started.
+    let r = json(&dir.join("report.json"))?;
+    ensure!(
+        r["started"] == false && r["ticks"] == 0,
+        "a run started: {r}"
+    );
     Ok(())
 }

@@ -50,6 +50,27 @@ fn install_writes_units_that_systemd_accepts() -> Result<()> {
     );
     let env = std::fs::read_to_string(dir.join("etc/minslip/minslip.env"))?;
     ensure!(env.contains("MINSLIP_GROUP=minslip_onboard_"), "{env}");
+    // A second install over the first is refused whole (naming --force), the first's files as
+    // they were; with --force it replaces them.
+    let env_path = dir.join("etc/minslip/minslip.env");
+    std::fs::write(&env_path, format!("{env}# the operator's note\n"))?;
+    let again = Command::new(minslip()?)
+        .args(["install", "--rig", "dante", "--prefix"])
+        .arg(&dir)
+        .output()?;
+    let err = String::from_utf8_lossy(&again.stderr);
+    ensure!(
+        again.status.code() == Some(1) && err.contains("already exists") && err.contains("--force"),
+        "{err}"
+    );
+    ensure!(std::fs::read_to_string(&env_path)?.ends_with("# the operator's note\n"));
+    ok_within(
+        Command::new(minslip()?)
+            .args(["install", "--rig", "dante", "--force", "--prefix"])
+            .arg(&dir),
+        Duration::from_secs(30),
+    )?;
+    ensure!(std::fs::read_to_string(&env_path)? == env, "not replaced");
     // The tool is part of systemd; where it is installed, it must accept every unit without
     // a warning (it reports unknown keys and bad values on stderr with exit code 0).
     if Command::new("systemd-analyze")

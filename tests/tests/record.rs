@@ -89,7 +89,12 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
         .rposition(|r| r.topic == TopicId::Setpoints.tag())
         .context("a setpoints record")?;
     let bad = dir.join("bad.mslog");
-    let mut w = LogWriter::create(&bad, &parsed.header, u64::MAX)?;
+    let mut w = LogWriter::create(
+        &bad,
+        &parsed.header,
+        u64::MAX,
+        &minslip_outfile::Rules::default(),
+    )?;
     for (i, r) in parsed.records.iter().enumerate() {
         let mut r = r.clone();
         if i == k {

@@ -60,32 +60,7 @@ fn check_ground(g: &Value) -> Result<Value> {
 fn commands_and_state_cross_between_two_zenoh_peers() -> Result<()> {
     let dir = scratch("zenoh")?;
     // The launcher levels at 0.3 s; the ground then asks for another attitude.
-    let scn = level_scenario(&dir, "ground", "")?;
-    let mut run = spawn_group(
-        minslip_run("12", &dir.join("report"))?
-            .arg("--scenario")
-            .arg(&scn),
-        Stdio::null(),
-    )?;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let bridge = Command::new(minslip()?)
-        .args([
-            "zenoh-bridge",
-            "--walker",
-            "dante",
-            "--duration-s",
-            "11",
-            "--listen",
-            &endpoint,
-        ])
-        .args(["--group", &run.id().to_string()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .process_group(0)
-        .spawn()?;
+    let (mut run, bridge, endpoint) = walker_on_zenoh(&dir, "dante", 12)?;
     // No --walker: the ground finds it by liveliness. Two refused commands by query (an
     // array, a tilt out of range), the accepted one by put (re-sent until in force).
     let ground = output_within(
@@ -177,7 +152,10 @@ fn the_bridge_waits_for_its_group_but_stops_when_told() -> Result<()> {
     let err = String::from_utf8_lossy(&out.stderr);
     ensure!(out.status.code() == Some(1), "exit {:?}: {err}", out.status);
     ensure!(err.contains("waiting for group"), "{err}");
-    ensure!(err.contains("no minslip group appeared"), "{err}");
+    ensure!(
+        err.contains(&format!("group {pid} did not appear")),
+        "{err}"
+    );
     ensure!(took < Duration::from_secs(8), "took {took:?}");
     // SIGTERM while waiting.
     let child = bridge(&[])?;
@@ -230,6 +208,154 @@ fn the_bridge_waits_for_its_group_but_stops_when_told() -> Result<()> {
     }
     sleeper.kill()?;
     sleeper.wait()?;
+    Ok(())
+}
+
+/// A run of `secs` on the default rig into `dir/report` (levelled at 0.3 s) and a zenoh
+/// bridge attached to it as walker `walker`, for one second less, listening on a free loopback
+/// port: (the run, the bridge, the endpoint).
+fn walker_on_zenoh(
+    dir: &std::path::Path,
+    walker: &str,
+    secs: u32,
+) -> Result<(std::process::Child, std::process::Child, String)> {
+    let scn = level_scenario(dir, walker, "")?;
+    let run = spawn_group(
+        minslip_run(&secs.to_string(), &dir.join("report"))?
+            .arg("--scenario")
+            .arg(&scn),
+        Stdio::null(),
+    )?;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let bridge = Command::new(minslip()?)
+        .args(["zenoh-bridge", "--walker", walker, "--listen", &endpoint])
+        .args(["--duration-s", &(secs - 1).to_string()])
+        .args(["--group", &run.id().to_string()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()?;
+    Ok((run, bridge, endpoint))
+}
+
+/// The run's iceoryx2 prefix, from the configuration it writes for iceoryx2's tools.
+fn run_prefix(report: &std::path::Path) -> Result<String> {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Ok(text) = std::fs::read_to_string(report.join("config").join("iceoryx2.toml"))
+            && let Some(p) = text
+                .split('"')
+                .find(|w| w.starts_with("minslip_") && w.ends_with('_'))
+        {
+            return Ok(p.to_string());
+        }
+        ensure!(
+            t0.elapsed() < Duration::from_secs(20),
+            "no prefix in {}",
+            report.display()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// A station acknowledges only its own command: while another source keeps a newer command
+/// in force, a ground's accepted command is never in force, and it says so (exit 5); once
+/// that source stops, the next ground's command is in force and acknowledged (exit 0).
+#[test]
+fn a_ground_acknowledges_only_its_own_command() -> Result<()> {
+    use minslip_messages::attitude_command::{AttitudeCommand, source};
+    use minslip_transport::{Publish, Transport};
+    let dir = scratch("zenoh-own")?;
+    let (mut run, bridge, endpoint) = walker_on_zenoh(&dir, "own", 16)?;
+    let prefix = run_prefix(&dir.join("report"))?;
+    // Another station on the group's shared memory, always 40 ms ahead of the clock: its
+    // ground command is always the newest.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let s2 = stop.clone();
+    let p2 = prefix.clone();
+    let other = std::thread::spawn(move || -> Result<()> {
+        let t = minslip_transport::iox::Iox::<minslip_transport::iox::LoopIpc>::new("other", &p2)?;
+        let mut publ = t.publisher::<AttitudeCommand>()?;
+        while !s2.load(std::sync::atomic::Ordering::SeqCst) {
+            publ.publish(&AttitudeCommand {
+                command_id: (1 << 32) + 999_999,
+                issued_ns: minslip_transport::clock::monotonic_ns() + 40_000_000,
+                pitch_rad: 2f64.to_radians(),
+                roll_rad: 0.0,
+                source: source::GROUND,
+                _pad: 0,
+            })?;
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(())
+    });
+    let ground = |pitch: &str| {
+        output_within(
+            Command::new(minslip()?).args([
+                "ground",
+                "--walker",
+                "own",
+                "--connect",
+                &endpoint,
+                "--pitch-deg",
+                pitch,
+                "--roll-deg",
+                "0",
+                "--watch-s",
+                "4",
+                "--json",
+            ]),
+            Duration::from_secs(40),
+        )
+    };
+    let b = ground("-1");
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    let other = other.join();
+    let c = ground("1");
+    let run_status = run.wait()?;
+    let _ = bridge.wait_with_output()?;
+    other.map_err(|_| anyhow::anyhow!("the other station panicked"))??;
+    let (b, c) = (b?, c?);
+    let gb: Value = serde_json::from_slice(&b.stdout)
+        .with_context(|| String::from_utf8_lossy(&b.stderr).into_owned())?;
+    // B's command was accepted by the bridge (it has an id) but never in force.
+    ensure!(
+        b.status.code() == Some(5),
+        "B exited {:?}: {gb}",
+        b.status.code()
+    );
+    ensure!(
+        gb["acknowledged"] == false
+            && gb["in_force_at_end"] == false
+            && gb["command_ids"].as_array().is_some_and(|v| !v.is_empty()),
+        "{gb}"
+    );
+    ensure!(
+        gb["last"]["ground_command_id"] == (1u64 << 32) + 999_999,
+        "{}",
+        gb["last"]
+    );
+    let gc: Value = serde_json::from_slice(&c.stdout)
+        .with_context(|| String::from_utf8_lossy(&c.stderr).into_owned())?;
+    ensure!(
+        c.status.code() == Some(0),
+        "C exited {:?}: {gc}",
+        c.status.code()
+    );
+    ensure!(
+        gc["acknowledged"] == true && gc["in_force_at_end"] == true,
+        "{gc}"
+    );
+    ensure!(
+        gc["command_ids"]
+            .as_array()
+            .is_some_and(|v| v.contains(&gc["last"]["ground_command_id"])),
+        "{gc}"
+    );
+    ensure!(run_status.success(), "run failed");
     Ok(())
 }
 

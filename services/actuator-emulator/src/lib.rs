@@ -23,7 +23,10 @@ use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_messages::{Envelope, ServiceId, envelope_flags};
-use minslip_node::stats::{ActuatorStats, Allocs, EmulatorCounters, FootEnd};
+use minslip_node::Counters;
+use minslip_node::stats::{
+    ActuatorStats, Allocs, EmulatorBeat, EmulatorCounters, FootEnd, LoopCounters,
+};
 use minslip_node::{
     Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
     faults::Injector,
@@ -301,20 +304,24 @@ impl Actuators {
         );
     }
 
-    /// The actuator-side figures for the statistics.
-    pub fn actuator_stats(&self) -> ActuatorStats {
+    /// The loop's counters so far, with the losses in transport: sequence gaps that injected
+    /// drops and timer overruns (ticks that never had a frame) do not explain.
+    pub fn loop_counters(&self) -> LoopCounters {
         let mut counters = self.acc.counters;
         let e = &self.emu_counters;
-        // Losses in transport: sequence gaps that injected drops and timer overruns (ticks
-        // that never had a frame) do not explain.
         counters.lost_samples = e
             .setpoint_gaps
             .saturating_sub(e.dropped_frames)
             .saturating_sub(counters.overruns);
+        counters
+    }
+
+    /// The actuator-side figures for the statistics.
+    pub fn actuator_stats(&self) -> ActuatorStats {
         let a = self.emu.attitude();
         ActuatorStats {
-            counters,
-            emulator: Some(*e),
+            counters: self.loop_counters(),
+            emulator: Some(self.emu_counters),
             bridge: None,
             wire: None,
             histograms: self.acc.histograms(),
@@ -412,7 +419,10 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             while let Some(f) = faults.poll()? {
                 act.on_fault(&f);
             }
-            hb.beat_if_due(clock, state::RUNNING, act.acc.progress())?;
+            hb.beat_if_due(clock, state::RUNNING, act.acc.progress(), |out| {
+                let beat: EmulatorBeat = (act.loop_counters(), act.emu_counters);
+                beat.write_slots(out)
+            })?;
             if act.acc.window.due(now) {
                 status.publish_with(|s| act.loop_status(now, s))?;
             }

@@ -21,7 +21,7 @@ use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_node::convert::stance;
 use minslip_node::stats::{EstimatorCounters, EstimatorStats, Hist, new_histogram};
-use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 use nalgebra::Vector3;
@@ -63,6 +63,15 @@ pub fn origin_code(o: SlopeOrigin) -> u8 {
 }
 
 impl Estimator {
+    /// The counters so far, with the stage loop's `counts`.
+    pub fn counters_with(&self, counts: &StageCounts) -> EstimatorCounters {
+        EstimatorCounters {
+            samples: counts.processed,
+            delayed_by_fault: counts.delayed,
+            ..self.counters
+        }
+    }
+
     /// An estimator for `rig`.
     pub fn new(rig: &Rig) -> Self {
         Self {
@@ -265,6 +274,12 @@ pub struct WithMap<'a> {
 }
 
 impl StageLogic<SensorSample, FootEstimate> for WithMap<'_> {
+    type Counters = EstimatorCounters;
+
+    fn counters(&self, counts: &StageCounts) -> EstimatorCounters {
+        self.est.counters_with(counts)
+    }
+
     fn on_input(&mut self, s: &SensorSample, _now_ns: u64, out: &mut FootEstimate) {
         self.est.on_sample(s, self.map, out);
     }
@@ -286,6 +301,12 @@ struct Live<'a, C, S, M: Subscribe<TerrainMap>> {
 impl<C: Clock, S: Subscribe<AttitudeCommand>, M: Subscribe<TerrainMap>>
     StageLogic<SensorSample, FootEstimate> for Live<'_, C, S, M>
 {
+    type Counters = EstimatorCounters;
+
+    fn counters(&self, counts: &StageCounts) -> EstimatorCounters {
+        self.est.counters_with(counts)
+    }
+
     fn before_input(&mut self) -> Result<(), TransportError> {
         while let Some(c) = self.commands.try_recv()? {
             self.est.set_target(&c);
@@ -335,11 +356,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let st = run_stage(t, clock, ctx, &mut logic)?;
     let (map_hop, map_age) = (logic.map_hop, logic.map_age);
     drop(logic.map);
-    let c = EstimatorCounters {
-        samples: st.processed,
-        delayed_by_fault: st.delayed,
-        ..est.counters
-    };
+    let c = est.counters_with(&st.counts());
     let e = EstimatorStats {
         counters: c,
         map_hop: live_map.then_some(Hist(map_hop)),

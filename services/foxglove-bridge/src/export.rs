@@ -19,6 +19,7 @@ use minslip_messages::terrain_map::{self, TerrainMap};
 use minslip_record::{Log, Record, WallAnchor, from_bytes, from_bytes_boxed};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
+use std::io::{Seek, Write};
 use std::path::{Path, PathBuf};
 
 /// A line for `/minslip/events` that is not in the log (the run's supervision events).
@@ -41,8 +42,8 @@ pub struct McapSummary {
     pub path: PathBuf,
     /// Messages per channel.
     pub channels: BTreeMap<String, u64>,
-    /// Records of the log that are on no channel (topics this minslip does not know, or of
-    /// the wrong size).
+    /// Records of the log that are on no channel (topics this minslip does not know; records
+    /// of the wrong size are the reader's damage and never get here).
     pub skipped: u64,
 }
 
@@ -75,19 +76,18 @@ fn sample_ns(r: &Record) -> u64 {
 }
 
 /// Writes `log` (of walker `g`; its monotonic times mapped to dates by `anchor`) and
-/// `events` to `path` as MCAP.
-pub fn export(
+/// `events` as MCAP into `out` (the file named `path`); gives `out` back, finished.
+pub fn export<W: Write + Seek + Send + 'static>(
     log: &Log,
     g: Geometry,
     anchor: WallAnchor,
     events: &[Event],
     path: &Path,
-) -> Result<McapSummary, FoxgloveError> {
+    out: W,
+) -> Result<(McapSummary, W), FoxgloveError> {
     let ctx = Context::new();
     let opts = McapWriteOptions::default().compression(Some(McapCompression::Zstd));
-    let mcap = ctx
-        .mcap_writer_with_options(opts)
-        .create_new_buffered_file(path)?;
+    let mcap = ctx.mcap_writer_with_options(opts).create(out)?;
     let h = &log.header;
     mcap.write_metadata(
         "minslip",
@@ -155,10 +155,13 @@ pub fn export(
     }
     let channels = ch.counts();
     drop(ch);
-    mcap.close()?;
-    Ok(McapSummary {
-        path: path.to_path_buf(),
-        channels,
-        skipped,
-    })
+    let out = mcap.close()?;
+    Ok((
+        McapSummary {
+            path: path.to_path_buf(),
+            channels,
+            skipped,
+        },
+        out,
+    ))
 }

@@ -23,7 +23,8 @@ use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_messages::{Envelope, ServiceId};
-use minslip_node::stats::{ActuatorStats, Allocs, BridgeCounters, FootEnd};
+use minslip_node::Counters;
+use minslip_node::stats::{ActuatorStats, Allocs, BridgeBeat, BridgeCounters, FootEnd};
 use minslip_node::{
     Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
 };
@@ -409,7 +410,10 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         } else {
             state::READY
         };
-        hb.beat_if_due(clock, st, b.acc.progress())?;
+        hb.beat_if_due(clock, st, b.acc.progress(), |out| {
+            let beat: BridgeBeat = (b.acc.counters, b.counters);
+            beat.write_slots(out)
+        })?;
         Allocs::warm(b.counters.frames);
         if b.acc.window.due(now) {
             status.publish_with(|s| b.loop_status(now, s))?;

@@ -145,6 +145,10 @@ pub struct RunArgs {
     /// estimator set for the live map then falls back to `foot-line`, counted as `no_map`).
     #[arg(long)]
     pub no_mapper: bool,
+    /// Run into a report directory that already holds a run, replacing its files (regular
+    /// files only; without it such a directory is refused).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `minslip bench`.
@@ -169,6 +173,10 @@ pub struct BenchArgs {
     /// Where to write the report (default: minslip-reports/bench-<time>-<pid>).
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
+    /// Replace the report files of a directory that already holds a bench (regular files
+    /// only; without it such a directory is refused).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `minslip compare`.
@@ -180,6 +188,10 @@ pub struct CompareArgs {
     /// Where to write the report (default: minslip-reports/compare-<time>-<pid>).
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
+    /// Replace the report files of a directory that already holds a comparison (regular
+    /// files only; without it such a directory is refused).
+    #[arg(long)]
+    pub force: bool,
     /// Print the JSON report instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -200,6 +212,10 @@ pub struct ReplayArgs {
     /// Where --live writes its service logs (default: next to the log).
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
+    /// With --live: replace the files of a report directory that already holds a live replay
+    /// (regular files only).
+    #[arg(long)]
+    pub force: bool,
     /// Print the JSON report.
     #[arg(long)]
     pub json: bool,
@@ -213,13 +229,16 @@ pub struct LogArgs {
     /// Export this topic as CSV (raw_frame, sensor_sample, foot_estimate, leg_targets, setpoints, attitude_command, fault).
     #[arg(long)]
     pub topic: Option<String>,
-    /// Write the CSV here instead of stdout.
+    /// Write the CSV here (`-`: standard output, as without the flag).
     #[arg(long)]
     pub csv: Option<PathBuf>,
     /// Write the log as MCAP here (every topic as a channel, the walker as a 3-D scene,
-    /// events as foxglove.Log), for Foxglove.
+    /// events as foxglove.Log), for Foxglove; `-`: standard output.
     #[arg(long)]
     pub mcap: Option<PathBuf>,
+    /// Replace the --csv or --mcap file if it exists (a regular file, never the log itself).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Maneuver selection shared by `solve` and `evaluate`.
@@ -285,6 +304,9 @@ pub struct EmulateHardwareArgs {
     /// Also write the JSON report to this file.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Replace the --report file if it exists (a regular file only).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `minslip top`.
@@ -333,6 +355,10 @@ pub struct InstallArgs {
     /// Also write `minslip-zenoh-bridge.service`, finding peers by multicast scouting.
     #[arg(long)]
     pub zenoh_multicast: bool,
+    /// Replace files a previous install wrote (regular files only; without it an existing
+    /// file is refused and nothing is written).
+    #[arg(long)]
+    pub force: bool,
     /// Print what was written as JSON.
     #[arg(long)]
     pub json: bool,

@@ -16,6 +16,7 @@ use minslip_math::slopes::{SlopeContext, ground_feet};
 use minslip_math::terrain::Plane;
 use minslip_math::{Attitude, Geometry, Method, Problem, SlopeSource, SolverConfig, Stance, solve};
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
+use minslip_outfile::Rules;
 use minslip_rig::Rig;
 use minslip_terrain_mapper::scan::{initial_map, initial_sample};
 use nalgebra::Vector3;
@@ -301,9 +302,18 @@ fn curves(f: impl Fn(Method, f64) -> Option<f64>, xs: &[f64]) -> Vec<Curve> {
         .collect()
 }
 
-fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<()> {
-    let root = SVGBackend::new(path, (900, 560)).into_drawing_area();
-    root.fill(&WHITE)?;
+fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve], rules: &Rules) -> Result<()> {
+    crate::output::svg_file(path, (900, 560), rules, |root| {
+        draw_curves(root, title, x_desc, cs)
+    })
+}
+
+fn draw_curves(
+    root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    title: &str,
+    x_desc: &str,
+    cs: &[Curve],
+) -> Result<()> {
     let x_max = cs
         .iter()
         .flat_map(|c| c.points.iter().map(|p| p.0))
@@ -313,7 +323,7 @@ fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<(
         .flat_map(|c| c.points.iter().map(|p| p.1))
         .fold(1e-9, f64::max)
         * 1.1;
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(root)
         .caption(title, ("sans-serif", 20))
         .margin(15)
         .margin_right(30)
@@ -360,17 +370,24 @@ fn plot_curves(path: &Path, title: &str, x_desc: &str, cs: &[Curve]) -> Result<(
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    crate::output::legend_and_write(&mut chart, &root)
+    crate::output::legend(&mut chart)
 }
 
 /// Runs the comparison.
 pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
     let (base_rig, base_text) = crate::bench::base_rig(a.rig.as_deref())?;
-    let dir = a
-        .report_dir
-        .clone()
-        .unwrap_or_else(|| crate::run::options::default_dir("compare"));
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let dir = crate::run::options::report_dir(a.report_dir.as_deref(), "compare")?;
+    let rules = Rules::force(a.force);
+    let (f15, svt, csv, json) = (
+        dir.join("figure15.svg"),
+        dir.join("slip-vs-tilt.svg"),
+        dir.join("compare.csv"),
+        dir.join("compare.json"),
+    );
+    // A directory that holds a comparison is refused before the work, not after it.
+    for p in [&f15, &svt, &csv, &json] {
+        rules.check(p)?;
+    }
     let mut cases = terrain_cases(&dir, &base_rig, &base_text)?;
     cases.extend(planar_cases()?);
     let widths: Vec<f64> = (1..=50).map(|k| k as f64 * 0.05).collect();
@@ -383,23 +400,21 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
         .collect::<Vec<_>>();
     let tilts: Vec<f64> = (1..=50).map(|k| k as f64 * 0.5).collect();
     let slip_vs_tilt = curves(|m, d| planar_slip_cm(m, 0.5, 0.5, 0.5, d), &tilts);
-    let f15 = dir.join("figure15.svg");
     plot_curves(
         &f15,
         "Figure 15 set-up: 15 deg tilt, legs 20 and 120 cm",
         "walker width (cm)",
         &figure15,
+        &rules,
     )?;
-    let svt = dir.join("slip-vs-tilt.svg");
     plot_curves(
         &svt,
         "Table 1 walker: slip against commanded tilt",
         "commanded tilt (deg)",
         &slip_vs_tilt,
+        &rules,
     )?;
-    let csv = dir.join("compare.csv");
-    write_csv(&csv, &cases)?;
-    let json = dir.join("compare.json");
+    write_csv(&csv, &cases, &rules)?;
     let files = [f15, svt, csv, json.clone()]
         .iter()
         .map(|p| p.display().to_string())
@@ -411,8 +426,10 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
         slip_vs_tilt,
         files,
     };
-    std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
-        .with_context(|| format!("{}", json.display()))?;
+    rules.write(
+        &json,
+        (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
+    )?;
     Ok(report)
 }
 
@@ -497,33 +514,35 @@ fn planar_cases() -> Result<Vec<Case>> {
     Ok(cases)
 }
 
-fn write_csv(path: &Path, cases: &[Case]) -> Result<()> {
-    let mut w = std::io::BufWriter::new(
-        std::fs::File::create(path).with_context(|| format!("{}", path.display()))?,
-    );
-    writeln!(
-        w,
-        "rig,terrain,maneuver,method,attitude_error_deg,slip_max_m,slip_total_m,internal_force_n_max,maneuver_s,error,slopes"
-    )?;
-    for c in cases {
+fn write_csv(path: &Path, cases: &[Case], rules: &Rules) -> Result<()> {
+    let mut w = rules.create(path)?;
+    let rows = |w: &mut minslip_outfile::OutFile| -> std::io::Result<()> {
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{}",
-            c.rig,
-            c.terrain,
-            c.maneuver,
-            c.method,
-            c.attitude_error_deg,
-            c.slip_max_m,
-            c.slip_total_m,
-            c.internal_force_n_max,
-            c.maneuver_s,
-            c.error.as_deref().unwrap_or("").replace(',', ";"),
-            c.slopes
+            "rig,terrain,maneuver,method,attitude_error_deg,slip_max_m,slip_total_m,internal_force_n_max,maneuver_s,error,slopes"
         )?;
-    }
-    w.flush()
-        .with_context(|| format!("writing {}", path.display()))
+        for c in cases {
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{},{}",
+                c.rig,
+                c.terrain,
+                c.maneuver,
+                c.method,
+                c.attitude_error_deg,
+                c.slip_max_m,
+                c.slip_total_m,
+                c.internal_force_n_max,
+                c.maneuver_s,
+                c.error.as_deref().unwrap_or("").replace(',', ";"),
+                c.slopes
+            )?;
+        }
+        Ok(())
+    };
+    rows(&mut w).with_context(|| format!("writing {}", path.display()))?;
+    w.commit()?;
+    Ok(())
 }
 
 /// `minslip compare`.

@@ -101,6 +101,11 @@ pub fn main(a: &EmulateHardwareArgs) -> Result<u8> {
     {
         bail!("--duration-s {d}: must be a positive number of seconds");
     }
+    let rules = minslip_outfile::Rules::force(a.force).input(&a.rig);
+    if let Some(p) = &a.report {
+        // Refused before the walker is served, not after.
+        rules.check(p)?;
+    }
     let stop = stop_flag();
     if let Some(d) = a.duration_s {
         let s = stop.clone();
@@ -127,7 +132,7 @@ pub fn main(a: &EmulateHardwareArgs) -> Result<u8> {
     let r = HardwareReport::of(&rig, bound, &st);
     let text = serde_json::to_string_pretty(&r)? + "\n";
     if let Some(p) = &a.report {
-        std::fs::write(p, &text).with_context(|| format!("{}", p.display()))?;
+        rules.write(p, text.as_bytes())?;
     }
     let mut out = std::io::stdout().lock();
     if a.json {

@@ -80,6 +80,7 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         fifo_priority: rig.deploy.processes.fifo_priority(id),
         autostart: a.autostart,
         interval_log: true,
+        group: a.prefix.clone(),
     };
     // Onboard (no launcher), a unit restarted by systemd after a SIGKILL cleans up what the
     // dead process left. Under a launcher only the launcher cleans, before it restarts a

@@ -1,8 +1,9 @@
 //! What the commands write: `--json` output, latency percentiles, `.hgrm` percentile
 //! distributions, and the SVG plot of percentile curves with the deadline.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use hdrhistogram::Histogram;
+use minslip_outfile::Rules;
 use plotters::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -133,9 +134,29 @@ pub fn hgrm_text(h: &Histogram<u64>) -> String {
     f
 }
 
-/// Writes [`hgrm_text`] of `h` to `path`.
-pub fn write_hgrm(path: &Path, h: &Histogram<u64>) -> Result<()> {
-    std::fs::write(path, hgrm_text(h)).with_context(|| format!("writing {}", path.display()))
+/// Writes [`hgrm_text`] of `h` to `path` under `rules`.
+pub fn write_hgrm(path: &Path, h: &Histogram<u64>, rules: &Rules) -> Result<()> {
+    rules.write(path, hgrm_text(h).as_bytes())?;
+    Ok(())
+}
+
+/// An SVG plot of `size` pixels, as `draw` draws it, written to `path` under `rules` (whole
+/// or not at all): how every plot of minslip is made.
+pub fn svg_file(
+    path: &Path,
+    size: (u32, u32),
+    rules: &Rules,
+    draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, plotters::coord::Shift>) -> Result<()>,
+) -> Result<()> {
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        root.fill(&WHITE)?;
+        draw(&root)?;
+        root.present()?;
+    }
+    rules.write(path, text.as_bytes())?;
+    Ok(())
 }
 
 /// The label of percentile axis position `x` = 1/(1-p), in percent, with as many decimals as
@@ -188,15 +209,26 @@ fn x_end(curves: &BTreeMap<String, Histogram<u64>>) -> f64 {
 }
 
 /// Plots percentile curves (x: percentile on HdrHistogram's 1/(1-p) log axis, labelled in
-/// percent and cut where the data ends; y: latency in us, log) with the deadline line.
+/// percent and cut where the data ends; y: latency in us, log) with the deadline line, into
+/// `path` under `rules`.
 pub fn plot(
     path: &Path,
     title: &str,
     curves: &BTreeMap<String, Histogram<u64>>,
     deadline_us: f64,
+    rules: &Rules,
 ) -> Result<()> {
-    let root = SVGBackend::new(path, (1000, 640)).into_drawing_area();
-    root.fill(&WHITE)?;
+    svg_file(path, (1000, 640), rules, |root| {
+        plot_on(root, title, curves, deadline_us)
+    })
+}
+
+fn plot_on(
+    root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    title: &str,
+    curves: &BTreeMap<String, Histogram<u64>>,
+    deadline_us: f64,
+) -> Result<()> {
     let mut y_max = deadline_us * 2.0;
     let mut y_min = deadline_us;
     for h in curves.values() {
@@ -207,7 +239,7 @@ pub fn plot(
     }
     let y_min = 10f64.powf(y_min.max(0.01).log10().floor());
     let x_max = x_end(curves);
-    let mut chart = log_log_chart(&root, title)
+    let mut chart = log_log_chart(root, title)
         .build_cartesian_2d((1.0f64..x_max).log_scale(), (y_min..y_max).log_scale())?;
     chart
         .configure_mesh()
@@ -260,14 +292,12 @@ pub fn plot(
         ))?
         .label(format!("deadline {deadline_us:.0} us"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.stroke_width(2)));
-    legend_and_write(&mut chart, &root)
+    legend(&mut chart)
 }
 
-/// Draws a chart's legend (upper left, on white) and writes its file: how every plot of
-/// minslip ends.
-pub fn legend_and_write<'a, X: Ranged, Y: Ranged>(
+/// Draws a chart's legend (upper left, on white): how every plot of minslip ends.
+pub fn legend<'a, X: Ranged, Y: Ranged>(
     chart: &mut ChartContext<'a, SVGBackend<'a>, Cartesian2d<X, Y>>,
-    root: &DrawingArea<SVGBackend<'a>, plotters::coord::Shift>,
 ) -> Result<()> {
     chart
         .configure_series_labels()
@@ -275,7 +305,6 @@ pub fn legend_and_write<'a, X: Ranged, Y: Ranged>(
         .border_style(BLACK)
         .position(SeriesLabelPosition::UpperLeft)
         .draw()?;
-    root.present()?;
     Ok(())
 }
 

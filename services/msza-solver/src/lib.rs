@@ -16,7 +16,7 @@ use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
 use minslip_node::stats::{CommandInForce, SolverCounters, SolverStats};
-use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 
@@ -313,6 +313,12 @@ impl Solver {
 }
 
 impl StageLogic<FootEstimate, LegTargets> for Solver {
+    type Counters = SolverCounters;
+
+    fn counters(&self, counts: &StageCounts) -> SolverCounters {
+        Solver::counters(self, counts)
+    }
+
     fn on_input(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
         self.on_estimate(e, now_ns, out);
     }
@@ -325,6 +331,12 @@ struct WithCommands<'a, S> {
 }
 
 impl<S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTargets> for WithCommands<'_, S> {
+    type Counters = SolverCounters;
+
+    fn counters(&self, counts: &StageCounts) -> SolverCounters {
+        self.solver.counters(counts)
+    }
+
     fn before_input(&mut self) -> Result<(), TransportError> {
         while let Some(c) = self.commands.try_recv()? {
             self.solver.on_command(&c);
@@ -338,22 +350,27 @@ impl<S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTargets> for Wit
 }
 
 impl Solver {
-    /// The statistics' detail.
-    pub fn stats(&self, estimates: u64, delayed: u64) -> SolverStats {
+    /// The counters so far, with the stage loop's `counts`.
+    pub fn counters(&self, counts: &StageCounts) -> SolverCounters {
         let r = self.refusals;
+        SolverCounters {
+            estimates: counts.processed,
+            delayed_by_fault: counts.delayed,
+            plans: self.plans,
+            replans: self.replans,
+            infeasible: self.infeasible,
+            refused_invalid_sample: r.invalid_sample,
+            refused_invalid_estimate: r.invalid_estimate,
+            refused_stale: r.stale,
+            refused_no_command: r.no_command,
+        }
+    }
+
+    /// The statistics' detail.
+    pub fn stats(&self, counts: &StageCounts) -> SolverStats {
         let n = self.rig.legs();
         SolverStats {
-            counters: SolverCounters {
-                estimates,
-                delayed_by_fault: delayed,
-                plans: self.plans,
-                replans: self.replans,
-                infeasible: self.infeasible,
-                refused_invalid_sample: r.invalid_sample,
-                refused_invalid_estimate: r.invalid_estimate,
-                refused_stale: r.stale,
-                refused_no_command: r.no_command,
-            },
+            counters: self.counters(counts),
             predicted_slip_m: self.predicted_slip_m[..n].to_vec(),
             replan_predicted_slip_m: self.replan_predicted_slip_m[..n].to_vec(),
             command: CommandInForce {
@@ -375,7 +392,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         commands: t.side_subscriber::<AttitudeCommand>()?,
     };
     let st = run_stage(t, clock, ctx, &mut logic)?;
-    let detail = Detail::Solver(solver.stats(st.processed, st.delayed));
+    let detail = Detail::Solver(solver.stats(&st.counts()));
     let mut stats = st.into_stats(ctx, detail);
     if let Some(e) = solver.last_error {
         stats.notes.push(format!("last planning error: {e}"));
@@ -457,7 +474,10 @@ mod tests {
         solver.on_command(&c2);
         solver.on_estimate(&estimate(&rig, 7), 1_100_000, &mut out);
         assert_eq!((out.plan_id, solver.plans), (2, 2));
-        let st = solver.stats(7, 0);
+        let st = solver.stats(&StageCounts {
+            processed: 7,
+            delayed: 0,
+        });
         assert_eq!(
             (
                 st.command.command_id,

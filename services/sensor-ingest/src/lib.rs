@@ -9,7 +9,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_node::stats::IngestCounters;
-use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Transport};
 
@@ -104,10 +104,12 @@ impl Ingest {
         self.ticks.counts.lost
     }
 
-    /// The counters, for the statistics.
-    pub fn counters(&self) -> IngestCounters {
+    /// The counters so far, with the stage loop's `counts` (for the heartbeat and the
+    /// statistics).
+    pub fn counters(&self, counts: &StageCounts) -> IngestCounters {
         IngestCounters {
             frames: self.frames,
+            delayed_by_fault: counts.delayed,
             lost_samples: self.lost(),
             rejected_not_finite: self.rejects.not_finite,
             rejected_out_of_range: self.rejects.out_of_range,
@@ -115,7 +117,6 @@ impl Ingest {
             rejected_leg_count: self.rejects.leg_count,
             rejected_out_of_order: self.rejects.out_of_order,
             tick_jumps: self.ticks.counts.jumps,
-            ..IngestCounters::default()
         }
     }
 
@@ -203,6 +204,12 @@ impl Ingest {
 }
 
 impl StageLogic<RawFrame, SensorSample> for Ingest {
+    type Counters = IngestCounters;
+
+    fn counters(&self, counts: &StageCounts) -> IngestCounters {
+        Ingest::counters(self, counts)
+    }
+
     fn on_input(&mut self, f: &RawFrame, now_ns: u64, out: &mut SensorSample) {
         self.on_frame(f, now_ns, out);
     }
@@ -212,8 +219,7 @@ impl StageLogic<RawFrame, SensorSample> for Ingest {
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut ingest = Ingest::new(rig);
     let st = run_stage(t, clock, ctx, &mut ingest)?;
-    let mut c = ingest.counters();
-    c.delayed_by_fault = st.delayed;
+    let c = ingest.counters(&st.counts());
     Ok(st.into_stats(ctx, Detail::Ingest(c)))
 }
 
@@ -351,7 +357,10 @@ mod tests {
         ing.on_frame(&f, 1_000_000, &mut out);
         assert_eq!((ing.lost(), out.lost), (2, 2));
         ing.on_frame(&frame(&rig, u64::MAX - 1), 1_000_000, &mut out);
-        assert_eq!((ing.lost(), ing.counters().tick_jumps), (2, 1));
+        assert_eq!(
+            (ing.lost(), ing.counters(&StageCounts::default()).tick_jumps),
+            (2, 1)
+        );
         // First-order filter: moves part of the way from 500 N towards 1500 N.
         assert!(out.normal_force_n[0] > 500.0 && out.normal_force_n[0] < 1500.0);
         assert_eq!(out.normal_force_n[1], 500.0);

@@ -14,6 +14,7 @@ pub mod scan;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::status::state;
 use minslip_messages::terrain_map::TerrainMap;
+use minslip_node::Counters;
 use minslip_node::heartbeat::{Heartbeat, Progress};
 use minslip_node::stats::{Allocs, Hist, MapperStats, new_histogram};
 use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceResult, ServiceStats};
@@ -70,6 +71,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
                 last_seq,
                 ..Progress::default()
             },
+            |out| scanner.counters.write_slots(out),
         )?;
         let wait = next.saturating_sub(clock.now_ns());
         std::thread::sleep(Duration::from_nanos(wait).min(NAP));

@@ -6,7 +6,7 @@ use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::setpoints::Setpoints;
 use minslip_node::stats::TrajectoryCounters;
-use minslip_node::{Detail, ServiceCtx, ServiceResult, StageLogic, run_stage};
+use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Transport};
 
@@ -90,7 +90,26 @@ impl Generator {
     }
 }
 
+impl Generator {
+    /// The counters so far, with the stage loop's `counts`.
+    pub fn counters(&self, counts: &StageCounts) -> TrajectoryCounters {
+        TrajectoryCounters {
+            targets: counts.processed,
+            delayed_by_fault: counts.delayed,
+            trajectories: self.trajectories,
+            holds: self.holds,
+            failures: self.failures,
+        }
+    }
+}
+
 impl StageLogic<LegTargets, Setpoints> for Generator {
+    type Counters = TrajectoryCounters;
+
+    fn counters(&self, counts: &StageCounts) -> TrajectoryCounters {
+        Generator::counters(self, counts)
+    }
+
     fn on_input(&mut self, t: &LegTargets, _now_ns: u64, out: &mut Setpoints) {
         self.on_targets(t, out);
     }
@@ -100,13 +119,7 @@ impl StageLogic<LegTargets, Setpoints> for Generator {
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut generator = Generator::new(rig);
     let st = run_stage(t, clock, ctx, &mut generator)?;
-    let c = TrajectoryCounters {
-        targets: st.processed,
-        delayed_by_fault: st.delayed,
-        trajectories: generator.trajectories,
-        holds: generator.holds,
-        failures: generator.failures,
-    };
+    let c = generator.counters(&st.counts());
     Ok(st.into_stats(ctx, Detail::Trajectory(c)))
 }
 

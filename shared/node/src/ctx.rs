@@ -91,6 +91,9 @@ pub struct ServiceCtx {
     pub autostart: bool,
     /// The actuator side writes its status windows to `<report_dir>/latency.hlog`.
     pub interval_log: bool,
+    /// The group it runs in (its iceoryx2 prefix; empty in-process), written into its
+    /// statistics so a reader never takes another run's for this one's.
+    pub group: String,
 }
 
 impl ServiceCtx {
@@ -104,6 +107,7 @@ impl ServiceCtx {
             fifo_priority: None,
             autostart: false,
             interval_log: false,
+            group: String::new(),
         }
     }
 

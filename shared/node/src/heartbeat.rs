@@ -1,4 +1,5 @@
-//! The heartbeat every service publishes on `status`, and what it carries.
+//! The heartbeat every service publishes on `status`, and what it carries: its state, its
+//! progress and its counters so far.
 
 use minslip_messages::ServiceId;
 use minslip_messages::status::{self, Status};
@@ -46,12 +47,14 @@ impl<P: Publish<Status>> Heartbeat<P> {
         })
     }
 
-    /// Sends one beat.
+    /// Sends one beat; `counters` writes the service's counters into the beat's slots (in
+    /// their names' order, [`crate::counters`]) and says how many.
     pub fn beat(
         &mut self,
         clock: &impl Clock,
         state: u32,
         p: Progress,
+        counters: impl FnOnce(&mut [u64]) -> usize,
     ) -> Result<(), TransportError> {
         self.beats += 1;
         let (service, beats, pid) = (self.service.code(), self.beats, self.pid);
@@ -62,32 +65,35 @@ impl<P: Publish<Status>> Heartbeat<P> {
                 service,
                 state,
                 pid,
-                _pad: 0,
+                n_counters: 0,
                 heartbeat: beats,
                 now_ns: now,
                 processed: p.processed,
                 last_seq: p.last_seq,
                 on_time: p.on_time,
                 deadline_misses: p.deadline_misses,
+                counters: [0; minslip_messages::status::COUNTER_SLOTS],
             };
+            s.n_counters = counters(&mut s.counters) as u32;
         })
     }
 
-    /// Beats if a period has passed since the last beat.
+    /// Beats if a period has passed since the last beat (`counters` is called only then).
     pub fn beat_if_due(
         &mut self,
         clock: &impl Clock,
         state: u32,
         p: Progress,
+        counters: impl FnOnce(&mut [u64]) -> usize,
     ) -> Result<(), TransportError> {
         if clock.now_ns() >= self.next_ns {
-            self.beat(clock, state, p)?;
+            self.beat(clock, state, p, counters)?;
         }
         Ok(())
     }
 
-    /// Sends the READY beat.
+    /// Sends the READY beat (nothing counted yet).
     pub fn ready(&mut self, clock: &impl Clock) -> Result<(), TransportError> {
-        self.beat(clock, status::state::READY, Progress::default())
+        self.beat(clock, status::state::READY, Progress::default(), |_| 0)
     }
 }

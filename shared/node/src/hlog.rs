@@ -7,6 +7,9 @@
 //! thread at the default policy encodes and appends it, then returns the slot. When the
 //! writer falls behind, the window is dropped and counted, never waited for.
 //!
+//! The writer stops (and says why) before the log would take the space kept free for the
+//! run's statistics and report ([`minslip_outfile::RESERVE_BYTES`]).
+//!
 //! Tags: `e2e` and one per hop ([`Hop::name`]); values (and the `Interval_Max` column) in
 //! nanoseconds. Timestamps are seconds since `BaseTime`, the loop's tick 0; a
 //! restarted incarnation appends to the same file against the same tick 0.
@@ -203,7 +206,18 @@ fn write_all(
             &mut serializer,
         );
         let _ = free.try_send(slot);
-        match res.and_then(|()| f.write_all(&sink).map_err(|e| e.to_string())) {
+        // The space kept for the run's statistics and report is not the interval log's.
+        let room = minslip_outfile::room_for(path, sink.len() as u64).map_err(|free| {
+            format!(
+                "its file system has {} KB free, under the {} MB kept for the run's statistics and report: the interval log stopped",
+                free / 1024,
+                minslip_outfile::RESERVE_BYTES >> 20
+            )
+        });
+        match res
+            .and(room)
+            .and_then(|()| f.write_all(&sink).map_err(|e| e.to_string()))
+        {
             Ok(()) => out.intervals += 1,
             Err(e) => {
                 out.error = Some(format!("{}: {e}", path.display()));

@@ -21,6 +21,7 @@
 pub mod accounting;
 pub mod alloc;
 pub mod convert;
+pub mod counters;
 pub mod ctx;
 pub mod faults;
 pub mod heartbeat;
@@ -30,9 +31,10 @@ pub mod stage;
 pub mod stats;
 
 pub use accounting::{LoopAccounting, LoopWindow};
+pub use counters::Counters;
 pub use ctx::{Placement, ServiceCtx, apply_placement, stop_flag};
 pub use heartbeat::{HEARTBEAT_NS, Heartbeat, Progress};
 pub use stage::{
-    ServiceError, ServiceResult, StageLogic, StageStats, WAIT, run_stage, stage_output,
+    ServiceError, ServiceResult, StageCounts, StageLogic, StageStats, WAIT, run_stage, stage_output,
 };
 pub use stats::{Detail, ServiceStats, new_histogram, new_histograms};

@@ -16,19 +16,21 @@ pub struct EstimatorStats {
     pub map_age: Option<Hist>,
 }
 
-/// The terrain mapper's counters.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct MapperCounters {
-    /// Maps published.
-    pub maps: u64,
-    /// Rays cast.
-    pub rays: u64,
-    /// Returns that fell in the grid.
-    pub hits: u64,
-    /// Scans skipped: no sensor sample (no pose) yet, or no foot in contact.
-    pub no_pose: u64,
-    /// Known cells of the last map.
-    pub known_cells: u64,
+crate::counters! {
+    /// The terrain mapper's counters.
+    pub struct MapperCounters {
+        /// Maps published.
+        maps,
+        /// Rays cast.
+        rays,
+        /// Returns that fell in the grid.
+        hits,
+        /// Scans skipped: no sensor sample (no pose) yet, or no foot in contact.
+        no_pose,
+        /// Known cells of the last map.
+        known_cells,
+    }
+    gauges: [known_cells]
 }
 
 /// The terrain mapper's figures.

@@ -4,6 +4,7 @@
 //! stamps, this stage's receive and publish stamps: each written once, here), publishes it,
 //! applies injected delays, measures the processing time and beats the heartbeat.
 
+use crate::counters::Counters;
 use crate::ctx::ServiceCtx;
 use crate::faults::Injector;
 use crate::heartbeat::{Heartbeat, Progress};
@@ -51,8 +52,24 @@ impl From<hdrhistogram::CreationError> for ServiceError {
     }
 }
 
+/// What the stage loop counts for its logic: inputs handled, samples an injected fault delayed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StageCounts {
+    /// Inputs handled (each published one output).
+    pub processed: u64,
+    /// Samples delayed by an injected fault.
+    pub delayed: u64,
+}
+
 /// The logic of one stage of the chain: one input that wakes it, one output per input.
 pub trait StageLogic<In, Out> {
+    /// Its counters.
+    type Counters: Counters;
+
+    /// Its counters so far, with the loop's own `counts`: what its heartbeats carry and its
+    /// statistics report.
+    fn counters(&self, counts: &StageCounts) -> Self::Counters;
+
     /// Called before each input is read: poll side inputs here.
     fn before_input(&mut self) -> Result<(), TransportError> {
         Ok(())
@@ -78,6 +95,14 @@ pub struct StageStats {
 }
 
 impl StageStats {
+    /// What the loop counted.
+    pub fn counts(&self) -> StageCounts {
+        StageCounts {
+            processed: self.processed,
+            delayed: self.delayed,
+        }
+    }
+
     /// The service's statistics: these figures and the stage's own `detail`.
     pub fn into_stats(self, ctx: &ServiceCtx, detail: Detail) -> ServiceStats {
         let mut st = ServiceStats::new(ctx, self.allocs, detail);
@@ -159,6 +184,10 @@ where
             Allocs::warm(stats.processed);
             last_seq = out.env().seq;
         }
+        let counts = StageCounts {
+            processed: stats.processed,
+            delayed: faults.delayed,
+        };
         hb.beat_if_due(
             clock,
             state::RUNNING,
@@ -167,6 +196,7 @@ where
                 last_seq,
                 ..Progress::default()
             },
+            |out| logic.counters(&counts).write_slots(out),
         )?;
     }
     stats.allocs = Allocs::now(stats.processed);

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 pub use crate::map_stats::{EstimatorStats, MapperCounters, MapperStats};
 
 /// Version of the statistics record; a reader refuses any other.
-pub const STATS_VERSION: u32 = 3;
+pub const STATS_VERSION: u32 = 4;
 
 /// Largest statistics file read, bytes.
 pub const MAX_STATS_BYTES: u64 = 64 << 20;
@@ -105,74 +105,77 @@ impl Allocs {
     }
 }
 
-/// Sensor ingest's counters.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct IngestCounters {
-    /// Frames received.
-    pub frames: u64,
-    /// Samples delayed by an injected fault.
-    pub delayed_by_fault: u64,
-    /// Frames lost in transport (sequence gaps).
-    pub lost_samples: u64,
-    /// Frames refused: NaN or infinite values.
-    pub rejected_not_finite: u64,
-    /// Frames refused: out of physical range.
-    pub rejected_out_of_range: u64,
-    /// Frames refused: older than the age limit.
-    pub rejected_too_old: u64,
-    /// Frames refused: wrong leg count.
-    pub rejected_leg_count: u64,
-    /// Frames refused: a tick already seen (duplicate) or older than the last (reordered).
-    pub rejected_out_of_order: u64,
-    /// Forward jumps of the tick larger than any plausible gap (a restarted actuator side).
-    pub tick_jumps: u64,
+crate::counters! {
+    /// Sensor ingest's counters.
+    pub struct IngestCounters {
+        /// Frames received.
+        frames,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Frames lost in transport (sequence gaps).
+        lost_samples,
+        /// Frames refused: NaN or infinite values.
+        rejected_not_finite,
+        /// Frames refused: out of physical range.
+        rejected_out_of_range,
+        /// Frames refused: older than the age limit.
+        rejected_too_old,
+        /// Frames refused: wrong leg count.
+        rejected_leg_count,
+        /// Frames refused: a tick already seen (duplicate) or older than the last (reordered).
+        rejected_out_of_order,
+        /// Forward jumps of the tick larger than any plausible gap (a restarted actuator side).
+        tick_jumps,
+    }
 }
 
-/// The foot estimator's counters.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct EstimatorCounters {
-    /// Samples received.
-    pub samples: u64,
-    /// Samples delayed by an injected fault.
-    pub delayed_by_fault: u64,
-    /// Estimates that failed (no contact, bad sample).
-    pub estimate_failures: u64,
-    /// Terrain maps taken (the newest, when one came).
-    pub maps_received: u64,
-    /// Foot planes fitted from the live map (used with `solver.slopes = "terrain-map"`).
-    pub map_slopes: u64,
-    /// Feet the map gave no plane for (with `terrain-map`: fell back to `foot-line`): no map
-    /// yet.
-    pub map_fallback_no_map: u64,
-    /// ... the map was older than `mapper.max_age_ms`.
-    pub map_fallback_stale: u64,
-    /// ... the foot lay outside the map.
-    pub map_fallback_outside: u64,
-    /// ... too few known cells around the foot.
-    pub map_fallback_too_few_cells: u64,
+crate::counters! {
+    /// The foot estimator's counters.
+    pub struct EstimatorCounters {
+        /// Samples received.
+        samples,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Estimates that failed (no contact, bad sample).
+        estimate_failures,
+        /// Terrain maps taken (the newest, when one came).
+        maps_received,
+        /// Foot planes fitted from the live map (used with `solver.slopes = "terrain-map"`).
+        map_slopes,
+        /// Feet the map gave no plane for (with `terrain-map`: fell back to `foot-line`): no map
+        /// yet.
+        map_fallback_no_map,
+        /// ... the map was older than `mapper.max_age_ms`.
+        map_fallback_stale,
+        /// ... the foot lay outside the map.
+        map_fallback_outside,
+        /// ... too few known cells around the foot.
+        map_fallback_too_few_cells,
+    }
 }
 
-/// The solver's counters.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct SolverCounters {
-    /// Estimates received.
-    pub estimates: u64,
-    /// Samples delayed by an injected fault.
-    pub delayed_by_fault: u64,
-    /// Maneuvers planned (steps and re-plans included).
-    pub plans: u64,
-    /// Re-plans for residual error.
-    pub replans: u64,
-    /// Commands that could not be planned.
-    pub infeasible: u64,
-    /// Refused ticks: invalid sample.
-    pub refused_invalid_sample: u64,
-    /// Refused ticks: invalid estimate.
-    pub refused_invalid_estimate: u64,
-    /// Refused ticks: inputs older than the age limit.
-    pub refused_stale: u64,
-    /// Refused ticks: no command yet.
-    pub refused_no_command: u64,
+crate::counters! {
+    /// The solver's counters.
+    pub struct SolverCounters {
+        /// Estimates received.
+        estimates,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Maneuvers planned (steps and re-plans included).
+        plans,
+        /// Re-plans for residual error.
+        replans,
+        /// Commands that could not be planned.
+        infeasible,
+        /// Refused ticks: invalid sample.
+        refused_invalid_sample,
+        /// Refused ticks: invalid estimate.
+        refused_invalid_estimate,
+        /// Refused ticks: inputs older than the age limit.
+        refused_stale,
+        /// Refused ticks: no command yet.
+        refused_no_command,
+    }
 }
 
 /// The command in force at the solver when it stopped (the run report's target).
@@ -204,97 +207,124 @@ pub struct SolverStats {
     pub settled: bool,
 }
 
-/// The trajectory's counters.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct TrajectoryCounters {
-    /// Leg targets received.
-    pub targets: u64,
-    /// Samples delayed by an injected fault.
-    pub delayed_by_fault: u64,
-    /// Plans started.
-    pub trajectories: u64,
-    /// Ticks answered with hold.
-    pub holds: u64,
-    /// Trajectories that could not be built.
-    pub failures: u64,
+crate::counters! {
+    /// The trajectory's counters.
+    pub struct TrajectoryCounters {
+        /// Leg targets received.
+        targets,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Plans started.
+        trajectories,
+        /// Ticks answered with hold.
+        holds,
+        /// Trajectories that could not be built.
+        failures,
+    }
 }
 
-/// The actuator side's loop accounting, for the emulator and the hardware bridge alike.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct LoopCounters {
-    /// Ticks whose deadline was checked; each is on time or a deadline miss.
-    pub ticks: u64,
-    /// Ticks whose setpoints arrived before the deadline.
-    pub on_time: u64,
-    /// Ticks whose setpoints did not arrive before the deadline.
-    pub deadline_misses: u64,
-    /// Ticks the actuators held for want of timely setpoints.
-    pub held_ticks: u64,
-    /// Ticks the setpoints themselves said hold.
-    pub hold_commanded: u64,
-    /// Setpoints that arrived after their deadline (or for an older tick).
-    pub late_setpoints: u64,
-    /// Setpoints refused: a length not finite, or the wrong leg count.
-    pub refused_setpoints: u64,
-    /// Samples lost in transport (sequence gaps not explained otherwise).
-    pub lost_samples: u64,
-    /// Duplicate sequence numbers from the peer.
-    pub duplicates: u64,
-    /// Sequence numbers that went back.
-    pub reordered: u64,
-    /// Sequence jumps larger than any plausible gap.
-    pub sequence_jumps: u64,
-    /// Wake-ups with at least one deadline miss (a stall of N periods counts once).
-    pub miss_events: u64,
-    /// Of the misses, timer periods that passed without a wake-up (the tick overran).
-    pub overruns: u64,
-    /// Of the misses, ticks that woke more than half the deadline late (the platform left the
-    /// chain less than half its time).
-    pub late_wake_misses: u64,
-    /// Ticks in safe hold (from the second deadline miss in a row).
-    pub safe_hold_ticks: u64,
+crate::counters! {
+    /// The actuator side's loop accounting, for the emulator and the hardware bridge alike.
+    pub struct LoopCounters {
+        /// Ticks whose deadline was checked; each is on time or a deadline miss.
+        ticks,
+        /// Ticks whose setpoints arrived before the deadline.
+        on_time,
+        /// Ticks whose setpoints did not arrive before the deadline.
+        deadline_misses,
+        /// Ticks the actuators held for want of timely setpoints.
+        held_ticks,
+        /// Ticks the setpoints themselves said hold.
+        hold_commanded,
+        /// Setpoints that arrived after their deadline (or for an older tick).
+        late_setpoints,
+        /// Setpoints refused: a length not finite, or the wrong leg count.
+        refused_setpoints,
+        /// Samples lost in transport (sequence gaps not explained otherwise).
+        lost_samples,
+        /// Duplicate sequence numbers from the peer.
+        duplicates,
+        /// Sequence numbers that went back.
+        reordered,
+        /// Sequence jumps larger than any plausible gap.
+        sequence_jumps,
+        /// Wake-ups with at least one deadline miss (a stall of N periods counts once).
+        miss_events,
+        /// Of the misses, timer periods that passed without a wake-up (the tick overran).
+        overruns,
+        /// Of the misses, ticks that woke more than half the deadline late (the platform left the
+        /// chain less than half its time).
+        late_wake_misses,
+        /// Ticks in safe hold (from the second deadline miss in a row).
+        safe_hold_ticks,
+    }
 }
 
-/// What only the emulator counts.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct EmulatorCounters {
-    /// Sequence gaps in the setpoints received (not counting `outage_gaps`).
-    pub setpoint_gaps: u64,
-    /// Ticks without setpoints because a stage on the way was restarting (the gap before a
-    /// sample marked restarted): never produced, not lost.
-    pub outage_gaps: u64,
-    /// Frames swallowed by the dropped-frame fault.
-    pub dropped_frames: u64,
-    /// Physics ticks that failed (the pose is kept).
-    pub physics_failures: u64,
-    /// Ticks in safe hold in which a leg still moved (must stay 0: no motion on stale data).
-    pub moved_on_stale: u64,
-    /// Ticks an actuator was stalled by an injected fault.
-    pub stalled_ticks: u64,
-    /// Faults refused: aimed at a leg the walker does not have, or of an unknown kind.
-    pub refused_faults: u64,
+crate::counters! {
+    /// What only the emulator counts.
+    pub struct EmulatorCounters {
+        /// Sequence gaps in the setpoints received (not counting `outage_gaps`).
+        setpoint_gaps,
+        /// Ticks without setpoints because a stage on the way was restarting (the gap before a
+        /// sample marked restarted): never produced, not lost.
+        outage_gaps,
+        /// Frames swallowed by the dropped-frame fault.
+        dropped_frames,
+        /// Physics ticks that failed (the pose is kept).
+        physics_failures,
+        /// Ticks in safe hold in which a leg still moved (must stay 0: no motion on stale data).
+        moved_on_stale,
+        /// Ticks an actuator was stalled by an injected fault.
+        stalled_ticks,
+        /// Faults refused: aimed at a leg the walker does not have, or of an unknown kind.
+        refused_faults,
+    }
 }
 
-/// What only the hardware bridge counts.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct BridgeCounters {
-    /// Sensor frames received and published.
-    pub frames: u64,
-    /// Setpoint frames sent.
-    pub setpoint_frames: u64,
-    /// Hellos sent.
-    pub hellos: u64,
-    /// Times the link went down (no frame for the link timeout).
-    pub link_losses: u64,
-    /// Datagrams refused (bad magic, version, kind, length, checksum, or a NaN).
-    pub refused: u64,
-    /// Well-formed frames refused: wrong leg count, or not a sensor frame.
-    pub unexpected: u64,
-    /// Of those, sensor frames of another leg count than the rig's (controllers of another
-    /// walker).
-    pub wrong_legs: u64,
-    /// Sends that failed.
-    pub send_errors: u64,
+crate::counters! {
+    /// What only the hardware bridge counts.
+    pub struct BridgeCounters {
+        /// Sensor frames received and published.
+        frames,
+        /// Setpoint frames sent.
+        setpoint_frames,
+        /// Hellos sent.
+        hellos,
+        /// Times the link went down (no frame for the link timeout).
+        link_losses,
+        /// Datagrams refused (bad magic, version, kind, length, checksum, or a NaN).
+        refused,
+        /// Well-formed frames refused: wrong leg count, or not a sensor frame.
+        unexpected,
+        /// Of those, sensor frames of another leg count than the rig's (controllers of another
+        /// walker).
+        wrong_legs,
+        /// Sends that failed.
+        send_errors,
+    }
+}
+
+/// What the actuator emulator's heartbeats count: the loop's counters, then its own.
+pub type EmulatorBeat = (LoopCounters, EmulatorCounters);
+
+/// What the hardware bridge's heartbeats count: the loop's counters, then its own.
+pub type BridgeBeat = (LoopCounters, BridgeCounters);
+
+/// The names and the gauges of the counters `service`'s heartbeats carry, in slot order.
+pub fn beat_counters(service: ServiceId) -> (Vec<&'static str>, Vec<&'static str>) {
+    use crate::counters::Counters;
+    fn of<C: Counters>() -> (Vec<&'static str>, Vec<&'static str>) {
+        (C::names(), C::gauges())
+    }
+    match service {
+        ServiceId::ActuatorEmulator => of::<EmulatorBeat>(),
+        ServiceId::HardwareBridge => of::<BridgeBeat>(),
+        ServiceId::SensorIngest => of::<IngestCounters>(),
+        ServiceId::FootEstimator => of::<EstimatorCounters>(),
+        ServiceId::MszaSolver => of::<SolverCounters>(),
+        ServiceId::Trajectory => of::<TrajectoryCounters>(),
+        ServiceId::TerrainMapper => of::<crate::map_stats::MapperCounters>(),
+    }
 }
 
 /// What the emulated controllers (`emulate-hardware`) count on the wire.
@@ -401,6 +431,8 @@ pub struct ServiceStats {
     pub version: u32,
     /// Service name ([`ServiceId::name`]).
     pub service: String,
+    /// The group it ran in ([`ServiceCtx::group`]).
+    pub group: String,
     /// Process id.
     pub pid: u32,
     /// Placement it ran with.
@@ -434,6 +466,9 @@ pub enum StatsError {
         /// Cause.
         reason: String,
     },
+    /// The file could not be written.
+    #[error(transparent)]
+    Write(#[from] minslip_outfile::OutFileError),
 }
 
 impl ServiceStats {
@@ -444,6 +479,7 @@ impl ServiceStats {
         Self {
             version: STATS_VERSION,
             service: ctx.service.name().to_string(),
+            group: ctx.group.clone(),
             pid: std::process::id(),
             placement: ctx.placement(),
             allocs,
@@ -529,8 +565,8 @@ impl ServiceStats {
         dir.join(format!("{}.stats", service.name()))
     }
 
-    /// Writes to `<dir>/<service>.stats` atomically (a temporary file, then a rename; the
-    /// temporary file is removed if anything fails).
+    /// Writes to `<dir>/<service>.stats` whole or not at all (beside it, then renamed into
+    /// place over the previous incarnation's).
     pub fn write(&self, dir: &Path) -> Result<PathBuf, StatsError> {
         let path = dir.join(format!("{}.stats", self.service));
         let bytes =
@@ -540,19 +576,7 @@ impl ServiceStats {
                     reason: e.to_string(),
                 }
             })?;
-        let tmp = path.with_extension("stats.tmp");
-        if let Err(cause) = std::fs::write(&tmp, bytes) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(StatsError::Io { path: tmp, cause });
-        }
-        std::fs::rename(&tmp, &path).map_err(|cause| {
-            let _ = std::fs::remove_file(&tmp);
-            StatsError::Io {
-                path: path.clone(),
-                cause,
-            }
-        })?;
-        Ok(path)
+        Ok(minslip_outfile::Rules::force(true).write(&path, &bytes)?)
     }
 
     /// Reads `<dir>/<service>.stats` (bounded; the version must be [`STATS_VERSION`]).

@@ -133,6 +133,9 @@ pub enum LogError {
         /// Cause.
         cause: std::io::Error,
     },
+    /// The log file could not be created (it exists, is not a regular file, ...).
+    #[error(transparent)]
+    Create(#[from] minslip_outfile::OutFileError),
     /// Not a minslip log, or one this minslip cannot read.
     #[error("{path}: {reason}")]
     Format {

@@ -191,6 +191,29 @@ impl<R: Read> LogReader<R> {
         });
     }
 
+    /// Queues record `r` (read at byte `at`), unless it is a known topic's of the wrong size:
+    /// that one is damage (one entry per topic, at the first such record, counting them all),
+    /// so every reader of the log (its summary, CSV, MCAP, replay) leaves out the same
+    /// records and says so.
+    fn take(&mut self, at: u64, r: Record) {
+        let Some(t) = TopicId::from_tag(r.topic).filter(|t| r.payload.len() != t.size()) else {
+            self.pending.push_back(r);
+            return;
+        };
+        let head = format!("{} records of the wrong size", t.name());
+        if let Some(d) = self.damage.iter_mut().find(|d| d.what.starts_with(&head)) {
+            d.records_lost = Some(d.records_lost.unwrap_or(0) + 1);
+            return;
+        }
+        let what = format!(
+            "{head} (a {} sample is {} bytes; the first was {}), from here on",
+            t.name(),
+            t.size(),
+            r.payload.len()
+        );
+        self.damaged(at, what, Some(1));
+    }
+
     /// The next record; `None` at the end (see [`LogReader::damage`] and
     /// [`LogReader::torn_bytes`] for what was skipped).
     pub fn next_record(&mut self) -> Option<Record> {
@@ -258,7 +281,7 @@ impl<R: Read> LogReader<R> {
         }
         self.offset += 4 + len as u64;
         match bincode::serde::decode_from_slice::<Record, _>(&b, bincode::config::standard()) {
-            Ok((r, _)) => self.pending.push_back(r),
+            Ok((r, _)) => self.take(at, r),
             Err(e) => self.damaged(at, format!("undecodable record: {e}"), Some(1)),
         }
     }
@@ -377,11 +400,14 @@ impl<R: Read> LogReader<R> {
                 );
                 break;
             }
-            self.pending.push_back(Record {
-                topic,
-                recorded_ns,
-                payload: payload.to_vec(),
-            });
+            self.take(
+                at,
+                Record {
+                    topic,
+                    recorded_ns,
+                    payload: payload.to_vec(),
+                },
+            );
             n += 1;
             i = end + 4;
         }
@@ -475,7 +501,8 @@ pub fn read(path: &Path) -> Result<Log, LogError> {
 }
 
 impl Log {
-    /// The samples of topic `T`, in file order (a record of the wrong size is left out).
+    /// The samples of topic `T`, in file order (records of the wrong size never get here: the
+    /// reader counts them as damage).
     pub fn samples<T: Topic>(&self) -> Vec<T> {
         let tag = T::ID.tag();
         self.records

@@ -2,6 +2,8 @@
 //! logs, endless inputs, and arbitrary bytes.
 
 use super::*;
+use minslip_messages::TopicId;
+use minslip_outfile::Rules;
 use proptest::prelude::*;
 use std::io::Write;
 
@@ -23,11 +25,14 @@ fn header() -> Header {
     }
 }
 
+/// Record `i`: one of the first seven topics, with a payload of its sample's size.
 fn rec(i: u64) -> Record {
+    let topic = (i % 7) as u8;
+    let len = TopicId::from_tag(topic).map_or(200, TopicId::size);
     Record {
-        topic: (i % 7) as u8,
+        topic,
         recorded_ns: 1_000 + i,
-        payload: (0..200u32).map(|b| (b as u64 * 31 + i) as u8).collect(),
+        payload: (0..len).map(|b| (b as u64 * 31 + i) as u8).collect(),
     }
 }
 
@@ -40,7 +45,8 @@ fn dir(name: &str) -> std::path::PathBuf {
 
 /// A log of `n` records in chunks of `per_chunk`.
 fn write_log(path: &std::path::Path, n: u64, per_chunk: u64) {
-    let mut w = LogWriter::create(path, &header(), u64::MAX).unwrap_or_else(|e| panic!("{e}"));
+    let mut w = LogWriter::create(path, &header(), u64::MAX, &Rules::force(true))
+        .unwrap_or_else(|e| panic!("{e}"));
     for i in 0..n {
         w.push(&rec(i)).unwrap_or_else(|e| panic!("{e}"));
         if (i + 1) % per_chunk == 0 {
@@ -62,7 +68,8 @@ fn records_round_trip_compressed() {
     assert!(l.damage.is_empty() && l.torn_bytes == 0 && l.unknown_topics == 0);
     // The repetitive payloads compress.
     let size = std::fs::metadata(&p).map(|m| m.len()).unwrap_or(0);
-    assert!(size < 1000 * 200 / 2, "{size} bytes");
+    let raw: usize = l.records.iter().map(|r| r.payload.len()).sum();
+    assert!(size < raw as u64 / 2, "{size} bytes of {raw}");
 }
 
 #[test]
@@ -131,7 +138,8 @@ fn flipped_bytes_cost_one_chunk_counted_with_its_offset() {
 fn unknown_topics_are_kept_and_counted() {
     let d = dir("unknown");
     let p = d.join("a.mslog");
-    let mut w = LogWriter::create(&p, &header(), u64::MAX).unwrap_or_else(|e| panic!("{e}"));
+    let mut w = LogWriter::create(&p, &header(), u64::MAX, &Rules::default())
+        .unwrap_or_else(|e| panic!("{e}"));
     let mut r = rec(1);
     r.topic = 200;
     w.push(&r).unwrap_or_else(|e| panic!("{e}"));
@@ -139,6 +147,44 @@ fn unknown_topics_are_kept_and_counted() {
     w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
     let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!((l.records.len(), l.unknown_topics), (2, 1));
+}
+
+#[test]
+fn records_of_the_wrong_size_are_damage_every_reader_sees() {
+    let d = dir("size");
+    let p = d.join("a.mslog");
+    let mut w = LogWriter::create(&p, &header(), u64::MAX, &Rules::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    for i in 0..70 {
+        let mut r = rec(i);
+        // Every setpoints record (tag 4) from the fifth on cut short, in two chunks.
+        if r.topic == 4 && i >= 35 {
+            r.payload.truncate(10);
+        }
+        w.push(&r).unwrap_or_else(|e| panic!("{e}"));
+        if i == 50 {
+            w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+    w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
+    let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
+    // Setpoints at i = 4, 11, ..., 67: five whole, five cut; the cut ones are one damage
+    // entry that counts them, and no reader is handed them.
+    assert_eq!(l.records.len(), 65);
+    assert_eq!(l.damage.len(), 1, "{:?}", l.damage);
+    assert_eq!(l.damage[0].records_lost, Some(5));
+    assert!(
+        l.damage[0]
+            .what
+            .contains("setpoints records of the wrong size")
+            && l.damage[0].what.contains("the first was 10"),
+        "{}",
+        l.damage[0].what
+    );
+    assert_eq!(
+        l.samples::<minslip_messages::setpoints::Setpoints>().len(),
+        5
+    );
 }
 
 #[test]
@@ -235,7 +281,8 @@ fn endless_and_foreign_inputs_are_refused_by_their_first_bytes() {
 fn the_size_limit_stops_writing_with_a_reason() {
     let d = dir("limit");
     let p = d.join("a.mslog");
-    let mut w = LogWriter::create(&p, &header(), 4_000).unwrap_or_else(|e| panic!("{e}"));
+    let mut w = LogWriter::create(&p, &header(), 4_000, &Rules::default())
+        .unwrap_or_else(|e| panic!("{e}"));
     let mut err = None;
     for i in 0..10_000 {
         if let Err(e) = w.push(&rec(i)).and_then(|()| w.write_chunk()) {

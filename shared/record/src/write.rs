@@ -9,6 +9,7 @@
 
 use crate::{CHUNK_HEADER, CHUNK_MAGIC, Header, LogError, MAGIC, Record, record_crc};
 use minslip_messages::{Topic, TopicId};
+use minslip_outfile::{RESERVE_BYTES, Rules};
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::{Subscribe, Transport, rt};
 use std::io::{BufWriter, Write};
@@ -32,10 +33,6 @@ pub const POLL: Duration = Duration::from_millis(2);
 /// zstd level: 1 compresses a run's samples about 7:1 at a few percent of one core.
 pub const LEVEL: i32 = 1;
 
-/// Free space the recorder leaves on the log's file system for the run's statistics and
-/// report: recording stops before a chunk would take it.
-pub const RESERVE_BYTES: u64 = 4 << 20;
-
 /// A log being written.
 #[derive(Debug)]
 pub struct LogWriter {
@@ -52,13 +49,19 @@ pub struct LogWriter {
 }
 
 impl LogWriter {
-    /// Creates `path` and writes the magic and `header`; the file may grow to `max_bytes`.
-    pub fn create(path: &Path, header: &Header, max_bytes: u64) -> Result<Self, LogError> {
+    /// Creates `path` under `rules` (in place, readable while it grows and after a crash) and
+    /// writes the magic and `header`; the file may grow to `max_bytes`.
+    pub fn create(
+        path: &Path,
+        header: &Header,
+        max_bytes: u64,
+        rules: &Rules,
+    ) -> Result<Self, LogError> {
         let io = |cause| LogError::Io {
             path: path.to_path_buf(),
             cause,
         };
-        let f = std::fs::File::create(path).map_err(io)?;
+        let f = rules.stream(path)?;
         let enc = |e: bincode::error::EncodeError| LogError::Format {
             path: path.to_path_buf(),
             reason: format!("cannot encode the header: {e}"),
@@ -137,9 +140,7 @@ impl LogWriter {
                 ),
             });
         }
-        if let Some(free) = rt::free_bytes(&self.path)
-            && free < total + RESERVE_BYTES
-        {
+        if let Err(free) = minslip_outfile::room_for(&self.path, total) {
             return Err(LogError::Format {
                 path: self.path.clone(),
                 reason: format!(
@@ -260,20 +261,22 @@ fn drain<T: Topic, S: Subscribe<T>>(
 }
 
 impl Recorder {
-    /// Starts recording into `path` (at most `max_bytes`); `open` builds the poller's own
-    /// transport. Both threads run on `cpus` (none: anywhere), the CPUs the loop does not use.
+    /// Starts recording into `path` (at most `max_bytes`, created under `rules`); `open` builds
+    /// the poller's own transport. Both threads run on `cpus` (none: anywhere), the CPUs the
+    /// loop does not use.
     pub fn start<T, F>(
         path: &Path,
         header: &Header,
         cpus: &[usize],
         max_bytes: u64,
+        rules: &Rules,
         open: F,
     ) -> Result<Self, LogError>
     where
         T: Transport,
         F: FnOnce() -> Result<T, minslip_transport::TransportError> + Send + 'static,
     {
-        let mut w = LogWriter::create(path, header, max_bytes)?;
+        let mut w = LogWriter::create(path, header, max_bytes, rules)?;
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();

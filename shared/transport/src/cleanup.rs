@@ -120,6 +120,14 @@ pub fn onboard_prefix(tag: &str) -> String {
     format!("{tag}_onboard_")
 }
 
+/// Whether a group with iceoryx2 prefix `prefix` exists: its shared memory (iceoryx2) or its
+/// socket directory (UDS) is there. An attacher checks this before it connects, because
+/// connecting would create the prefix's files itself.
+pub fn group_exists(prefix: &str) -> bool {
+    !prefix.is_empty()
+        && (!shm_files(prefix).is_empty() || crate::uds::Uds::root_for(prefix).is_dir())
+}
+
 /// Prefixes of the groups running now: launchers that are alive, and the onboard group if
 /// its files exist.
 pub fn live_runs(tag: &str) -> Vec<String> {

@@ -74,16 +74,3 @@ pub fn no_timer_slack() -> io::Result<()> {
     }
     Ok(())
 }
-
-/// Bytes an unprivileged writer may still put on the file system holding `path` (`statvfs`);
-/// `None` when it cannot be asked.
-pub fn free_bytes(path: &std::path::Path) -> Option<u64> {
-    use std::os::unix::ffi::OsStrExt;
-    let c = std::ffi::CString::new(path.as_os_str().as_bytes()).ok()?;
-    // SAFETY: statvfs fills the zeroed struct for a NUL-terminated path we own.
-    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
-    if unsafe { libc::statvfs(c.as_ptr(), &mut s) } != 0 {
-        return None;
-    }
-    Some(s.f_bavail as u64 * s.f_frsize as u64)
-}

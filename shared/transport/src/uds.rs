@@ -141,7 +141,7 @@ impl Transport for Uds {
             std::process::id(),
             NEXT.fetch_add(1, Ordering::Relaxed)
         ));
-        let _ = std::fs::remove_file(&path);
+        remove_stale_socket(&path);
         let listen = seqpacket().map_err(|e| io_err("socket", T::SERVICE, e))?;
         let (addr, len) = sockaddr(&path).map_err(|e| io_err("bind", T::SERVICE, e))?;
         // SAFETY: valid socket and address.
@@ -291,6 +291,15 @@ impl<T: Topic> UdsSubscriber<T> {
                 self.conns.push(fd);
             }
         }
+    }
+}
+
+/// Removes what is at `path` if it is a socket (one a dead process of minslip bound there,
+/// whose name a new one reuses); anything else is left where it is.
+pub fn remove_stale_socket(path: &Path) {
+    use std::os::unix::fs::FileTypeExt;
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_socket()) {
+        let _ = std::fs::remove_file(path);
     }
 }
 

@@ -19,6 +19,7 @@ use hdrhistogram::Histogram;
 use matrix::{Config, matrix, variant};
 use minslip_messages::ServiceId;
 use minslip_node::ServiceStats;
+use minslip_outfile::Rules;
 use minslip_rig::scenario::Scenario;
 use minslip_rig::{Rig, TransportKind};
 use minslip_transport::rt;
@@ -165,6 +166,10 @@ struct Plan {
     base_text: String,
     dir: PathBuf,
     duration_s: f64,
+    /// How its files are written.
+    rules: Rules,
+    /// `--force`, for each configuration's run.
+    force: bool,
 }
 
 /// Runs configuration `c`; its report and its e2e histogram.
@@ -174,8 +179,8 @@ fn run_config(
 ) -> Result<(ConfigReport, Histogram<u64>, Option<Histogram<u64>>)> {
     let stem = c.name.replace('/', "_");
     let file = p.dir.join("rigs").join(format!("{stem}.toml"));
-    std::fs::write(&file, variant(&p.base_text, &p.base_rig, c)?)
-        .with_context(|| format!("{}", file.display()))?;
+    p.rules
+        .write(&file, variant(&p.base_text, &p.base_rig, c)?.as_bytes())?;
     let mut rig = Rig::load(&file)?;
     // Transports compared on the same group: the mapper (which UDS cannot carry) stays out;
     // `run` with and without it measures what it costs the loop.
@@ -196,6 +201,7 @@ fn run_config(
         scenario,
         duration_s: p.duration_s,
         report_dir: run_dir.clone(),
+        force: p.force,
         record: false,
         record_max_mb: crate::run::options::DEFAULT_RECORD_MAX_MB,
         mcap: false,
@@ -222,7 +228,7 @@ fn run_config(
         .map(|a| a.histograms.e2e.0.clone())
         .context("no e2e histogram")?;
     let hgrm = p.dir.join(format!("{stem}.hgrm"));
-    write_hgrm(&hgrm, &e2e)?;
+    write_hgrm(&hgrm, &e2e, &p.rules)?;
     let report = ConfigReport {
         config: c.clone(),
         duration_s: p.duration_s,
@@ -305,17 +311,21 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         None if a.quick => 2.0,
         None => 10.0,
     };
-    let dir = a
-        .report_dir
-        .clone()
-        .unwrap_or_else(|| crate::run::options::default_dir("bench"));
+    let dir = crate::run::options::report_dir(a.report_dir.as_deref(), "bench")?;
     std::fs::create_dir_all(dir.join("rigs"))
         .with_context(|| format!("creating {}", dir.display()))?;
+    let rules = Rules::force(a.force);
+    // A directory that holds a bench is refused before the runs, not after them.
+    for f in ["bench.json", "bench.svg", payload::SVG] {
+        rules.check(&dir.join(f))?;
+    }
     let plan = Plan {
         base_rig,
         base_text,
         dir,
         duration_s,
+        rules,
+        force: a.force,
     };
     let configs = if a.payload {
         Vec::new()
@@ -360,7 +370,13 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
             .find(|p| p.service == plan.base_rig.actuator())
             .and_then(|p| p.cpus.first().copied())
             .unwrap_or(rt::cpus_online().saturating_sub(1));
-        Some(payload::run(&plan.dir, cpu, samples, &mut err)?)
+        Some(payload::run(
+            &plan.dir,
+            cpu,
+            samples,
+            &mut err,
+            &plan.rules,
+        )?)
     } else {
         None
     };
@@ -375,6 +391,7 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
             ),
             &curves,
             plan.base_rig.deploy.control_loop.deadline_us,
+            &plan.rules,
         )?;
     }
     let json = plan.dir.join("bench.json");
@@ -392,8 +409,10 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         plot_svg: svg.display().to_string(),
         report_json: json.display().to_string(),
     };
-    std::fs::write(&json, serde_json::to_string_pretty(&report)? + "\n")
-        .with_context(|| format!("writing {}", json.display()))?;
+    plan.rules.write(
+        &json,
+        (serde_json::to_string_pretty(&report)? + "\n").as_bytes(),
+    )?;
     Ok(report)
 }
 

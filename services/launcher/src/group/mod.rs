@@ -104,8 +104,7 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
-    /// Starts `services` (each after removing its old log) under `policy`, with a hung
-    /// service's timeout of `timeout_ns`.
+    /// Starts `services` under `policy`, with a hung service's timeout of `timeout_ns`.
     pub fn start(
         spawner: Spawner,
         services: &[ServiceId],
@@ -115,7 +114,6 @@ impl Supervisor {
         let now = monotonic_ns();
         let mut members = Vec::with_capacity(services.len());
         for &id in services {
-            let _ = std::fs::remove_file(spawner.log(id));
             members.push(Member {
                 id,
                 child: spawner.spawn(id)?,

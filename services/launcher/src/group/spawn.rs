@@ -4,13 +4,17 @@
 
 use anyhow::{Context, Result};
 use minslip_messages::ServiceId;
+use minslip_outfile::Rules;
 use minslip_rig::{Rig, TransportKind};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
 
 /// What every service of one group is started with.
 #[derive(Debug, Clone)]
 pub struct Spawner {
+    /// Each service's log, created once for the group: every incarnation appends to it.
+    logs: Arc<Vec<(ServiceId, std::fs::File)>>,
     /// The minslip executable.
     pub exe: PathBuf,
     /// The rig, as the services load it (an embedded rig's name, or an absolute path).
@@ -24,14 +28,22 @@ pub struct Spawner {
 }
 
 impl Spawner {
-    /// For a group of `rig` under `prefix`, reporting into `report_dir`.
+    /// For `services` of `rig` under `prefix`, reporting into `report_dir`: creates their
+    /// logs under `rules` (a previous run's only replaced when the rules say so).
     pub fn new(
         rig: &Rig,
         prefix: &str,
         transport: TransportKind,
         report_dir: &Path,
+        services: &[ServiceId],
+        rules: &Rules,
     ) -> Result<Self> {
+        let logs = services
+            .iter()
+            .map(|&s| Ok((s, rules.stream(&log_path(report_dir, s))?)))
+            .collect::<Result<Vec<_>>>()?;
         Ok(Self {
+            logs: Arc::new(logs),
             exe: std::env::current_exe().context("locating the minslip executable")?,
             rig_arg: rig_arg(rig),
             prefix: prefix.to_string(),
@@ -42,19 +54,20 @@ impl Spawner {
 
     /// The log file of `service`.
     pub fn log(&self, service: ServiceId) -> PathBuf {
-        self.report_dir
-            .join("logs")
-            .join(format!("{}.log", service.name()))
+        log_path(&self.report_dir, service)
     }
 
     /// Starts `service`, appending its stderr to its log.
     pub fn spawn(&self, service: ServiceId) -> Result<Child> {
         let log = self.log(service);
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&log)
-            .with_context(|| format!("opening {}", log.display()))?;
+        let file = self
+            .logs
+            .iter()
+            .find(|(s, _)| *s == service)
+            .with_context(|| format!("service {service} is not of this group"))?
+            .1
+            .try_clone()
+            .with_context(|| format!("{}", log.display()))?;
         let mut cmd = Command::new(&self.exe);
         cmd.args([
             "service",
@@ -75,6 +88,13 @@ impl Spawner {
         cmd.spawn()
             .with_context(|| format!("starting service {service} ({})", self.exe.display()))
     }
+}
+
+/// The log file of `service` in `report_dir`.
+pub fn log_path(report_dir: &Path, service: ServiceId) -> PathBuf {
+    report_dir
+        .join("logs")
+        .join(format!("{}.log", service.name()))
 }
 
 /// Makes the process `cmd` starts stop (SIGTERM) when the launcher dies, even by SIGKILL, so

@@ -10,6 +10,7 @@ use crate::on_transport;
 use anyhow::{Context, Result, anyhow, bail};
 use minslip_foxglove_bridge::live::{self, LiveStats};
 use minslip_math::Geometry;
+use minslip_outfile::Rules;
 use minslip_rig::Rig;
 use minslip_transport::Connect;
 use serde::{Deserialize, Serialize};
@@ -59,9 +60,7 @@ pub fn main(a: &FoxgloveArgs) -> Result<u8> {
             say("foxglove", format_args!("warning: {w}"));
         }
     }
-    let Some(group) = wait_for_group("foxglove", a.group.as_deref(), &stop)? else {
-        bail!("no minslip group appeared (stopped before one started)");
-    };
+    let group = wait_for_group("foxglove", a.group.as_deref(), &stop)?;
     let g = rig.walker.geometry.clone();
     let st = on_transport!(kind, view_on(&group, g, &host, port, &stop))?;
     let r = ViewReport {
@@ -110,7 +109,16 @@ pub struct Spawned {
     out: std::path::PathBuf,
 }
 
-/// Starts `minslip foxglove` for group `prefix` on `cpus`, its output in `dir/logs`.
+/// The files a run's view writes into its report directory `dir`: its JSON report, its log.
+pub fn view_files(dir: &Path) -> [std::path::PathBuf; 2] {
+    [
+        dir.join("logs").join("foxglove.json"),
+        dir.join("logs").join("foxglove.log"),
+    ]
+}
+
+/// Starts `minslip foxglove` for group `prefix` on `cpus`, its output in `dir/logs` (created
+/// under `rules`).
 pub fn spawn(
     listen: &str,
     prefix: &str,
@@ -118,10 +126,10 @@ pub fn spawn(
     rig: Option<&Path>,
     cpus: &[usize],
     dir: &Path,
+    rules: &Rules,
 ) -> Result<Spawned> {
     let exe = std::env::current_exe().context("finding the minslip executable")?;
-    let out = dir.join("logs").join("foxglove.json");
-    let err = dir.join("logs").join("foxglove.log");
+    let [out, err] = view_files(dir);
     let mut cmd = std::process::Command::new(exe);
     cmd.arg("foxglove")
         .args([
@@ -143,11 +151,9 @@ pub fn spawn(
         cmd.arg("--rig").arg(r);
     }
     crate::group::spawn::stop_with_launcher(&mut cmd);
-    let create =
-        |p: &Path| std::fs::File::create(p).with_context(|| format!("creating {}", p.display()));
     let child = cmd
-        .stdout(create(&out)?)
-        .stderr(create(&err)?)
+        .stdout(rules.stream(&out)?)
+        .stderr(rules.stream(&err)?)
         .spawn()
         .context("starting `minslip foxglove`")?;
     Ok(Spawned { child, out })

@@ -43,29 +43,28 @@ pub(crate) fn cpu_list(flag: &str) -> Result<Vec<usize>> {
         .map_err(|_| anyhow!("--cpus '{flag}': expected CPU numbers like 0 or 0,2"))
 }
 
-/// Waits for the group until it is there or `stop` (Ctrl-C, SIGTERM, `--duration-s`); says
-/// once that it is waiting. `None` when stopped first.
-pub(crate) fn wait_for_group(
-    what: &str,
-    group: Option<&str>,
-    stop: &AtomicBool,
-) -> Result<Option<String>> {
+/// Waits for the group until it is there; fails when `stop` (Ctrl-C, SIGTERM,
+/// `--duration-s`) comes first, naming the group and how long it waited. Says once that it is
+/// waiting.
+pub(crate) fn wait_for_group(what: &str, group: Option<&str>, stop: &AtomicBool) -> Result<String> {
     let t0 = Instant::now();
     let mut said = false;
+    let name = || group.map_or("a minslip group".to_string(), |g| format!("group {g}"));
     loop {
         if let Some(g) = crate::onboard::top::find_group(group)? {
-            return Ok(Some(g));
+            return Ok(g);
         }
         if stop.load(Ordering::SeqCst) {
-            return Ok(None);
+            bail!(
+                "{} did not appear in {:.1} s (stopped before it started)",
+                name(),
+                t0.elapsed().as_secs_f64()
+            );
         }
         if !said && t0.elapsed() > Duration::from_millis(500) {
             say(
                 what,
-                format_args!(
-                    "waiting for {} to start (Ctrl-C to give up)",
-                    group.map_or("a minslip group".to_string(), |g| format!("group {g}"))
-                ),
+                format_args!("waiting for {} to start (Ctrl-C to give up)", name()),
             );
             said = true;
         }
@@ -96,13 +95,7 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
             say("zenoh-bridge", format_args!("warning: {w}"));
         }
     }
-    let t0 = Instant::now();
-    let Some(group) = wait_for_group("zenoh-bridge", a.group.as_deref(), &stop)? else {
-        bail!(
-            "no minslip group appeared in {:.1} s (stopped before one started)",
-            t0.elapsed().as_secs_f64()
-        );
-    };
+    let group = wait_for_group("zenoh-bridge", a.group.as_deref(), &stop)?;
     let session = zb::open(&peers).context("opening the zenoh session")?;
     let refused = |e: &zb::CommandError| say("zenoh-bridge", format_args!("command refused: {e}"));
     say(
@@ -155,8 +148,14 @@ pub struct GroundReport {
     pub replies: Vec<CommandReply>,
     /// `--send` commands that got no reply within 5 s.
     pub unanswered: u64,
-    /// Whether the walker's loop status showed a ground command in force.
+    /// Whether the walker's loop status showed this station's own command in force (by its
+    /// id, from the bridge's reply to it), at some time of the watch.
     pub acknowledged: bool,
+    /// The ids the bridge gave this station's commands (the replies that echo its
+    /// `request_id`).
+    pub command_ids: Vec<u64>,
+    /// Whether this station's command was still the one in force at the last loop status.
+    pub in_force_at_end: bool,
     /// The last loop status.
     pub last: Option<LoopMsg>,
 }
@@ -301,14 +300,28 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
     finish(&session, a, &r, command.as_ref())
 }
 
+/// A request id no other station picks (its replies are matched by it).
+fn own_request_id() -> u64 {
+    use std::hash::{BuildHasher, Hasher};
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u32(std::process::id());
+    // Within JSON's exact integers, for any client that reads the replies as doubles.
+    h.finish() >> 11
+}
+
 /// Watches the walker until `end`, putting `command` (again each second while the walker
-/// does not show it in force).
+/// does not show it in force, unless another station's command superseded it after it was).
 fn watch(
     session: &zenoh::Session,
     command: Option<&CommandMsg>,
     end: Instant,
     r: &mut GroundReport,
 ) -> Result<()> {
+    let request_id = own_request_id();
+    let command = command.map(|c| CommandMsg {
+        request_id: Some(request_id),
+        ..*c
+    });
     let sub = session
         .declare_subscriber(zb::key(&r.walker, "**"))
         .wait()
@@ -327,12 +340,16 @@ fn watch(
         if k.ends_with("/loop") {
             r.loop_status += 1;
             let m: LoopMsg = serde_json::from_slice(&body).context("loop status payload")?;
-            // In force now (the walker's solver shows a ground command): a later command from
-            // the scenario may supersede it, and then it is sent again.
-            r.acknowledged = m.ground_command_id >= zb::GROUND_COMMAND_BASE;
+            // Ours in force now, by id: another station's command is not an acknowledgement.
+            r.in_force_at_end = r.command_ids.contains(&m.ground_command_id);
+            r.acknowledged |= r.in_force_at_end;
+            // Sent again when something else holds: a later scenario command, or nothing yet;
+            // a station's newer command that superseded ours after ours held is left alone.
+            let other_station = m.ground_command_id != 0 && !r.in_force_at_end;
+            let resend = !(r.in_force_at_end || r.acknowledged && other_station);
             r.last = Some(m);
-            if let Some(c) = command
-                && !r.acknowledged
+            if let Some(c) = &command
+                && resend
                 && Instant::now() >= next_send
             {
                 session
@@ -344,8 +361,12 @@ fn watch(
                 next_send = Instant::now() + Duration::from_secs(1);
             }
         } else if k.ends_with("/command/reply") {
-            r.replies
-                .push(serde_json::from_slice(&body).context("command reply payload")?);
+            let reply: CommandReply =
+                serde_json::from_slice(&body).context("command reply payload")?;
+            if reply.accepted && reply.request_id == Some(request_id) {
+                r.command_ids.push(reply.command_id);
+            }
+            r.replies.push(reply);
         } else if k.contains("/status/") {
             r.status += 1;
         } else if k.ends_with("/foot_estimate") {
@@ -392,8 +413,7 @@ fn finish(
         }
         Ok(())
     })?;
-    // Not done: a command that never came in force, a command nobody answered.
-    Ok(u8::from(
-        (command.is_some() && !r.acknowledged) || r.unanswered > 0,
-    ))
+    // Finished but not done: a command that never came in force, a command nobody answered.
+    let done = (command.is_none() || r.acknowledged) && r.unanswered == 0;
+    Ok(if done { 0 } else { crate::EXIT_GOAL })
 }

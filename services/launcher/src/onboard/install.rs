@@ -11,6 +11,7 @@
 use crate::cli::InstallArgs;
 use anyhow::{Context, Result, bail};
 use minslip_messages::ServiceId;
+use minslip_outfile::Rules;
 use minslip_rig::{Restart, Rig};
 use minslip_transport::cleanup;
 use minslip_zenoh_bridge::ZenohConfig;
@@ -343,32 +344,41 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
     unit_safe_path("--prefix", &root)?;
     let etc = root.join("etc/minslip");
     let units_dir = root.join("lib/systemd/system");
-    for d in [&etc, &units_dir] {
-        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
-    }
-    let write = |p: &Path, t: &str| {
-        std::fs::write(p, t).with_context(|| format!("writing {}", p.display()))
-    };
-    let rig_file = etc.join("rig.toml");
-    write(&rig_file, &text)?;
     let group = cleanup::onboard_prefix(crate::run::PREFIX_TAG);
+    let rig_file = etc.join("rig.toml");
     let env = etc.join("minslip.env");
-    write(&env, &env_file(&rig, &rig_file, &group))?;
-    let iox2 = crate::run::files::write_iceoryx2_config(&etc, &group)?;
+    // Every file with its text first: all are checked before any is written, so a refused
+    // install (a file of a previous one, without --force) writes nothing.
+    let mut files = vec![
+        (rig_file.clone(), text),
+        (env.clone(), env_file(&rig, &rig_file, &group)),
+    ];
     let mut units = Vec::new();
     for (i, id) in rig.group().into_iter().enumerate() {
         let p = units_dir.join(unit_name(id));
-        write(&p, &service_unit(&rig, i, &exe, &env))?;
+        files.push((p.clone(), service_unit(&rig, i, &exe, &env)));
         units.push(p.display().to_string());
     }
     if peers.wanted() {
         let p = units_dir.join(ZENOH_UNIT);
-        write(&p, &zenoh_unit(&rig, &exe, &env, &peers))?;
+        files.push((p.clone(), zenoh_unit(&rig, &exe, &env, &peers)));
         units.push(p.display().to_string());
     }
     let target = units_dir.join("minslip.target");
-    write(&target, &target_unit(&rig, peers.wanted()))?;
+    files.push((target.clone(), target_unit(&rig, peers.wanted())));
     units.push(target.display().to_string());
+    let rules = Rules::force(a.force).input(&a.rig).input(&exe);
+    let iox2 = crate::run::files::iceoryx2_config_path(&etc);
+    for p in files.iter().map(|(p, _)| p).chain([&iox2]) {
+        rules.check(p)?;
+    }
+    for d in [&etc, &units_dir] {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    for (p, t) in &files {
+        rules.write(p, t.as_bytes())?;
+    }
+    let iox2 = crate::run::files::write_iceoryx2_config(&etc, &group, &rules)?;
     let r = Installed {
         rig: rig.name.clone(),
         group,

@@ -103,7 +103,10 @@ pub struct Snapshot {
 /// an error when it cannot be found.
 pub fn resolve_group(group: Option<&str>) -> Result<String> {
     find_group(group)?.with_context(|| match group {
-        Some(g) => format!("--group {g}: no running minslip group of launcher pid {g}"),
+        Some(g) if g.chars().all(|c| c.is_ascii_digit()) => {
+            format!("--group {g}: no running minslip group of launcher pid {g}")
+        }
+        Some(g) => format!("--group {g}: no minslip group of that prefix is running"),
         None => {
             "no minslip group is running (start one with `minslip run`, or name it with --group)"
                 .to_string()
@@ -130,7 +133,9 @@ pub fn find_group(group: Option<&str>) -> Result<Option<String>> {
             let tag = format!("{}_{g}_", crate::run::PREFIX_TAG);
             Ok(live.into_iter().find(|p| p.starts_with(&tag)))
         }
-        Some(g) => Ok(Some(g.to_string())),
+        // A prefix is a group only when its files are there: attaching to a name would make
+        // an empty group of that name (and leave its files behind).
+        Some(g) => Ok(cleanup::group_exists(g).then(|| g.to_string())),
         None => match live.as_slice() {
             [one] => Ok(Some(one.clone())),
             [] => Ok(None),

@@ -14,6 +14,7 @@ use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::Status;
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_messages::{ServiceId, Stamps};
+use minslip_outfile::Rules;
 use minslip_record::read;
 use minslip_rig::{Rig, TransportKind};
 use minslip_transport::clock::monotonic_ns;
@@ -46,10 +47,9 @@ pub struct LiveReport {
 }
 
 /// The recorded rig, written (with the files it names) where the services can load it.
-fn rig_file(log: &minslip_record::Log, path: &Path, dir: &Path) -> Result<Rig> {
+fn rig_file(log: &minslip_record::Log, path: &Path, dir: &Path, rules: &Rules) -> Result<Rig> {
     let file = dir.join("rig.toml");
-    std::fs::write(&file, &log.header.rig_text)
-        .with_context(|| format!("writing {}", file.display()))?;
+    rules.write(&file, log.header.rig_text.as_bytes())?;
     for (name, text) in &log.header.rig_files {
         // Only plain names beside the rig: a log cannot make us write elsewhere.
         if name.contains('/') || name.starts_with('.') {
@@ -58,22 +58,21 @@ fn rig_file(log: &minslip_record::Log, path: &Path, dir: &Path) -> Result<Rig> {
                 path.display()
             );
         }
-        std::fs::write(dir.join(name), text)
-            .with_context(|| format!("writing {}", dir.join(name).display()))?;
+        rules.write(&dir.join(name), text.as_bytes())?;
     }
     rig_of(log, path)?;
     Ok(Rig::load(&file)?)
 }
 
 /// Re-injects the log at `path` into a live group; see the module doc.
-pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
+pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result<LiveReport> {
     if !(speed.is_finite() && speed > 0.0 && speed <= 100.0) {
         bail!("--speed {speed}: must be a finite factor in (0, 100]");
     }
     let log = read(path)?;
     std::fs::create_dir_all(report_dir.join("logs"))
         .with_context(|| format!("creating {}", report_dir.display()))?;
-    let rig = rig_file(&log, path, report_dir)?;
+    let rig = rig_file(&log, path, report_dir, rules)?;
     let mut frames = log.samples::<RawFrame>();
     frames.sort_by_key(|f| f.env.seq);
     let recorded: BTreeMap<u64, Setpoints> = log
@@ -91,7 +90,14 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path) -> Result<LiveReport> {
         .map(|f| f.env.stamps.tick_ns)
         .context("the log has no raw frames")?;
     let prefix = cleanup::run_prefix(crate::run::PREFIX_TAG, std::process::id(), monotonic_ns());
-    let spawner = Spawner::new(&rig, &prefix, TransportKind::Iceoryx2, report_dir)?;
+    let spawner = Spawner::new(
+        &rig,
+        &prefix,
+        TransportKind::Iceoryx2,
+        report_dir,
+        &ServiceId::CHAIN,
+        rules,
+    )?;
     let result = (|| -> Result<LiveReport> {
         let t = Iox::<LoopIpc>::new("minslip-replay", &prefix)?;
         let mut status = t.subscriber::<Status>()?;
@@ -177,7 +183,7 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
         .report_dir
         .clone()
         .unwrap_or_else(|| a.log.with_extension("live"));
-    let r = live(&a.log, a.speed, &dir)?;
+    let r = live(&a.log, a.speed, &dir, &Rules::force(a.force).input(&a.log))?;
     crate::output::emit(a.json, &r, |out, r| {
         writeln!(
             out,

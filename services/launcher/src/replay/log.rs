@@ -7,7 +7,7 @@
 //! them. The columns a topic had before are first, in their old order.
 
 use crate::cli::LogArgs;
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use minslip_messages::attitude_command::{self, AttitudeCommand};
 use minslip_messages::fault::{self, Fault};
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
@@ -17,6 +17,7 @@ use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::terrain_map::{self, TerrainMap};
 use minslip_messages::{LoopSample, ServiceCode, TopicId};
+use minslip_outfile::Rules;
 use minslip_record::{Log, from_bytes, from_bytes_boxed, read};
 use serde::Serialize;
 use std::io::Write;
@@ -507,27 +508,36 @@ pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
 /// `minslip log`.
 pub fn main(a: &LogArgs) -> Result<u8> {
     let log = read(&a.log)?;
+    let rules = Rules::force(a.force).input(&a.log);
+    for out in [&a.mcap, &a.csv].into_iter().flatten() {
+        rules.check(out)?;
+    }
+    if a.mcap.is_some() || a.csv.is_some() {
+        // What the export leaves out, as the summary would say it.
+        let mut err = std::io::stderr().lock();
+        for d in &log.damage {
+            writeln!(err, "minslip log: {}: {}", a.log.display(), damage_line(d))?;
+        }
+    }
     if let Some(out) = &a.mcap {
-        let s = super::mcap::write(&log, &a.log, out, &[])?;
-        super::mcap::summary(&mut std::io::stdout().lock(), &s)?;
+        let s = super::mcap::write(&log, &a.log, out, &[], &rules)?;
+        if out.as_os_str() != minslip_outfile::STDOUT {
+            super::mcap::summary(&mut std::io::stdout().lock(), &s)?;
+        }
         return Ok(0);
     }
     if let Some(topic) = &a.topic {
         match &a.csv {
             Some(p) => {
-                let f = std::fs::File::create(p)
-                    .with_context(|| format!("creating {}", p.display()))?;
-                let mut w = std::io::BufWriter::new(f);
-                let res = csv(&log, topic, &mut w).and_then(|()| Ok(w.flush()?));
-                if let Err(e) = res {
-                    // No partial CSV is left behind as if it were whole.
-                    let _ = std::fs::remove_file(p);
-                    return Err(e.context(format!("writing {} (removed)", p.display())));
-                }
+                let mut f = rules.create(p)?;
+                csv(&log, topic, &mut f)?;
+                f.commit()?;
             }
             None => csv(&log, topic, &mut std::io::stdout().lock())?,
         }
         return Ok(0);
+    } else if a.csv.is_some() {
+        bail!("--csv needs --topic: which topic to export");
     }
     let mut out = std::io::stdout().lock();
     let h = &log.header;
@@ -572,14 +582,18 @@ pub fn main(a: &LogArgs) -> Result<u8> {
         )?;
     }
     for d in &log.damage {
-        writeln!(
-            out,
-            "  skipped at byte {}: {}{}",
-            d.offset,
-            d.what,
-            d.records_lost
-                .map_or_else(String::new, |n| format!(" ({n} records lost)"))
-        )?;
+        writeln!(out, "  {}", damage_line(d))?;
     }
     Ok(0)
+}
+
+/// One damaged part of a log, as `log`, its exports and `replay` say it.
+pub fn damage_line(d: &minslip_record::Damage) -> String {
+    format!(
+        "skipped at byte {}: {}{}",
+        d.offset,
+        d.what,
+        d.records_lost
+            .map_or_else(String::new, |n| format!(" ({n} records lost)"))
+    )
 }

@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use minslip_foxglove_bridge::export::{Event, McapSummary, export};
+use minslip_outfile::Rules;
 use minslip_record::{Log, WallAnchor};
 use minslip_rig::Rig;
 use std::io::Write;
@@ -25,27 +26,33 @@ fn anchor(log: &Log, path: &Path) -> WallAnchor {
     }
 }
 
-/// Writes `log` (read from `log_path`) to `out` as MCAP, with `events`.
-pub fn write(log: &Log, log_path: &Path, out: &Path, events: &[Event]) -> Result<McapSummary> {
+/// Writes `log` (read from `log_path`) to `out` as MCAP, with `events`, under `rules` (which
+/// must hold the log as an input): complete or not at all, nothing removed on a failure.
+pub fn write(
+    log: &Log,
+    log_path: &Path,
+    out: &Path,
+    events: &[Event],
+    rules: &Rules,
+) -> Result<McapSummary> {
     let rig = Rig::parse_recorded(
         &log.header.rig_text,
         &log_path.with_file_name(format!("{}.toml", log.header.rig)),
         &log.header.rig_files,
     )
     .with_context(|| format!("{}: the rig it recorded", log_path.display()))?;
-    let s = export(
+    let file = rules.create(out)?;
+    let (s, file) = export(
         log,
         rig.walker.geometry.clone(),
         anchor(log, log_path),
         events,
         out,
+        file,
     )
-    .with_context(|| format!("writing {}", out.display()));
-    if s.is_err() {
-        // No half-written MCAP is left as if it were whole.
-        let _ = std::fs::remove_file(out);
-    }
-    s
+    .with_context(|| format!("writing {}", out.display()))?;
+    file.commit()?;
+    Ok(s)
 }
 
 /// The summary lines of an export.

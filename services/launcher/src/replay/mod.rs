@@ -32,6 +32,19 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
+/// How many recorded outputs a replay names one by one when it could not compare them.
+pub const NAMED: usize = 10;
+
+/// A recorded output that could not be compared, and why.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Unchecked {
+    /// Its tick.
+    pub seq: u64,
+    /// Why: `no-input` (the input of its tick is not in the log), `no-map` (the terrain map it
+    /// was computed with is not in the log).
+    pub reason: &'static str,
+}
+
 /// One stage's replay.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct StageReplay {
@@ -41,10 +54,36 @@ pub struct StageReplay {
     pub compared: u64,
     /// Byte-identical ones.
     pub identical: u64,
-    /// Recorded inputs without a recorded output (or the reverse), skipped.
+    /// Recorded inputs without a recorded output (the run ended, or the output was lost).
     pub unmatched: u64,
+    /// Recorded outputs that could not be compared: a replay with any is partial.
+    pub unchecked: u64,
+    /// The first [`NAMED`] of them, by tick.
+    pub unchecked_first: Vec<Unchecked>,
     /// The first differing sample: (seq, first differing byte offset).
     pub first_difference: Option<(u64, usize)>,
+}
+
+impl StageReplay {
+    fn uncheck(&mut self, seq: u64, reason: &'static str) {
+        self.unchecked += 1;
+        if self.unchecked_first.len() < NAMED {
+            self.unchecked_first.push(Unchecked { seq, reason });
+        }
+    }
+}
+
+/// A replay's verdict (JSON `verdict`).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Verdict {
+    /// Every recorded output was compared and is identical, the log undamaged.
+    Identical,
+    /// Some compared output differs (exit 4).
+    Differ,
+    /// What was compared is identical, but outputs went unchecked or the log is damaged
+    /// (exit 5: a partial replay is never "identical").
+    Partial,
 }
 
 /// The replay report.
@@ -56,8 +95,11 @@ pub struct ReplayReport {
     pub rig: String,
     /// Per stage.
     pub stages: Vec<StageReplay>,
-    /// True when every compared output was identical.
+    /// True only when every recorded output was compared and is identical and nothing of the
+    /// log was skipped.
     pub identical: bool,
+    /// What the replay found.
+    pub verdict: Verdict,
     /// What the reader skipped (damaged chunks or records, with their offsets).
     pub damage: Vec<minslip_record::Damage>,
 }
@@ -97,8 +139,9 @@ pub fn same_output<T: LoopSample>(got: T, want: T) -> Option<usize> {
 /// Replays one stage: for every recorded input (by tick) with a recorded output, `prepare`
 /// sets up what the live stage saw beside the input (the command in force, the terrain map),
 /// then the runtime's `stage_output` computes the output afresh at the recorded receive time.
-/// When `prepare` cannot (the map the output names is not in the log: lost to damage), the
-/// input is unmatched, not a difference.
+/// A recorded output without its input, or whose `prepare` cannot be done (the map it names
+/// is not in the log: lost to damage), is unchecked, and named; never a difference, never
+/// identical.
 fn replay_stage<I: LoopSample, O: LoopSample, L: StageLogic<I, O>>(
     logic: &mut L,
     inputs: &BTreeMap<u64, I>,
@@ -110,15 +153,20 @@ fn replay_stage<I: LoopSample, O: LoopSample, L: StageLogic<I, O>>(
         compared: 0,
         identical: 0,
         unmatched: 0,
+        unchecked: 0,
+        unchecked_first: Vec::new(),
         first_difference: None,
     };
+    for seq in outputs.keys().filter(|s| !inputs.contains_key(s)) {
+        st.uncheck(*seq, "no-input");
+    }
     for (seq, input) in inputs {
         let Some(want) = outputs.get(seq) else {
             st.unmatched += 1;
             continue;
         };
         if !prepare(logic, want) {
-            st.unmatched += 1;
+            st.uncheck(*seq, "no-map");
             continue;
         }
         let recv = want.env().stamps.received(I::HOP);
@@ -200,15 +248,23 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
     });
     let mut generator = Generator::new(&rig);
     let st_t = replay_stage(&mut generator, &targets, &setpoints, |_, _| true);
-    let stages = vec![st_e, st_s, st_t];
-    let identical = stages
-        .iter()
-        .all(|s| s.compared > 0 && s.identical == s.compared);
+    let mut stages = vec![st_e, st_s, st_t];
+    for s in &mut stages {
+        s.unchecked_first.sort_by_key(|u| u.seq);
+    }
+    let verdict = if stages.iter().any(|s| s.identical < s.compared) {
+        Verdict::Differ
+    } else if stages.iter().any(|s| s.unchecked > 0 || s.compared == 0) || !log.damage.is_empty() {
+        Verdict::Partial
+    } else {
+        Verdict::Identical
+    };
     Ok(ReplayReport {
         log: path.display().to_string(),
         rig: rig.name,
         stages,
-        identical,
+        identical: verdict == Verdict::Identical,
+        verdict,
         damage: log.damage,
     })
 }
@@ -220,7 +276,11 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
     }
     let r = replay(&a.log)?;
     crate::output::emit(a.json, &r, print_replay)?;
-    Ok(if r.identical { 0 } else { crate::EXIT_DIFFER })
+    Ok(match r.verdict {
+        Verdict::Identical => 0,
+        Verdict::Differ => crate::EXIT_DIFFER,
+        Verdict::Partial => crate::EXIT_GOAL,
+    })
 }
 
 /// `minslip replay`'s human view.
@@ -233,21 +293,43 @@ fn print_replay(out: &mut impl Write, r: &ReplayReport) -> std::io::Result<()> {
         );
         writeln!(
             out,
-            "  {:<15} compared {:>7}  identical {:>7}  unmatched {:>4}  first difference: {diff}",
-            s.stage, s.compared, s.identical, s.unmatched
+            "  {:<15} compared {:>7}  identical {:>7}  unmatched {:>4}  unchecked {:>5}  first difference: {diff}",
+            s.stage, s.compared, s.identical, s.unmatched, s.unchecked
         )?;
+        if s.unchecked > 0 {
+            let named: Vec<String> = s
+                .unchecked_first
+                .iter()
+                .map(|u| format!("tick {} ({})", u.seq, u.reason))
+                .collect();
+            writeln!(
+                out,
+                "    not compared: {}{}",
+                named.join(", "),
+                if s.unchecked as usize > named.len() {
+                    format!(" and {} more", s.unchecked as usize - named.len())
+                } else {
+                    String::new()
+                }
+            )?;
+        }
     }
     for d in &r.damage {
-        writeln!(out, "  skipped at byte {}: {}", d.offset, d.what)?;
+        writeln!(out, "  {}", log::damage_line(d))?;
     }
-    writeln!(
-        out,
-        "{}",
-        if r.identical {
-            "outputs byte-identical"
-        } else {
-            "OUTPUTS DIFFER"
-        }
-    )?;
+    let unchecked: u64 = r.stages.iter().map(|s| s.unchecked).sum();
+    match r.verdict {
+        Verdict::Identical => writeln!(out, "outputs byte-identical")?,
+        Verdict::Differ => writeln!(out, "OUTPUTS DIFFER")?,
+        Verdict::Partial => writeln!(
+            out,
+            "PARTIAL REPLAY: {unchecked} recorded outputs not compared{}; those compared are identical",
+            if r.damage.is_empty() {
+                String::new()
+            } else {
+                format!(", damaged parts of the log skipped: {}", r.damage.len())
+            }
+        )?,
+    }
     Ok(())
 }

@@ -1,15 +1,18 @@
-//! The files of a run's report directory: one `.hgrm` per latency curve, the SVG plot of the
-//! curves with the deadline, and `report.json`.
+//! The files of a run's report directory: every name a run writes (checked before the run,
+//! so a directory holding a run is refused, not overwritten), one `.hgrm` per latency curve,
+//! the SVG plot of the curves with the deadline, and `report.json`.
 
+use super::RunOptions;
 use super::report::{RunReport, Stats};
-use crate::output::{plot, write_hgrm};
-use anyhow::{Context, Result};
+use crate::output::{hgrm_text, plot};
+use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
 use minslip_messages::Hop;
 use minslip_node::ServiceStats;
+use minslip_outfile::{OutFileError, Rules};
 use minslip_rig::Rig;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The run's latency curves by file stem: e2e, chain, each hop, the jitter.
 pub fn curves(rig: &Rig, stats: &Stats) -> BTreeMap<String, Histogram<u64>> {
@@ -30,19 +33,93 @@ pub fn curves(rig: &Rig, stats: &Stats) -> BTreeMap<String, Histogram<u64>> {
     out
 }
 
+/// The stems of every curve a run may write as `<stem>.hgrm`.
+fn curve_stems() -> Vec<String> {
+    ["e2e", "chain", "jitter", "floor"]
+        .into_iter()
+        .map(String::from)
+        .chain(Hop::ALL.iter().map(|h| format!("hop-{}", h.name())))
+        .collect()
+}
+
+/// Every file a run of `opts` may write into `dir`.
+pub fn outputs(dir: &Path, opts: &RunOptions) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = ["report.json", "latency.svg", minslip_node::hlog::FILE]
+        .into_iter()
+        .map(|f| dir.join(f))
+        .collect();
+    v.push(iceoryx2_config_path(dir));
+    v.extend(curve_stems().iter().map(|c| dir.join(format!("{c}.hgrm"))));
+    v.push(dir.join(super::LOG_FILE));
+    v.push(dir.join(super::MCAP_FILE));
+    for s in opts.rig.group() {
+        v.push(ServiceStats::path(dir, s));
+        v.push(crate::group::spawn::log_path(dir, s));
+    }
+    v.extend(crate::onboard::foxglove::view_files(dir));
+    v
+}
+
+/// Checks every file a run would write against `rules` before the run: a directory that
+/// already holds a run is refused (naming what it holds and `--force`) and nothing of it is
+/// touched; what is not a regular file is refused even with `--force`.
+pub fn check_outputs(dir: &Path, opts: &RunOptions, rules: &Rules) -> Result<()> {
+    let mut held = Vec::new();
+    for p in outputs(dir, opts) {
+        match rules.check(&p) {
+            Ok(_) => {}
+            Err(OutFileError::Exists { path }) => held.push(path),
+            Err(e) => return Err(e.into()),
+        }
+    }
+    if !held.is_empty() {
+        let names: Vec<String> = held
+            .iter()
+            .take(4)
+            .filter_map(|p| p.strip_prefix(dir).ok())
+            .map(|p| p.display().to_string())
+            .collect();
+        bail!(
+            "report directory {} already holds a run ({}{}): pass --force to replace its files, or choose another --report-dir",
+            dir.display(),
+            names.join(", "),
+            if held.len() > names.len() {
+                format!(" and {} more", held.len() - names.len())
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(())
+}
+
 /// Writes the `.hgrm` files and the plot into `dir`, then `report.json` (the report notes
-/// every file, so it goes last). A curve or the plot that cannot be written (a full disk) is
-/// a note in the report, not a reason to lose it; only `report.json` itself is an error.
-pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport) -> Result<()> {
+/// every file, so it goes last), under `rules`. A curve or the plot that cannot be written (a
+/// full disk) is a note in the report, not a reason to lose it; on a nearly full file system
+/// they are left out so the room `report.json` needs stays free. Only `report.json` itself is
+/// an error.
+pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport, rules: &Rules) -> Result<()> {
     let mut curves = curves(rig, stats);
     if let Some(h) = &r.floor_histogram {
         curves.insert("floor".to_string(), h.clone());
     }
+    // Twice the report as it stands (notes and file names still to come), and a page.
+    let keep = 2 * serde_json::to_string_pretty(r)?.len() as u64 + 4096;
+    let fits =
+        |bytes: usize| minslip_outfile::free_bytes(dir).is_none_or(|f| f >= bytes as u64 + keep);
     let mut failed = Vec::new();
     for (name, h) in &curves {
         let path = dir.join(format!("{name}.hgrm"));
-        match write_hgrm(&path, h) {
-            Ok(()) => r.files.hgrm.push(path.display().to_string()),
+        let text = hgrm_text(h);
+        if !fits(text.len()) {
+            failed.push(format!(
+                "{}: the room left is kept for report.json",
+                path.display()
+            ));
+            continue;
+        }
+        match rules.write(&path, text.as_bytes()) {
+            Ok(_) => r.files.hgrm.push(path.display().to_string()),
             Err(e) => failed.push(format!("{e:#}")),
         }
     }
@@ -57,28 +134,33 @@ pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport) -> Result<
         "minslip {} on {}: loop latency, {} ticks at {} Hz",
         r.scenario, r.rig, r.figures.ticks, r.rate_hz
     );
-    match plot(&svg, &title, &curves, r.figures.deadline_us) {
-        Ok(()) => r.files.plot_svg = svg.display().to_string(),
-        Err(e) => {
-            let _ = std::fs::remove_file(&svg);
-            failed.push(format!("plotting {}: {e:#}", svg.display()));
+    // A latency plot is about 20 KB.
+    if !fits(32 << 10) {
+        failed.push(format!(
+            "{}: the room left is kept for report.json",
+            svg.display()
+        ));
+    } else {
+        match plot(&svg, &title, &curves, r.figures.deadline_us, rules) {
+            Ok(()) => r.files.plot_svg = svg.display().to_string(),
+            Err(e) => failed.push(format!("plotting {}: {e:#}", svg.display())),
         }
     }
     for f in failed {
         r.notes.push(format!("not written: {f}"));
     }
-    write_json(dir, r)
+    write_json(dir, r, rules)
 }
 
 /// Where iceoryx2's tools find a configuration when started in `dir`: iceoryx2 looks for
 /// `config/iceoryx2.toml` under the working directory first.
-pub fn iceoryx2_config_path(dir: &Path) -> std::path::PathBuf {
+pub fn iceoryx2_config_path(dir: &Path) -> PathBuf {
     dir.join("config").join("iceoryx2.toml")
 }
 
 /// Writes iceoryx2's configuration for group `prefix` where its tools find it from `dir`
 /// (`cd dir && iox2 service list`); returns the file.
-pub fn write_iceoryx2_config(dir: &Path, prefix: &str) -> Result<std::path::PathBuf> {
+pub fn write_iceoryx2_config(dir: &Path, prefix: &str, rules: &Rules) -> Result<PathBuf> {
     let path = iceoryx2_config_path(dir);
     let cfg = minslip_transport::iox::config(prefix)?;
     let text = format!(
@@ -89,23 +171,19 @@ pub fn write_iceoryx2_config(dir: &Path, prefix: &str) -> Result<std::path::Path
     if let Some(d) = path.parent() {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
-    Ok(path)
+    Ok(rules.write(&path, text.as_bytes())?)
 }
 
-/// Writes (or rewrites) `report.json` in `dir`.
-pub fn write_json(dir: &Path, r: &mut RunReport) -> Result<()> {
+/// Writes `report.json` in `dir` under `rules`, whole or not at all (a full disk leaves no
+/// empty or cut report behind).
+pub fn write_json(dir: &Path, r: &mut RunReport, rules: &Rules) -> Result<()> {
     let json = dir.join("report.json");
     r.files.report_json = json.display().to_string();
     r.files.dir = dir.display().to_string();
     let text = serde_json::to_string_pretty(r)? + "\n";
-    // Whole or not at all: a full disk leaves no empty or cut report behind.
-    let tmp = dir.join(".report.json.tmp");
-    let done = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, &json));
-    if let Err(e) = done {
-        let _ = std::fs::remove_file(&tmp);
+    if let Err(e) = rules.write(&json, text.as_bytes()) {
         r.files.report_json.clear();
-        return Err(e).with_context(|| format!("writing {}", json.display()));
+        return Err(e.into());
     }
     Ok(())
 }

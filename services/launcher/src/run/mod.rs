@@ -17,7 +17,7 @@ pub use report::{LoopFigures, RunReport};
 
 use crate::bench::floor::{self, FloorReport};
 use crate::group::Supervisor;
-use crate::group::spawn::Spawner;
+use crate::group::spawn::{self, Spawner};
 use crate::on_transport;
 use anyhow::{Context, Result, bail};
 use minslip_messages::ServiceId;
@@ -26,6 +26,7 @@ use minslip_messages::control::{Control, command};
 use minslip_messages::fault::Fault;
 use minslip_messages::status::Status;
 use minslip_node::ServiceStats;
+use minslip_outfile::Rules;
 use minslip_record::{Header, Recorder};
 use minslip_rig::Rig;
 use minslip_transport::clock::monotonic_ns;
@@ -153,22 +154,26 @@ fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
 }
 
 /// Runs the group; `stop` ends it early. Writes the report files and returns the report,
-/// whether the run succeeded or failed (`report.failure` says); fails only when the run
-/// could not start at all or its report could not be written.
+/// whether the run succeeded, failed or could not start (`report.failure` says); fails only
+/// when the report directory cannot be had: it cannot be made, another run holds it, or it
+/// holds a run already and `--force` was not given (its files are then left as they are).
 pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<RunReport> {
     let dir = &opts.report_dir;
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("creating {}", dir.display()))?;
-    let _lock = DirLock::take(dir)?;
-    if let Some(listen) = &opts.foxglove {
-        crate::onboard::foxglove::check_listen("--foxglove", listen)?;
+    let rules = Rules::force(opts.force);
+    let _lock = match DirLock::take(dir) {
+        Ok(l) => l,
+        // Another run's directory: nothing of this run goes into it.
+        Err(e) => return Ok(not_started(opts, &e, None)),
+    };
+    let checked = files::check_outputs(dir, opts, &rules).and_then(|()| match &opts.foxglove {
+        Some(listen) => crate::onboard::foxglove::check_listen("--foxglove", listen),
+        None => Ok(()),
+    });
+    if let Err(e) = checked {
+        return Ok(not_started(opts, &e, Some(&rules)));
     }
-    for svc in opts.rig.group() {
-        let _ = std::fs::remove_file(ServiceStats::path(dir, svc));
-    }
-    let _ = std::fs::remove_file(dir.join("report.json"));
-    // The actuator side appends its windows: a previous run's must go.
-    let _ = std::fs::remove_file(dir.join(minslip_node::hlog::FILE));
     let stale = cleanup::remove_stale_runs(PREFIX_TAG);
     if !stale.is_empty() {
         let _ = writeln!(
@@ -180,24 +185,21 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     let prefix = cleanup::run_prefix(PREFIX_TAG, std::process::id(), monotonic_ns());
     // Written first, so iceoryx2's tools can watch the group while it runs.
     let iox2_config = if opts.transport == minslip_rig::TransportKind::Uds {
-        None
+        Ok(None)
     } else {
-        files::write_iceoryx2_config(dir, &prefix).ok()
+        files::write_iceoryx2_config(dir, &prefix, &rules).map(Some)
     };
-    let spawner = Spawner::new(&opts.rig, &prefix, opts.transport, dir)?;
-    let g = on_transport!(
-        opts.transport,
-        run_recorded(opts, stop, show_progress, &spawner)
-    );
+    // From here every failure is the run's: its report is written whatever happens.
+    let g = start_group(opts, stop, show_progress, &prefix, &rules)
+        .unwrap_or_else(|e| GroupRun::failed(&e));
     // Whatever happened, the run's shared memory goes (the processes are gone by now).
     let _ = cleanup::remove_dead_nodes(&prefix);
     cleanup::remove_shm_files(&prefix);
     if opts.transport == minslip_rig::TransportKind::Uds {
         let _ = std::fs::remove_dir_all(minslip_transport::uds::Uds::root_for(&prefix));
     }
-    let g = g?;
     let mut outcome = g.outcome;
-    let stats = gather(&opts.rig, dir, &spawner, &mut outcome);
+    let stats = gather(&opts.rig, dir, &prefix, &mut outcome);
     let mut r = RunReport::build(
         &opts.rig,
         &opts.scenario.name,
@@ -207,7 +209,10 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     );
     r.prefix = prefix;
     r.notes.extend(opts.notes.iter().cloned());
-    r.files.iceoryx2_config = iox2_config.map(|p| p.display().to_string());
+    match iox2_config {
+        Ok(p) => r.files.iceoryx2_config = p.map(|p| p.display().to_string()),
+        Err(e) => r.notes.push(format!("not written: {e:#}")),
+    }
     let hlog = dir.join(minslip_node::hlog::FILE);
     r.files.hlog = hlog.exists().then(|| hlog.display().to_string());
     r.transport = opts.transport.as_str().to_string();
@@ -221,7 +226,7 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         .rig
         .group()
         .into_iter()
-        .map(|s| spawner.log(s).display().to_string())
+        .map(|s| spawn::log_path(dir, s).display().to_string())
         .collect();
     if let Some(rec) = g.recording {
         r.records = rec.records;
@@ -238,7 +243,7 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         }
         r.files.log = Some(dir.join(LOG_FILE).display().to_string());
         if opts.mcap {
-            mcap(dir, &outcome, &mut r);
+            mcap(dir, &outcome, &mut r, &rules);
         }
     }
     match outcome.view.take() {
@@ -247,14 +252,68 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         None => {}
     }
     // A report that cannot be written (a full disk) is still returned, to be shown.
-    if let Err(e) = files::write(dir, &opts.rig, &stats, &mut r) {
+    if let Err(e) = files::write(dir, &opts.rig, &stats, &mut r, &rules) {
         r.report_error = Some(format!("{e:#}"));
     }
     Ok(r)
 }
 
+/// The report of a run refused before it started, for `why`: written as `report.json` under
+/// `rules` when that replaces nothing it may not (a directory that holds a run keeps its
+/// report), else only returned, to be shown.
+fn not_started(opts: &RunOptions, why: &anyhow::Error, rules: Option<&Rules>) -> RunReport {
+    let outcome = Outcome {
+        failure: Some(format!("{why:#}")),
+        ..Outcome::default()
+    };
+    let mut r = RunReport::build(
+        &opts.rig,
+        &opts.scenario.name,
+        opts.duration_s,
+        &Stats::new(),
+        &outcome,
+    );
+    r.transport = opts.transport.as_str().to_string();
+    r.report_error = match rules {
+        Some(rules) => files::write_json(&opts.report_dir, &mut r, rules)
+            .err()
+            .map(|e| format!("{e:#}")),
+        None => Some(format!(
+            "not written into {}: the directory is another run's",
+            opts.report_dir.display()
+        )),
+    };
+    r
+}
+
+/// Creates what the services write into (their logs, the interval log), then runs the group
+/// with its recorder on the run's transport. An error here is a run that could not start.
+fn start_group(
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    show_progress: bool,
+    prefix: &str,
+    rules: &Rules,
+) -> Result<GroupRun> {
+    let dir = &opts.report_dir;
+    let spawner = Spawner::new(
+        &opts.rig,
+        prefix,
+        opts.transport,
+        dir,
+        &opts.rig.group(),
+        rules,
+    )?;
+    // The actuator side appends its windows to it, every incarnation: made here, once.
+    rules.stream(&dir.join(minslip_node::hlog::FILE))?;
+    on_transport!(
+        opts.transport,
+        run_recorded(opts, stop, show_progress, &spawner, rules)
+    )
+}
+
 /// Writes the run's log as MCAP beside it, with the supervision events; a failure is a note.
-fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport) {
+fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport, rules: &Rules) {
     let log_path = dir.join(LOG_FILE);
     let out = dir.join(MCAP_FILE);
     let written = minslip_record::read(&log_path)
@@ -275,7 +334,13 @@ fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport) {
                     }
                 })
                 .collect::<Vec<_>>();
-            crate::replay::mcap::write(&log, &log_path, &out, &events)
+            crate::replay::mcap::write(
+                &log,
+                &log_path,
+                &out,
+                &events,
+                &rules.clone().input(&log_path),
+            )
         });
     match written {
         Ok(_) => r.files.mcap = Some(out.display().to_string()),
@@ -283,17 +348,31 @@ fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport) {
     }
 }
 
-/// The statistics of every member; a missing or unreadable file is a note (and a failure
-/// of the run, unless the run already failed for a reason that explains it).
-fn gather(rig: &Rig, dir: &Path, spawner: &Spawner, o: &mut Outcome) -> Stats {
+/// The statistics of every member; a missing or unreadable file, or one another run wrote,
+/// is a note (and a failure of the run, unless the run already failed for a reason that
+/// explains it).
+fn gather(rig: &Rig, dir: &Path, prefix: &str, o: &mut Outcome) -> Stats {
     let mut stats = Stats::new();
     for id in rig.group() {
-        match ServiceStats::read(dir, id) {
+        let read = ServiceStats::read(dir, id)
+            .map_err(anyhow::Error::from)
+            .and_then(|s| {
+                if s.group == prefix {
+                    Ok(s)
+                } else {
+                    bail!(
+                        "{} is of another run (group {}), not this one's",
+                        ServiceStats::path(dir, id).display(),
+                        s.group
+                    )
+                }
+            });
+        match read {
             Ok(s) => {
                 stats.insert(id, s);
             }
             Err(e) => {
-                let full = minslip_transport::rt::free_bytes(dir)
+                let full = minslip_outfile::free_bytes(dir)
                     .filter(|&f| f < 1 << 20)
                     .map(|f| {
                         format!(
@@ -303,8 +382,8 @@ fn gather(rig: &Rig, dir: &Path, spawner: &Spawner, o: &mut Outcome) -> Stats {
                     .unwrap_or_default();
                 // The error names the file and the OS error once.
                 let why = format!(
-                    "service {id} left no statistics: {e}{full}; its log: {}",
-                    crate::group::spawn::log_tail(&spawner.log(id))
+                    "service {id} left no statistics: {e:#}{full}; its log: {}",
+                    crate::group::spawn::log_tail(&spawn::log_path(dir, id))
                 );
                 if o.failure.is_none() {
                     o.failure = Some(why);
@@ -322,31 +401,62 @@ struct GroupRun {
     recording: Option<minslip_record::RecordOutcome>,
 }
 
-/// The group run with its recorder (when recording) on transport `T`.
+impl GroupRun {
+    /// A run that could not start, for `e`.
+    fn failed(e: &anyhow::Error) -> Self {
+        Self {
+            outcome: Outcome {
+                failure: Some(format!("the run could not start: {e:#}")),
+                ..Outcome::default()
+            },
+            floor: None,
+            recording: None,
+        }
+    }
+}
+
+/// The group run with its recorder (when recording) on transport `T`; the recorder is stopped
+/// whatever the group did.
 fn run_recorded<T: Connect>(
     opts: &RunOptions,
     stop: &AtomicBool,
     show_progress: bool,
     spawner: &Spawner,
+    rules: &Rules,
 ) -> Result<GroupRun> {
     let rec = if opts.record {
         let header = log_header(opts, &spawner.prefix)?;
         let spare = opts.rig.deploy.processes.spare_cpus(rt::cpus_online());
         let p = spawner.prefix.clone();
-        Some(Recorder::start(
-            &opts.report_dir.join(LOG_FILE),
-            &header,
-            &spare,
-            (opts.record_max_mb * 1e6) as u64,
-            move || T::connect("minslip-recorder", &p),
-        )?)
+        let log = opts.report_dir.join(LOG_FILE);
+        Some(
+            Recorder::start(
+                &log,
+                &header,
+                &spare,
+                (opts.record_max_mb * 1e6) as u64,
+                rules,
+                move || T::connect("minslip-recorder", &p),
+            )
+            .with_context(|| format!("starting the recorder of {}", log.display()))?,
+        )
     } else {
         None
     };
-    let t = T::connect("minslip-launcher", &spawner.prefix)?;
-    let g = run_group(&t, opts, stop, show_progress, spawner);
-    let recording = rec.map(Recorder::stop).transpose()?;
-    let (outcome, floor) = g?;
+    let g = T::connect("minslip-launcher", &spawner.prefix)
+        .map_err(anyhow::Error::from)
+        .and_then(|t| run_group(&t, opts, stop, show_progress, spawner, rules));
+    let recording = rec.map(Recorder::stop).transpose();
+    let (mut outcome, floor) = g?;
+    let recording = match recording {
+        Ok(r) => r,
+        Err(e) => {
+            if outcome.failure.is_none() {
+                outcome.failure = Some(format!("the recorder failed: {e}"));
+            }
+            None
+        }
+    };
     Ok(GroupRun {
         outcome,
         floor,
@@ -362,6 +472,7 @@ fn run_group<T: Connect>(
     stop: &AtomicBool,
     show_progress: bool,
     spawner: &Spawner,
+    rules: &Rules,
 ) -> Result<(Outcome, Option<floor::Floor>)> {
     let rig = &opts.rig;
     let mut status = t.subscriber::<Status>()?;
@@ -388,6 +499,7 @@ fn run_group<T: Connect>(
             opts.rig_arg.as_deref(),
             &rig.deploy.processes.spare_cpus(rt::cpus_online()),
             &opts.report_dir,
+            rules,
         )
     });
     let probes = if opts.floor {
@@ -405,14 +517,30 @@ fn run_group<T: Connect>(
     let played = player.play(&mut sup, &mut status, &mut outcome);
     sup.stop();
     outcome.view = view.map(|v| v.and_then(|v| v.stop()).map_err(|e| format!("{e:#}")));
-    let failure = played?;
+    // The loop ran: what goes wrong from here is the run's failure, in its report.
+    let failure = match played {
+        Ok(f) => f.map(|f| f.message),
+        Err(e) => Some(format!("the launcher's loop failed: {e:#}")),
+    };
     let ok = failure.is_none() && !outcome.interrupted;
-    let floor = probes.map(|p| p.finish(ok)).transpose()?.flatten();
-    outcome.failure = failure.map(|f| f.message);
-    outcome.actuator_dead = sup
-        .member(rig.actuator())
-        .map(|m| m.dead.clone())
-        .unwrap_or_default();
+    let floor = match probes.map(|p| p.finish(ok)).transpose() {
+        Ok(f) => f.flatten(),
+        Err(e) => {
+            outcome
+                .failure
+                .get_or_insert_with(|| format!("the floor probes failed: {e:#}"));
+            None
+        }
+    };
+    if failure.is_some() {
+        outcome.failure = failure;
+    }
+    outcome.dead = sup
+        .members()
+        .iter()
+        .filter(|m| !m.dead.is_empty())
+        .map(|m| (m.id, m.dead.clone()))
+        .collect();
     outcome.supervision = std::mem::take(&mut sup.report);
     Ok((outcome, floor))
 }

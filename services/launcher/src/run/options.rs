@@ -33,6 +33,8 @@ pub struct RunOptions {
     pub rig_arg: Option<PathBuf>,
     /// What the options changed and the report should say (the mapper left out).
     pub notes: Vec<String>,
+    /// Replace the files of a report directory that already holds a run (`--force`).
+    pub force: bool,
 }
 
 /// The rig without its terrain mapper: when `--no-mapper` asks, or when the transport cannot
@@ -59,13 +61,33 @@ pub fn without_mapper(rig: &mut Rig, asked: bool, transport: TransportKind) -> O
     ))
 }
 
-/// The default report directory of a `kind` of command (`run`, `bench`, `compare`):
-/// `minslip-reports/<kind>-<time>-<pid>`.
-pub fn default_dir(kind: &str) -> PathBuf {
+/// The report directory of a `kind` of command (`run`, `bench`, `compare`), created: the
+/// one `flag` names (it may exist: the command then checks each file it would replace), else
+/// a new `minslip-reports/<kind>-<time>-<pid>[-<n>]`, never one that exists.
+pub fn report_dir(flag: Option<&Path>, kind: &str) -> Result<PathBuf> {
+    if let Some(d) = flag {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        return Ok(d.to_path_buf());
+    }
+    let root = Path::new("minslip-reports");
+    std::fs::create_dir_all(root).with_context(|| format!("creating {}", root.display()))?;
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    PathBuf::from("minslip-reports").join(format!("{kind}-{secs}-{}", std::process::id()))
+    let stem = format!("{kind}-{secs}-{}", std::process::id());
+    for n in 1u32.. {
+        let d = if n == 1 {
+            root.join(&stem)
+        } else {
+            root.join(format!("{stem}-{n}"))
+        };
+        match std::fs::create_dir(&d) {
+            Ok(()) => return Ok(d),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && n < 1000 => {}
+            Err(e) => return Err(e).with_context(|| format!("creating {}", d.display())),
+        }
+    }
+    bail!("no new directory could be made under {}", root.display())
 }
 
 /// The transport a `--transport` flag names (None: the rig's).
@@ -108,24 +130,25 @@ impl RunOptions {
         let notes = without_mapper(&mut rig, a.no_mapper, transport)
             .into_iter()
             .collect();
+        let foxglove = a
+            .foxglove
+            .as_deref()
+            .map(|f| crate::onboard::foxglove::parse_listen("--foxglove", f).map(|_| f.to_string()))
+            .transpose()?;
         Ok(Self {
             transport,
             rig,
             notes,
             scenario,
             duration_s,
-            report_dir: a.report_dir.clone().unwrap_or_else(|| default_dir("run")),
+            // Last: a flag refused above leaves no directory behind.
+            report_dir: report_dir(a.report_dir.as_deref(), "run")?,
+            force: a.force,
             record: !a.no_record,
             record_max_mb,
             floor: a.floor,
             mcap: a.mcap,
-            foxglove: a
-                .foxglove
-                .as_deref()
-                .map(|f| {
-                    crate::onboard::foxglove::parse_listen("--foxglove", f).map(|_| f.to_string())
-                })
-                .transpose()?,
+            foxglove,
             rig_arg: a.rig.clone(),
         })
     }

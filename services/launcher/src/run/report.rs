@@ -168,6 +168,9 @@ pub struct RunReport {
     pub notes: Vec<String>,
     /// Whether the run was stopped early by Ctrl-C.
     pub interrupted: bool,
+    /// Whether the loop started (its first tick was sent): a run refused or failed before
+    /// that has no figures at all.
+    pub started: bool,
     /// Why the run failed (null: it did not): a service gave up, statistics are missing, ...
     pub failure: Option<String>,
     /// Why `report.json` (or the report directory) could not be written, with the path and
@@ -210,8 +213,8 @@ pub struct RunReport {
 pub struct Outcome {
     /// The supervisor's account.
     pub supervision: SupervisionReport,
-    /// The last heartbeats of the actuator side's incarnations that died.
-    pub actuator_dead: Vec<Status>,
+    /// The last heartbeat of each incarnation that died, by service (what it counted).
+    pub dead: BTreeMap<ServiceId, Vec<Status>>,
     /// Why the run failed, if it did.
     pub failure: Option<String>,
     /// Ctrl-C.
@@ -275,9 +278,14 @@ impl RunReport {
             scenario: scenario.to_string(),
             duration_s,
             rate_hz: rig.deploy.control_loop.rate_hz,
-            figures: figures(rig, a, &o.actuator_dead),
+            figures: figures(
+                rig,
+                a,
+                o.dead.get(&rig.actuator()).map_or(&[][..], Vec::as_slice),
+            ),
             jitter_us: hist(a, |a| Some(&a.histograms.jitter.0)),
             interrupted: o.interrupted,
+            started: o.start_ns != 0,
             failure: o.failure.clone(),
             supervision: o.supervision.clone(),
             internal_force_n_max: a.and_then(|a| a.internal_force_n_max),
@@ -307,9 +315,29 @@ impl RunReport {
             r.priority.insert(name.clone(), s.placement.priority);
             r.warnings
                 .extend(s.placement.warnings.iter().map(|w| format!("{name}: {w}")));
-            r.counters.insert(name.clone(), s.counters());
+
             r.notes
                 .extend(s.notes.iter().map(|n| format!("{name}: {n}")));
+        }
+        // Every service's counters over its incarnations: what the dead ones' last heartbeats
+        // carried, with what the last one wrote.
+        for id in rig.group() {
+            let last = stats.get(&id).map(ServiceStats::counters);
+            let dead: Vec<&[u64]> = o
+                .dead
+                .get(&id)
+                .into_iter()
+                .flatten()
+                .map(|s| &s.counters[..(s.n_counters as usize).min(s.counters.len())])
+                .collect();
+            if last.is_none() && dead.is_empty() {
+                continue;
+            }
+            let (names, gauges) = minslip_node::stats::beat_counters(id);
+            r.counters.insert(
+                id.name().to_string(),
+                minslip_node::counters::merge(last.as_ref(), &dead, &names, &gauges),
+            );
         }
         r.leveling(rig, stats, a);
         r.terrain_map = super::terrain::MapReport::of(stats);

@@ -156,6 +156,16 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         if r.interrupted { " (interrupted)" } else { "" }
     )?;
     writeln!(w)?;
+    if !r.started {
+        // Refused or failed before the first tick: no figures, only why and the report.
+        if let Some(f) = &r.failure {
+            writeln!(w, "FAILED: {f}")?;
+        }
+        return match &r.report_error {
+            Some(e) => writeln!(w, "report: NOT WRITTEN: {e}"),
+            None => writeln!(w, "report: {}", r.files.report_json),
+        };
+    }
     leveling(w, r)?;
     writeln!(w)?;
     latency(w, r)?;

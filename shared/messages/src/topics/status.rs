@@ -6,6 +6,9 @@ pub use crate::codes::state;
 
 topic!(Status, "status");
 
+/// Counters a heartbeat carries at most (`Status::counters`).
+pub const COUNTER_SLOTS: usize = 32;
+
 /// Heartbeat of one service.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -17,8 +20,8 @@ pub struct Status {
     pub state: u32,
     /// Process id.
     pub pid: u32,
-    /// Padding.
-    pub _pad: u32,
+    /// How many of `counters` hold the service's counters.
+    pub n_counters: u32,
     /// Heartbeat counter.
     pub heartbeat: u64,
     /// When sent, ns.
@@ -31,4 +34,8 @@ pub struct Status {
     pub on_time: u64,
     /// The actuator side: deadline misses so far (others: 0).
     pub deadline_misses: u64,
+    /// The service's counters so far, in the order of its counters' names
+    /// (`minslip_node::counters`): what it counted survives it, should it die before it can
+    /// write its statistics.
+    pub counters: [u64; COUNTER_SLOTS],
 }

@@ -26,12 +26,15 @@ pub use peer::peer_main;
 
 use crate::output::Percentiles;
 use anyhow::{Context, Result, bail};
+use minslip_outfile::Rules;
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Instant;
 
+/// The plot's file in the bench's directory.
+pub const SVG: &str = "payload.svg";
 /// Sample sizes, bytes.
 pub const SIZES: [usize; 6] = [64, 1 << 10, 16 << 10, 256 << 10, 1 << 20, 4 << 20];
 /// Transports compared.
@@ -239,6 +242,7 @@ pub fn run(
     cpu: usize,
     samples: u64,
     progress: &mut impl Write,
+    rules: &Rules,
 ) -> Result<PayloadReport> {
     let memcpy = memcpy_gb_s();
     writeln!(progress, "payload: memcpy {memcpy:.1} GB/s")?;
@@ -249,8 +253,8 @@ pub fn run(
             rows.push(row(t, bytes, cpu, samples, memcpy)?);
         }
     }
-    let svg = dir.join("payload.svg");
-    plot(&svg, &rows)?;
+    let svg = dir.join(SVG);
+    plot(&svg, &rows, rules)?;
     Ok(PayloadReport {
         payload: rows,
         memcpy_gb_s: memcpy,
@@ -261,10 +265,18 @@ pub fn run(
     })
 }
 
-fn plot(path: &Path, rows: &[PayloadRow]) -> Result<()> {
+fn plot(path: &Path, rows: &[PayloadRow], rules: &Rules) -> Result<()> {
+    crate::output::svg_file(path, (1000, 640), rules, |root| plot_on(root, rows))
+}
+
+fn plot_on(
+    root: &plotters::prelude::DrawingArea<
+        plotters::prelude::SVGBackend<'_>,
+        plotters::coord::Shift,
+    >,
+    rows: &[PayloadRow],
+) -> Result<()> {
     use plotters::prelude::*;
-    let root = SVGBackend::new(path, (1000, 640)).into_drawing_area();
-    root.fill(&WHITE)?;
     let y = |r: &PayloadRow| r.one_way_us.p50.max(r.memcpy_us).max(0.01);
     let y_max = rows
         .iter()
@@ -277,7 +289,7 @@ fn plot(path: &Path, rows: &[PayloadRow]) -> Result<()> {
         .fold(f64::INFINITY, f64::min)
         / 2.0;
     let title = "one-way latency against sample size (p50, p99 dashed)";
-    let mut chart = crate::output::log_log_chart(&root, title)
+    let mut chart = crate::output::log_log_chart(root, title)
         .build_cartesian_2d((32f64..8e6).log_scale(), (y_min..y_max).log_scale())?;
     chart
         .configure_mesh()
@@ -320,5 +332,5 @@ fn plot(path: &Path, rows: &[PayloadRow]) -> Result<()> {
         .draw_series(LineSeries::new(memcpy, BLACK.stroke_width(1)))?
         .label("one memcpy")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(1)));
-    crate::output::legend_and_write(&mut chart, &root)
+    crate::output::legend(&mut chart)
 }

@@ -300,7 +300,7 @@ fn iox_pub(a: &PayloadPeerArgs, fifo: impl Fn()) -> Result<PeerResult> {
 
 fn uds_sub(name: &str, bytes: usize, fifo: impl Fn()) -> Result<PeerResult> {
     let path = uds_path(name);
-    let _ = std::fs::remove_file(&path);
+    minslip_transport::uds::remove_stale_socket(&path);
     let l = std::os::unix::net::UnixListener::bind(&path)
         .with_context(|| format!("binding {}", path.display()))?;
     let mut buf = vec![0u8; bytes];
