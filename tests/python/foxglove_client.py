@@ -1,6 +1,6 @@
-"""A Foxglove WebSocket client (protocol `foxglove.sdk.v1`, the one Foxglove speaks) for
-ARGV[2] seconds: subscribes to every advertised channel and counts the binary message data
-frames (op 0x01: u8 op, u32 subscription id, u64 log time, payload) per topic."""
+"""A Foxglove WebSocket client (protocol ARGV[3], default `foxglove.sdk.v1`, the one Foxglove
+speaks) for ARGV[2] seconds: subscribes to every advertised channel and counts the binary message
+data frames (op 0x01: u8 op, u32 subscription id, u64 log time, payload) per topic."""
 import asyncio
 import json
 import struct
@@ -10,13 +10,15 @@ import time
 import websockets
 
 
-async def main(url: str, seconds: float) -> dict:
+async def main(url: str, seconds: float, subprotocol: str) -> dict:
     out = {"server": None, "channels": {}, "messages": {}, "bytes": {}}
     deadline = time.monotonic() + seconds
     # The server may start after us: retry the connection until the deadline.
     while True:
         try:
-            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
+            # A short close: a client that stopped reading need not wait for the server's.
+            ws = await websockets.connect(
+                url, subprotocols=[subprotocol], max_size=None, close_timeout=0.5)
             break
         except OSError:
             if time.monotonic() > deadline:
@@ -52,4 +54,5 @@ async def main(url: str, seconds: float) -> dict:
     return out
 
 
-json.dump(asyncio.run(main(sys.argv[1], float(sys.argv[2]))), sys.stdout)
+subprotocol = sys.argv[3] if len(sys.argv) > 3 else "foxglove.sdk.v1"
+json.dump(asyncio.run(main(sys.argv[1], float(sys.argv[2]), subprotocol)), sys.stdout)

@@ -2,6 +2,7 @@
 //! `cargo test --workspace`, run it, read its reports, and check `/dev/shm`.
 
 use anyhow::{Context, Result, bail};
+use minslip_messages::attitude_command::AttitudeCommand;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -262,6 +263,37 @@ pub fn python_json(script: &str, args: &[&std::ffi::OsStr]) -> Result<serde_json
         );
     }
     serde_json::from_slice(&o.stdout).with_context(|| format!("{script}: output is not JSON"))
+}
+
+/// The run's iceoryx2 prefix, from the configuration it writes for iceoryx2's tools.
+pub fn run_prefix(report: &Path) -> Result<String> {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Ok(text) = std::fs::read_to_string(report.join("config").join("iceoryx2.toml"))
+            && let Some(p) = text
+                .split('"')
+                .find(|w| w.starts_with("minslip_") && w.ends_with('_'))
+        {
+            return Ok(p.to_string());
+        }
+        if t0.elapsed() > std::time::Duration::from_secs(20) {
+            bail!("no prefix in {}", report.display());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
+
+/// An attitude command of another ground station (id `(1 << 32) + n`, `pitch_deg`), dated
+/// `ahead_ns` after this clock: what a foreign publisher on a group's shared memory sends.
+pub fn station_command(n: u64, pitch_deg: f64, ahead_ns: u64) -> AttitudeCommand {
+    AttitudeCommand {
+        command_id: (1 << 32) + n,
+        issued_ns: minslip_transport::clock::monotonic_ns() + ahead_ns,
+        pitch_rad: pitch_deg.to_radians(),
+        roll_rad: 0.0,
+        source: minslip_messages::attitude_command::source::GROUND,
+        _pad: 0,
+    }
 }
 
 /// `minslip ARGS` within 30 s: (exit code, stdout, stderr).

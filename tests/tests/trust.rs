@@ -328,3 +328,276 @@ fn an_attacher_to_a_group_that_is_not_there_fails_and_leaves_nothing() -> Result
     ensure!(shm_left(g).is_empty(), "{:?}", shm_left(g));
     Ok(())
 }
+
+/// A peer's clock is not trusted: a command a foreign publisher on the group's shared memory
+/// dates 1000 s ahead is refused by every stage that takes commands (counted), and the next
+/// command of the scenario is still the one in force at the end.
+#[test]
+fn a_command_from_the_future_is_refused_and_locks_nothing_out() -> Result<()> {
+    use minslip_messages::attitude_command::AttitudeCommand;
+    use minslip_transport::{Publish, Transport};
+    let dir = scratch("trust-future")?;
+    let report = dir.join("r");
+    let scn = minslip_tests::level_scenario(
+        &dir,
+        "future",
+        "[[commands]]\nat_s = 3.0\npitch_deg = 1.0\nroll_deg = 0.0\n",
+    )?;
+    let mut run = minslip_tests::spawn_group(
+        minslip_run("6", &report)?.arg("--scenario").arg(&scn),
+        std::process::Stdio::null(),
+    )?;
+    let prefix = minslip_tests::run_prefix(&report)?;
+    std::thread::sleep(Duration::from_millis(1500));
+    {
+        let t =
+            minslip_transport::iox::Iox::<minslip_transport::iox::LoopIpc>::new("future", &prefix)?;
+        let mut publ = t.publisher::<AttitudeCommand>()?;
+        publ.publish(&minslip_tests::station_command(77, 4.0, 1_000_000_000_000))?;
+        // Held a moment, so the stages' subscribers get it.
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    ensure!(run.wait()?.success(), "run failed");
+    let r = json(&report.join("report.json"))?;
+    ensure!(
+        r["target_source"] == "scenario" && (num(&r, "/target_pitch_deg")? - 1.0).abs() < 1e-9,
+        "the command in force at the end: {} from {}",
+        r["target_pitch_deg"],
+        r["target_source"]
+    );
+    for stage in ["msza-solver", "foot-estimator"] {
+        ensure!(
+            num(&r, &format!("/counters/{stage}/future_commands"))? >= 1.0,
+            "{stage}: {}",
+            r["counters"][stage]
+        );
+    }
+    Ok(())
+}
+
+/// A free TCP port on loopback (bound and released).
+fn free_port() -> Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+/// Waits until something listens on `port`.
+fn listening(port: u16) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        ensure!(
+            t0.elapsed() < Duration::from_secs(30),
+            "nothing listens on {port}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(())
+}
+
+/// The pid of the `minslip foxglove` process `parent` started.
+fn view_pid(parent: u32) -> Result<u32> {
+    let t0 = std::time::Instant::now();
+    loop {
+        for e in std::fs::read_dir("/proc")?.filter_map(|e| e.ok()) {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let ppid = stat
+                .rsplit(')')
+                .next()
+                .and_then(|r| r.split_whitespace().nth(1))
+                .and_then(|p| p.parse::<u32>().ok());
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            if ppid == Some(parent) && cmd.split(|b| *b == 0).any(|a| a == b"foxglove") {
+                return Ok(pid);
+            }
+        }
+        ensure!(
+            t0.elapsed() < Duration::from_secs(20),
+            "no view of {parent}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Resident memory of `pid`, bytes (0 once it is gone).
+fn rss(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(0, |kb| kb * 1024)
+}
+
+/// `foxglove_load.py MODE` against `port`: its JSON.
+fn load(mode: &str, port: u16, n: u32, secs: f64) -> Result<serde_json::Value> {
+    let url = format!("ws://127.0.0.1:{port}");
+    let args: Vec<std::ffi::OsString> = [mode, &url, &n.to_string(), &secs.to_string()]
+        .iter()
+        .map(Into::into)
+        .collect();
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    minslip_tests::python_json("foxglove_load.py", &args)
+}
+
+/// Outside clients of the live view are bounded: clients that subscribe to the terrain map and
+/// never read hold at most their byte budget each (the oldest dropped and counted, the view's
+/// memory bounded), connections past the cap get a 503, silent clients and unfinished
+/// handshakes are closed on time, and the run's report says all of it.
+#[test]
+fn the_live_views_outside_clients_are_bounded() -> Result<()> {
+    let dir = scratch("trust-clients")?;
+    let report = dir.join("r");
+    let port = free_port()?;
+    let listen = format!("127.0.0.1:{port}");
+    let mut run = minslip_tests::spawn_group(
+        minslip_run("24", &report)?.args([
+            "--no-record",
+            "--foxglove",
+            &listen,
+            "--foxglove-client-buffer-mb",
+            "2",
+            "--foxglove-max-clients",
+            "6",
+            "--foxglove-idle-timeout-s",
+            "6",
+            "--foxglove-handshake-timeout-s",
+            "2",
+        ]),
+        std::process::Stdio::null(),
+    )?;
+    listening(port)?;
+    let view = view_pid(run.id())?;
+    std::thread::sleep(Duration::from_millis(500));
+    let before = rss(view);
+    // Four clients on the map and the scene that read nothing for 5 s (within the idle
+    // timeout), the view's memory sampled meanwhile.
+    let sampling = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let s2 = sampling.clone();
+    let peak = std::thread::spawn(move || {
+        let mut peak = 0;
+        while s2.load(std::sync::atomic::Ordering::SeqCst) {
+            peak = peak.max(rss(view));
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        peak
+    });
+    let slow = load("slow", port, 4, 5.0)?;
+    sampling.store(false, std::sync::atomic::Ordering::SeqCst);
+    let peak = peak
+        .join()
+        .map_err(|_| anyhow::anyhow!("sampler panicked"))?;
+    ensure!(slow["connected"] == 4, "{slow}");
+    // The view sees them go.
+    std::thread::sleep(Duration::from_secs(1));
+    // Eight silent clients past a cap of six: two refused (and closed); the six closed for
+    // silence.
+    let silent = load("silent", port, 8, 8.0)?;
+    ensure!(
+        silent["connected"] == 6 && silent["refused"] == 2,
+        "{silent}"
+    );
+    ensure!(silent["closed"] == 8, "{silent}");
+    // Three that never finish their handshake: closed within it.
+    let half = load("half", port, 3, 3.5)?;
+    ensure!(half["closed"] == 3, "{half}");
+    ensure!(run.wait()?.success(), "run failed");
+    let r = json(&report.join("report.json"))?;
+    let v = &r["foxglove"];
+    ensure!(num(v, "/clients_max")? >= 4.0, "{v}");
+    ensure!(
+        num(v, "/dropped_bytes")? > 0.0 && num(v, "/dropped_messages")? > 0.0,
+        "{v}"
+    );
+    ensure!(num(v, "/clients_refused")? >= 2.0, "{v}");
+    ensure!(num(v, "/idle_timeouts")? >= 6.0, "{v}");
+    ensure!(num(v, "/handshake_timeouts")? >= 3.0, "{v}");
+    // Four clients of 2 MB each, and the server's own: the view grew by tens of MB at most.
+    let grown = peak.saturating_sub(before);
+    ensure!(
+        grown < 64 << 20,
+        "the view grew by {} MB (from {} MB)",
+        grown >> 20,
+        before >> 20
+    );
+    Ok(())
+}
+
+/// The view outlives running out of file descriptors: with `RLIMIT_NOFILE` lowered, a crowd
+/// of connections that never shake hands exhausts them (each failed `accept` counted), and
+/// once they are gone a client connects and gets data, by the SDK's protocol name and by the
+/// older `foxglove.websocket.v1` alike.
+#[test]
+fn the_live_view_outlives_running_out_of_file_descriptors() -> Result<()> {
+    use std::os::unix::process::CommandExt;
+    let dir = scratch("trust-emfile")?;
+    let report = dir.join("r");
+    let mut run = minslip_tests::spawn_group(
+        minslip_run("60", &report)?.arg("--no-record"),
+        std::process::Stdio::null(),
+    )?;
+    let prefix = minslip_tests::run_prefix(&report)?;
+    let port = free_port()?;
+    let mut cmd = std::process::Command::new(minslip_tests::minslip()?);
+    cmd.args(["foxglove", "--group", &prefix, "--listen"])
+        .arg(format!("127.0.0.1:{port}"))
+        .args([
+            "--foxglove-max-clients",
+            "1000",
+            "--foxglove-handshake-timeout-s",
+            "60",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::fs::File::create(dir.join("view.log"))?);
+    // SAFETY: setrlimit between fork and exec, on the child's own limits.
+    unsafe {
+        cmd.pre_exec(|| {
+            let lim = libc::rlimit {
+                rlim_cur: 128,
+                rlim_max: 128,
+            };
+            if libc::setrlimit(libc::RLIMIT_NOFILE, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let view = cmd.spawn()?;
+    listening(port)?;
+    std::thread::sleep(Duration::from_millis(500));
+    // More than its free descriptors and its listen backlog take: accept fails (EMFILE) while
+    // they are held.
+    let crowd = load("half", port, 150, 3.0)?;
+    let mut got = Vec::new();
+    for subprotocol in ["foxglove.websocket.v1", "foxglove.sdk.v1"] {
+        let url = format!("ws://127.0.0.1:{port}");
+        let args = [url.as_str(), "2", subprotocol];
+        let args: Vec<&std::ffi::OsStr> = args.iter().map(std::ffi::OsStr::new).collect();
+        got.push(minslip_tests::python_json("foxglove_client.py", &args)?);
+    }
+    // Both stopped as Ctrl-C would (the view then reports).
+    // SAFETY: signals to our own children.
+    unsafe {
+        libc::kill(view.id() as i32, libc::SIGTERM);
+        libc::kill(run.id() as i32, libc::SIGINT);
+    }
+    let out = view.wait_with_output()?;
+    run.wait()?;
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    ensure!(
+        num(&v, "/accept_errors")? > 0.0,
+        "no accept failed: {v} ({crowd})"
+    );
+    for (h, want) in got.iter().zip(["foxglove.websocket.v1", "foxglove.sdk.v1"]) {
+        ensure!(h["subprotocol"] == want && h["server"] == "minslip", "{h}");
+        ensure!(
+            num(h, "/messages/~1minslip~1sensor_sample")? > 100.0,
+            "{want}: {}",
+            h["messages"]
+        );
+    }
+    Ok(())
+}

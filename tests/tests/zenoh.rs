@@ -6,7 +6,8 @@
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{
-    json, level_scenario, minslip, minslip_run, num, output_within, scratch, shm_left, spawn_group,
+    json, level_scenario, minslip, minslip_run, num, output_within, run_prefix, scratch, shm_left,
+    spawn_group,
 };
 use serde_json::Value;
 use std::os::unix::process::CommandExt;
@@ -235,30 +236,10 @@ fn walker_on_zenoh(
         .args(["--duration-s", &(secs - 1).to_string()])
         .args(["--group", &run.id().to_string()])
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .process_group(0)
         .spawn()?;
     Ok((run, bridge, endpoint))
-}
-
-/// The run's iceoryx2 prefix, from the configuration it writes for iceoryx2's tools.
-fn run_prefix(report: &std::path::Path) -> Result<String> {
-    let t0 = std::time::Instant::now();
-    loop {
-        if let Ok(text) = std::fs::read_to_string(report.join("config").join("iceoryx2.toml"))
-            && let Some(p) = text
-                .split('"')
-                .find(|w| w.starts_with("minslip_") && w.ends_with('_'))
-        {
-            return Ok(p.to_string());
-        }
-        ensure!(
-            t0.elapsed() < Duration::from_secs(20),
-            "no prefix in {}",
-            report.display()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
 }
 
 /// A station acknowledges only its own command: while another source keeps a newer command
@@ -266,7 +247,7 @@ fn run_prefix(report: &std::path::Path) -> Result<String> {
 /// that source stops, the next ground's command is in force and acknowledged (exit 0).
 #[test]
 fn a_ground_acknowledges_only_its_own_command() -> Result<()> {
-    use minslip_messages::attitude_command::{AttitudeCommand, source};
+    use minslip_messages::attitude_command::AttitudeCommand;
     use minslip_transport::{Publish, Transport};
     let dir = scratch("zenoh-own")?;
     let (mut run, bridge, endpoint) = walker_on_zenoh(&dir, "own", 16)?;
@@ -280,14 +261,7 @@ fn a_ground_acknowledges_only_its_own_command() -> Result<()> {
         let t = minslip_transport::iox::Iox::<minslip_transport::iox::LoopIpc>::new("other", &p2)?;
         let mut publ = t.publisher::<AttitudeCommand>()?;
         while !s2.load(std::sync::atomic::Ordering::SeqCst) {
-            publ.publish(&AttitudeCommand {
-                command_id: (1 << 32) + 999_999,
-                issued_ns: minslip_transport::clock::monotonic_ns() + 40_000_000,
-                pitch_rad: 2f64.to_radians(),
-                roll_rad: 0.0,
-                source: source::GROUND,
-                _pad: 0,
-            })?;
+            publ.publish(&minslip_tests::station_command(999_999, 2.0, 40_000_000))?;
             std::thread::sleep(Duration::from_millis(10));
         }
         Ok(())
@@ -372,4 +346,99 @@ fn output_within_child(
         std::thread::sleep(Duration::from_millis(20));
     }
     Ok(child.wait_with_output()?)
+}
+
+/// A flood of commands is held to the bridge's rate, and every command is still answered:
+/// the ones over the rate with `refusal: "rate"` (none sent to the walker), and the bridge
+/// says so in a line a second, not a line per command.
+#[test]
+fn a_command_flood_is_held_to_the_rate_and_every_command_answered() -> Result<()> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use zenoh::Wait;
+    let dir = scratch("zenoh-flood")?;
+    let (mut run, bridge, endpoint) = walker_on_zenoh(&dir, "flood", 14)?;
+    let session = minslip_zenoh_bridge::open(&minslip_zenoh_bridge::ZenohConfig {
+        listen: Vec::new(),
+        connect: vec![endpoint],
+        multicast: false,
+    })?;
+    // The walker is there once its token is.
+    let t0 = std::time::Instant::now();
+    loop {
+        let found = session
+            .liveliness()
+            .get("minslip/flood")
+            .timeout(Duration::from_millis(300))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .recv()
+            .is_ok();
+        if found {
+            break;
+        }
+        ensure!(t0.elapsed() < Duration::from_secs(20), "no walker on zenoh");
+    }
+    let (replies, accepted, rate) = (
+        std::sync::Arc::new(AtomicU64::new(0)),
+        std::sync::Arc::new(AtomicU64::new(0)),
+        std::sync::Arc::new(AtomicU64::new(0)),
+    );
+    let (r2, a2, q2) = (replies.clone(), accepted.clone(), rate.clone());
+    let _sub = session
+        .declare_subscriber("minslip/flood/command/reply")
+        .callback(move |s| {
+            let v: Value = serde_json::from_slice(&s.payload().to_bytes()).unwrap_or_default();
+            r2.fetch_add(1, Ordering::SeqCst);
+            if v["accepted"] == true {
+                a2.fetch_add(1, Ordering::SeqCst);
+            } else if v["refusal"] == "rate" && v["request_id"].is_u64() {
+                q2.fetch_add(1, Ordering::SeqCst);
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sent = 3000u64;
+    let started = std::time::Instant::now();
+    for i in 0..sent {
+        session
+            .put(
+                "minslip/flood/command/attitude",
+                format!(r#"{{"pitch_deg": 0.5, "roll_deg": 0, "request_id": {i}}}"#),
+            )
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    let spent = started.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    while replies.load(Ordering::SeqCst) < sent && t1.elapsed() < Duration::from_secs(8) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let (n, ok, over) = (
+        replies.load(Ordering::SeqCst),
+        accepted.load(Ordering::SeqCst),
+        rate.load(Ordering::SeqCst),
+    );
+    drop(_sub);
+    let _ = session.close().wait();
+    ensure!(run.wait()?.success(), "run failed");
+    let out = bridge.wait_with_output()?;
+    // Every command answered; at most the burst and the rate over the flood's time taken.
+    ensure!(
+        n == sent && ok + over == sent,
+        "{n} replies: {ok} accepted, {over} over the rate"
+    );
+    let most = 100.0 + 100.0 * (spent + t1.elapsed().as_secs_f64()) + 5.0;
+    ensure!((ok as f64) <= most, "{ok} accepted in {spent:.2} s");
+    ensure!(over > 0, "no command refused for the rate");
+    let b: Value = serde_json::from_slice(&out.stdout)?;
+    ensure!(num(&b, "/commands_over_rate")? == over as f64, "{b}");
+    // One line a second at most about it, never one per command.
+    let err = String::from_utf8_lossy(&out.stderr);
+    let lines = err
+        .lines()
+        .filter(|l| l.contains("command(s) refused"))
+        .count();
+    ensure!((1..=16).contains(&lines), "{lines} lines: {err}");
+    Ok(())
 }

@@ -19,6 +19,7 @@ use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::terrain_map::TerrainMap;
+use minslip_node::command::Offer;
 use minslip_node::convert::stance;
 use minslip_node::stats::{EstimatorCounters, EstimatorStats, Hist, new_histogram};
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
@@ -31,9 +32,9 @@ use nalgebra::Vector3;
 pub struct Estimator {
     rig: Rig,
     cfg: SolverConfig,
-    target: Attitude,
+    /// The command in force (its target is the tilt axis' end).
+    command: AttitudeCommand,
     slopes: [FootSlope; MAX_LEGS],
-    command_id: u64,
     /// Whether it fits the live map (the mapper is on).
     reads_map: bool,
     /// Whether the plan takes its slopes from those fits (`terrain-map` with the mapper on).
@@ -77,9 +78,8 @@ impl Estimator {
         Self {
             rig: rig.clone(),
             cfg: rig.walker.solver.config,
-            target: Attitude::default(),
+            command: AttitudeCommand::default(),
             slopes: [FootSlope::default(); MAX_LEGS],
-            command_id: 0,
             reads_map: rig.walker.mapper.enabled,
             live_map: rig.walker.mapper.enabled
                 && rig.walker.solver.config.slope_source == SlopeSource::TerrainMap,
@@ -104,11 +104,25 @@ impl Estimator {
 
     /// The latest attitude command (for the tilt-axis strategy).
     pub fn set_target(&mut self, c: &AttitudeCommand) {
-        self.command_id = c.command_id;
-        self.target = Attitude {
-            pitch_rad: c.pitch_rad,
-            roll_rad: c.roll_rad,
-        };
+        self.command = *c;
+    }
+
+    /// Takes attitude command `c`, received at `now_ns`, by the rule every stage takes
+    /// commands by ([`minslip_node::command::offer`]): the newest wins, one dated too far
+    /// ahead of the estimator's clock is refused and counted.
+    pub fn on_command(&mut self, c: &AttitudeCommand, now_ns: u64) {
+        match minslip_node::command::offer(&self.command, c, now_ns) {
+            Offer::Taken => self.command = *c,
+            Offer::Older => {}
+            Offer::Future => self.counters.future_commands += 1,
+        }
+    }
+
+    fn target(&self) -> Attitude {
+        Attitude {
+            pitch_rad: self.command.pitch_rad,
+            roll_rad: self.command.roll_rad,
+        }
     }
 
     fn ctx(&self) -> SlopeContext<'_> {
@@ -227,7 +241,7 @@ impl Estimator {
     ) {
         out.n_legs = s.n_legs;
         out.sample_valid = s.valid;
-        out.command_id = self.command_id;
+        out.command_id = self.command.command_id;
         let n = (s.n_legs as usize).min(minslip_messages::MAX_LEGS);
         out.length_m[..n].copy_from_slice(&s.length_m[..n]);
         out.normal_force_n[..n].copy_from_slice(&s.normal_force_n[..n]);
@@ -240,7 +254,13 @@ impl Estimator {
         }
         let st = stance(s);
         let ctx = self.ctx();
-        let problem = Problem::new(&self.rig.walker.geometry, &st, self.target, &self.cfg, &ctx);
+        let problem = Problem::new(
+            &self.rig.walker.geometry,
+            &st,
+            self.target(),
+            &self.cfg,
+            &ctx,
+        );
         let Ok(choice): Result<Choice, _> = non_slip_foot(&problem, None) else {
             self.counters.estimate_failures += 1;
             return;
@@ -309,7 +329,8 @@ impl<C: Clock, S: Subscribe<AttitudeCommand>, M: Subscribe<TerrainMap>>
 
     fn before_input(&mut self) -> Result<(), TransportError> {
         while let Some(c) = self.commands.try_recv()? {
-            self.est.set_target(&c);
+            let now = self.clock.now_ns();
+            self.est.on_command(&c, now);
         }
         if let Some(maps) = &mut self.maps
             && let Some(m) = maps.take_latest()?

@@ -26,6 +26,33 @@ use std::time::Duration;
 /// How often the view drains the group's topics.
 pub const POLL: Duration = Duration::from_millis(10);
 
+/// What the server lets outside clients cost it (see [`foxglove::WebSocketServer`]'s
+/// `message_backlog_bytes`, `max_connections`, `handshake_timeout`, `idle_timeout`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClientLimits {
+    /// Bytes of messages queued per client at most: past it, a slow client loses its oldest
+    /// (a map or scene first, being the largest), counted.
+    pub budget_bytes: usize,
+    /// Connections at once at most (handshakes included); past it, `503` and closed.
+    pub max_clients: usize,
+    /// Longest handshake.
+    pub handshake_timeout: Duration,
+    /// Longest silence of a client (it is pinged at a third of this).
+    pub idle_timeout: Duration,
+}
+
+impl Default for ClientLimits {
+    /// 8 MB per client (16 terrain maps), 8 clients, 10 s to shake hands, 30 s of silence.
+    fn default() -> Self {
+        Self {
+            budget_bytes: 8 << 20,
+            max_clients: 8,
+            handshake_timeout: Duration::from_secs(10),
+            idle_timeout: Duration::from_secs(30),
+        }
+    }
+}
+
 /// What the view did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LiveStats {
@@ -35,15 +62,19 @@ pub struct LiveStats {
     pub clients_max: usize,
     /// Messages logged per channel (a message with no subscribed client costs nothing).
     pub messages: BTreeMap<String, u64>,
+    /// What outside clients cost the server: connections refused, failed accepts, timeouts,
+    /// messages and bytes dropped for slow clients (each connected one's at the end).
+    pub server: foxglove::websocket::ServerStats,
 }
 
-/// Serves group `t` (walker `g`) to Foxglove on `host:port` (0: any free port) until `stop`;
-/// `on_start` hears the port once the server listens.
+/// Serves group `t` (walker `g`) to Foxglove on `host:port` (0: any free port) until `stop`,
+/// within `limits`; `on_start` hears the port once the server listens.
 pub fn serve<T: Transport>(
     t: &T,
     g: Geometry,
     host: &str,
     port: u16,
+    limits: ClientLimits,
     stop: &AtomicBool,
     on_start: impl FnOnce(u16),
 ) -> Result<LiveStats, FoxgloveError> {
@@ -63,6 +94,10 @@ pub fn serve<T: Transport>(
         .name("minslip")
         .context(&ctx)
         .bind(host, port)
+        .message_backlog_bytes(limits.budget_bytes)
+        .max_connections(limits.max_clients)
+        .handshake_timeout(limits.handshake_timeout)
+        .idle_timeout(limits.idle_timeout)
         .start_blocking()?;
     let mut st = LiveStats {
         port: server.port(),
@@ -109,6 +144,8 @@ pub fn serve<T: Transport>(
         }
     }
     st.messages = ch.counts();
+    st.server = server.stats();
+    st.clients_max = st.clients_max.max(st.server.clients_max);
     server.stop().wait_blocking();
     Ok(st)
 }

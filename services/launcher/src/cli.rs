@@ -141,6 +141,9 @@ pub struct RunArgs {
     /// on the CPUs the loop does not use (`minslip foxglove`).
     #[arg(long, value_name = "ADDR")]
     pub foxglove: Option<String>,
+    /// What the live view's clients may cost it.
+    #[command(flatten)]
+    pub foxglove_limits: FoxgloveLimitArgs,
     /// Run the group without the terrain mapper, whatever the rig's `mapper.enabled` (an
     /// estimator set for the live map then falls back to `foot-line`, counted as `no_map`).
     #[arg(long)]
@@ -402,6 +405,25 @@ pub struct ZenohBridgeArgs {
     pub duration_s: Option<f64>,
 }
 
+/// What outside clients may cost the live Foxglove view (`run --foxglove`, `foxglove`).
+#[derive(Debug, Args, Clone, Default, PartialEq)]
+pub struct FoxgloveLimitArgs {
+    /// Connections the view takes at once, handshakes included (default 8); more are answered
+    /// 503 and closed, counted as `clients_refused`.
+    #[arg(long, value_name = "N")]
+    pub foxglove_max_clients: Option<usize>,
+    /// Megabytes queued for one client at most (default 8, 16 terrain maps): a client that
+    /// reads slower loses its oldest messages, counted as `dropped_bytes`.
+    #[arg(long, value_name = "MB", allow_hyphen_values = true)]
+    pub foxglove_client_buffer_mb: Option<f64>,
+    /// Seconds a connection may take to finish its handshake (default 10).
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub foxglove_handshake_timeout_s: Option<f64>,
+    /// Seconds a client may send nothing, not even a pong to the view's pings (default 30).
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub foxglove_idle_timeout_s: Option<f64>,
+}
+
 /// `minslip foxglove`.
 #[derive(Debug, Args, Clone)]
 pub struct FoxgloveArgs {
@@ -424,6 +446,9 @@ pub struct FoxgloveArgs {
     /// Stop after this many seconds (default: at Ctrl-C or SIGTERM).
     #[arg(long, allow_hyphen_values = true)]
     pub duration_s: Option<f64>,
+    /// What its clients may cost it.
+    #[command(flatten)]
+    pub limits: FoxgloveLimitArgs,
 }
 
 /// `minslip ground`.

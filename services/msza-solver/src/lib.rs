@@ -15,6 +15,7 @@ use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Stance, Trajectory, solv
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
+use minslip_node::command::Offer;
 use minslip_node::stats::{CommandInForce, SolverCounters, SolverStats};
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
@@ -68,6 +69,8 @@ pub struct Solver {
     pub replans: u64,
     /// Commands that could not be planned (infeasible, steep, ...).
     pub infeasible: u64,
+    /// Commands refused: dated too far after the solver's clock ([`minslip_node::command`]).
+    pub future_commands: u64,
     /// The last planning error.
     pub last_error: Option<PlanError>,
     /// Predicted slip per foot, summed over the commands' plans (and steps), m.
@@ -103,21 +106,28 @@ impl Solver {
             plans: 0,
             replans: 0,
             infeasible: 0,
+            future_commands: 0,
             last_error: None,
             predicted_slip_m: [0.0; MAX_LEGS],
             replan_predicted_slip_m: [0.0; MAX_LEGS],
         }
     }
 
-    /// Takes the latest attitude command.
-    ///
-    /// The newest command wins: one issued before the command in force is ignored (the
-    /// launcher re-sends its last command for late joiners, which must not undo a newer
-    /// command from the ground station through the zenoh bridge).
-    pub fn on_command(&mut self, c: &AttitudeCommand) {
-        if c.issued_ns >= self.command.issued_ns {
-            self.command = *c;
+    /// Takes attitude command `c`, received at `now_ns`, by the one rule every stage takes
+    /// commands by ([`minslip_node::command::offer`]): the newest wins (the launcher re-sends
+    /// its last command for late joiners, which must not undo a newer one from the ground), and
+    /// one dated too far ahead of the solver's clock is refused and counted.
+    pub fn on_command(&mut self, c: &AttitudeCommand, now_ns: u64) {
+        match minslip_node::command::offer(&self.command, c, now_ns) {
+            Offer::Taken => self.command = *c,
+            Offer::Older => {}
+            Offer::Future => self.future_commands += 1,
         }
+    }
+
+    /// Makes `c` the command in force, as a recorded output says it was (replay).
+    pub fn set_command(&mut self, c: &AttitudeCommand) {
+        self.command = *c;
     }
 
     fn ctx(&self) -> SlopeContext<'_> {
@@ -325,12 +335,15 @@ impl StageLogic<FootEstimate, LegTargets> for Solver {
 }
 
 /// The solver with its side input, the attitude command.
-struct WithCommands<'a, S> {
+struct WithCommands<'a, C, S> {
     solver: &'a mut Solver,
+    clock: &'a C,
     commands: S,
 }
 
-impl<S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTargets> for WithCommands<'_, S> {
+impl<C: Clock, S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTargets>
+    for WithCommands<'_, C, S>
+{
     type Counters = SolverCounters;
 
     fn counters(&self, counts: &StageCounts) -> SolverCounters {
@@ -339,7 +352,8 @@ impl<S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTargets> for Wit
 
     fn before_input(&mut self) -> Result<(), TransportError> {
         while let Some(c) = self.commands.try_recv()? {
-            self.solver.on_command(&c);
+            let now = self.clock.now_ns();
+            self.solver.on_command(&c, now);
         }
         Ok(())
     }
@@ -359,6 +373,7 @@ impl Solver {
             plans: self.plans,
             replans: self.replans,
             infeasible: self.infeasible,
+            future_commands: self.future_commands,
             refused_invalid_sample: r.invalid_sample,
             refused_invalid_estimate: r.invalid_estimate,
             refused_stale: r.stale,
@@ -389,6 +404,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let mut solver = Solver::new(rig);
     let mut logic = WithCommands {
         solver: &mut solver,
+        clock,
         commands: t.side_subscriber::<AttitudeCommand>()?,
     };
     let st = run_stage(t, clock, ctx, &mut logic)?;
@@ -441,7 +457,7 @@ mod tests {
         // No command yet: hold.
         solver.on_estimate(&estimate(&rig, 1), 1_100_000, &mut out);
         assert_eq!((out.valid, solver.refusals.no_command), (0, 1));
-        solver.on_command(&command(1, 0.0));
+        solver.on_command(&command(1, 0.0), 0);
         // Invalid sample (ingest saw a NaN): the estimate says so.
         let mut e3 = estimate(&rig, 3);
         (e3.sample_valid, e3.valid) = (0, 0);
@@ -471,7 +487,7 @@ mod tests {
         // A new command re-plans; the command in force is in the statistics.
         let mut c2 = command(2, 0.02);
         c2.source = minslip_messages::attitude_command::source::GROUND;
-        solver.on_command(&c2);
+        solver.on_command(&c2, 0);
         solver.on_estimate(&estimate(&rig, 7), 1_100_000, &mut out);
         assert_eq!((out.plan_id, solver.plans), (2, 2));
         let st = solver.stats(&StageCounts {

@@ -1,6 +1,6 @@
 //! The bridge's loop: forward the group's state, take the ground's commands, answer queries.
 
-use crate::command::{CommandError, CommandMsg, CommandReply};
+use crate::command::{CommandError, CommandMsg, CommandReply, RateLimit, RefusalLog};
 use crate::{
     BridgeError, FOOT_EVERY_NS, FootMsg, GROUND_COMMAND_BASE, LoopMsg, STATUS_EVERY_NS, StatusMsg,
     key, token_key, z,
@@ -20,8 +20,10 @@ use zenoh::Wait;
 use zenoh::bytes::Encoding;
 use zenoh::key_expr::KeyExpr;
 
-/// Commands taken per turn at most (the rest wait for the next turn, 20 ms later).
-const COMMANDS_PER_TURN: usize = 64;
+/// Pending commands (puts, and queries) read per turn at most, every one replied to: about
+/// 50,000 a second, far above [`crate::command::RATE_HZ`], so a flood is refused by the rate,
+/// with a reply, rather than left unread.
+const COMMANDS_PER_TURN: usize = 1024;
 
 /// What the bridge did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -34,8 +36,11 @@ pub struct BridgeStats {
     pub foot_out: u64,
     /// Attitude commands taken in and sent to the group.
     pub commands_in: u64,
-    /// Commands refused (not JSON, not an object, unknown keys, out of range, too large).
+    /// Commands refused (not JSON, not an object, unknown keys, out of range, too large,
+    /// over the rate).
     pub commands_refused: u64,
+    /// Of those, refused for the rate ([`crate::command::RATE_HZ`]).
+    pub commands_over_rate: u64,
     /// Replies to commands (on `command/reply` or to the command's query).
     pub replies_out: u64,
     /// State queries answered (`get` on the walker's keys).
@@ -79,6 +84,8 @@ struct Bridge<'a, C> {
     /// The command in force at the solver (its leg targets' `command_id`).
     in_force: u64,
     last_foot_ns: u64,
+    rate: RateLimit,
+    refusals: RefusalLog,
     stats: BridgeStats,
 }
 
@@ -157,19 +164,27 @@ impl<C: Clock> Bridge<'_, C> {
         Ok(())
     }
 
-    /// Checks one command's payload, sends it to the group if good; its reply.
+    /// Checks one command's payload (and the rate), sends it to the group if good; its reply.
+    /// A refusal is counted and, at most once a second, summed up to `on_refused`.
     fn on_command(
         &mut self,
         payload: &[u8],
         commands: &mut impl Publish<AttitudeCommand>,
-        on_refused: &mut impl FnMut(&CommandError),
+        on_refused: &mut impl FnMut(&str),
     ) -> Result<CommandReply, BridgeError> {
-        match CommandMsg::parse(payload) {
+        let now = self.clock.now_ns();
+        let parsed = if self.rate.take(now) {
+            CommandMsg::parse(payload)
+        } else {
+            self.stats.commands_over_rate += 1;
+            Err(CommandError::Rate)
+        };
+        match parsed {
             Ok(c) => {
                 let command_id = GROUND_COMMAND_BASE + self.stats.commands_in;
                 commands.publish(&AttitudeCommand {
                     command_id,
-                    issued_ns: self.clock.now_ns(),
+                    issued_ns: now,
                     pitch_rad: c.pitch_deg.to_radians(),
                     roll_rad: c.roll_deg.to_radians(),
                     source: source::GROUND,
@@ -180,8 +195,13 @@ impl<C: Clock> Bridge<'_, C> {
             }
             Err(e) => {
                 self.stats.commands_refused += 1;
-                on_refused(&e);
-                Ok(CommandReply::refused(&e))
+                if let Some(line) = self.refusals.refused(&e, now) {
+                    on_refused(&line);
+                }
+                let mut r = CommandReply::refused(&e);
+                // The reply names the request it answers when the payload said which.
+                r.request_id = CommandMsg::request_id_of(payload);
+                Ok(r)
             }
         }
     }
@@ -213,14 +233,15 @@ impl<C: Clock> Bridge<'_, C> {
 }
 
 /// Runs the bridge between group `t` and zenoh `session` until `stop`. `on_refused` hears of
-/// every refused command (the caller logs it); the ground hears of it by its reply.
+/// refused commands at most once a second, a line that counts them by reason (the caller
+/// logs it); the ground hears of each by its reply.
 pub fn run<T: Transport, C: Clock>(
     t: &T,
     clock: &C,
     session: &zenoh::Session,
     walker: &str,
     stop: &AtomicBool,
-    mut on_refused: impl FnMut(&CommandError),
+    mut on_refused: impl FnMut(&str),
 ) -> Result<BridgeStats, BridgeError> {
     let mut status = t.side_subscriber::<Status>()?;
     let mut loops = t.side_subscriber::<LoopStatus>()?;
@@ -238,6 +259,8 @@ pub fn run<T: Transport, C: Clock>(
         latest: Latest::default(),
         in_force: 0,
         last_foot_ns: 0,
+        rate: RateLimit::default(),
+        refusals: RefusalLog::default(),
         stats: BridgeStats::default(),
     };
     // Declared once the loop is heard (its first loop status): every service of the group is
@@ -308,6 +331,12 @@ pub fn run<T: Transport, C: Clock>(
         while let Some(q) = state_queries.try_recv().map_err(z)? {
             b.answer(&q)?;
         }
+        if let Some(line) = b.refusals.due(clock.now_ns()) {
+            on_refused(&line);
+        }
+    }
+    if let Some(line) = b.refusals.due(u64::MAX) {
+        on_refused(&line);
     }
     Ok(b.stats)
 }

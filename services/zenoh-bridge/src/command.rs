@@ -14,6 +14,13 @@ pub const MAX_COMMAND_DEG: f64 = 45.0;
 /// Longest command payload taken, bytes.
 pub const MAX_PAYLOAD: usize = 1024;
 
+/// Commands sent to the walker per second at most, over time (a joystick at 50 Hz fits; a
+/// flood does not): the rest are refused with `refusal: "rate"`, each still replied to.
+pub const RATE_HZ: f64 = 100.0;
+
+/// Commands that may come at once, above the rate, before it applies.
+pub const BURST: f64 = 100.0;
+
 /// An attitude command from the ground.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -47,6 +54,9 @@ pub enum CommandError {
         /// Value.
         value: f64,
     },
+    /// Over the bridge's command rate.
+    #[error("more than {RATE_HZ} commands/s (bursts of {BURST}): not sent to the walker")]
+    Rate,
 }
 
 impl CommandError {
@@ -57,11 +67,24 @@ impl CommandError {
             CommandError::Json(_) => "not-a-command",
             CommandError::NotObject(_) => "not-an-object",
             CommandError::Range { .. } => "out-of-range",
+            CommandError::Rate => "rate",
         }
     }
 }
 
 impl CommandMsg {
+    /// The `request_id` a payload carries, if it is a JSON object of at most [`MAX_PAYLOAD`]
+    /// bytes with one: so a refusal names the request it answers.
+    pub fn request_id_of(b: &[u8]) -> Option<u64> {
+        if b.len() > MAX_PAYLOAD {
+            return None;
+        }
+        serde_json::from_slice::<serde_json::Value>(b)
+            .ok()?
+            .get("request_id")?
+            .as_u64()
+    }
+
     /// Parses and checks a command payload.
     pub fn parse(b: &[u8]) -> Result<Self, CommandError> {
         if b.len() > MAX_PAYLOAD {
@@ -144,6 +167,74 @@ impl CommandReply {
     }
 }
 
+/// The command rate as a token bucket: [`BURST`] tokens, refilled at [`RATE_HZ`].
+#[derive(Debug, Clone, Copy)]
+pub struct RateLimit {
+    tokens: f64,
+    last_ns: u64,
+}
+
+impl Default for RateLimit {
+    fn default() -> Self {
+        Self {
+            tokens: BURST,
+            last_ns: 0,
+        }
+    }
+}
+
+impl RateLimit {
+    /// Whether one more command may go at `now_ns` (it takes a token if so).
+    pub fn take(&mut self, now_ns: u64) -> bool {
+        let dt = now_ns.saturating_sub(self.last_ns) as f64 / 1e9;
+        self.last_ns = now_ns.max(self.last_ns);
+        self.tokens = (self.tokens + dt * RATE_HZ).min(BURST);
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// Refused commands, said at most once per [`RefusalLog::EVERY_NS`]: a flood of bad commands
+/// is one line a second with its count, never a line per command.
+#[derive(Debug, Default)]
+pub struct RefusalLog {
+    kinds: std::collections::BTreeMap<&'static str, u64>,
+    last: String,
+    next_ns: u64,
+}
+
+impl RefusalLog {
+    /// How often a summary is said at most, ns.
+    pub const EVERY_NS: u64 = 1_000_000_000;
+
+    /// Counts refusal `e` at `now_ns`; the line to say now, if one is due.
+    pub fn refused(&mut self, e: &CommandError, now_ns: u64) -> Option<String> {
+        *self.kinds.entry(e.kind()).or_insert(0) += 1;
+        self.last = e.to_string();
+        self.due(now_ns)
+    }
+
+    /// The line to say at `now_ns` for what was counted since the last, if one is due.
+    pub fn due(&mut self, now_ns: u64) -> Option<String> {
+        if self.kinds.is_empty() || now_ns < self.next_ns {
+            return None;
+        }
+        self.next_ns = now_ns.saturating_add(Self::EVERY_NS);
+        let n: u64 = self.kinds.values().sum();
+        let kinds: Vec<String> = self.kinds.iter().map(|(k, v)| format!("{v} {k}")).collect();
+        self.kinds.clear();
+        Some(format!(
+            "{n} command(s) refused ({}); the last: {}",
+            kinds.join(", "),
+            self.last
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -197,6 +288,16 @@ mod tests {
     }
 
     #[test]
+    fn a_refusal_names_its_request() {
+        assert_eq!(
+            CommandMsg::request_id_of(br#"{"pitch_deg": 99, "roll_deg": 0, "request_id": 12}"#),
+            Some(12)
+        );
+        assert_eq!(CommandMsg::request_id_of(b"[1, 2]"), None);
+        assert_eq!(CommandMsg::request_id_of(&[b' '; MAX_PAYLOAD + 1]), None);
+    }
+
+    #[test]
     fn replies_say_why() {
         let r = CommandReply::refused(&CommandError::NotObject("array"));
         assert!(!r.accepted && r.command_id == 0);
@@ -204,6 +305,31 @@ mod tests {
         let c = CommandMsg::parse(br#"{"pitch_deg": 1, "roll_deg": 2, "request_id": 9}"#);
         let a = CommandReply::accepted(&c.unwrap_or_else(|e| panic!("{e}")), 1 << 32);
         assert!(a.accepted && a.request_id == Some(9) && a.pitch_deg == Some(1.0));
+    }
+
+    #[test]
+    fn a_flood_is_held_to_the_rate_and_said_once_a_second() {
+        let mut r = RateLimit::default();
+        // A burst at once, then nothing until time passes.
+        let t0 = 5_000_000_000;
+        let taken = (0..1000).filter(|_| r.take(t0)).count();
+        assert_eq!(taken, BURST as usize);
+        assert!(!r.take(t0 + 1_000_000));
+        // One second later: the rate's worth again, never more than the burst.
+        let later = (0..1000).filter(|_| r.take(t0 + 1_000_000_000)).count();
+        assert_eq!(later, RATE_HZ.min(BURST) as usize);
+        let mut log = RefusalLog::default();
+        let lines: Vec<String> = (0..5000u64)
+            .filter_map(|i| log.refused(&CommandError::Rate, t0 + i * 200_000))
+            .collect();
+        // 5000 refusals within one second: one line at the first; the rest in the next.
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        let next = log.due(t0 + 2_000_000_000).unwrap_or_default();
+        assert!(
+            next.starts_with("4999 command(s) refused (4999 rate)"),
+            "{next}"
+        );
+        assert!(log.due(t0 + 4_000_000_000).is_none());
     }
 
     proptest! {

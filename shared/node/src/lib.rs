@@ -3,7 +3,10 @@
 //!
 //! - [`ctx`]: which service a process is, its stop flag, its placement (CPUs and memory at
 //!   start, SCHED_FIFO when its loop starts);
-//! - [`heartbeat`]: the `status` beat every 10 ms;
+//! - [`heartbeat`]: the `status` beat every 10 ms, with the service's counters;
+//! - [`counters`]: counters declared with `counters!`, carried by the heartbeat, merged over
+//!   a service's incarnations;
+//! - [`command`]: the one rule by which a stage takes an attitude command;
 //! - [`faults`]: injected faults as they reach a service;
 //! - [`stage`]: the stage loop of the four chain services (the runtime writes each sample's
 //!   envelope: its tick and stamps);
@@ -20,6 +23,7 @@
 
 pub mod accounting;
 pub mod alloc;
+pub mod command;
 pub mod convert;
 pub mod counters;
 pub mod ctx;

@@ -151,6 +151,8 @@ crate::counters! {
         map_fallback_outside,
         /// ... too few known cells around the foot.
         map_fallback_too_few_cells,
+        /// Commands refused: dated more than 50 ms after the estimator's clock.
+        future_commands,
     }
 }
 
@@ -167,6 +169,8 @@ crate::counters! {
         replans,
         /// Commands that could not be planned.
         infeasible,
+        /// Commands refused: dated more than 50 ms after the solver's clock.
+        future_commands,
         /// Refused ticks: invalid sample.
         refused_invalid_sample,
         /// Refused ticks: invalid estimate.

@@ -206,6 +206,7 @@ fn run_config(
         record_max_mb: crate::run::options::DEFAULT_RECORD_MAX_MB,
         mcap: false,
         foxglove: None,
+        foxglove_limits: Default::default(),
         rig_arg: None,
         floor: true,
     };

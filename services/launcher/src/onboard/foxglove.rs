@@ -5,10 +5,10 @@
 //! `minslip run --foxglove ADDR` starts it with the run ([`spawn`]).
 
 use super::ground::{cpu_list, say, stop_after, wait_for_group};
-use crate::cli::FoxgloveArgs;
+use crate::cli::{FoxgloveArgs, FoxgloveLimitArgs};
 use crate::on_transport;
 use anyhow::{Context, Result, anyhow, bail};
-use minslip_foxglove_bridge::live::{self, LiveStats};
+use minslip_foxglove_bridge::live::{self, ClientLimits, LiveStats};
 use minslip_math::Geometry;
 use minslip_outfile::Rules;
 use minslip_rig::Rig;
@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
 /// What the view did (`minslip foxglove` prints it as JSON; `run --foxglove` reports it as
 /// `foxglove`).
@@ -28,6 +29,125 @@ pub struct ViewReport {
     pub clients_max: usize,
     /// Messages sent per channel.
     pub messages: BTreeMap<String, u64>,
+    /// Connections refused for the client cap (`--foxglove-max-clients`).
+    pub clients_refused: u64,
+    /// `accept` calls that failed (file descriptors exhausted, ...); the view went on.
+    pub accept_errors: u64,
+    /// Connections closed for an unfinished handshake.
+    pub handshake_timeouts: u64,
+    /// Clients closed for silence.
+    pub idle_timeouts: u64,
+    /// Messages dropped for clients that read slower than the view sent.
+    pub dropped_messages: u64,
+    /// Their bytes.
+    pub dropped_bytes: u64,
+    /// Each client connected at the end: `{addr, queued_bytes, dropped_messages,
+    /// dropped_bytes}`.
+    pub clients: Vec<ClientReport>,
+}
+
+/// One client of the view at its end.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct ClientReport {
+    /// Its address.
+    pub addr: String,
+    /// Bytes queued for it.
+    pub queued_bytes: usize,
+    /// Messages dropped for it.
+    pub dropped_messages: u64,
+    /// Their bytes.
+    pub dropped_bytes: u64,
+}
+
+impl ViewReport {
+    fn of(url: String, st: LiveStats) -> Self {
+        let s = &st.server;
+        Self {
+            url,
+            clients_max: st.clients_max,
+            clients_refused: s.clients_refused,
+            accept_errors: s.accept_errors,
+            handshake_timeouts: s.handshake_timeouts,
+            idle_timeouts: s.idle_timeouts,
+            dropped_messages: s.dropped_messages,
+            dropped_bytes: s.dropped_bytes,
+            clients: s
+                .per_client
+                .iter()
+                .map(|c| ClientReport {
+                    addr: c.addr.to_string(),
+                    queued_bytes: c.queued_bytes,
+                    dropped_messages: c.dropped_messages,
+                    dropped_bytes: c.dropped_bytes,
+                })
+                .collect(),
+            messages: st.messages,
+        }
+    }
+}
+
+/// The limits `a` sets, each checked (the defaults of [`ClientLimits`] for those not given).
+pub fn limits(a: &FoxgloveLimitArgs) -> Result<ClientLimits> {
+    let d = ClientLimits::default();
+    let secs = |flag: &str, v: Option<f64>, default: Duration| -> Result<Duration> {
+        match v {
+            None => Ok(default),
+            Some(s) if s.is_finite() && s > 0.0 && s <= 86_400.0 => Ok(Duration::from_secs_f64(s)),
+            Some(s) => bail!("{flag} {s}: must be a number of seconds in (0, 86400]"),
+        }
+    };
+    let budget_bytes = match a.foxglove_client_buffer_mb {
+        None => d.budget_bytes,
+        Some(mb) if mb.is_finite() && (0.1..=4096.0).contains(&mb) => (mb * 1e6) as usize,
+        Some(mb) => {
+            bail!("--foxglove-client-buffer-mb {mb}: must be a number of megabytes in [0.1, 4096]")
+        }
+    };
+    let max_clients = match a.foxglove_max_clients {
+        None => d.max_clients,
+        Some(n) if (1..=1024).contains(&n) => n,
+        Some(n) => bail!("--foxglove-max-clients {n}: must be in 1..=1024"),
+    };
+    Ok(ClientLimits {
+        budget_bytes,
+        max_clients,
+        handshake_timeout: secs(
+            "--foxglove-handshake-timeout-s",
+            a.foxglove_handshake_timeout_s,
+            d.handshake_timeout,
+        )?,
+        idle_timeout: secs(
+            "--foxglove-idle-timeout-s",
+            a.foxglove_idle_timeout_s,
+            d.idle_timeout,
+        )?,
+    })
+}
+
+/// `a`'s flags as the view's command line takes them (what `run` passes on).
+pub fn limit_flags(a: &FoxgloveLimitArgs) -> Vec<String> {
+    [
+        (
+            "--foxglove-max-clients",
+            a.foxglove_max_clients.map(|n| n.to_string()),
+        ),
+        (
+            "--foxglove-client-buffer-mb",
+            a.foxglove_client_buffer_mb.map(|n| n.to_string()),
+        ),
+        (
+            "--foxglove-handshake-timeout-s",
+            a.foxglove_handshake_timeout_s.map(|n| n.to_string()),
+        ),
+        (
+            "--foxglove-idle-timeout-s",
+            a.foxglove_idle_timeout_s.map(|n| n.to_string()),
+        ),
+    ]
+    .into_iter()
+    .filter_map(|(flag, value)| Some([flag.to_string(), value?]))
+    .flatten()
+    .collect()
 }
 
 /// `HOST:PORT` of flag `name`, checked.
@@ -49,6 +169,7 @@ pub fn parse_listen(name: &str, flag: &str) -> Result<(String, u16)> {
 pub fn main(a: &FoxgloveArgs) -> Result<u8> {
     let (host, port) = parse_listen("--listen", &a.listen)?;
     let cpus = cpu_list(&a.cpus)?;
+    let limits = limits(&a.limits)?;
     let rig = match &a.rig {
         Some(p) => Rig::load(p)?,
         None => Rig::default_rig()?,
@@ -62,12 +183,8 @@ pub fn main(a: &FoxgloveArgs) -> Result<u8> {
     }
     let group = wait_for_group("foxglove", a.group.as_deref(), &stop)?;
     let g = rig.walker.geometry.clone();
-    let st = on_transport!(kind, view_on(&group, g, &host, port, &stop))?;
-    let r = ViewReport {
-        url: url(&host, st.port),
-        clients_max: st.clients_max,
-        messages: st.messages,
-    };
+    let st = on_transport!(kind, view_on(&group, g, &host, port, limits, &stop))?;
+    let r = ViewReport::of(url(&host, st.port), st);
     crate::output::write_json(&mut std::io::stdout().lock(), &r)?;
     Ok(0)
 }
@@ -85,6 +202,7 @@ fn view_on<T: Connect>(
     g: Geometry,
     host: &str,
     port: u16,
+    limits: ClientLimits,
     stop: &AtomicBool,
 ) -> Result<LiveStats> {
     let t = T::connect("minslip-foxglove", group)
@@ -98,7 +216,7 @@ fn view_on<T: Connect>(
             ),
         );
     };
-    live::serve(&t, g, host, port, stop, on_start)
+    live::serve(&t, g, host, port, limits, stop, on_start)
         .with_context(|| format!("serving Foxglove on {host}:{port}"))
 }
 
@@ -127,6 +245,7 @@ pub fn spawn(
     cpus: &[usize],
     dir: &Path,
     rules: &Rules,
+    limits: &FoxgloveLimitArgs,
 ) -> Result<Spawned> {
     let exe = std::env::current_exe().context("finding the minslip executable")?;
     let [out, err] = view_files(dir);
@@ -150,6 +269,7 @@ pub fn spawn(
     if let Some(r) = rig {
         cmd.arg("--rig").arg(r);
     }
+    cmd.args(limit_flags(limits));
     crate::group::spawn::stop_with_launcher(&mut cmd);
     let child = cmd
         .stdout(rules.stream(&out)?)
@@ -199,6 +319,68 @@ pub fn check_listen(flag: &str, listen: &str) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_limits_are_checked_and_passed_on_whole() {
+        use clap::Parser;
+        let a = FoxgloveLimitArgs {
+            foxglove_max_clients: Some(3),
+            foxglove_client_buffer_mb: Some(2.5),
+            foxglove_handshake_timeout_s: None,
+            foxglove_idle_timeout_s: Some(4.0),
+        };
+        let l = limits(&a).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            (
+                l.max_clients,
+                l.budget_bytes,
+                l.handshake_timeout,
+                l.idle_timeout
+            ),
+            (
+                3,
+                2_500_000,
+                ClientLimits::default().handshake_timeout,
+                Duration::from_secs(4)
+            )
+        );
+        // What `run` passes on parses back to the same flags in the view.
+        let mut argv = vec!["minslip".to_string(), "foxglove".to_string()];
+        argv.extend(limit_flags(&a));
+        match crate::cli::Cli::try_parse_from(argv).map(|c| c.command) {
+            Ok(Some(crate::cli::Command::Foxglove(f))) => assert_eq!(f.limits, a),
+            other => panic!("{other:?}"),
+        }
+        for (bad, flag) in [
+            (
+                FoxgloveLimitArgs {
+                    foxglove_max_clients: Some(0),
+                    ..Default::default()
+                },
+                "--foxglove-max-clients 0",
+            ),
+            (
+                FoxgloveLimitArgs {
+                    foxglove_client_buffer_mb: Some(-1.0),
+                    ..Default::default()
+                },
+                "--foxglove-client-buffer-mb -1",
+            ),
+            (
+                FoxgloveLimitArgs {
+                    foxglove_idle_timeout_s: Some(f64::NAN),
+                    ..Default::default()
+                },
+                "--foxglove-idle-timeout-s NaN",
+            ),
+        ] {
+            let e = limits(&bad)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            assert!(e.starts_with(flag), "{e}");
+        }
+    }
 
     #[test]
     fn listen_addresses_are_checked() {

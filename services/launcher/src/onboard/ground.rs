@@ -97,7 +97,7 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
     }
     let group = wait_for_group("zenoh-bridge", a.group.as_deref(), &stop)?;
     let session = zb::open(&peers).context("opening the zenoh session")?;
-    let refused = |e: &zb::CommandError| say("zenoh-bridge", format_args!("command refused: {e}"));
+    let refused = |line: &str| say("zenoh-bridge", format_args!("{line}"));
     say(
         "zenoh-bridge",
         format_args!("group {group} as walker '{}' on zenoh", a.walker),
@@ -115,7 +115,7 @@ fn bridge_on<T: Connect>(
     session: &zenoh::Session,
     walker: &str,
     stop: &AtomicBool,
-    refused: impl FnMut(&zb::CommandError),
+    refused: impl FnMut(&str),
 ) -> Result<zb::BridgeStats> {
     let t = T::connect("minslip-zenoh-bridge", group)
         .with_context(|| format!("attaching to group {group}"))?;

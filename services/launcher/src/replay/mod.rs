@@ -242,7 +242,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         if want.command_id != solver.command().command_id
             && let Some(c) = commands.get(&want.command_id)
         {
-            solver.on_command(c);
+            solver.set_command(c);
         }
         true
     });

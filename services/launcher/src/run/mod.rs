@@ -500,6 +500,7 @@ fn run_group<T: Connect>(
             &rig.deploy.processes.spare_cpus(rt::cpus_online()),
             &opts.report_dir,
             rules,
+            &opts.foxglove_limits,
         )
     });
     let probes = if opts.floor {

@@ -29,6 +29,8 @@ pub struct RunOptions {
     pub mcap: bool,
     /// Serve the run live to Foxglove on this HOST:PORT (`--foxglove`).
     pub foxglove: Option<String>,
+    /// What the live view's clients may cost it (checked; passed on to the view).
+    pub foxglove_limits: crate::cli::FoxgloveLimitArgs,
     /// The `--rig` flag as given, for side processes that load the same rig.
     pub rig_arg: Option<PathBuf>,
     /// What the options changed and the report should say (the mapper left out).
@@ -135,6 +137,7 @@ impl RunOptions {
             .as_deref()
             .map(|f| crate::onboard::foxglove::parse_listen("--foxglove", f).map(|_| f.to_string()))
             .transpose()?;
+        crate::onboard::foxglove::limits(&a.foxglove_limits)?;
         Ok(Self {
             transport,
             rig,
@@ -149,6 +152,7 @@ impl RunOptions {
             floor: a.floor,
             mcap: a.mcap,
             foxglove,
+            foxglove_limits: a.foxglove_limits.clone(),
             rig_arg: a.rig.clone(),
         })
     }
