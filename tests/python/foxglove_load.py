@@ -5,10 +5,11 @@ MODE:
           and then read nothing for SECONDS (the server's queue for them grows);
   silent  N raw connections finish the WebSocket handshake, then neither read nor answer the
           server's pings;
-  half    N raw TCP connections that never send a handshake.
+  half    N raw TCP connections that never send a handshake;
+  origin  N handshakes sent with `Origin: ARGV[5]`, each closed at once.
 
 Prints JSON: connected (handshakes done), refused (HTTP 503 answers), closed (connections the
-server closed before the end)."""
+server closed before the end); for origin, status (the HTTP status answered)."""
 import asyncio
 import base64
 import json
@@ -55,11 +56,27 @@ async def slow(url, n, seconds):
     return out
 
 
-def raw_handshake(host, port, path="/"):
+def raw_handshake(host, port, origin=None):
     key = base64.b64encode(os.urandom(16)).decode()
-    return (f"GET {path} HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
+    extra = f"Origin: {origin}\r\n" if origin else ""
+    return (f"GET / HTTP/1.1\r\nHost: {host}:{port}\r\nUpgrade: websocket\r\n"
             f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
-            "Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n").encode()
+            f"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n{extra}\r\n").encode()
+
+
+def origin(url, origin_header):
+    host, port = url.removeprefix("ws://").split(":")
+    s = socket.create_connection((host, int(port.rstrip("/"))), timeout=5)
+    s.sendall(raw_handshake(host, port, origin_header))
+    head = b""
+    while b"\r\n" not in head:
+        chunk = s.recv(1)
+        if not chunk:
+            break
+        head += chunk
+    s.close()
+    parts = head.split(b" ")
+    return {"status": int(parts[1]) if len(parts) > 1 else 0}
 
 
 def raw(url, n, seconds, handshake):
@@ -113,6 +130,8 @@ def main():
         out = asyncio.run(slow(url, n, seconds))
     elif mode in ("silent", "half"):
         out = raw(url, n, seconds, handshake=(mode == "silent"))
+    elif mode == "origin":
+        out = origin(url, sys.argv[5])
     else:
         sys.exit(f"unknown mode {mode}")
     json.dump(out, sys.stdout)

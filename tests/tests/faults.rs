@@ -155,6 +155,41 @@ fn counters_survive_a_kill() -> Result<()> {
     Ok(())
 }
 
+/// A side service that runs out of restarts does not end the run: the mapper killed four
+/// times (three restarts allowed) is given up on, the loop goes on without its maps, and the
+/// run succeeds, saying so.
+#[test]
+fn a_side_service_given_up_on_does_not_end_the_run() -> Result<()> {
+    let kills: String = [1.0, 1.6, 2.2, 2.8]
+        .iter()
+        .map(|t| format!("[[faults]]\nat_s = {t}\nkind = \"kill\"\nservice = \"terrain-mapper\"\n"))
+        .collect();
+    let r = run_with("kill-side", 4.5, &kills)?;
+    ensure!(r["failure"].is_null(), "{}", r["failure"]);
+    let gave_up = events(&r, "terrain-mapper", "gave-up");
+    ensure!(
+        gave_up.len() == 1
+            && gave_up[0]["detail"]
+                .as_str()
+                .is_some_and(|d| d.contains("goes on without it")),
+        "{}",
+        r["supervision"]
+    );
+    ensure!(
+        events(&r, "terrain-mapper", "restarted").len() == 3,
+        "{}",
+        r["supervision"]
+    );
+    // What its lives counted is still there, and the loop kept its ticks.
+    ensure!(
+        num(&r, "/counters/terrain-mapper/maps")? > 0.0,
+        "{}",
+        r["counters"]
+    );
+    ensure!(num(&r, "/ticks")? > 4000.0, "{}", r["ticks"]);
+    Ok(())
+}
+
 #[test]
 fn a_hung_service_is_detected_within_the_timeout() -> Result<()> {
     let r = run_with(

@@ -50,6 +50,36 @@ fn install_writes_units_that_systemd_accepts() -> Result<()> {
     );
     let env = std::fs::read_to_string(dir.join("etc/minslip/minslip.env"))?;
     ensure!(env.contains("MINSLIP_GROUP=minslip_onboard_"), "{env}");
+    // zenoh: a configuration with authentication and access control, its users made once,
+    // both root-only, the passwords in the install's own output.
+    use std::os::unix::fs::PermissionsExt;
+    let zcfg = dir.join("etc/minslip/zenoh.json5");
+    let users = dir.join("etc/minslip/zenoh-users.txt");
+    for f in [&zcfg, &users] {
+        let mode = std::fs::metadata(f)?.permissions().mode() & 0o777;
+        ensure!(mode == 0o600, "{}: mode {mode:o}", f.display());
+    }
+    let zt = std::fs::read_to_string(&zcfg)?;
+    ensure!(
+        zt.contains("access_control")
+            && zt.contains("dictionary_file")
+            && zt.contains("tcp/0.0.0.0:7447"),
+        "{zt}"
+    );
+    let made: Vec<&str> = r["zenoh_users"]
+        .as_array()
+        .context("zenoh_users")?
+        .iter()
+        .filter_map(|u| u["user"].as_str())
+        .collect();
+    ensure!(made == ["ground", "viewer"], "{made:?}");
+    let zunit =
+        std::fs::read_to_string(dir.join("lib/systemd/system/minslip-zenoh-bridge.service"))?;
+    ensure!(
+        zunit.contains(&format!("--zenoh-config {}", zcfg.display())),
+        "{zunit}"
+    );
+    let users_before = std::fs::read_to_string(&users)?;
     // A second install over the first is refused whole (naming --force), the first's files as
     // they were; with --force it replaces them.
     let env_path = dir.join("etc/minslip/minslip.env");
@@ -64,13 +94,24 @@ fn install_writes_units_that_systemd_accepts() -> Result<()> {
         "{err}"
     );
     ensure!(std::fs::read_to_string(&env_path)?.ends_with("# the operator's note\n"));
-    ok_within(
+    let forced = ok_within(
         Command::new(minslip()?)
-            .args(["install", "--rig", "dante", "--force", "--prefix"])
+            .args(["install", "--rig", "dante", "--force", "--json"])
+            .args(["--zenoh-listen", "tcp/0.0.0.0:7447", "--prefix"])
             .arg(&dir),
         Duration::from_secs(30),
     )?;
     ensure!(std::fs::read_to_string(&env_path)? == env, "not replaced");
+    // The users and their passwords are kept, and said to be.
+    let f: Value = serde_json::from_slice(&forced.stdout)?;
+    ensure!(
+        f["zenoh_users"].as_array().is_some_and(Vec::is_empty),
+        "{f}"
+    );
+    ensure!(
+        std::fs::read_to_string(&users)? == users_before,
+        "the users were made again"
+    );
     // The tool is part of systemd; where it is installed, it must accept every unit without
     // a warning (it reports unknown keys and bad values on stderr with exit code 0).
     if Command::new("systemd-analyze")

@@ -466,11 +466,25 @@ fn the_live_views_outside_clients_are_bounded() -> Result<()> {
             "6",
             "--foxglove-handshake-timeout-s",
             "2",
+            "--foxglove-allow-origin",
+            "https://app.foxglove.dev",
         ]),
         std::process::Stdio::null(),
     )?;
     listening(port)?;
     let view = view_pid(run.id())?;
+    // A browser on a page elsewhere is refused; on this machine, or the origin allowed, taken.
+    for (o, status) in [
+        ("http://evil.example", 403),
+        ("http://localhost:3000", 101),
+        ("https://app.foxglove.dev", 101),
+    ] {
+        let url = format!("ws://127.0.0.1:{port}");
+        let args = ["origin", &url, "1", "0", o];
+        let args: Vec<&std::ffi::OsStr> = args.iter().map(std::ffi::OsStr::new).collect();
+        let got = minslip_tests::python_json("foxglove_load.py", &args)?;
+        ensure!(got["status"] == status, "{o}: {got}");
+    }
     std::thread::sleep(Duration::from_millis(500));
     let before = rss(view);
     // Four clients on the map and the scene that read nothing for 5 s (within the idle
@@ -515,6 +529,7 @@ fn the_live_views_outside_clients_are_bounded() -> Result<()> {
     ensure!(num(v, "/clients_refused")? >= 2.0, "{v}");
     ensure!(num(v, "/idle_timeouts")? >= 6.0, "{v}");
     ensure!(num(v, "/handshake_timeouts")? >= 3.0, "{v}");
+    ensure!(num(v, "/origins_refused")? == 1.0, "{v}");
     // Four clients of 2 MB each, and the server's own: the view grew by tens of MB at most.
     let grown = peak.saturating_sub(before);
     ensure!(

@@ -361,6 +361,7 @@ fn a_command_flood_is_held_to_the_rate_and_every_command_answered() -> Result<()
         listen: Vec::new(),
         connect: vec![endpoint],
         multicast: false,
+        file: None,
     })?;
     // The walker is there once its token is.
     let t0 = std::time::Instant::now();
@@ -440,5 +441,216 @@ fn a_command_flood_is_held_to_the_rate_and_every_command_answered() -> Result<()
         .filter(|l| l.contains("command(s) refused"))
         .count();
     ensure!((1..=16).contains(&lines), "{lines} lines: {err}");
+    Ok(())
+}
+
+/// zenoh's own authentication and access control, by user and password as `minslip install`
+/// configures them by default, and by mutual TLS with the certificates of `minslip
+/// zenoh-keys`: a `ground` station commands the walker; a viewer reads its state but its
+/// commands are dropped by zenoh and never reach the bridge or the loop; a peer without
+/// credentials sees nothing. Two bridges on one group, one of each kind, every station at once.
+#[test]
+fn only_the_ground_stations_may_command_the_walker() -> Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("zenoh-acl")?;
+    let free = || -> Result<u16> {
+        Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port())
+    };
+    let (pw_ep, tls_ep) = (
+        format!("tcp/127.0.0.1:{}", free()?),
+        format!("tls/127.0.0.1:{}", free()?),
+    );
+    // User and password: install's default configuration and its users.
+    let install = output_within(
+        Command::new(minslip()?)
+            .args([
+                "install",
+                "--rig",
+                "dante",
+                "--json",
+                "--zenoh-listen",
+                &pw_ep,
+            ])
+            .arg("--prefix")
+            .arg(dir.join("root")),
+        Duration::from_secs(30),
+    )?;
+    ensure!(
+        install.status.success(),
+        "{}",
+        String::from_utf8_lossy(&install.stderr)
+    );
+    let inst: Value = serde_json::from_slice(&install.stdout)?;
+    let pw_config = inst["zenoh_config"]
+        .as_str()
+        .context("zenoh_config")?
+        .to_string();
+    for f in [
+        pw_config.as_str(),
+        inst["zenoh_users_file"].as_str().unwrap_or_default(),
+    ] {
+        let mode = std::fs::metadata(f)?.permissions().mode() & 0o777;
+        ensure!(mode & 0o077 == 0, "{f} is mode {mode:o}");
+    }
+    let station = |user: &str| -> Result<std::path::PathBuf> {
+        let pw = inst["zenoh_users"]
+            .as_array()
+            .and_then(|u| u.iter().find(|x| x["user"] == user))
+            .and_then(|x| x["password"].as_str())
+            .with_context(|| format!("no {user} in {inst}"))?;
+        let p = dir.join(format!("{user}.json5"));
+        let text =
+            minslip_zenoh_bridge::security::ground_config(std::slice::from_ref(&pw_ep), user, pw);
+        std::fs::write(&p, text)?;
+        Ok(p)
+    };
+    // Mutual TLS: zenoh-keys' CA, certificates and configurations.
+    let keys = output_within(
+        Command::new(minslip()?)
+            .args([
+                "zenoh-keys",
+                "--json",
+                "--listen",
+                &tls_ep,
+                "--viewer",
+                "look",
+                "--out",
+            ])
+            .arg(dir.join("tls")),
+        Duration::from_secs(30),
+    )?;
+    ensure!(
+        keys.status.success(),
+        "{}",
+        String::from_utf8_lossy(&keys.stderr)
+    );
+    let tls = dir.join("tls");
+    for k in ["ca.key", "walker.key", "ground.key", "look.key"] {
+        let mode = std::fs::metadata(tls.join(k))?.permissions().mode() & 0o777;
+        ensure!(mode == 0o600, "{k} is mode {mode:o}");
+    }
+    let scn = level_scenario(&dir, "acl", "")?;
+    let mut run = spawn_group(
+        minslip_run("14", &dir.join("report"))?
+            .arg("--scenario")
+            .arg(&scn),
+        Stdio::null(),
+    )?;
+    let bridge = |walker: &str, config: &std::path::Path| {
+        Command::new(minslip()?)
+            .args(["zenoh-bridge", "--walker", walker, "--duration-s", "13"])
+            .arg("--zenoh-config")
+            .arg(config)
+            .args(["--group", &run.id().to_string()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .context("zenoh-bridge")
+    };
+    let pw_bridge = bridge("dante", std::path::Path::new(&pw_config))?;
+    let tls_bridge = bridge("dante-tls", &tls.join("walker.json5"))?;
+    // Every station at once: (name, walker, its configuration or none, pitch).
+    let stations: Vec<(&str, &str, Option<std::path::PathBuf>, &str)> = vec![
+        ("viewer", "dante", Some(station("viewer")?), "-1.0"),
+        ("ground", "dante", Some(station("ground")?), "1.2"),
+        (
+            "tls-look",
+            "dante-tls",
+            Some(tls.join("look.json5")),
+            "-2.0",
+        ),
+        (
+            "tls-ground",
+            "dante-tls",
+            Some(tls.join("ground.json5")),
+            "0.8",
+        ),
+        ("anonymous", "dante", None, "0.5"),
+    ];
+    let pw_ep2 = pw_ep.clone();
+    let handles: Vec<_> = stations
+        .into_iter()
+        .map(|(name, walker, cfg, pitch)| {
+            let ep = pw_ep2.clone();
+            std::thread::spawn(move || -> Result<(String, Option<i32>, Value)> {
+                std::thread::sleep(Duration::from_secs(2));
+                let mut c = Command::new(minslip()?);
+                c.args([
+                    "ground",
+                    "--walker",
+                    walker,
+                    "--pitch-deg",
+                    pitch,
+                    "--roll-deg",
+                    "0",
+                ]);
+                c.args(["--watch-s", "6", "--json"]);
+                match &cfg {
+                    Some(cfg) => c.arg("--zenoh-config").arg(cfg),
+                    None => c.args(["--connect", &ep]),
+                };
+                let o = output_within(&mut c, Duration::from_secs(40))?;
+                let v: Value = serde_json::from_slice(&o.stdout)
+                    .with_context(|| String::from_utf8_lossy(&o.stderr).into_owned())?;
+                Ok((name.to_string(), o.status.code(), v))
+            })
+        })
+        .collect();
+    let mut seen = std::collections::BTreeMap::new();
+    for h in handles {
+        let (name, code, v) = h
+            .join()
+            .map_err(|_| anyhow::anyhow!("a station panicked"))??;
+        seen.insert(name, (code, v));
+    }
+    let run_ok = run.wait()?.success();
+    let (pw_b, tls_b) = (
+        pw_bridge.wait_with_output()?,
+        tls_bridge.wait_with_output()?,
+    );
+    for name in ["ground", "tls-ground"] {
+        let (code, v) = &seen[name];
+        ensure!(*code == Some(0) && v["acknowledged"] == true, "{name}: {v}");
+    }
+    // The viewers read the walker's state (the ground's replies among it); their commands
+    // were dropped by zenoh: none answered, none in force (exit 5).
+    for name in ["viewer", "tls-look"] {
+        let (code, v) = &seen[name];
+        ensure!(*code == Some(5), "{name} exited {code:?}: {v}");
+        ensure!(
+            v["acknowledged"] == false
+                && v["command_ids"].as_array().is_some_and(Vec::is_empty)
+                && num(v, "/commands_sent")? >= 1.0
+                && num(v, "/loop_status")? >= 4.0,
+            "{name}: {v}"
+        );
+    }
+    // Without credentials nothing of the walker is seen.
+    let (code, v) = &seen["anonymous"];
+    ensure!(*code == Some(5), "anonymous exited {code:?}");
+    ensure!(
+        v["walkers"].as_array().is_some_and(Vec::is_empty) && num(v, "/loop_status")? == 0.0,
+        "anonymous: {v}"
+    );
+    ensure!(run_ok, "run failed");
+    // Only the ground stations' commands reached the bridges (and so the loop).
+    for (b, name) in [(&pw_b, "ground"), (&tls_b, "tls-ground")] {
+        let bs: Value = serde_json::from_slice(&b.stdout)?;
+        ensure!(
+            num(&bs, "/commands_in")? == num(&seen[name].1, "/commands_sent")?
+                && num(&bs, "/commands_refused")? == 0.0,
+            "{name}'s bridge {bs}"
+        );
+    }
+    let r = json(&dir.join("report").join("report.json"))?;
+    let target = num(&r, "/target_pitch_deg")?;
+    ensure!(
+        r["target_source"] == "ground" && [1.2, 0.8].iter().any(|p| (target - p).abs() < 1e-9),
+        "{target} from {}",
+        r["target_source"]
+    );
     Ok(())
 }

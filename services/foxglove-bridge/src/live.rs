@@ -27,8 +27,9 @@ use std::time::Duration;
 pub const POLL: Duration = Duration::from_millis(10);
 
 /// What the server lets outside clients cost it (see [`foxglove::WebSocketServer`]'s
-/// `message_backlog_bytes`, `max_connections`, `handshake_timeout`, `idle_timeout`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// `message_backlog_bytes`, `max_connections`, `handshake_timeout`, `idle_timeout`,
+/// `allowed_origins`).
+#[derive(Debug, Clone, PartialEq)]
 pub struct ClientLimits {
     /// Bytes of messages queued per client at most: past it, a slow client loses its oldest
     /// (a map or scene first, being the largest), counted.
@@ -39,6 +40,8 @@ pub struct ClientLimits {
     pub handshake_timeout: Duration,
     /// Longest silence of a client (it is pinged at a third of this).
     pub idle_timeout: Duration,
+    /// Web origins a browser may connect from, besides this machine's.
+    pub allowed_origins: Vec<String>,
 }
 
 impl Default for ClientLimits {
@@ -49,6 +52,7 @@ impl Default for ClientLimits {
             max_clients: 8,
             handshake_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(30),
+            allowed_origins: Vec::new(),
         }
     }
 }
@@ -98,6 +102,7 @@ pub fn serve<T: Transport>(
         .max_connections(limits.max_clients)
         .handshake_timeout(limits.handshake_timeout)
         .idle_timeout(limits.idle_timeout)
+        .allowed_origins(limits.allowed_origins.iter().cloned())
         .start_blocking()?;
     let mut st = LiveStats {
         port: server.port(),

@@ -39,6 +39,9 @@ pub enum Command {
     ZenohBridge(ZenohBridgeArgs),
     /// A ground-station peer on zenoh: watch the walker, optionally command an attitude.
     Ground(GroundArgs),
+    /// Make a CA and certificates for zenoh's mutual TLS, with the walker's and the stations'
+    /// zenoh configurations (only the `--ground` stations may command).
+    ZenohKeys(ZenohKeysArgs),
     /// Serve a running group live to Foxglove (its WebSocket protocol), off the loop's CPU.
     Foxglove(FoxgloveArgs),
     /// Run one service of the group (used by `run`; also the entry point for onboard units).
@@ -358,6 +361,11 @@ pub struct InstallArgs {
     /// Also write `minslip-zenoh-bridge.service`, finding peers by multicast scouting.
     #[arg(long)]
     pub zenoh_multicast: bool,
+    /// Also write `minslip-zenoh-bridge.service`, with this zenoh configuration (zenoh's own
+    /// json5: TLS, user/password, access control) instead of the default one (every peer
+    /// authenticates; only the user `ground` may command).
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
     /// Replace files a previous install wrote (regular files only; without it an existing
     /// file is refused and nothing is written).
     #[arg(long)]
@@ -379,6 +387,38 @@ pub struct ZenohArgs {
     /// Find peers by multicast scouting too.
     #[arg(long)]
     pub multicast: bool,
+    /// A zenoh configuration file (zenoh's own json5 schema: TLS and mTLS, user and password,
+    /// access control); --listen and --connect replace its endpoints when given.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+/// `minslip zenoh-keys`.
+#[derive(Debug, Args, Clone)]
+pub struct ZenohKeysArgs {
+    /// Where to write them (created; keys root-only). On the walker, e.g. /etc/minslip/tls:
+    /// the configurations name the files there.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A name or address the stations reach the walker by (repeatable; localhost and
+    /// 127.0.0.1 are always in its certificate). The first one is what the stations connect to.
+    #[arg(long)]
+    pub host: Vec<String>,
+    /// The walker's TLS endpoint (default tls/0.0.0.0:7447).
+    #[arg(long, default_value = "tls/0.0.0.0:7447")]
+    pub listen: String,
+    /// A station that may command the walker (repeatable; default one named `ground`).
+    #[arg(long)]
+    pub ground: Vec<String>,
+    /// A station that may only read the walker's state (repeatable).
+    #[arg(long)]
+    pub viewer: Vec<String>,
+    /// Replace the files of an earlier run of it (regular files only).
+    #[arg(long)]
+    pub force: bool,
+    /// Print what was written as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `minslip zenoh-bridge`.
@@ -422,6 +462,11 @@ pub struct FoxgloveLimitArgs {
     /// Seconds a client may send nothing, not even a pong to the view's pings (default 30).
     #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub foxglove_idle_timeout_s: Option<f64>,
+    /// A web origin browsers may connect from besides this machine's, as the browser sends it
+    /// (`scheme://host[:port]`, e.g. https://app.foxglove.dev; repeatable). Others are refused
+    /// (403), counted as `origins_refused`; clients that send no `Origin` are taken.
+    #[arg(long, value_name = "ORIGIN")]
+    pub foxglove_allow_origin: Vec<String>,
 }
 
 /// `minslip foxglove`.

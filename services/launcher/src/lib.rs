@@ -71,6 +71,7 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Install(a)) => onboard::install::main(&a),
         Some(Command::ZenohBridge(a)) => onboard::ground::bridge_main(&a),
         Some(Command::Ground(a)) => onboard::ground::ground_main(&a),
+        Some(Command::ZenohKeys(a)) => onboard::keys::main(&a),
         Some(Command::Foxglove(a)) => onboard::foxglove::main(&a),
         Some(Command::Service(a)) => host::main(&a),
         Some(Command::WakeProbe(a)) => bench::wake::child_main(&a),

@@ -209,6 +209,31 @@ const BAD_COMMANDS: &[(&str, i32, &str)] = &[
         1,
         "/nonexistent.mslog",
     ),
+    (
+        "zenoh-keys --out /tmp/minslip-cli-keys --ground ca",
+        1,
+        "--ground \"ca\": a station's name is",
+    ),
+    (
+        "zenoh-keys --out /tmp/minslip-cli-keys --listen tcp/0.0.0.0:7447",
+        1,
+        "--listen 'tcp/0.0.0.0:7447': expected a TLS endpoint",
+    ),
+    (
+        "zenoh-keys --out /tmp/minslip-cli-keys --ground a/b",
+        1,
+        "--ground \"a/b\"",
+    ),
+    (
+        "foxglove --foxglove-allow-origin app.foxglove.dev --duration-s 1",
+        1,
+        "--foxglove-allow-origin 'app.foxglove.dev': expected http://HOST[:PORT]",
+    ),
+    (
+        "zenoh-bridge --zenoh-config /nonexistent.json5 --duration-s 1",
+        1,
+        "--zenoh-config /nonexistent.json5: No such file",
+    ),
 ];
 
 #[test]

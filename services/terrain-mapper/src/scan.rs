@@ -87,7 +87,7 @@ impl Scanner {
             return Err(ScannerError::GridTooLarge { nx, ny });
         }
         let b = rig.walker.initial.body_position_m;
-        let side = (cfg.fov_rad / cfg.resolution_rad).floor() as usize + 1;
+        let side = cfg.rays_per_side();
         Ok(Self {
             terrain: rig.walker.terrain.clone(),
             geometry: rig.walker.geometry.clone(),

@@ -317,10 +317,15 @@ pub fn run<T: Transport, C: Clock>(
                 break;
             };
             // A query without a command is someone looking at the walker's keys: the state
-            // queryable answers it.
+            // queryable answers it. A command comes on the command key itself, never by a
+            // wider key that happens to reach it (access control grants the key, not its
+            // wildcards).
             let Some(p) = q.payload().map(|p| p.to_bytes().into_owned()) else {
                 continue;
             };
+            if q.key_expr().as_str() != b.command_key.as_str() {
+                continue;
+            }
             let reply = b.on_command(&p, &mut commands, &mut on_refused)?;
             q.reply(b.command_key.clone(), serde_json::to_vec(&reply)?)
                 .encoding(Encoding::APPLICATION_JSON)

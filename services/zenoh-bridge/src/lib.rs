@@ -21,6 +21,7 @@
 
 pub mod bridge;
 pub mod command;
+pub mod security;
 
 pub use bridge::{BridgeStats, run};
 pub use command::{CommandError, CommandMsg, CommandReply, MAX_COMMAND_DEG};
@@ -112,6 +113,14 @@ pub enum BridgeError {
     /// zenoh.
     #[error("zenoh: {0}")]
     Zenoh(String),
+    /// A zenoh configuration file that zenoh does not take.
+    #[error("{}: {reason}", path.display())]
+    Config {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What zenoh said.
+        reason: String,
+    },
     /// Encoding a message.
     #[error("json: {0}")]
     Json(serde_json::Error),
@@ -186,6 +195,9 @@ pub struct ZenohConfig {
     pub connect: Vec<String>,
     /// Multicast scouting (finding peers on the LAN by themselves).
     pub multicast: bool,
+    /// A zenoh configuration file (zenoh's own json5 schema: authentication, TLS, access
+    /// control, ...); the endpoints above replace its own when given.
+    pub file: Option<std::path::PathBuf>,
 }
 
 impl ZenohConfig {
@@ -231,21 +243,9 @@ pub struct EndpointError {
     pub endpoint: String,
 }
 
-/// Opens a zenoh peer session.
+/// Opens a zenoh session of settings `c` ([`security::session_config`]).
 pub fn open(c: &ZenohConfig) -> Result<zenoh::Session, BridgeError> {
-    let mut cfg = zenoh::Config::default();
-    let list = |v: &[String]| serde_json::to_string(v);
-    cfg.insert_json5("mode", "\"peer\"").map_err(z)?;
-    cfg.insert_json5("listen/endpoints", &list(&c.listen)?)
-        .map_err(z)?;
-    cfg.insert_json5("connect/endpoints", &list(&c.connect)?)
-        .map_err(z)?;
-    cfg.insert_json5(
-        "scouting/multicast/enabled",
-        if c.multicast { "true" } else { "false" },
-    )
-    .map_err(z)?;
-    zenoh::open(cfg).wait().map_err(z)
+    zenoh::open(security::session_config(c)?).wait().map_err(z)
 }
 
 #[cfg(test)]

@@ -242,6 +242,15 @@ pub struct Supervision {
     pub heartbeat_timeout_ticks: u32,
 }
 
+impl Deployment {
+    /// How long a service may go without a heartbeat before it is hung, ns: the rig's ticks
+    /// at the loop's period, and never under 30 ms (a heartbeat comes every 10 ms).
+    pub fn heartbeat_timeout_ns(&self) -> u64 {
+        (u64::from(self.supervision.heartbeat_timeout_ticks) * self.control_loop.period_ns())
+            .max(30_000_000)
+    }
+}
+
 /// How the group runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Deployment {

@@ -11,6 +11,7 @@
 #![warn(missing_docs)]
 
 mod check;
+pub mod cost;
 pub mod deploy;
 pub mod ground;
 pub mod mapper;
@@ -256,6 +257,7 @@ impl Rig {
             geometry: legs.geometry,
         };
         let deploy = deploy::deployment(&c, &r, walker.mapper.enabled)?;
+        cost::check(&c, &walker.mapper, &deploy, walker.geometry.len())?;
         let names = Self::names_in(text, file)?;
         let files = names
             .into_iter()

@@ -61,6 +61,23 @@ pub struct Mapper {
 }
 
 impl Mapper {
+    /// Rays along each side of a scan's square pattern.
+    pub fn rays_per_side(&self) -> usize {
+        (self.fov_rad / self.resolution_rad).floor() as usize + 1
+    }
+
+    /// Rays one scan casts.
+    pub fn rays_per_scan(&self) -> usize {
+        self.rays_per_side().pow(2)
+    }
+
+    /// Grid cells the plane fit around one foot reads at most: its window, clipped by the
+    /// grid.
+    pub fn cells_per_fit(&self) -> usize {
+        let window = std::f64::consts::PI * (self.fit_radius_m / self.cell_m).powi(2);
+        (window.ceil() as usize).min(self.cells[0] * self.cells[1])
+    }
+
     /// The staleness limit in ticks at `rate_hz`.
     pub fn max_age_ticks(&self, rate_hz: f64) -> u64 {
         (self.max_age_ms * 1e-3 * rate_hz).ceil() as u64

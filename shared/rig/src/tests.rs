@@ -681,3 +681,49 @@ fn spare_cpus_are_those_no_loop_service_is_pinned_to() {
     assert_eq!(rig.deploy.processes.spare_cpus(2), Vec::<usize>::new());
     assert_eq!(rig.deploy.processes.spare_cpus(3), vec![2]);
 }
+
+#[test]
+fn settings_are_checked_by_what_they_cost() {
+    let dante = crate::EMBEDDED
+        .iter()
+        .find(|e| e.0 == "dante")
+        .map(|e| e.2)
+        .unwrap_or_default();
+    let with = |from: &str, to: &str| dante.replacen(from, to, 1);
+    let refused = |text: &str| match Rig::parse(text, Path::new("cost.toml")) {
+        Ok(_) => panic!("taken: {}", &text[text.len().saturating_sub(200)..]),
+        Err(e) => e.to_string(),
+    };
+    // The shipped rig fits.
+    assert!(Rig::parse(dante, Path::new("dante.toml")).is_ok());
+    // 1400 x 1400 rays: about 2 s a scan, over its 100 ms (period 100 ms, heartbeat 200 ms).
+    let e = refused(&with("[mapper]\n", "[mapper]\nresolution_deg = 0.1\n"));
+    assert!(
+        e.contains("mapper.resolution_deg = 0.1")
+            && e.contains("1960000 rays")
+            && e.contains("at most 100000 rays")
+            && e.contains("0.44 deg"),
+        "{e}"
+    );
+    // A 5 m window: the whole map around each of eight feet, every tick.
+    let e = refused(&with("fit_radius_m = 0.12", "fit_radius_m = 5.0"));
+    assert!(
+        e.contains("mapper.fit_radius_m = 5")
+            && e.contains("65536 cells around each of 8 feet")
+            && e.contains("at most 3125 cells a foot"),
+        "{e}"
+    );
+    // At a tenth of the rate, ten times the time: that window fits.
+    let slow = with("fit_radius_m = 0.12", "fit_radius_m = 0.7").replacen(
+        "[loop]\nrate_hz = 1000.0",
+        "[loop]\nrate_hz = 100.0",
+        1,
+    );
+    assert!(Rig::parse(&slow, Path::new("slow.toml")).is_ok());
+    // Without the mapper nothing of it costs.
+    let off = with(
+        "[mapper]\n",
+        "[mapper]\nenabled = false\nresolution_deg = 0.1\n",
+    );
+    assert!(Rig::parse(&off, Path::new("off.toml")).is_ok());
+}

@@ -80,6 +80,9 @@ pub struct Member {
     pub restart_at: Option<u64>,
     /// The last heartbeat of each incarnation that died or hung (what its counters said).
     pub dead: Vec<Status>,
+    /// Given up on without ending the run: a side service (off the loop's path) past its
+    /// restarts. Neither watched nor restarted any more.
+    pub retired: bool,
 }
 
 /// Why the group's run ends early.
@@ -122,6 +125,7 @@ impl Supervisor {
                 restarts: 0,
                 restart_at: None,
                 dead: Vec::new(),
+                retired: false,
             });
         }
         Ok(Self {
@@ -276,7 +280,7 @@ impl Supervisor {
     fn check(&mut self, i: usize, now_ns: u64, at_s: f64) -> Option<Failure> {
         let timeout = self.timeout_ns;
         let m = &mut self.members[i];
-        if m.restart_at.is_some() {
+        if m.restart_at.is_some() || m.retired {
             return None;
         }
         let (event, detail) = match m.child.try_wait() {
@@ -311,6 +315,18 @@ impl Supervisor {
                 format!("max restarts reached ({} of {})", restarts, p.max_restarts)
             }
         };
+        if !id.is_realtime() {
+            // Off the loop's path: the loop goes on without it (the estimator's map goes stale
+            // and it falls back to foot-line), and the run is not lost for it.
+            self.members[i].retired = true;
+            self.event(
+                at_s,
+                id,
+                "gave-up",
+                format!("{why}; the run goes on without it"),
+            );
+            return None;
+        }
         self.event(at_s, id, "gave-up", why.clone());
         Some(Failure {
             service: id,
@@ -345,11 +361,21 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Whether every member is running (its last beat says so).
+    /// Whether every member is running (its last beat says so), those given up on aside.
     pub fn all_running(&self) -> bool {
         self.members
             .iter()
+            .filter(|m| !m.retired)
             .all(|m| m.restart_at.is_none() && m.status.state == state::RUNNING)
+    }
+
+    /// The members given up on without ending the run.
+    pub fn retired(&self) -> Vec<ServiceId> {
+        self.members
+            .iter()
+            .filter(|m| m.retired)
+            .map(|m| m.id)
+            .collect()
     }
 
     /// Stops the actuator side first (no new ticks), lets the chain drain, then the rest;

@@ -35,6 +35,9 @@ pub struct ViewReport {
     pub accept_errors: u64,
     /// Connections closed for an unfinished handshake.
     pub handshake_timeouts: u64,
+    /// Handshakes refused for their `Origin` (a web page not allowed by
+    /// `--foxglove-allow-origin`).
+    pub origins_refused: u64,
     /// Clients closed for silence.
     pub idle_timeouts: u64,
     /// Messages dropped for clients that read slower than the view sent.
@@ -68,6 +71,7 @@ impl ViewReport {
             clients_refused: s.clients_refused,
             accept_errors: s.accept_errors,
             handshake_timeouts: s.handshake_timeouts,
+            origins_refused: s.origins_refused,
             idle_timeouts: s.idle_timeouts,
             dropped_messages: s.dropped_messages,
             dropped_bytes: s.dropped_bytes,
@@ -121,7 +125,28 @@ pub fn limits(a: &FoxgloveLimitArgs) -> Result<ClientLimits> {
             a.foxglove_idle_timeout_s,
             d.idle_timeout,
         )?,
+        allowed_origins: a
+            .foxglove_allow_origin
+            .iter()
+            .map(|o| check_origin(o).map(|()| o.clone()))
+            .collect::<Result<_>>()?,
     })
+}
+
+/// Checks `o` is an origin as a browser sends it: `scheme://host[:port]`, nothing after.
+fn check_origin(o: &str) -> Result<()> {
+    let rest = o
+        .strip_prefix("https://")
+        .or_else(|| o.strip_prefix("http://"))
+        .ok_or_else(|| {
+            anyhow!(
+                "--foxglove-allow-origin '{o}': expected http://HOST[:PORT] or https://HOST[:PORT]"
+            )
+        })?;
+    if rest.is_empty() || rest.contains(['/', '?', '#', ' ']) {
+        bail!("--foxglove-allow-origin '{o}': an origin is scheme://host[:port], with no path");
+    }
+    Ok(())
 }
 
 /// `a`'s flags as the view's command line takes them (what `run` passes on).
@@ -147,6 +172,11 @@ pub fn limit_flags(a: &FoxgloveLimitArgs) -> Vec<String> {
     .into_iter()
     .filter_map(|(flag, value)| Some([flag.to_string(), value?]))
     .flatten()
+    .chain(
+        a.foxglove_allow_origin
+            .iter()
+            .flat_map(|o| ["--foxglove-allow-origin".to_string(), o.clone()]),
+    )
     .collect()
 }
 
@@ -165,9 +195,26 @@ pub fn parse_listen(name: &str, flag: &str) -> Result<(String, u16)> {
     Ok((host.to_string(), port))
 }
 
+/// What serving on `host` exposes, when it is not this machine only: the view has no TLS or
+/// authentication, so anyone who reaches it sees the walker's every sample.
+pub fn listen_warning(flag: &str, listen: &str, host: &str) -> Option<String> {
+    let local = host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback());
+    (!local).then(|| {
+        format!(
+            "{flag} {listen}: the live view has no TLS or authentication: anyone who reaches {host} sees the walker's data (an SSH tunnel to 127.0.0.1 keeps it private)"
+        )
+    })
+}
+
 /// `minslip foxglove`.
 pub fn main(a: &FoxgloveArgs) -> Result<u8> {
     let (host, port) = parse_listen("--listen", &a.listen)?;
+    if let Some(w) = listen_warning("--listen", &a.listen, &host) {
+        say("foxglove", format_args!("warning: {w}"));
+    }
     let cpus = cpu_list(&a.cpus)?;
     let limits = limits(&a.limits)?;
     let rig = match &a.rig {
@@ -328,8 +375,10 @@ mod tests {
             foxglove_client_buffer_mb: Some(2.5),
             foxglove_handshake_timeout_s: None,
             foxglove_idle_timeout_s: Some(4.0),
+            foxglove_allow_origin: vec!["https://app.foxglove.dev".into()],
         };
         let l = limits(&a).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(l.allowed_origins, a.foxglove_allow_origin);
         assert_eq!(
             (
                 l.max_clients,
@@ -373,6 +422,20 @@ mod tests {
                 },
                 "--foxglove-idle-timeout-s NaN",
             ),
+            (
+                FoxgloveLimitArgs {
+                    foxglove_allow_origin: vec!["https://app.foxglove.dev/studio".into()],
+                    ..Default::default()
+                },
+                "--foxglove-allow-origin 'https://app.foxglove.dev/studio'",
+            ),
+            (
+                FoxgloveLimitArgs {
+                    foxglove_allow_origin: vec!["app.foxglove.dev".into()],
+                    ..Default::default()
+                },
+                "--foxglove-allow-origin 'app.foxglove.dev'",
+            ),
         ] {
             let e = limits(&bad)
                 .err()
@@ -403,5 +466,11 @@ mod tests {
             );
         }
         assert_eq!(url("::1", 1), "ws://[::1]:1");
+        // Serving beyond this machine is said; on it, not.
+        assert!(listen_warning("--listen", "0.0.0.0:8765", "0.0.0.0").is_some());
+        assert!(listen_warning("--listen", "10.1.2.3:1", "10.1.2.3").is_some());
+        for local in ["127.0.0.1", "::1", "localhost"] {
+            assert!(listen_warning("--listen", "x", local).is_none(), "{local}");
+        }
     }
 }

@@ -72,21 +72,28 @@ pub(crate) fn wait_for_group(what: &str, group: Option<&str>, stop: &AtomicBool)
     }
 }
 
-/// The session's peers from `--listen`, `--connect` and `--multicast`, each endpoint checked.
-fn zenoh_peers(a: &ZenohArgs) -> Result<ZenohConfig> {
+/// The session's peers from `--listen`, `--connect`, `--multicast` and `--zenoh-config`, each
+/// endpoint checked, the file taken by zenoh; a session that listens beyond this machine
+/// without TLS or authentication is said (`what` says it).
+fn zenoh_peers(what: &str, a: &ZenohArgs) -> Result<ZenohConfig> {
     let c = ZenohConfig {
         listen: a.listen.clone(),
         connect: a.connect.clone(),
         multicast: a.multicast,
+        file: a.zenoh_config.clone(),
     };
     c.check().map_err(|e| anyhow!("--{} {e}", e.kind))?;
+    let cfg = zb::security::session_config(&c).map_err(|e| anyhow!("--zenoh-config {e}"))?;
+    if let Some(w) = zb::security::exposure(&cfg) {
+        say(what, format_args!("warning: {w}"));
+    }
     Ok(c)
 }
 
 /// `minslip zenoh-bridge`.
 pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
     zb::check_walker(&a.walker).map_err(|e| anyhow!("--walker: {e}"))?;
-    let peers = zenoh_peers(&a.zenoh)?;
+    let peers = zenoh_peers("zenoh-bridge", &a.zenoh)?;
     let cpus = cpu_list(&a.cpus)?;
     let stop = stop_after(a.duration_s)?;
     // Before zenoh starts its threads: they inherit the affinity, SCHED_OTHER.
@@ -248,7 +255,7 @@ pub fn ground_main(a: &GroundArgs) -> Result<u8> {
     if let Some(w) = &a.walker {
         zb::check_walker(w).map_err(|e| anyhow!("--walker: {e}"))?;
     }
-    let peers = zenoh_peers(&a.zenoh)?;
+    let peers = zenoh_peers("ground", &a.zenoh)?;
     let session = zb::open(&peers).context("opening the zenoh session")?;
     let end = Instant::now() + Duration::from_secs_f64(a.watch_s);
     let mut r = GroundReport::default();

@@ -36,6 +36,25 @@ pub struct Installed {
     /// iceoryx2's configuration for the group (`cd <dir> && iox2 service list`, with `<dir>`
     /// the directory above its `config/`).
     pub iceoryx2_config: String,
+    /// The zenoh bridge's configuration (zenoh's schema), with a zenoh option.
+    pub zenoh_config: Option<String>,
+    /// The users file it authenticates peers against (root-only; the default configuration's).
+    pub zenoh_users_file: Option<String>,
+    /// The users and passwords made now (empty when the users file was there already: it is
+    /// written once and kept).
+    pub zenoh_users: Vec<ZenohUser>,
+    /// What the configuration leaves open (listening beyond loopback without TLS or
+    /// authentication), said as a warning too.
+    pub zenoh_warning: Option<String>,
+}
+
+/// A zenoh user of the walker.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ZenohUser {
+    /// Its name (`ground` may command the walker, `viewer` only read).
+    pub user: String,
+    /// Its password.
+    pub password: String,
 }
 
 /// The unit's name for `service`.
@@ -240,29 +259,22 @@ pub fn check_peers(peers: &ZenohConfig) -> Result<()> {
 }
 
 /// Text of the zenoh bridge's unit: after the loop's units, on the CPUs the loop does not use,
-/// at the default policy, restarted on failure (it also retries while the group is not up).
-pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, peers: &ZenohConfig) -> String {
+/// at the default policy, restarted on failure (it also retries while the group is not up);
+/// its peers, authentication and access control in `config` (zenoh's own file).
+pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, config: &Path) -> String {
     let loop_units: Vec<String> = rig.group().into_iter().map(unit_name).collect();
     let spare = rig
         .deploy
         .processes
         .spare_cpus(minslip_transport::rt::cpus_online());
     let cpus: Vec<String> = spare.iter().map(|c| c.to_string()).collect();
-    let mut exec = format!(
-        "{} zenoh-bridge --group ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --walker {} --cpus={}",
+    let exec = format!(
+        "{} zenoh-bridge --group ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --walker {} --cpus={} --zenoh-config {}",
         exe.display(),
         rig.name,
-        cpus.join(",")
+        cpus.join(","),
+        config.display()
     );
-    for e in &peers.listen {
-        let _ = write!(exec, " --listen {e}");
-    }
-    for e in &peers.connect {
-        let _ = write!(exec, " --connect {e}");
-    }
-    if peers.multicast {
-        exec.push_str(" --multicast");
-    }
     Unit {
         description: format!(
             "minslip zenoh bridge (rig {}): status out, attitude commands in",
@@ -307,7 +319,117 @@ pub fn env_file(rig: &Rig, rig_file: &Path, group: &str) -> String {
     )
 }
 
-fn absolute(p: &Path) -> Result<PathBuf> {
+/// The zenoh bridge's files of an install: its configuration (the file `--zenoh-config`
+/// gave, copied, or the default, secure one with the users file it names).
+struct ZenohFiles {
+    /// Where the unit finds the configuration.
+    config: PathBuf,
+    /// Its text.
+    text: String,
+    /// The users file of the default configuration.
+    users: Option<Users>,
+}
+
+/// The users file of the default configuration: made now, or kept as it was.
+struct Users {
+    path: PathBuf,
+    text: String,
+    users: Vec<(String, String)>,
+    fresh: bool,
+}
+
+/// The zenoh files for `peers` in `etc`.
+fn zenoh_files(peers: &ZenohConfig, etc: &Path) -> Result<ZenohFiles> {
+    use minslip_zenoh_bridge::security;
+    let config = etc.join("zenoh.json5");
+    if let Some(f) = &peers.file {
+        // zenoh must take it; the flags' endpoints then go into the unit's copy.
+        let text = std::fs::read_to_string(f)
+            .with_context(|| format!("--zenoh-config {}", f.display()))?;
+        let c = security::session_config(peers)?;
+        let text = if peers.listen.is_empty() && peers.connect.is_empty() && !peers.multicast {
+            text
+        } else {
+            format!(
+                "// {} with the endpoints of `minslip install`'s flags.\n{c}\n",
+                f.display()
+            )
+        };
+        return Ok(ZenohFiles {
+            config,
+            text,
+            users: None,
+        });
+    }
+    let path = etc.join("zenoh-users.txt");
+    // Written once: a users file there already keeps its users and passwords.
+    let (text, users, fresh) = match std::fs::read_to_string(&path) {
+        Ok(text) => {
+            let users = text
+                .lines()
+                .filter_map(|l| l.split_once(':'))
+                .map(|(u, p)| (u.to_string(), p.to_string()))
+                .collect();
+            (text, users, false)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let (text, users) = security::users_file().context("making the zenoh passwords")?;
+            (text, users, true)
+        }
+        Err(e) => return Err(e).with_context(|| format!("{}", path.display())),
+    };
+    let walker_pw = users
+        .iter()
+        .find(|(u, _)| u == security::WALKER_USER)
+        .map(|(_, p)| p.as_str())
+        .with_context(|| format!("{}: no user {}", path.display(), security::WALKER_USER))?;
+    Ok(ZenohFiles {
+        text: security::walker_config(peers, &path, walker_pw),
+        config,
+        users: Some(Users {
+            path,
+            text,
+            users,
+            fresh,
+        }),
+    })
+}
+
+impl ZenohFiles {
+    /// Writes them, root-only (they hold passwords); says what the configuration leaves open.
+    fn write(self, rules: &Rules, r: &mut Installed) -> Result<()> {
+        let parsed = zenoh::Config::from_json5(&self.text).map_err(|e| {
+            anyhow::anyhow!("{}: zenoh does not take it: {e}", self.config.display())
+        })?;
+        r.zenoh_warning = minslip_zenoh_bridge::security::exposure(&parsed);
+        if let Some(w) = &r.zenoh_warning {
+            let _ = writeln!(std::io::stderr(), "minslip install: warning: zenoh {w}");
+        }
+        if let Some(u) = self.users {
+            if u.fresh {
+                Rules::default()
+                    .mode(0o600)
+                    .write(&u.path, u.text.as_bytes())?;
+                r.zenoh_users = u
+                    .users
+                    .into_iter()
+                    .filter(|(user, _)| user != minslip_zenoh_bridge::security::WALKER_USER)
+                    .map(|(user, password)| ZenohUser { user, password })
+                    .collect();
+            }
+            r.zenoh_users_file = Some(u.path.display().to_string());
+        }
+        rules
+            .clone()
+            .mode(0o600)
+            .write(&self.config, self.text.as_bytes())?;
+        r.zenoh_config = Some(self.config.display().to_string());
+        Ok(())
+    }
+}
+
+/// `p`, made absolute against the working directory.
+pub(crate) fn absolute(p: &Path) -> Result<PathBuf> {
     Ok(if p.is_absolute() {
         p.to_path_buf()
     } else {
@@ -329,8 +451,12 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         listen: a.zenoh_listen.clone(),
         connect: a.zenoh_connect.clone(),
         multicast: a.zenoh_multicast,
+        file: a.zenoh_config.clone(),
     };
     check_peers(&peers)?;
+    if let Some(f) = &peers.file {
+        unit_safe_path("--zenoh-config", f)?;
+    }
     let text = rig.text()?;
     let root = absolute(&a.prefix)?;
     let exe = match &a.exe {
@@ -359,17 +485,29 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         files.push((p.clone(), service_unit(&rig, i, &exe, &env)));
         units.push(p.display().to_string());
     }
-    if peers.wanted() {
+    let zenoh = (peers.wanted() || peers.file.is_some())
+        .then(|| zenoh_files(&peers, &etc))
+        .transpose()?;
+    if let Some(z) = &zenoh {
         let p = units_dir.join(ZENOH_UNIT);
-        files.push((p.clone(), zenoh_unit(&rig, &exe, &env, &peers)));
+        files.push((p.clone(), zenoh_unit(&rig, &exe, &env, &z.config)));
         units.push(p.display().to_string());
     }
     let target = units_dir.join("minslip.target");
-    files.push((target.clone(), target_unit(&rig, peers.wanted())));
+    files.push((target.clone(), target_unit(&rig, zenoh.is_some())));
     units.push(target.display().to_string());
-    let rules = Rules::force(a.force).input(&a.rig).input(&exe);
+    let mut rules = Rules::force(a.force).input(&a.rig).input(&exe);
+    if let Some(f) = &peers.file {
+        rules = rules.input(f);
+    }
     let iox2 = crate::run::files::iceoryx2_config_path(&etc);
-    for p in files.iter().map(|(p, _)| p).chain([&iox2]) {
+    let zenoh_config = zenoh.as_ref().map(|z| &z.config);
+    for p in files
+        .iter()
+        .map(|(p, _)| p)
+        .chain([&iox2])
+        .chain(zenoh_config)
+    {
         rules.check(p)?;
     }
     for d in [&etc, &units_dir] {
@@ -379,14 +517,21 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         rules.write(p, t.as_bytes())?;
     }
     let iox2 = crate::run::files::write_iceoryx2_config(&etc, &group, &rules)?;
-    let r = Installed {
+    let mut r = Installed {
         rig: rig.name.clone(),
         group,
         units,
         env_file: env.display().to_string(),
         rig_file: rig_file.display().to_string(),
         iceoryx2_config: iox2.display().to_string(),
+        zenoh_config: None,
+        zenoh_users_file: None,
+        zenoh_users: Vec::new(),
+        zenoh_warning: None,
     };
+    if let Some(z) = zenoh {
+        z.write(&rules, &mut r)?;
+    }
     crate::output::emit(a.json, &r, |out, r| {
         writeln!(out, "minslip install: rig {} as group {}", r.rig, r.group)?;
         for u in &r.units {
@@ -397,6 +542,28 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
             "  {}\n  {}\n  {}",
             r.env_file, r.rig_file, r.iceoryx2_config
         )?;
+        if let Some(c) = &r.zenoh_config {
+            writeln!(out, "  {c}")?;
+        }
+        if let Some(u) = &r.zenoh_users_file {
+            if r.zenoh_users.is_empty() {
+                writeln!(
+                    out,
+                    "  {u} (kept: its users and passwords are as they were)"
+                )?;
+            } else {
+                writeln!(
+                    out,
+                    "  {u} (root-only; written once: note the passwords now)"
+                )?;
+                for z in &r.zenoh_users {
+                    writeln!(out, "    zenoh user {:<7} password {}", z.user, z.password)?;
+                }
+            }
+        }
+        if let Some(w) = &r.zenoh_warning {
+            writeln!(out, "warning: zenoh {w}")?;
+        }
         writeln!(
             out,
             "enable: systemctl daemon-reload && systemctl enable --now minslip.target (units in {})",
@@ -467,13 +634,19 @@ mod tests {
             listen: vec!["tcp/0.0.0.0:7447".into()],
             connect: vec!["tcp/10.0.0.2:7447".into()],
             multicast: true,
+            file: None,
         };
         assert!(peers.wanted() && check_peers(&peers).is_ok());
-        let u = zenoh_unit(&rig, Path::new("/usr/bin/minslip"), Path::new("/e"), &peers);
+        let u = zenoh_unit(
+            &rig,
+            Path::new("/usr/bin/minslip"),
+            Path::new("/e"),
+            Path::new("/etc/minslip/zenoh.json5"),
+        );
         has_lines(
             &u,
             &[
-                "ExecStart=/usr/bin/minslip zenoh-bridge --group ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --walker dante --cpus=0 --listen tcp/0.0.0.0:7447 --connect tcp/10.0.0.2:7447 --multicast",
+                "ExecStart=/usr/bin/minslip zenoh-bridge --group ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --walker dante --cpus=0 --zenoh-config /etc/minslip/zenoh.json5",
                 "CPUAffinity=0",
                 "Restart=on-failure",
                 "PartOf=minslip.target",

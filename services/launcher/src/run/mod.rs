@@ -371,6 +371,9 @@ fn gather(rig: &Rig, dir: &Path, prefix: &str, o: &mut Outcome) -> Stats {
             Ok(s) => {
                 stats.insert(id, s);
             }
+            // Given up on during the run (said in the supervision events): no statistics to
+            // miss; what it counted came with its heartbeats.
+            Err(_) if o.retired.contains(&id) => {}
             Err(e) => {
                 let full = minslip_outfile::free_bytes(dir)
                     .filter(|&f| f < 1 << 20)
@@ -477,8 +480,7 @@ fn run_group<T: Connect>(
     let rig = &opts.rig;
     let mut status = t.subscriber::<Status>()?;
     let sv = rig.deploy.supervision;
-    let timeout_ns =
-        (sv.heartbeat_timeout_ticks as u64 * rig.deploy.control_loop.period_ns()).max(30_000_000);
+    let timeout_ns = rig.deploy.heartbeat_timeout_ns();
     let mut sup = Supervisor::start(spawner.clone(), &rig.group(), sv, timeout_ns)?;
     let mut outcome = Outcome::default();
     if let Err(e) = sup.wait_ready(&mut status, stop) {
@@ -536,6 +538,7 @@ fn run_group<T: Connect>(
     if failure.is_some() {
         outcome.failure = failure;
     }
+    outcome.retired = sup.retired();
     outcome.dead = sup
         .members()
         .iter()

@@ -4,6 +4,7 @@ use crate::cli::RunArgs;
 use anyhow::{Context, Result, bail};
 use minslip_rig::scenario::Scenario;
 use minslip_rig::{Rig, TransportKind};
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// Options of one run, checked.
@@ -129,14 +130,20 @@ impl RunOptions {
         }
         let transport = transport_flag(a.transport.as_deref(), &rig)?;
         let mut rig = rig;
-        let notes = without_mapper(&mut rig, a.no_mapper, transport)
+        let mut notes: Vec<String> = without_mapper(&mut rig, a.no_mapper, transport)
             .into_iter()
             .collect();
-        let foxglove = a
-            .foxglove
-            .as_deref()
-            .map(|f| crate::onboard::foxglove::parse_listen("--foxglove", f).map(|_| f.to_string()))
-            .transpose()?;
+        let foxglove = match a.foxglove.as_deref() {
+            Some(f) => {
+                let (host, _) = crate::onboard::foxglove::parse_listen("--foxglove", f)?;
+                if let Some(w) = crate::onboard::foxglove::listen_warning("--foxglove", f, &host) {
+                    let _ = writeln!(std::io::stderr(), "minslip run: warning: {w}");
+                    notes.push(w);
+                }
+                Some(f.to_string())
+            }
+            None => None,
+        };
         crate::onboard::foxglove::limits(&a.foxglove_limits)?;
         Ok(Self {
             transport,

@@ -215,6 +215,8 @@ pub struct Outcome {
     pub supervision: SupervisionReport,
     /// The last heartbeat of each incarnation that died, by service (what it counted).
     pub dead: BTreeMap<ServiceId, Vec<Status>>,
+    /// Side services given up on, the run going on without them (they leave no statistics).
+    pub retired: Vec<ServiceId>,
     /// Why the run failed, if it did.
     pub failure: Option<String>,
     /// Ctrl-C.

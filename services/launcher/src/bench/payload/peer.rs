@@ -342,6 +342,7 @@ fn zenoh_session(listen: Vec<String>, connect: Vec<String>) -> Result<zenoh::Ses
         listen,
         connect,
         multicast: false,
+        file: None,
     })
     .context("opening the zenoh session")
 }
