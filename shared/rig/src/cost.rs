@@ -24,15 +24,14 @@ pub const CELL_NS: f64 = 10.0;
 pub const FIT_SHARE: f64 = 0.25;
 
 /// Checks the mapper of `m` (when it runs) against the time it has: a scan within the
-/// mapper's period and half the heartbeat timeout (it beats between scans), the fits of every
-/// foot of `legs` within [`FIT_SHARE`] of the loop's period.
+/// mapper's period (it beats between scans, and its heartbeat timeout is at least two periods:
+/// `Rig::heartbeat_timeout_ns_of`), the fits of every foot of `legs` within [`FIT_SHARE`] of
+/// the loop's period.
 pub(crate) fn check(c: &Ctx<'_>, m: &Mapper, d: &Deployment, legs: usize) -> Result<(), RigError> {
     if !m.enabled {
         return Ok(());
     }
-    let period_ms = 1e3 / m.rate_hz;
-    let heartbeat_ms = d.heartbeat_timeout_ns() as f64 / 1e6;
-    let budget_ms = period_ms.min(heartbeat_ms / 2.0);
+    let budget_ms = 1e3 / m.rate_hz;
     let rays = m.rays_per_scan();
     let scan_ms = rays as f64 * RAY_NS / 1e6;
     if scan_ms > budget_ms {
@@ -43,9 +42,10 @@ pub(crate) fn check(c: &Ctx<'_>, m: &Mapper, d: &Deployment, legs: usize) -> Res
             "mapper.resolution_deg",
             m.resolution_rad.to_degrees(),
             format!(
-                "casts {rays} rays a scan ({} a side over mapper.fov_deg {:.1}), about {scan_ms:.0} ms at {RAY_NS:.0} ns a ray, over the {budget_ms:.0} ms a scan may take (the mapper's period, and half the heartbeat timeout: it beats between scans): at most {most} rays, a resolution of at least {finest:.2} deg",
+                "casts {rays} rays a scan ({} a side over mapper.fov_deg {:.1}), about {scan_ms:.0} ms at {RAY_NS:.0} ns a ray, over the {budget_ms:.0} ms a scan may take (the mapper's period, mapper.rate_hz {}): at most {most} rays, a resolution of at least {finest:.2} deg",
                 m.rays_per_side(),
-                m.fov_rad.to_degrees()
+                m.fov_rad.to_degrees(),
+                m.rate_hz
             ),
         ));
     }

@@ -294,6 +294,19 @@ impl Rig {
         self.deploy.processes.members().collect()
     }
 
+    /// How long `id` may go without a heartbeat before it is hung, ns. A loop service: the
+    /// deployment's timeout (ticks at the loop's period). The terrain mapper beats between
+    /// scans at its own rate, so its timeout is also at least two of its periods: a scan
+    /// within its period (checked at load, [`cost`]) is never taken for a hang, whatever the
+    /// loop's rate.
+    pub fn heartbeat_timeout_ns_of(&self, id: ServiceId) -> u64 {
+        let ns = self.deploy.heartbeat_timeout_ns();
+        if id.is_realtime() {
+            return ns;
+        }
+        ns.max((2e9 / self.walker.mapper.rate_hz).ceil() as u64)
+    }
+
     /// The actuator side this rig runs.
     pub fn actuator(&self) -> ServiceId {
         self.deploy.hardware.backend.service()

@@ -726,4 +726,24 @@ fn settings_are_checked_by_what_they_cost() {
         "[mapper]\nenabled = false\nresolution_deg = 0.1\n",
     );
     assert!(Rig::parse(&off, Path::new("off.toml")).is_ok());
+    // The scan's budget is the mapper's own period, not the loop's: at 2 kHz (a loop
+    // heartbeat timeout of 100 ms) the shipped mapper still fits, and the supervisor gives it
+    // two of its periods between beats while the loop's services keep 100 ms.
+    let fast = with("[loop]\nrate_hz = 1000.0", "[loop]\nrate_hz = 2000.0");
+    let rig = Rig::parse(&fast, Path::new("fast.toml")).map_err(|e| e.to_string());
+    let rig = rig.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        rig.heartbeat_timeout_ns_of(ServiceId::MszaSolver),
+        100_000_000
+    );
+    assert_eq!(
+        rig.heartbeat_timeout_ns_of(ServiceId::TerrainMapper),
+        200_000_000
+    );
+    // A mapper scanning slower than its rate is refused by its period.
+    let e = refused(&with("rate_hz = 10.0", "rate_hz = 50.0"));
+    assert!(
+        e.contains("over the 20 ms") && e.contains("mapper.rate_hz 50"),
+        "{e}"
+    );
 }

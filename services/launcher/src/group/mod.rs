@@ -83,6 +83,8 @@ pub struct Member {
     /// Given up on without ending the run: a side service (off the loop's path) past its
     /// restarts. Neither watched nor restarted any more.
     pub retired: bool,
+    /// How long it may go without a heartbeat before it is hung, ns.
+    pub timeout_ns: u64,
 }
 
 /// Why the group's run ends early.
@@ -100,19 +102,19 @@ pub struct Supervisor {
     spawner: Spawner,
     members: Vec<Member>,
     policy: Supervision,
-    timeout_ns: u64,
     prev_ns: u64,
     /// What happened so far.
     pub report: SupervisionReport,
 }
 
 impl Supervisor {
-    /// Starts `services` under `policy`, with a hung service's timeout of `timeout_ns`.
+    /// Starts `services` under `policy`; a service is hung after `timeout_ns(service)`
+    /// without a heartbeat (`Rig::heartbeat_timeout_ns_of`).
     pub fn start(
         spawner: Spawner,
         services: &[ServiceId],
         policy: Supervision,
-        timeout_ns: u64,
+        timeout_ns: impl Fn(ServiceId) -> u64,
     ) -> Result<Self> {
         let now = monotonic_ns();
         let mut members = Vec::with_capacity(services.len());
@@ -126,17 +128,19 @@ impl Supervisor {
                 restart_at: None,
                 dead: Vec::new(),
                 retired: false,
+                timeout_ns: timeout_ns(id),
             });
         }
+        // The loop's timeout: the shortest (a side service's may be longer).
+        let loop_ns = members.iter().map(|m| m.timeout_ns).min().unwrap_or(0);
         Ok(Self {
             spawner,
             members,
             policy,
-            timeout_ns,
             prev_ns: now,
             report: SupervisionReport {
                 restart: policy.restart.as_str().into(),
-                heartbeat_timeout_ms: timeout_ns as f64 / 1e6,
+                heartbeat_timeout_ms: loop_ns as f64 / 1e6,
                 ..SupervisionReport::default()
             },
         })
@@ -278,8 +282,8 @@ impl Supervisor {
 
     /// Whether member `i` died or hung; schedules its restart or says the run failed.
     fn check(&mut self, i: usize, now_ns: u64, at_s: f64) -> Option<Failure> {
-        let timeout = self.timeout_ns;
         let m = &mut self.members[i];
+        let timeout = m.timeout_ns;
         if m.restart_at.is_some() || m.retired {
             return None;
         }

@@ -109,7 +109,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result
             spawner.clone(),
             &ServiceId::CHAIN,
             rig.deploy.supervision,
-            10_000_000_000,
+            |_| 10_000_000_000,
         )?;
         sup.wait_ready(&mut status, &AtomicBool::new(false))?;
         let mut rep = LiveReport {

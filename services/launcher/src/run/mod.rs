@@ -480,7 +480,7 @@ fn run_group<T: Connect>(
     let rig = &opts.rig;
     let mut status = t.subscriber::<Status>()?;
     let sv = rig.deploy.supervision;
-    let timeout_ns = rig.deploy.heartbeat_timeout_ns();
+    let timeout_ns = |id| rig.heartbeat_timeout_ns_of(id);
     let mut sup = Supervisor::start(spawner.clone(), &rig.group(), sv, timeout_ns)?;
     let mut outcome = Outcome::default();
     if let Err(e) = sup.wait_ready(&mut status, stop) {
