@@ -43,7 +43,7 @@ fn allocations(f: impl FnOnce()) -> u64 {
 fn per_tick_paths_do_not_allocate() {
     for n in LEG_COUNTS {
         let (g, st, terrain) = walker(n);
-        for method in Method::ALL {
+        for &method in Method::ALL {
             let mut out = [0.0; MAX_LEGS];
             let mut v = 0.0;
             let a = allocations(|| {

@@ -340,3 +340,74 @@ fn a_stall_of_the_whole_group_is_not_mistaken_for_hung_services() -> Result<()> 
     ensure!(shm_left(prefix).is_empty(), "shared memory left");
     Ok(())
 }
+
+/// A restarted service runs the rig the launcher checked, with its edits: the rig file is
+/// overwritten with garbage while the run goes, the trajectory killed after that comes back
+/// (it reads the run's snapshot, not the file), and the launcher's `--no-mapper` reaches every
+/// incarnation (no mapper in the group, no map received).
+#[test]
+fn a_restarted_service_runs_the_rig_that_was_checked() -> Result<()> {
+    let dir = scratch("snapshot-restart")?;
+    let rig = dir.join("rig.toml");
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../rigs/dante.toml"),
+    )?;
+    std::fs::write(&rig, &text)?;
+    let scn = level_scenario(
+        &dir,
+        "snapshot",
+        "[[faults]]\nat_s = 2.0\nkind = \"kill\"\nservice = \"trajectory\"\n",
+    )?;
+    let report = dir.join("report");
+    let mut cmd = minslip_run("4", &report)?;
+    cmd.arg("--rig")
+        .arg(&rig)
+        .arg("--scenario")
+        .arg(&scn)
+        .args(["--no-mapper", "--no-record"]);
+    let child = cmd
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()?;
+    // The group is up (its snapshot written) before the kill at 2 s; spoil the file then.
+    let t0 = std::time::Instant::now();
+    while !report.join("rig.snapshot").exists() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::fs::write(&rig, "name = [broken\n")?;
+    let out = child.wait_with_output()?;
+    ensure!(
+        out.status.success(),
+        "{:?}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = minslip_tests::json(&report.join("report.json"))?;
+    ensure!(r["failure"].is_null(), "{}", r["failure"]);
+    ensure!(
+        events(&r, "trajectory", "restarted").len() == 1,
+        "{}",
+        r["supervision"]
+    );
+    ensure!(
+        r["counters"]["terrain-mapper"].is_null(),
+        "{}",
+        r["counters"]
+    );
+    ensure!(
+        num(&r, "/counters/foot-estimator/maps_received")? == 0.0,
+        "{}",
+        r["counters"]["foot-estimator"]
+    );
+    // What the services ran is what the report dir holds, readable by this version.
+    let bytes = std::fs::read(report.join("rig.snapshot"))?;
+    let snap = minslip_rig::Rig::from_snapshot(&bytes, &report.join("rig.snapshot"))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    ensure!(
+        snap.name == "dante"
+            && !snap
+                .group()
+                .contains(&minslip_messages::ServiceId::TerrainMapper)
+    );
+    Ok(())
+}

@@ -11,6 +11,35 @@ use minslip_tests::{
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// `log` rewritten into `path` under `header` with valid checksums, one bit of record `k`
+/// flipped (inside a setpoints' `length_m[0]`), as a different program would have recorded
+/// it; then replayed: its exit code and JSON report.
+fn replay_flipped(
+    log: &minslip_record::Log,
+    header: &minslip_record::Header,
+    k: usize,
+    path: &std::path::Path,
+) -> Result<(Option<i32>, serde_json::Value)> {
+    let mut w = LogWriter::create(path, header, u64::MAX, &minslip_outfile::Rules::default())?;
+    for (i, r) in log.records.iter().enumerate() {
+        let mut r = r.clone();
+        if i == k {
+            r.payload[100] ^= 0x40;
+        }
+        w.push(&r)?;
+    }
+    w.write_chunk()?;
+    drop(w);
+    let out = output_within(
+        Command::new(minslip()?)
+            .arg("replay")
+            .arg(path)
+            .arg("--json"),
+        Duration::from_secs(120),
+    )?;
+    Ok((out.status.code(), serde_json::from_slice(&out.stdout)?))
+}
+
 #[test]
 fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     let dir = scratch("replay")?;
@@ -29,6 +58,12 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     );
     let rep: serde_json::Value = serde_json::from_slice(&out.stdout)?;
     ensure!(rep["identical"] == true, "{rep}");
+    // The stages were rebuilt from the run's own checked rig, by the version that wrote it.
+    ensure!(
+        rep["rig_from"] == "snapshot" && rep["recorded_by"] == env!("CARGO_PKG_VERSION"),
+        "{}",
+        rep["rig_from"]
+    );
     for s in rep["stages"].as_array().context("stages")? {
         ensure!(
             num(s, "/compared")? > 2000.0 && num(s, "/compared")? == num(s, "/identical")?,
@@ -80,41 +115,33 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     );
     ensure!(minslip_tests::shm_left(&format!("minslip_{pid}_")).is_empty());
 
-    // A changed byte in a recorded output (the log rewritten with valid checksums, as a
-    // different program would have recorded it) is found, at its tick.
+    // A changed byte in a recorded output is found, at its tick.
     let parsed = read(std::path::Path::new(&log))?;
     let k = parsed
         .records
         .iter()
         .rposition(|r| r.topic == TopicId::Setpoints.tag())
         .context("a setpoints record")?;
-    let bad = dir.join("bad.mslog");
-    let mut w = LogWriter::create(
-        &bad,
-        &parsed.header,
-        u64::MAX,
-        &minslip_outfile::Rules::default(),
-    )?;
-    for (i, r) in parsed.records.iter().enumerate() {
-        let mut r = r.clone();
-        if i == k {
-            r.payload[100] ^= 0x40; // inside length_m[0]
-        }
-        w.push(&r)?;
-    }
-    w.write_chunk()?;
-    drop(w);
-    let out = output_within(
-        Command::new(minslip()?)
-            .args(["replay"])
-            .arg(&bad)
-            .arg("--json"),
-        Duration::from_secs(120),
-    )?;
-    ensure!(out.status.code() == Some(4), "exit {:?}", out.status.code());
-    let rep: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let (code, rep) = replay_flipped(&parsed, &parsed.header, k, &dir.join("bad.mslog"))?;
+    ensure!(code == Some(4), "exit {code:?}");
     ensure!(
-        rep["identical"] == false && !rep["stages"][2]["first_difference"].is_null(),
+        rep["identical"] == false
+            && rep["verdict"] == "differ"
+            && !rep["stages"][2]["first_difference"].is_null(),
+        "{rep}"
+    );
+
+    // The same log as another minslip version would have written it: it still reads, its
+    // rig comes from its text, and the difference is a version mismatch, not a verdict on
+    // this version's stages (exit 5).
+    let mut header = parsed.header.clone();
+    header.minslip = "0.0.1-older".into();
+    let (code, rep) = replay_flipped(&parsed, &header, k, &dir.join("old.mslog"))?;
+    ensure!(code == Some(5), "exit {code:?}");
+    ensure!(
+        rep["verdict"] == "version-mismatch"
+            && rep["rig_from"] == "rig-text"
+            && rep["recorded_by"] == "0.0.1-older",
         "{rep}"
     );
     Ok(())

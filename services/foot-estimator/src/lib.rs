@@ -390,6 +390,20 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
 mod tests {
     use super::*;
 
+    /// A slope origin has one name: the math's, which the wire code's table repeats for
+    /// readers outside Rust; every origin has its own code.
+    #[test]
+    fn a_slope_origins_wire_code_names_it_as_the_math_does() {
+        let mut codes: Vec<u8> = SlopeOrigin::ALL.iter().map(|&o| origin_code(o)).collect();
+        for &o in SlopeOrigin::ALL {
+            assert_eq!(origin::name(origin_code(o)), o.as_str());
+        }
+        codes.sort_unstable();
+        codes.dedup();
+        assert_eq!(codes.len(), SlopeOrigin::ALL.len());
+        assert_eq!(origin::NAMES.len(), SlopeOrigin::ALL.len());
+    }
+
     #[test]
     fn estimates_from_a_sample() {
         let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));

@@ -94,7 +94,7 @@ pub fn export<W: Write + Seek + Send + 'static>(
         [
             ("rig", h.rig.clone()),
             ("scenario", h.scenario.clone()),
-            ("transport", h.transport.clone()),
+            ("transport", h.transport.to_string()),
             ("prefix", h.prefix.clone()),
             ("minslip", h.minslip.clone()),
             ("log_format", log.version.to_string()),

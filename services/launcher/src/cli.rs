@@ -1,6 +1,9 @@
 //! The command line: subcommands, flags and their documentation (`minslip --help`).
 
 use clap::{Args, Parser, Subcommand};
+use minslip_messages::ServiceId;
+use minslip_names::Named;
+use minslip_rig::TransportKind;
 use std::path::PathBuf;
 
 /// minslip: minimum-slip body leveling for legged walkers (Nagy 1992), as a HIL rig.
@@ -55,15 +58,39 @@ pub enum Command {
     PayloadPeer(PayloadPeerArgs),
 }
 
+minslip_names::named! {
+    /// Which end of a payload pair a peer is.
+    pub enum PeerRole: "peer role" {
+        /// The publisher.
+        Pub = "pub",
+        /// The subscriber.
+        Sub = "sub",
+    }
+}
+
+minslip_names::named! {
+    /// What the payload benchmark carries its samples over.
+    pub enum PeerTransport: "payload transport" {
+        /// iceoryx2 shared memory.
+        Iceoryx2 = "iceoryx2",
+        /// Unix domain sockets.
+        Uds = "uds",
+        /// zenoh over TCP on loopback.
+        Zenoh = "zenoh",
+        /// zenoh with its shared-memory transport.
+        ZenohShm = "zenoh-shm",
+    }
+}
+
 /// `minslip payload-peer` (internal).
-#[derive(Debug, Args, Clone)]
+#[derive(Debug, Args, Clone, PartialEq)]
 pub struct PayloadPeerArgs {
-    /// pub or sub.
-    #[arg(long)]
-    pub role: String,
-    /// iceoryx2, uds or zenoh.
-    #[arg(long)]
-    pub transport: String,
+    /// Which end.
+    #[arg(long, value_parser = named::<PeerRole>())]
+    pub role: PeerRole,
+    /// Over what.
+    #[arg(long, value_parser = named::<PeerTransport>())]
+    pub transport: PeerTransport,
     /// Sample size, bytes.
     #[arg(long)]
     pub bytes: usize,
@@ -88,7 +115,7 @@ pub struct PayloadPeerArgs {
 }
 
 /// `minslip wake-probe` (internal).
-#[derive(Debug, Args, Clone)]
+#[derive(Debug, Args, Clone, PartialEq)]
 pub struct WakeProbeArgs {
     /// The eventfd the pings come on.
     #[arg(long)]
@@ -120,8 +147,8 @@ pub struct RunArgs {
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
     /// Transport: iceoryx2, iceoryx2-socket or uds (default: the rig's `loop.transport`).
-    #[arg(long)]
-    pub transport: Option<String>,
+    #[arg(long, value_parser = named::<TransportKind>())]
+    pub transport: Option<TransportKind>,
     /// Do not record the run's samples (recording to `<report-dir>/run.mslog` is the default).
     #[arg(long)]
     pub no_record: bool,
@@ -254,8 +281,8 @@ pub struct ManeuverArgs {
     #[arg(long)]
     pub rig: PathBuf,
     /// Leveling method: sza, iaza, msza, msza-exact (default: the rig's).
-    #[arg(long)]
-    pub method: Option<String>,
+    #[arg(long, value_parser = named::<minslip_math::Method>())]
+    pub method: Option<minslip_math::Method>,
     /// Target pitch (absolute), degrees.
     #[arg(long, allow_hyphen_values = true)]
     pub pitch_deg: f64,
@@ -263,8 +290,8 @@ pub struct ManeuverArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub roll_deg: f64,
     /// Non-slip foot strategy: closest-to-mean, max-force-trimmed, max-traction, tilt-axis.
-    #[arg(long)]
-    pub strategy: Option<String>,
+    #[arg(long, value_parser = named::<minslip_math::Strategy>())]
+    pub strategy: Option<minslip_math::Strategy>,
     /// Presume this foot (leg index) does not slip, overriding the strategy.
     #[arg(long)]
     pub non_slip_foot: Option<usize>,
@@ -318,12 +345,9 @@ pub struct EmulateHardwareArgs {
 /// `minslip top`.
 #[derive(Debug, Args, Clone)]
 pub struct TopArgs {
-    /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
-    #[arg(long)]
-    pub group: Option<String>,
-    /// Transport of the group: iceoryx2, iceoryx2-socket or uds (default iceoryx2).
-    #[arg(long)]
-    pub transport: Option<String>,
+    /// The group and its transport.
+    #[command(flatten)]
+    pub target: GroupArgs,
     /// Refresh period, ms.
     #[arg(long, default_value_t = 500.0, allow_hyphen_values = true)]
     pub interval_ms: f64,
@@ -376,7 +400,7 @@ pub struct InstallArgs {
 }
 
 /// A zenoh session's peers, as `zenoh-bridge` and `ground` take them.
-#[derive(Debug, Args, Clone, Default)]
+#[derive(Debug, Args, Clone, Default, PartialEq)]
 pub struct ZenohArgs {
     /// zenoh endpoint to listen on (repeatable), e.g. tcp/0.0.0.0:7447.
     #[arg(long)]
@@ -422,14 +446,11 @@ pub struct ZenohKeysArgs {
 }
 
 /// `minslip zenoh-bridge`.
-#[derive(Debug, Args, Clone)]
+#[derive(Debug, Args, Clone, PartialEq)]
 pub struct ZenohBridgeArgs {
-    /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
-    #[arg(long)]
-    pub group: Option<String>,
-    /// Transport of the group: iceoryx2, iceoryx2-socket or uds (default iceoryx2).
-    #[arg(long)]
-    pub transport: Option<String>,
+    /// The group and its transport.
+    #[command(flatten)]
+    pub target: GroupArgs,
     /// The walker's name in the zenoh keys (`minslip/<walker>/...`).
     #[arg(long, default_value = "walker")]
     pub walker: String,
@@ -470,17 +491,17 @@ pub struct FoxgloveLimitArgs {
 }
 
 /// `minslip foxglove`.
-#[derive(Debug, Args, Clone)]
+#[derive(Debug, Args, Clone, PartialEq)]
 pub struct FoxgloveArgs {
-    /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
-    #[arg(long)]
-    pub group: Option<String>,
-    /// Transport of the group: iceoryx2, iceoryx2-socket or uds (default iceoryx2).
-    #[arg(long)]
-    pub transport: Option<String>,
+    /// The group and its transport.
+    #[command(flatten)]
+    pub target: GroupArgs,
     /// The group's rig (file or shipped name), for the walker's shape in the 3-D scene.
     #[arg(long)]
     pub rig: Option<PathBuf>,
+    /// The group's checked rig (`rig.snapshot` of its run), instead of `--rig`.
+    #[arg(long, conflicts_with = "rig")]
+    pub snapshot: Option<PathBuf>,
     /// Address to serve on, HOST:PORT (port 0: any free port, said on stderr and in the JSON).
     #[arg(long, default_value = "127.0.0.1:8765")]
     pub listen: String,
@@ -529,13 +550,18 @@ pub struct GroundArgs {
 }
 
 /// `minslip service` (internal).
-#[derive(Debug, Args, Clone)]
+#[derive(Debug, Args, Clone, PartialEq)]
+#[command(group(clap::ArgGroup::new("which_rig").required(true).args(["rig", "snapshot"])))]
 pub struct ServiceArgs {
     /// Which service.
-    pub name: String,
-    /// Rig file or shipped rig name.
+    #[arg(value_parser = named::<ServiceId>())]
+    pub name: ServiceId,
+    /// Rig file or shipped rig name (parsed here; a launcher passes `--snapshot` instead).
     #[arg(long)]
-    pub rig: PathBuf,
+    pub rig: Option<PathBuf>,
+    /// The checked rig the launcher wrote (`rig.snapshot`): run exactly it, parse nothing.
+    #[arg(long, conflicts_with = "rig")]
+    pub snapshot: Option<PathBuf>,
     /// iceoryx2 prefix of the run.
     #[arg(long)]
     pub prefix: String,
@@ -543,9 +569,35 @@ pub struct ServiceArgs {
     #[arg(long)]
     pub report_dir: PathBuf,
     /// Transport (default: the rig's).
-    #[arg(long)]
-    pub transport: Option<String>,
+    #[arg(long, value_parser = named::<TransportKind>())]
+    pub transport: Option<TransportKind>,
     /// Start the loop without a launcher (onboard units): the actuator emulator ticks at once.
     #[arg(long)]
     pub autostart: bool,
+}
+
+/// clap's parser for a [`Named`] enum: it accepts exactly the enum's names, lists them in
+/// `--help` and in its refusal, and gives the value (one name table, `minslip_names`).
+pub fn named<E: Named + Send + Sync + Clone>() -> impl clap::builder::TypedValueParser<Value = E> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(E::ALL.iter().map(|v| v.name()))
+        .try_map(|s: String| E::parse_or_err(&s))
+}
+
+/// Which running group a monitor or bridge attaches to, and over what.
+#[derive(Debug, Args, Clone, Default, PartialEq)]
+pub struct GroupArgs {
+    /// The group: its iceoryx2 prefix or its launcher's pid (default: the only one running).
+    #[arg(long)]
+    pub group: Option<String>,
+    /// Transport of the group (default iceoryx2).
+    #[arg(long, value_parser = named::<TransportKind>())]
+    pub transport: Option<TransportKind>,
+}
+
+impl GroupArgs {
+    /// The transport, iceoryx2 when not given.
+    pub fn transport(&self) -> TransportKind {
+        self.transport.unwrap_or(TransportKind::Iceoryx2)
+    }
 }

@@ -451,7 +451,7 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
                 Err(e) => {
                     let again = [Method::Msza, Method::MszaExact];
                     let live = if planar { &[][..] } else { &again[..] };
-                    let all = Method::ALL.into_iter().chain(again).map(|m| (m, None));
+                    let all = Method::ALL.iter().copied().chain(again).map(|m| (m, None));
                     let live = live.iter().map(|m| (*m, Some(SlopeSource::TerrainMap)));
                     for (m, slopes) in all.chain(live) {
                         let mut c = Case::failed(base_rig, terrain, name, m, e.to_string());
@@ -465,7 +465,7 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
                 }
             };
             let to = Attitude::from_deg(to.0, to.1);
-            for m in Method::ALL {
+            for &m in Method::ALL {
                 cases.push(run_case(&rig, terrain, name, m, None, to, None));
             }
             // The report's Eq 9 / 31, or minslip's line-between-the-feet reading of them.
@@ -506,7 +506,7 @@ fn planar_cases() -> Result<Vec<Case>> {
         ("planar3-slope", "slope", "tilt-8deg", 8.0),
     ] {
         let rig = Rig::embedded(rig_name)?;
-        for m in Method::ALL {
+        for &m in Method::ALL {
             let to = Attitude::from_deg(deg, 0.0);
             cases.push(run_case(&rig, terrain, maneuver, m, None, to, None));
         }

@@ -1,4 +1,5 @@
-//! `minslip service NAME`: one process of the group. Loads the rig, applies its placement
+//! `minslip service NAME`: one process of the group. Loads the checked rig (the launcher's
+//! snapshot, or a rig file by hand), applies its placement
 //! (affinity, mlockall; SCHED_FIFO when the loop starts; warnings and fall-back when not
 //! permitted), joins the run's group on its transport, runs the service until SIGTERM/SIGINT
 //! and writes its statistics into the run directory.
@@ -43,16 +44,22 @@ fn join_and_run<T: Connect>(a: &ServiceArgs, rig: &Rig, ctx: &ServiceCtx) -> Res
 
 /// `minslip service`.
 pub fn main(a: &ServiceArgs) -> Result<u8> {
-    if std::env::var(FAIL_START_ENV).is_ok_and(|v| v == a.name) {
+    if std::env::var(FAIL_START_ENV).is_ok_and(|v| v == a.name.name()) {
         bail!(
             "service {}: start failure injected by {FAIL_START_ENV}",
             a.name
         );
     }
-    let rig = Rig::load(&a.rig)?;
-    let Some(id) = ServiceId::parse(&a.name).filter(|s| rig.group().contains(s)) else {
+    // A launcher's child runs the checked rig it was given; by hand, a rig file is parsed.
+    let rig = match (&a.snapshot, &a.rig) {
+        (Some(s), _) => Rig::load_snapshot(s)?,
+        (None, Some(r)) => Rig::load(r)?,
+        (None, None) => bail!("service {}: give --snapshot or --rig", a.name),
+    };
+    let id = a.name;
+    if !rig.group().contains(&id) {
         bail!(
-            "no service named '{}' in rig {} (its backend is {}; expected one of {})",
+            "service {} is not of rig {}'s group (its backend is {}; the group is {})",
             a.name,
             rig.name,
             rig.deploy.hardware.backend.as_str(),
@@ -71,7 +78,7 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
             writeln!(err, "minslip service {}: warning: {w}", a.name)?;
         }
     }
-    let transport = crate::run::options::transport_flag(a.transport.as_deref(), &rig)?;
+    let transport = crate::run::options::transport_flag(a.transport, &rig);
     let ctx = ServiceCtx {
         service: id,
         stop,

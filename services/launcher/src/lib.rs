@@ -13,6 +13,7 @@
 //! - [`host`]: `minslip service NAME`, how each process of the group starts.
 
 pub mod bench;
+pub mod child;
 pub mod cli;
 pub mod compare;
 pub mod group;

@@ -3,13 +3,13 @@
 
 use crate::EXIT_INFEASIBLE;
 use crate::cli::{EvaluateArgs, ManeuverArgs, SolveArgs};
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use minslip_emulator::Emulator;
 use minslip_emulator::evaluate::{self, Request, slope_context};
 use minslip_math::altitude::StrokeError;
 use minslip_math::methods::MethodError;
 use minslip_math::plan::{Problem, SlipLimits, slip_limits, split};
-use minslip_math::{Attitude, Geometry, Method, Plan, PlanError, Strategy, solve};
+use minslip_math::{Attitude, Geometry, Plan, PlanError, solve};
 use minslip_rig::Rig;
 use serde::Serialize;
 use std::io::Write;
@@ -39,15 +39,8 @@ fn angle_flag(flag: &str, v: f64) -> Result<f64> {
 pub fn parse(a: &ManeuverArgs) -> Result<Maneuver> {
     let rig = Rig::load(&a.rig)?;
     let mut config = rig.walker.solver.config;
-    if let Some(m) = &a.method {
-        config.method = Method::parse(m).with_context(|| {
-            format!("--method '{m}': expected one of sza, iaza, msza, msza-exact")
-        })?;
-    }
-    if let Some(s) = &a.strategy {
-        config.strategy = Strategy::parse(s)
-            .with_context(|| format!("--strategy '{s}': expected one of closest-to-mean, max-force-trimmed, max-traction, tilt-axis"))?;
-    }
+    config.method = a.method.unwrap_or(config.method);
+    config.strategy = a.strategy.unwrap_or(config.strategy);
     let target = Attitude::from_deg(
         angle_flag("--pitch-deg", a.pitch_deg)?,
         angle_flag("--roll-deg", a.roll_deg)?,

@@ -134,13 +134,23 @@ const BAD_COMMANDS: &[(&str, i32, &str)] = &[
     ),
     (
         "solve --rig dante --roll-deg 0 --pitch-deg 1 --method magic",
-        1,
-        "--method 'magic': expected one of",
+        2,
+        "invalid value 'magic' for '--method <METHOD>'\n  [possible values: sza, iaza, msza, msza-exact]",
     ),
     (
         "solve --rig dante --roll-deg 0 --pitch-deg 1 --strategy coin",
-        1,
-        "--strategy 'coin'",
+        2,
+        "invalid value 'coin' for '--strategy <STRATEGY>'\n  [possible values: closest-to-mean, max-force-trimmed, max-traction, tilt-axis]",
+    ),
+    (
+        "run --transport carrier-pigeon",
+        2,
+        "invalid value 'carrier-pigeon' for '--transport <TRANSPORT>'\n  [possible values: iceoryx2, iceoryx2-socket, uds]",
+    ),
+    (
+        "top --transport zmq --once",
+        2,
+        "invalid value 'zmq' for '--transport <TRANSPORT>'",
     ),
     (
         "solve --rig dante --roll-deg 0 --pitch-deg 1 --non-slip-foot 8",

@@ -5,7 +5,7 @@ use crate::{LegBuf, MAX_LEGS};
 use nalgebra::{Matrix3, Vector3};
 
 /// One leg: hip position in the body frame and the vertical actuator's stroke.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Leg {
     /// Leg name, unique within a walker.
     pub name: String,
@@ -72,9 +72,24 @@ pub enum GeometryError {
 }
 
 /// A validated walker: 1 to [`MAX_LEGS`] legs with finite hips and proper strokes.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(try_from = "Vec<Leg>", into = "Vec<Leg>")]
 pub struct Geometry {
     legs: Vec<Leg>,
+}
+
+/// A geometry read back (a rig snapshot) is checked as when it was made.
+impl TryFrom<Vec<Leg>> for Geometry {
+    type Error = GeometryError;
+    fn try_from(legs: Vec<Leg>) -> Result<Self, GeometryError> {
+        Self::new(legs)
+    }
+}
+
+impl From<Geometry> for Vec<Leg> {
+    fn from(g: Geometry) -> Self {
+        g.legs
+    }
 }
 
 impl Geometry {
@@ -149,7 +164,7 @@ impl Geometry {
 }
 
 /// Body attitude: pitch `theta` about body x and roll `gamma` about body y, radians.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Attitude {
     /// Pitch, rotation about body x, radians (the report's theta).
     pub pitch_rad: f64,

@@ -10,39 +10,23 @@ use nalgebra::Vector3;
 /// an input error, not a number to divide by.
 pub const MIN_COS: f64 = 1e-6;
 
-/// A leveling method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Method {
-    /// Simple z-axes, Eq 1-3 (small-angle).
-    Sza,
-    /// Iso-altitude z-axes, Eq 4-8.
-    Iaza,
-    /// Minimum-slip z-axes, planar formulas superposed, Eq 9-17, 31-39, 43-45.
-    #[default]
-    Msza,
-    /// Minimum-slip, closed-form 3-D (leveling-math.md §4, the project's addition).
-    MszaExact,
+minslip_names::named! {
+    /// A leveling method (in the report's order).
+    #[derive(Default)]
+    pub enum Method: "leveling method" {
+        /// Simple z-axes, Eq 1-3 (small-angle).
+        Sza = "sza",
+        /// Iso-altitude z-axes, Eq 4-8.
+        Iaza = "iaza",
+        /// Minimum-slip z-axes, planar formulas superposed, Eq 9-17, 31-39, 43-45.
+        #[default]
+        Msza = "msza",
+        /// Minimum-slip, closed-form 3-D (leveling-math.md §4, the project's addition).
+        MszaExact = "msza-exact",
+    }
 }
 
 impl Method {
-    /// All methods, in the report's order.
-    pub const ALL: [Method; 4] = [Method::Sza, Method::Iaza, Method::Msza, Method::MszaExact];
-
-    /// The CLI / rig-file name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Method::Sza => "sza",
-            Method::Iaza => "iaza",
-            Method::Msza => "msza",
-            Method::MszaExact => "msza-exact",
-        }
-    }
-
-    /// Parses a CLI / rig-file name.
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|m| m.as_str() == s)
-    }
-
     /// Whether the method presumes a non-slipping foot and leaves the altitude free (MSZA).
     pub fn is_minimum_slip(self) -> bool {
         matches!(self, Method::Msza | Method::MszaExact)

@@ -10,48 +10,25 @@ use crate::slopes::FootSlope;
 /// Costs closer than this count as a tie.
 pub const TIE: f64 = 1e-12;
 
-/// A non-slip foot prediction strategy.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Strategy {
-    /// No force sensing: the leg whose length is closest to the mean of the contact legs.
-    ClosestToMean,
-    /// Drop the longest and shortest contact legs, take the highest normal force (the
-    /// report's recommended method; with fewer than three contacts, highest force of all).
-    #[default]
-    MaxForceTrimmed,
-    /// Highest available traction `N (mu cos s - k sin s)`, `s` the local slope angle.
-    MaxTraction,
-    /// The foot nearest the axis about which the body neither rises nor falls.
-    TiltAxis,
-}
-
-impl Strategy {
-    /// All strategies.
-    pub const ALL: [Strategy; 4] = [
-        Strategy::ClosestToMean,
-        Strategy::MaxForceTrimmed,
-        Strategy::MaxTraction,
-        Strategy::TiltAxis,
-    ];
-
-    /// The CLI / rig-file name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Strategy::ClosestToMean => "closest-to-mean",
-            Strategy::MaxForceTrimmed => "max-force-trimmed",
-            Strategy::MaxTraction => "max-traction",
-            Strategy::TiltAxis => "tilt-axis",
-        }
-    }
-
-    /// Parses a CLI / rig-file name.
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|m| m.as_str() == s)
+minslip_names::named! {
+    /// A non-slip foot prediction strategy.
+    #[derive(Default)]
+    pub enum Strategy: "non-slip strategy" {
+        /// No force sensing: the leg whose length is closest to the mean of the contact legs.
+        ClosestToMean = "closest-to-mean",
+        /// Drop the longest and shortest contact legs, take the highest normal force (the
+        /// report's recommended method; with fewer than three contacts, highest force of all).
+        #[default]
+        MaxForceTrimmed = "max-force-trimmed",
+        /// Highest available traction `N (mu cos s - k sin s)`, `s` the local slope angle.
+        MaxTraction = "max-traction",
+        /// The foot nearest the axis about which the body neither rises nor falls.
+        TiltAxis = "tilt-axis",
     }
 }
 
 /// Traction model for [`Strategy::MaxTraction`]: `T_max = N (mu cos s - slope_coeff sin s)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Traction {
     /// Friction-like coefficient.
     pub mu: f64,

@@ -12,7 +12,7 @@ use crate::{LegBuf, MAX_LEGS};
 use nalgebra::Vector3;
 
 /// Solver settings (from the rig file's `[solver]` table).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SolverConfig {
     /// Leveling method.
     pub method: Method,

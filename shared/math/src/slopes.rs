@@ -51,77 +51,45 @@ impl Dir {
     }
 }
 
-/// Where a foot's slope came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum SlopeOrigin {
-    /// Relative foot positions, Eq 9 / Eq 31.
-    FootPositions,
-    /// Relative foot positions along the line between the feet ([`SlopeSource::FootLine`]).
-    FootLine,
-    /// The rig's terrain map.
-    TerrainMap,
-    /// A least-squares plane through the ground-contact feet.
-    LeastSquares,
-    /// Nothing better was available: level assumed.
-    #[default]
-    Level,
-}
-
-impl SlopeOrigin {
-    /// Stable lowercase name, as used in reports.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            SlopeOrigin::FootPositions => "foot-positions",
-            SlopeOrigin::FootLine => "foot-line",
-            SlopeOrigin::TerrainMap => "terrain-map",
-            SlopeOrigin::LeastSquares => "least-squares",
-            SlopeOrigin::Level => "level",
-        }
+minslip_names::named! {
+    /// Where a foot's slope came from.
+    #[derive(Default)]
+    pub enum SlopeOrigin: "slope origin" {
+        /// Relative foot positions, Eq 9 / Eq 31.
+        FootPositions = "foot-positions",
+        /// Relative foot positions along the line between the feet ([`SlopeSource::FootLine`]).
+        FootLine = "foot-line",
+        /// The rig's terrain map.
+        TerrainMap = "terrain-map",
+        /// A least-squares plane through the ground-contact feet.
+        LeastSquares = "least-squares",
+        /// Nothing better was available: level assumed.
+        #[default]
+        Level = "level",
     }
 }
 
-/// Which slope estimate to prefer; the others are fall-backs, in the order
-/// terrain map, least-squares plane, level.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum SlopeSource {
-    /// From foot positions relative to the non-slipping foot (Eq 9, Eq 31).
-    #[default]
-    FootPositions,
-    /// From foot positions relative to the non-slipping foot, credited to the line between
-    /// the two feet (minslip's 3-D reading of Eq 9 / Eq 31): the height change `dz` over the
-    /// horizontal offset `(dx, dy)` is the terrain's rise along that line and none across it,
-    /// the minimum-norm gradient `dz (dx, dy) / (dx^2 + dy^2)`. It equals Eq 9 when
-    /// `dx = 0` and Eq 31 when `dy = 0`; for a foot diagonal to the non-slipping one Eq 9 and
-    /// Eq 31 each credit the whole `dz` to their own axis (`atan(b + a dx/dy)` on a plane
-    /// `z = a x + b y`), which this does not, and it divides by zero only when the feet are
-    /// above each other.
-    FootLine,
-    /// From the rig's terrain map.
-    TerrainMap,
-    /// From a least-squares plane through the ground-contact feet.
-    LeastSquares,
-}
-
-impl SlopeSource {
-    /// Parses the rig-file / CLI name.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "foot-positions" => Some(Self::FootPositions),
-            "foot-line" => Some(Self::FootLine),
-            "terrain-map" => Some(Self::TerrainMap),
-            "least-squares" => Some(Self::LeastSquares),
-            _ => None,
-        }
-    }
-
-    /// The rig-file / CLI name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::FootPositions => "foot-positions",
-            Self::FootLine => "foot-line",
-            Self::TerrainMap => "terrain-map",
-            Self::LeastSquares => "least-squares",
-        }
+minslip_names::named! {
+    /// Which slope estimate to prefer; the others are fall-backs, in the order
+    /// terrain map, least-squares plane, level.
+    #[derive(Default)]
+    pub enum SlopeSource: "slope source" {
+        /// From foot positions relative to the non-slipping foot (Eq 9, Eq 31).
+        #[default]
+        FootPositions = "foot-positions",
+        /// From foot positions relative to the non-slipping foot, credited to the line between
+        /// the two feet (minslip's 3-D reading of Eq 9 / Eq 31): the height change `dz` over the
+        /// horizontal offset `(dx, dy)` is the terrain's rise along that line and none across
+        /// it, the minimum-norm gradient `dz (dx, dy) / (dx^2 + dy^2)`. It equals Eq 9 when
+        /// `dx = 0` and Eq 31 when `dy = 0`; for a foot diagonal to the non-slipping one Eq 9
+        /// and Eq 31 each credit the whole `dz` to their own axis (`atan(b + a dx/dy)` on a
+        /// plane `z = a x + b y`), which this does not, and it divides by zero only when the
+        /// feet are above each other.
+        FootLine = "foot-line",
+        /// From the rig's terrain map.
+        TerrainMap = "terrain-map",
+        /// From a least-squares plane through the ground-contact feet.
+        LeastSquares = "least-squares",
     }
 }
 

@@ -6,7 +6,7 @@
 use nalgebra::Vector3;
 
 /// A plane through `point` with unit upward `normal` (`normal.z > 0`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Plane {
     /// A point on the plane, metres.
     pub point: Vector3<f64>,
@@ -50,7 +50,7 @@ impl Plane {
 
 /// A regular grid of heights, row-major in y then x: `heights[iy * nx + ix]` at
 /// `(origin_x + ix * dx, origin_y + iy * dy)`. Bilinear inside, clamped to the edge outside.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HeightMap {
     origin_x: f64,
     origin_y: f64,
@@ -169,7 +169,7 @@ impl HeightMap {
 }
 
 /// The ground the walker stands on.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Terrain {
     /// One plane under every foot.
     Plane(Plane),

@@ -4,7 +4,7 @@
 use crate::{LegBuf, MAX_LEGS};
 
 /// Speed profile shared by all legs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Profile {
     /// Constant speed from start to end (the report's): `T = max |dl| / v_max`.
     ConstantSpeed,

@@ -201,7 +201,8 @@ fn pitch_with_every_method(
     let c = ctx(SlopeSource::FootPositions, None);
     let target = Attitude::from_deg(deg, 0.0);
     Method::ALL
-        .map(|method| {
+        .iter()
+        .map(|&method| {
             let cfg = SolverConfig {
                 method,
                 ..SolverConfig::default()
@@ -211,7 +212,7 @@ fn pitch_with_every_method(
                 solve(&Problem::new(g, st, target, &cfg, &c), Some(0)),
             )
         })
-        .to_vec()
+        .collect()
 }
 
 #[test]

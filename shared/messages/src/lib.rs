@@ -52,6 +52,27 @@ pub enum ServiceId {
     TerrainMapper,
 }
 
+/// A service goes by its one name in rig files, snapshots, logs and reports.
+impl minslip_names::Named for ServiceId {
+    const KIND: &'static str = "service";
+    const ALL: &'static [Self] = &ServiceId::ALL;
+    fn name(self) -> &'static str {
+        ServiceId::name(self)
+    }
+}
+
+impl serde::Serialize for ServiceId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        minslip_names::serialize(self, s)
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for ServiceId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        minslip_names::deserialize(d)
+    }
+}
+
 impl ServiceId {
     /// Every service.
     pub const ALL: [ServiceId; 7] = [

@@ -40,7 +40,8 @@ mod write;
 pub use read::{Log, LogReader, read};
 pub use write::{LogWriter, RecordOutcome, Recorder};
 
-use minslip_messages::Topic;
+use minslip_messages::{ServiceId, Topic};
+use minslip_rig::{Sched, TransportKind};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
@@ -83,11 +84,11 @@ pub struct Header {
     /// Scenario name.
     pub scenario: String,
     /// Transport.
-    pub transport: String,
+    pub transport: TransportKind,
     /// iceoryx2 prefix of the run.
     pub prefix: String,
-    /// Placement: (service, cpus, sched, priority).
-    pub placement: Vec<(String, Vec<usize>, String, i32)>,
+    /// Where each service ran.
+    pub placement: Vec<Placement>,
     /// The files the rig names (a height map's CSV): (name, text), so the log alone rebuilds
     /// the rig.
     pub rig_files: Vec<(String, String)>,
@@ -96,9 +97,29 @@ pub struct Header {
     /// log written without it still reads (`None`).
     #[serde(skip)]
     pub wall_anchor: Option<WallAnchor>,
+    /// The checked rig the run ran (`minslip_rig::snapshot`: its edits included), encoded
+    /// after the wall anchor (which it needs) in the same block: a log without it still reads
+    /// (`None`), and replays then rebuild the rig from `rig_text`.
+    #[serde(skip)]
+    pub rig_snapshot: Option<Vec<u8>>,
 }
 
 pub use minslip_transport::clock::WallAnchor;
+
+/// Where one service ran. Its names are encoded as the strings they are everywhere
+/// (`minslip_names`), the layout of the `(service, cpus, sched, priority)` tuples of logs
+/// written before: those read as these.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    /// The service.
+    pub service: ServiceId,
+    /// Its CPUs (empty: any).
+    pub cpus: Vec<usize>,
+    /// Its scheduling class.
+    pub sched: Sched,
+    /// Its SCHED_FIFO priority.
+    pub priority: i32,
+}
 
 /// One recorded sample.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

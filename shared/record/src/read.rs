@@ -144,13 +144,17 @@ impl<R: Read> LogReader<R> {
         let header: Header = {
             bincode::serde::decode_from_slice::<Header, _>(&hb, bincode::config::standard()).map(
                 |(mut h, used)| {
-                    // The extension after the fields, when the writer put one.
-                    h.wall_anchor = bincode::serde::decode_from_slice::<crate::WallAnchor, _>(
-                        &hb[used..],
-                        bincode::config::standard(),
-                    )
-                    .ok()
-                    .map(|(a, _)| a);
+                    // The extensions after the fields, when the writer put them.
+                    let cfg = bincode::config::standard();
+                    if let Ok((a, n)) =
+                        bincode::serde::decode_from_slice::<crate::WallAnchor, _>(&hb[used..], cfg)
+                    {
+                        h.wall_anchor = Some(a);
+                        h.rig_snapshot =
+                            bincode::serde::decode_from_slice::<Vec<u8>, _>(&hb[used + n..], cfg)
+                                .ok()
+                                .map(|(s, _)| s);
+                    }
                     h
                 },
             )

@@ -14,14 +14,20 @@ fn header() -> Header {
         rig: "dante".into(),
         rig_text: "name = \"dante\"".into(),
         scenario: "s".into(),
-        transport: "iceoryx2".into(),
+        transport: minslip_rig::TransportKind::Iceoryx2,
         prefix: "p_".into(),
-        placement: vec![("trajectory".into(), vec![1], "fifo".into(), 74)],
+        placement: vec![Placement {
+            service: minslip_messages::ServiceId::Trajectory,
+            cpus: vec![1],
+            sched: minslip_rig::Sched::Fifo,
+            priority: 74,
+        }],
         rig_files: vec![("hm.csv".into(), "0, 1".into())],
         wall_anchor: Some(WallAnchor {
             monotonic_ns: 5,
             unix_ns: 1_700_000_000_000_000_000,
         }),
+        rig_snapshot: Some(vec![1, 2, 3]),
     }
 }
 
@@ -223,6 +229,7 @@ fn version_1_logs_are_still_read() {
         version: 1,
         rig_files: Vec::new(),
         wall_anchor: None,
+        rig_snapshot: None,
         ..header()
     };
     assert_eq!(l.header, want);

@@ -68,8 +68,19 @@ impl LogWriter {
         };
         let mut hb =
             bincode::serde::encode_to_vec(header, bincode::config::standard()).map_err(enc)?;
+        // The extensions, in order: the wall anchor, then the rig snapshot (only after it).
         if let Some(a) = &header.wall_anchor {
             hb.extend(bincode::serde::encode_to_vec(a, bincode::config::standard()).map_err(enc)?);
+            if let Some(s) = &header.rig_snapshot {
+                hb.extend(
+                    bincode::serde::encode_to_vec(s, bincode::config::standard()).map_err(enc)?,
+                );
+            }
+        } else if header.rig_snapshot.is_some() {
+            return Err(LogError::Format {
+                path: path.to_path_buf(),
+                reason: "a header's rig snapshot needs its wall anchor".into(),
+            });
         }
         let mut w = BufWriter::with_capacity(1 << 20, f);
         w.write_all(&MAGIC).map_err(io)?;

@@ -30,26 +30,6 @@ pub(crate) struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    /// The value that `value` names among `choices` (name, value) for `key`, or an error naming
-    /// the key and the value and listing the names.
-    pub fn choice<T: Copy>(
-        &self,
-        key: &str,
-        value: &str,
-        choices: &[(&str, T)],
-    ) -> Result<T, RigError> {
-        if let Some((_, v)) = choices.iter().find(|(n, _)| *n == value) {
-            return Ok(*v);
-        }
-        let names: Vec<String> = choices.iter().map(|(n, _)| format!("\"{n}\"")).collect();
-        let listed = match names.split_last() {
-            Some((last, [])) => last.clone(),
-            Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
-            None => String::new(),
-        };
-        Err(self.err(key, format!("\"{value}\""), format!("expected {listed}")))
-    }
-
     pub fn err(
         &self,
         key: impl Into<String>,
@@ -138,17 +118,5 @@ impl Ctx<'_> {
                 format!("must be a finite angle with |angle| < {limit} deg"),
             ))
         }
-    }
-
-    /// One of `names` (the names an enum's parser knows), else an error listing them.
-    pub fn one_of<T>(
-        &self,
-        key: &str,
-        v: &str,
-        parse: impl Fn(&str) -> Option<T>,
-        names: &str,
-    ) -> Result<T, RigError> {
-        parse(v)
-            .ok_or_else(|| self.err(key, format!("\"{v}\""), format!("expected one of {names}")))
     }
 }

@@ -6,49 +6,22 @@ use crate::check::Ctx;
 use crate::{RigError, raw};
 use minslip_messages::ServiceId;
 
-/// Which transport carries the samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TransportKind {
-    /// iceoryx2 shared memory (zero-copy) with minslip's own service type: a futex per
-    /// listener, no allocation per sample (`minslip_transport::iox::LoopIpc`).
-    Iceoryx2,
-    /// iceoryx2 shared memory with iceoryx2's default `ipc::Service` (a Unix datagram socket
-    /// per listener): kept to measure against.
-    Iceoryx2Socket,
-    /// Unix domain sockets, SOCK_SEQPACKET (the baseline).
-    Uds,
-}
-
-impl TransportKind {
-    /// Every kind, in the order the CLI lists them.
-    pub const ALL: [TransportKind; 3] = [
-        TransportKind::Iceoryx2,
-        TransportKind::Iceoryx2Socket,
-        TransportKind::Uds,
-    ];
-
-    /// The rig-file / CLI name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TransportKind::Iceoryx2 => "iceoryx2",
-            TransportKind::Iceoryx2Socket => "iceoryx2-socket",
-            TransportKind::Uds => "uds",
-        }
-    }
-
-    /// Parses a rig-file / CLI name.
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.as_str() == s)
-    }
-
-    /// The names, for messages.
-    pub fn names() -> &'static str {
-        "iceoryx2, iceoryx2-socket or uds"
+minslip_names::named! {
+    /// Which transport carries the samples.
+    pub enum TransportKind: "transport" {
+        /// iceoryx2 shared memory (zero-copy) with minslip's own service type: a futex per
+        /// listener, no allocation per sample (`minslip_transport::iox::LoopIpc`).
+        Iceoryx2 = "iceoryx2",
+        /// iceoryx2 shared memory with iceoryx2's default `ipc::Service` (a Unix datagram
+        /// socket per listener): kept to measure against.
+        Iceoryx2Socket = "iceoryx2-socket",
+        /// Unix domain sockets, SOCK_SEQPACKET (the baseline).
+        Uds = "uds",
     }
 }
 
 /// Control loop settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Loop {
     /// Tick rate, Hz.
     pub rate_hz: f64,
@@ -74,43 +47,27 @@ impl Loop {
     }
 }
 
-/// Scheduling class of the services.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Sched {
-    /// SCHED_FIFO real-time.
-    Fifo,
-    /// SCHED_OTHER (normal).
-    Other,
-}
-
-impl Sched {
-    /// Lowercase name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Sched::Fifo => "fifo",
-            Sched::Other => "other",
-        }
+minslip_names::named! {
+    /// Scheduling class of the services.
+    pub enum Sched: "scheduling class" {
+        /// SCHED_FIFO real-time.
+        Fifo = "fifo",
+        /// SCHED_OTHER (normal).
+        Other = "other",
     }
 }
 
-/// What stands at the actuator end of the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Backend {
-    /// The walker physics (`services/actuator-emulator`).
-    Emulator,
-    /// The walker's controllers, over UDP (`services/hardware-bridge`).
-    Hardware,
+minslip_names::named! {
+    /// What stands at the actuator end of the loop.
+    pub enum Backend: "backend" {
+        /// The walker physics (`services/actuator-emulator`).
+        Emulator = "emulator",
+        /// The walker's controllers, over UDP (`services/hardware-bridge`).
+        Hardware = "hardware",
+    }
 }
 
 impl Backend {
-    /// The rig-file name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Backend::Emulator => "emulator",
-            Backend::Hardware => "hardware",
-        }
-    }
-
     /// The service that stands there.
     pub fn service(self) -> ServiceId {
         match self {
@@ -121,7 +78,7 @@ impl Backend {
 }
 
 /// The walker's controllers and the bridge's UDP link to them (rig table `[hardware]`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Hardware {
     /// Emulator or hardware.
     pub backend: Backend,
@@ -136,7 +93,7 @@ pub struct Hardware {
 }
 
 /// Placement of one service.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Process {
     /// The service.
     pub service: ServiceId,
@@ -147,7 +104,7 @@ pub struct Process {
 }
 
 /// Placement and scheduling of the group's services.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Processes {
     /// Scheduling class.
     pub sched: Sched,
@@ -210,27 +167,18 @@ impl Processes {
     }
 }
 
-/// What the launcher does when a service dies or hangs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Restart {
-    /// Stop the run.
-    Never,
-    /// Restart the service (up to `max_restarts`, after `backoff_ms`).
-    OnFailure,
-}
-
-impl Restart {
-    /// The rig-file name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Restart::Never => "never",
-            Restart::OnFailure => "on-failure",
-        }
+minslip_names::named! {
+    /// What the launcher does when a service dies or hangs.
+    pub enum Restart: "restart policy" {
+        /// Stop the run.
+        Never = "never",
+        /// Restart the service (up to `max_restarts`, after `backoff_ms`).
+        OnFailure = "on-failure",
     }
 }
 
 /// Supervision of the services by the launcher.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Supervision {
     /// Restart policy.
     pub restart: Restart,
@@ -252,7 +200,7 @@ impl Deployment {
 }
 
 /// How the group runs.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Deployment {
     /// Control loop.
     pub control_loop: Loop,
@@ -302,13 +250,7 @@ fn control_loop(c: &Ctx<'_>, lp: &raw::RawLoop) -> Result<Loop, RigError> {
         Some(d) => c.within("loop.deadline_us", d, 1.0, 1e6)?,
         None => 1e6 / rate_hz,
     };
-    let transport = TransportKind::parse(&lp.transport).ok_or_else(|| {
-        c.err(
-            "loop.transport",
-            format!("\"{}\"", lp.transport),
-            format!("expected {}", TransportKind::names()),
-        )
-    })?;
+    let transport = lp.transport;
     Ok(Loop {
         rate_hz,
         deadline_us,
@@ -317,12 +259,6 @@ fn control_loop(c: &Ctx<'_>, lp: &raw::RawLoop) -> Result<Loop, RigError> {
         force_filter_hz: c.positive("loop.force_filter_hz", lp.force_filter_hz)?,
     })
 }
-
-/// The names `hardware.backend` takes.
-const BACKENDS: [(&str, Backend); 2] = [
-    ("emulator", Backend::Emulator),
-    ("hardware", Backend::Hardware),
-];
 
 fn hardware(c: &Ctx<'_>, h: &raw::RawHardware) -> Result<Hardware, RigError> {
     let addr = |key: &str, v: &str| {
@@ -334,7 +270,7 @@ fn hardware(c: &Ctx<'_>, h: &raw::RawHardware) -> Result<Hardware, RigError> {
             )
         })
     };
-    let backend = c.choice("hardware.backend", &h.backend, &BACKENDS)?;
+    let backend = h.backend;
     let controller = match &h.controller {
         Some(v) => Some(addr("hardware.controller", v)?),
         None if backend == Backend::Hardware => {
@@ -399,19 +335,13 @@ fn placement(
     Ok(p)
 }
 
-/// The names `processes.sched` takes.
-const SCHEDS: [(&str, Sched); 2] = [("fifo", Sched::Fifo), ("other", Sched::Other)];
-
 fn processes(
     c: &Ctx<'_>,
     p: &raw::RawProcesses,
     backend: Backend,
     mapper: bool,
 ) -> Result<Processes, RigError> {
-    let sched = match p.sched.as_deref() {
-        None => Sched::Fifo,
-        Some(o) => c.choice("processes.sched", o, &SCHEDS)?,
-    };
+    let sched = p.sched.unwrap_or(Sched::Fifo);
     let mut tables = std::collections::BTreeMap::new();
     for (name, v) in &p.services {
         let Some(s) = ServiceId::parse(name) else {
@@ -453,14 +383,8 @@ fn processes(
     })
 }
 
-/// The names `supervision.restart` takes.
-const RESTARTS: [(&str, Restart); 2] = [
-    ("never", Restart::Never),
-    ("on-failure", Restart::OnFailure),
-];
-
 fn supervision(c: &Ctx<'_>, sv: &raw::RawSupervision) -> Result<Supervision, RigError> {
-    let restart = c.choice("supervision.restart", &sv.restart, &RESTARTS)?;
+    let restart = sv.restart;
     if sv.heartbeat_timeout_ticks < 20 {
         return Err(c.err(
             "supervision.heartbeat_timeout_ticks",

@@ -17,6 +17,7 @@ pub mod ground;
 pub mod mapper;
 mod raw;
 pub mod scenario;
+pub mod snapshot;
 pub mod walker;
 
 pub use deploy::{
@@ -106,7 +107,7 @@ pub enum RigError {
 pub type Attachments = BTreeMap<String, Result<String, String>>;
 
 /// A checked rig.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Rig {
     /// Rig name.
     pub name: String,
@@ -168,6 +169,34 @@ pub fn read_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
         .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8 text"))
 }
 
+/// `text` read as `T`, or the error naming `file`, the dotted key serde stopped at
+/// (`solver.method`) and toml's line, snippet and message, on one line.
+pub(crate) fn from_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    file: &Path,
+) -> Result<T, RigError> {
+    serde_path_to_error::deserialize(toml::Deserializer::new(text)).map_err(|e| {
+        let key = e.path().to_string();
+        let message = e.into_inner().to_string().trim_end().replace('\n', " | ");
+        RigError::Parse {
+            file: file.to_path_buf(),
+            message: if key.is_empty() || key == "." {
+                message
+            } else {
+                format!("{key}: {message}")
+            },
+        }
+    })
+}
+
+/// The files a rig as read names (a height map's `csv`).
+fn attachment_names(r: &raw::RawRig) -> Vec<String> {
+    match &r.terrain {
+        raw::RawTerrain::HeightMap(raw::RawHeightMap { csv: Some(n), .. }) => vec![n.clone()],
+        _ => Vec::new(),
+    }
+}
+
 impl Rig {
     /// Reads and checks a rig file (and the files it names, beside it); a name of an embedded
     /// rig (e.g. `dante`) works too when no such file exists.
@@ -175,7 +204,8 @@ impl Rig {
         match read_bounded(path, MAX_RIG_BYTES) {
             Ok(text) => {
                 let dir = path.parent().unwrap_or(Path::new("."));
-                let files = Self::names_in(&text, path)?
+                let r = Self::raw(&text, path)?;
+                let files = attachment_names(&r)
                     .into_iter()
                     .map(|name| {
                         let p = dir.join(&name);
@@ -184,7 +214,7 @@ impl Rig {
                         (name, r)
                     })
                     .collect();
-                Self::parse_with(&text, path, &files)
+                Self::check(r, path, &files)
             }
             Err(e) => {
                 let (text, known_as) = embedded_file(path, &[".toml"], &EMBEDDED, e)?;
@@ -204,18 +234,12 @@ impl Rig {
     }
 
     fn raw(text: &str, file: &Path) -> Result<raw::RawRig, RigError> {
-        toml::from_str(text).map_err(|e| RigError::Parse {
-            file: file.to_path_buf(),
-            message: e.to_string().trim_end().replace('\n', " | "),
-        })
+        from_toml(text, file)
     }
 
     /// The files rig text names (a height map's `csv`), for the loader to read.
     pub fn names_in(text: &str, file: &Path) -> Result<Vec<String>, RigError> {
-        Ok(match Self::raw(text, file)?.terrain {
-            raw::RawTerrain::HeightMap(raw::RawHeightMap { csv: Some(n), .. }) => vec![n],
-            _ => Vec::new(),
-        })
+        Ok(attachment_names(&Self::raw(text, file)?))
     }
 
     /// Parses and checks rig text that names no file; `file` names it in errors.
@@ -225,7 +249,12 @@ impl Rig {
 
     /// Parses and checks rig text with the files it names (see [`Rig::names_in`]).
     pub fn parse_with(text: &str, file: &Path, files: &Attachments) -> Result<Self, RigError> {
-        let r = Self::raw(text, file)?;
+        Self::check(Self::raw(text, file)?, file, files)
+    }
+
+    /// Checks the rig as read (TOML parsed once) into domain types.
+    fn check(r: raw::RawRig, file: &Path, files: &Attachments) -> Result<Self, RigError> {
+        let names = attachment_names(&r);
         let c = check::Ctx { file };
         if r.name.trim().is_empty() {
             return Err(c.err("name", "\"\"", "must not be empty"));
@@ -258,7 +287,6 @@ impl Rig {
         };
         let deploy = deploy::deployment(&c, &r, walker.mapper.enabled)?;
         cost::check(&c, &walker.mapper, &deploy, walker.geometry.len())?;
-        let names = Self::names_in(text, file)?;
         let files = names
             .into_iter()
             .filter_map(|n| match files.get(&n) {

@@ -29,7 +29,7 @@ pub(crate) struct RawMapper {
 }
 
 /// The terrain mapper and the estimator's use of its maps.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Mapper {
     /// Whether the group runs it (default: on when the terrain is not one level plane).
     pub enabled: bool,

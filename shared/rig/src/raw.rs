@@ -1,8 +1,12 @@
 //! The rig file as written: serde structs that mirror the TOML, every table
 //! `deny_unknown_fields` (but `[processes]`, whose service tables are checked by name).
 //! Coordinates are read as lists and checked for their length, since serde's fixed arrays
-//! ignore extra values. [`crate::Rig`] checks everything into domain types.
+//! ignore extra values. Named values are their enums already (serde by their one name,
+//! `minslip_names`). [`crate::Rig`] checks everything into domain types.
 
+use crate::deploy::{Backend, Restart, Sched, TransportKind};
+use crate::walker::PlanarMode;
+use minslip_math::{Method, SlopeSource, Strategy};
 use serde::Deserialize;
 
 #[derive(Debug, Deserialize)]
@@ -41,7 +45,7 @@ pub(crate) struct RawRig {
 #[derive(Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawHardware {
-    pub backend: String,
+    pub backend: Backend,
     pub controller: Option<String>,
     pub bind: String,
     pub link_timeout_ms: f64,
@@ -51,7 +55,7 @@ pub(crate) struct RawHardware {
 impl Default for RawHardware {
     fn default() -> Self {
         Self {
-            backend: "emulator".into(),
+            backend: Backend::Emulator,
             controller: None,
             bind: "0.0.0.0:0".into(),
             link_timeout_ms: 20.0,
@@ -63,7 +67,7 @@ impl Default for RawHardware {
 #[derive(Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawSupervision {
-    pub restart: String,
+    pub restart: Restart,
     pub max_restarts: u32,
     pub backoff_ms: f64,
     pub heartbeat_timeout_ticks: u32,
@@ -72,7 +76,7 @@ pub(crate) struct RawSupervision {
 impl Default for RawSupervision {
     fn default() -> Self {
         Self {
-            restart: "on-failure".into(),
+            restart: Restart::OnFailure,
             max_restarts: 3,
             backoff_ms: 100.0,
             heartbeat_timeout_ticks: 200,
@@ -224,9 +228,9 @@ impl Default for RawSensors {
 #[derive(Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawSolver {
-    pub method: String,
-    pub strategy: String,
-    pub slopes: String,
+    pub method: Method,
+    pub strategy: Strategy,
+    pub slopes: SlopeSource,
     pub nominal_length_m: Option<f64>,
     pub degenerate_tol_m: f64,
     pub traction_mu: f64,
@@ -238,9 +242,9 @@ pub(crate) struct RawSolver {
 impl Default for RawSolver {
     fn default() -> Self {
         Self {
-            method: "msza".into(),
-            strategy: "max-force-trimmed".into(),
-            slopes: "foot-positions".into(),
+            method: Method::Msza,
+            strategy: Strategy::MaxForceTrimmed,
+            slopes: SlopeSource::FootPositions,
             nominal_length_m: None,
             degenerate_tol_m: 0.01,
             traction_mu: 0.6,
@@ -254,7 +258,7 @@ impl Default for RawSolver {
 #[derive(Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawEmulator {
-    pub planar: Option<String>,
+    pub planar: Option<PlanarMode>,
     pub max_iterations: u32,
     pub force_tolerance: f64,
 }
@@ -274,7 +278,7 @@ impl Default for RawEmulator {
 pub(crate) struct RawLoop {
     pub rate_hz: f64,
     pub deadline_us: Option<f64>,
-    pub transport: String,
+    pub transport: TransportKind,
     pub max_sample_age_us: f64,
     pub force_filter_hz: f64,
 }
@@ -284,7 +288,7 @@ impl Default for RawLoop {
         Self {
             rate_hz: 1000.0,
             deadline_us: None,
-            transport: "iceoryx2".into(),
+            transport: TransportKind::Iceoryx2,
             max_sample_age_us: 5000.0,
             force_filter_hz: 50.0,
         }
@@ -297,7 +301,7 @@ impl Default for RawLoop {
 #[derive(Debug, Default, Deserialize)]
 pub(crate) struct RawProcesses {
     #[serde(default)]
-    pub sched: Option<String>,
+    pub sched: Option<Sched>,
     pub lock_memory: Option<bool>,
     #[serde(flatten)]
     pub services: std::collections::BTreeMap<String, toml::Value>,

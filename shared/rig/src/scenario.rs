@@ -258,10 +258,7 @@ impl Scenario {
 
     /// Parses and checks scenario text.
     pub fn parse(text: &str, file: &Path) -> Result<Self, RigError> {
-        let raw: RawScenario = toml::from_str(text).map_err(|e| RigError::Parse {
-            file: file.to_path_buf(),
-            message: e.to_string().trim_end().replace('\n', " | "),
-        })?;
+        let raw: RawScenario = crate::from_toml(text, file)?;
         let bad = Bad(file);
         if let Some(d) = raw.duration_s
             && !(d.is_finite() && d > 0.0 && d <= 86_400.0)

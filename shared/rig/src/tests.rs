@@ -179,25 +179,35 @@ const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
         "bad method",
         "",
         "[solver]\nmethod = \"magic\"\n",
-        &["solver.method = \"magic\"", "msza-exact"],
+        &[
+            "solver.method: ",
+            "method = \"magic\"",
+            "unknown leveling method 'magic': expected sza, iaza, msza or msza-exact",
+        ],
     ),
     (
         "bad strategy",
         "",
         "[solver]\nstrategy = \"coin\"\n",
-        &["solver.strategy = \"coin\""],
+        &[
+            "solver.strategy: ",
+            "unknown non-slip strategy 'coin': expected closest-to-mean, max-force-trimmed, max-traction or tilt-axis",
+        ],
     ),
     (
         "bad slopes",
         "",
         "[solver]\nslopes = \"guess\"\n",
-        &["solver.slopes = \"guess\""],
+        &["solver.slopes: ", "unknown slope source 'guess'"],
     ),
     (
         "bad planar",
         "",
         "[emulator]\nplanar = \"xy\"\n",
-        &["emulator.planar = \"xy\""],
+        &[
+            "emulator.planar: ",
+            "unknown planar mode 'xy': expected yz or xz",
+        ],
     ),
     (
         "zero rate",
@@ -215,7 +225,11 @@ const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
         "bad transport",
         "",
         "[loop]\ntransport = \"carrier-pigeon\"\n",
-        &["loop.transport = \"carrier-pigeon\""],
+        &[
+            "loop.transport: ",
+            "line ",
+            "unknown transport 'carrier-pigeon': expected iceoryx2, iceoryx2-socket or uds",
+        ],
     ),
     (
         "bad priority",
@@ -227,7 +241,10 @@ const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
         "bad sched",
         "",
         "[processes]\nsched = \"deadline\"\n",
-        &["processes.sched = \"deadline\""],
+        &[
+            "processes.sched: ",
+            "unknown scheduling class 'deadline': expected fifo or other",
+        ],
     ),
     (
         "negative mu",
@@ -653,7 +670,7 @@ fn malformed_scenarios_name_file_key_and_value() {
     for (edit, want) in [
         (
             "[supervision]\nrestart = \"sometimes\"\n",
-            "supervision.restart = \"sometimes\"",
+            "supervision.restart: TOML parse error at line",
         ),
         (
             "[supervision]\nheartbeat_timeout_ticks = 5\n",

@@ -7,11 +7,11 @@ use crate::raw;
 use crate::{MAX_LEGS, RigError};
 use minslip_math::geometry::Leg;
 use minslip_math::nonslip::Traction;
-use minslip_math::{Attitude, Geometry, Method, SlopeSource, SolverConfig, Strategy, Terrain};
+use minslip_math::{Attitude, Geometry, SolverConfig, Terrain};
 use nalgebra::Vector3;
 
 /// Body mass properties.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Body {
     /// Mass, kg.
     pub mass_kg: f64,
@@ -20,7 +20,7 @@ pub struct Body {
 }
 
 /// Contact model parameters (emulator).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ContactParams {
     /// Normal stiffness, N/m.
     pub normal_stiffness_n_per_m: f64,
@@ -35,7 +35,7 @@ pub struct ContactParams {
 }
 
 /// Actuator parameters.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ActuatorParams {
     /// Speed limit per leg, m/s.
     pub v_max_mps: Vec<f64>,
@@ -61,7 +61,7 @@ impl ActuatorParams {
 }
 
 /// Sensor noise and quantization (zero: exact).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SensorParams {
     /// RNG seed: the same seed gives the same frames.
     pub seed: u64,
@@ -80,7 +80,7 @@ pub struct SensorParams {
 }
 
 /// Solver settings beyond the math's [`SolverConfig`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SolverParams {
     /// The math settings.
     pub config: SolverConfig,
@@ -90,17 +90,18 @@ pub struct SolverParams {
     pub replan_tolerance_rad: f64,
 }
 
-/// Planar emulation: the pose restricted to one plane (3 DOF).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlanarMode {
-    /// The Y-Z (pitch) plane.
-    Yz,
-    /// The X-Z (roll) plane.
-    Xz,
+minslip_names::named! {
+    /// Planar emulation: the pose restricted to one plane (3 DOF).
+    pub enum PlanarMode: "planar mode" {
+        /// The Y-Z (pitch) plane.
+        Yz = "yz",
+        /// The X-Z (roll) plane.
+        Xz = "xz",
+    }
 }
 
 /// Emulator settings.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EmulatorParams {
     /// Planar mode, or full 6-DOF (`None`).
     pub planar: Option<PlanarMode>,
@@ -111,7 +112,7 @@ pub struct EmulatorParams {
 }
 
 /// Starting state.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Initial {
     /// Body attitude.
     pub attitude: Attitude,
@@ -122,7 +123,7 @@ pub struct Initial {
 }
 
 /// The walker and its world: what the math, the emulator and the estimator know of it.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Walker {
     /// Legs.
     pub geometry: Geometry,
@@ -307,24 +308,7 @@ pub(crate) fn sensors(c: &Ctx<'_>, s: &raw::RawSensors) -> Result<SensorParams, 
 }
 
 pub(crate) fn solver(c: &Ctx<'_>, sv: &raw::RawSolver) -> Result<SolverParams, RigError> {
-    let method = c.one_of(
-        "solver.method",
-        &sv.method,
-        Method::parse,
-        "sza, iaza, msza, msza-exact",
-    )?;
-    let strategy = c.one_of(
-        "solver.strategy",
-        &sv.strategy,
-        Strategy::parse,
-        "closest-to-mean, max-force-trimmed, max-traction, tilt-axis",
-    )?;
-    let slope_source = c.one_of(
-        "solver.slopes",
-        &sv.slopes,
-        SlopeSource::parse,
-        "foot-positions, foot-line, terrain-map, least-squares",
-    )?;
+    let (method, strategy, slope_source) = (sv.method, sv.strategy, sv.slopes);
     if let Some(l) = sv.nominal_length_m {
         c.distance("solver.nominal_length_m", l)?;
     }
@@ -351,18 +335,12 @@ pub(crate) fn solver(c: &Ctx<'_>, sv: &raw::RawSolver) -> Result<SolverParams, R
     })
 }
 
-/// The names `emulator.planar` takes.
-const PLANAR_MODES: [(&str, PlanarMode); 2] = [("yz", PlanarMode::Yz), ("xz", PlanarMode::Xz)];
-
 pub(crate) fn emulator(
     c: &Ctx<'_>,
     e: &raw::RawEmulator,
     g: &Geometry,
 ) -> Result<EmulatorParams, RigError> {
-    let planar = match e.planar.as_deref() {
-        None => None,
-        Some(o) => Some(c.choice("emulator.planar", o, &PLANAR_MODES)?),
-    };
+    let planar = e.planar;
     // A planar walker's legs lie in its plane: the Y-Z plane holds x = 0, the X-Z plane y = 0.
     if let Some(p) = planar {
         let (axis, off) = match p {
@@ -372,7 +350,7 @@ pub(crate) fn emulator(
         if let Some(i) = off {
             return Err(c.err(
                 "emulator.planar",
-                format!("\"{}\"", e.planar.as_deref().unwrap_or_default()),
+                format!("\"{p}\""),
                 format!(
                     "legs[{i}] ({}) has its hip off the plane ({axis} = {}): a planar walker's hips have {axis} = 0",
                     g.legs()[i].name,

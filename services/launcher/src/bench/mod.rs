@@ -207,7 +207,6 @@ fn run_config(
         mcap: false,
         foxglove: None,
         foxglove_limits: Default::default(),
-        rig_arg: None,
         floor: true,
     };
     let hog = (c.load == "hog").then(load::Hog::start);

@@ -11,6 +11,8 @@
 //! microsecond earlier, is warmer and would flatter the floor: it is not the one measured).
 //! The hops of the loop are set beside this figure (`floor.hop_us`, `hop_over_floor_p50`).
 
+use crate::child::ChildArgs;
+use crate::cli::WakeProbeArgs;
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
 use minslip_node::new_histogram;
@@ -19,7 +21,7 @@ use minslip_transport::poll::wait_readable;
 use minslip_transport::rt;
 use minslip_transport::timer::TickTimer;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
@@ -83,19 +85,16 @@ pub fn start(
 ) -> Result<WakeProbe> {
     let (ping, pong) = (eventfd()?, eventfd()?);
     let exe = std::env::current_exe().context("locating the minslip executable")?;
-    let mut cmd = Command::new(exe);
-    cmd.args(["wake-probe", "--ping-fd", &ping.as_raw_fd().to_string()])
-        .args(["--pong-fd", &pong.as_raw_fd().to_string()]);
-    if let Some(c) = cpu {
-        cmd.args(["--cpu", &c.to_string()]);
+    let mut cmd = WakeProbeArgs {
+        ping_fd: ping.as_raw_fd(),
+        pong_fd: pong.as_raw_fd(),
+        cpu,
+        priority,
     }
-    if let Some(p) = priority {
-        cmd.args(["--priority", &p.to_string()]);
-    }
+    .command(&exe);
     cmd.stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::null());
-    crate::group::spawn::stop_with_launcher(&mut cmd);
     let child = cmd.spawn().context("starting the wake-up probe")?;
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();

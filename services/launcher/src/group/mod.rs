@@ -32,6 +32,55 @@ pub const READY_TIMEOUT: Duration = Duration::from_secs(20);
 /// as all five services hung and killed them.)
 pub const STALL_NS: u64 = 20_000_000;
 
+minslip_names::named! {
+    /// What the supervisor saw or did to a service.
+    pub enum Seen: "supervision event" {
+        /// Its process exited.
+        Died = "died",
+        /// Its heartbeat stopped: killed.
+        Hung = "hung",
+        /// Started again after the backoff.
+        Restarted = "restarted",
+        /// Out of restarts: the run ends, or goes on without a side service.
+        GaveUp = "gave-up",
+    }
+}
+
+/// What happened (JSON `event`: the supervisor's name, or `fault:<kind>` for a scenario's
+/// fault as the scenario file names it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    /// The supervisor's.
+    Seen(Seen),
+    /// A scenario's fault, injected.
+    Fault(&'static str),
+}
+
+impl EventKind {
+    /// Whether it is an error (a viewer shows it as one).
+    pub fn is_error(self) -> bool {
+        matches!(
+            self,
+            EventKind::Seen(Seen::Died | Seen::Hung | Seen::GaveUp)
+        )
+    }
+}
+
+impl std::fmt::Display for EventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            EventKind::Seen(s) => f.write_str(s.as_str()),
+            EventKind::Fault(k) => write!(f, "fault:{k}"),
+        }
+    }
+}
+
+impl Serialize for EventKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 /// One supervision event (JSON `supervision.events[]`).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Event {
@@ -39,8 +88,8 @@ pub struct Event {
     pub at_s: f64,
     /// Service (or what a fault aimed at).
     pub service: String,
-    /// "died", "hung", "restarted", "gave-up", or a fault: "fault:<kind>".
-    pub event: String,
+    /// What happened.
+    pub event: EventKind,
     /// Details (exit status, heartbeat age, ...).
     pub detail: String,
 }
@@ -271,11 +320,11 @@ impl Supervisor {
         Ok(None)
     }
 
-    fn event(&mut self, at_s: f64, service: ServiceId, event: &str, detail: String) {
+    fn event(&mut self, at_s: f64, service: ServiceId, event: Seen, detail: String) {
         self.report.events.push(Event {
             at_s,
             service: service.name().into(),
-            event: event.into(),
+            event: EventKind::Seen(event),
             detail,
         });
     }
@@ -288,13 +337,13 @@ impl Supervisor {
             return None;
         }
         let (event, detail) = match m.child.try_wait() {
-            Ok(Some(st)) => ("died", st.to_string()),
+            Ok(Some(st)) => (Seen::Died, st.to_string()),
             _ if now_ns.saturating_sub(m.last_beat_ns) > timeout => {
                 let age = now_ns.saturating_sub(m.last_beat_ns) as f64 / 1e6;
                 let _ = m.child.kill();
                 let _ = m.child.wait();
                 (
-                    "hung",
+                    Seen::Hung,
                     format!(
                         "no heartbeat for {age:.0} ms (timeout {:.0} ms); killed",
                         timeout as f64 / 1e6
@@ -326,12 +375,12 @@ impl Supervisor {
             self.event(
                 at_s,
                 id,
-                "gave-up",
+                Seen::GaveUp,
                 format!("{why}; the run goes on without it"),
             );
             return None;
         }
-        self.event(at_s, id, "gave-up", why.clone());
+        self.event(at_s, id, Seen::GaveUp, why.clone());
         Some(Failure {
             service: id,
             message: format!(
@@ -356,7 +405,7 @@ impl Supervisor {
         self.event(
             at_s,
             id,
-            "restarted",
+            Seen::Restarted,
             format!(
                 "restart {n} of {}, {cleaned} dead node(s) cleaned",
                 p.max_restarts

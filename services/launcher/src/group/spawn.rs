@@ -1,7 +1,10 @@
 //! Starting one service of the group as its own process: `minslip service NAME` with the
-//! run's rig, prefix, transport and report directory, its stderr into the service's log, and
-//! a parent-death signal so no service outlives its launcher.
+//! run's checked rig (the snapshot written once into the report directory: every incarnation
+//! runs what the launcher checked), prefix, transport and report directory, its stderr into
+//! the service's log, and a parent-death signal so no service outlives its launcher.
 
+use crate::child::ChildArgs;
+use crate::cli::ServiceArgs;
 use anyhow::{Context, Result};
 use minslip_messages::ServiceId;
 use minslip_outfile::Rules;
@@ -17,8 +20,8 @@ pub struct Spawner {
     logs: Arc<Vec<(ServiceId, std::fs::File)>>,
     /// The minslip executable.
     pub exe: PathBuf,
-    /// The rig, as the services load it (an embedded rig's name, or an absolute path).
-    pub rig_arg: String,
+    /// The checked rig's snapshot, as the services load it.
+    pub snapshot: PathBuf,
     /// The run's iceoryx2 prefix.
     pub prefix: String,
     /// The transport.
@@ -28,8 +31,9 @@ pub struct Spawner {
 }
 
 impl Spawner {
-    /// For `services` of `rig` under `prefix`, reporting into `report_dir`: creates their
-    /// logs under `rules` (a previous run's only replaced when the rules say so).
+    /// For `services` of `rig` under `prefix`, reporting into `report_dir`: writes the rig's
+    /// snapshot there and creates their logs, under `rules` (a previous run's only replaced
+    /// when the rules say so).
     pub fn new(
         rig: &Rig,
         prefix: &str,
@@ -42,10 +46,16 @@ impl Spawner {
             .iter()
             .map(|&s| Ok((s, rules.stream(&log_path(report_dir, s))?)))
             .collect::<Result<Vec<_>>>()?;
+        let snapshot = rules.write(
+            &report_dir.join(minslip_rig::snapshot::FILE_NAME),
+            &rig.to_snapshot()?,
+        )?;
+        let snapshot = std::path::absolute(&snapshot)
+            .with_context(|| format!("locating {}", snapshot.display()))?;
         Ok(Self {
             logs: Arc::new(logs),
             exe: std::env::current_exe().context("locating the minslip executable")?,
-            rig_arg: rig_arg(rig),
+            snapshot,
             prefix: prefix.to_string(),
             transport,
             report_dir: report_dir.to_path_buf(),
@@ -68,23 +78,19 @@ impl Spawner {
             .1
             .try_clone()
             .with_context(|| format!("{}", log.display()))?;
-        let mut cmd = Command::new(&self.exe);
-        cmd.args([
-            "service",
-            service.name(),
-            "--rig",
-            &self.rig_arg,
-            "--prefix",
-            &self.prefix,
-            "--transport",
-            self.transport.as_str(),
-            "--report-dir",
-        ])
-        .arg(&self.report_dir)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::from(file));
-        stop_with_launcher(&mut cmd);
+        let mut cmd = ServiceArgs {
+            name: service,
+            rig: None,
+            snapshot: Some(self.snapshot.clone()),
+            prefix: self.prefix.clone(),
+            report_dir: self.report_dir.clone(),
+            transport: Some(self.transport),
+            autostart: false,
+        }
+        .command(&self.exe);
+        cmd.stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(file));
         cmd.spawn()
             .with_context(|| format!("starting service {service} ({})", self.exe.display()))
     }
@@ -110,18 +116,6 @@ pub fn stop_with_launcher(cmd: &mut Command) {
             }
             Ok(())
         });
-    }
-}
-
-/// How the services are told which rig to load: an embedded rig by name, a file by its
-/// absolute path.
-pub fn rig_arg(rig: &Rig) -> String {
-    match rig.source.strip_prefix("<embedded>") {
-        Ok(p) => p.to_string_lossy().trim_end_matches(".toml").to_string(),
-        Err(_) => std::fs::canonicalize(&rig.source)
-            .unwrap_or_else(|_| rig.source.clone())
-            .to_string_lossy()
-            .into_owned(),
     }
 }
 

@@ -5,13 +5,14 @@
 //! `minslip run --foxglove ADDR` starts it with the run ([`spawn`]).
 
 use super::ground::{cpu_list, say, stop_after, wait_for_group};
-use crate::cli::{FoxgloveArgs, FoxgloveLimitArgs};
+use crate::child::ChildArgs;
+use crate::cli::{FoxgloveArgs, FoxgloveLimitArgs, GroupArgs};
 use crate::on_transport;
 use anyhow::{Context, Result, anyhow, bail};
 use minslip_foxglove_bridge::live::{self, ClientLimits, LiveStats};
 use minslip_math::Geometry;
 use minslip_outfile::Rules;
-use minslip_rig::Rig;
+use minslip_rig::{Rig, TransportKind};
 use minslip_transport::Connect;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -149,37 +150,6 @@ fn check_origin(o: &str) -> Result<()> {
     Ok(())
 }
 
-/// `a`'s flags as the view's command line takes them (what `run` passes on).
-pub fn limit_flags(a: &FoxgloveLimitArgs) -> Vec<String> {
-    [
-        (
-            "--foxglove-max-clients",
-            a.foxglove_max_clients.map(|n| n.to_string()),
-        ),
-        (
-            "--foxglove-client-buffer-mb",
-            a.foxglove_client_buffer_mb.map(|n| n.to_string()),
-        ),
-        (
-            "--foxglove-handshake-timeout-s",
-            a.foxglove_handshake_timeout_s.map(|n| n.to_string()),
-        ),
-        (
-            "--foxglove-idle-timeout-s",
-            a.foxglove_idle_timeout_s.map(|n| n.to_string()),
-        ),
-    ]
-    .into_iter()
-    .filter_map(|(flag, value)| Some([flag.to_string(), value?]))
-    .flatten()
-    .chain(
-        a.foxglove_allow_origin
-            .iter()
-            .flat_map(|o| ["--foxglove-allow-origin".to_string(), o.clone()]),
-    )
-    .collect()
-}
-
 /// `HOST:PORT` of flag `name`, checked.
 pub fn parse_listen(name: &str, flag: &str) -> Result<(String, u16)> {
     let (host, port) = flag
@@ -217,18 +187,19 @@ pub fn main(a: &FoxgloveArgs) -> Result<u8> {
     }
     let cpus = cpu_list(&a.cpus)?;
     let limits = limits(&a.limits)?;
-    let rig = match &a.rig {
-        Some(p) => Rig::load(p)?,
-        None => Rig::default_rig()?,
+    let rig = match (&a.snapshot, &a.rig) {
+        (Some(s), _) => Rig::load_snapshot(s)?,
+        (None, Some(p)) => Rig::load(p)?,
+        (None, None) => Rig::default_rig()?,
     };
-    let kind = crate::onboard::top::group_transport(a.transport.as_deref())?;
+    let kind = a.target.transport();
     let stop = stop_after(a.duration_s)?;
     if !cpus.is_empty() {
         for w in minslip_node::apply_placement(&cpus, None, false).warnings {
             say("foxglove", format_args!("warning: {w}"));
         }
     }
-    let group = wait_for_group("foxglove", a.group.as_deref(), &stop)?;
+    let group = wait_for_group("foxglove", a.target.group.as_deref(), &stop)?;
     let g = rig.walker.geometry.clone();
     let st = on_transport!(kind, view_on(&group, g, &host, port, limits, &stop))?;
     let r = ViewReport::of(url(&host, st.port), st);
@@ -282,13 +253,13 @@ pub fn view_files(dir: &Path) -> [std::path::PathBuf; 2] {
     ]
 }
 
-/// Starts `minslip foxglove` for group `prefix` on `cpus`, its output in `dir/logs` (created
-/// under `rules`).
+/// Starts `minslip foxglove` for group `prefix` on `cpus`, showing the rig of `snapshot`,
+/// its output in `dir/logs` (created under `rules`).
 pub fn spawn(
     listen: &str,
     prefix: &str,
-    transport: &str,
-    rig: Option<&Path>,
+    transport: TransportKind,
+    snapshot: &Path,
     cpus: &[usize],
     dir: &Path,
     rules: &Rules,
@@ -296,33 +267,24 @@ pub fn spawn(
 ) -> Result<Spawned> {
     let exe = std::env::current_exe().context("finding the minslip executable")?;
     let [out, err] = view_files(dir);
-    let mut cmd = std::process::Command::new(exe);
-    cmd.arg("foxglove")
-        .args([
-            "--group",
-            prefix,
-            "--transport",
-            transport,
-            "--listen",
-            listen,
-        ])
-        .arg("--cpus")
-        .arg(
-            cpus.iter()
-                .map(|c| c.to_string())
-                .collect::<Vec<_>>()
-                .join(","),
-        );
-    if let Some(r) = rig {
-        cmd.arg("--rig").arg(r);
+    let cpus: Vec<String> = cpus.iter().map(|c| c.to_string()).collect();
+    let child = FoxgloveArgs {
+        target: GroupArgs {
+            group: Some(prefix.to_string()),
+            transport: Some(transport),
+        },
+        rig: None,
+        snapshot: Some(snapshot.to_path_buf()),
+        listen: listen.to_string(),
+        cpus: cpus.join(","),
+        duration_s: None,
+        limits: limits.clone(),
     }
-    cmd.args(limit_flags(limits));
-    crate::group::spawn::stop_with_launcher(&mut cmd);
-    let child = cmd
-        .stdout(rules.stream(&out)?)
-        .stderr(rules.stream(&err)?)
-        .spawn()
-        .context("starting `minslip foxglove`")?;
+    .command(&exe)
+    .stdout(rules.stream(&out)?)
+    .stderr(rules.stream(&err)?)
+    .spawn()
+    .context("starting `minslip foxglove`")?;
     Ok(Spawned { child, out })
 }
 
@@ -369,7 +331,6 @@ mod tests {
 
     #[test]
     fn the_limits_are_checked_and_passed_on_whole() {
-        use clap::Parser;
         let a = FoxgloveLimitArgs {
             foxglove_max_clients: Some(3),
             foxglove_client_buffer_mb: Some(2.5),
@@ -393,13 +354,6 @@ mod tests {
                 Duration::from_secs(4)
             )
         );
-        // What `run` passes on parses back to the same flags in the view.
-        let mut argv = vec!["minslip".to_string(), "foxglove".to_string()];
-        argv.extend(limit_flags(&a));
-        match crate::cli::Cli::try_parse_from(argv).map(|c| c.command) {
-            Ok(Some(crate::cli::Command::Foxglove(f))) => assert_eq!(f.limits, a),
-            other => panic!("{other:?}"),
-        }
         for (bad, flag) in [
             (
                 FoxgloveLimitArgs {

@@ -102,14 +102,14 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
             say("zenoh-bridge", format_args!("warning: {w}"));
         }
     }
-    let group = wait_for_group("zenoh-bridge", a.group.as_deref(), &stop)?;
+    let group = wait_for_group("zenoh-bridge", a.target.group.as_deref(), &stop)?;
     let session = zb::open(&peers).context("opening the zenoh session")?;
     let refused = |line: &str| say("zenoh-bridge", format_args!("{line}"));
     say(
         "zenoh-bridge",
         format_args!("group {group} as walker '{}' on zenoh", a.walker),
     );
-    let kind = crate::onboard::top::group_transport(a.transport.as_deref())?;
+    let kind = a.target.transport();
     let st = on_transport!(kind, bridge_on(&group, &session, &a.walker, &stop, refused))?;
     let _ = session.close().wait();
     let mut out = std::io::stdout().lock();

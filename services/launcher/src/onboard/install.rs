@@ -8,7 +8,8 @@
 //! files by absolute path, so `--prefix /` installs for real and any other prefix stages a
 //! tree to copy (or to check with `systemd-analyze verify`).
 
-use crate::cli::InstallArgs;
+use crate::child::ChildArgs;
+use crate::cli::{GroupArgs, InstallArgs, ServiceArgs, ZenohArgs, ZenohBridgeArgs};
 use anyhow::{Context, Result, bail};
 use minslip_messages::ServiceId;
 use minslip_outfile::Rules;
@@ -31,8 +32,10 @@ pub struct Installed {
     pub units: Vec<String>,
     /// The environment file.
     pub env_file: String,
-    /// The rig copy the units use.
+    /// The rig's text as installed (for people and tools; the units run the snapshot).
     pub rig_file: String,
+    /// The checked rig the units run (`--snapshot`).
+    pub rig_snapshot: String,
     /// iceoryx2's configuration for the group (`cd <dir> && iox2 service list`, with `<dir>`
     /// the directory above its `config/`).
     pub iceoryx2_config: String,
@@ -184,6 +187,19 @@ pub fn unit_safe_path(flag: &str, p: &Path) -> Result<()> {
 /// Why a character cannot go into a unit.
 const UNIT_UNSAFE: &str = "cannot go into a systemd unit (no whitespace, control characters, quotes, '\\', '$', '%', ';' or '`')";
 
+/// Checks one word of a unit's `ExecStart=`: safe as it is, or exactly one of the environment
+/// file's variables (`${MINSLIP_GROUP}`), which systemd substitutes as one word.
+pub fn unit_safe_word(w: &str) -> Result<()> {
+    let variable = w
+        .strip_prefix("${")
+        .and_then(|v| v.strip_suffix('}'))
+        .is_some_and(|v| !v.is_empty() && v.chars().all(|c| c.is_ascii_uppercase() || c == '_'));
+    match unit_unsafe(w) {
+        Some(c) if !variable => bail!("{w:?}: {c:?} {UNIT_UNSAFE}"),
+        _ => Ok(()),
+    }
+}
+
 /// The first character of `s` that cannot go into a unit file as it is: whitespace, control
 /// characters (a newline would add a line to the unit), quotes or what systemd expands.
 fn unit_unsafe(s: &str) -> Option<char> {
@@ -192,7 +208,7 @@ fn unit_unsafe(s: &str) -> Option<char> {
 }
 
 /// Text of one service unit.
-pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> String {
+pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Result<String> {
     let p = &rig.deploy.processes.list[index];
     let sv = &rig.deploy.supervision;
     let mut deps = Vec::new();
@@ -220,16 +236,22 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
     } else {
         Reach::Local
     }));
-    Unit {
+    Ok(Unit {
         description: format!("minslip {} (rig {})", p.service, rig.name),
         deps,
         // systemd's own start-rate limit stands in for max_restarts.
         start_limit_burst: sv.max_restarts + 1,
-        exec: format!(
-            "{} service {} --rig ${{MINSLIP_RIG}} --prefix ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --report-dir ${{MINSLIP_STATE_DIR}} --autostart",
-            exe.display(),
-            p.service
-        ),
+        // The checked rig install wrote (its transport included): the unit parses no TOML.
+        exec: ServiceArgs {
+            name: p.service,
+            rig: None,
+            snapshot: Some("${MINSLIP_SNAPSHOT}".into()),
+            prefix: "${MINSLIP_GROUP}".into(),
+            report_dir: "${MINSLIP_STATE_DIR}".into(),
+            transport: None,
+            autostart: true,
+        }
+        .unit_line(exe)?,
         restart: match sv.restart {
             Restart::OnFailure => "on-failure",
             Restart::Never => "no",
@@ -238,7 +260,7 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Str
         cpus: p.cpus.clone(),
         limits,
     }
-    .render(rig, env_file)
+    .render(rig, env_file))
 }
 
 /// The zenoh bridge's unit file name.
@@ -261,21 +283,28 @@ pub fn check_peers(peers: &ZenohConfig) -> Result<()> {
 /// Text of the zenoh bridge's unit: after the loop's units, on the CPUs the loop does not use,
 /// at the default policy, restarted on failure (it also retries while the group is not up);
 /// its peers, authentication and access control in `config` (zenoh's own file).
-pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, config: &Path) -> String {
+pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, config: &Path) -> Result<String> {
     let loop_units: Vec<String> = rig.group().into_iter().map(unit_name).collect();
     let spare = rig
         .deploy
         .processes
         .spare_cpus(minslip_transport::rt::cpus_online());
     let cpus: Vec<String> = spare.iter().map(|c| c.to_string()).collect();
-    let exec = format!(
-        "{} zenoh-bridge --group ${{MINSLIP_GROUP}} --transport ${{MINSLIP_TRANSPORT}} --walker {} --cpus={} --zenoh-config {}",
-        exe.display(),
-        rig.name,
-        cpus.join(","),
-        config.display()
-    );
-    Unit {
+    let exec = ZenohBridgeArgs {
+        target: GroupArgs {
+            group: Some("${MINSLIP_GROUP}".into()),
+            transport: Some(rig.deploy.control_loop.transport),
+        },
+        walker: rig.name.clone(),
+        zenoh: ZenohArgs {
+            zenoh_config: Some(config.to_path_buf()),
+            ..ZenohArgs::default()
+        },
+        cpus: cpus.join(","),
+        duration_s: None,
+    }
+    .unit_line(exe)?;
+    Ok(Unit {
         description: format!(
             "minslip zenoh bridge (rig {}): status out, attitude commands in",
             rig.name
@@ -291,7 +320,7 @@ pub fn zenoh_unit(rig: &Rig, exe: &Path, env_file: &Path, config: &Path) -> Stri
         cpus: spare,
         limits: sandbox(Reach::Network),
     }
-    .render(rig, env_file)
+    .render(rig, env_file))
 }
 
 /// Text of `minslip.target` (with the zenoh bridge's unit when `zenoh`).
@@ -309,13 +338,15 @@ pub fn target_unit(rig: &Rig, zenoh: bool) -> String {
     )
 }
 
-/// Text of the environment file.
-pub fn env_file(rig: &Rig, rig_file: &Path, group: &str) -> String {
+/// Text of the environment file: the units run `MINSLIP_SNAPSHOT`, the rig checked at install
+/// (`MINSLIP_RIG` is its text, for people and tools; editing it changes nothing until
+/// `install` runs again).
+pub fn env_file(rig: &Rig, rig_file: &Path, snapshot: &Path, group: &str) -> String {
     format!(
-        "# minslip onboard group (rig {}); read by every minslip-*.service unit.\nMINSLIP_RIG={}\nMINSLIP_GROUP={group}\nMINSLIP_TRANSPORT={}\nMINSLIP_STATE_DIR=/var/lib/minslip\n",
+        "# minslip onboard group (rig {}); read by every minslip-*.service unit.\n# The units run MINSLIP_SNAPSHOT, the rig as install checked it: after editing\n# MINSLIP_RIG, run `minslip install --force` again.\nMINSLIP_RIG={}\nMINSLIP_SNAPSHOT={}\nMINSLIP_GROUP={group}\nMINSLIP_STATE_DIR=/var/lib/minslip\n",
         rig.name,
         rig_file.display(),
-        rig.deploy.control_loop.transport.as_str()
+        snapshot.display(),
     )
 }
 
@@ -472,17 +503,22 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
     let units_dir = root.join("lib/systemd/system");
     let group = cleanup::onboard_prefix(crate::run::PREFIX_TAG);
     let rig_file = etc.join("rig.toml");
+    let snapshot = etc.join(minslip_rig::snapshot::FILE_NAME);
     let env = etc.join("minslip.env");
-    // Every file with its text first: all are checked before any is written, so a refused
+    // Every file with its bytes first: all are checked before any is written, so a refused
     // install (a file of a previous one, without --force) writes nothing.
-    let mut files = vec![
-        (rig_file.clone(), text),
-        (env.clone(), env_file(&rig, &rig_file, &group)),
+    let mut files: Vec<(PathBuf, Vec<u8>)> = vec![
+        (rig_file.clone(), text.into_bytes()),
+        (snapshot.clone(), rig.to_snapshot()?),
+        (
+            env.clone(),
+            env_file(&rig, &rig_file, &snapshot, &group).into_bytes(),
+        ),
     ];
     let mut units = Vec::new();
     for (i, id) in rig.group().into_iter().enumerate() {
         let p = units_dir.join(unit_name(id));
-        files.push((p.clone(), service_unit(&rig, i, &exe, &env)));
+        files.push((p.clone(), service_unit(&rig, i, &exe, &env)?.into_bytes()));
         units.push(p.display().to_string());
     }
     let zenoh = (peers.wanted() || peers.file.is_some())
@@ -490,11 +526,17 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         .transpose()?;
     if let Some(z) = &zenoh {
         let p = units_dir.join(ZENOH_UNIT);
-        files.push((p.clone(), zenoh_unit(&rig, &exe, &env, &z.config)));
+        files.push((
+            p.clone(),
+            zenoh_unit(&rig, &exe, &env, &z.config)?.into_bytes(),
+        ));
         units.push(p.display().to_string());
     }
     let target = units_dir.join("minslip.target");
-    files.push((target.clone(), target_unit(&rig, zenoh.is_some())));
+    files.push((
+        target.clone(),
+        target_unit(&rig, zenoh.is_some()).into_bytes(),
+    ));
     units.push(target.display().to_string());
     let mut rules = Rules::force(a.force).input(&a.rig).input(&exe);
     if let Some(f) = &peers.file {
@@ -514,7 +556,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
     for (p, t) in &files {
-        rules.write(p, t.as_bytes())?;
+        rules.write(p, t)?;
     }
     let iox2 = crate::run::files::write_iceoryx2_config(&etc, &group, &rules)?;
     let mut r = Installed {
@@ -523,6 +565,7 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         units,
         env_file: env.display().to_string(),
         rig_file: rig_file.display().to_string(),
+        rig_snapshot: snapshot.display().to_string(),
         iceoryx2_config: iox2.display().to_string(),
         zenoh_config: None,
         zenoh_users_file: None,
@@ -539,8 +582,8 @@ pub fn main(a: &InstallArgs) -> Result<u8> {
         }
         writeln!(
             out,
-            "  {}\n  {}\n  {}",
-            r.env_file, r.rig_file, r.iceoryx2_config
+            "  {}\n  {}\n  {}\n  {}",
+            r.env_file, r.rig_file, r.rig_snapshot, r.iceoryx2_config
         )?;
         if let Some(c) = &r.zenoh_config {
             writeln!(out, "  {c}")?;
@@ -593,11 +636,12 @@ mod tests {
             0,
             Path::new("/usr/bin/minslip"),
             Path::new("/etc/minslip/minslip.env"),
-        );
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         has_lines(
             &u,
             &[
-                "ExecStart=/usr/bin/minslip service actuator-emulator --rig ${MINSLIP_RIG} --prefix ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --report-dir ${MINSLIP_STATE_DIR} --autostart",
+                "ExecStart=/usr/bin/minslip service actuator-emulator --snapshot ${MINSLIP_SNAPSHOT} --prefix ${MINSLIP_GROUP} --report-dir ${MINSLIP_STATE_DIR} --autostart",
                 "CPUAffinity=1",
                 "LimitRTPRIO=80",
                 "LimitMEMLOCK=infinity",
@@ -609,7 +653,8 @@ mod tests {
         );
         // The policy is the service's own, once its loop starts (not systemd's, at exec).
         assert!(!u.contains("CPUScheduling"), "{u}");
-        let u = service_unit(&rig, 3, Path::new("/usr/bin/minslip"), Path::new("/e"));
+        let u = service_unit(&rig, 3, Path::new("/usr/bin/minslip"), Path::new("/e"))
+            .unwrap_or_else(|e| panic!("{e}"));
         assert!(u.lines().any(|l| l == "LimitRTPRIO=73"), "{u}");
         let t = target_unit(&rig, false);
         assert!(t.contains("Wants=minslip-actuator-emulator.service minslip-sensor-ingest.service minslip-foot-estimator.service minslip-msza-solver.service minslip-trajectory.service"), "{t}");
@@ -619,7 +664,8 @@ mod tests {
             minslip_rig::EMBEDDED[0].2
         );
         let other = Rig::parse(&text, Path::new("o.toml")).unwrap_or_else(|e| panic!("{e}"));
-        let u = service_unit(&other, 1, Path::new("/m"), Path::new("/e"));
+        let u = service_unit(&other, 1, Path::new("/m"), Path::new("/e"))
+            .unwrap_or_else(|e| panic!("{e}"));
         assert!(
             !u.contains("LimitRTPRIO") && !u.contains("LimitMEMLOCK"),
             "{u}"
@@ -642,11 +688,12 @@ mod tests {
             Path::new("/usr/bin/minslip"),
             Path::new("/e"),
             Path::new("/etc/minslip/zenoh.json5"),
-        );
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         has_lines(
             &u,
             &[
-                "ExecStart=/usr/bin/minslip zenoh-bridge --group ${MINSLIP_GROUP} --transport ${MINSLIP_TRANSPORT} --walker dante --cpus=0 --zenoh-config /etc/minslip/zenoh.json5",
+                "ExecStart=/usr/bin/minslip zenoh-bridge --group ${MINSLIP_GROUP} --transport iceoryx2 --walker dante --zenoh-config /etc/minslip/zenoh.json5 --cpus=0",
                 "CPUAffinity=0",
                 "Restart=on-failure",
                 "PartOf=minslip.target",

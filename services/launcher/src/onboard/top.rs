@@ -285,22 +285,9 @@ pub fn main(a: &TopArgs) -> Result<u8> {
     if !(a.interval_ms.is_finite() && a.interval_ms >= 50.0) {
         bail!("--interval-ms {}: must be at least 50", a.interval_ms);
     }
-    let group = resolve_group(a.group.as_deref())?;
-    let kind = group_transport(a.transport.as_deref())?;
+    let group = resolve_group(a.target.group.as_deref())?;
+    let kind = a.target.transport();
     on_transport!(kind, watch(a, &group))
-}
-
-/// The transport a monitor's `--transport` names (default: iceoryx2, the loop's).
-pub fn group_transport(flag: Option<&str>) -> Result<minslip_rig::TransportKind> {
-    match flag {
-        None => Ok(minslip_rig::TransportKind::Iceoryx2),
-        Some(t) => minslip_rig::TransportKind::parse(t).with_context(|| {
-            format!(
-                "--transport '{t}': expected {}",
-                minslip_rig::TransportKind::names()
-            )
-        }),
-    }
 }
 
 fn watch<T: Connect>(a: &TopArgs, group: &str) -> Result<u8> {

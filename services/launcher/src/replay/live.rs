@@ -16,7 +16,7 @@ use minslip_messages::terrain_map::TerrainMap;
 use minslip_messages::{ServiceId, Stamps};
 use minslip_outfile::Rules;
 use minslip_record::read;
-use minslip_rig::{Rig, TransportKind};
+use minslip_rig::TransportKind;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::iox::{Iox, LoopIpc};
 use minslip_transport::{Publish, Subscribe, Transport, cleanup};
@@ -46,24 +46,6 @@ pub struct LiveReport {
     pub duration_s: f64,
 }
 
-/// The recorded rig, written (with the files it names) where the services can load it.
-fn rig_file(log: &minslip_record::Log, path: &Path, dir: &Path, rules: &Rules) -> Result<Rig> {
-    let file = dir.join("rig.toml");
-    rules.write(&file, log.header.rig_text.as_bytes())?;
-    for (name, text) in &log.header.rig_files {
-        // Only plain names beside the rig: a log cannot make us write elsewhere.
-        if name.contains('/') || name.starts_with('.') {
-            bail!(
-                "{}: the rig names the file '{name}', not a plain file name",
-                path.display()
-            );
-        }
-        rules.write(&dir.join(name), text.as_bytes())?;
-    }
-    rig_of(log, path)?;
-    Ok(Rig::load(&file)?)
-}
-
 /// Re-injects the log at `path` into a live group; see the module doc.
 pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result<LiveReport> {
     if !(speed.is_finite() && speed > 0.0 && speed <= 100.0) {
@@ -72,7 +54,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result
     let log = read(path)?;
     std::fs::create_dir_all(report_dir.join("logs"))
         .with_context(|| format!("creating {}", report_dir.display()))?;
-    let rig = rig_file(&log, path, report_dir, rules)?;
+    let (rig, _) = rig_of(&log, path)?;
     let mut frames = log.samples::<RawFrame>();
     frames.sort_by_key(|f| f.env.seq);
     let recorded: BTreeMap<u64, Setpoints> = log

@@ -476,7 +476,9 @@ fn faults(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
 
 /// Writes topic `topic` of `log` as CSV into `w`.
 pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
-    let rig = super::rig_of(log, std::path::Path::new("log")).ok();
+    let rig = super::rig_of(log, std::path::Path::new("log"))
+        .ok()
+        .map(|(r, _)| r);
     let legs: Vec<String> = rig.as_ref().map_or_else(Vec::new, |r| {
         (0..r.legs())
             .map(|i| r.walker.geometry.name(i).to_string())
@@ -551,8 +553,15 @@ pub fn main(a: &LogArgs) -> Result<u8> {
         h.scenario,
         h.transport
     )?;
-    for (svc, cpus, sched, prio) in &h.placement {
-        writeln!(out, "  {svc:<18} cpus {cpus:?} {sched} {prio}")?;
+    for p in &h.placement {
+        writeln!(
+            out,
+            "  {:<18} cpus {:?} {} {}",
+            p.service.name(),
+            p.cpus,
+            p.sched,
+            p.priority
+        )?;
     }
     writeln!(
         out,

@@ -5,7 +5,6 @@ use anyhow::{Context, Result};
 use minslip_foxglove_bridge::export::{Event, McapSummary, export};
 use minslip_outfile::Rules;
 use minslip_record::{Log, WallAnchor};
-use minslip_rig::Rig;
 use std::io::Write;
 use std::path::Path;
 
@@ -35,12 +34,8 @@ pub fn write(
     events: &[Event],
     rules: &Rules,
 ) -> Result<McapSummary> {
-    let rig = Rig::parse_recorded(
-        &log.header.rig_text,
-        &log_path.with_file_name(format!("{}.toml", log.header.rig)),
-        &log.header.rig_files,
-    )
-    .with_context(|| format!("{}: the rig it recorded", log_path.display()))?;
+    let (rig, _) = super::rig_of(log, log_path)
+        .with_context(|| format!("{}: the rig it recorded", log_path.display()))?;
     let file = rules.create(out)?;
     let (s, file) = export(
         log,

@@ -84,6 +84,20 @@ pub enum Verdict {
     /// What was compared is identical, but outputs went unchecked or the log is damaged
     /// (exit 5: a partial replay is never "identical").
     Partial,
+    /// Outputs differ, but the log was written by another minslip version, whose stages may
+    /// compute otherwise: identity is promised only within one version (exit 5).
+    VersionMismatch,
+}
+
+/// Where a replay's rig came from (JSON `rig_from`).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum RigFrom {
+    /// The checked rig the run ran, edits included (the log header's snapshot).
+    Snapshot,
+    /// The rig text the log recorded, parsed again (a log of another version, or one
+    /// written before snapshots).
+    RigText,
 }
 
 /// The replay report.
@@ -100,6 +114,10 @@ pub struct ReplayReport {
     pub identical: bool,
     /// What the replay found.
     pub verdict: Verdict,
+    /// The minslip version that wrote the log.
+    pub recorded_by: String,
+    /// Where the rig came from.
+    pub rig_from: RigFrom,
     /// What the reader skipped (damaged chunks or records, with their offsets).
     pub damage: Vec<minslip_record::Damage>,
 }
@@ -184,19 +202,35 @@ fn replay_stage<I: LoopSample, O: LoopSample, L: StageLogic<I, O>>(
     st
 }
 
-/// The rig a log was recorded with.
-pub fn rig_of(log: &Log, path: &Path) -> Result<Rig> {
-    Ok(Rig::parse_recorded(
-        &log.header.rig_text,
-        &Path::new(&format!("<log {}>", path.display())).join(format!("{}.toml", log.header.rig)),
-        &log.header.rig_files,
-    )?)
+/// The rig a log was recorded with: the run's own snapshot when this version wrote the log,
+/// else its rig text parsed again (another version's snapshot does not decode here).
+pub fn rig_of(log: &Log, path: &Path) -> Result<(Rig, RigFrom)> {
+    let h = &log.header;
+    if let Some(s) = h
+        .rig_snapshot
+        .as_deref()
+        .filter(|_| h.minslip == minslip_rig::snapshot::MINSLIP_VERSION)
+    {
+        let at = Path::new(&format!("<log {}>", path.display())).join("rig.snapshot");
+        return Ok((Rig::from_snapshot(s, &at)?, RigFrom::Snapshot));
+    }
+    let rig = Rig::parse_recorded(
+        &h.rig_text,
+        &Path::new(&format!("<log {}>", path.display())).join(format!("{}.toml", h.rig)),
+        &h.rig_files,
+    )?;
+    Ok((rig, RigFrom::RigText))
+}
+
+/// Whether another minslip version wrote the log.
+pub fn foreign(log: &Log) -> bool {
+    log.header.minslip != minslip_rig::snapshot::MINSLIP_VERSION
 }
 
 /// Replays a log offline.
 pub fn replay(path: &Path) -> Result<ReplayReport> {
     let log = read(path)?;
-    let rig = rig_of(&log, path)?;
+    let (rig, rig_from) = rig_of(&log, path)?;
     let commands: BTreeMap<u64, AttitudeCommand> = log
         .samples::<AttitudeCommand>()
         .into_iter()
@@ -253,7 +287,11 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         s.unchecked_first.sort_by_key(|u| u.seq);
     }
     let verdict = if stages.iter().any(|s| s.identical < s.compared) {
-        Verdict::Differ
+        if foreign(&log) {
+            Verdict::VersionMismatch
+        } else {
+            Verdict::Differ
+        }
     } else if stages.iter().any(|s| s.unchecked > 0 || s.compared == 0) || !log.damage.is_empty() {
         Verdict::Partial
     } else {
@@ -265,6 +303,8 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         stages,
         identical: verdict == Verdict::Identical,
         verdict,
+        recorded_by: log.header.minslip.clone(),
+        rig_from,
         damage: log.damage,
     })
 }
@@ -279,13 +319,23 @@ pub fn main(a: &ReplayArgs) -> Result<u8> {
     Ok(match r.verdict {
         Verdict::Identical => 0,
         Verdict::Differ => crate::EXIT_DIFFER,
-        Verdict::Partial => crate::EXIT_GOAL,
+        Verdict::Partial | Verdict::VersionMismatch => crate::EXIT_GOAL,
     })
 }
 
 /// `minslip replay`'s human view.
 fn print_replay(out: &mut impl Write, r: &ReplayReport) -> std::io::Result<()> {
-    writeln!(out, "replay of {} (rig {})", r.log, r.rig)?;
+    writeln!(
+        out,
+        "replay of {} (rig {}, written by minslip {}, rig from its {})",
+        r.log,
+        r.rig,
+        r.recorded_by,
+        match r.rig_from {
+            RigFrom::Snapshot => "snapshot",
+            RigFrom::RigText => "rig text",
+        }
+    )?;
     for s in &r.stages {
         let diff = s.first_difference.map_or_else(
             || "none".to_string(),
@@ -321,6 +371,12 @@ fn print_replay(out: &mut impl Write, r: &ReplayReport) -> std::io::Result<()> {
     match r.verdict {
         Verdict::Identical => writeln!(out, "outputs byte-identical")?,
         Verdict::Differ => writeln!(out, "OUTPUTS DIFFER")?,
+        Verdict::VersionMismatch => writeln!(
+            out,
+            "VERSION MISMATCH: outputs differ from a log minslip {} wrote; this is {} (identity holds within one version)",
+            r.recorded_by,
+            minslip_rig::snapshot::MINSLIP_VERSION
+        )?,
         Verdict::Partial => writeln!(
             out,
             "PARTIAL REPLAY: {unchecked} recorded outputs not compared{}; those compared are identical",

@@ -103,10 +103,13 @@ pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport, rules: &Ru
     if let Some(h) = &r.floor_histogram {
         curves.insert("floor".to_string(), h.clone());
     }
-    // Twice the report as it stands (notes and file names still to come), and a page.
-    let keep = 2 * serde_json::to_string_pretty(r)?.len() as u64 + 4096;
-    let fits =
-        |bytes: usize| minslip_outfile::free_bytes(dir).is_none_or(|f| f >= bytes as u64 + keep);
+    // Twice the report as it stands (notes and file names still to come), and a page; each
+    // file counted in whole 4 KiB blocks, as file systems (tmpfs in pages) allocate them.
+    let blocks = |bytes: u64| bytes.div_ceil(4096) * 4096;
+    let keep = blocks(2 * serde_json::to_string_pretty(r)?.len() as u64) + 4096;
+    let fits = |bytes: usize| {
+        minslip_outfile::free_bytes(dir).is_none_or(|f| f >= blocks(bytes as u64) + keep)
+    };
     let mut failed = Vec::new();
     for (name, h) in &curves {
         let path = dir.join(format!("{name}.hgrm"));

@@ -130,7 +130,7 @@ fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
         rig: opts.rig.name.clone(),
         rig_text: opts.rig.text()?,
         scenario: opts.scenario.name.clone(),
-        transport: opts.transport.as_str().to_string(),
+        transport: opts.transport,
         prefix: prefix.to_string(),
         placement: opts
             .rig
@@ -138,18 +138,16 @@ fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
             .processes
             .list
             .iter()
-            .map(|p| {
-                let sched = opts.rig.deploy.processes.sched_of(p.service);
-                (
-                    p.service.name().to_string(),
-                    p.cpus.clone(),
-                    sched.as_str().to_string(),
-                    p.priority,
-                )
+            .map(|p| minslip_record::Placement {
+                service: p.service,
+                cpus: p.cpus.clone(),
+                sched: opts.rig.deploy.processes.sched_of(p.service),
+                priority: p.priority,
             })
             .collect(),
         rig_files: opts.rig.files.clone(),
         wall_anchor: Some(minslip_record::WallAnchor::now()),
+        rig_snapshot: Some(opts.rig.to_snapshot()?),
     })
 }
 
@@ -328,7 +326,7 @@ fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport, rules: &Rules) {
                     let at = outcome.start_ns as i64 + (e.at_s * 1e9) as i64;
                     minslip_foxglove_bridge::export::Event {
                         unix_ns: anchor.map_or(0, |a| a.unix_of(at.max(0) as u64)),
-                        error: matches!(e.event.as_str(), "died" | "hung" | "gave-up"),
+                        error: e.event.is_error(),
                         name: e.service.clone(),
                         message: format!("{}: {}", e.event, e.detail),
                     }
@@ -497,8 +495,8 @@ fn run_group<T: Connect>(
         crate::onboard::foxglove::spawn(
             listen,
             &spawner.prefix,
-            opts.transport.as_str(),
-            opts.rig_arg.as_deref(),
+            opts.transport,
+            &spawner.snapshot,
             &rig.deploy.processes.spare_cpus(rt::cpus_online()),
             &opts.report_dir,
             rules,

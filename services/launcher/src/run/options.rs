@@ -32,8 +32,6 @@ pub struct RunOptions {
     pub foxglove: Option<String>,
     /// What the live view's clients may cost it (checked; passed on to the view).
     pub foxglove_limits: crate::cli::FoxgloveLimitArgs,
-    /// The `--rig` flag as given, for side processes that load the same rig.
-    pub rig_arg: Option<PathBuf>,
     /// What the options changed and the report should say (the mapper left out).
     pub notes: Vec<String>,
     /// Replace the files of a report directory that already holds a run (`--force`).
@@ -94,12 +92,8 @@ pub fn report_dir(flag: Option<&Path>, kind: &str) -> Result<PathBuf> {
 }
 
 /// The transport a `--transport` flag names (None: the rig's).
-pub fn transport_flag(flag: Option<&str>, rig: &Rig) -> Result<TransportKind> {
-    match flag {
-        Some(t) => TransportKind::parse(t)
-            .with_context(|| format!("--transport '{t}': expected {}", TransportKind::names())),
-        None => Ok(rig.deploy.control_loop.transport),
-    }
+pub fn transport_flag(flag: Option<TransportKind>, rig: &Rig) -> TransportKind {
+    flag.unwrap_or(rig.deploy.control_loop.transport)
 }
 
 impl RunOptions {
@@ -128,7 +122,7 @@ impl RunOptions {
         if !(record_max_mb.is_finite() && record_max_mb >= 1.0) {
             bail!("--record-max-mb {record_max_mb}: must be a number of megabytes >= 1");
         }
-        let transport = transport_flag(a.transport.as_deref(), &rig)?;
+        let transport = transport_flag(a.transport, &rig);
         let mut rig = rig;
         let mut notes: Vec<String> = without_mapper(&mut rig, a.no_mapper, transport)
             .into_iter()
@@ -160,7 +154,6 @@ impl RunOptions {
             mcap: a.mcap,
             foxglove,
             foxglove_limits: a.foxglove_limits.clone(),
-            rig_arg: a.rig.clone(),
         })
     }
 }

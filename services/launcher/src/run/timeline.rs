@@ -46,7 +46,7 @@ impl<'a> Timeline<'a> {
         &mut self,
         elapsed_s: f64,
         now_ns: u64,
-    ) -> Option<(Due, Option<(String, String)>)> {
+    ) -> Option<(Due, Option<(crate::group::EventKind, String)>)> {
         let s = self.scenario;
         if let Some(c) = s
             .commands
@@ -71,7 +71,7 @@ impl<'a> Timeline<'a> {
             .filter(|f| f.at_s <= elapsed_s)?;
         self.next_fault += 1;
         let (name, what) = f.kind.describe();
-        let event = Some((format!("fault:{name}"), what));
+        let event = Some((crate::group::EventKind::Fault(name), what));
         let due = match &f.kind {
             FaultKind::Kill { service } => Due::Signal(*service, libc::SIGKILL),
             FaultKind::Stop { service } => Due::Signal(*service, libc::SIGSTOP),

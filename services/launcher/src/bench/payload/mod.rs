@@ -24,13 +24,15 @@ pub mod peer;
 
 pub use peer::peer_main;
 
+use crate::child::ChildArgs;
+use crate::cli::{PayloadPeerArgs, PeerRole, PeerTransport};
 use crate::output::Percentiles;
 use anyhow::{Context, Result, bail};
 use minslip_outfile::Rules;
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::Instant;
 
 /// The plot's file in the bench's directory.
@@ -38,7 +40,7 @@ pub const SVG: &str = "payload.svg";
 /// Sample sizes, bytes.
 pub const SIZES: [usize; 6] = [64, 1 << 10, 16 << 10, 256 << 10, 1 << 20, 4 << 20];
 /// Transports compared.
-pub const TRANSPORTS: [&str; 4] = ["iceoryx2", "uds", "zenoh", "zenoh-shm"];
+pub const TRANSPORTS: &[PeerTransport] = PeerTransport::ALL;
 /// Samples measured per size and transport (after [`WARMUP`]; `--quick`: [`QUICK_SAMPLES`]).
 pub const SAMPLES: u64 = 500;
 /// Samples measured per row with `bench --quick`.
@@ -121,7 +123,7 @@ pub fn memcpy_gb_s() -> f64 {
 
 /// A peer process.
 struct Pair<'a> {
-    transport: &'a str,
+    transport: PeerTransport,
     bytes: usize,
     name: &'a str,
     port: u16,
@@ -129,31 +131,24 @@ struct Pair<'a> {
     samples: u64,
 }
 
-fn spawn(p: &Pair<'_>, role: &str, priority: i32) -> Result<Child> {
-    let transport = p.transport;
+fn spawn(p: &Pair<'_>, role: PeerRole, priority: i32) -> Result<Child> {
     let exe = std::env::current_exe().context("finding the minslip executable")?;
-    let mut cmd = Command::new(exe);
-    crate::group::spawn::stop_with_launcher(&mut cmd);
-    cmd.arg("payload-peer")
-        .args(["--role", role, "--transport", transport, "--name", p.name])
-        .args([
-            "--bytes",
-            &p.bytes.to_string(),
-            "--port",
-            &p.port.to_string(),
-        ])
-        .args([
-            "--cpu",
-            &p.cpu.to_string(),
-            "--priority",
-            &priority.to_string(),
-        ])
-        .args(["--rate-hz", &RATE_HZ.to_string()])
-        .args(["--samples", &p.samples.to_string()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .with_context(|| format!("starting the {transport} {role}"))
+    PayloadPeerArgs {
+        role,
+        transport: p.transport,
+        bytes: p.bytes,
+        name: p.name.to_string(),
+        port: p.port,
+        cpu: p.cpu,
+        priority,
+        rate_hz: RATE_HZ,
+        samples: p.samples,
+    }
+    .command(&exe)
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .with_context(|| format!("starting the {} {role}", p.transport))
 }
 
 fn finish(mut c: Child, what: &str) -> Result<PeerResult> {
@@ -172,7 +167,13 @@ fn finish(mut c: Child, what: &str) -> Result<PeerResult> {
 }
 
 /// One row: a subscriber, then a publisher, at `bytes`.
-fn row(transport: &str, bytes: usize, cpu: usize, samples: u64, memcpy: f64) -> Result<PayloadRow> {
+fn row(
+    transport: PeerTransport,
+    bytes: usize,
+    cpu: usize,
+    samples: u64,
+    memcpy: f64,
+) -> Result<PayloadRow> {
     let name = format!("minslip_payload_{}_{bytes}_", std::process::id());
     let port = std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
@@ -185,7 +186,7 @@ fn row(transport: &str, bytes: usize, cpu: usize, samples: u64, memcpy: f64) -> 
         cpu,
         samples,
     };
-    let mut sub = spawn(&pair, "sub", 72)?;
+    let mut sub = spawn(&pair, PeerRole::Sub, 72)?;
     // The subscriber says "ready" once it listens.
     let mut line = String::new();
     if let Some(o) = sub.stdout.take() {
@@ -198,7 +199,7 @@ fn row(transport: &str, bytes: usize, cpu: usize, samples: u64, memcpy: f64) -> 
         let r = finish(sub, "subscriber");
         bail!("the {transport} subscriber did not start: {r:?}");
     }
-    let publ = spawn(&pair, "pub", 71)?;
+    let publ = spawn(&pair, PeerRole::Pub, 71)?;
     let p = finish(publ, &format!("the {transport} publisher"));
     if p.is_err() {
         let _ = sub.kill();
@@ -206,7 +207,7 @@ fn row(transport: &str, bytes: usize, cpu: usize, samples: u64, memcpy: f64) -> 
     let s = finish(sub, &format!("the {transport} subscriber"))?;
     let p = p?;
     minslip_transport::cleanup::remove_shm_files(&name);
-    if transport == "zenoh-shm" {
+    if transport == PeerTransport::ZenohShm {
         // zenoh leaves its peers' pool segments in /dev/shm after they exit.
         zenoh::shm::cleanup_orphaned_shm_segments();
     }
@@ -248,7 +249,7 @@ pub fn run(
     writeln!(progress, "payload: memcpy {memcpy:.1} GB/s")?;
     let mut rows = Vec::new();
     for bytes in SIZES {
-        for t in TRANSPORTS {
+        for &t in TRANSPORTS {
             writeln!(progress, "payload: {t} {bytes} B")?;
             rows.push(row(t, bytes, cpu, samples, memcpy)?);
         }
@@ -305,7 +306,7 @@ fn plot_on(
     for (t, c) in TRANSPORTS.iter().zip(colors) {
         let pts = |f: fn(&PayloadRow) -> f64| -> Vec<(f64, f64)> {
             rows.iter()
-                .filter(|r| r.transport == *t)
+                .filter(|r| r.transport == t.as_str())
                 .map(|r| (r.bytes as f64, f(r).max(y_min)))
                 .collect()
         };

@@ -196,17 +196,15 @@ pub fn peer_main(a: &PayloadPeerArgs) -> Result<u8> {
     if bytes < HEADER {
         bail!("--bytes {bytes}: at least {HEADER}");
     }
-    let out = match (a.transport.as_str(), a.role.as_str()) {
-        ("iceoryx2", "sub") => iox_sub(&a.name, bytes, fifo)?,
-        ("iceoryx2", "pub") => iox_pub(a, fifo)?,
-        ("uds", "sub") => uds_sub(&a.name, bytes, fifo)?,
-        ("uds", "pub") => uds_pub(a, fifo)?,
-        ("zenoh" | "zenoh-shm", "sub") => zenoh_sub(a.port, bytes, fifo)?,
-        ("zenoh", "pub") => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, false, fifo)?,
-        ("zenoh-shm", "pub") => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, true, fifo)?,
-        (t, r) => {
-            bail!("--transport {t} --role {r}: expected iceoryx2|uds|zenoh|zenoh-shm and pub|sub")
-        }
+    use crate::cli::{PeerRole as R, PeerTransport as T};
+    let out = match (a.transport, a.role) {
+        (T::Iceoryx2, R::Sub) => iox_sub(&a.name, bytes, fifo)?,
+        (T::Iceoryx2, R::Pub) => iox_pub(a, fifo)?,
+        (T::Uds, R::Sub) => uds_sub(&a.name, bytes, fifo)?,
+        (T::Uds, R::Pub) => uds_pub(a, fifo)?,
+        (T::Zenoh | T::ZenohShm, R::Sub) => zenoh_sub(a.port, bytes, fifo)?,
+        (T::Zenoh, R::Pub) => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, false, fifo)?,
+        (T::ZenohShm, R::Pub) => zenoh_pub(a.port, bytes, a.rate_hz, a.samples, true, fifo)?,
     };
     crate::output::write_json(&mut std::io::stdout().lock(), &out)?;
     Ok(0)
