@@ -8,12 +8,13 @@
 //!   (`waitpid`) and hangs (no heartbeat for the timeout) out, the restart policy with its
 //!   backoff and limit, and the launcher's own stalls taken out of every heartbeat's age.
 
+pub mod decide;
 pub mod spawn;
 
 use anyhow::{Result, bail};
 use minslip_messages::ServiceId;
 use minslip_messages::status::{Status, state};
-use minslip_rig::{Restart, Supervision};
+use minslip_rig::Supervision;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::{Subscribe, cleanup};
 use serde::Serialize;
@@ -283,9 +284,9 @@ impl Supervisor {
         at_s: f64,
         status: &mut S,
     ) -> Result<Option<Failure>> {
-        let gap = now_ns.saturating_sub(self.prev_ns);
+        let stall = decide::stalled(self.prev_ns, now_ns, STALL_NS);
         self.prev_ns = now_ns;
-        if gap > STALL_NS {
+        if let Some(gap) = stall {
             // Nobody could be seen beating while the launcher did not run.
             for m in &mut self.members {
                 m.last_beat_ns = m.last_beat_ns.saturating_add(gap);
@@ -336,10 +337,10 @@ impl Supervisor {
         if m.restart_at.is_some() || m.retired {
             return None;
         }
-        let (event, detail) = match m.child.try_wait() {
-            Ok(Some(st)) => (Seen::Died, st.to_string()),
-            _ if now_ns.saturating_sub(m.last_beat_ns) > timeout => {
-                let age = now_ns.saturating_sub(m.last_beat_ns) as f64 / 1e6;
+        let late = decide::late(now_ns, m.last_beat_ns, timeout);
+        let (event, detail) = match (m.child.try_wait(), late) {
+            (Ok(Some(st)), _) => (Seen::Died, st.to_string()),
+            (_, Some(age)) => {
                 let _ = m.child.kill();
                 let _ = m.child.wait();
                 (
@@ -357,29 +358,25 @@ impl Supervisor {
         m.status = Status::default();
         let restarts = m.restarts;
         self.event(at_s, id, event, detail.clone());
-        let p = self.policy;
-        if p.restart == Restart::OnFailure && restarts < p.max_restarts {
-            self.members[i].restart_at = Some(now_ns + (p.backoff_ms * 1e6) as u64);
-            return None;
-        }
-        let why = match p.restart {
-            Restart::Never => "restart policy never".to_string(),
-            Restart::OnFailure => {
-                format!("max restarts reached ({} of {})", restarts, p.max_restarts)
+        let why = match decide::after_failure(&self.policy, id, restarts, now_ns) {
+            decide::After::Restart { at_ns } => {
+                self.members[i].restart_at = Some(at_ns);
+                return None;
             }
+            decide::After::Retire { why } => {
+                // Off the loop's path: the loop goes on without it (the estimator's map goes
+                // stale and it falls back to foot-line), and the run is not lost for it.
+                self.members[i].retired = true;
+                self.event(
+                    at_s,
+                    id,
+                    Seen::GaveUp,
+                    format!("{why}; the run goes on without it"),
+                );
+                return None;
+            }
+            decide::After::Fail { why } => why,
         };
-        if !id.is_realtime() {
-            // Off the loop's path: the loop goes on without it (the estimator's map goes stale
-            // and it falls back to foot-line), and the run is not lost for it.
-            self.members[i].retired = true;
-            self.event(
-                at_s,
-                id,
-                Seen::GaveUp,
-                format!("{why}; the run goes on without it"),
-            );
-            return None;
-        }
         self.event(at_s, id, Seen::GaveUp, why.clone());
         Some(Failure {
             service: id,

@@ -49,6 +49,7 @@ pub fn outputs(dir: &Path, opts: &RunOptions) -> Vec<PathBuf> {
         .map(|f| dir.join(f))
         .collect();
     v.push(iceoryx2_config_path(dir));
+    v.push(dir.join(minslip_rig::snapshot::FILE_NAME));
     v.extend(curve_stems().iter().map(|c| dir.join(format!("{c}.hgrm"))));
     v.push(dir.join(super::LOG_FILE));
     v.push(dir.join(super::MCAP_FILE));
