@@ -370,7 +370,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             None
         },
         map: None,
-        period_ns: (1e9 / rig.deploy.control_loop.rate_hz) as u64,
+        period_ns: rig.deploy.control_loop.period_ns(),
         map_hop: new_histogram()?,
         map_age: new_histogram()?,
     };

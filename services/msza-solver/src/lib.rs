@@ -90,7 +90,7 @@ impl Solver {
     pub fn new(rig: &Rig) -> Self {
         Self {
             rig: rig.clone(),
-            period_s: 1.0 / rig.deploy.control_loop.rate_hz,
+            period_s: rig.deploy.control_loop.period_s(),
             settle_ticks: (0.2 * rig.deploy.control_loop.rate_hz).ceil() as u64,
             give_up_ticks: rig.deploy.control_loop.rate_hz.ceil() as u64,
             max_age_ns: (rig.deploy.control_loop.max_sample_age_us * 1e3) as u64,

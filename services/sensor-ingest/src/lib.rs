@@ -79,7 +79,7 @@ impl Ingest {
             l_lo[i] = leg.l_min_m - margin;
             l_hi[i] = leg.l_max_m + margin;
         }
-        let dt = 1.0 / rig.deploy.control_loop.rate_hz;
+        let dt = rig.deploy.control_loop.period_s();
         let tau = 1.0 / (2.0 * std::f64::consts::PI * rig.deploy.control_loop.force_filter_hz);
         Self {
             n,

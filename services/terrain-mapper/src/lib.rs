@@ -33,7 +33,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let mut maps = t.publisher::<TerrainMap>()?;
     let mut hb = Heartbeat::new(t, ctx.service)?;
     let mut scan_ns = new_histogram()?;
-    let period_ns = (1e9 / rig.walker.mapper.rate_hz) as u64;
+    let period_ns = rig.walker.mapper.period_ns();
     ctx.enter_loop();
     hb.ready(clock)?;
     let mut latest: Option<SensorSample> = None;

@@ -34,7 +34,7 @@ impl Generator {
             n: rig.legs(),
             v_mps: rig.walker.actuators.v_sync_mps(),
             profile: rig.walker.actuators.profile(),
-            period_s: 1.0 / rig.deploy.control_loop.rate_hz,
+            period_s: rig.deploy.control_loop.period_s(),
             current: None,
             last: None,
             trajectories: 0,

@@ -166,7 +166,7 @@ impl Emulator {
         let sink = weight / (n as f64 * contact_params.k_n);
         let mut e = Emulator {
             n,
-            dt_s: 1.0 / rig.deploy.control_loop.rate_hz,
+            dt_s: rig.deploy.control_loop.period_s(),
             hips,
             l_min,
             l_max,

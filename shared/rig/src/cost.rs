@@ -31,7 +31,7 @@ pub(crate) fn check(c: &Ctx<'_>, m: &Mapper, d: &Deployment, legs: usize) -> Res
     if !m.enabled {
         return Ok(());
     }
-    let budget_ms = 1e3 / m.rate_hz;
+    let budget_ms = m.period_ns() as f64 / 1e6;
     let rays = m.rays_per_scan();
     let scan_ms = rays as f64 * RAY_NS / 1e6;
     if scan_ms > budget_ms {

@@ -36,9 +36,15 @@ pub struct Loop {
 }
 
 impl Loop {
-    /// Tick period, nanoseconds.
+    /// Tick period, nanoseconds: the loop's one period, the one the tick timer runs at (every
+    /// other figure of it derives from this).
     pub fn period_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
+    }
+
+    /// Tick period, seconds ([`Loop::period_ns`]'s, for the integrators and filters).
+    pub fn period_s(&self) -> f64 {
+        self.period_ns() as f64 * 1e-9
     }
 
     /// Deadline, nanoseconds.

@@ -332,7 +332,7 @@ impl Rig {
         if id.is_realtime() {
             return ns;
         }
-        ns.max((2e9 / self.walker.mapper.rate_hz).ceil() as u64)
+        ns.max(2 * self.walker.mapper.period_ns())
     }
 
     /// The actuator side this rig runs.

@@ -61,6 +61,11 @@ pub struct Mapper {
 }
 
 impl Mapper {
+    /// Time between scans, ns.
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.rate_hz).round() as u64
+    }
+
     /// Rays along each side of a scan's square pattern.
     pub fn rays_per_side(&self) -> usize {
         (self.fov_rad / self.resolution_rad).floor() as usize + 1
