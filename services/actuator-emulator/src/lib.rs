@@ -91,7 +91,10 @@ pub struct Actuators {
 impl Actuators {
     /// Builds the physics for `rig`.
     pub fn new(rig: &Rig) -> Result<Self, ServiceError> {
-        let emu = Emulator::new(rig).map_err(|e| ServiceError::Setup(format!("emulator: {e}")))?;
+        let emu = Emulator::new(rig).map_err(|e| ServiceError::Setup {
+            what: "emulator",
+            cause: Box::new(e),
+        })?;
         Ok(Self {
             n: rig.legs(),
             emu,

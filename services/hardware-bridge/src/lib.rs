@@ -331,9 +331,10 @@ impl Bridge {
 /// Runs the bridge until stopped.
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let os = |what| move |cause| ServiceError::Os { what, cause };
-    let controller = rig.deploy.hardware.controller.ok_or_else(|| {
-        ServiceError::Setup("the rig names no [hardware] controller address".into())
-    })?;
+    let controller =
+        rig.deploy.hardware.controller.ok_or_else(|| {
+            ServiceError::Config("the rig names no [hardware] controller address")
+        })?;
     let sock = UdpSocket::bind(rig.deploy.hardware.bind).map_err(os("udp bind"))?;
     sock.set_nonblocking(true).map_err(os("udp nonblocking"))?;
     let mut frames = t.publisher::<RawFrame>()?;

@@ -28,7 +28,10 @@ const NAP: Duration = Duration::from_millis(5);
 
 /// Runs the mapper service until stopped.
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
-    let mut scanner = Scanner::new(rig).map_err(|e| ServiceError::Setup(e.to_string()))?;
+    let mut scanner = Scanner::new(rig).map_err(|e| ServiceError::Setup {
+        what: "scanner",
+        cause: Box::new(e),
+    })?;
     let mut samples = t.side_subscriber::<SensorSample>()?;
     let mut maps = t.publisher::<TerrainMap>()?;
     let mut hb = Heartbeat::new(t, ctx.service)?;

@@ -40,9 +40,17 @@ pub enum ServiceError {
     /// A histogram could not be made.
     #[error("histogram: {0}")]
     Histogram(hdrhistogram::CreationError),
-    /// Set-up failure (emulator, configuration, ...).
+    /// A part of the service could not be set up from the rig (the emulator, the scanner).
+    #[error("{what}: {cause}")]
+    Setup {
+        /// What was being set up.
+        what: &'static str,
+        /// The part's own error.
+        cause: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The rig lacks what this service needs.
     #[error("{0}")]
-    Setup(String),
+    Config(&'static str),
 }
 
 // The message carries the cause (no `source()` chain, so `{:#}` does not say it twice).

@@ -30,14 +30,13 @@ pub const MAX_BYTES: u64 = 512 << 20;
 pub enum SnapshotError {
     /// The rig could not be encoded.
     #[error("cannot encode the rig snapshot: {0}")]
-    Encode(#[source] bincode::error::EncodeError),
+    Encode(bincode::error::EncodeError),
     /// The file could not be read.
     #[error("{file}: cannot read the rig snapshot: {cause}")]
     Read {
         /// File.
         file: PathBuf,
         /// Cause.
-        #[source]
         cause: std::io::Error,
     },
     /// Not a snapshot, or cut short.
@@ -76,7 +75,6 @@ pub enum SnapshotError {
         /// File.
         file: PathBuf,
         /// Cause.
-        #[source]
         cause: bincode::error::DecodeError,
     },
 }

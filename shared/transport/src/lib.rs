@@ -43,16 +43,48 @@ pub enum TransportError {
         /// Cause.
         reason: String,
     },
-    /// Sending, receiving or waiting failed.
-    #[error("{what} on '{service}' failed: {reason}")]
+    /// No sample could be loaned: the publisher's pool is used up (its subscribers hold every
+    /// sample: `ExceedsMaxLoans`, `OutOfMemory`) or the port failed.
+    #[error("loan on '{service}' failed: {cause:?}")]
+    Loan {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's reason.
+        cause: iceoryx2::port::LoanError,
+    },
+    /// A written sample could not be delivered.
+    #[error("send on '{service}' failed: {cause:?}")]
+    Send {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's reason.
+        cause: iceoryx2::port::SendError,
+    },
+    /// A socket, a wake-up, a receive or a wait failed.
+    #[error("{what} on '{service}' failed: {cause}")]
     Io {
         /// Which operation.
         what: &'static str,
         /// Service name.
         service: &'static str,
-        /// Cause.
-        reason: String,
+        /// The operation's own error (an `std::io::Error` on sockets, iceoryx2's on its ports).
+        cause: Box<dyn std::error::Error + Send + Sync>,
     },
+}
+
+impl TransportError {
+    /// Whether a publisher ran out of samples to loan (its subscribers hold them all): a
+    /// slow reader, not a broken port.
+    pub fn is_pool_exhausted(&self) -> bool {
+        matches!(
+            self,
+            TransportError::Loan {
+                cause: iceoryx2::port::LoanError::ExceedsMaxLoans
+                    | iceoryx2::port::LoanError::OutOfMemory,
+                ..
+            }
+        )
+    }
 }
 
 /// Publishes samples of one topic (and wakes its subscribers).
@@ -133,5 +165,43 @@ impl<S: iox::LoopService> Connect for iox::Iox<S> {
 impl Connect for uds::Uds {
     fn connect(_node: &str, prefix: &str) -> Result<Self, TransportError> {
         uds::Uds::new(&uds::Uds::root_for(prefix))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TransportError;
+    use iceoryx2::port::{LoanError, SendError};
+
+    /// A caller can tell a used-up pool (a slow reader) from a failed port, and the message
+    /// still names the operation, the service and the cause.
+    #[test]
+    fn a_used_up_pool_is_told_from_a_broken_port() {
+        let loan = |cause| TransportError::Loan {
+            service: "minslip/setpoints",
+            cause,
+        };
+        assert!(loan(LoanError::ExceedsMaxLoans).is_pool_exhausted());
+        assert!(loan(LoanError::OutOfMemory).is_pool_exhausted());
+        assert!(!loan(LoanError::InternalFailure).is_pool_exhausted());
+        let send = TransportError::Send {
+            service: "minslip/setpoints",
+            cause: SendError::UnableToDeliver,
+        };
+        assert!(!send.is_pool_exhausted());
+        assert_eq!(
+            loan(LoanError::ExceedsMaxLoans).to_string(),
+            "loan on 'minslip/setpoints' failed: ExceedsMaxLoans"
+        );
+        let io = TransportError::Io {
+            what: "wait",
+            service: "minslip/raw_frame",
+            cause: Box::new(std::io::Error::from_raw_os_error(libc::EBADF)),
+        };
+        assert!(!io.is_pool_exhausted());
+        assert!(
+            io.to_string()
+                .starts_with("wait on 'minslip/raw_frame' failed: Bad file descriptor")
+        );
     }
 }

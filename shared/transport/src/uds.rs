@@ -27,7 +27,7 @@ fn io_err(what: &'static str, service: &'static str, e: io::Error) -> TransportE
     TransportError::Io {
         what,
         service,
-        reason: e.to_string(),
+        cause: Box::new(e),
     }
 }
 

@@ -73,11 +73,22 @@ fn open_err(what: &'static str, service: &'static str, e: impl Display) -> Trans
 }
 
 /// A port operation `what` on topic `T`'s service failed with `e`.
-fn io_err<T: Topic>(what: &'static str, e: impl Display) -> TransportError {
+fn io_err<T: Topic>(
+    what: &'static str,
+    e: impl std::error::Error + Send + Sync + 'static,
+) -> TransportError {
     TransportError::Io {
         what,
         service: T::SERVICE,
-        reason: e.to_string(),
+        cause: Box::new(e),
+    }
+}
+
+/// A loan on topic `T`'s service failed with `cause`.
+fn loan_err<T: Topic>(cause: iceoryx2::port::LoanError) -> TransportError {
+    TransportError::Loan {
+        service: T::SERVICE,
+        cause,
     }
 }
 
@@ -258,17 +269,14 @@ impl<S: IoxService, T: Topic> Publish<T> for IoxPublisher<S, T> {
         let mut sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| io_err::<T>("loan", e))?
+            .map_err(loan_err::<T>)?
             .write_payload(T::default());
         fill(sample.payload_mut());
         self.send(sample)
     }
 
     fn publish_in_place(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), TransportError> {
-        let mut sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| io_err::<T>("loan", e))?;
+        let mut sample = self.publisher.loan_uninit().map_err(loan_err::<T>)?;
         // SAFETY: the loaned payload is valid for writes of one T; all-zero bytes are a valid
         // value of every minslip message (plain data: the messages crate's wire rules), so the
         // payload is initialized before it is read or handed out. No T is built on the stack
@@ -288,7 +296,10 @@ impl<S: IoxService, T: Topic> IoxPublisher<S, T> {
         &self,
         sample: iceoryx2::sample_mut::SampleMut<S, T, ()>,
     ) -> Result<(), TransportError> {
-        sample.send().map_err(|e| io_err::<T>("send", e))?;
+        sample.send().map_err(|cause| TransportError::Send {
+            service: T::SERVICE,
+            cause,
+        })?;
         self.notifier
             .notify()
             .map_err(|e| io_err::<T>("notify", e))?;
