@@ -146,7 +146,7 @@ pub struct RunArgs {
     /// Where to write the report (default: minslip-reports/run-<time>-<pid>).
     #[arg(long)]
     pub report_dir: Option<PathBuf>,
-    /// Transport: iceoryx2, iceoryx2-socket or uds (default: the rig's `loop.transport`).
+    /// Transport (default: the rig's `loop.transport`).
     #[arg(long, value_parser = named::<TransportKind>())]
     pub transport: Option<TransportKind>,
     /// Do not record the run's samples (recording to `<report-dir>/run.mslog` is the default).
@@ -280,7 +280,7 @@ pub struct ManeuverArgs {
     /// Rig file, or the name of a shipped rig.
     #[arg(long)]
     pub rig: PathBuf,
-    /// Leveling method: sza, iaza, msza, msza-exact (default: the rig's).
+    /// Leveling method (default: the rig's).
     #[arg(long, value_parser = named::<minslip_math::Method>())]
     pub method: Option<minslip_math::Method>,
     /// Target pitch (absolute), degrees.
@@ -289,7 +289,7 @@ pub struct ManeuverArgs {
     /// Target roll (absolute), degrees.
     #[arg(long, allow_hyphen_values = true)]
     pub roll_deg: f64,
-    /// Non-slip foot strategy: closest-to-mean, max-force-trimmed, max-traction, tilt-axis.
+    /// Non-slip foot strategy (default: the rig's).
     #[arg(long, value_parser = named::<minslip_math::Strategy>())]
     pub strategy: Option<minslip_math::Strategy>,
     /// Presume this foot (leg index) does not slip, overriding the strategy.

@@ -61,7 +61,7 @@ pub enum SnapshotError {
     },
     /// Written by another minslip version.
     #[error(
-        "{file}: rig snapshot written by minslip {found}, this is {MINSLIP_VERSION}: start the run again from its rig file"
+        "{file}: rig snapshot written by minslip {found}, this is {MINSLIP_VERSION}: make it again from its rig file (a run: start it again; onboard: minslip install --force)"
     )]
     Version {
         /// File.
