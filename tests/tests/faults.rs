@@ -1,5 +1,5 @@
 //! Reliability of the real group: kill -9 of each service and of the launcher, a hung
-//! service, and every injected fault with its documented reaction and count (issue 6).
+//! service, and every injected fault with its documented reaction and count.
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{
@@ -68,7 +68,7 @@ fn kill_case(service: &str) -> Result<()> {
             "{service}: never in safe hold"
         );
     }
-    // Every period of the run is a tick, whether a loop ran it or not (issue 15): the outage
+    // Every period of the run is a tick, whether a loop ran it or not: the outage
     // is in the misses, and nothing of it counts as samples lost in transport.
     let ticks = num(&r, "/ticks")?;
     ensure!(

@@ -1,5 +1,5 @@
 //! The loop closed through the hardware bridge and `minslip emulate-hardware` over UDP on
-//! loopback and across a veth link between two network namespaces (issue 8): the same
+//! loopback and across a veth link between two network namespaces: the same
 //! leveling result as the emulator run, the UDP hop in the latency report, and the safe-hold
 //! rules when the bridge dies.
 

@@ -1,4 +1,4 @@
-//! The real five-process group, end to end (issue 4's must-show list).
+//! The real five-process group, end to end: what a run must show.
 
 use anyhow::{Context, Result, ensure};
 use minslip_tests::{

@@ -1,4 +1,4 @@
-//! Onboard deployment (issue 8): `minslip install` writes units systemd accepts, the units'
+//! Onboard deployment: `minslip install` writes units systemd accepts, the units'
 //! commands run the group without a launcher, and `minslip top` watches it from outside.
 
 use anyhow::{Context, Result, ensure};

@@ -1,4 +1,4 @@
-//! Record and deterministic replay of the real group (issue 7): a recorded multi-second run
+//! Record and deterministic replay of the real group: a recorded multi-second run
 //! replays byte for byte; a log cut short by kill -9 stays readable up to its last complete
 //! record; a corrupted record is found.
 

@@ -1,4 +1,4 @@
-//! The terrain mapper in the real group (issue 16): a run planning with the live map replays
+//! The terrain mapper in the real group: a run planning with the live map replays
 //! byte for byte with its recorded maps; a killed mapper is restarted while the estimator falls
 //! back to foot-line (stale map) and then returns to the new mapper's maps; transports that
 //! cannot carry a map leave the mapper out and say so.

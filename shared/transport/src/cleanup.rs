@@ -53,9 +53,20 @@ fn shm_files_in(dir: &Path, prefix: &str) -> Vec<String> {
     out
 }
 
+/// Whether `prefix` is one minslip makes (`minslip..._`, one path component): the only kind
+/// whose files the clean-up removes, so that no caller can widen it to others' files (an
+/// empty prefix would match all of `/dev/shm`).
+pub fn is_minslip_prefix(prefix: &str) -> bool {
+    prefix.starts_with("minslip") && prefix.ends_with('_') && !prefix.contains(['/', '.'])
+}
+
 /// Removes every `/dev/shm` file of the run's prefix (after all its processes are gone: the
-/// prefix's `global_mgmt` file outlives even a clean exit). Returns the names removed.
+/// prefix's `global_mgmt` file outlives even a clean exit). Returns the names removed; a
+/// prefix minslip does not make removes nothing.
 pub fn remove_shm_files(prefix: &str) -> Vec<String> {
+    if !is_minslip_prefix(prefix) {
+        return Vec::new();
+    }
     let files = shm_files(prefix);
     for f in &files {
         let _ = std::fs::remove_file(Path::new("/dev/shm").join(f));
@@ -73,6 +84,14 @@ pub fn pid_alive(pid: u32) -> bool {
 /// The run prefix for a launcher: `<tag>_<pid>_<nonce>_`.
 pub fn run_prefix(tag: &str, pid: u32, nonce: u64) -> String {
     format!("{tag}_{pid}_{nonce}_")
+}
+
+/// Removes the UDS socket directory of the run's prefix (a prefix minslip does not make
+/// removes nothing).
+pub fn remove_uds_root(prefix: &str) {
+    if is_minslip_prefix(prefix) {
+        let _ = std::fs::remove_dir_all(crate::uds::Uds::root_for(prefix));
+    }
 }
 
 /// Removes what runs of dead launchers left (prefixes `<tag>_<pid>_<nonce>_` whose pid is
@@ -109,7 +128,7 @@ pub fn remove_stale_runs(tag: &str) -> Vec<String> {
     for p in &prefixes {
         let _ = remove_dead_nodes(p);
         remove_shm_files(p);
-        let _ = std::fs::remove_dir_all(crate::uds::Uds::root_for(p));
+        remove_uds_root(p);
     }
     prefixes
 }
@@ -153,4 +172,27 @@ pub fn live_runs(tag: &str) -> Vec<String> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The clean-up removes only what a minslip prefix names: an empty or foreign prefix
+    /// leaves `/dev/shm` as it is.
+    #[test]
+    fn only_minslip_prefixes_are_cleaned() {
+        let name = format!("cleanup_guard_{}_probe", std::process::id());
+        let path = Path::new("/dev/shm").join(&name);
+        if std::fs::write(&path, b"x").is_err() {
+            return; // no /dev/shm here: nothing this test can check
+        }
+        for p in ["", "cleanup_guard_", "minslip/../", "minslip"] {
+            assert!(remove_shm_files(p).is_empty(), "{p:?}");
+        }
+        assert!(path.exists());
+        let _ = std::fs::remove_file(&path);
+        assert!(is_minslip_prefix("minslip_1_2_") && is_minslip_prefix("minslip_onboard_"));
+        assert!(!is_minslip_prefix("minslip_../") && !is_minslip_prefix(""));
+    }
 }

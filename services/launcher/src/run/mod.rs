@@ -194,7 +194,7 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
     let _ = cleanup::remove_dead_nodes(&prefix);
     cleanup::remove_shm_files(&prefix);
     if opts.transport == minslip_rig::TransportKind::Uds {
-        let _ = std::fs::remove_dir_all(minslip_transport::uds::Uds::root_for(&prefix));
+        cleanup::remove_uds_root(&prefix);
     }
     let mut outcome = g.outcome;
     let stats = gather(&opts.rig, dir, &prefix, &mut outcome);

@@ -1,4 +1,4 @@
-//! The terrain map in a run's figures (issue 16): the `terrain_map` hop (the mapper's publish
+//! The terrain map in a run's figures: the `terrain_map` hop (the mapper's publish
 //! to the estimator's first read of the map), the map's age when an estimate used it, the
 //! mapper's time per scan, and where each foot's slope came from.
 
