@@ -1,5 +1,6 @@
 //! The command line: subcommands, flags and their documentation (`minslip --help`).
 
+pub use crate::bench::payload::{PeerRole, PeerTransport};
 use clap::{Args, Parser, Subcommand};
 use minslip_messages::ServiceId;
 use minslip_names::Named;
@@ -56,30 +57,6 @@ pub enum Command {
     /// One side of the payload benchmark (used by `bench --payload`).
     #[command(hide = true)]
     PayloadPeer(PayloadPeerArgs),
-}
-
-minslip_names::named! {
-    /// Which end of a payload pair a peer is.
-    pub enum PeerRole: "peer role" {
-        /// The publisher.
-        Pub = "pub",
-        /// The subscriber.
-        Sub = "sub",
-    }
-}
-
-minslip_names::named! {
-    /// What the payload benchmark carries its samples over.
-    pub enum PeerTransport: "payload transport" {
-        /// iceoryx2 shared memory.
-        Iceoryx2 = "iceoryx2",
-        /// Unix domain sockets.
-        Uds = "uds",
-        /// zenoh over TCP on loopback.
-        Zenoh = "zenoh",
-        /// zenoh with its shared-memory transport.
-        ZenohShm = "zenoh-shm",
-    }
 }
 
 /// `minslip payload-peer` (internal).

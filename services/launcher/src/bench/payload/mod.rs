@@ -25,7 +25,7 @@ pub mod peer;
 pub use peer::peer_main;
 
 use crate::child::ChildArgs;
-use crate::cli::{PayloadPeerArgs, PeerRole, PeerTransport};
+use crate::cli::PayloadPeerArgs;
 use crate::output::Percentiles;
 use anyhow::{Context, Result, bail};
 use minslip_outfile::Rules;
@@ -119,6 +119,30 @@ pub fn memcpy_gb_s() -> f64 {
         best = best.min(t.elapsed().as_secs_f64());
     }
     n as f64 / best / 1e9
+}
+
+minslip_names::named! {
+    /// Which end of a payload pair a peer is.
+    pub enum PeerRole: "peer role" {
+        /// The publisher.
+        Pub = "pub",
+        /// The subscriber.
+        Sub = "sub",
+    }
+}
+
+minslip_names::named! {
+    /// What the payload benchmark carries its samples over.
+    pub enum PeerTransport: "payload transport" {
+        /// iceoryx2 shared memory.
+        Iceoryx2 = "iceoryx2",
+        /// Unix domain sockets.
+        Uds = "uds",
+        /// zenoh over TCP on loopback.
+        Zenoh = "zenoh",
+        /// zenoh with its shared-memory transport.
+        ZenohShm = "zenoh-shm",
+    }
 }
 
 /// A peer process.
