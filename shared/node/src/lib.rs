@@ -13,7 +13,8 @@
 //! - [`accounting`]: the actuator side's loop accounting, one implementation for the
 //!   emulator, the hardware bridge and the emulated controllers;
 //! - [`hlog`]: the status windows as an HdrHistogram interval log, written off the loop;
-//! - [`stats`]: the typed, versioned statistics each process writes at stop;
+//! - [`stats`]: the typed, versioned statistics each process writes at stop ([`hist`]: their
+//!   histograms and allocation accounting);
 //! - [`alloc`]: the counting allocator that shows the loop allocates nothing;
 //! - [`convert`]: message arrays to the math crate's types, at the edge.
 //!
@@ -29,6 +30,7 @@ pub mod counters;
 pub mod ctx;
 pub mod faults;
 pub mod heartbeat;
+pub mod hist;
 pub mod hlog;
 pub mod map_stats;
 pub mod stage;

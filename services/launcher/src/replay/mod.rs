@@ -8,6 +8,7 @@
 //! input is in its outputs: the command in force (`command_id`), and the receive time (the
 //! recorded receive stamp).
 
+mod csv;
 pub mod live;
 pub mod log;
 pub mod mcap;

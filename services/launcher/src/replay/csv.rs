@@ -1,0 +1,440 @@
+//! One topic of a recorded log as CSV (`minslip log LOG --topic T --csv FILE`).
+//!
+//! Every topic has its tick (`seq`, where it has one), `tick_ns`, `recorded_ns` and `t_s`
+//! (seconds since the log's first record, on the recorder's clock: one time base for every
+//! topic); angles in radians with degrees beside them; codes with their names beside them.
+//! The columns a topic had before are first, in their old order.
+
+use anyhow::{Result, bail};
+use minslip_messages::attitude_command::{self, AttitudeCommand};
+use minslip_messages::fault::{self, Fault};
+use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
+use minslip_messages::leg_targets::{LegTargets, refusal};
+use minslip_messages::raw_frame::RawFrame;
+use minslip_messages::sensor_sample::{SensorSample, reject};
+use minslip_messages::setpoints::Setpoints;
+use minslip_messages::terrain_map::TerrainMap;
+use minslip_messages::{ServiceCode, TopicId};
+use minslip_record::{Log, from_bytes, from_bytes_boxed};
+use std::io::Write;
+
+/// Writes one CSV row from its cells.
+struct Row<'a, W: Write> {
+    w: &'a mut W,
+    first: bool,
+}
+
+impl<'a, W: Write> Row<'a, W> {
+    fn new(w: &'a mut W) -> Self {
+        Self { w, first: true }
+    }
+    fn cell(&mut self, v: impl std::fmt::Display) -> std::io::Result<&mut Self> {
+        if !self.first {
+            self.w.write_all(b",")?;
+        }
+        self.first = false;
+        write!(self.w, "{v}")?;
+        Ok(self)
+    }
+    fn cells<T: std::fmt::Display>(
+        &mut self,
+        v: impl IntoIterator<Item = T>,
+    ) -> std::io::Result<&mut Self> {
+        for x in v {
+            self.cell(x)?;
+        }
+        Ok(self)
+    }
+    fn end(&mut self) -> std::io::Result<()> {
+        self.w.write_all(b"\n")
+    }
+}
+
+/// Column names `name0..name{n-1}`.
+fn cols(name: &str, n: usize) -> impl Iterator<Item = String> + '_ {
+    (0..n).map(move |i| format!("{name}{i}"))
+}
+
+fn deg(v: &[f64]) -> impl Iterator<Item = f64> + '_ {
+    v.iter().map(|x| x.to_degrees())
+}
+
+fn names_of(flags: u32) -> String {
+    let v: Vec<&str> = reject::names(flags).collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join("+")
+    }
+}
+
+/// What a CSV export needs beside the records: legs, leg names, the time origin.
+struct Ctx {
+    n: usize,
+    legs: Vec<String>,
+    t0: u64,
+}
+
+impl Ctx {
+    fn t_s(&self, ns: u64) -> f64 {
+        ns.saturating_sub(self.t0) as f64 / 1e9
+    }
+    fn leg(&self, i: u32) -> &str {
+        self.legs.get(i as usize).map_or("?", String::as_str)
+    }
+}
+
+/// `(sample, recorded_ns)` of every record of `T`.
+fn rows<T: minslip_messages::Topic>(log: &Log) -> impl Iterator<Item = (T, u64)> + '_ {
+    log.records
+        .iter()
+        .filter(|r| r.topic == T::ID.tag())
+        .filter_map(|r| Some((from_bytes::<T>(&r.payload)?, r.recorded_ns)))
+}
+
+/// The columns raw frames and sensor samples share.
+struct Line<'a> {
+    env: &'a minslip_messages::Envelope,
+    p: f64,
+    r: f64,
+    l: &'a [f64],
+    f: &'a [f64],
+    ct: &'a [u8],
+    rec: u64,
+}
+
+impl Line<'_> {
+    fn write(&self, w: &mut impl Write, c: &Ctx) -> std::io::Result<()> {
+        let n = c.n;
+        Row::new(w)
+            .cells([self.env.seq, self.env.stamps.tick_ns])?
+            .cells([self.p, self.r])?
+            .cells(&self.l[..n])?
+            .cells(&self.f[..n])?
+            .cell(c.t_s(self.rec))?
+            .cell(self.rec)?
+            .cells([self.p.to_degrees(), self.r.to_degrees()])?
+            .cells(&self.ct[..n])?;
+        Ok(())
+    }
+}
+
+/// The columns a raw frame and a sensor sample share (their fields have the same names).
+macro_rules! reading {
+    ($x:expr, $rec:expr) => {
+        Line {
+            env: &$x.env,
+            p: $x.pitch_rad,
+            r: $x.roll_rad,
+            l: &$x.length_m,
+            f: &$x.normal_force_n,
+            ct: &$x.contact,
+            rec: $rec,
+        }
+    };
+}
+
+fn frames(log: &Log, c: &Ctx, w: &mut impl Write, raw: bool) -> std::io::Result<()> {
+    let n = c.n;
+    let mut h = Row::new(w);
+    h.cells(["seq", "tick_ns", "pitch_rad", "roll_rad"])?
+        .cells(cols("length_m", n))?
+        .cells(cols("normal_force_n", n))?
+        .cells(["t_s", "recorded_ns", "pitch_deg", "roll_deg"])?
+        .cells(cols("contact", n))?;
+    if raw {
+        h.cell("held")?;
+    } else {
+        h.cells(["valid", "reject", "reject_names", "lost"])?;
+    }
+    h.end()?;
+    if raw {
+        for (x, rec) in rows::<RawFrame>(log) {
+            reading!(x, rec).write(w, c)?;
+            Row { w, first: false }.cell(x.held)?.end()?;
+        }
+    } else {
+        for (x, rec) in rows::<SensorSample>(log) {
+            reading!(x, rec).write(w, c)?;
+            Row { w, first: false }
+                .cells([u64::from(x.valid), u64::from(x.reject)])?
+                .cell(names_of(x.reject))?
+                .cell(x.lost)?
+                .end()?;
+        }
+    }
+    Ok(())
+}
+
+fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    let n = c.n;
+    Row::new(w)
+        .cells(["seq", "valid", "non_slip_foot", "command_id"])?
+        .cells(cols("pitch_slope_rad", n))?
+        .cells(cols("roll_slope_rad", n))?
+        .cells([
+            "tick_ns",
+            "t_s",
+            "recorded_ns",
+            "non_slip_foot_name",
+            "sample_valid",
+            "fallback",
+        ])?
+        .cells(cols("pitch_slope_deg", n))?
+        .cells(cols("roll_slope_deg", n))?
+        .cells(cols("pitch_slope_origin", n))?
+        .cells(cols("roll_slope_origin", n))?
+        .cells(["map_published_ns", "map_age_ticks"])?
+        .cells(cols("map_fallback", n))?
+        .cells(cols("map_pitch_slope_deg", n))?
+        .cells(cols("map_roll_slope_deg", n))?
+        .cells(cols("map_cells", n))?
+        .cells(cols("map_residual_m", n))?
+        .end()?;
+    let deg32 = |v: &[f32]| {
+        v.iter()
+            .map(|x| f64::from(*x).to_degrees())
+            .collect::<Vec<_>>()
+    };
+    for (e, rec) in rows::<FootEstimate>(log) {
+        Row::new(w)
+            .cells([
+                e.env.seq,
+                u64::from(e.valid),
+                u64::from(e.non_slip_foot),
+                e.command_id,
+            ])?
+            .cells(&e.pitch_slope_rad[..n])?
+            .cells(&e.roll_slope_rad[..n])?
+            .cell(e.env.stamps.tick_ns)?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cell(c.leg(e.non_slip_foot))?
+            .cells([e.sample_valid, e.fallback])?
+            .cells(deg(&e.pitch_slope_rad[..n]))?
+            .cells(deg(&e.roll_slope_rad[..n]))?
+            .cells(e.pitch_slope_origin[..n].iter().map(|o| origin::name(*o)))?
+            .cells(e.roll_slope_origin[..n].iter().map(|o| origin::name(*o)))?
+            .cells([e.map_published_ns, e.map_age_ticks])?
+            .cells(e.map_fallback[..n].iter().map(|c| map_fallback::name(*c)))?
+            .cells(deg32(&e.map_pitch_slope_rad[..n]))?
+            .cells(deg32(&e.map_roll_slope_rad[..n]))?
+            .cells(&e.map_cells[..n])?
+            .cells(&e.map_residual_m[..n])?
+            .end()?;
+    }
+    Ok(())
+}
+
+/// One row per map: its header and the range of its known heights (not its 131072 cells).
+fn maps(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    Row::new(w)
+        .cells([
+            "seq",
+            "published_ns",
+            "t_s",
+            "recorded_ns",
+            "scans",
+            "nx",
+            "ny",
+        ])?
+        .cells([
+            "cell_m",
+            "origin_x_m",
+            "origin_y_m",
+            "known_cells",
+            "rays",
+            "hits",
+        ])?
+        .cells(["height_min_m", "height_max_m", "variance_median_m2"])?
+        .end()?;
+    let tag = TopicId::TerrainMap.tag();
+    let mut var = Vec::new();
+    for r in log.records.iter().filter(|r| r.topic == tag) {
+        let Some(m) = from_bytes_boxed::<TerrainMap>(&r.payload) else {
+            continue;
+        };
+        let cells = m.cells();
+        let known = || m.height_m[..cells].iter().filter(|h| h.is_finite());
+        let lo = known().fold(f32::INFINITY, |a, b| a.min(*b));
+        let hi = known().fold(f32::NEG_INFINITY, |a, b| a.max(*b));
+        var.clear();
+        var.extend(m.variance_m2[..cells].iter().filter(|v| v.is_finite()));
+        var.sort_by(f32::total_cmp);
+        let med = var.get(var.len() / 2).copied().unwrap_or(f32::NAN);
+        Row::new(w)
+            .cells([m.seq, m.published_ns])?
+            .cell(c.t_s(r.recorded_ns))?
+            .cells([r.recorded_ns, m.scans, u64::from(m.nx), u64::from(m.ny)])?
+            .cells([m.cell_m, m.origin_x_m, m.origin_y_m])?
+            .cells([m.known_cells, m.rays, m.hits])?
+            .cells([lo, hi, med])?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn targets(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    let n = c.n;
+    Row::new(w)
+        .cells([
+            "seq",
+            "valid",
+            "plan_id",
+            "command_id",
+            "refusal",
+            "non_slip_foot",
+        ])?
+        .cells(cols("target_m", n))?
+        .cells([
+            "tick_ns",
+            "t_s",
+            "recorded_ns",
+            "refusal_name",
+            "non_slip_foot_name",
+        ])?
+        .cells([
+            "target_pitch_rad",
+            "target_pitch_deg",
+            "target_roll_rad",
+            "target_roll_deg",
+        ])?
+        .cells(cols("start_m", n))?
+        .cells(cols("predicted_slip_m", n))?
+        .end()?;
+    for (l, rec) in rows::<LegTargets>(log) {
+        Row::new(w)
+            .cells([l.env.seq, u64::from(l.valid), l.plan_id, l.command_id])?
+            .cells([l.refusal, l.non_slip_foot])?
+            .cells(&l.target_m[..n])?
+            .cell(l.env.stamps.tick_ns)?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cell(refusal::name(l.refusal))?
+            .cell(c.leg(l.non_slip_foot))?
+            .cells([l.target_pitch_rad, l.target_pitch_rad.to_degrees()])?
+            .cells([l.target_roll_rad, l.target_roll_rad.to_degrees()])?
+            .cells(&l.start_m[..n])?
+            .cells(&l.predicted_slip_m[..n])?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn setpoints(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    let n = c.n;
+    Row::new(w)
+        .cells(["seq", "valid", "tick_ns"])?
+        .cells(cols("length_m", n))?
+        .cells(["t_s", "recorded_ns"])?
+        .end()?;
+    for (s, rec) in rows::<Setpoints>(log) {
+        Row::new(w)
+            .cells([s.env.seq, u64::from(s.valid), s.env.stamps.tick_ns])?
+            .cells(&s.length_m[..n])?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn commands(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    Row::new(w)
+        .cells(["command_id", "issued_ns", "pitch_rad", "roll_rad"])?
+        .cells([
+            "t_s",
+            "recorded_ns",
+            "pitch_deg",
+            "roll_deg",
+            "source",
+            "source_name",
+        ])?
+        .end()?;
+    for (x, rec) in rows::<AttitudeCommand>(log) {
+        Row::new(w)
+            .cells([x.command_id, x.issued_ns])?
+            .cells([x.pitch_rad, x.roll_rad])?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cells([x.pitch_rad.to_degrees(), x.roll_rad.to_degrees()])?
+            .cell(x.source)?
+            .cell(attitude_command::source::name(x.source))?
+            .end()?;
+    }
+    Ok(())
+}
+
+fn faults(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+    Row::new(w)
+        .cells([
+            "fault_id",
+            "t_s",
+            "recorded_ns",
+            "kind",
+            "kind_name",
+            "target",
+            "target_name",
+            "count",
+            "value",
+        ])?
+        .end()?;
+    for (f, rec) in rows::<Fault>(log) {
+        let target = match f.kind {
+            fault::kind::DELAY => ServiceCode(f.target)
+                .id()
+                .map_or_else(|| "?".to_string(), |s| s.name().to_string()),
+            fault::kind::STALL_ACTUATOR | fault::kind::UNSTALL => c.leg(f.target).to_string(),
+            fault::kind::NAN_FIELD => ["length", "force", "pitch"]
+                .get(f.target as usize)
+                .map_or("?", |s| s)
+                .to_string(),
+            _ => String::new(),
+        };
+        Row::new(w)
+            .cell(f.fault_id)?
+            .cell(c.t_s(rec))?
+            .cell(rec)?
+            .cell(f.kind)?
+            .cell(fault::kind::name(f.kind))?
+            .cell(f.target)?
+            .cell(target)?
+            .cell(f.count)?
+            .cell(f.value)?
+            .end()?;
+    }
+    Ok(())
+}
+
+/// Writes topic `topic` of `log` as CSV into `w`.
+pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
+    let rig = super::rig_of(log, std::path::Path::new("log"))
+        .ok()
+        .map(|(r, _)| r);
+    let legs: Vec<String> = rig.as_ref().map_or_else(Vec::new, |r| {
+        (0..r.legs())
+            .map(|i| r.walker.geometry.name(i).to_string())
+            .collect()
+    });
+    let c = Ctx {
+        n: legs.len().clamp(1, minslip_messages::MAX_LEGS),
+        legs,
+        t0: log.records.first().map_or(0, |r| r.recorded_ns),
+    };
+    let id = TopicId::parse(topic).filter(|t| TopicId::RECORDED.contains(t));
+    let res = match id {
+        Some(TopicId::RawFrame) => frames(log, &c, w, true),
+        Some(TopicId::SensorSample) => frames(log, &c, w, false),
+        Some(TopicId::FootEstimate) => estimates(log, &c, w),
+        Some(TopicId::LegTargets) => targets(log, &c, w),
+        Some(TopicId::Setpoints) => setpoints(log, &c, w),
+        Some(TopicId::AttitudeCommand) => commands(log, &c, w),
+        Some(TopicId::Fault) => faults(log, &c, w),
+        Some(TopicId::TerrainMap) => maps(log, &c, w),
+        _ => {
+            let names: Vec<&str> = TopicId::RECORDED.iter().map(|t| t.name()).collect();
+            bail!("--topic '{topic}': expected one of {}", names.join(", "));
+        }
+    };
+    Ok(res?)
+}
