@@ -7,11 +7,16 @@
 //! attitude error still exceeds the rig's tolerance. It refuses to act on invalid or stale
 //! inputs (leg targets with `valid = 0`: the actuators hold) and counts each reason.
 //! Time is the tick count (`seq`), so the same inputs give the same outputs (replay).
+//!
+//! The solver does not model the motion: the trajectory service alone turns leg targets into
+//! motion (from its last setpoints, at the actuators' speed). A maneuver is over when the
+//! measured legs have been at their targets for the settle time, or when they have stopped
+//! getting closer for a second (a leg that never arrives: stalled, at its stroke, in the air).
 
 use minslip_math::nonslip::Choice;
-use minslip_math::plan::{MAX_STEPS, Problem, Steps, split};
+use minslip_math::plan::{MAX_STEPS, Problem, Steps, split_given};
 use minslip_math::slopes::{Dir, FootSlope, SlopeContext};
-use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Stance, Trajectory, solve_given};
+use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Stance, solve_given};
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
@@ -39,16 +44,54 @@ pub struct Refusals {
 struct Active {
     plan_id: u64,
     command_id: u64,
-    done_seq: u64,
     plan: Plan,
     replans: u32,
+    progress: Progress,
+}
+
+/// How far a maneuver's legs are from their targets, tick by tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Progress {
+    /// The closest the legs have come (the largest leg's distance), m.
+    best_m: f64,
+    /// The tick that came `ARRIVED_M` closer than any before.
+    improved_seq: u64,
+    /// The first tick of the present run of ticks with every leg arrived.
+    arrived_seq: Option<u64>,
+}
+
+impl Progress {
+    fn start(seq: u64) -> Self {
+        Self {
+            best_m: f64::INFINITY,
+            improved_seq: seq,
+            arrived_seq: None,
+        }
+    }
+
+    /// Takes the legs' largest distance to their targets at tick `seq`.
+    fn observe(&mut self, seq: u64, remaining_m: f64) {
+        if remaining_m <= ARRIVED_M {
+            self.arrived_seq.get_or_insert(seq);
+        } else {
+            self.arrived_seq = None;
+        }
+        if remaining_m < self.best_m - ARRIVED_M {
+            self.best_m = remaining_m;
+            self.improved_seq = seq;
+        }
+    }
+
+    /// Over: arrived and settled for `settle` ticks, or no closer for `give_up` ticks.
+    fn over(&self, seq: u64, settle: u64, give_up: u64) -> bool {
+        self.arrived_seq.is_some_and(|a| seq >= a + settle) || seq >= self.improved_seq + give_up
+    }
 }
 
 /// The solver logic, without transport.
 #[derive(Debug, Clone)]
 pub struct Solver {
     rig: Rig,
-    period_s: f64,
     settle_ticks: u64,
     give_up_ticks: u64,
     max_age_ns: u64,
@@ -90,7 +133,6 @@ impl Solver {
     pub fn new(rig: &Rig) -> Self {
         Self {
             rig: rig.clone(),
-            period_s: rig.deploy.control_loop.period_s(),
             settle_ticks: (0.2 * rig.deploy.control_loop.rate_hz).ceil() as u64,
             give_up_ticks: rig.deploy.control_loop.rate_hz.ceil() as u64,
             max_age_ns: (rig.deploy.control_loop.max_sample_age_us * 1e3) as u64,
@@ -174,18 +216,6 @@ impl Solver {
         let (w, ctx) = (&self.rig.walker, self.ctx());
         let problem = Problem::new(&w.geometry, &st, end, &w.solver.config, &ctx);
         let plan = solve_given(&problem, choice, &slopes)?;
-        let traj = Trajectory::new(
-            st.n,
-            &plan.start_m,
-            &plan.target_m,
-            self.rig.walker.actuators.v_sync_mps(),
-            self.rig.walker.actuators.profile(),
-        )
-        .map_err(|_| PlanError::BadLength {
-            leg: 0,
-            value: f64::NAN,
-        })?;
-        let ticks = (traj.duration_s() / self.period_s).ceil() as u64;
         // What the command was predicted to cost: its plan (and steps); a re-plan only
         // corrects the residual of a motion already counted.
         let sum = if replans == 0 {
@@ -199,9 +229,9 @@ impl Solver {
         self.active = Some(Active {
             plan_id: self.next_plan_id,
             command_id,
-            done_seq: e.env.seq + ticks + self.settle_ticks,
             plan,
             replans,
+            progress: Progress::start(e.env.seq),
         });
         self.next_plan_id += 1;
         self.plans += 1;
@@ -209,14 +239,19 @@ impl Solver {
         Ok(())
     }
 
-    /// Starts a new command: split under the slip limit if the rig sets one, plan step one.
+    /// Starts a new command: split under the slip limit if the rig sets one (with the
+    /// estimate's foot and slopes, the ones every step's plan uses), plan step one.
     fn start_command(&mut self, e: &FootEstimate) -> Result<(), PlanError> {
         let target = self.target();
         self.steps = None;
         if let Some(c) = self.rig.walker.solver.max_slip_m {
             let (w, ctx) = (&self.rig.walker, self.ctx());
             let problem = Problem::new(&w.geometry, &self.stance, target, &w.solver.config, &ctx);
-            let steps = split(&problem, Some(e.non_slip_foot as usize), c)?;
+            let choice = Choice {
+                foot: e.non_slip_foot as usize,
+                fallback: e.fallback != 0,
+            };
+            let steps = split_given(&problem, choice, &self.slopes, c)?;
             if steps.count > 1 {
                 let first = steps.end[0];
                 self.steps = Some((steps, 1));
@@ -245,8 +280,11 @@ impl Solver {
         why
     }
 
-    fn arrived(&self, plan: &Plan) -> bool {
-        (0..plan.n).all(|i| (self.stance.length_m[i] - plan.target_m[i]).abs() <= ARRIVED_M)
+    /// The largest distance of a measured leg from its target in `plan`, m.
+    fn remaining_m(&self, plan: &Plan) -> f64 {
+        (0..plan.n)
+            .map(|i| (self.stance.length_m[i] - plan.target_m[i]).abs())
+            .fold(0.0, f64::max)
     }
 
     /// The command in force (its id is in every leg targets sample).
@@ -267,16 +305,18 @@ impl Solver {
         self.take_estimate(e);
         let seq = e.env.seq;
         let cmd = self.command.command_id;
+        if let Some(a) = &self.active {
+            let remaining = self.remaining_m(&a.plan);
+            if let Some(a) = &mut self.active {
+                a.progress.observe(seq, remaining);
+            }
+        }
+        let (settle, give_up) = (self.settle_ticks, self.give_up_ticks);
         let result = match self.active {
             _ if cmd == self.failed_command => Ok(()),
             Some(a) if a.command_id != cmd => self.start_command(e),
             None => self.start_command(e),
-            // A maneuver is over when its time is up and the legs are where it sent them (or,
-            // if they never get there, a second later).
-            Some(a)
-                if seq >= a.done_seq
-                    && (self.arrived(&a.plan) || seq >= a.done_seq + self.give_up_ticks) =>
-            {
+            Some(a) if a.progress.over(seq, settle, give_up) => {
                 if let Some((steps, next)) = self.steps {
                     if next < steps.count && next < MAX_STEPS {
                         self.steps = Some((steps, next + 1));
@@ -503,5 +543,68 @@ mod tests {
             (2, 2, 0.02)
         );
         assert_eq!(st.counters.refused_stale, 1);
+    }
+
+    #[test]
+    fn progress_is_over_when_settled_at_the_targets_or_no_longer_closing() {
+        let mut p = Progress::start(10);
+        // Closing in: never over, however long it takes.
+        for (k, seq) in (11..400).enumerate() {
+            p.observe(seq, 0.5 - k as f64 * 0.0012);
+            assert!(!p.over(seq, 200, 1000), "over while closing at {seq}");
+        }
+        // Arrived at 400: over once 200 ticks have passed with every leg there.
+        p.observe(400, 0.0005);
+        assert!(!p.over(599, 200, 1000));
+        p.observe(599, 0.0004);
+        assert!(p.over(600, 200, 1000));
+        // Leaving the target resets the settle time.
+        p.observe(601, 0.01);
+        assert!(!p.over(700, 200, 1000));
+        // A stalled leg: no closer by a millimetre for 1000 ticks ends the maneuver.
+        let mut s = Progress::start(0);
+        s.observe(1, 0.2);
+        for seq in 2..1001 {
+            s.observe(seq, 0.1995);
+            assert!(!s.over(seq, 200, 1000));
+        }
+        assert!(s.over(1001, 200, 1000));
+    }
+
+    #[test]
+    fn a_maneuver_ends_when_the_measured_legs_arrive_not_on_a_modelled_clock() {
+        let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let mut solver = Solver::new(&rig);
+        let mut out = LegTargets::default();
+        solver.on_command(&command(1, 0.0), 0);
+        solver.on_estimate(&estimate(&rig, 1), 1_100_000, &mut out);
+        assert_eq!((out.valid, solver.plans), (1, 1));
+        let target = out.target_m;
+        // The legs do not move (the trajectory holds, say): the maneuver is not over at
+        // any modelled duration, only when they have closed in no further for the give-up time.
+        let give_up = solver.give_up_ticks;
+        for seq in 2..=give_up {
+            solver.on_estimate(&estimate(&rig, seq), 1_100_000, &mut out);
+            assert!(
+                !solver.settled,
+                "settled at {seq} with the legs where they started"
+            );
+        }
+        // Then the legs arrive, the body at the commanded attitude: settled after the
+        // settle time, with no re-plan.
+        let mut at = estimate(&rig, 0);
+        at.length_m = target;
+        at.pitch_rad = 0.0;
+        at.roll_rad = 0.0;
+        let first = give_up + 1;
+        let settle = solver.settle_ticks;
+        for seq in first..first + settle {
+            at.env.seq = seq;
+            solver.on_estimate(&at, 1_100_000, &mut out);
+        }
+        at.env.seq = first + settle;
+        solver.on_estimate(&at, 1_100_000, &mut out);
+        assert!(solver.settled);
+        assert_eq!((solver.plans, solver.replans), (1, 0));
     }
 }

@@ -381,12 +381,30 @@ pub fn solve_given(
     })
 }
 
+/// Where a split takes each step's slopes from.
+#[derive(Debug, Clone, Copy)]
+enum Given<'s> {
+    /// Worked out from each step's stance and the problem's slope context.
+    FromStance,
+    /// Estimated once, for the whole maneuver (the foot estimate's, live map included).
+    Fixed(&'s [FootSlope; MAX_LEGS]),
+}
+
+impl Given<'_> {
+    fn at(self, p: &Problem<'_>, j: usize) -> [FootSlope; MAX_LEGS] {
+        match self {
+            Given::FromStance => p.slopes(j),
+            Given::Fixed(s) => *s,
+        }
+    }
+}
+
 /// Largest predicted slip of the method from the stance to `target` with foot `j` fixed,
 /// ignoring the altitude step (a common shift does not change relative foot motion).
 /// Infinite when the method cannot reach `target`.
-fn max_slip_to(p: &Problem<'_>, target: Attitude, j: usize) -> f64 {
+fn max_slip_to(p: &Problem<'_>, target: Attitude, j: usize, given: Given<'_>) -> f64 {
     let p = p.from_stance(p.stance, target);
-    let slopes = p.slopes(j);
+    let slopes = given.at(&p, j);
     let Ok(dl) = p.deltas(j, &slopes) else {
         return f64::INFINITY;
     };
@@ -400,8 +418,14 @@ fn max_slip_to(p: &Problem<'_>, target: Attitude, j: usize) -> f64 {
 
 /// Largest fraction `s` of the way from the stance's attitude towards the target (up to
 /// `s_max`) whose predicted slip stays within `c`; `None` if even `s_max` stays within.
-fn largest_fraction(p: &Problem<'_>, j: usize, c: f64, s_max: f64) -> Option<f64> {
-    let f = |s: f64| max_slip_to(p, p.stance.attitude.lerp(p.target, s), j);
+fn largest_fraction(
+    p: &Problem<'_>,
+    j: usize,
+    c: f64,
+    s_max: f64,
+    given: Given<'_>,
+) -> Option<f64> {
+    let f = |s: f64| max_slip_to(p, p.stance.attitude.lerp(p.target, s), j, given);
     // Scan for the first crossing, then bisect it.
     const SCAN: usize = 64;
     let mut lo = 0.0;
@@ -464,7 +488,7 @@ pub fn slip_limits(p: &Problem<'_>, j: usize, c: f64) -> Result<SlipLimits, Plan
         }
     };
     let s_max = reach(stance.attitude.pitch_rad, dp).min(reach(stance.attitude.roll_rad, dr));
-    let exact = largest_fraction(p, j, c, s_max).map(|s| s * mag);
+    let exact = largest_fraction(p, j, c, s_max, Given::FromStance).map(|s| s * mag);
     Ok(SlipLimits {
         small_angle_rad: small,
         exact_rad: exact,
@@ -488,15 +512,39 @@ pub struct Steps {
 }
 
 /// Splits the maneuver into the fewest steps, greedily taking the largest step whose
-/// predicted slip stays within `c` from where the previous step ends. The non-slip foot is
-/// chosen once, on the initial stance (or given).
+/// predicted slip stays within `c` from where the previous step ends (the report's slip limit,
+/// Eq 58/59, applied exactly). The non-slip foot is chosen once, on the initial stance (or
+/// given); each step's slopes are worked out from its stance and the problem's slope context.
 pub fn split(p: &Problem<'_>, non_slip: Option<usize>, c: f64) -> Result<Steps, PlanError> {
     p.validate()?;
+    let j = non_slip_foot(p, non_slip)?.foot;
+    split_steps(p, j, c, Given::FromStance)
+}
+
+/// [`split`] with the non-slip foot and the slopes already estimated (by the foot-estimator
+/// service, from its configured source: the live terrain map included), used for every step:
+/// the split predicts the slip of the very plans [`solve_given`] will make.
+pub fn split_given(
+    p: &Problem<'_>,
+    choice: Choice,
+    slopes: &[FootSlope; MAX_LEGS],
+    c: f64,
+) -> Result<Steps, PlanError> {
+    p.validate()?;
+    if choice.foot >= p.stance.n {
+        return Err(PlanError::NoSuchFoot {
+            foot: choice.foot,
+            legs: p.stance.n,
+        });
+    }
+    split_steps(p, choice.foot, c, Given::Fixed(slopes))
+}
+
+fn split_steps(p: &Problem<'_>, j: usize, c: f64, given: Given<'_>) -> Result<Steps, PlanError> {
     let (stance, target) = (p.stance, p.target);
     if !(c.is_finite() && c > 0.0) {
         return Err(PlanError::BadSlipLimit { value: c });
     }
-    let j = non_slip_foot(p, non_slip)?.foot;
     let mut steps = Steps {
         count: 0,
         end: [Attitude::default(); MAX_STEPS],
@@ -505,11 +553,19 @@ pub fn split(p: &Problem<'_>, non_slip: Option<usize>, c: f64) -> Result<Steps, 
     };
     let mut cur = *stance;
     while steps.count < MAX_STEPS {
-        let full = solve(&p.from_stance(&cur, target), Some(j))?;
+        let plan_to = |end: Attitude| {
+            let q = p.from_stance(&cur, end);
+            let choice = Choice {
+                foot: j,
+                fallback: false,
+            };
+            solve_given(&q, choice, &given.at(&q, j))
+        };
+        let full = plan_to(target)?;
         let (end, plan) = if full.max_slip_m() <= c {
             (target, full)
         } else {
-            let s = largest_fraction(&p.from_stance(&cur, target), j, c, 1.0).unwrap_or(1.0);
+            let s = largest_fraction(&p.from_stance(&cur, target), j, c, 1.0, given).unwrap_or(1.0);
             if s <= 1e-9 {
                 return Err(PlanError::TooManySteps {
                     max: MAX_STEPS,
@@ -517,7 +573,7 @@ pub fn split(p: &Problem<'_>, non_slip: Option<usize>, c: f64) -> Result<Steps, 
                 });
             }
             let end = cur.attitude.lerp(target, s);
-            (end, solve(&p.from_stance(&cur, end), Some(j))?)
+            (end, plan_to(end)?)
         };
         steps.end[steps.count] = end;
         steps.max_slip_m[steps.count] = plan.max_slip_m();

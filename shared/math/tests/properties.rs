@@ -244,3 +244,53 @@ fn degenerate_equal_hip_y_gives_finite_sensible_lengths() {
         assert!((p.target_m[0] - p.target_m[1]).abs() < 1e-12 && p.target_m[0].is_finite());
     }
 }
+
+/// A pitch maneuver of a four-legged walker on a 15 deg incline (slopes known from the terrain)
+/// split under a 5 mm slip limit: `split_given` with the slopes `split` works out itself gives
+/// the very same steps; with the level slopes a foot-line estimate of a flat patch would give,
+/// the split predicts other slip and takes another number of steps, so the slopes it is
+/// given are the ones it uses.
+#[test]
+fn a_split_uses_the_slopes_it_is_given() {
+    use minslip_math::nonslip::Choice;
+    use minslip_math::plan::{split, split_given};
+    use minslip_math::slopes::FootSlope;
+    let g = geometry(&[(1.0, 0.6), (1.0, -0.6), (-1.0, 0.6), (-1.0, -0.6)]);
+    let plane = Plane::from_slopes(Vector3::zeros(), 15f64.to_radians(), 0.0).unwrap_or(LEVEL);
+    let a1 = Attitude::from_deg(0.0, 0.0);
+    let st = Stance::uniform(&lengths_on_plane(&g, a1, &plane, 1.2), a1);
+    let terrain = Terrain::Plane(plane);
+    let c = ctx(SlopeSource::TerrainMap, Some(&terrain));
+    let cfg = SolverConfig::default();
+    let p = Problem::new(&g, &st, Attitude::from_deg(12.0, 0.0), &cfg, &c);
+    let limit = 0.005;
+    let own = split(&p, Some(0), limit).unwrap_or_else(|e| panic!("{e}"));
+    assert!(own.count > 1, "the limit splits the maneuver: {own:?}");
+    let choice = Choice {
+        foot: 0,
+        fallback: false,
+    };
+    let same = split_given(&p, choice, &p.slopes(0), limit).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(same, own);
+    let level = [FootSlope::default(); MAX_LEGS];
+    let flat = split_given(&p, choice, &level, limit).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(flat.end[flat.count - 1], Attitude::from_deg(12.0, 0.0));
+    assert!(
+        flat.count != own.count || flat.max_slip_m[0] != own.max_slip_m[0],
+        "level slopes predict other slip: {flat:?} vs {own:?}"
+    );
+    assert!(
+        flat.max_slip_m[..flat.count]
+            .iter()
+            .all(|s| *s <= limit + 1e-12)
+    );
+    // A foot the walker does not have is refused, not indexed.
+    let far = Choice {
+        foot: 9,
+        fallback: false,
+    };
+    assert!(matches!(
+        split_given(&p, far, &level, limit),
+        Err(PlanError::NoSuchFoot { foot: 9, legs: 4 })
+    ));
+}
