@@ -14,7 +14,8 @@ use minslip_hwproto::{self as hw, Frame, SensorFrame, flags};
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
-use minslip_node::stats::{Allocs, WireCounters};
+use minslip_node::counters::Counted;
+use minslip_node::stats::Allocs;
 use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats};
 use minslip_rig::Rig;
 use minslip_transport::Clock;
@@ -27,6 +28,30 @@ use std::os::fd::AsRawFd;
 const SOCKET: u64 = 0;
 const TIMER: u64 = 1;
 
+minslip_node::counters! {
+    /// What the emulated controllers (`emulate-hardware`) count on the wire.
+    pub struct WireCounters {
+        /// Sensor frames sent.
+        frames_sent,
+        /// Setpoint frames received (well-formed).
+        setpoint_frames,
+        /// Hellos received.
+        hellos,
+        /// Setpoint frames lost on the way (sequence gaps).
+        setpoint_frames_lost,
+        /// Setpoint frames that repeated one already received.
+        setpoint_duplicates,
+        /// Setpoint frames older than the last one.
+        setpoint_reordered,
+        /// Setpoint frame counters that jumped.
+        setpoint_jumps,
+        /// Well-formed frames with the wrong leg count.
+        wrong_legs,
+        /// Sends that failed (peer unreachable).
+        send_errors,
+    }
+}
+
 /// The emulated controllers: the physics with its deadline rules, and the wire side.
 #[derive(Debug)]
 pub struct Controller {
@@ -34,6 +59,8 @@ pub struct Controller {
     n: usize,
     /// Wire counters.
     pub wire: WireCounters,
+    /// Datagrams refused, per reason, in `DecodeError::NAMES` order (`refused_<reason>`).
+    pub refused: [u64; hw::DecodeError::COUNT],
     seq: u32,
     setpoint_seq: SeqTracker,
     /// (tick, due, sent) of the last sensor frame sent.
@@ -49,6 +76,7 @@ impl Controller {
             act: Actuators::new(rig)?,
             n: rig.legs(),
             wire: WireCounters::default(),
+            refused: [0; hw::DecodeError::COUNT],
             seq: 0,
             setpoint_seq: SeqTracker::default(),
             last_sent: None,
@@ -67,7 +95,7 @@ impl Controller {
         let f = match hw::decode(b) {
             Ok(f) => f,
             Err(e) => {
-                self.wire.refused[e.index()] += 1;
+                self.refused[e.index()] += 1;
                 return false;
             }
         };
@@ -117,7 +145,7 @@ impl Controller {
                 true
             }
             Frame::Sensor(_) => {
-                self.wire.refused[hw::DecodeError::BadKind { got: 1 }.index()] += 1;
+                self.refused[hw::DecodeError::BadKind { got: 1 }.index()] += 1;
                 false
             }
         }
@@ -173,10 +201,15 @@ impl Controller {
 
     /// Statistics: the emulator's, plus the wire counters.
     pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
-        let mut a = self.act.actuator_stats();
-        a.wire = Some(self.wire);
-        let allocs = Allocs::now(a.counters.ticks);
-        ServiceStats::new(ctx, allocs, Detail::Actuator(Box::new(a)))
+        let a = self.act.actuator_stats();
+        let beat = self.act.beat();
+        let refused = hw::DecodeError::NAMES
+            .iter()
+            .zip(self.refused)
+            .map(|(name, n)| (format!("refused_{name}"), n));
+        let counters = Counted::of(&(beat, self.wire)).with(refused);
+        let allocs = Allocs::now(beat.0.ticks);
+        ServiceStats::new(ctx, allocs, counters, Detail::Actuator(Box::new(a)))
     }
 }
 

@@ -24,9 +24,8 @@ use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_messages::{Envelope, ServiceId, envelope_flags};
 use minslip_node::Counters;
-use minslip_node::stats::{
-    ActuatorStats, Allocs, EmulatorBeat, EmulatorCounters, FootEnd, LoopCounters,
-};
+use minslip_node::counters::Counted;
+use minslip_node::stats::{ActuatorStats, Allocs, FootEnd, LoopCounters};
 use minslip_node::{
     Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
     faults::Injector,
@@ -34,6 +33,31 @@ use minslip_node::{
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Publish, Subscribe, Transport};
 use std::time::Duration;
+
+minslip_node::counters! {
+    /// What only the emulator counts.
+    pub struct EmulatorCounters {
+        /// Sequence gaps in the setpoints received (not counting `outage_gaps`).
+        setpoint_gaps,
+        /// Ticks without setpoints because a stage on the way was restarting (the gap before a
+        /// sample marked restarted): never produced, not lost.
+        outage_gaps,
+        /// Frames swallowed by the dropped-frame fault.
+        dropped_frames,
+        /// Physics ticks that failed (the pose is kept).
+        physics_failures,
+        /// Ticks in safe hold in which a leg still moved (must stay 0: no motion on stale data).
+        moved_on_stale,
+        /// Ticks an actuator was stalled by an injected fault.
+        stalled_ticks,
+        /// Faults refused: aimed at a leg the walker does not have, or of an unknown kind.
+        refused_faults,
+    }
+}
+
+/// What the actuator emulator's heartbeats and statistics count: the loop's counters, then
+/// its own.
+pub type EmulatorBeat = (LoopCounters, EmulatorCounters);
 
 /// One wake-up of the tick timer: tick `k`, due at `due_ns`, woken at `now_ns`,
 /// `expirations` periods since the last wake (more than 1: overrun).
@@ -323,10 +347,6 @@ impl Actuators {
     pub fn actuator_stats(&self) -> ActuatorStats {
         let a = self.emu.attitude();
         ActuatorStats {
-            counters: self.loop_counters(),
-            emulator: Some(self.emu_counters),
-            bridge: None,
-            wire: None,
             histograms: self.acc.histograms(),
             last_tick: self.acc.last_tick,
             final_pitch_rad: a.pitch_rad,
@@ -348,8 +368,14 @@ impl Actuators {
         ServiceStats::new(
             ctx,
             allocs,
+            Counted::of(&self.beat()),
             Detail::Actuator(Box::new(self.actuator_stats())),
         )
+    }
+
+    /// Its counters: the loop's, then the emulator's own (what heartbeats carry).
+    pub fn beat(&self) -> EmulatorBeat {
+        (self.loop_counters(), self.emu_counters)
     }
 }
 
@@ -423,7 +449,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
                 act.on_fault(&f);
             }
             hb.beat_if_due(clock, state::RUNNING, act.acc.progress(), |out| {
-                let beat: EmulatorBeat = (act.loop_counters(), act.emu_counters);
+                let beat = act.beat();
                 beat.write_slots(out)
             })?;
             if act.acc.window.due(now) {

@@ -128,7 +128,7 @@ fn setpoints_with_a_nan_or_the_wrong_legs_are_refused_and_never_move_a_leg() {
     act.on_setpoints(&sp, 3 * ms + 60_000);
     sp.env.seq = 0;
     act.on_setpoints(&sp, 3 * ms + 70_000);
-    let c = act.actuator_stats().counters;
+    let c = act.loop_counters();
     assert_eq!((c.duplicates, c.reordered, c.lost_samples), (1, 1, 0));
 }
 

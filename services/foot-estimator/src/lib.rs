@@ -21,11 +21,61 @@ use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_node::command::Offer;
 use minslip_node::convert::stance;
-use minslip_node::stats::{EstimatorCounters, EstimatorStats, Hist, new_histogram};
+use minslip_node::counters::Counted;
+use minslip_node::stats::{EstimatorStats, Hist, new_histogram};
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 use nalgebra::Vector3;
+
+minslip_node::counters! {
+    /// The foot estimator's counters: its logic's own, as its heartbeats and statistics carry
+    /// them.
+    pub struct EstimatorCounters {
+        /// Samples received.
+        samples,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Estimates that failed (no contact, bad sample).
+        estimate_failures,
+        /// Terrain maps taken (the newest, when one came).
+        maps_received,
+        /// Foot planes fitted from the live map (used with `solver.slopes = "terrain-map"`).
+        map_slopes,
+        /// Feet the map gave no plane for (with `terrain-map`: fell back to `foot-line`): no map
+        /// yet.
+        map_fallback_no_map,
+        /// ... the map was older than `mapper.max_age_ms`.
+        map_fallback_stale,
+        /// ... the foot lay outside the map.
+        map_fallback_outside,
+        /// ... too few known cells around the foot.
+        map_fallback_too_few_cells,
+        /// Commands refused: dated more than 50 ms after the estimator's clock.
+        future_commands,
+    }
+}
+
+impl EstimatorCounters {
+    /// The counter of map fall-back `code` (`foot_estimate::map_fallback`; `NONE`: the planes
+    /// fitted, `map_slopes`).
+    pub fn map_count_mut(&mut self, code: u8) -> &mut u64 {
+        use minslip_messages::foot_estimate::map_fallback as f;
+        match code {
+            f::NONE => &mut self.map_slopes,
+            f::NO_MAP => &mut self.map_fallback_no_map,
+            f::STALE => &mut self.map_fallback_stale,
+            f::OUTSIDE => &mut self.map_fallback_outside,
+            _ => &mut self.map_fallback_too_few_cells,
+        }
+    }
+
+    /// The count of map fall-back `code`, as [`EstimatorCounters::map_count_mut`].
+    pub fn map_count(&self, code: u8) -> u64 {
+        let mut c = *self;
+        *c.map_count_mut(code)
+    }
+}
 
 /// The estimator logic, without transport.
 #[derive(Debug, Clone)]
@@ -379,11 +429,10 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     drop(logic.map);
     let c = est.counters_with(&st.counts());
     let e = EstimatorStats {
-        counters: c,
         map_hop: live_map.then_some(Hist(map_hop)),
         map_age: live_map.then_some(Hist(map_age)),
     };
-    Ok(st.into_stats(ctx, Detail::Estimator(Box::new(e))))
+    Ok(st.into_stats(ctx, Counted::of(&c), Detail::Estimator(Box::new(e))))
 }
 
 #[cfg(test)]

@@ -24,7 +24,8 @@ use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
 use minslip_messages::{Envelope, ServiceId};
 use minslip_node::Counters;
-use minslip_node::stats::{ActuatorStats, Allocs, BridgeBeat, BridgeCounters, FootEnd};
+use minslip_node::counters::Counted;
+use minslip_node::stats::{ActuatorStats, Allocs, FootEnd, LoopCounters};
 use minslip_node::{
     Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
 };
@@ -32,6 +33,33 @@ use minslip_rig::Rig;
 use minslip_transport::{Clock, Publish, Subscribe, Transport, udp};
 use std::net::UdpSocket;
 use std::time::Duration;
+
+minslip_node::counters! {
+    /// What only the hardware bridge counts.
+    pub struct BridgeCounters {
+        /// Sensor frames received and published.
+        frames,
+        /// Setpoint frames sent.
+        setpoint_frames,
+        /// Hellos sent.
+        hellos,
+        /// Times the link went down (no frame for the link timeout).
+        link_losses,
+        /// Datagrams refused (bad magic, version, kind, length, checksum, or a NaN).
+        refused,
+        /// Well-formed frames refused: wrong leg count, or not a sensor frame.
+        unexpected,
+        /// Of those, sensor frames of another leg count than the rig's (controllers of another
+        /// walker).
+        wrong_legs,
+        /// Sends that failed.
+        send_errors,
+    }
+}
+
+/// What the hardware bridge's heartbeats and statistics count: the loop's counters, then its
+/// own.
+pub type BridgeBeat = (LoopCounters, BridgeCounters);
 
 /// Residence times kept for matching the controllers' echoes (ticks).
 const RING: usize = 64;
@@ -305,10 +333,6 @@ impl Bridge {
     /// Statistics for the launcher.
     pub fn stats(&self, ctx: &ServiceCtx, allocs: Allocs) -> ServiceStats {
         let a = ActuatorStats {
-            counters: self.acc.counters,
-            emulator: None,
-            bridge: Some(self.counters),
-            wire: None,
             histograms: self.acc.histograms(),
             last_tick: self.acc.last_tick,
             final_pitch_rad: self.attitude_rad.0,
@@ -324,7 +348,13 @@ impl Bridge {
                 .collect(),
             duration_s: 0.0,
         };
-        ServiceStats::new(ctx, allocs, Detail::Actuator(Box::new(a)))
+        let beat: BridgeBeat = (self.acc.counters, self.counters);
+        ServiceStats::new(
+            ctx,
+            allocs,
+            Counted::of(&beat),
+            Detail::Actuator(Box::new(a)),
+        )
     }
 }
 

@@ -8,6 +8,7 @@ use crate::cli::ServiceArgs;
 use crate::on_transport;
 use anyhow::{Context, Result, bail};
 use minslip_messages::ServiceId;
+use minslip_node::Counters;
 use minslip_node::{ServiceCtx, ServiceError, ServiceStats, apply_placement, stop_flag};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Connect, Monotonic, Transport};
@@ -33,6 +34,24 @@ pub fn run_service<T: Transport, C: Clock>(
         ServiceId::MszaSolver => minslip_msza_solver::run(t, clock, rig, ctx),
         ServiceId::Trajectory => minslip_trajectory::run(t, clock, rig, ctx),
         ServiceId::TerrainMapper => minslip_terrain_mapper::run(t, clock, rig, ctx),
+    }
+}
+
+/// The names and the gauges of the counters service `id`'s heartbeats carry, in slot order:
+/// its logic's own counters type (the actuator side's: the loop's, then its backend's). The
+/// one table of them, beside the one of what each service runs.
+pub fn counter_names(id: ServiceId) -> (Vec<&'static str>, Vec<&'static str>) {
+    fn of<C: Counters>() -> (Vec<&'static str>, Vec<&'static str>) {
+        (C::names(), C::gauges())
+    }
+    match id {
+        ServiceId::ActuatorEmulator => of::<minslip_actuator_emulator::EmulatorBeat>(),
+        ServiceId::HardwareBridge => of::<minslip_hardware_bridge::BridgeBeat>(),
+        ServiceId::SensorIngest => of::<minslip_sensor_ingest::IngestCounters>(),
+        ServiceId::FootEstimator => of::<minslip_foot_estimator::EstimatorCounters>(),
+        ServiceId::MszaSolver => of::<minslip_msza_solver::SolverCounters>(),
+        ServiceId::Trajectory => of::<minslip_trajectory::TrajectoryCounters>(),
+        ServiceId::TerrainMapper => of::<minslip_terrain_mapper::scan::MapperCounters>(),
     }
 }
 

@@ -21,22 +21,36 @@ use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
 use minslip_node::command::Offer;
-use minslip_node::stats::{CommandInForce, SolverCounters, SolverStats};
+use minslip_node::counters::Counted;
+use minslip_node::stats::{CommandInForce, SolverStats};
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Subscribe, Transport, TransportError};
 
-/// Why the solver refused to act on a tick, by count.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Refusals {
-    /// The sensor sample was invalid (NaN, range, age, leg count: see ingest).
-    pub invalid_sample: u64,
-    /// The foot estimate was invalid.
-    pub invalid_estimate: u64,
-    /// Inputs older than the age limit when they reached the solver.
-    pub stale: u64,
-    /// No attitude command yet.
-    pub no_command: u64,
+minslip_node::counters! {
+    /// The solver's counters: its logic's own, as its heartbeats and statistics carry them.
+    pub struct SolverCounters {
+        /// Estimates received.
+        estimates,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Maneuvers planned (steps and re-plans included).
+        plans,
+        /// Re-plans for residual error.
+        replans,
+        /// Commands that could not be planned.
+        infeasible,
+        /// Commands refused: dated more than 50 ms after the solver's clock.
+        future_commands,
+        /// Refused ticks: invalid sample.
+        refused_invalid_sample,
+        /// Refused ticks: invalid estimate.
+        refused_invalid_estimate,
+        /// Refused ticks: inputs older than the age limit.
+        refused_stale,
+        /// Refused ticks: no command yet.
+        refused_no_command,
+    }
 }
 
 /// The maneuver being executed.
@@ -104,16 +118,8 @@ pub struct Solver {
     steps: Option<(Steps, usize)>,
     next_plan_id: u64,
     settled: bool,
-    /// Refusals by reason.
-    pub refusals: Refusals,
-    /// Maneuvers planned (including steps and re-plans).
-    pub plans: u64,
-    /// Re-plans for residual error.
-    pub replans: u64,
-    /// Commands that could not be planned (infeasible, steep, ...).
-    pub infeasible: u64,
-    /// Commands refused: dated too far after the solver's clock ([`minslip_node::command`]).
-    pub future_commands: u64,
+    /// What it counted (the stage loop's figures filled in by [`Solver::counters`]).
+    pub counts: SolverCounters,
     /// The last planning error.
     pub last_error: Option<PlanError>,
     /// Predicted slip per foot, summed over the commands' plans (and steps), m.
@@ -144,11 +150,7 @@ impl Solver {
             steps: None,
             next_plan_id: 1,
             settled: false,
-            refusals: Refusals::default(),
-            plans: 0,
-            replans: 0,
-            infeasible: 0,
-            future_commands: 0,
+            counts: SolverCounters::default(),
             last_error: None,
             predicted_slip_m: [0.0; MAX_LEGS],
             replan_predicted_slip_m: [0.0; MAX_LEGS],
@@ -163,7 +165,7 @@ impl Solver {
         match minslip_node::command::offer(&self.command, c, now_ns) {
             Offer::Taken => self.command = *c,
             Offer::Older => {}
-            Offer::Future => self.future_commands += 1,
+            Offer::Future => self.counts.future_commands += 1,
         }
     }
 
@@ -234,7 +236,7 @@ impl Solver {
             progress: Progress::start(e.env.seq),
         });
         self.next_plan_id += 1;
-        self.plans += 1;
+        self.counts.plans += 1;
         self.settled = false;
         Ok(())
     }
@@ -263,16 +265,16 @@ impl Solver {
 
     /// The reason to refuse this tick, if any ([`refusal`] values), counting it.
     fn refuse(&mut self, e: &FootEstimate, now_ns: u64) -> u32 {
-        let r = &mut self.refusals;
+        let r = &mut self.counts;
         let tick_ns = e.env.stamps.tick_ns;
         let (why, count) = if e.sample_valid == 0 {
-            (refusal::INVALID_SAMPLE, &mut r.invalid_sample)
+            (refusal::INVALID_SAMPLE, &mut r.refused_invalid_sample)
         } else if e.valid == 0 || e.n_legs as usize != self.rig.legs() {
-            (refusal::INVALID_ESTIMATE, &mut r.invalid_estimate)
+            (refusal::INVALID_ESTIMATE, &mut r.refused_invalid_estimate)
         } else if tick_ns > 0 && now_ns.saturating_sub(tick_ns) > self.max_age_ns {
-            (refusal::STALE, &mut r.stale)
+            (refusal::STALE, &mut r.refused_stale)
         } else if self.command.command_id == 0 {
-            (refusal::NO_COMMAND, &mut r.no_command)
+            (refusal::NO_COMMAND, &mut r.refused_no_command)
         } else {
             return 0;
         };
@@ -333,7 +335,7 @@ impl Solver {
                     let err = (a0.pitch_rad - t.pitch_rad).hypot(a0.roll_rad - t.roll_rad);
                     if err > self.rig.walker.solver.replan_tolerance_rad && a.replans < MAX_REPLANS
                     {
-                        self.replans += 1;
+                        self.counts.replans += 1;
                         self.plan(e, t, cmd, a.replans + 1)
                     } else {
                         self.settled = true;
@@ -344,7 +346,7 @@ impl Solver {
             Some(_) => Ok(()),
         };
         if let Err(err) = result {
-            self.infeasible += 1;
+            self.counts.infeasible += 1;
             self.last_error = Some(err);
             self.failed_command = cmd;
             self.settled = true;
@@ -406,26 +408,17 @@ impl<C: Clock, S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTarget
 impl Solver {
     /// The counters so far, with the stage loop's `counts`.
     pub fn counters(&self, counts: &StageCounts) -> SolverCounters {
-        let r = self.refusals;
         SolverCounters {
             estimates: counts.processed,
             delayed_by_fault: counts.delayed,
-            plans: self.plans,
-            replans: self.replans,
-            infeasible: self.infeasible,
-            future_commands: self.future_commands,
-            refused_invalid_sample: r.invalid_sample,
-            refused_invalid_estimate: r.invalid_estimate,
-            refused_stale: r.stale,
-            refused_no_command: r.no_command,
+            ..self.counts
         }
     }
 
     /// The statistics' detail.
-    pub fn stats(&self, counts: &StageCounts) -> SolverStats {
+    pub fn stats(&self) -> SolverStats {
         let n = self.rig.legs();
         SolverStats {
-            counters: self.counters(counts),
             predicted_slip_m: self.predicted_slip_m[..n].to_vec(),
             replan_predicted_slip_m: self.replan_predicted_slip_m[..n].to_vec(),
             command: CommandInForce {
@@ -448,8 +441,8 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         commands: t.side_subscriber::<AttitudeCommand>()?,
     };
     let st = run_stage(t, clock, ctx, &mut logic)?;
-    let detail = Detail::Solver(solver.stats(&st.counts()));
-    let mut stats = st.into_stats(ctx, detail);
+    let (counts, detail) = (st.counts(), Detail::Solver(solver.stats()));
+    let mut stats = st.into_stats(ctx, Counted::of(&solver.counters(&counts)), detail);
     if let Some(e) = solver.last_error {
         stats.notes.push(format!("last planning error: {e}"));
     }
@@ -496,44 +489,46 @@ mod tests {
         let mut out = LegTargets::default();
         // No command yet: hold.
         solver.on_estimate(&estimate(&rig, 1), 1_100_000, &mut out);
-        assert_eq!((out.valid, solver.refusals.no_command), (0, 1));
+        assert_eq!((out.valid, solver.counts.refused_no_command), (0, 1));
         solver.on_command(&command(1, 0.0), 0);
         // Invalid sample (ingest saw a NaN): the estimate says so.
         let mut e3 = estimate(&rig, 3);
         (e3.sample_valid, e3.valid) = (0, 0);
         solver.on_estimate(&e3, 1_100_000, &mut out);
         assert_eq!(
-            (out.valid, out.refusal, solver.refusals.invalid_sample),
+            (out.valid, out.refusal, solver.counts.refused_invalid_sample),
             (0, refusal::INVALID_SAMPLE, 1)
         );
         // A valid sample the estimator could not use.
         let mut e2 = estimate(&rig, 2);
         e2.valid = 0;
         solver.on_estimate(&e2, 1_100_000, &mut out);
-        assert_eq!((out.valid, solver.refusals.invalid_estimate), (0, 1));
+        assert_eq!((out.valid, solver.counts.refused_invalid_estimate), (0, 1));
         // Stale: the tick is 10 ms old when the estimate arrives.
         solver.on_estimate(&estimate(&rig, 4), 11_000_000, &mut out);
-        assert_eq!((out.valid, solver.refusals.stale), (0, 1));
+        assert_eq!((out.valid, solver.counts.refused_stale), (0, 1));
         // Good inputs: a plan towards level, published every tick with the same id.
         solver.on_estimate(&estimate(&rig, 5), 1_100_000, &mut out);
         assert_eq!(
-            (out.valid, out.plan_id, out.non_slip_foot, solver.plans),
+            (
+                out.valid,
+                out.plan_id,
+                out.non_slip_foot,
+                solver.counts.plans
+            ),
             (1, 1, 3, 1)
         );
         assert_eq!(out.target_pitch_rad, 0.0);
         solver.on_estimate(&estimate(&rig, 6), 1_100_000, &mut out);
-        assert_eq!((out.plan_id, solver.plans), (1, 1));
+        assert_eq!((out.plan_id, solver.counts.plans), (1, 1));
         assert!(solver.predicted_slip_m[..8].iter().any(|v| *v > 0.0));
         // A new command re-plans; the command in force is in the statistics.
         let mut c2 = command(2, 0.02);
         c2.source = minslip_messages::attitude_command::source::GROUND;
         solver.on_command(&c2, 0);
         solver.on_estimate(&estimate(&rig, 7), 1_100_000, &mut out);
-        assert_eq!((out.plan_id, solver.plans), (2, 2));
-        let st = solver.stats(&StageCounts {
-            processed: 7,
-            delayed: 0,
-        });
+        assert_eq!((out.plan_id, solver.counts.plans), (2, 2));
+        let st = solver.stats();
         assert_eq!(
             (
                 st.command.command_id,
@@ -542,7 +537,7 @@ mod tests {
             ),
             (2, 2, 0.02)
         );
-        assert_eq!(st.counters.refused_stale, 1);
+        assert_eq!(solver.counters(&StageCounts::default()).refused_stale, 1);
     }
 
     #[test]
@@ -578,7 +573,7 @@ mod tests {
         let mut out = LegTargets::default();
         solver.on_command(&command(1, 0.0), 0);
         solver.on_estimate(&estimate(&rig, 1), 1_100_000, &mut out);
-        assert_eq!((out.valid, solver.plans), (1, 1));
+        assert_eq!((out.valid, solver.counts.plans), (1, 1));
         let target = out.target_m;
         // The legs do not move (the trajectory holds, say): the maneuver is not over at
         // any modelled duration, only when they have closed in no further for the give-up time.
@@ -605,6 +600,6 @@ mod tests {
         at.env.seq = first + settle;
         solver.on_estimate(&at, 1_100_000, &mut out);
         assert!(solver.settled);
-        assert_eq!((solver.plans, solver.replans), (1, 0));
+        assert_eq!((solver.counts.plans, solver.counts.replans), (1, 0));
     }
 }

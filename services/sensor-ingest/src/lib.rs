@@ -8,7 +8,7 @@ use minslip_messages::MAX_LEGS;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::seq::{SeqClass, SeqTracker};
-use minslip_node::stats::IngestCounters;
+use minslip_node::counters::Counted;
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Transport};
@@ -17,30 +17,40 @@ use minslip_transport::{Clock, Transport};
 /// side that numbers from scratch): the refused frames are counted, the loop goes on.
 pub const RESYNC_AFTER: u32 = 50;
 
-/// Counts of rejected frames, by reason.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Rejects {
-    /// NaN or infinite values.
-    pub not_finite: u64,
-    /// Out of physical range.
-    pub out_of_range: u64,
-    /// Older than the age limit.
-    pub too_old: u64,
-    /// Wrong leg count.
-    pub leg_count: u64,
-    /// A tick already seen, or older than the last.
-    pub out_of_order: u64,
+minslip_node::counters! {
+    /// Sensor ingest's counters: the ingest logic's own, as its heartbeats and statistics carry
+    /// them.
+    pub struct IngestCounters {
+        /// Frames received.
+        frames,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Frames lost in transport (sequence gaps).
+        lost_samples,
+        /// Frames refused: NaN or infinite values.
+        rejected_not_finite,
+        /// Frames refused: out of physical range.
+        rejected_out_of_range,
+        /// Frames refused: older than the age limit.
+        rejected_too_old,
+        /// Frames refused: wrong leg count.
+        rejected_leg_count,
+        /// Frames refused: a tick already seen (duplicate) or older than the last (reordered).
+        rejected_out_of_order,
+        /// Forward jumps of the tick larger than any plausible gap (a restarted actuator side).
+        tick_jumps,
+    }
 }
 
-impl Rejects {
+impl IngestCounters {
     /// Counts one frame refused for the [`reject`] flags in `why` (each flag its counter).
-    pub fn count(&mut self, why: u32) {
+    pub fn count_reject(&mut self, why: u32) {
         let counters = [
-            (reject::NOT_FINITE, &mut self.not_finite),
-            (reject::OUT_OF_RANGE, &mut self.out_of_range),
-            (reject::TOO_OLD, &mut self.too_old),
-            (reject::LEG_COUNT, &mut self.leg_count),
-            (reject::OUT_OF_ORDER, &mut self.out_of_order),
+            (reject::NOT_FINITE, &mut self.rejected_not_finite),
+            (reject::OUT_OF_RANGE, &mut self.rejected_out_of_range),
+            (reject::TOO_OLD, &mut self.rejected_too_old),
+            (reject::LEG_COUNT, &mut self.rejected_leg_count),
+            (reject::OUT_OF_ORDER, &mut self.rejected_out_of_order),
         ];
         for (flag, n) in counters {
             *n += u64::from(why & flag != 0);
@@ -62,10 +72,9 @@ pub struct Ingest {
     primed: bool,
     ticks: SeqTracker,
     old_in_row: u32,
-    /// Frames rejected, by reason.
-    pub rejects: Rejects,
-    /// Frames seen.
-    pub frames: u64,
+    /// What it counted (the sequence tracker's figures and the stage loop's are filled in by
+    /// [`Ingest::counters`]).
+    counts: IngestCounters,
 }
 
 impl Ingest {
@@ -93,8 +102,7 @@ impl Ingest {
             primed: false,
             ticks: SeqTracker::default(),
             old_in_row: 0,
-            rejects: Rejects::default(),
-            frames: 0,
+            counts: IngestCounters::default(),
         }
     }
 
@@ -108,21 +116,16 @@ impl Ingest {
     /// statistics).
     pub fn counters(&self, counts: &StageCounts) -> IngestCounters {
         IngestCounters {
-            frames: self.frames,
             delayed_by_fault: counts.delayed,
             lost_samples: self.lost(),
-            rejected_not_finite: self.rejects.not_finite,
-            rejected_out_of_range: self.rejects.out_of_range,
-            rejected_too_old: self.rejects.too_old,
-            rejected_leg_count: self.rejects.leg_count,
-            rejected_out_of_order: self.rejects.out_of_order,
             tick_jumps: self.ticks.counts.jumps,
+            ..self.counts
         }
     }
 
     /// Validates and converts `f`, received at `now_ns`, into `out`.
     pub fn on_frame(&mut self, f: &RawFrame, now_ns: u64, out: &mut SensorSample) {
-        self.frames += 1;
+        self.counts.frames += 1;
         let mut why = 0;
         let mut lost = 0;
         let restarted = f.env.flags & minslip_messages::envelope_flags::RESTARTED != 0;
@@ -178,7 +181,7 @@ impl Ingest {
             why |= reject::TOO_OLD;
         }
         let invalid = why & !reject::SEQUENCE_GAP;
-        self.rejects.count(invalid);
+        self.counts.count_reject(invalid);
         out.n_legs = self.n as u32;
         out.valid = u8::from(invalid == 0);
         out.reject = why;
@@ -220,7 +223,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let mut ingest = Ingest::new(rig);
     let st = run_stage(t, clock, ctx, &mut ingest)?;
     let c = ingest.counters(&st.counts());
-    Ok(st.into_stats(ctx, Detail::Ingest(c)))
+    Ok(st.into_stats(ctx, Counted::of(&c), Detail::Stage))
 }
 
 #[cfg(test)]
@@ -332,16 +335,17 @@ mod tests {
 
     #[test]
     fn each_reject_flag_counts_its_own_reason() {
-        let mut r = Rejects::default();
-        r.count(reject::NOT_FINITE | reject::TOO_OLD);
-        r.count(reject::OUT_OF_ORDER | reject::TOO_OLD);
-        r.count(reject::LEG_COUNT | reject::OUT_OF_RANGE);
-        let want = Rejects {
-            not_finite: 1,
-            out_of_range: 1,
-            too_old: 2,
-            leg_count: 1,
-            out_of_order: 1,
+        let mut r = IngestCounters::default();
+        r.count_reject(reject::NOT_FINITE | reject::TOO_OLD);
+        r.count_reject(reject::OUT_OF_ORDER | reject::TOO_OLD);
+        r.count_reject(reject::LEG_COUNT | reject::OUT_OF_RANGE);
+        let want = IngestCounters {
+            rejected_not_finite: 1,
+            rejected_out_of_range: 1,
+            rejected_too_old: 2,
+            rejected_leg_count: 1,
+            rejected_out_of_order: 1,
+            ..IngestCounters::default()
         };
         assert_eq!(r, want);
     }

@@ -15,6 +15,7 @@ use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::status::state;
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_node::Counters;
+use minslip_node::counters::Counted;
 use minslip_node::heartbeat::{Heartbeat, Progress};
 use minslip_node::stats::{Allocs, Hist, MapperStats, new_histogram};
 use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceResult, ServiceStats};
@@ -80,12 +81,12 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         std::thread::sleep(Duration::from_nanos(wait).min(NAP));
     }
     let m = MapperStats {
-        counters: scanner.counters,
         scan: Some(Hist(scan_ns)),
     };
     Ok(ServiceStats::new(
         ctx,
         Allocs::now(iterations),
+        Counted::of(&scanner.counters),
         Detail::Mapper(Box::new(m)),
     ))
 }

@@ -19,13 +19,30 @@ use minslip_math::{Geometry, MAX_LEGS, Terrain, rotation};
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::terrain_map::{MAX_CELLS, TerrainMap};
 use minslip_node::convert::stance;
-use minslip_node::stats::MapperCounters;
 use minslip_rig::Rig;
 use minslip_rig::mapper::Mapper;
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+
+minslip_node::counters! {
+    /// The terrain mapper's counters: the scanner's own, as its heartbeats and statistics carry
+    /// them.
+    pub struct MapperCounters {
+        /// Maps published.
+        maps,
+        /// Rays cast.
+        rays,
+        /// Returns that fell in the grid.
+        hits,
+        /// Scans skipped: no sensor sample (no pose) yet, or no foot in contact.
+        no_pose,
+        /// Known cells of the last map.
+        known_cells,
+    }
+    gauges: [known_cells]
+}
 
 /// Returns a cell averages over at most (older ones fade out).
 pub const CELL_MEMORY: u16 = 64;

@@ -5,10 +5,27 @@
 use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
 use minslip_messages::leg_targets::LegTargets;
 use minslip_messages::setpoints::Setpoints;
-use minslip_node::stats::TrajectoryCounters;
+use minslip_node::counters::Counted;
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Transport};
+
+minslip_node::counters! {
+    /// The trajectory's counters: the generator's own, as its heartbeats and statistics carry
+    /// them.
+    pub struct TrajectoryCounters {
+        /// Leg targets received.
+        targets,
+        /// Samples delayed by an injected fault.
+        delayed_by_fault,
+        /// Plans started.
+        trajectories,
+        /// Ticks answered with hold.
+        holds,
+        /// Trajectories that could not be built.
+        failures,
+    }
+}
 
 /// The trajectory logic, without transport.
 #[derive(Debug, Clone)]
@@ -19,12 +36,8 @@ pub struct Generator {
     period_s: f64,
     current: Option<(u64, u64, Trajectory)>,
     last: Option<LegBuf>,
-    /// Plans started.
-    pub trajectories: u64,
-    /// Ticks answered with hold.
-    pub holds: u64,
-    /// Trajectories that could not be built.
-    pub failures: u64,
+    /// What it counted (the stage loop's figures filled in by [`Generator::counters`]).
+    pub counts: TrajectoryCounters,
 }
 
 impl Generator {
@@ -37,9 +50,7 @@ impl Generator {
             period_s: rig.deploy.control_loop.period_s(),
             current: None,
             last: None,
-            trajectories: 0,
-            holds: 0,
-            failures: 0,
+            counts: TrajectoryCounters::default(),
         }
     }
 
@@ -50,7 +61,7 @@ impl Generator {
         if t.valid == 0 || t.plan_id == 0 || t.n_legs as usize != self.n {
             // Hold: and resynchronize from the last setpoints when targets come back.
             self.current = None;
-            self.holds += 1;
+            self.counts.holds += 1;
             return;
         }
         if self
@@ -68,11 +79,11 @@ impl Generator {
             match Trajectory::new(self.n, &start, &end, self.v_mps, self.profile) {
                 Ok(tr) => {
                     self.current = Some((t.plan_id, t.env.seq, tr));
-                    self.trajectories += 1;
+                    self.counts.trajectories += 1;
                 }
                 Err(_) => {
-                    self.failures += 1;
-                    self.holds += 1;
+                    self.counts.failures += 1;
+                    self.counts.holds += 1;
                     return;
                 }
             }
@@ -96,9 +107,7 @@ impl Generator {
         TrajectoryCounters {
             targets: counts.processed,
             delayed_by_fault: counts.delayed,
-            trajectories: self.trajectories,
-            holds: self.holds,
-            failures: self.failures,
+            ..self.counts
         }
     }
 }
@@ -120,7 +129,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     let mut generator = Generator::new(rig);
     let st = run_stage(t, clock, ctx, &mut generator)?;
     let c = generator.counters(&st.counts());
-    Ok(st.into_stats(ctx, Detail::Trajectory(c)))
+    Ok(st.into_stats(ctx, Counted::of(&c), Detail::Stage))
 }
 
 #[cfg(test)]
@@ -151,6 +160,6 @@ mod tests {
         assert_eq!(&out.length_m[..2], &[0.45, 0.6]);
         t.valid = 0;
         g.on_targets(&t, &mut out);
-        assert_eq!((out.valid, g.holds), (0, 1));
+        assert_eq!((out.valid, g.counts.holds), (0, 1));
     }
 }

@@ -72,6 +72,72 @@ macro_rules! counters {
     };
 }
 
+/// A service's counters as its statistics file carries them: the names of its counters type
+/// in slot order, which of them are gauges, and the values. Each service's logic owns its
+/// counters type (declared with [`counters!`](crate::counters!) in its own crate); this
+/// record is how they cross to the launcher without this crate knowing any of them, and
+/// [`Counted::typed`] turns it back into the type where a reader knows it.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Counted {
+    /// The counters' names, in slot order.
+    pub names: Vec<String>,
+    /// Of those, the gauges.
+    pub gauges: Vec<String>,
+    /// The values, in `names` order.
+    pub values: Vec<u64>,
+}
+
+impl Counted {
+    /// The record of `c`.
+    pub fn of<C: Counters>(c: &C) -> Self {
+        let names = C::names();
+        let mut values = vec![0; names.len()];
+        let n = c.write_slots(&mut values);
+        values.truncate(n);
+        Self {
+            names: names.into_iter().map(String::from).collect(),
+            gauges: C::gauges().into_iter().map(String::from).collect(),
+            values,
+        }
+    }
+
+    /// This record with `more` after it (a per-reason array's counters, say).
+    pub fn with(mut self, more: impl IntoIterator<Item = (String, u64)>) -> Self {
+        for (name, v) in more {
+            self.names.push(name);
+            self.values.push(v);
+        }
+        self
+    }
+
+    /// The value of counter `name`.
+    pub fn get(&self, name: &str) -> Option<u64> {
+        let i = self.names.iter().position(|n| n == name)?;
+        self.values.get(i).copied()
+    }
+
+    /// Every counter by name.
+    pub fn map(&self) -> BTreeMap<String, u64> {
+        self.names
+            .iter()
+            .cloned()
+            .zip(self.values.iter().copied())
+            .collect()
+    }
+
+    /// The counters as type `C` (its fields by name; counters this record has and `C` lacks
+    /// are ignored); `None` when one of `C`'s fields is missing.
+    pub fn typed<C: Counters + serde::de::DeserializeOwned>(&self) -> Option<C> {
+        let m: serde_json::Map<String, serde_json::Value> = self
+            .names
+            .iter()
+            .cloned()
+            .zip(self.values.iter().map(|v| serde_json::Value::from(*v)))
+            .collect();
+        serde_json::from_value(serde_json::Value::Object(m)).ok()
+    }
+}
+
 impl<A: Counters, B: Counters> Counters for (A, B) {
     fn names() -> Vec<&'static str> {
         A::names().into_iter().chain(B::names()).collect()
@@ -179,5 +245,36 @@ mod tests {
         // Never more than the slots there are.
         let mut short = [0u64; 3];
         assert_eq!(pair.write_slots(&mut short), 3);
+    }
+
+    #[test]
+    fn a_counted_record_reads_back_as_its_type_and_by_name() {
+        let c = (
+            Two {
+                maps: 7,
+                known_cells: 40,
+            },
+            Two {
+                maps: 1,
+                known_cells: 2,
+            },
+        );
+        let rec = Counted::of(&c.0).with([("refused_bad_magic".to_string(), 3)]);
+        assert_eq!(rec.get("maps"), Some(7));
+        assert_eq!(rec.get("refused_bad_magic"), Some(3));
+        assert_eq!(rec.get("absent"), None);
+        assert_eq!(rec.gauges, ["known_cells"]);
+        assert_eq!(rec.typed::<Two>(), Some(c.0));
+        assert_eq!(rec.map().len(), 3);
+        // A record lacking one of the type's fields is not that type.
+        let short = Counted {
+            names: vec!["maps".into()],
+            gauges: vec![],
+            values: vec![1],
+        };
+        assert_eq!(short.typed::<Two>(), None);
+        // A pair: the first's names, then the second's (its values after).
+        let pair = Counted::of(&c);
+        assert_eq!(pair.values, [7, 40, 1, 2]);
     }
 }

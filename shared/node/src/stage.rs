@@ -4,7 +4,7 @@
 //! stamps, this stage's receive and publish stamps: each written once, here), publishes it,
 //! applies injected delays, measures the processing time and beats the heartbeat.
 
-use crate::counters::Counters;
+use crate::counters::{Counted, Counters};
 use crate::ctx::ServiceCtx;
 use crate::faults::Injector;
 use crate::heartbeat::{Heartbeat, Progress};
@@ -111,9 +111,9 @@ impl StageStats {
         }
     }
 
-    /// The service's statistics: these figures and the stage's own `detail`.
-    pub fn into_stats(self, ctx: &ServiceCtx, detail: Detail) -> ServiceStats {
-        let mut st = ServiceStats::new(ctx, self.allocs, detail);
+    /// The service's statistics: these figures, the stage's `counters` and its own `detail`.
+    pub fn into_stats(self, ctx: &ServiceCtx, counters: Counted, detail: Detail) -> ServiceStats {
+        let mut st = ServiceStats::new(ctx, self.allocs, counters, detail);
         st.busy = Some(Hist(self.busy));
         st
     }

@@ -5,6 +5,7 @@
 //! The run report's `counters` object is made from these structs by serde (field names become
 //! keys), so the JSON keys are the field names below.
 
+use crate::counters::Counted;
 use crate::ctx::{Placement, ServiceCtx};
 use minslip_messages::ServiceId;
 use serde::{Deserialize, Serialize};
@@ -13,90 +14,13 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 pub use crate::hist::{Allocs, Hist, new_histogram, new_histograms};
-pub use crate::map_stats::{EstimatorStats, MapperCounters, MapperStats};
+pub use crate::map_stats::{EstimatorStats, MapperStats};
 
 /// Version of the statistics record; a reader refuses any other.
-pub const STATS_VERSION: u32 = 4;
+pub const STATS_VERSION: u32 = 5;
 
 /// Largest statistics file read, bytes.
 pub const MAX_STATS_BYTES: u64 = 64 << 20;
-
-crate::counters! {
-    /// Sensor ingest's counters.
-    pub struct IngestCounters {
-        /// Frames received.
-        frames,
-        /// Samples delayed by an injected fault.
-        delayed_by_fault,
-        /// Frames lost in transport (sequence gaps).
-        lost_samples,
-        /// Frames refused: NaN or infinite values.
-        rejected_not_finite,
-        /// Frames refused: out of physical range.
-        rejected_out_of_range,
-        /// Frames refused: older than the age limit.
-        rejected_too_old,
-        /// Frames refused: wrong leg count.
-        rejected_leg_count,
-        /// Frames refused: a tick already seen (duplicate) or older than the last (reordered).
-        rejected_out_of_order,
-        /// Forward jumps of the tick larger than any plausible gap (a restarted actuator side).
-        tick_jumps,
-    }
-}
-
-crate::counters! {
-    /// The foot estimator's counters.
-    pub struct EstimatorCounters {
-        /// Samples received.
-        samples,
-        /// Samples delayed by an injected fault.
-        delayed_by_fault,
-        /// Estimates that failed (no contact, bad sample).
-        estimate_failures,
-        /// Terrain maps taken (the newest, when one came).
-        maps_received,
-        /// Foot planes fitted from the live map (used with `solver.slopes = "terrain-map"`).
-        map_slopes,
-        /// Feet the map gave no plane for (with `terrain-map`: fell back to `foot-line`): no map
-        /// yet.
-        map_fallback_no_map,
-        /// ... the map was older than `mapper.max_age_ms`.
-        map_fallback_stale,
-        /// ... the foot lay outside the map.
-        map_fallback_outside,
-        /// ... too few known cells around the foot.
-        map_fallback_too_few_cells,
-        /// Commands refused: dated more than 50 ms after the estimator's clock.
-        future_commands,
-    }
-}
-
-crate::counters! {
-    /// The solver's counters.
-    pub struct SolverCounters {
-        /// Estimates received.
-        estimates,
-        /// Samples delayed by an injected fault.
-        delayed_by_fault,
-        /// Maneuvers planned (steps and re-plans included).
-        plans,
-        /// Re-plans for residual error.
-        replans,
-        /// Commands that could not be planned.
-        infeasible,
-        /// Commands refused: dated more than 50 ms after the solver's clock.
-        future_commands,
-        /// Refused ticks: invalid sample.
-        refused_invalid_sample,
-        /// Refused ticks: invalid estimate.
-        refused_invalid_estimate,
-        /// Refused ticks: inputs older than the age limit.
-        refused_stale,
-        /// Refused ticks: no command yet.
-        refused_no_command,
-    }
-}
 
 /// The command in force at the solver when it stopped (the run report's target).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -111,11 +35,9 @@ pub struct CommandInForce {
     pub roll_rad: f64,
 }
 
-/// The solver's statistics.
+/// The solver's statistics (its counters are the service's [`ServiceStats::counters`]).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SolverStats {
-    /// Counters.
-    pub counters: SolverCounters,
     /// Predicted slip per foot, summed over the commands' plans (and steps), m.
     pub predicted_slip_m: Vec<f64>,
     /// Predicted slip of the re-plans, summed, m.
@@ -125,22 +47,6 @@ pub struct SolverStats {
     /// Whether its maneuver (steps and re-plans included) was over at the end: the legs
     /// arrived, or gave up arriving, and nothing more was planned.
     pub settled: bool,
-}
-
-crate::counters! {
-    /// The trajectory's counters.
-    pub struct TrajectoryCounters {
-        /// Leg targets received.
-        targets,
-        /// Samples delayed by an injected fault.
-        delayed_by_fault,
-        /// Plans started.
-        trajectories,
-        /// Ticks answered with hold.
-        holds,
-        /// Trajectories that could not be built.
-        failures,
-    }
 }
 
 crate::counters! {
@@ -180,98 +86,6 @@ crate::counters! {
     }
 }
 
-crate::counters! {
-    /// What only the emulator counts.
-    pub struct EmulatorCounters {
-        /// Sequence gaps in the setpoints received (not counting `outage_gaps`).
-        setpoint_gaps,
-        /// Ticks without setpoints because a stage on the way was restarting (the gap before a
-        /// sample marked restarted): never produced, not lost.
-        outage_gaps,
-        /// Frames swallowed by the dropped-frame fault.
-        dropped_frames,
-        /// Physics ticks that failed (the pose is kept).
-        physics_failures,
-        /// Ticks in safe hold in which a leg still moved (must stay 0: no motion on stale data).
-        moved_on_stale,
-        /// Ticks an actuator was stalled by an injected fault.
-        stalled_ticks,
-        /// Faults refused: aimed at a leg the walker does not have, or of an unknown kind.
-        refused_faults,
-    }
-}
-
-crate::counters! {
-    /// What only the hardware bridge counts.
-    pub struct BridgeCounters {
-        /// Sensor frames received and published.
-        frames,
-        /// Setpoint frames sent.
-        setpoint_frames,
-        /// Hellos sent.
-        hellos,
-        /// Times the link went down (no frame for the link timeout).
-        link_losses,
-        /// Datagrams refused (bad magic, version, kind, length, checksum, or a NaN).
-        refused,
-        /// Well-formed frames refused: wrong leg count, or not a sensor frame.
-        unexpected,
-        /// Of those, sensor frames of another leg count than the rig's (controllers of another
-        /// walker).
-        wrong_legs,
-        /// Sends that failed.
-        send_errors,
-    }
-}
-
-/// What the actuator emulator's heartbeats count: the loop's counters, then its own.
-pub type EmulatorBeat = (LoopCounters, EmulatorCounters);
-
-/// What the hardware bridge's heartbeats count: the loop's counters, then its own.
-pub type BridgeBeat = (LoopCounters, BridgeCounters);
-
-/// The names and the gauges of the counters `service`'s heartbeats carry, in slot order.
-pub fn beat_counters(service: ServiceId) -> (Vec<&'static str>, Vec<&'static str>) {
-    use crate::counters::Counters;
-    fn of<C: Counters>() -> (Vec<&'static str>, Vec<&'static str>) {
-        (C::names(), C::gauges())
-    }
-    match service {
-        ServiceId::ActuatorEmulator => of::<EmulatorBeat>(),
-        ServiceId::HardwareBridge => of::<BridgeBeat>(),
-        ServiceId::SensorIngest => of::<IngestCounters>(),
-        ServiceId::FootEstimator => of::<EstimatorCounters>(),
-        ServiceId::MszaSolver => of::<SolverCounters>(),
-        ServiceId::Trajectory => of::<TrajectoryCounters>(),
-        ServiceId::TerrainMapper => of::<crate::map_stats::MapperCounters>(),
-    }
-}
-
-/// What the emulated controllers (`emulate-hardware`) count on the wire.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct WireCounters {
-    /// Sensor frames sent.
-    pub frames_sent: u64,
-    /// Setpoint frames received (well-formed).
-    pub setpoint_frames: u64,
-    /// Hellos received.
-    pub hellos: u64,
-    /// Setpoint frames lost on the way (sequence gaps).
-    pub setpoint_frames_lost: u64,
-    /// Setpoint frames that repeated one already received.
-    pub setpoint_duplicates: u64,
-    /// Setpoint frames older than the last one.
-    pub setpoint_reordered: u64,
-    /// Setpoint frame counters that jumped.
-    pub setpoint_jumps: u64,
-    /// Well-formed frames with the wrong leg count.
-    pub wrong_legs: u64,
-    /// Sends that failed (peer unreachable).
-    pub send_errors: u64,
-    /// Datagrams refused, per reason, in `DecodeError::NAMES` order.
-    pub refused: [u64; minslip_hwproto::DecodeError::COUNT],
-}
-
 /// The actuator side's histograms, ns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LoopHistograms {
@@ -300,17 +114,10 @@ pub struct FootEnd {
     pub slip_path_m: Option<f64>,
 }
 
-/// The actuator side's statistics.
+/// The actuator side's statistics (its counters, the loop's [`LoopCounters`] then the
+/// backend's own, are the service's [`ServiceStats::counters`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ActuatorStats {
-    /// The loop's accounting.
-    pub counters: LoopCounters,
-    /// The emulator's own counters.
-    pub emulator: Option<EmulatorCounters>,
-    /// The bridge's own counters.
-    pub bridge: Option<BridgeCounters>,
-    /// The emulated controllers' wire counters.
-    pub wire: Option<WireCounters>,
     /// Histograms.
     pub histograms: LoopHistograms,
     /// The last tick index (ticks run from 0 at the loop's START, across restarts).
@@ -332,14 +139,12 @@ pub struct ActuatorStats {
 pub enum Detail {
     /// The emulator, the hardware bridge, or the emulated controllers.
     Actuator(Box<ActuatorStats>),
-    /// Sensor ingest.
-    Ingest(IngestCounters),
+    /// A stage whose figures are its counters alone (sensor ingest, the trajectory).
+    Stage,
     /// Foot estimator.
     Estimator(Box<EstimatorStats>),
     /// Solver.
     Solver(SolverStats),
-    /// Trajectory.
-    Trajectory(TrajectoryCounters),
     /// Terrain mapper.
     Mapper(Box<MapperStats>),
 }
@@ -363,6 +168,8 @@ pub struct ServiceStats {
     pub busy: Option<Hist>,
     /// Free-text notes (last errors, fall-backs).
     pub notes: Vec<String>,
+    /// Its counters (its logic's own type, by name).
+    pub counters: Counted,
     /// The service's own figures.
     pub detail: Detail,
 }
@@ -378,13 +185,29 @@ pub enum StatsError {
         /// Cause.
         cause: std::io::Error,
     },
-    /// Encoding, decoding or the version.
-    #[error("{path}: {reason}")]
-    Format {
+    /// The statistics could not be encoded.
+    #[error("{path}: encoding the statistics: {cause}")]
+    Encode {
         /// File.
         path: PathBuf,
         /// Cause.
-        reason: String,
+        cause: bincode::error::EncodeError,
+    },
+    /// The file is not statistics this minslip reads (cut, damaged, another layout).
+    #[error("{path}: not minslip statistics: {cause}")]
+    Decode {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        cause: bincode::error::DecodeError,
+    },
+    /// Statistics of another version.
+    #[error("{path}: statistics version {found} (this minslip reads {STATS_VERSION})")]
+    Version {
+        /// File.
+        path: PathBuf,
+        /// The file's version.
+        found: u32,
     },
     /// The file could not be written.
     #[error(transparent)]
@@ -395,7 +218,7 @@ impl ServiceStats {
     /// The statistics of `ctx`'s service, this process, with the placement in force and the
     /// loop thread's allocations `allocs` (taken when its loop ended: building these
     /// statistics allocates).
-    pub fn new(ctx: &ServiceCtx, allocs: Allocs, detail: Detail) -> Self {
+    pub fn new(ctx: &ServiceCtx, allocs: Allocs, counters: Counted, detail: Detail) -> Self {
         Self {
             version: STATS_VERSION,
             service: ctx.service.name().to_string(),
@@ -405,6 +228,7 @@ impl ServiceStats {
             allocs,
             busy: None,
             notes: Vec::new(),
+            counters,
             detail,
         }
     }
@@ -446,38 +270,15 @@ impl ServiceStats {
         }
     }
 
-    /// Every counter by its field name (the run report's `counters.<service>`); a per-reason
-    /// array becomes one counter per reason (`refused_<reason>`).
+    /// Every counter by its field name (the run report's `counters.<service>`).
     pub fn counters(&self) -> BTreeMap<String, u64> {
-        let mut out = BTreeMap::new();
-        let mut add = |v: Result<serde_json::Value, serde_json::Error>| {
-            if let Ok(serde_json::Value::Object(m)) = v {
-                out.extend(m.into_iter().filter_map(|(k, v)| Some((k, v.as_u64()?))));
-            }
-        };
-        match &self.detail {
-            Detail::Actuator(a) => {
-                add(serde_json::to_value(a.counters));
-                if let Some(e) = &a.emulator {
-                    add(serde_json::to_value(e));
-                }
-                if let Some(b) = &a.bridge {
-                    add(serde_json::to_value(b));
-                }
-                if let Some(w) = &a.wire {
-                    add(serde_json::to_value(w));
-                    for (name, n) in minslip_hwproto::DecodeError::NAMES.iter().zip(w.refused) {
-                        out.insert(format!("refused_{name}"), n);
-                    }
-                }
-            }
-            Detail::Ingest(c) => add(serde_json::to_value(c)),
-            Detail::Estimator(e) => add(serde_json::to_value(e.counters)),
-            Detail::Mapper(m) => add(serde_json::to_value(m.counters)),
-            Detail::Solver(s) => add(serde_json::to_value(s.counters)),
-            Detail::Trajectory(c) => add(serde_json::to_value(c)),
-        }
-        out
+        self.counters.map()
+    }
+
+    /// The actuator side's loop accounting, if these are its statistics.
+    pub fn loop_counters(&self) -> Option<LoopCounters> {
+        self.actuator()?;
+        self.counters.typed()
     }
 
     /// File name of a service's statistics in the run directory.
@@ -490,10 +291,10 @@ impl ServiceStats {
     pub fn write(&self, dir: &Path) -> Result<PathBuf, StatsError> {
         let path = dir.join(format!("{}.stats", self.service));
         let bytes =
-            bincode::serde::encode_to_vec(self, bincode::config::standard()).map_err(|e| {
-                StatsError::Format {
+            bincode::serde::encode_to_vec(self, bincode::config::standard()).map_err(|cause| {
+                StatsError::Encode {
                     path: path.clone(),
-                    reason: e.to_string(),
+                    cause,
                 }
             })?;
         Ok(minslip_outfile::Rules::force(true).write(&path, &bytes)?)
@@ -512,19 +313,28 @@ impl ServiceStats {
             .take(MAX_STATS_BYTES)
             .read_to_end(&mut bytes)
             .map_err(io)?;
-        let fmt = |reason: String| StatsError::Format {
-            path: path.clone(),
-            reason,
-        };
-        let (s, _): (Self, usize) =
-            bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
-                .map_err(|e| fmt(e.to_string()))?;
-        if s.version != STATS_VERSION {
-            return Err(fmt(format!(
-                "statistics version {} (this minslip reads {STATS_VERSION})",
-                s.version
-            )));
+        // The version leads the record: read it alone first, so another version's layout is
+        // named as such, not as damage.
+        let version =
+            bincode::serde::decode_from_slice::<u32, _>(&bytes, bincode::config::standard())
+                .map(|(v, _)| v)
+                .map_err(|cause| StatsError::Decode {
+                    path: path.clone(),
+                    cause,
+                })?;
+        if version != STATS_VERSION {
+            return Err(StatsError::Version {
+                path,
+                found: version,
+            });
         }
+        let (s, _): (Self, usize) =
+            bincode::serde::decode_from_slice(&bytes, bincode::config::standard()).map_err(
+                |cause| StatsError::Decode {
+                    path: path.clone(),
+                    cause,
+                },
+            )?;
         Ok(s)
     }
 }

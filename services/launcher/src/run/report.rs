@@ -8,8 +8,9 @@ use hdrhistogram::Histogram;
 use minslip_messages::attitude_command::source;
 use minslip_messages::status::Status;
 use minslip_messages::{Hop, ServiceId};
+use minslip_msza_solver::SolverCounters;
 use minslip_node::ServiceStats;
-use minslip_node::stats::ActuatorStats;
+use minslip_node::stats::{ActuatorStats, LoopCounters};
 use minslip_rig::Rig;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -240,8 +241,7 @@ fn hist(
 
 /// The deadline figures: the last actuator incarnation's, plus what the dead ones' last
 /// heartbeats said, plus the ticks nobody ran.
-fn figures(rig: &Rig, a: Option<&ActuatorStats>, dead: &[Status]) -> LoopFigures {
-    let c = a.map(|a| a.counters).unwrap_or_default();
+fn figures(rig: &Rig, a: Option<&ActuatorStats>, c: LoopCounters, dead: &[Status]) -> LoopFigures {
     let (dead_on, dead_miss) = dead
         .iter()
         .fold((0, 0), |(o, m), s| (o + s.on_time, m + s.deadline_misses));
@@ -283,6 +283,9 @@ impl RunReport {
             figures: figures(
                 rig,
                 a,
+                actuator
+                    .and_then(ServiceStats::loop_counters)
+                    .unwrap_or_default(),
                 o.dead.get(&rig.actuator()).map_or(&[][..], Vec::as_slice),
             ),
             jitter_us: hist(a, |a| Some(&a.histograms.jitter.0)),
@@ -335,7 +338,7 @@ impl RunReport {
             if last.is_none() && dead.is_empty() {
                 continue;
             }
-            let (names, gauges) = minslip_node::stats::beat_counters(id);
+            let (names, gauges) = crate::host::counter_names(id);
             r.counters.insert(
                 id.name().to_string(),
                 minslip_node::counters::merge(last.as_ref(), &dead, &names, &gauges),
@@ -348,9 +351,15 @@ impl RunReport {
 
     /// Final attitude, the command in force and the goal; the feet.
     fn leveling(&mut self, rig: &Rig, stats: &Stats, a: Option<&ActuatorStats>) {
-        let solver = stats
-            .get(&ServiceId::MszaSolver)
-            .and_then(ServiceStats::solver);
+        let solver_stats = stats.get(&ServiceId::MszaSolver);
+        let solver = solver_stats.and_then(ServiceStats::solver);
+        let infeasible = solver_stats
+            .and_then(|s| s.counters.typed::<SolverCounters>())
+            .is_some_and(|c| c.infeasible > 0);
+        let ticks = stats
+            .get(&rig.actuator())
+            .and_then(ServiceStats::loop_counters)
+            .map_or(0, |c| c.ticks);
         let (fp, fr) = a.map_or((f64::NAN, f64::NAN), |a| {
             (a.final_pitch_rad, a.final_roll_rad)
         });
@@ -367,13 +376,13 @@ impl RunReport {
         self.target_command_id = cmd.map_or(0, |c| c.command_id);
         self.final_attitude_error_deg = (fp - tp).hypot(fr - tr).to_degrees();
         let tolerance_deg = 2.0 * rig.walker.solver.replan_tolerance_rad.to_degrees();
-        let status = if a.is_none_or(|a| a.counters.ticks == 0 && !fp.is_finite()) {
+        let status = if a.is_none() || (ticks == 0 && !fp.is_finite()) {
             "no-link"
         } else if cmd.is_none() {
             "no-command"
         } else if self.final_attitude_error_deg <= tolerance_deg {
             "reached"
-        } else if solver.is_some_and(|s| s.settled || s.counters.infeasible > 0) {
+        } else if solver.is_some_and(|s| s.settled) || infeasible {
             "not-reached"
         } else {
             "in-progress"

@@ -3,10 +3,12 @@
 //! mapper's time per scan, and where each foot's slope came from.
 
 use crate::output::Percentiles;
+use minslip_foot_estimator::EstimatorCounters;
 use minslip_messages::ServiceId;
 use minslip_messages::foot_estimate::map_fallback;
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_node::ServiceStats;
+use minslip_terrain_mapper::scan::MapperCounters;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -38,13 +40,19 @@ pub struct MapReport {
 impl MapReport {
     /// From the mapper's and the estimator's statistics; `None` when neither mapped.
     pub fn of(stats: &BTreeMap<ServiceId, ServiceStats>) -> Option<Self> {
-        let mapper = stats
-            .get(&ServiceId::TerrainMapper)
-            .and_then(ServiceStats::mapper);
-        let est = stats
-            .get(&ServiceId::FootEstimator)
-            .and_then(ServiceStats::estimator)
-            .filter(|e| e.map_hop.is_some());
+        let mapper = stats.get(&ServiceId::TerrainMapper).and_then(|s| {
+            Some((
+                s.mapper()?,
+                s.counters.typed::<MapperCounters>().unwrap_or_default(),
+            ))
+        });
+        let est = stats.get(&ServiceId::FootEstimator).and_then(|s| {
+            let e = s.estimator().filter(|e| e.map_hop.is_some())?;
+            Some((
+                e,
+                s.counters.typed::<EstimatorCounters>().unwrap_or_default(),
+            ))
+        });
         if mapper.is_none() && est.is_none() {
             return None;
         }
@@ -52,17 +60,16 @@ impl MapReport {
             sample_bytes: size_of::<TerrainMap>(),
             ..Default::default()
         };
-        if let Some(m) = mapper {
-            r.maps_published = m.counters.maps;
-            r.known_cells = m.counters.known_cells;
+        if let Some((m, mc)) = mapper {
+            r.maps_published = mc.maps;
+            r.known_cells = mc.known_cells;
             r.scan_us = m
                 .scan
                 .as_ref()
                 .map(|h| Percentiles::of(&h.0))
                 .unwrap_or_default();
         }
-        if let Some(e) = est {
-            let c = &e.counters;
+        if let Some((e, c)) = est {
             r.maps_received = c.maps_received;
             r.map_slopes = c.map_slopes;
             r.hop_us = e
