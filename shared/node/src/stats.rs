@@ -338,3 +338,37 @@ impl ServiceStats {
         Ok(s)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn another_version_is_named_as_such_and_damage_as_damage() {
+        let dir = std::env::temp_dir().join(format!("minslip-stats-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
+        let path = ServiceStats::path(&dir, ServiceId::Trajectory);
+        // Version 4 leads the record: refused as a version, whatever follows.
+        let mut old = bincode::serde::encode_to_vec(4u32, bincode::config::standard())
+            .unwrap_or_else(|e| panic!("{e}"));
+        old.extend_from_slice(b"rest of an older layout");
+        std::fs::write(&path, &old).unwrap_or_else(|e| panic!("{e}"));
+        let e = ServiceStats::read(&dir, ServiceId::Trajectory).err();
+        assert!(
+            matches!(&e, Some(StatsError::Version { found: 4, .. })),
+            "{e:?}"
+        );
+        assert!(e.is_some_and(|e| {
+            e.to_string()
+                .contains("statistics version 4 (this minslip reads 5)")
+        }));
+        // This version, cut short: damage, with bincode's own error kept.
+        let mut cut = bincode::serde::encode_to_vec(STATS_VERSION, bincode::config::standard())
+            .unwrap_or_else(|e| panic!("{e}"));
+        cut.push(3);
+        std::fs::write(&path, &cut).unwrap_or_else(|e| panic!("{e}"));
+        let e = ServiceStats::read(&dir, ServiceId::Trajectory).err();
+        assert!(matches!(e, Some(StatsError::Decode { .. })), "{e:?}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
