@@ -8,15 +8,15 @@
 //! count only if they arrive before tick k+1; otherwise the last setpoints are kept once, then
 //! the legs hold their current lengths. Malformed frames are counted by reason and ignored.
 
-use crate::Actuators;
-use crate::Wake;
+use crate::{Actuators, EmulatorBeat, Wake};
 use minslip_hwproto::{self as hw, Frame, SensorFrame, flags};
+use minslip_messages::loop_status::LoopStatus;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
 use minslip_node::counters::Counted;
 use minslip_node::stats::Allocs;
-use minslip_node::{Detail, ServiceCtx, ServiceError, ServiceStats};
+use minslip_node::{ActuatorLogic, Detail, LoopAccounting, ServiceCtx, ServiceError, ServiceStats};
 use minslip_rig::Rig;
 use minslip_transport::Clock;
 use minslip_transport::poll::Poller;
@@ -198,17 +198,31 @@ impl Controller {
         self.wire.frames_sent += 1;
         self.last_sent = Some((k, due_ns, sent_ns));
     }
+}
 
-    /// Statistics: the emulator's, plus the wire counters.
-    pub fn stats(&self, ctx: &ServiceCtx) -> ServiceStats {
-        let a = self.act.actuator_stats();
-        let beat = self.act.beat();
+impl ActuatorLogic for Controller {
+    type Counters = (EmulatorBeat, WireCounters);
+
+    fn accounting(&mut self) -> &mut LoopAccounting {
+        &mut self.act.acc
+    }
+
+    fn counters(&self) -> Self::Counters {
+        (self.act.beat(), self.wire)
+    }
+
+    fn loop_status(&mut self, now_ns: u64, out: &mut LoopStatus) {
+        self.act.loop_status(now_ns, out);
+    }
+
+    /// Statistics: the emulator's, plus the wire counters (and one per refusal reason).
+    fn stats(&self, ctx: &ServiceCtx, allocs: Allocs) -> ServiceStats {
         let refused = hw::DecodeError::NAMES
             .iter()
             .zip(self.refused)
             .map(|(name, n)| (format!("refused_{name}"), n));
-        let counters = Counted::of(&(beat, self.wire)).with(refused);
-        let allocs = Allocs::now(beat.0.ticks);
+        let counters = Counted::of(&self.counters()).with(refused);
+        let a = self.act.actuator_stats();
         ServiceStats::new(ctx, allocs, counters, Detail::Actuator(Box::new(a)))
     }
 }
@@ -286,7 +300,8 @@ pub fn serve<C: Clock>(
                 }
             }
             k = kk + 1;
+            Allocs::warm(c.act.acc.counters.ticks);
         }
     }
-    Ok(c.stats(ctx))
+    Ok(minslip_node::actuator::finish(clock.now_ns(), ctx, &mut c))
 }

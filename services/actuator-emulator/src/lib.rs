@@ -22,16 +22,15 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
-use minslip_messages::{Envelope, ServiceId, envelope_flags};
-use minslip_node::Counters;
+use minslip_messages::{ServiceId, envelope_flags};
 use minslip_node::counters::Counted;
 use minslip_node::stats::{ActuatorStats, Allocs, FootEnd, LoopCounters};
 use minslip_node::{
-    Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
-    faults::Injector,
+    ActuatorLogic, ActuatorSide, Detail, LoopAccounting, ServiceCtx, ServiceError, ServiceResult,
+    ServiceStats, faults::Injector,
 };
 use minslip_rig::Rig;
-use minslip_transport::{Clock, Publish, Subscribe, Transport};
+use minslip_transport::{Clock, Subscribe, Transport};
 use std::time::Duration;
 
 minslip_node::counters! {
@@ -264,21 +263,12 @@ impl Actuators {
             self.emu_counters.dropped_frames += 1;
             return false;
         };
+        // The payload only: the envelope is the runtime's (`ActuatorSide::publish`).
         *out = RawFrame {
-            env: Envelope {
-                seq: k,
-                flags: if self.first_tick == Some(k) {
-                    envelope_flags::RESTARTED
-                } else {
-                    0
-                },
-                ..Envelope::default()
-            },
             n_legs: self.n as u32,
             held: u8::from(held),
             ..RawFrame::default()
         };
-        out.env.stamps.tick_ns = due_ns;
         for i in 0..self.n {
             out.length_m[i] = f.length_m[i];
             out.normal_force_n[i] = f.normal_force_n[i];
@@ -379,6 +369,26 @@ impl Actuators {
     }
 }
 
+impl ActuatorLogic for Actuators {
+    type Counters = EmulatorBeat;
+
+    fn accounting(&mut self) -> &mut LoopAccounting {
+        &mut self.acc
+    }
+
+    fn counters(&self) -> EmulatorBeat {
+        self.beat()
+    }
+
+    fn loop_status(&mut self, now_ns: u64, out: &mut LoopStatus) {
+        Actuators::loop_status(self, now_ns, out);
+    }
+
+    fn stats(&self, ctx: &ServiceCtx, allocs: Allocs) -> ServiceStats {
+        Actuators::stats(self, ctx, allocs)
+    }
+}
+
 /// The tick's timing: tick k is due at `origin_ns + k * period_ns`.
 #[derive(Debug, Clone, Copy)]
 struct Ticker {
@@ -410,18 +420,14 @@ impl Ticker {
 /// Runs the emulator service until stopped: waits for the launcher's START (or starts at
 /// once with `--autostart`), then ticks.
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
-    let mut frames = t.publisher::<RawFrame>()?;
-    let mut setpoints = t.subscriber::<Setpoints>()?;
     let mut control = t.side_subscriber::<Control>()?;
-    let mut status = t.publisher::<LoopStatus>()?;
-    let mut hb = Heartbeat::new(t, ctx.service)?;
     let mut faults = Injector::new(t.side_subscriber::<Fault>()?, ctx.service)?;
     let mut act = Actuators::new(rig)?;
+    let mut side = ActuatorSide::open(t, ctx, &mut act)?;
     let period = rig.deploy.control_loop.period_ns();
     let mut frame = RawFrame::default();
-    act.acc.hlog = ctx.interval_log();
     ctx.enter_loop();
-    hb.ready(clock)?;
+    side.ready(clock)?;
     // No launcher: the first tick is one period from now.
     let mut ticker = ctx
         .autostart
@@ -448,27 +454,22 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             while let Some(f) = faults.poll()? {
                 act.on_fault(&f);
             }
-            hb.beat_if_due(clock, state::RUNNING, act.acc.progress(), |out| {
-                let beat = act.beat();
-                beat.write_slots(out)
-            })?;
-            if act.acc.window.due(now) {
-                status.publish_with(|s| act.loop_status(now, s))?;
-            }
+            side.housekeep(clock, now, state::RUNNING, &mut act)?;
         }
         let Some(tk) = &mut ticker else {
-            setpoints.wait(MAX_WAIT)?;
-            while setpoints.recv_with(|_| ())?.is_some() {}
+            side.setpoints.wait(MAX_WAIT)?;
+            while side.setpoints.recv_with(|_| ())?.is_some() {}
             continue;
         };
         let due = tk.due(tk.next);
         let now = clock.now_ns();
         if now < due {
             // Sleep in the listener until the tick is due (or setpoints come).
-            setpoints.wait(Duration::from_nanos(
+            side.setpoints.wait(Duration::from_nanos(
                 (due - now).min(MAX_WAIT.as_nanos() as u64),
             ))?;
-            while setpoints
+            while side
+                .setpoints
                 .recv_with(|s| act.on_setpoints(s, clock.now_ns()))?
                 .is_some()
             {}
@@ -481,19 +482,12 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         let exp = 1 + (now - due) / period;
         let k = tk.next + exp - 1;
         if act.on_tick(Wake::new(k, tk.due(k), now, exp), clock, &mut frame) {
-            frames.publish_with(|f| {
-                *f = frame;
-                f.env.stamps.emulator_pub_ns = clock.now_ns();
-            })?;
+            side.publish(clock, k, tk.due(k), &frame)?;
             in_flight = Some(tk.due(k));
         }
         tk.next = k + 1;
-        Allocs::warm(act.acc.counters.ticks);
     }
-    let (allocs, hlog) = act.acc.end_of_run(clock.now_ns());
-    let mut st = act.stats(ctx, allocs);
-    minslip_node::hlog::finish_into(hlog, &mut st.notes);
-    Ok(st)
+    Ok(side.finish(clock.now_ns(), ctx, &mut act))
 }
 
 #[cfg(test)]

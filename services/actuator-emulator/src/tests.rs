@@ -16,13 +16,10 @@ fn deadline_accounting_and_safe_hold() {
     let ms = 1_000_000;
     // Tick 0: nothing to check yet.
     assert!(act.on_tick(Wake::new(0, ms, ms + 20_000, 1), &clock, &mut frame));
+    // The payload only: the envelope is the runtime's.
     assert_eq!(
-        (
-            frame.env.seq,
-            frame.env.stamps.tick_ns,
-            act.acc.counters.ticks
-        ),
-        (0, ms, 0)
+        (frame.n_legs, frame.env, act.acc.counters.ticks),
+        (8, minslip_messages::Envelope::default(), 0)
     );
     // Setpoints for tick 0 arrive in time: applied at tick 1.
     let mut sp = Setpoints {

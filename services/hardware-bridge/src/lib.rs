@@ -17,20 +17,20 @@
 //!   the round trip on the wire, the onboard chain (frame in -> setpoints back) and the hops.
 
 use minslip_hwproto::{self as hw, Frame, HelloFrame, SetpointFrame, flags};
+use minslip_messages::ServiceId;
 use minslip_messages::loop_status::LoopStatus;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::seq::{SeqClass, SeqTracker};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::state;
-use minslip_messages::{Envelope, ServiceId};
-use minslip_node::Counters;
 use minslip_node::counters::Counted;
 use minslip_node::stats::{ActuatorStats, Allocs, FootEnd, LoopCounters};
 use minslip_node::{
-    Detail, Heartbeat, LoopAccounting, ServiceCtx, ServiceError, ServiceResult, ServiceStats,
+    ActuatorLogic, ActuatorSide, Detail, LoopAccounting, ServiceCtx, ServiceError, ServiceResult,
+    ServiceStats,
 };
 use minslip_rig::Rig;
-use minslip_transport::{Clock, Publish, Subscribe, Transport, udp};
+use minslip_transport::{Clock, Subscribe, Transport, udp};
 use std::net::UdpSocket;
 use std::time::Duration;
 
@@ -150,24 +150,25 @@ impl Bridge {
             .map(|l| l.at_ns + self.deadline_ns)
     }
 
-    /// A datagram `b` arrived at `now_ns`; fills `out` and returns true when it is a sensor
-    /// frame to publish.
-    pub fn on_datagram(&mut self, b: &[u8], now_ns: u64, out: &mut RawFrame) -> bool {
+    /// A datagram `b` arrived at `now_ns`; when it is a sensor frame to publish, fills `out`'s
+    /// payload and returns the loop's tick for it (sampled at `now_ns`: the frame's envelope is
+    /// the runtime's, `ActuatorSide::publish`).
+    pub fn on_datagram(&mut self, b: &[u8], now_ns: u64, out: &mut RawFrame) -> Option<u64> {
         let f = match hw::decode(b) {
             Ok(Frame::Sensor(f)) => f,
             Ok(_) => {
                 self.counters.unexpected += 1;
-                return false;
+                return None;
             }
             Err(_) => {
                 self.counters.refused += 1;
-                return false;
+                return None;
             }
         };
         if f.n_legs as usize != self.n {
             self.counters.unexpected += 1;
             self.counters.wrong_legs += 1;
-            return false;
+            return None;
         }
         let c = &mut self.acc.counters;
         match self.frame_seq.observe_wrapping(f.seq) {
@@ -175,11 +176,11 @@ impl Bridge {
             SeqClass::Jump => c.sequence_jumps += 1,
             SeqClass::Duplicate => {
                 c.duplicates += 1;
-                return false;
+                return None;
             }
             SeqClass::Reordered => {
                 c.reordered += 1;
-                return false;
+                return None;
             }
             SeqClass::First | SeqClass::Next => {}
         }
@@ -212,17 +213,12 @@ impl Bridge {
         self.link_up = true;
         self.on_echo(&f);
         *out = RawFrame {
-            env: Envelope {
-                seq: loop_tick,
-                ..Envelope::default()
-            },
             n_legs: self.n as u32,
             held: u8::from(f.flags & flags::HELD != 0),
             pitch_rad: f.pitch_rad,
             roll_rad: f.roll_rad,
             ..RawFrame::default()
         };
-        out.env.stamps.tick_ns = now_ns;
         for i in 0..self.n {
             out.length_m[i] = f.length_m[i];
             out.normal_force_n[i] = f.normal_force_n[i];
@@ -230,7 +226,7 @@ impl Bridge {
         }
         self.attitude_rad = (f.pitch_rad, f.roll_rad);
         self.length_m = f.length_m;
-        true
+        Some(loop_tick)
     }
 
     /// The controllers' echo of a tick answered: their end to end, and the wire's share.
@@ -358,6 +354,26 @@ impl Bridge {
     }
 }
 
+impl ActuatorLogic for Bridge {
+    type Counters = BridgeBeat;
+
+    fn accounting(&mut self) -> &mut LoopAccounting {
+        &mut self.acc
+    }
+
+    fn counters(&self) -> BridgeBeat {
+        (self.acc.counters, self.counters)
+    }
+
+    fn loop_status(&mut self, now_ns: u64, out: &mut LoopStatus) {
+        Bridge::loop_status(self, now_ns, out);
+    }
+
+    fn stats(&self, ctx: &ServiceCtx, allocs: Allocs) -> ServiceStats {
+        Bridge::stats(self, ctx, allocs)
+    }
+}
+
 /// Runs the bridge until stopped.
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let os = |what| move |cause| ServiceError::Os { what, cause };
@@ -367,10 +383,6 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         })?;
     let sock = UdpSocket::bind(rig.deploy.hardware.bind).map_err(os("udp bind"))?;
     sock.set_nonblocking(true).map_err(os("udp nonblocking"))?;
-    let mut frames = t.publisher::<RawFrame>()?;
-    let mut setpoints = t.subscriber::<Setpoints>()?;
-    let mut status = t.publisher::<LoopStatus>()?;
-    let mut hb = Heartbeat::new(t, ctx.service)?;
     let mut b = Bridge::new(rig, clock.now_ns())?;
     // The topic keeps its last sample for late joiners: a restarted bridge continues the
     // loop's tick count from it.
@@ -379,12 +391,12 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         b.start_at(k.saturating_add(1));
     }
     drop(history);
-    b.acc.hlog = ctx.interval_log();
+    let mut side = ActuatorSide::open(t, ctx, &mut b)?;
     if let Some(l) = &b.acc.hlog {
         l.set_origin(clock.now_ns());
     }
     ctx.enter_loop();
-    hb.ready(clock)?;
+    side.ready(clock)?;
     let mut rx = [0u8; 2048];
     let mut tx = [0u8; hw::MAX_FRAME];
     let mut frame = RawFrame::default();
@@ -394,9 +406,13 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             // come or the deadline passes.
             let now = clock.now_ns();
             if now < deadline {
-                setpoints.wait(Duration::from_nanos(deadline - now).min(MAX_WAIT))?;
+                side.setpoints
+                    .wait(Duration::from_nanos(deadline - now).min(MAX_WAIT))?;
             }
-            while let Some(f) = setpoints.recv_with(|s| b.on_setpoints(s, clock.now_ns()))? {
+            while let Some(f) = side
+                .setpoints
+                .recv_with(|s| b.on_setpoints(s, clock.now_ns()))?
+            {
                 let Some(f) = f else { continue };
                 let len = f.encode(&mut tx);
                 match sock.send_to(&tx[..len], controller) {
@@ -410,7 +426,8 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         } else {
             udp::wait_readable(&sock, MAX_WAIT).map_err(os("udp wait"))?;
             // Setpoints that come after their deadline are counted late and dropped.
-            while setpoints
+            while side
+                .setpoints
                 .recv_with(|s| b.on_setpoints(s, clock.now_ns()))?
                 .is_some()
             {}
@@ -419,11 +436,9 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             &sock,
             &mut rx,
             |d, _| {
-                if b.on_datagram(d, clock.now_ns(), &mut frame) {
-                    frames.publish_with(|f| {
-                        *f = frame;
-                        f.env.stamps.emulator_pub_ns = clock.now_ns();
-                    })?;
+                let at = clock.now_ns();
+                if let Some(k) = b.on_datagram(d, at, &mut frame) {
+                    side.publish(clock, k, at, &frame)?;
                 }
                 Ok(())
             },
@@ -441,19 +456,9 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         } else {
             state::READY
         };
-        hb.beat_if_due(clock, st, b.acc.progress(), |out| {
-            let beat: BridgeBeat = (b.acc.counters, b.counters);
-            beat.write_slots(out)
-        })?;
-        Allocs::warm(b.counters.frames);
-        if b.acc.window.due(now) {
-            status.publish_with(|s| b.loop_status(now, s))?;
-        }
+        side.housekeep(clock, now, st, &mut b)?;
     }
-    let (allocs, hlog) = b.acc.end_of_run(clock.now_ns());
-    let mut st = b.stats(ctx, allocs);
-    minslip_node::hlog::finish_into(hlog, &mut st.notes);
-    Ok(st)
+    Ok(side.finish(clock.now_ns(), ctx, &mut b))
 }
 
 #[cfg(test)]

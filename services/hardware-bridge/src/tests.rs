@@ -45,16 +45,10 @@ fn frames_in_setpoints_out_deadline_and_link() {
     assert!(b.on_idle(100 * ms).is_some());
     // A frame: published with its arrival as the origin.
     let f0 = sensor(&b, 0, 10);
-    assert!(b.on_datagram(&f0, 200 * ms, &mut raw));
-    assert_eq!(
-        (
-            raw.env.seq,
-            raw.env.stamps.tick_ns,
-            raw.contact[1],
-            raw.contact[2]
-        ),
-        (0, 200 * ms, 1, 0)
-    );
+    let k0 = b.on_datagram(&f0, 200 * ms, &mut raw);
+    // The payload only: the envelope is the runtime's.
+    assert_eq!(raw.env, minslip_messages::Envelope::default());
+    assert_eq!((k0, raw.contact[1], raw.contact[2]), (Some(0), 1, 0));
     assert!(b.link_up() && b.on_idle(200 * ms).is_none());
     // Its setpoints in time: sent, with the residence.
     let mut sp = Setpoints {
@@ -73,7 +67,10 @@ fn frames_in_setpoints_out_deadline_and_link() {
     // A second copy for the same frame is not sent again.
     assert!(b.on_setpoints(&sp, 200 * ms + 400_000).is_none());
     // Next frame (one lost on the wire); the first was answered in time.
-    assert!(b.on_datagram(&sensor(&b, 2, 12), 202 * ms, &mut raw));
+    assert!(
+        b.on_datagram(&sensor(&b, 2, 12), 202 * ms, &mut raw)
+            .is_some()
+    );
     assert_eq!(
         (b.acc.counters.on_time, b.acc.counters.lost_samples),
         (1, 1)
@@ -81,7 +78,10 @@ fn frames_in_setpoints_out_deadline_and_link() {
     // Its setpoints come after the deadline: not sent; the frame counts as a miss.
     sp.env.seq = 1;
     assert!(b.on_setpoints(&sp, 204 * ms).is_none());
-    assert!(b.on_datagram(&sensor(&b, 3, 13), 205 * ms, &mut raw));
+    assert!(
+        b.on_datagram(&sensor(&b, 3, 13), 205 * ms, &mut raw)
+            .is_some()
+    );
     assert_eq!(
         (
             b.acc.counters.deadline_misses,
@@ -99,14 +99,14 @@ fn frames_in_setpoints_out_deadline_and_link() {
     // Garbage and wrong-kind frames are refused and counted.
     let mut bad = sensor(&b, 4, 14);
     bad[30] ^= 1;
-    assert!(!b.on_datagram(&bad, 206 * ms, &mut raw));
+    assert!(b.on_datagram(&bad, 206 * ms, &mut raw).is_none());
     let mut buf = [0; hw::MAX_FRAME];
     let n = HelloFrame {
         n_legs: b.n as u8,
         ..HelloFrame::default()
     }
     .encode(&mut buf);
-    assert!(!b.on_datagram(&buf[..n], 206 * ms, &mut raw));
+    assert!(b.on_datagram(&buf[..n], 206 * ms, &mut raw).is_none());
     assert_eq!((b.counters.refused, b.counters.unexpected), (1, 1));
     // Silence past the link timeout: the link is down, hellos again.
     assert!(b.on_idle(205 * ms + 21 * ms).is_some());
@@ -119,7 +119,10 @@ fn the_wire_round_trip_comes_from_the_echo() {
     let rig = rig();
     let mut b = Bridge::new(&rig, 1).unwrap_or_else(|e| panic!("{e}"));
     let mut raw = RawFrame::default();
-    assert!(b.on_datagram(&sensor(&b, 0, 5), 1_000_000, &mut raw));
+    assert!(
+        b.on_datagram(&sensor(&b, 0, 5), 1_000_000, &mut raw)
+            .is_some()
+    );
     let sp = Setpoints {
         n_legs: b.n as u32,
         valid: 1,
@@ -136,7 +139,10 @@ fn the_wire_round_trip_comes_from_the_echo() {
         answer_tx_ns: 10_000,
         ..SensorFrame::default()
     };
-    assert!(b.on_datagram(&encoded(&mut f), 2_000_000, &mut raw));
+    assert!(
+        b.on_datagram(&encoded(&mut f), 2_000_000, &mut raw)
+            .is_some()
+    );
     let a = &b.acc;
     let udp = a.udp.as_ref().unwrap_or_else(|| panic!("no udp histogram"));
     assert_eq!((a.e2e.len(), udp.len()), (1, 1));
@@ -151,18 +157,31 @@ fn hostile_frame_counters_are_classified_and_the_loop_tick_stays_monotonic() {
     let mut b = Bridge::new(&rig, 1).unwrap_or_else(|e| panic!("{e}"));
     let mut raw = RawFrame::default();
     let ms = 1_000_000;
-    assert!(b.on_datagram(&sensor(&b, 10, 100), 100 * ms, &mut raw));
+    assert!(
+        b.on_datagram(&sensor(&b, 10, 100), 100 * ms, &mut raw)
+            .is_some()
+    );
     // 200 copies of one frame: dropped as duplicates, nothing lost, no tick for them.
     for k in 0..200 {
-        assert!(!b.on_datagram(&sensor(&b, 10, 100), (101 + k) * ms, &mut raw));
+        assert!(
+            b.on_datagram(&sensor(&b, 10, 100), (101 + k) * ms, &mut raw)
+                .is_none()
+        );
     }
     // A frame from the past, then a controller tick of 2^63: the loop's own tick goes on by
     // one per new frame, whatever the controllers' tick says.
-    assert!(!b.on_datagram(&sensor(&b, 9, 99), 301 * ms, &mut raw));
-    assert!(b.on_datagram(&sensor(&b, 11, 1 << 63), 302 * ms, &mut raw));
-    assert_eq!(raw.env.seq, 1);
-    assert!(b.on_datagram(&sensor(&b, 12, 5), 303 * ms, &mut raw));
-    assert_eq!(raw.env.seq, 2);
+    assert!(
+        b.on_datagram(&sensor(&b, 9, 99), 301 * ms, &mut raw)
+            .is_none()
+    );
+    assert_eq!(
+        b.on_datagram(&sensor(&b, 11, 1 << 63), 302 * ms, &mut raw),
+        Some(1)
+    );
+    assert_eq!(
+        b.on_datagram(&sensor(&b, 12, 5), 303 * ms, &mut raw),
+        Some(2)
+    );
     let c = b.acc.counters;
     assert_eq!(
         (c.duplicates, c.reordered, c.lost_samples, c.ticks),

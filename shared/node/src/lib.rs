@@ -23,6 +23,7 @@
 #![warn(missing_docs)]
 
 pub mod accounting;
+pub mod actuator;
 pub mod alloc;
 pub mod command;
 pub mod convert;
@@ -37,6 +38,7 @@ pub mod stage;
 pub mod stats;
 
 pub use accounting::{LoopAccounting, LoopWindow};
+pub use actuator::{ActuatorLogic, ActuatorSide, FrameEnvelope};
 pub use counters::Counters;
 pub use ctx::{Placement, ServiceCtx, apply_placement, stop_flag};
 pub use heartbeat::{HEARTBEAT_NS, Heartbeat, Progress};
