@@ -7,8 +7,15 @@ use serde_json::Value;
 use std::process::Command;
 use std::time::Duration;
 
+/// One benchmark at a time: two would load each other's cores (a FIFO payload peer can keep a
+/// configuration's stage from beating its heartbeat, which the group then restarts).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// `minslip bench ARGS --report-dir DIR`, which must succeed within `limit_s`.
 fn bench(args: &[&str], dir: &std::path::Path, limit_s: u64) -> Result<std::process::Output> {
+    let _alone = ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     ok_within(
         Command::new(minslip()?)
             .arg("bench")

@@ -110,18 +110,25 @@ pub fn start(
         let mut h = new_histogram()?;
         let first = origin_ns + phase_ns;
         let t = TickTimer::new(first.max(monotonic_ns() + period_ns), period_ns)?;
-        let mut k = 0u64;
+        let (mut k, mut answers) = (0u64, 0u64);
         while !s.load(Ordering::Relaxed) && k < periods {
             k += t.wait()?;
             put(ping.as_raw_fd(), monotonic_ns().max(2))?;
-            // A child that died must not hang the run: give up after 100 ms.
-            let answered = wait_readable(pong.as_raw_fd(), Duration::from_millis(100))
+            // A child that died must not hang the run: give up after 100 ms, or, for the
+            // first ping, after the 5 s a child may take to start on a loaded machine (the
+            // ping waits in the eventfd meanwhile; that first one-way time is start-up, not a
+            // wake-up, and is not recorded).
+            let limit = Duration::from_millis(if answers == 0 { 5_000 } else { 100 });
+            let answered = wait_readable(pong.as_raw_fd(), limit)
                 .context("waiting for the wake-up probe's answer")?;
             if !answered {
                 bail!("the wake-up probe's child did not answer");
             }
             let one_way = take(pong.as_raw_fd())?.saturating_sub(1);
-            h.saturating_record(one_way.max(1));
+            if answers > 0 {
+                h.saturating_record(one_way.max(1));
+            }
+            answers += 1;
         }
         let _ = put(ping.as_raw_fd(), STOP);
         Ok(h)

@@ -5,6 +5,7 @@
 //! ends a run, a failed one included.
 
 pub mod files;
+pub mod memory;
 pub mod options;
 mod player;
 pub mod probes;

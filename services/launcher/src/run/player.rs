@@ -74,6 +74,11 @@ impl<T: Connect> Player<'_, T> {
                     });
                 }
             }
+            if outcome.memory.is_none() && elapsed >= memory::GroupMemory::due_at_s(opts.duration_s)
+            {
+                let members = sup.members().iter().map(|m| (m.id.name(), m.child.id()));
+                outcome.memory = Some(memory::GroupMemory::sample(elapsed, members));
+            }
             if let Some(f) = sup.turn(now, elapsed, status)? {
                 break Some(f);
             }

@@ -199,6 +199,10 @@ pub struct RunReport {
     /// The terrain map's figures (with the terrain mapper or a live-map estimator).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub terrain_map: Option<super::terrain::MapReport>,
+    /// Each service's memory while the loop ran (RSS, Pss and its parts, private, locked),
+    /// sampled once 10 s in (half-way through a shorter run).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub memory: Option<super::memory::GroupMemory>,
     /// Records written to the log.
     pub records: u64,
     /// With `--foxglove`: what the live view served (its URL, most clients, messages per
@@ -227,6 +231,8 @@ pub struct Outcome {
     pub start_ns: u64,
     /// The live view's account (`--foxglove`), or why it has none.
     pub view: Option<Result<crate::onboard::foxglove::ViewReport, String>>,
+    /// The services' memory, sampled while the loop ran.
+    pub memory: Option<super::memory::GroupMemory>,
 }
 
 /// The statistics a run gathered, by service.
@@ -294,6 +300,7 @@ impl RunReport {
             failure: o.failure.clone(),
             supervision: o.supervision.clone(),
             internal_force_n_max: a.and_then(|a| a.internal_force_n_max),
+            memory: o.memory.clone(),
             ..Default::default()
         };
         if let Some(a) = a {

@@ -174,6 +174,9 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     if let Some(m) = &r.terrain_map {
         m.summary(w)?;
     }
+    if let Some(m) = &r.memory {
+        m.summary(w)?;
+    }
     supervision(w, r)?;
     for (svc, cpus) in &r.cpus {
         writeln!(
