@@ -90,7 +90,11 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         bail!("rig {} places no service {id}", rig.name);
     };
     // CPUs and locked memory now; SCHED_FIFO only when the loop starts (`enter_loop`).
-    let placement = apply_placement(&p.cpus, None, rig.deploy.processes.lock_memory);
+    let procs = &rig.deploy.processes;
+    let lock = procs
+        .lock_memory
+        .then_some(procs.lock_pages == minslip_rig::deploy::LockPages::All);
+    let placement = apply_placement(&p.cpus, None, lock);
     {
         let mut err = std::io::stderr().lock();
         for w in &placement.warnings {

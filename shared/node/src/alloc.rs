@@ -65,9 +65,33 @@ unsafe impl GlobalAlloc for CountingAlloc {
 /// pools, the first receives connect to their publishers.
 pub const WARMUP: u64 = 100;
 
-/// Starts counting this thread's allocations (from zero).
+thread_local! {
+    // This thread's page faults when counting started.
+    static FAULTS_AT_START: Cell<Option<u64>> = const { Cell::new(None) };
+}
+
+/// This thread's page faults so far (minor and major, `RUSAGE_THREAD`).
+fn thread_faults() -> Option<u64> {
+    // SAFETY: getrusage fills the zeroed struct it is given.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid rusage to fill, for the calling thread.
+    if unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut ru) } != 0 {
+        return None;
+    }
+    Some((ru.ru_minflt + ru.ru_majflt) as u64)
+}
+
+/// Starts counting this thread's allocations (from zero), and its page faults.
 pub fn start_counting() {
     let _ = COUNT.try_with(|c| c.set((true, 0)));
+    let _ = FAULTS_AT_START.try_with(|f| f.set(thread_faults()));
+}
+
+/// Page faults (minor and major) this thread took since [`start_counting`]: with memory locked
+/// as it is touched, what the loop touched for the first time after its warm-up.
+pub fn faults_since_start() -> Option<u64> {
+    let start = FAULTS_AT_START.try_with(Cell::get).ok().flatten()?;
+    Some(thread_faults()?.saturating_sub(start))
 }
 
 /// Allocations on this thread since [`start_counting`]; `None` when nothing is counted (the

@@ -35,9 +35,14 @@ pub struct Placement {
 }
 
 /// Pins to `cpus` (those this machine has), switches to SCHED_FIFO at `fifo_priority` if
-/// given, locks memory if `lock_memory`; anything not permitted becomes a warning and a
-/// fall-back.
-pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>, lock_memory: bool) -> Placement {
+/// given, locks memory if `lock_memory` is given (`Some(true)`: every page at once, `Some(false)`:
+/// the pages it touches, see [`rt::lock_memory`]); anything not permitted becomes a warning and
+/// a fall-back.
+pub fn apply_placement(
+    cpus: &[usize],
+    fifo_priority: Option<i32>,
+    lock_memory: Option<bool>,
+) -> Placement {
     let mut p = Placement::default();
     let online = rt::cpus_online();
     let usable: Vec<usize> = cpus.iter().copied().filter(|c| *c < online).collect();
@@ -61,8 +66,8 @@ pub fn apply_placement(cpus: &[usize], fifo_priority: Option<i32>, lock_memory: 
         }
     }
     p.sched = rt::current_policy().to_string();
-    if lock_memory {
-        match rt::lock_memory() {
+    if let Some(all_pages) = lock_memory {
+        match rt::lock_memory(all_pages) {
             Ok(()) => p.mlocked = true,
             Err(e) => p.warnings.push(format!(
                 "cannot lock memory ({e}): page faults may add latency"

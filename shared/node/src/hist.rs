@@ -61,15 +61,19 @@ pub struct Allocs {
     pub after_start: Option<u64>,
     /// Loop iterations over which they were counted (ticks, or samples handled).
     pub iterations: u64,
+    /// Page faults the loop thread took over those iterations (`None`: not counted).
+    pub page_faults: Option<u64>,
 }
 
 impl Allocs {
     /// This thread's count so far, for a loop that ran `iterations` in all (the count started
     /// again after the first [`crate::alloc::WARMUP`], see [`Allocs::warm`]).
     pub fn now(iterations: u64) -> Self {
+        let after_start = crate::alloc::counted();
         Self {
-            after_start: crate::alloc::counted(),
+            after_start,
             iterations: iterations.saturating_sub(crate::alloc::WARMUP),
+            page_faults: after_start.and(crate::alloc::faults_since_start()),
         }
     }
 

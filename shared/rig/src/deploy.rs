@@ -64,6 +64,23 @@ minslip_names::named! {
 }
 
 minslip_names::named! {
+    /// Which of a service's pages `lock_memory` locks.
+    #[derive(Default)]
+    pub enum LockPages: "page locking" {
+        /// The pages it touches, as it touches them (`mlockall` with `MCL_ONFAULT`): what the
+        /// loop uses stays resident once it has run; what it never touches (most of the
+        /// binary, unused stack and shared-memory pages) is neither read in nor locked. About
+        /// 36 MB for the default group where `all` takes 97 MB; a few pages the loop touches
+        /// for the first time after its warm-up fault in (`page_faults_in_loop`).
+        #[default]
+        Touched = "touched",
+        /// Every mapped page, at once (`mlockall` without `MCL_ONFAULT`): no page fault ever,
+        /// every service's whole binary and every shared-memory segment resident.
+        All = "all",
+    }
+}
+
+minslip_names::named! {
     /// What stands at the actuator end of the loop.
     pub enum Backend: "backend" {
         /// The walker physics (`services/actuator-emulator`).
@@ -119,6 +136,8 @@ pub struct Processes {
     pub list: Vec<Process>,
     /// Lock the services' memory (mlockall) so page faults never stall the loop.
     pub lock_memory: bool,
+    /// Which pages `lock_memory` locks.
+    pub lock_pages: LockPages,
 }
 
 impl Processes {
@@ -355,7 +374,7 @@ fn processes(
                 format!("processes.{name}"),
                 "(table)",
                 format!(
-                    "unknown key: expected sched, lock_memory or a service ({})",
+                    "unknown key: expected sched, lock_memory, lock_pages or a service ({})",
                     ServiceId::names()
                 ),
             ));
@@ -386,6 +405,7 @@ fn processes(
         sched,
         list,
         lock_memory: p.lock_memory.unwrap_or(true),
+        lock_pages: p.lock_pages.unwrap_or_default(),
     })
 }
 

@@ -295,7 +295,7 @@ impl Default for RawLoop {
     }
 }
 
-/// `[processes]`: `sched`, `lock_memory` and one table per service, named as the service
+/// `[processes]`: `sched`, `lock_memory`, `lock_pages` and one table per service, named as the service
 /// (`[processes.msza-solver]`); the names are checked against `ServiceId` (not by serde, so
 /// the list of services is spelled in one place).
 #[derive(Debug, Default, Deserialize)]
@@ -303,6 +303,7 @@ pub(crate) struct RawProcesses {
     #[serde(default)]
     pub sched: Option<Sched>,
     pub lock_memory: Option<bool>,
+    pub lock_pages: Option<crate::deploy::LockPages>,
     #[serde(flatten)]
     pub services: std::collections::BTreeMap<String, toml::Value>,
 }

@@ -79,6 +79,18 @@ fn defaults_apply() {
     // A level plane: no terrain mapper unless asked for.
     assert!(!rig.walker.mapper.enabled);
     assert_eq!(rig.deploy.processes.list.len(), 5);
+    // Memory is locked as it is touched unless the rig asks for every page.
+    assert!(rig.deploy.processes.lock_memory);
+    assert_eq!(
+        rig.deploy.processes.lock_pages,
+        crate::deploy::LockPages::Touched
+    );
+    let all = format!("{GOOD}\n[processes]\nlock_pages = \"all\"\n");
+    let all = Rig::parse(&all, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        all.deploy.processes.lock_pages,
+        crate::deploy::LockPages::All
+    );
     // Body height defaults to ground + mid-stroke: every leg at 0.6.
     assert!(
         rig.walker
@@ -244,6 +256,15 @@ const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
         &[
             "processes.sched: ",
             "unknown scheduling class 'deadline': expected fifo or other",
+        ],
+    ),
+    (
+        "bad page locking",
+        "",
+        "[processes]\nlock_pages = \"some\"\n",
+        &[
+            "processes.lock_pages: ",
+            "unknown page locking 'some': expected touched or all",
         ],
     ),
     (

@@ -40,10 +40,16 @@ pub fn set_fifo(priority: i32) -> io::Result<()> {
     Ok(())
 }
 
-/// Locks current and future memory (no page faults in the loop).
-pub fn lock_memory() -> io::Result<()> {
+/// Locks current and future memory: with `all_pages`, every mapped page at once (no page
+/// fault ever); otherwise as it is touched (`MCL_ONFAULT`): every page the process uses stays
+/// resident, so once the loop has run its first ticks (the services' warm-up) it takes no page
+/// faults but for pages it touches for the first time, and what it never touches (most of the
+/// binary's text, the unused part of thread stacks and of shared-memory segments) is neither
+/// read in nor locked.
+pub fn lock_memory(all_pages: bool) -> io::Result<()> {
+    let on_fault = if all_pages { 0 } else { libc::MCL_ONFAULT };
     // SAFETY: plain syscall.
-    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE | on_fault) } != 0 {
         return Err(io::Error::last_os_error());
     }
     Ok(())

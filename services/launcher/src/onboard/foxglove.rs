@@ -195,7 +195,7 @@ pub fn main(a: &FoxgloveArgs) -> Result<u8> {
     let kind = a.target.transport();
     let stop = stop_after(a.duration_s)?;
     if !cpus.is_empty() {
-        for w in minslip_node::apply_placement(&cpus, None, false).warnings {
+        for w in minslip_node::apply_placement(&cpus, None, None).warnings {
             say("foxglove", format_args!("warning: {w}"));
         }
     }

@@ -98,7 +98,7 @@ pub fn bridge_main(a: &ZenohBridgeArgs) -> Result<u8> {
     let stop = stop_after(a.duration_s)?;
     // Before zenoh starts its threads: they inherit the affinity, SCHED_OTHER.
     if !cpus.is_empty() {
-        for w in minslip_node::apply_placement(&cpus, None, false).warnings {
+        for w in minslip_node::apply_placement(&cpus, None, None).warnings {
             say("zenoh-bridge", format_args!("warning: {w}"));
         }
     }

@@ -26,7 +26,7 @@ pub struct Memory {
     pub private_kb: u64,
     /// Pages it shares with other processes.
     pub shared_kb: u64,
-    /// Locked pages (populated ones).
+    /// Of the proportional set, the locked part (populated locked pages).
     pub locked_kb: u64,
 }
 
@@ -89,9 +89,14 @@ impl GroupMemory {
         }
     }
 
-    /// When a run of `duration_s` samples: 10 s in, or half-way through a shorter run.
+    /// When a run of `duration_s` samples: 10 s in, or half-way through a run of less than
+    /// 12 s (the group must still be running).
     pub fn due_at_s(duration_s: f64) -> f64 {
-        (duration_s / 2.0).min(10.0)
+        if duration_s >= 12.0 {
+            10.0
+        } else {
+            duration_s / 2.0
+        }
     }
 
     /// The summary's line.
@@ -168,6 +173,7 @@ Locked:            41236 kB
         assert_eq!(g.services.len(), 1);
         assert_eq!(g.pss_kb_total, g.services["self"].pss_kb);
         assert_eq!(GroupMemory::due_at_s(60.0), 10.0);
+        assert_eq!(GroupMemory::due_at_s(12.0), 10.0);
         assert_eq!(GroupMemory::due_at_s(4.0), 2.0);
     }
 }

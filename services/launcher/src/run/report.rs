@@ -135,6 +135,9 @@ pub struct RunReport {
     pub busy_us: BTreeMap<String, Percentiles>,
     /// Heap allocations per loop iteration (tick, or sample) after start-up, per service.
     pub allocs_per_tick: BTreeMap<String, Option<f64>>,
+    /// Page faults the loop thread took after its warm-up, per service (memory is locked as
+    /// it is touched: these are pages the loop touched for the first time).
+    pub page_faults_in_loop: BTreeMap<String, Option<u64>>,
     /// Final body pitch, deg.
     pub final_pitch_deg: f64,
     /// Final body roll, deg.
@@ -322,6 +325,8 @@ impl RunReport {
             }
             r.allocs_per_tick
                 .insert(name.clone(), s.allocs.per_iteration());
+            r.page_faults_in_loop
+                .insert(name.clone(), s.allocs.page_faults);
             r.cpus.insert(name.clone(), s.placement.cpus.clone());
             r.sched.insert(name.clone(), s.placement.sched.clone());
             r.priority.insert(name.clone(), s.placement.priority);

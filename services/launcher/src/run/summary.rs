@@ -181,14 +181,19 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     for (svc, cpus) in &r.cpus {
         writeln!(
             w,
-            "  {svc:<18} cpus {cpus:?} sched {} prio {} allocs/tick {}",
+            "  {svc:<18} cpus {cpus:?} sched {} prio {} allocs/tick {} page faults in the loop {}",
             r.sched.get(svc).map_or("", String::as_str),
             r.priority.get(svc).copied().unwrap_or(0),
             r.allocs_per_tick
                 .get(svc)
                 .copied()
                 .flatten()
-                .map_or_else(|| "-".to_string(), |a| format!("{a:.3}"))
+                .map_or_else(|| "-".to_string(), |a| format!("{a:.3}")),
+            r.page_faults_in_loop
+                .get(svc)
+                .copied()
+                .flatten()
+                .map_or_else(|| "-".to_string(), |n| n.to_string())
         )?;
     }
     for wn in &r.warnings {
