@@ -26,7 +26,8 @@
 #[macro_use]
 mod macros;
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
 /// Most legs a sample carries; the one limit of the project (rig files, UDP frames and
 /// messages all use it; the math crate's buffers are at least this big).

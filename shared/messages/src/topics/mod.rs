@@ -3,7 +3,8 @@
 /// What every topic module uses.
 mod prelude {
     pub(super) use crate::{Envelope, Hop, MAX_LEGS, ServiceCode, Topic, TopicId};
-    pub(super) use iceoryx2::prelude::ZeroCopySend;
+    pub(super) use iceoryx2_bb_derive_macros::ZeroCopySend;
+    pub(super) use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 }
 
 pub mod attitude_command;
