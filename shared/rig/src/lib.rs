@@ -10,6 +10,7 @@
 //! so `--rig dante` works without the checkout.
 #![warn(missing_docs)]
 
+pub mod builder;
 mod check;
 pub mod cost;
 pub mod deploy;
@@ -100,6 +101,14 @@ pub enum RigError {
         value: String,
         /// What is wrong with it.
         problem: String,
+    },
+    /// An edited rig could not be written as rig text.
+    #[error("{file}: writing the edited rig as TOML: {cause}")]
+    Encode {
+        /// The rig it was edited from.
+        file: PathBuf,
+        /// The encoder's error.
+        cause: toml::ser::Error,
     },
 }
 
@@ -253,7 +262,11 @@ impl Rig {
     }
 
     /// Checks the rig as read (TOML parsed once) into domain types.
-    fn check(r: raw::RawRig, file: &Path, files: &Attachments) -> Result<Self, RigError> {
+    pub(crate) fn check(
+        r: raw::RawRig,
+        file: &Path,
+        files: &Attachments,
+    ) -> Result<Self, RigError> {
         let names = attachment_names(&r);
         let c = check::Ctx { file };
         if r.name.trim().is_empty() {

@@ -2,14 +2,15 @@
 //! `deny_unknown_fields` (but `[processes]`, whose service tables are checked by name).
 //! Coordinates are read as lists and checked for their length, since serde's fixed arrays
 //! ignore extra values. Named values are their enums already (serde by their one name,
-//! `minslip_names`). [`crate::Rig`] checks everything into domain types.
+//! `minslip_names`). [`crate::Rig`] checks everything into domain types; the typed builder
+//! ([`crate::builder`]) edits these and writes them back as rig text.
 
 use crate::deploy::{Backend, Restart, Sched, TransportKind};
 use crate::walker::PlanarMode;
 use minslip_math::{Method, SlopeSource, Strategy};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawRig {
     pub name: String,
@@ -42,7 +43,7 @@ pub(crate) struct RawRig {
     pub mapper: crate::mapper::RawMapper,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawHardware {
     pub backend: Backend,
@@ -64,7 +65,7 @@ impl Default for RawHardware {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawSupervision {
     pub restart: Restart,
@@ -84,7 +85,7 @@ impl Default for RawSupervision {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawBody {
     pub mass_kg: f64,
@@ -92,7 +93,7 @@ pub(crate) struct RawBody {
     pub cog_m: Vec<f64>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawLeg {
     pub name: String,
@@ -109,7 +110,7 @@ fn d_xyz() -> Vec<f64> {
     vec![0.0, 0.0, 0.0]
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawInitial {
     pub pitch_deg: f64,
@@ -129,7 +130,7 @@ impl Default for RawInitial {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, rename_all = "kebab-case", tag = "kind")]
 pub(crate) enum RawTerrain {
     Plane(RawPlane),
@@ -137,7 +138,7 @@ pub(crate) enum RawTerrain {
     HeightMap(RawHeightMap),
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawPlane {
     #[serde(default = "d_xyz")]
@@ -148,7 +149,7 @@ pub(crate) struct RawPlane {
     pub roll_slope_deg: f64,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawHeightMap {
     pub origin_m: Vec<f64>,
@@ -159,7 +160,7 @@ pub(crate) struct RawHeightMap {
     pub csv: Option<String>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawContact {
     pub normal_stiffness_n_per_m: f64,
@@ -181,7 +182,7 @@ impl Default for RawContact {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawActuators {
     pub v_max_mps: f64,
@@ -199,7 +200,7 @@ impl Default for RawActuators {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawSensors {
     pub seed: u64,
@@ -225,7 +226,7 @@ impl Default for RawSensors {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawSolver {
     pub method: Method,
@@ -255,7 +256,7 @@ impl Default for RawSolver {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawEmulator {
     pub planar: Option<PlanarMode>,
@@ -273,7 +274,7 @@ impl Default for RawEmulator {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub(crate) struct RawLoop {
     pub rate_hz: f64,
@@ -298,7 +299,7 @@ impl Default for RawLoop {
 /// `[processes]`: `sched`, `lock_memory`, `lock_pages` and one table per service, named as the service
 /// (`[processes.msza-solver]`); the names are checked against `ServiceId` (not by serde, so
 /// the list of services is spelled in one place).
-#[derive(Debug, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, Serialize)]
 pub(crate) struct RawProcesses {
     #[serde(default)]
     pub sched: Option<Sched>,
@@ -308,7 +309,7 @@ pub(crate) struct RawProcesses {
     pub services: std::collections::BTreeMap<String, toml::Value>,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RawProcess {
     pub cpus: Option<Vec<usize>>,

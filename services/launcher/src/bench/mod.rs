@@ -18,8 +18,10 @@ use floor::FloorReport;
 use hdrhistogram::Histogram;
 use matrix::{Config, matrix, variant};
 use minslip_messages::ServiceId;
+use minslip_names::Named;
 use minslip_node::ServiceStats;
 use minslip_outfile::Rules;
+use minslip_rig::deploy::Sched;
 use minslip_rig::scenario::Scenario;
 use minslip_rig::{Rig, TransportKind};
 use minslip_transport::rt;
@@ -163,7 +165,6 @@ pub fn main(a: &BenchArgs) -> Result<u8> {
 /// Where a bench writes, and what it runs.
 struct Plan {
     base_rig: Rig,
-    base_text: String,
     dir: PathBuf,
     duration_s: f64,
     /// How its files are written.
@@ -179,12 +180,13 @@ fn run_config(
 ) -> Result<(ConfigReport, Histogram<u64>, Option<Histogram<u64>>)> {
     let stem = c.name.replace('/', "_");
     let file = p.dir.join("rigs").join(format!("{stem}.toml"));
-    p.rules
-        .write(&file, variant(&p.base_text, &p.base_rig, c)?.as_bytes())?;
-    let mut rig = Rig::load(&file)?;
+    // The configuration's rig, checked once; its text beside the results, to read or run again.
+    let b = variant(&p.base_rig, c)?.at(&file);
+    p.rules.write(&file, b.text()?.as_bytes())?;
+    let mut rig = b.build()?;
     // Transports compared on the same group: the mapper (which UDS cannot carry) stays out;
     // `run` with and without it measures what it costs the loop.
-    let transport = TransportKind::parse(c.transport).context("transport")?;
+    let transport = c.transport;
     let notes = crate::run::options::without_mapper(&mut rig, true, transport)
         .into_iter()
         .collect();
@@ -266,12 +268,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// iceoryx2 against UDS, configuration by configuration, and the medians.
 fn ratios(results: &[ConfigReport], legs: usize) -> (Vec<Ratio>, RatioMedians) {
     let mut out = Vec::new();
-    let base = |r: &&ConfigReport, t: &str| {
+    let base = |r: &&ConfigReport, t: TransportKind| {
         r.config.transport == t && r.config.rate_hz == 1000.0 && r.config.legs == legs
     };
-    for i in results.iter().filter(|r| base(r, "iceoryx2")) {
+    for i in results.iter().filter(|r| base(r, TransportKind::Iceoryx2)) {
         let Some(u) = results.iter().find(|u| {
-            base(u, "uds")
+            base(u, TransportKind::Uds)
                 && u.config.placement == i.config.placement
                 && u.config.sched == i.config.sched
                 && u.config.load == i.config.load
@@ -282,7 +284,9 @@ fn ratios(results: &[ConfigReport], legs: usize) -> (Vec<Ratio>, RatioMedians) {
         out.push(Ratio {
             config: format!(
                 "{}/{}/{}",
-                i.config.placement, i.config.sched, i.config.load
+                i.config.placement,
+                i.config.sched.name(),
+                i.config.load
             ),
             iceoryx2_p99_us: a.e2e_us.p99,
             uds_p99_us: b.e2e_us.p99,
@@ -304,7 +308,7 @@ fn ratios(results: &[ConfigReport], legs: usize) -> (Vec<Ratio>, RatioMedians) {
 
 /// Runs the matrix.
 pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
-    let (base_rig, base_text) = base_rig(a.rig.as_deref())?;
+    let base_rig = base_rig(a.rig.as_deref())?;
     let duration_s = match a.duration_s {
         Some(d) if d.is_finite() && d > 0.0 && d <= 3600.0 => d,
         Some(d) => bail!("--duration-s {d}: must be a finite number of seconds in (0, 3600]"),
@@ -321,7 +325,6 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
     }
     let plan = Plan {
         base_rig,
-        base_text,
         dir,
         duration_s,
         rules,
@@ -341,10 +344,10 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
         if c.rate_hz == 1000.0
             && c.legs == plan.base_rig.legs()
             && c.load == "idle"
-            && c.sched == "fifo"
+            && c.sched == Sched::Fifo
         {
-            curves.insert(format!("{}/{}", c.transport, c.placement), e2e);
-            if c.transport == "iceoryx2"
+            curves.insert(format!("{}/{}", c.transport.name(), c.placement), e2e);
+            if c.transport == TransportKind::Iceoryx2
                 && c.placement == "one-core"
                 && let Some(h) = floor
             {
@@ -416,12 +419,10 @@ pub fn bench(a: &BenchArgs) -> Result<BenchReport> {
     Ok(report)
 }
 
-/// The base rig and its TOML text: the file given, or the default rig.
-pub(crate) fn base_rig(path: Option<&Path>) -> Result<(Rig, String)> {
-    let rig = match path {
+/// The base rig: the file given, or the default rig.
+pub(crate) fn base_rig(path: Option<&Path>) -> Result<Rig> {
+    Ok(match path {
         Some(p) => Rig::load(p)?,
         None => Rig::default_rig()?,
-    };
-    let text = rig.text()?;
-    Ok((rig, text))
+    })
 }

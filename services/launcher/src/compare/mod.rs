@@ -18,6 +18,7 @@ use minslip_math::{Attitude, Geometry, Method, Problem, SlopeSource, SolverConfi
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback};
 use minslip_outfile::Rules;
 use minslip_rig::Rig;
+use minslip_rig::builder::{PlaneSpec, RigBuilder};
 use minslip_terrain_mapper::scan::{initial_map, initial_sample};
 use nalgebra::Vector3;
 use plotters::prelude::*;
@@ -117,83 +118,52 @@ pub struct CompareReport {
 
 const SETTLE_S: f64 = 0.3;
 
-fn terrain_variant(base: &str, rig: &Rig, terrain: &str, from: (f64, f64)) -> Result<String> {
-    let mut t: toml::Table = base.parse().context("base rig is not a TOML table")?;
+/// The base rig on `terrain` (flat, a slope, mixed per-foot planes, a step, low friction
+/// under every other foot), starting at attitude `from` (deg) with its legs on the ground.
+fn terrain_variant(rig: &Rig, terrain: &str, from: (f64, f64)) -> Result<RigBuilder> {
     let legs = rig.walker.geometry.legs();
     let mid = rig.walker.geometry.mid_stroke_m();
-    let plane = |pitch: f64, roll: f64, x: f64, y: f64, z: f64| {
-        let mut p = toml::Table::new();
-        p.insert(
-            "point_m".into(),
-            toml::Value::Array(vec![x.into(), y.into(), z.into()]),
-        );
-        p.insert("pitch_slope_deg".into(), pitch.into());
-        p.insert("roll_slope_deg".into(), roll.into());
-        p
+    let plane = |pitch_slope_deg, roll_slope_deg, x, y, z| PlaneSpec {
+        point_m: [x, y, z],
+        pitch_slope_deg,
+        roll_slope_deg,
     };
-    let mut terr = toml::Table::new();
+    let mut b = RigBuilder::from_rig(rig)?
+        .name(&format!("{}-{terrain}", rig.name))
+        .initial_lengths_from_terrain();
     let mut height = mid;
-    match terrain {
-        "flat" => {
-            terr.insert("kind".into(), "plane".into());
-        }
-        "slope" | "low-friction" => {
-            terr = plane(8.0, -4.0, 0.0, 0.0, 0.0);
-            terr.insert("kind".into(), "plane".into());
-        }
+    b = match terrain {
+        "flat" => b.terrain_plane(PlaneSpec::default()),
+        "slope" | "low-friction" => b.terrain_plane(plane(8.0, -4.0, 0.0, 0.0, 0.0)),
         "mixed" => {
             let (ps, rs, zs) = (
                 [12.0, 6.0, 9.0, 3.0, -2.0, 8.0, 14.0, 4.0],
                 [-4.0, 2.0, -6.0, 0.0, 5.0, -3.0, 1.0, -8.0],
                 [0.05, 0.0, -0.05, 0.02, -0.04, 0.03, 0.0, -0.06],
             );
-            terr.insert("kind".into(), "per-foot".into());
-            let feet = legs
+            let feet: Vec<PlaneSpec> = legs
                 .iter()
                 .enumerate()
-                .map(|(i, l)| {
-                    toml::Value::Table(plane(ps[i % 8], rs[i % 8], l.x_m, l.y_m, zs[i % 8]))
-                })
+                .map(|(i, l)| plane(ps[i % 8], rs[i % 8], l.x_m, l.y_m, zs[i % 8]))
                 .collect();
-            terr.insert("feet".into(), toml::Value::Array(feet));
+            b.terrain_per_foot(&feet)
         }
         _ => {
             // A step: the front feet (x > 0) stand 0.15 m higher.
-            terr.insert("kind".into(), "per-foot".into());
-            let feet = legs
+            let feet: Vec<PlaneSpec> = legs
                 .iter()
-                .map(|l| {
-                    toml::Value::Table(plane(
-                        0.0,
-                        0.0,
-                        l.x_m,
-                        l.y_m,
-                        if l.x_m > 0.0 { 0.15 } else { 0.0 },
-                    ))
-                })
+                .map(|l| plane(0.0, 0.0, l.x_m, l.y_m, if l.x_m > 0.0 { 0.15 } else { 0.0 }))
                 .collect();
-            terr.insert("feet".into(), toml::Value::Array(feet));
             height = mid + 0.075;
+            b.terrain_per_foot(&feet)
+        }
+    };
+    if terrain == "low-friction" {
+        for i in (0..legs.len()).step_by(2) {
+            b = b.leg_mu(i, 0.25);
         }
     }
-    t.insert("terrain".into(), terr.into());
-    if let Some(toml::Value::Array(ls)) = t.get_mut("legs") {
-        for (i, l) in ls.iter_mut().enumerate() {
-            if let toml::Value::Table(l) = l {
-                l.remove("initial_length_m");
-                if terrain == "low-friction" && i % 2 == 0 {
-                    l.insert("mu".into(), 0.25.into());
-                }
-            }
-        }
-    }
-    let mut init = toml::Table::new();
-    init.insert("pitch_deg".into(), from.0.into());
-    init.insert("roll_deg".into(), from.1.into());
-    init.insert("body_height_m".into(), height.into());
-    t.insert("initial".into(), init.into());
-    t.insert("name".into(), format!("{}-{terrain}", rig.name).into());
-    Ok(toml::to_string(&t)?)
+    Ok(b.initial(from.0, from.1, Some(height)))
 }
 
 /// The per-foot planes the estimator fits to the terrain mapper's map of `rig`'s terrain
@@ -264,7 +234,7 @@ fn run_case(
 
 /// Runs the comparison.
 pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
-    let (base_rig, base_text) = crate::bench::base_rig(a.rig.as_deref())?;
+    let base_rig = crate::bench::base_rig(a.rig.as_deref())?;
     let dir = crate::run::options::report_dir(a.report_dir.as_deref(), "compare")?;
     let rules = Rules::force(a.force);
     let (f15, svt, csv, json) = (
@@ -277,7 +247,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
     for p in [&f15, &svt, &csv, &json] {
         rules.check(p)?;
     }
-    let mut cases = terrain_cases(&dir, &base_rig, &base_text)?;
+    let mut cases = terrain_cases(&dir, &base_rig)?;
     cases.extend(planar_cases()?);
     let widths: Vec<f64> = (1..=50).map(|k| k as f64 * 0.05).collect();
     let figure15 = curves(|m, w| planar_slip_cm(m, 0.2, 1.2, w, 15.0), &widths)
@@ -324,7 +294,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
 
 /// Every terrain x maneuver on the base rig, by every method, and the minimum-slip methods
 /// again with the other estimate from foot positions, and (3-D rigs) with the live map's.
-fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case>> {
+fn terrain_cases(dir: &Path, base_rig: &Rig) -> Result<Vec<Case>> {
     let mut cases = Vec::new();
     let planar = base_rig.walker.emulator.planar.is_some();
     for terrain in TERRAINS {
@@ -332,8 +302,9 @@ fn terrain_cases(dir: &Path, base_rig: &Rig, base_text: &str) -> Result<Vec<Case
             if planar && (from.1 != 0.0 || to.1 != 0.0) {
                 continue;
             }
-            let text = terrain_variant(base_text, base_rig, terrain, from)?;
-            let rig = match Rig::parse(&text, &dir.join(format!("{terrain}-{name}.toml"))) {
+            let variant = terrain_variant(base_rig, terrain, from)?
+                .at(&dir.join(format!("{terrain}-{name}.toml")));
+            let rig = match variant.build() {
                 Ok(r) => r,
                 // The base rig cannot stand on this terrain at this start: its cases fail,
                 // the comparison goes on.
