@@ -157,13 +157,83 @@ pub enum LogError {
     /// The log file could not be created (it exists, is not a regular file, ...).
     #[error(transparent)]
     Create(#[from] minslip_outfile::OutFileError),
-    /// Not a minslip log, or one this minslip cannot read.
+    /// Not a minslip log, or one this minslip cannot read (what the file holds is wrong).
     #[error("{path}: {reason}")]
     Format {
         /// File.
         path: PathBuf,
         /// What is wrong.
         reason: String,
+    },
+    /// More samples than a reader loads whole.
+    #[error(
+        "{path}: more than {max_gib} GiB of samples: too large to load whole (export topics with `minslip log --topic`, which streams)"
+    )]
+    TooLarge {
+        /// File.
+        path: PathBuf,
+        /// The limit, GiB.
+        max_gib: u64,
+    },
+    /// The header could not be encoded.
+    #[error("{path}: cannot encode the header: {cause}")]
+    Encode {
+        /// File.
+        path: PathBuf,
+        /// The encoder's error.
+        cause: bincode::error::EncodeError,
+    },
+    /// A header the writer refuses (an extension without the one it needs).
+    #[error("{path}: {problem}")]
+    Header {
+        /// File.
+        path: PathBuf,
+        /// What is wrong with it.
+        problem: &'static str,
+    },
+    /// The log reached its size limit (`--record-max-mb`): recording stops, the log stays.
+    #[error("{path}: the log reached its size limit ({max_mb} MB): recording stopped")]
+    SizeLimit {
+        /// File.
+        path: PathBuf,
+        /// The limit, MB.
+        max_mb: u64,
+    },
+    /// The file system has less room than is kept for the run's statistics and report:
+    /// recording stops, the log stays.
+    #[error(
+        "{path}: its file system has {} KB free, under the {} MB kept for the run's statistics and report",
+        free_bytes / 1024,
+        minslip_outfile::RESERVE_BYTES >> 20
+    )]
+    NoRoom {
+        /// File.
+        path: PathBuf,
+        /// Free bytes left.
+        free_bytes: u64,
+    },
+    /// The recorder could not open its subscriptions.
+    #[error("recorder: {cause}")]
+    Transport {
+        /// The transport's error.
+        #[source]
+        cause: minslip_transport::TransportError,
+    },
+    /// The recorder did not start.
+    #[error("{path}: recording could not start: {why}")]
+    Start {
+        /// File.
+        path: PathBuf,
+        /// Why (the poller's own error, or the time it was given).
+        why: String,
+    },
+    /// A recorder thread panicked.
+    #[error("{path}: {what} panicked")]
+    Panicked {
+        /// File.
+        path: PathBuf,
+        /// Which thread.
+        what: &'static str,
     },
 }
 

@@ -484,12 +484,9 @@ pub fn read(path: &Path) -> Result<Log, LogError> {
     while let Some(rec) = r.next_record() {
         bytes += rec.payload.len() as u64;
         if bytes > MAX_COLLECT {
-            return Err(LogError::Format {
+            return Err(LogError::TooLarge {
                 path: path.to_path_buf(),
-                reason: format!(
-                    "more than {} GiB of samples: too large to load whole (export topics with `minslip log --topic`, which streams)",
-                    MAX_COLLECT >> 30
-                ),
+                max_gib: MAX_COLLECT >> 30,
             });
         }
         records.push(rec);

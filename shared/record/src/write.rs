@@ -9,7 +9,7 @@
 
 use crate::{CHUNK_HEADER, CHUNK_MAGIC, Header, LogError, MAGIC, Record, record_crc};
 use minslip_messages::{Topic, TopicId};
-use minslip_outfile::{RESERVE_BYTES, Rules};
+use minslip_outfile::Rules;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::{Subscribe, Transport, rt};
 use std::io::{BufWriter, Write};
@@ -62,9 +62,9 @@ impl LogWriter {
             cause,
         };
         let f = rules.stream(path)?;
-        let enc = |e: bincode::error::EncodeError| LogError::Format {
+        let enc = |cause| LogError::Encode {
             path: path.to_path_buf(),
-            reason: format!("cannot encode the header: {e}"),
+            cause,
         };
         let mut hb =
             bincode::serde::encode_to_vec(header, bincode::config::standard()).map_err(enc)?;
@@ -77,9 +77,9 @@ impl LogWriter {
                 );
             }
         } else if header.rig_snapshot.is_some() {
-            return Err(LogError::Format {
+            return Err(LogError::Header {
                 path: path.to_path_buf(),
-                reason: "a header's rig snapshot needs its wall anchor".into(),
+                problem: "a header's rig snapshot needs its wall anchor",
             });
         }
         let mut w = BufWriter::with_capacity(1 << 20, f);
@@ -143,22 +143,15 @@ impl LogWriter {
         let comp = zstd::bulk::compress(&self.chunk, LEVEL).map_err(io)?;
         let total = (CHUNK_HEADER + comp.len()) as u64;
         if self.bytes + total > self.max_bytes {
-            return Err(LogError::Format {
+            return Err(LogError::SizeLimit {
                 path: self.path.clone(),
-                reason: format!(
-                    "the log reached its size limit ({} MB): recording stopped",
-                    self.max_bytes / 1_000_000
-                ),
+                max_mb: self.max_bytes / 1_000_000,
             });
         }
-        if let Err(free) = minslip_outfile::room_for(&self.path, total) {
-            return Err(LogError::Format {
+        if let Err(free_bytes) = minslip_outfile::room_for(&self.path, total) {
+            return Err(LogError::NoRoom {
                 path: self.path.clone(),
-                reason: format!(
-                    "its file system has {} KB free, under the {} MB kept for the run's statistics and report",
-                    free / 1024,
-                    RESERVE_BYTES >> 20
-                ),
+                free_bytes,
             });
         }
         let mut h = [0u8; CHUNK_HEADER];
@@ -327,10 +320,7 @@ impl Recorder {
         });
         let thread = std::thread::spawn(move || -> Result<RecordOutcome, LogError> {
             let _ = rt::set_affinity(&c2);
-            let transport_err = |e: minslip_transport::TransportError| LogError::Format {
-                path: PathBuf::from("recorder"),
-                reason: e.to_string(),
-            };
+            let transport_err = |cause| LogError::Transport { cause };
             let t = open().map_err(transport_err)?;
             let mut subs = Subs::open(&t).map_err(transport_err)?;
             let q = Queue {
@@ -343,9 +333,9 @@ impl Recorder {
                 subs.drain_all(&q).map_err(transport_err)?;
                 if last {
                     drop(q.tx);
-                    let mut out = writer.join().map_err(|_| LogError::Format {
+                    let mut out = writer.join().map_err(|_| LogError::Panicked {
                         path: PathBuf::from("<recorder>"),
-                        reason: "the recorder's writer panicked".into(),
+                        what: "the recorder's writer",
                     })?;
                     out.dropped += q.full.get();
                     return Ok(out);
@@ -366,9 +356,9 @@ impl Recorder {
                     "the recorder did not start within 10 s".to_string()
                 }
             };
-            return Err(LogError::Format {
+            return Err(LogError::Start {
                 path: path.to_path_buf(),
-                reason: format!("recording could not start: {why}"),
+                why,
             });
         }
         Ok(Self {
@@ -381,9 +371,9 @@ impl Recorder {
     /// Stops after a last poll; what was recorded.
     pub fn stop(self) -> Result<RecordOutcome, LogError> {
         self.stop.store(true, Ordering::SeqCst);
-        self.thread.join().map_err(|_| LogError::Format {
+        self.thread.join().map_err(|_| LogError::Panicked {
             path: self.path.clone(),
-            reason: "the recorder panicked".into(),
+            what: "the recorder",
         })?
     }
 }
