@@ -36,6 +36,33 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
             "hop {hop} empty"
         );
     }
+    // CPU per tick: every loop service counted it, each within one core's period, and the
+    // loop's share of its core is their sum over the period.
+    let period_us = 1e6 / num(&r, "/rate_hz")?;
+    let per = r["cpu_per_tick_us"]
+        .as_object()
+        .context("cpu_per_tick_us")?;
+    let mut loop_us = 0.0;
+    for svc in [
+        "actuator-emulator",
+        "sensor-ingest",
+        "foot-estimator",
+        "msza-solver",
+        "trajectory",
+    ] {
+        let us = per.get(svc).and_then(serde_json::Value::as_f64);
+        let us = us.with_context(|| format!("no CPU per tick for {svc}: {per:?}"))?;
+        ensure!(
+            us > 0.0 && us < period_us,
+            "{svc}: {us} us of CPU per {period_us} us tick"
+        );
+        loop_us += us;
+    }
+    let share = num(&r, "/loop_cpu_share")?;
+    ensure!(
+        share > 0.0 && share < 1.0 && (share - loop_us / period_us).abs() < 1e-6,
+        "loop_cpu_share {share} against {loop_us} us per {period_us} us"
+    );
     for f in ["report_json", "plot_svg"] {
         let p = r["files"][f].as_str().context("file path")?;
         ensure!(std::path::Path::new(p).exists(), "{p} missing");

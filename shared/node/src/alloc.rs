@@ -66,8 +66,47 @@ unsafe impl GlobalAlloc for CountingAlloc {
 pub const WARMUP: u64 = 100;
 
 thread_local! {
-    // This thread's page faults when counting started.
+    // This thread's page faults, and the process's CPU time (ns), when counting started.
     static FAULTS_AT_START: Cell<Option<u64>> = const { Cell::new(None) };
+    static CPU_AT_START: Cell<Option<(u64, u64)>> = const { Cell::new(None) };
+}
+
+/// CLOCK_MONOTONIC, ns.
+fn monotonic_ns() -> Option<u64> {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec to fill.
+    if unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) } != 0 {
+        return None;
+    }
+    Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
+}
+
+/// The process's CPU time so far (user and system, every thread: `CLOCK_PROCESS_CPUTIME_ID`),
+/// ns.
+fn process_cpu_ns() -> Option<u64> {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid timespec to fill.
+    if unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) } != 0 {
+        return None;
+    }
+    Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
+}
+
+/// The CPU time the process (every thread of it) used since [`start_counting`] was called on
+/// this thread, and the time that passed meanwhile, ns: the service's steady-state cost,
+/// start-up left out.
+pub fn cpu_since_start_ns() -> Option<(u64, u64)> {
+    let (cpu0, wall0) = CPU_AT_START.try_with(Cell::get).ok().flatten()?;
+    Some((
+        process_cpu_ns()?.saturating_sub(cpu0),
+        monotonic_ns()?.saturating_sub(wall0),
+    ))
 }
 
 /// This thread's page faults so far (minor and major, `RUSAGE_THREAD`).
@@ -85,6 +124,7 @@ fn thread_faults() -> Option<u64> {
 pub fn start_counting() {
     let _ = COUNT.try_with(|c| c.set((true, 0)));
     let _ = FAULTS_AT_START.try_with(|f| f.set(thread_faults()));
+    let _ = CPU_AT_START.try_with(|c| c.set(process_cpu_ns().zip(monotonic_ns())));
 }
 
 /// Page faults (minor and major) this thread took since [`start_counting`]: with memory locked

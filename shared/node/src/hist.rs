@@ -63,6 +63,9 @@ pub struct Allocs {
     pub iterations: u64,
     /// Page faults the loop thread took over those iterations (`None`: not counted).
     pub page_faults: Option<u64>,
+    /// CPU time the process (all its threads) used after the warm-up, and the time that
+    /// passed meanwhile, ns (`None`: not counted).
+    pub cpu_ns: Option<(u64, u64)>,
 }
 
 impl Allocs {
@@ -74,6 +77,7 @@ impl Allocs {
             after_start,
             iterations: iterations.saturating_sub(crate::alloc::WARMUP),
             page_faults: after_start.and(crate::alloc::faults_since_start()),
+            cpu_ns: after_start.and(crate::alloc::cpu_since_start_ns()),
         }
     }
 
@@ -83,6 +87,13 @@ impl Allocs {
         if iterations == crate::alloc::WARMUP {
             crate::alloc::start_counting();
         }
+    }
+
+    /// The share of one core the process used after the warm-up (CPU time over the time that
+    /// passed).
+    pub fn cpu_share(&self) -> Option<f64> {
+        let (cpu, wall) = self.cpu_ns?;
+        (wall > 0).then(|| cpu as f64 / wall as f64)
     }
 
     /// Allocations per iteration, if counted (not when the loop never got past its warm-up:

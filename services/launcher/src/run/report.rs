@@ -138,6 +138,12 @@ pub struct RunReport {
     /// Page faults the loop thread took after its warm-up, per service (memory is locked as
     /// it is touched: these are pages the loop touched for the first time).
     pub page_faults_in_loop: BTreeMap<String, Option<u64>>,
+    /// CPU time (user and system, every thread of the process) per tick period after the
+    /// warm-up, per service, us: its share of one core times the period.
+    pub cpu_per_tick_us: BTreeMap<String, Option<f64>>,
+    /// The loop's services' CPU per tick summed, over the tick period: the share of one core
+    /// the loop takes (the terrain mapper, off the loop, not counted).
+    pub loop_cpu_share: Option<f64>,
     /// Final body pitch, deg.
     pub final_pitch_deg: f64,
     /// Final body roll, deg.
@@ -314,6 +320,7 @@ impl RunReport {
                 r.hops.insert(Hop::Udp.name().into(), Percentiles::of(&u.0));
             }
         }
+        let period_us = rig.deploy.control_loop.period_s() * 1e6;
         for (id, s) in stats {
             let name = id.name().to_string();
             let busy = match s.actuator().and_then(|a| a.histograms.physics.as_ref()) {
@@ -327,6 +334,8 @@ impl RunReport {
                 .insert(name.clone(), s.allocs.per_iteration());
             r.page_faults_in_loop
                 .insert(name.clone(), s.allocs.page_faults);
+            r.cpu_per_tick_us
+                .insert(name.clone(), s.allocs.cpu_share().map(|c| c * period_us));
             r.cpus.insert(name.clone(), s.placement.cpus.clone());
             r.sched.insert(name.clone(), s.placement.sched.clone());
             r.priority.insert(name.clone(), s.placement.priority);
@@ -336,6 +345,11 @@ impl RunReport {
             r.notes
                 .extend(s.notes.iter().map(|n| format!("{name}: {n}")));
         }
+        r.loop_cpu_share = stats
+            .iter()
+            .filter(|(id, _)| id.is_realtime())
+            .map(|(_, s)| s.allocs.cpu_share())
+            .sum();
         // Every service's counters over its incarnations: what the dead ones' last heartbeats
         // carried, with what the last one wrote.
         for id in rig.group() {

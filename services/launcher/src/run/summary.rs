@@ -177,6 +177,19 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     if let Some(m) = &r.memory {
         m.summary(w)?;
     }
+    if let Some(share) = r.loop_cpu_share {
+        let per: Vec<String> = r
+            .cpu_per_tick_us
+            .iter()
+            .filter_map(|(s, us)| Some(format!("{s} {:.1}", (*us)?)))
+            .collect();
+        writeln!(
+            w,
+            "CPU per tick after warm-up, us: {}; the loop's services {:.1} % of one core",
+            per.join(", "),
+            100.0 * share
+        )?;
+    }
     supervision(w, r)?;
     for (svc, cpus) in &r.cpus {
         writeln!(
