@@ -67,6 +67,11 @@ pub struct Percentiles {
 }
 
 impl Percentiles {
+    /// [`Percentiles::of`] a statistics record's histogram.
+    pub fn of_hist(h: &minslip_node::stats::Hist) -> Self {
+        Self::of(&h.0)
+    }
+
     /// From a histogram of nanoseconds.
     pub fn of(h: &Histogram<u64>) -> Self {
         let us = |ns: u64| ns as f64 / 1e3;

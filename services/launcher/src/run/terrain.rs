@@ -66,7 +66,7 @@ impl MapReport {
             r.scan_us = m
                 .scan
                 .as_ref()
-                .map(|h| Percentiles::of(&h.0))
+                .map(Percentiles::of_hist)
                 .unwrap_or_default();
         }
         if let Some((e, c)) = est {
@@ -75,12 +75,12 @@ impl MapReport {
             r.hop_us = e
                 .map_hop
                 .as_ref()
-                .map(|h| Percentiles::of(&h.0))
+                .map(Percentiles::of_hist)
                 .unwrap_or_default();
             r.age_us = e
                 .map_age
                 .as_ref()
-                .map(|h| Percentiles::of(&h.0))
+                .map(Percentiles::of_hist)
                 .unwrap_or_default();
             for (code, name) in map_fallback::NAMES {
                 if code == map_fallback::NONE {
