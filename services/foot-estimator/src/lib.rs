@@ -323,8 +323,11 @@ impl Estimator {
             self.slopes_from_map(&feet, st.n, s.env.seq, map, out);
         }
         for i in 0..st.n {
-            out.pitch_slope_rad[i] = self.slopes[i].pitch.angle();
-            out.roll_slope_rad[i] = self.slopes[i].roll.angle();
+            let (pitch, roll) = (self.slopes[i].pitch, self.slopes[i].roll);
+            out.pitch_slope_rad[i] = pitch.angle();
+            out.roll_slope_rad[i] = roll.angle();
+            out.pitch_slope_cos_sin[i] = [pitch.cos, pitch.sin];
+            out.roll_slope_cos_sin[i] = [roll.cos, roll.sin];
             out.pitch_slope_origin[i] = origin_code(self.slopes[i].pitch_origin);
             out.roll_slope_origin[i] = origin_code(self.slopes[i].roll_origin);
         }

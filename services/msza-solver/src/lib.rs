@@ -193,9 +193,9 @@ impl Solver {
     /// Takes the stance and slopes of estimate `e` (once per tick).
     fn take_estimate(&mut self, e: &FootEstimate) {
         self.stance = minslip_node::convert::estimate_stance(e);
+        // The slopes as the estimator worked them out, (cos, sin): no trigonometry here.
         for i in 0..self.stance.n {
-            let (ps, pc) = e.pitch_slope_rad[i].sin_cos();
-            let (rs, rc) = e.roll_slope_rad[i].sin_cos();
+            let ([pc, ps], [rc, rs]) = (e.pitch_slope_cos_sin[i], e.roll_slope_cos_sin[i]);
             self.slopes[i].pitch = Dir { cos: pc, sin: ps };
             self.slopes[i].roll = Dir { cos: rc, sin: rs };
         }
@@ -470,6 +470,9 @@ mod tests {
             e.length_m[i] = rig.walker.initial.lengths_m[i];
             e.normal_force_n[i] = 500.0;
             e.contact[i] = 1;
+            // Level ground, as the estimator writes it.
+            e.pitch_slope_cos_sin[i] = [1.0, 0.0];
+            e.roll_slope_cos_sin[i] = [1.0, 0.0];
         }
         e
     }

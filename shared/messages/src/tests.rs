@@ -127,3 +127,47 @@ fn every_code_has_its_own_name_and_others_get_the_default() {
         ["not_finite", "too_old"]
     );
 }
+
+/// A foot estimate written before it carried its slopes as (cos, sin) reads as today's: its
+/// fields as written, the (cos, sin) of its angles; other lengths are refused.
+#[test]
+fn an_older_foot_estimate_reads_with_its_slopes_worked_out() {
+    use crate::foot_estimate::{FootEstimate, SIZE_WITHOUT_COS_SIN};
+    let mut e = FootEstimate {
+        n_legs: 4,
+        valid: 1,
+        non_slip_foot: 2,
+        ..FootEstimate::default()
+    };
+    e.env.seq = 77;
+    e.pitch_slope_rad[1] = 0.2;
+    e.roll_slope_rad[3] = -0.1;
+    e.map_residual_m[3] = 0.5;
+    // SAFETY: a plain-data sample, viewed as its bytes for as long as it is borrowed.
+    let bytes = unsafe {
+        std::slice::from_raw_parts(
+            (&raw const e).cast::<u8>(),
+            std::mem::size_of::<FootEstimate>(),
+        )
+    };
+    assert!(SIZE_WITHOUT_COS_SIN < bytes.len());
+    let old = FootEstimate::from_older(&bytes[..SIZE_WITHOUT_COS_SIN]);
+    let old = old.unwrap_or_else(|| panic!("the older layout did not read"));
+    assert_eq!(
+        (
+            old.env.seq,
+            old.n_legs,
+            old.non_slip_foot,
+            old.map_residual_m[3]
+        ),
+        (77, 4, 2, 0.5)
+    );
+    assert_eq!(old.pitch_slope_cos_sin[1], [0.2f64.cos(), 0.2f64.sin()]);
+    assert_eq!(
+        old.roll_slope_cos_sin[3],
+        [(-0.1f64).cos(), (-0.1f64).sin()]
+    );
+    assert_eq!(old.pitch_slope_cos_sin[0], [1.0, 0.0]);
+    assert!(FootEstimate::from_older(&bytes[..SIZE_WITHOUT_COS_SIN - 1]).is_none());
+    assert!(FootEstimate::from_older(bytes).is_none());
+}

@@ -4,6 +4,7 @@ use crate::{
     CHUNK_HEADER, CHUNK_MAGIC, Damage, Header, LogError, MAGIC, MAGIC_V1, Record, VERSION,
     from_bytes, limits, record_crc,
 };
+use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::{Topic, TopicId};
 use std::collections::VecDeque;
 use std::io::{BufReader, ErrorKind, Read};
@@ -32,6 +33,10 @@ pub struct LogReader<R: Read> {
     pub torn_bytes: u64,
     /// Records of a topic this minslip does not know (kept, counted).
     pub unknown_topics: u64,
+    /// Records written in an older layout of their sample, read as today's (foot estimates
+    /// from before they carried their slopes as (cos, sin)): a replay of such a log is one of
+    /// another version's.
+    pub upgraded: u64,
 }
 
 /// Reads into `buf` until full or the end; returns the bytes read.
@@ -178,6 +183,7 @@ impl<R: Read> LogReader<R> {
                 damage: Vec::new(),
                 torn_bytes: 0,
                 unknown_topics: 0,
+                upgraded: 0,
             },
         ))
     }
@@ -199,11 +205,19 @@ impl<R: Read> LogReader<R> {
     /// that one is damage (one entry per topic, at the first such record, counting them all),
     /// so every reader of the log (its summary, CSV, MCAP, replay) leaves out the same
     /// records and says so.
-    fn take(&mut self, at: u64, r: Record) {
+    fn take(&mut self, at: u64, mut r: Record) {
         let Some(t) = TopicId::from_tag(r.topic).filter(|t| r.payload.len() != t.size()) else {
             self.pending.push_back(r);
             return;
         };
+        if t == TopicId::FootEstimate
+            && let Some(e) = FootEstimate::from_older(&r.payload)
+        {
+            r.payload = crate::bytes_of(&e).to_vec();
+            self.upgraded += 1;
+            self.pending.push_back(r);
+            return;
+        }
         let head = format!("{} records of the wrong size", t.name());
         if let Some(d) = self.damage.iter_mut().find(|d| d.what.starts_with(&head)) {
             d.records_lost = Some(d.records_lost.unwrap_or(0) + 1);
@@ -474,6 +488,8 @@ pub struct Log {
     pub damage: Vec<Damage>,
     /// Records of topics this minslip does not know.
     pub unknown_topics: u64,
+    /// Records read from an older layout of their sample ([`LogReader::upgraded`]).
+    pub upgraded: u64,
 }
 
 /// Reads a log whole (up to [`MAX_COLLECT`] bytes of payload).
@@ -498,6 +514,7 @@ pub fn read(path: &Path) -> Result<Log, LogError> {
         torn_bytes: r.torn_bytes,
         damage: r.damage,
         unknown_topics: r.unknown_topics,
+        upgraded: r.upgraded,
     })
 }
 

@@ -204,7 +204,8 @@ fn replay_stage<I: LoopSample, O: LoopSample, L: StageLogic<I, O>>(
 }
 
 /// The rig a log was recorded with: the run's own snapshot when this version wrote the log,
-/// else its rig text parsed again (another version's snapshot does not decode here).
+/// else its rig text parsed again (another version's snapshot does not decode here, nor does
+/// one of this version string whose rig layout has changed since: [`foreign`] says so).
 pub fn rig_of(log: &Log, path: &Path) -> Result<(Rig, RigFrom)> {
     let h = &log.header;
     if let Some(s) = h
@@ -213,7 +214,11 @@ pub fn rig_of(log: &Log, path: &Path) -> Result<(Rig, RigFrom)> {
         .filter(|_| h.minslip == minslip_rig::snapshot::MINSLIP_VERSION)
     {
         let at = Path::new(&format!("<log {}>", path.display())).join("rig.snapshot");
-        return Ok((Rig::from_snapshot(s, &at)?, RigFrom::Snapshot));
+        match Rig::from_snapshot(s, &at) {
+            Ok(rig) => return Ok((rig, RigFrom::Snapshot)),
+            Err(minslip_rig::snapshot::SnapshotError::Decode { .. }) => {}
+            Err(e) => return Err(e.into()),
+        }
     }
     let rig = Rig::parse_recorded(
         &h.rig_text,
@@ -223,9 +228,13 @@ pub fn rig_of(log: &Log, path: &Path) -> Result<(Rig, RigFrom)> {
     Ok((rig, RigFrom::RigText))
 }
 
-/// Whether another minslip version wrote the log.
-pub fn foreign(log: &Log) -> bool {
+/// Whether another minslip version wrote the log: another version string, samples in a
+/// layout older than this one's (read as today's), or a rig snapshot this one cannot decode
+/// (`rig_from`: it fell back to the rig text).
+pub fn foreign(log: &Log, rig_from: RigFrom) -> bool {
     log.header.minslip != minslip_rig::snapshot::MINSLIP_VERSION
+        || log.upgraded > 0
+        || (log.header.rig_snapshot.is_some() && rig_from == RigFrom::RigText)
 }
 
 /// Replays a log offline.
@@ -288,7 +297,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         s.unchecked_first.sort_by_key(|u| u.seq);
     }
     let verdict = if stages.iter().any(|s| s.identical < s.compared) {
-        if foreign(&log) {
+        if foreign(&log, rig_from) {
             Verdict::VersionMismatch
         } else {
             Verdict::Differ
@@ -372,6 +381,13 @@ fn print_replay(out: &mut impl Write, r: &ReplayReport) -> std::io::Result<()> {
     match r.verdict {
         Verdict::Identical => writeln!(out, "outputs byte-identical")?,
         Verdict::Differ => writeln!(out, "OUTPUTS DIFFER")?,
+        Verdict::VersionMismatch if r.recorded_by == minslip_rig::snapshot::MINSLIP_VERSION => {
+            writeln!(
+                out,
+                "VERSION MISMATCH: outputs differ from a log an earlier build of minslip {} wrote, its samples or its rig in an older layout (identity holds within one build)",
+                r.recorded_by
+            )?
+        }
         Verdict::VersionMismatch => writeln!(
             out,
             "VERSION MISMATCH: outputs differ from a log minslip {} wrote; this is {} (identity holds within one version)",

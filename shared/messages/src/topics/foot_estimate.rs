@@ -65,4 +65,39 @@ pub struct FootEstimate {
     pub map_cells: [u16; MAX_LEGS],
     /// Per foot, the fit's RMS residual, m.
     pub map_residual_m: [f32; MAX_LEGS],
+    /// Per foot, the pitch-plane slope as the solver plans with it: (cos, sin) of
+    /// `pitch_slope_rad`, worked out once, by the estimator (the solver takes no trigonometric
+    /// function of it).
+    pub pitch_slope_cos_sin: [[f64; 2]; MAX_LEGS],
+    /// Per foot, the roll-plane slope likewise: (cos, sin) of `roll_slope_rad`.
+    pub roll_slope_cos_sin: [[f64; 2]; MAX_LEGS],
+}
+
+/// The size of a foot estimate before it carried its slopes as (cos, sin), bytes: what logs
+/// written before hold (read by [`FootEstimate::from_older`]).
+pub const SIZE_WITHOUT_COS_SIN: usize = std::mem::offset_of!(FootEstimate, pitch_slope_cos_sin);
+
+impl FootEstimate {
+    /// A foot estimate from the bytes of one written before it carried its slopes as (cos,
+    /// sin) ([`SIZE_WITHOUT_COS_SIN`] of them): its fields as written, the (cos, sin) worked
+    /// out from the angles. `None` for any other length.
+    pub fn from_older(b: &[u8]) -> Option<Self> {
+        if b.len() != SIZE_WITHOUT_COS_SIN {
+            return None;
+        }
+        let mut e = Self::default();
+        // SAFETY: the older layout is this one's prefix (the new fields were appended), the
+        // destination is a valid FootEstimate at least `b.len()` bytes long, and every bit
+        // pattern of its integer and float fields is valid.
+        unsafe {
+            std::ptr::copy_nonoverlapping(b.as_ptr(), (&raw mut e).cast::<u8>(), b.len());
+        }
+        for i in 0..MAX_LEGS {
+            let (ps, pc) = e.pitch_slope_rad[i].sin_cos();
+            let (rs, rc) = e.roll_slope_rad[i].sin_cos();
+            e.pitch_slope_cos_sin[i] = [pc, ps];
+            e.roll_slope_cos_sin[i] = [rc, rs];
+        }
+        Some(e)
+    }
 }
