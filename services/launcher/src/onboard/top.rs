@@ -59,6 +59,10 @@ pub struct ServiceView {
     pub rate_hz: f64,
     /// Age of its last heartbeat, ms.
     pub heartbeat_age_ms: f64,
+    /// The share of one core its process used since the previous view (user and system,
+    /// every thread, from `/proc/<pid>/stat`); `null` until there are two readings, or when
+    /// the process is not visible from here.
+    pub cpu_share: Option<f64>,
 }
 
 /// The loop as `top` sees it.
@@ -154,11 +158,37 @@ pub struct Monitor {
     latest: BTreeMap<u32, Status>,
     before: BTreeMap<u32, Status>,
     loop_status: Option<LoopStatus>,
+    /// Per process id, its CPU time (clock ticks) and when it was read (monotonic ns).
+    cpu: BTreeMap<u32, (u64, u64)>,
+}
+
+/// The CPU time process `pid` used so far, user and system, in clock ticks (`/proc/<pid>/stat`
+/// fields 14 and 15); `None` when it cannot be read.
+fn cpu_ticks(pid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) may hold spaces and parentheses: count from its end.
+    let rest = &text[text.rfind(')')? + 1..];
+    let mut fields = rest.split_whitespace().skip(11);
+    let utime: u64 = fields.next()?.parse().ok()?;
+    let stime: u64 = fields.next()?.parse().ok()?;
+    Some(utime + stime)
+}
+
+/// Clock ticks per second (`sysconf(_SC_CLK_TCK)`).
+fn clock_ticks_per_s() -> f64 {
+    // SAFETY: plain sysconf query.
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 { t as f64 } else { 100.0 }
 }
 
 impl Monitor {
     /// Takes in a heartbeat.
     pub fn on_status(&mut self, s: Status) {
+        if let std::collections::btree_map::Entry::Vacant(e) = self.cpu.entry(s.pid)
+            && let Some(t) = cpu_ticks(s.pid)
+        {
+            e.insert((t, monotonic_ns()));
+        }
         self.before.entry(s.service.0).or_insert(s);
         self.latest.insert(s.service.0, s);
     }
@@ -175,10 +205,18 @@ impl Monitor {
 
     /// The view at `now_ns`; starts the next rate interval.
     pub fn snapshot(&mut self, group: &str, now_ns: u64) -> Snapshot {
+        let per_s = clock_ticks_per_s();
+        let cpu = &mut self.cpu;
         let services = self
             .latest
             .values()
             .map(|s| {
+                let cpu_share = cpu_ticks(s.pid).and_then(|t| {
+                    let at = monotonic_ns();
+                    let (t0, at0) = cpu.insert(s.pid, (t, at))?;
+                    let dt = at.saturating_sub(at0) as f64 / 1e9;
+                    (dt > 0.0).then(|| t.saturating_sub(t0) as f64 / per_s / dt)
+                });
                 let b = self.before.get(&s.service.0).copied().unwrap_or(*s);
                 let dt = s.now_ns.saturating_sub(b.now_ns) as f64 / 1e9;
                 let age_ms = now_ns.saturating_sub(s.now_ns) as f64 / 1e6;
@@ -198,6 +236,7 @@ impl Monitor {
                         0.0
                     },
                     heartbeat_age_ms: age_ms,
+                    cpu_share,
                 }
             })
             .collect();
@@ -236,13 +275,19 @@ pub fn render(w: &mut impl Write, s: &Snapshot) -> std::io::Result<()> {
     writeln!(w, "minslip top: group {}", s.group)?;
     writeln!(
         w,
-        "  service            state         pid     rate/s   beat age"
+        "  service            state         pid     rate/s   beat age    cpu"
     )?;
     for v in &s.services {
         writeln!(
             w,
-            "  {:<18} {:<8} {:>8} {:>10.1} {:>7.0} ms",
-            v.name, v.state, v.pid, v.rate_hz, v.heartbeat_age_ms
+            "  {:<18} {:<8} {:>8} {:>10.1} {:>7.0} ms {:>6}",
+            v.name,
+            v.state,
+            v.pid,
+            v.rate_hz,
+            v.heartbeat_age_ms,
+            v.cpu_share
+                .map_or_else(|| "-".to_string(), |c| format!("{:.1}%", 100.0 * c))
         )?;
     }
     let Some(l) = &s.loop_status else {
@@ -407,5 +452,34 @@ mod tests {
         // 200 ms later without beats: silent.
         let s = m.snapshot("g", 1_700_000_000);
         assert_eq!(s.services[1].state, "silent");
+    }
+
+    #[test]
+    fn a_visible_process_has_its_cpu_share_and_a_gone_one_none() {
+        let mut m = Monitor::default();
+        let beat = |svc: minslip_messages::ServiceId, pid| Status {
+            service: svc.code(),
+            state: state::RUNNING,
+            pid,
+            now_ns: 1,
+            ..Status::default()
+        };
+        use minslip_messages::ServiceId::{MszaSolver, Trajectory};
+        m.on_status(beat(MszaSolver, std::process::id()));
+        m.on_status(beat(Trajectory, u32::MAX));
+        // Some CPU for this process to have used between the two readings.
+        let mut x = 0u64;
+        for i in 0..100_000_000u64 {
+            x = x.wrapping_mul(31).wrapping_add(i);
+        }
+        std::hint::black_box(x);
+        let s = m.snapshot("g", 2);
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
+        let share = s.services[0].cpu_share;
+        assert!(
+            share.is_some_and(|c| (0.0..=cpus).contains(&c)),
+            "{share:?}"
+        );
+        assert_eq!(s.services[1].cpu_share, None);
     }
 }
