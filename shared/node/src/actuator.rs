@@ -134,9 +134,11 @@ impl<T: Transport> ActuatorSide<T> {
         logic: &mut impl ActuatorLogic,
     ) -> Result<(), TransportError> {
         let progress = logic.accounting().progress();
-        let counters = logic.counters();
-        self.heartbeat
-            .beat_if_due(clock, state, progress, |out| counters.write_slots(out))?;
+        // The counters are gathered only when a beat is due (every 10 ms), not every wake-up.
+        let logic_ref = &*logic;
+        self.heartbeat.beat_if_due(clock, state, progress, |out| {
+            logic_ref.counters().write_slots(out)
+        })?;
         if logic.accounting().window.due(now_ns) {
             self.status.publish_with(|s| logic.loop_status(now_ns, s))?;
         }
