@@ -71,31 +71,26 @@ thread_local! {
     static CPU_AT_START: Cell<Option<(u64, u64)>> = const { Cell::new(None) };
 }
 
-/// CLOCK_MONOTONIC, ns.
-fn monotonic_ns() -> Option<u64> {
+/// Clock `id` now, ns (`CLOCK_PROCESS_CPUTIME_ID`: the process's CPU time so far, user and
+/// system, every thread; `CLOCK_MONOTONIC`: the time).
+fn clock_ns(id: libc::clockid_t) -> Option<u64> {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
     // SAFETY: a valid timespec to fill.
-    if unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) } != 0 {
+    if unsafe { libc::clock_gettime(id, &mut ts) } != 0 {
         return None;
     }
     Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
 }
 
-/// The process's CPU time so far (user and system, every thread: `CLOCK_PROCESS_CPUTIME_ID`),
-/// ns.
 fn process_cpu_ns() -> Option<u64> {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: a valid timespec to fill.
-    if unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) } != 0 {
-        return None;
-    }
-    Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
+    clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
+}
+
+fn monotonic_ns() -> Option<u64> {
+    clock_ns(libc::CLOCK_MONOTONIC)
 }
 
 /// The CPU time the process (every thread of it) used since [`start_counting`] was called on
