@@ -154,6 +154,28 @@ fn check_config(c: &Value, r: &Value, table: &str) -> Result<String> {
         num(c, "/chain_over_floor_p50")? > 0.0,
         "{name}: no chain ratio"
     );
+    // Both kinds of window, their ticks a part of the run's with the warm-up and the
+    // switches (five windows in a run under five seconds: two of each kind).
+    let w = &c["windows"];
+    let mut measured = 0.0;
+    for kind in ["probes_on", "probes_off"] {
+        let k = &w[kind];
+        let ticks = num(k, "/ticks")?;
+        ensure!(
+            num(k, "/windows")? == 2.0 && ticks > 0.0 && num(k, "/e2e_us/count")? > 0.0,
+            "{name}: {kind} {k}"
+        );
+        ensure!(num(k, "/on_time")? + num(k, "/deadline_misses")? == ticks);
+        measured += ticks;
+    }
+    ensure!(
+        measured + num(w, "/unmeasured_ticks")? == ticks,
+        "{name}: windows' ticks do not add up: {w}"
+    );
+    ensure!(
+        table.contains("probe windows: on | off"),
+        "no windows table"
+    );
     // Allocations were counted in every service.
     let allocs = c["allocs_per_tick"]
         .as_object()

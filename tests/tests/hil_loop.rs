@@ -36,6 +36,48 @@ fn run_group(name: &str, args: &[&str]) -> Result<serde_json::Value> {
             "hop {hop} empty"
         );
     }
+    // Where the chain's time goes: every chain stage's parts over every sample it handled
+    // (as many as its busy time's), its receive-to-publish time in the chain's samples; and
+    // the parts tile the chain, so the means add up (to the histograms' precision).
+    let chain_count = num(&r, "/chain_us/count")?;
+    for stage in [
+        "sensor-ingest",
+        "foot-estimator",
+        "msza-solver",
+        "trajectory",
+    ] {
+        let busy = num(&r, &format!("/busy_us/{stage}/count"))?;
+        for part in [
+            "wake_to_recv",
+            "compute",
+            "loan",
+            "write",
+            "send_notify",
+            "stats",
+        ] {
+            let n = num(&r, &format!("/stage_parts_us/{stage}/{part}/count"))?;
+            ensure!(n == busy, "{stage} {part}: {n} samples, busy {busy}");
+        }
+        let n = num(&r, &format!("/recv_to_pub_us/{stage}/count"))?;
+        ensure!(
+            n == chain_count,
+            "{stage} recv_to_pub: {n} of {chain_count}"
+        );
+    }
+    let c = &r["chain_parts"];
+    let (mean, hops, stages) = (
+        num(c, "/chain_mean_us")?,
+        num(c, "/hops_mean_sum_us")?,
+        num(c, "/stages_mean_sum_us")?,
+    );
+    ensure!(
+        (mean - hops - stages).abs() <= 0.01 * mean,
+        "the chain's mean {mean} us is not its parts' {hops} + {stages}"
+    );
+    ensure!(
+        num(c, "/chain_p50_us")? == num(&r, "/chain_us/p50")?,
+        "chain_parts' p50 is not chain_us's: {c}"
+    );
     // CPU per tick: every loop service counted it, each within one core's period, and the
     // loop's share of its core is their sum over the period.
     let period_us = 1e6 / num(&r, "/rate_hz")?;
@@ -89,20 +131,99 @@ fn default_rig_levels_from_its_initial_tilt() -> Result<()> {
     let cpus = std::thread::available_parallelism()?.get() as f64;
     ensure!(num(f, "/threads")? == cpus, "floor threads: {f}");
     ensure!(num(f, "/period_us")? == 1000.0, "floor period: {f}");
-    // Every period of every probe thread is a wake-up or one it slept through (exactly for
+    // The probes ran in the probe-on windows alone (seconds 1-2 and 3-4 of five): every
+    // period of every probe thread in them is a wake-up or one it slept through (exactly for
     // the built-in probe; to within the periods cyclictest's threads take to start).
     let periods = num(f, "/wakeup_us/count")? + num(f, "/missed_periods")?;
     ensure!(
-        (periods - 5000.0 * cpus).abs() <= 100.0 * cpus,
+        (periods - 2000.0 * cpus).abs() <= 100.0 * cpus,
         "floor accounted {periods} periods of {}: {f}",
-        5000.0 * cpus
+        2000.0 * cpus
     );
+    check_windows(&r)?;
     let hgrm = r["files"]["hgrm"].as_array().context("hgrm")?;
     ensure!(
         hgrm.iter()
             .any(|h| h.as_str().is_some_and(|h| h.ends_with("floor.hgrm"))),
         "no floor.hgrm"
     );
+    Ok(())
+}
+
+/// A five-second `--floor` run's windows: a warm-up second, then probe-on and probe-off
+/// seconds in turn, each kind's ticks those seconds' less their first tenth, both kinds with
+/// their figures, the counts adding up to the run's; and the interval log's intervals tagged
+/// with the kind of their ticks, in the same order in time.
+fn check_windows(r: &serde_json::Value) -> Result<()> {
+    let w = &r["windows"];
+    ensure!(
+        num(w, "/window_s")? == 1.0 && num(w, "/switch_s")? == 0.1,
+        "{w}"
+    );
+    let (on, off) = (&w["probes_on"], &w["probes_off"]);
+    for k in [on, off] {
+        ensure!(num(k, "/windows")? == 2.0, "windows: {k}");
+        let ticks = num(k, "/ticks")?;
+        ensure!((ticks - 1800.0).abs() <= 2.0, "ticks {ticks}: {k}");
+        ensure!(num(k, "/on_time")? + num(k, "/deadline_misses")? == ticks);
+        // Every tick woke (its lateness), less those it slept through; setpoints came for
+        // every tick but those missed (late ones count too).
+        let (misses, overran) = (num(k, "/deadline_misses")?, num(k, "/overrun_misses")?);
+        let jitter = num(k, "/jitter_us/count")?;
+        ensure!(
+            jitter <= ticks + 2.0 && jitter + overran + 2.0 >= ticks,
+            "{jitter} wake-ups: {k}"
+        );
+        for h in ["/e2e_us", "/chain_us", "/hops/setpoints"] {
+            let count = num(k, &format!("{h}/count"))?;
+            ensure!(
+                count <= ticks + 2.0 && count + misses + 2.0 >= ticks,
+                "{h} count {count}: {k}"
+            );
+            ensure!(num(k, &format!("{h}/p50"))? <= num(k, &format!("{h}/p99"))?);
+        }
+        // The chain is a part of end to end.
+        ensure!(num(k, "/chain_us/p50")? < num(k, "/e2e_us/p50")?, "{k}");
+    }
+    let measured = num(on, "/ticks")? + num(off, "/ticks")?;
+    ensure!(
+        measured + num(w, "/unmeasured_ticks")? == num(r, "/ticks")?,
+        "windows' ticks do not add up: {w}"
+    );
+    // The ratios to the floor are the probe-on windows'.
+    ensure!(r["hop_over_floor_p50"] == on["hop_over_floor_p50"], "{r}");
+    ensure!(on.get("hop_over_floor_p50").is_some() && off.get("hop_over_floor_p50").is_none());
+    // The interval log: every e2e interval tagged by kind, the kinds in the windows' order.
+    let hlog = std::fs::read_to_string(r["files"]["hlog"].as_str().context("hlog")?)?;
+    let mut kinds: Vec<(f64, String)> = hlog
+        .lines()
+        .filter_map(|l| {
+            let rest = l.strip_prefix("Tag=e2e.")?;
+            let mut f = rest.split(',');
+            let kind = f.next()?.to_string();
+            Some((f.next()?.parse().ok()?, kind))
+        })
+        .collect();
+    ensure!(
+        !hlog.lines().any(|l| l.starts_with("Tag=e2e,")),
+        "an untagged interval"
+    );
+    kinds.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (t, kind) in &kinds {
+        // Each interval starts inside the window of its kind (its start, s from tick 0).
+        let (second, into) = (t.floor(), t - t.floor());
+        let want = match (second as u64, into < 0.0995) {
+            (0, _) => "warmup",
+            (5.., _) => "after",
+            (_, true) => "switch",
+            (s, false) if s % 2 == 1 => "probes_on",
+            _ => "probes_off",
+        };
+        ensure!(kind == want, "interval at {t} s tagged {kind}, not {want}");
+    }
+    for want in ["warmup", "switch", "probes_on", "probes_off"] {
+        ensure!(kinds.iter().any(|(_, k)| k == want), "no {want} interval");
+    }
     Ok(())
 }
 

@@ -198,6 +198,12 @@ fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
     ensure!(num(tags, "/e2e/count")? == e2e_count, "{h} vs {e2e_count}");
     ensure!(num(tags, "/e2e/intervals")? >= 6.0, "{h}");
     ensure!(num(tags, "/raw_frame/count")? == e2e_count, "{h}");
+    for (tag, key) in [("chain", "/chain_us/count"), ("jitter", "/jitter_us/count")] {
+        ensure!(
+            num(tags, &format!("/{tag}/count"))? == num(&r, key)?,
+            "{tag}: {h}"
+        );
+    }
     ensure!(num(&h, "/base_time_s")? > 1.7e9, "{h}");
 
     // .hgrm as HdrHistogram writes it.

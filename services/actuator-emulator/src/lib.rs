@@ -225,6 +225,7 @@ impl Actuators {
         } = wake;
         let missed = expirations.saturating_sub(1);
         let first = self.last_published.is_none();
+        self.acc.begin_tick(k);
         let c = &mut self.acc.counters;
         c.overruns += missed;
         c.ticks += if first { missed } else { expirations };
@@ -350,6 +351,7 @@ impl Actuators {
                 })
                 .collect(),
             duration_s: self.emu.ticks() as f64 * self.emu.dt_s(),
+            windows: self.acc.windows(),
         }
     }
 

@@ -184,6 +184,9 @@ impl Bridge {
             }
             SeqClass::First | SeqClass::Next => {}
         }
+        let next_tick = self.latest.map_or(self.first_tick, |l| l.loop_tick + 1);
+        self.acc.begin_tick(next_tick);
+        let c = &mut self.acc.counters;
         let loop_tick = match self.latest {
             Some(l) => {
                 c.ticks += 1;
@@ -343,6 +346,7 @@ impl Bridge {
                 })
                 .collect(),
             duration_s: 0.0,
+            windows: self.acc.windows(),
         };
         let beat: BridgeBeat = (self.acc.counters, self.counters);
         ServiceStats::new(

@@ -145,7 +145,9 @@ impl ChildArgs for ServiceArgs {
         a.flag("--prefix", &self.prefix)
             .flag("--report-dir", &self.report_dir)
             .opt("--transport", self.transport)
-            .switch("--autostart", self.autostart);
+            .switch("--autostart", self.autostart)
+            .opt("--probe-window-ticks", self.probe_window_ticks)
+            .opt("--probe-run-ticks", self.probe_run_ticks);
     }
 }
 
@@ -246,6 +248,8 @@ mod tests {
                     report_dir: PathBuf::from("/tmp/run 1"),
                     transport,
                     autostart,
+                    probe_window_ticks: (!autostart).then_some(1000),
+                    probe_run_ticks: (!autostart).then_some(60_000),
                 };
                 match parsed(&a) {
                     Some(Sub::Service(b)) => assert_eq!(b, a),

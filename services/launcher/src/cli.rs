@@ -551,6 +551,13 @@ pub struct ServiceArgs {
     /// Start the loop without a launcher (onboard units): the actuator emulator ticks at once.
     #[arg(long)]
     pub autostart: bool,
+    /// The actuator side files its figures under probe-on and probe-off windows of this many
+    /// ticks (the launcher runs the floor probes in the odd ones: `run --floor`).
+    #[arg(long)]
+    pub probe_window_ticks: Option<u64>,
+    /// The run's length in ticks, with `--probe-window-ticks`: later ticks are in neither kind.
+    #[arg(long, requires = "probe_window_ticks")]
+    pub probe_run_ticks: Option<u64>,
 }
 
 /// clap's parser for a [`Named`] enum: it accepts exactly the enum's names, lists them in

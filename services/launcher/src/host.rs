@@ -111,6 +111,10 @@ pub fn main(a: &ServiceArgs) -> Result<u8> {
         autostart: a.autostart,
         interval_log: true,
         group: a.prefix.clone(),
+        probe_windows: a.probe_window_ticks.map(|w| {
+            let run = a.probe_run_ticks.unwrap_or(u64::MAX);
+            minslip_node::windows::ProbeWindows::of_window(w, run)
+        }),
     };
     // Onboard (no launcher), a unit restarted by systemd after a SIGKILL cleans up what the
     // dead process left. Under a launcher only the launcher cleans, before it restarts a

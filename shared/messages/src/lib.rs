@@ -355,6 +355,19 @@ impl Stamps {
             d(self.trajectory_pub_ns, actuator_recv_ns),
         ]
     }
+
+    /// Each chain stage's receive stamp to its publish stamp in ns ([`ServiceId::CHAIN`]
+    /// order); `None` where a stamp is missing or out of order. With [`Stamps::hops`] they
+    /// tile the chain: the emulator's publish to the setpoints' arrival, sample by sample.
+    pub fn stages(&self) -> [Option<u64>; 4] {
+        let d = |from: u64, to: u64| (from > 0 && to >= from).then(|| to - from);
+        [
+            d(self.ingest_recv_ns, self.ingest_pub_ns),
+            d(self.estimator_recv_ns, self.estimator_pub_ns),
+            d(self.solver_recv_ns, self.solver_pub_ns),
+            d(self.trajectory_recv_ns, self.trajectory_pub_ns),
+        ]
+    }
 }
 
 /// What every loop sample starts with: its tick, the stamps of its journey so far, and flags.

@@ -5,6 +5,7 @@
 
 use crate::heartbeat::Progress;
 use crate::stats::{Hist, LoopCounters, LoopHistograms, new_histogram, new_histograms};
+use crate::windows::{TickKind, WindowSplit};
 use hdrhistogram::{CreationError, Histogram};
 use minslip_messages::loop_status::{LoopStatus, Quantiles};
 use minslip_messages::{Hop, MAX_LEGS, ServiceId, Stamps};
@@ -17,6 +18,13 @@ pub struct LoopWindow {
     pub e2e: Histogram<u64>,
     /// Per hop, [`Hop::ALL`] order.
     pub hops: [Histogram<u64>; Hop::COUNT],
+    /// The chain.
+    pub chain: Histogram<u64>,
+    /// The tick's lateness.
+    pub jitter: Histogram<u64>,
+    /// In a windowed run, the kind of every tick of the window (the window closes when the
+    /// kind changes).
+    pub kind: Option<TickKind>,
     start_ns: u64,
 }
 
@@ -26,8 +34,16 @@ impl LoopWindow {
         Ok(Self {
             e2e: new_histogram()?,
             hops: new_histograms()?,
+            chain: new_histogram()?,
+            jitter: new_histogram()?,
+            kind: None,
             start_ns: now_ns,
         })
+    }
+
+    /// Whether nothing was recorded in the window yet.
+    pub fn is_empty(&self) -> bool {
+        self.e2e.is_empty() && self.jitter.is_empty() && self.hops.iter().all(Histogram::is_empty)
     }
 
     /// When the window started.
@@ -64,6 +80,8 @@ impl LoopWindow {
         for h in &mut self.hops {
             h.reset();
         }
+        self.chain.reset();
+        self.jitter.reset();
         self.start_ns = now_ns;
     }
 }
@@ -79,6 +97,9 @@ pub struct LoopAccounting {
     pub chain: Histogram<u64>,
     /// Per chain hop, [`Hop::CHAIN`] order.
     pub hops: [Histogram<u64>; 5],
+    /// Per chain stage, its receive stamp to its publish stamp in the same samples as the
+    /// chain ([`ServiceId::CHAIN`] order): with the hops, the chain's parts.
+    pub recv_to_pub: [Histogram<u64>; 4],
     /// The tick's wake-up lateness (the bridge: frame arrival jitter).
     pub jitter: Histogram<u64>,
     /// The UDP round trip (hardware backend only).
@@ -93,6 +114,8 @@ pub struct LoopAccounting {
     pub command_id: u64,
     /// Where the windows go as an interval log, if anywhere.
     pub hlog: Option<crate::hlog::IntervalLog>,
+    /// In a run with probe windows, the figures split by the kind of tick.
+    pub split: Option<WindowSplit>,
 }
 
 fn rec(h: &mut Histogram<u64>, ns: u64) {
@@ -108,6 +131,7 @@ impl LoopAccounting {
             e2e: new_histogram()?,
             chain: new_histogram()?,
             hops: new_histograms()?,
+            recv_to_pub: new_histograms()?,
             jitter: new_histogram()?,
             udp: if udp { Some(new_histogram()?) } else { None },
             physics: if physics {
@@ -119,23 +143,54 @@ impl LoopAccounting {
             last_tick: 0,
             command_id: 0,
             hlog: None,
+            split: None,
         })
+    }
+
+    /// Tick `tick` begins (before its counters move): in a windowed run, its kind.
+    pub fn begin_tick(&mut self, tick: u64) {
+        if let Some(s) = &mut self.split {
+            s.begin_tick(tick, &self.counters);
+        }
+    }
+
+    /// Whether the status window should close at `now_ns`: it is over, or (in a windowed run)
+    /// the kind of tick changed and the window holds the last kind's figures.
+    pub fn window_due(&mut self, now_ns: u64) -> bool {
+        let changed = self.split.as_mut().is_some_and(WindowSplit::take_changed);
+        // A window with nothing in it yet, or opened before the first tick, is of the new kind.
+        if changed && (self.window.is_empty() || self.window.kind.is_none()) {
+            self.window.kind = self.split.as_ref().and_then(WindowSplit::current);
+            return self.window.due(now_ns);
+        }
+        changed || self.window.due(now_ns)
     }
 
     /// One end-to-end latency, into the run and the window.
     pub fn record_e2e(&mut self, ns: u64) {
         rec(&mut self.e2e, ns);
         rec(&mut self.window.e2e, ns);
+        if let Some(k) = self.split.as_mut().and_then(WindowSplit::slot) {
+            rec(&mut k.e2e, ns);
+        }
     }
 
     /// The chain's latency.
     pub fn record_chain(&mut self, ns: u64) {
         rec(&mut self.chain, ns);
+        rec(&mut self.window.chain, ns);
+        if let Some(k) = self.split.as_mut().and_then(WindowSplit::slot) {
+            rec(&mut k.chain, ns);
+        }
     }
 
     /// One wake-up lateness.
     pub fn record_jitter(&mut self, ns: u64) {
         rec(&mut self.jitter, ns);
+        rec(&mut self.window.jitter, ns);
+        if let Some(k) = self.split.as_mut().and_then(WindowSplit::slot) {
+            rec(&mut k.jitter, ns);
+        }
     }
 
     /// One round trip on the wire.
@@ -153,13 +208,26 @@ impl LoopAccounting {
         }
     }
 
-    /// The five hops of setpoints stamped `stamps`, received at `now_ns` (missing or
-    /// out-of-order stamps are skipped).
+    /// The five hops of setpoints stamped `stamps`, received at `now_ns`, and the four
+    /// stages' receive-to-publish times between them (missing or out-of-order stamps are
+    /// skipped).
     pub fn record_hops(&mut self, stamps: &Stamps, now_ns: u64) {
+        let mut slot = self.split.as_mut().and_then(WindowSplit::slot);
         for (i, v) in stamps.hops(now_ns).into_iter().enumerate() {
             if let Some(v) = v {
                 rec(&mut self.hops[i], v);
                 rec(&mut self.window.hops[i], v);
+                if let Some(k) = slot.as_deref_mut() {
+                    rec(&mut k.hops[i], v);
+                }
+            }
+        }
+        for (i, v) in stamps.stages().into_iter().enumerate() {
+            if let Some(v) = v {
+                rec(&mut self.recv_to_pub[i], v);
+                if let Some(k) = slot.as_deref_mut() {
+                    rec(&mut k.recv_to_pub[i], v);
+                }
             }
         }
     }
@@ -178,6 +246,9 @@ impl LoopAccounting {
         &mut self,
         now_ns: u64,
     ) -> (crate::stats::Allocs, Option<crate::hlog::IntervalLog>) {
+        if let Some(s) = &mut self.split {
+            s.close_stretch(&self.counters);
+        }
         (
             crate::stats::Allocs::now(self.counters.ticks),
             self.take_hlog(now_ns),
@@ -207,6 +278,7 @@ impl LoopAccounting {
             l.offer(&self.window, now_ns);
         }
         self.window.close(now_ns, out);
+        self.window.kind = self.split.as_ref().and_then(WindowSplit::current);
         let c = &self.counters;
         let n = lengths_m.len().min(MAX_LEGS);
         out.service = service.code();
@@ -221,12 +293,18 @@ impl LoopAccounting {
         out.command_id = self.command_id;
     }
 
+    /// The split by kind of window, for the statistics (a run with probe windows).
+    pub fn windows(&self) -> Option<crate::windows::WindowStats> {
+        self.split.as_ref().map(WindowSplit::stats)
+    }
+
     /// The histograms, for the statistics.
     pub fn histograms(&self) -> LoopHistograms {
         LoopHistograms {
             e2e: Hist::from(&self.e2e),
             chain: Hist::from(&self.chain),
             hops: std::array::from_fn(|i| Hist::from(&self.hops[i])),
+            recv_to_pub: std::array::from_fn(|i| Hist::from(&self.recv_to_pub[i])),
             jitter: Hist::from(&self.jitter),
             udp: self.udp.as_ref().map(Hist::from),
             physics: self.physics.as_ref().map(Hist::from),
@@ -257,6 +335,13 @@ mod tests {
         a.record_hops(&stamps, 45_000);
         let counts: Vec<u64> = a.hops.iter().map(|h| h.len()).collect();
         assert_eq!(counts, [1, 0, 1, 1, 1]);
+        // The stages between the hops: ingest 9 -> 10 us, the estimator's receive missing,
+        // the solver 26 -> 30, the trajectory 34 -> 40.
+        let stages: Vec<u64> = a.recv_to_pub.iter().map(|h| h.max()).collect();
+        assert!(a.recv_to_pub[0].equivalent(stages[0], 1_000));
+        assert!(a.recv_to_pub[1].is_empty());
+        assert!(a.recv_to_pub[2].equivalent(stages[2], 4_000));
+        assert!(a.recv_to_pub[3].equivalent(stages[3], 6_000));
         let window: Vec<u64> = a.window.hops[..5].iter().map(|h| h.len()).collect();
         assert_eq!(window, counts);
         assert!(a.hops[0].equivalent(a.hops[0].max(), 7_000));

@@ -12,6 +12,7 @@ use crate::ctx::ServiceCtx;
 use crate::heartbeat::Heartbeat;
 use crate::stage::ServiceError;
 use crate::stats::{Allocs, ServiceStats};
+use crate::windows::WindowSplit;
 use minslip_messages::loop_status::LoopStatus;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::setpoints::Setpoints;
@@ -98,6 +99,9 @@ impl<T: Transport> ActuatorSide<T> {
             envelope: FrameEnvelope::default(),
         };
         logic.accounting().hlog = ctx.interval_log();
+        if let Some(w) = ctx.probe_windows {
+            logic.accounting().split = Some(WindowSplit::new(w).map_err(ServiceError::Histogram)?);
+        }
         Ok(side)
     }
 
@@ -139,7 +143,7 @@ impl<T: Transport> ActuatorSide<T> {
         self.heartbeat.beat_if_due(clock, state, progress, |out| {
             logic_ref.counters().write_slots(out)
         })?;
-        if logic.accounting().window.due(now_ns) {
+        if logic.accounting().window_due(now_ns) {
             self.status.publish_with(|s| logic.loop_status(now_ns, s))?;
         }
         Allocs::warm(logic.accounting().counters.ticks);

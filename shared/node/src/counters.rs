@@ -48,6 +48,16 @@ macro_rules! counters {
             pub const NAMES: &'static [&'static str] = &[$(stringify!($field)),+];
             /// Of those, the gauges.
             pub const GAUGES: &'static [&'static str] = &[$($(stringify!($gauge)),*)?];
+
+            /// The counters from values in [`Self::NAMES`] order (missing ones 0): the inverse
+            /// of [`Counters::write_slots`](crate::counters::Counters::write_slots).
+            #[allow(dead_code)] // Not every set is read back.
+            pub fn from_slots(v: &[u64]) -> Self {
+                let mut it = v.iter().copied();
+                Self {
+                    $($field: it.next().unwrap_or(0),)+
+                }
+            }
         }
 
         impl $crate::counters::Counters for $name {

@@ -99,6 +99,9 @@ pub struct ServiceCtx {
     /// The group it runs in (its iceoryx2 prefix; empty in-process), written into its
     /// statistics so a reader never takes another run's for this one's.
     pub group: String,
+    /// The actuator side files its figures under probe-on and probe-off windows (a run with
+    /// the floor probes).
+    pub probe_windows: Option<crate::windows::ProbeWindows>,
 }
 
 impl ServiceCtx {
@@ -113,6 +116,7 @@ impl ServiceCtx {
             autostart: false,
             interval_log: false,
             group: String::new(),
+            probe_windows: None,
         }
     }
 

@@ -10,12 +10,17 @@
 //! The writer stops (and says why) before the log would take the space kept free for the
 //! run's statistics and report ([`minslip_outfile::RESERVE_BYTES`]).
 //!
-//! Tags: `e2e` and one per hop ([`Hop::name`]); values (and the `Interval_Max` column) in
-//! nanoseconds. Timestamps are seconds since `BaseTime`, the loop's tick 0; a
+//! Tags: `e2e`, one per hop ([`Hop::name`]), `chain` and `jitter` (the tick's lateness);
+//! in a run with probe windows ([`crate::windows`]) each tag ends in the kind of the
+//! interval's ticks (`e2e.probes_on`, `e2e.probes_off`, `e2e.warmup`, `e2e.switch`,
+//! `e2e.after`): the
+//! status window closes whenever the kind changes, so no interval mixes two. Values (and the
+//! `Interval_Max` column) in nanoseconds. Timestamps are seconds since `BaseTime`, the loop's tick 0; a
 //! restarted incarnation appends to the same file against the same tick 0.
 
 use crate::accounting::LoopWindow;
 use crate::stats::{new_histogram, new_histograms};
+use crate::windows::TickKind;
 use crossbeam::channel::{Receiver, Sender, TrySendError, bounded};
 use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
@@ -38,8 +43,11 @@ const SLOTS: usize = 4;
 struct Slot {
     start_ns: u64,
     end_ns: u64,
+    kind: Option<TickKind>,
     e2e: Histogram<u64>,
     hops: [Histogram<u64>; Hop::COUNT],
+    chain: Histogram<u64>,
+    jitter: Histogram<u64>,
 }
 
 /// What the writer did.
@@ -85,8 +93,11 @@ impl IntervalLog {
             let slot = Box::new(Slot {
                 start_ns: 0,
                 end_ns: 0,
+                kind: None,
                 e2e: new_histogram()?,
                 hops: new_histograms()?,
+                chain: new_histogram()?,
+                jitter: new_histogram()?,
             });
             // The channel holds SLOTS: this cannot be full.
             let _ = free_tx.try_send(slot);
@@ -120,10 +131,12 @@ impl IntervalLog {
         };
         slot.start_ns = w.start_ns();
         slot.end_ns = now_ns;
-        slot.e2e.reset();
+        slot.kind = w.kind;
         // Same bounds: adding never resizes.
-        let _ = slot.e2e.add(&w.e2e);
-        for (d, s) in slot.hops.iter_mut().zip(&w.hops) {
+        let pairs = std::iter::once((&mut slot.e2e, &w.e2e))
+            .chain(slot.hops.iter_mut().zip(&w.hops))
+            .chain([(&mut slot.chain, &w.chain), (&mut slot.jitter, &w.jitter)]);
+        for (d, s) in pairs {
             d.reset();
             let _ = d.add(s);
         }
@@ -258,10 +271,21 @@ fn encode(
     let len = Duration::from_nanos(slot.end_ns.saturating_sub(from));
     let tagged = std::iter::once(("e2e", &slot.e2e))
         .chain(Hop::ALL.iter().map(|h| h.name()).zip(&slot.hops))
+        .chain([("chain", &slot.chain), ("jitter", &slot.jitter)])
         .filter(|(name, h)| *name == "e2e" || !h.is_empty());
     for (name, h) in tagged {
-        w.write_histogram(h, start, len, Tag::new(name))
+        let tag = tag_of(name, slot.kind);
+        w.write_histogram(h, start, len, Tag::new(&tag))
             .map_err(|e| e.to_string())?;
     }
     Ok(())
+}
+
+/// A line's tag: the histogram's name, and in a run with probe windows the kind of the
+/// interval's ticks after a dot (`e2e.probes_on`).
+fn tag_of(name: &str, kind: Option<TickKind>) -> String {
+    match kind {
+        Some(k) => format!("{name}.{}", k.name()),
+        None => name.to_string(),
+    }
 }

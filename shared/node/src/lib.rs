@@ -15,6 +15,8 @@
 //! - [`hlog`]: the status windows as an HdrHistogram interval log, written off the loop;
 //! - [`stats`]: the typed, versioned statistics each process writes at stop ([`hist`]: their
 //!   histograms and allocation accounting);
+//! - [`windows`]: probe-on and probe-off windows, and the actuator side's figures split by
+//!   them;
 //! - [`alloc`]: the counting allocator that shows the loop allocates nothing;
 //! - [`convert`]: message arrays to the math crate's types, at the edge.
 //!
@@ -36,6 +38,7 @@ pub mod hlog;
 pub mod map_stats;
 pub mod stage;
 pub mod stats;
+pub mod windows;
 
 pub use accounting::{LoopAccounting, LoopWindow};
 pub use actuator::{ActuatorLogic, ActuatorSide, FrameEnvelope};

@@ -8,7 +8,7 @@ use crate::counters::{Counted, Counters};
 use crate::ctx::ServiceCtx;
 use crate::faults::Injector;
 use crate::heartbeat::{Heartbeat, Progress};
-use crate::stats::{Allocs, Detail, Hist, ServiceStats, new_histogram};
+use crate::stats::{Allocs, Detail, Hist, ServiceStats, new_histogram, new_histograms};
 use hdrhistogram::Histogram;
 use minslip_messages::fault::Fault;
 use minslip_messages::status::state;
@@ -88,6 +88,53 @@ pub trait StageLogic<In, Out> {
     fn on_input(&mut self, input: &In, now_ns: u64, out: &mut Out);
 }
 
+/// Where a chain stage's time per sample goes, in order along one sample's way through it.
+/// The receive and publish stamps (the hops' ends) lie between the parts: `compute`, `loan`
+/// and `write` are its `busy` (receive stamp to publish stamp); `wake_to_recv` ends the
+/// incoming hop, `send_notify` starts the outgoing one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StagePart {
+    /// From the wake-up (or the end of the previous sample in the same wake) to the receive
+    /// stamp: the fault poll, the logic's `before_input`, taking the sample.
+    WakeToRecv,
+    /// The receive stamp to the output computed: the logic, and the input released.
+    Compute,
+    /// To the output's sample loaned (and zeroed): the fault hook, iceoryx2's loan.
+    Loan,
+    /// To the publish stamp: the output copied into the loaned sample.
+    Write,
+    /// The publish stamp to the send and the listeners' notification returned.
+    SendNotify,
+    /// To the end of the sample: the busy time and the counts recorded.
+    Stats,
+}
+
+impl StagePart {
+    /// How many.
+    pub const COUNT: usize = 6;
+    /// Every part, in order.
+    pub const ALL: [StagePart; Self::COUNT] = [
+        StagePart::WakeToRecv,
+        StagePart::Compute,
+        StagePart::Loan,
+        StagePart::Write,
+        StagePart::SendNotify,
+        StagePart::Stats,
+    ];
+
+    /// Its name in the report (`stage_parts_us`).
+    pub fn name(self) -> &'static str {
+        match self {
+            StagePart::WakeToRecv => "wake_to_recv",
+            StagePart::Compute => "compute",
+            StagePart::Loan => "loan",
+            StagePart::Write => "write",
+            StagePart::SendNotify => "send_notify",
+            StagePart::Stats => "stats",
+        }
+    }
+}
+
 /// What the stage loop measured.
 #[derive(Debug)]
 pub struct StageStats {
@@ -98,6 +145,8 @@ pub struct StageStats {
     /// Receive -> publish time per sample, ns (the publish stamp is taken before the
     /// notification, so a woken stage of higher priority never counts in it).
     pub busy: Histogram<u64>,
+    /// Per sample, each [`StagePart`], ns.
+    pub parts: [Histogram<u64>; StagePart::COUNT],
     /// The loop thread's allocations, taken when the loop ended.
     pub allocs: Allocs,
 }
@@ -115,6 +164,7 @@ impl StageStats {
     pub fn into_stats(self, ctx: &ServiceCtx, counters: Counted, detail: Detail) -> ServiceStats {
         let mut st = ServiceStats::new(ctx, self.allocs, counters, detail);
         st.busy = Some(Hist(self.busy));
+        st.parts = Some(self.parts.map(Hist));
         st
     }
 }
@@ -156,6 +206,7 @@ where
         processed: 0,
         delayed: 0,
         busy: new_histogram()?,
+        parts: new_histograms()?,
         allocs: Allocs::default(),
     };
     ctx.enter_loop();
@@ -164,6 +215,8 @@ where
     let mut first = minslip_messages::envelope_flags::RESTARTED;
     while !ctx.stopping() {
         sub.wait(WAIT)?;
+        // Where each sample's time goes (`StagePart`): a clock read at every boundary.
+        let mut woke = clock.now_ns();
         let _ = faults.poll()?;
         loop {
             logic.before_input()?;
@@ -172,10 +225,12 @@ where
             else {
                 break;
             };
+            let computed = clock.now_ns();
             faults.before_publish();
             let recv = out.env().stamps.received(In::HOP);
-            let mut published = 0;
+            let (mut loaned, mut published) = (0, 0);
             publ.publish_with(|o| {
+                loaned = clock.now_ns();
                 *o = out;
                 // This incarnation's first output: the gap before it is an outage.
                 o.env_mut().flags |= first;
@@ -184,6 +239,7 @@ where
                     *p = published;
                 }
             })?;
+            let sent = clock.now_ns();
             stats
                 .busy
                 .saturating_record(published.saturating_sub(recv).max(1));
@@ -191,6 +247,12 @@ where
             stats.processed += 1;
             Allocs::warm(stats.processed);
             last_seq = out.env().seq;
+            let done = clock.now_ns();
+            let bounds = [woke, recv, computed, loaned, published, sent, done];
+            for (h, w) in stats.parts.iter_mut().zip(bounds.windows(2)) {
+                h.saturating_record(w[1].saturating_sub(w[0]).max(1));
+            }
+            woke = done;
         }
         let counts = StageCounts {
             processed: stats.processed,

@@ -17,7 +17,7 @@ pub use crate::hist::{Allocs, Hist, new_histogram, new_histograms};
 pub use crate::map_stats::{EstimatorStats, MapperStats};
 
 /// Version of the statistics record; a reader refuses any other.
-pub const STATS_VERSION: u32 = 5;
+pub const STATS_VERSION: u32 = 6;
 
 /// Largest statistics file read, bytes.
 pub const MAX_STATS_BYTES: u64 = 64 << 20;
@@ -95,6 +95,9 @@ pub struct LoopHistograms {
     pub chain: Hist,
     /// Per chain hop, `Hop::CHAIN` order.
     pub hops: [Hist; 5],
+    /// Per chain stage, its receive stamp to its publish stamp in the samples the chain was
+    /// measured on, `ServiceId::CHAIN` order (the hops and these tile the chain).
+    pub recv_to_pub: [Hist; 4],
     /// Timer wake-up lateness (the bridge: frame arrival jitter).
     pub jitter: Hist,
     /// The UDP round trip (hardware backend).
@@ -132,6 +135,8 @@ pub struct ActuatorStats {
     pub feet: Vec<FootEnd>,
     /// Emulated time, s.
     pub duration_s: f64,
+    /// In a run with probe windows, the figures of each kind of window.
+    pub windows: Option<crate::windows::WindowStats>,
 }
 
 /// What a service reports beyond the common part.
@@ -166,6 +171,8 @@ pub struct ServiceStats {
     pub allocs: Allocs,
     /// Processing time per sample (receive -> publish), ns.
     pub busy: Option<Hist>,
+    /// A chain stage's time per sample in its parts ([`crate::stage::StagePart`] order).
+    pub parts: Option<[Hist; crate::stage::StagePart::COUNT]>,
     /// Free-text notes (last errors, fall-backs).
     pub notes: Vec<String>,
     /// Its counters (its logic's own type, by name).
@@ -227,6 +234,7 @@ impl ServiceStats {
             placement: ctx.placement(),
             allocs,
             busy: None,
+            parts: None,
             notes: Vec::new(),
             counters,
             detail,
@@ -359,8 +367,9 @@ mod tests {
             "{e:?}"
         );
         assert!(e.is_some_and(|e| {
-            e.to_string()
-                .contains("statistics version 4 (this minslip reads 5)")
+            e.to_string().contains(&format!(
+                "statistics version 4 (this minslip reads {STATS_VERSION})"
+            ))
         }));
         // This version, cut short: damage, with bincode's own error kept.
         let mut cut = bincode::serde::encode_to_vec(STATS_VERSION, bincode::config::standard())

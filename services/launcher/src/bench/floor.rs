@@ -4,6 +4,10 @@
 //! the loop. Besides the wake-up latencies it counts the periods the probe slept through, the
 //! like-for-like figure for the loop's deadline misses (a stall of N periods is N misses of the
 //! loop and one late wake-up of the probe).
+//!
+//! A probe runs in the windows of a [`Schedule`]: one window for a standalone measurement, the
+//! probe-on windows of a run ([`minslip_node::windows`]) beside the loop, asleep (no process
+//! at all, for cyclictest) in the windows between, so the probe-off windows see the loop alone.
 
 use crate::output::Percentiles;
 use anyhow::{Context, Result};
@@ -13,10 +17,62 @@ use minslip_transport::clock::monotonic_ns;
 use minslip_transport::rt;
 use minslip_transport::timer::TickTimer;
 use serde::Serialize;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::thread::JoinHandle;
+
+/// Where a probe runs: its windows, each its first due time (monotonic ns) and its periods.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Schedule {
+    /// The loop's period, ns.
+    pub period_ns: u64,
+    /// The windows: first due time, periods.
+    pub windows: Vec<(u64, u64)>,
+}
+
+impl Schedule {
+    /// One window of `duration_s` from the period after now.
+    pub fn whole(duration_s: f64, period_ns: u64) -> Self {
+        let period_ns = period_ns.max(1_000);
+        Self {
+            period_ns,
+            windows: vec![(
+                monotonic_ns() + period_ns,
+                (duration_s * 1e9) as u64 / period_ns,
+            )],
+        }
+    }
+
+    /// The probe-on windows of `w` for a loop whose tick 0 is due at `origin_ns`.
+    pub fn windowed(
+        w: &minslip_node::windows::ProbeWindows,
+        origin_ns: u64,
+        period_ns: u64,
+    ) -> Self {
+        let period_ns = period_ns.max(1_000);
+        Self {
+            period_ns,
+            windows: w
+                .on_windows()
+                .map(|(first, n)| (origin_ns + first * period_ns, n))
+                .collect(),
+        }
+    }
+
+    /// The same windows, each shifted `ns` later.
+    pub fn shifted(&self, ns: u64) -> Self {
+        Self {
+            period_ns: self.period_ns,
+            windows: self.windows.iter().map(|&(t, n)| (t + ns, n)).collect(),
+        }
+    }
+
+    /// Periods in all the windows.
+    pub fn periods(&self) -> u64 {
+        self.windows.iter().map(|w| w.1).sum()
+    }
+}
 
 /// A running probe.
 #[derive(Debug)]
@@ -24,16 +80,16 @@ pub struct Probe {
     kind: ProbeKind,
     threads: usize,
     period_ns: u64,
-    /// Periods each thread should see in the probe's run.
-    expected: u64,
+    stop: Arc<AtomicBool>,
 }
 
 #[derive(Debug)]
 enum ProbeKind {
-    /// `cyclictest` child process.
-    Cyclictest(Child),
+    /// One `cyclictest` process per window, run by a thread: the windows' histograms merged
+    /// and the periods they slept through; the running child's pid, to end it early.
+    Cyclictest(JoinHandle<Result<ThreadFloor>>, Arc<AtomicI32>),
     /// Built-in probe threads: each gives its histogram and the periods it slept through.
-    Builtin(Vec<JoinHandle<Result<ThreadFloor>>>, Arc<AtomicBool>),
+    Builtin(Vec<JoinHandle<Result<ThreadFloor>>>),
 }
 
 /// One built-in probe thread's wake-up latencies and the periods it slept through.
@@ -135,72 +191,155 @@ pub fn have_cyclictest() -> bool {
         .is_ok()
 }
 
-/// Starts a probe on `cpus` for `duration_s` with the loop's `period_ns`, at SCHED_FIFO
-/// `priority` (None: SCHED_OTHER).
+/// Starts a probe on `cpus` in the windows of `schedule` at SCHED_FIFO `priority` (None:
+/// SCHED_OTHER): asleep between them.
 pub fn start(
-    duration_s: f64,
+    schedule: &Schedule,
     cpus: &[usize],
     priority: Option<i32>,
-    period_ns: u64,
     prefer_cyclictest: bool,
 ) -> Result<Probe> {
-    let period_ns = period_ns.max(1_000);
+    let period_ns = schedule.period_ns.max(1_000);
+    let stop = Arc::new(AtomicBool::new(false));
     if prefer_cyclictest && have_cyclictest() {
         let list: Vec<String> = cpus.iter().map(|c| c.to_string()).collect();
-        // cyclictest runs whole seconds.
-        let secs = duration_s.ceil().max(1.0) as u64;
-        let mut cmd = Command::new("cyclictest");
-        // At SCHED_FIFO on the loop's CPUs: it must not outlive a killed launcher.
-        crate::group::spawn::stop_with_launcher(&mut cmd);
-        let child = cmd
-            .args(["-m", "-q", "-h", "20000"])
-            .args(["-i", &(period_ns / 1_000).to_string()])
-            .args(["-p", &priority.unwrap_or(0).to_string()])
-            .args(["-t", &cpus.len().to_string(), "-a", &list.join(",")])
-            .args(["-D", &secs.to_string()])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .context("starting cyclictest")?;
+        let base = CyclictestRun {
+            period_us: period_ns / 1_000,
+            priority: priority.unwrap_or(0),
+            threads: cpus.len(),
+            cpus: list.join(","),
+        };
+        let pid = Arc::new(AtomicI32::new(0));
+        let (windows, s, p) = (schedule.windows.clone(), stop.clone(), pid.clone());
+        let thread = std::thread::spawn(move || -> Result<ThreadFloor> {
+            let mut all = new_histogram()?;
+            let mut missed = 0u64;
+            for (first_ns, periods) in windows {
+                let now = monotonic_ns();
+                if first_ns > now {
+                    std::thread::sleep(std::time::Duration::from_nanos(first_ns - now));
+                }
+                if s.load(Ordering::Relaxed) {
+                    break;
+                }
+                let (h, m) = base.window(periods, period_ns, &p, &s)?;
+                all.add(&h)?;
+                missed += m;
+            }
+            Ok((all, missed))
+        });
         return Ok(Probe {
-            kind: ProbeKind::Cyclictest(child),
+            kind: ProbeKind::Cyclictest(thread, pid),
             threads: cpus.len(),
             period_ns,
-            expected: secs * 1_000_000_000 / period_ns,
+            stop,
         });
     }
-    let stop = Arc::new(AtomicBool::new(false));
     let mut threads = Vec::new();
-    let expected = (duration_s * 1e9) as u64 / period_ns;
     for &cpu in cpus {
         let stop = stop.clone();
+        let windows = schedule.windows.clone();
         threads.push(std::thread::spawn(move || -> Result<ThreadFloor> {
             let _ = rt::set_affinity(&[cpu]);
             if let Some(p) = priority {
                 let _ = rt::set_fifo(p);
             }
             let mut h = new_histogram()?;
-            let t = TickTimer::new(monotonic_ns() + period_ns, period_ns)?;
-            let (mut k, mut missed) = (0u64, 0u64);
-            // As many periods as the window has, however late the thread started.
-            while !stop.load(Ordering::Relaxed) && k < expected {
-                let exp = t.wait()?;
-                let now = monotonic_ns();
-                // Periods slept through inside the window (a stall across its end counts
-                // only up to the end): wake-ups + missed periods = the window's periods.
-                missed += exp.saturating_sub(1).min(expected - k - 1);
-                k += exp;
-                let _ = h.record(now.saturating_sub(t.due_ns(k - 1)).max(1));
+            let mut missed = 0u64;
+            for (first_ns, expected) in windows {
+                // Started late (a loaded machine): the window's periods from the next one.
+                let t = TickTimer::new(first_ns.max(monotonic_ns() + 1), period_ns)?;
+                let mut k = 0u64;
+                // As many periods as the window has, however late the thread woke.
+                while !stop.load(Ordering::Relaxed) && k < expected {
+                    let exp = t.wait()?;
+                    let now = monotonic_ns();
+                    // Periods slept through inside the window (a stall across its end counts
+                    // only up to the end): wake-ups + missed periods = the window's periods.
+                    missed += exp.saturating_sub(1).min(expected - k - 1);
+                    k += exp;
+                    let _ = h.record(now.saturating_sub(t.due_ns(k - 1)).max(1));
+                }
             }
             Ok((h, missed))
         }));
     }
     Ok(Probe {
-        kind: ProbeKind::Builtin(threads, stop),
+        kind: ProbeKind::Builtin(threads),
         threads: cpus.len(),
         period_ns,
-        expected,
+        stop,
     })
+}
+
+/// What every window's `cyclictest` is asked.
+#[derive(Debug, Clone)]
+struct CyclictestRun {
+    period_us: u64,
+    priority: i32,
+    threads: usize,
+    cpus: String,
+}
+
+impl CyclictestRun {
+    /// One window of `periods`: `-D` whole seconds when the window is (the periods it slept
+    /// through are then the window's less the cycles it reports), else `-l periods` (a cut
+    /// last window: its slept-through periods are not known and not counted). Its pid is in
+    /// `pid` while it runs.
+    fn window(
+        &self,
+        periods: u64,
+        period_ns: u64,
+        pid: &AtomicI32,
+        stop: &AtomicBool,
+    ) -> Result<ThreadFloor> {
+        let span_ns = periods * period_ns;
+        let whole = span_ns.is_multiple_of(1_000_000_000);
+        let mut cmd = Command::new("cyclictest");
+        // At SCHED_FIFO on the loop's CPUs: it must not outlive a killed launcher.
+        crate::group::spawn::stop_with_launcher(&mut cmd);
+        cmd.args(["-m", "-q", "-h", "20000"])
+            .args(["-i", &self.period_us.to_string()])
+            .args(["-p", &self.priority.to_string()])
+            .args(["-t", &self.threads.to_string(), "-a", &self.cpus]);
+        if whole {
+            cmd.args(["-D", &(span_ns / 1_000_000_000).to_string()]);
+        } else {
+            cmd.args(["-l", &periods.to_string()]);
+        }
+        let child = cmd
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("starting cyclictest")?;
+        pid.store(child.id() as i32, Ordering::SeqCst);
+        // An abort between the spawn and the store finds no pid: it is seen here.
+        if stop.load(Ordering::SeqCst) {
+            end(pid);
+        }
+        let out = child.wait_with_output();
+        pid.store(0, Ordering::SeqCst);
+        let out = out.context("waiting for cyclictest")?;
+        let c = parse_cyclictest(&String::from_utf8_lossy(&out.stdout))?;
+        let missed = if whole {
+            c.totals.iter().map(|t| periods.saturating_sub(*t)).sum()
+        } else {
+            0
+        };
+        Ok((c.histogram, missed))
+    }
+}
+
+/// Ends the cyclictest whose pid is in `pid`, if one runs.
+fn end(pid: &AtomicI32) {
+    let p = pid.load(Ordering::SeqCst);
+    if p > 0 {
+        // SAFETY: a signal to our own child, still unreaped (the waiting thread clears the pid
+        // once it has reaped it).
+        unsafe {
+            libc::kill(p, libc::SIGKILL);
+        }
+    }
 }
 
 /// What `cyclictest -q -h N` printed.
@@ -260,13 +399,13 @@ pub fn parse_cyclictest(text: &str) -> Result<Cyclictest> {
 impl Probe {
     /// Stops the probe early (the loop it was measuring failed).
     pub fn abort(self) {
+        self.stop.store(true, Ordering::SeqCst);
         match self.kind {
-            ProbeKind::Cyclictest(mut child) => {
-                let _ = child.kill();
-                let _ = child.wait();
+            ProbeKind::Cyclictest(thread, pid) => {
+                end(&pid);
+                let _ = thread.join();
             }
-            ProbeKind::Builtin(threads, stop) => {
-                stop.store(true, Ordering::Relaxed);
+            ProbeKind::Builtin(threads) => {
                 for t in threads {
                     let _ = t.join();
                 }
@@ -275,47 +414,35 @@ impl Probe {
     }
 }
 
-/// Waits for the probe to finish its window and returns its measurements.
+/// Waits for the probe to finish its windows and returns its measurements.
 pub fn finish(p: Probe) -> Result<Floor> {
-    match p.kind {
-        ProbeKind::Cyclictest(child) => {
-            let out = child.wait_with_output().context("waiting for cyclictest")?;
-            let c = parse_cyclictest(&String::from_utf8_lossy(&out.stdout))?;
-            Ok(Floor {
-                source: "cyclictest",
-                histogram: c.histogram,
-                threads: p.threads,
-                period_ns: p.period_ns,
-                missed_periods: c.totals.iter().map(|t| p.expected.saturating_sub(*t)).sum(),
-                hop: None,
-            })
-        }
-        // The threads end when their timers have counted the window's periods.
-        ProbeKind::Builtin(threads, _stop) => {
-            let mut all = new_histogram()?;
-            let mut missed = 0;
-            let mut res = Ok(());
-            for t in threads {
-                match t.join() {
-                    Ok(Ok((h, m))) => {
-                        all.add(&h)?;
-                        missed += m;
-                    }
-                    Ok(Err(e)) => res = Err(e),
-                    Err(_) => res = Err(anyhow::anyhow!("floor probe thread panicked")),
-                }
+    let (source, threads) = match p.kind {
+        ProbeKind::Cyclictest(t, _) => ("cyclictest", vec![t]),
+        // The threads end when their timers have counted the windows' periods.
+        ProbeKind::Builtin(t) => ("builtin", t),
+    };
+    let mut all = new_histogram()?;
+    let mut missed = 0;
+    let mut res = Ok(());
+    for t in threads {
+        match t.join() {
+            Ok(Ok((h, m))) => {
+                all.add(&h)?;
+                missed += m;
             }
-            res?;
-            Ok(Floor {
-                source: "builtin",
-                histogram: all,
-                threads: p.threads,
-                period_ns: p.period_ns,
-                missed_periods: missed,
-                hop: None,
-            })
+            Ok(Err(e)) => res = Err(e),
+            Err(_) => res = Err(anyhow::anyhow!("floor probe thread panicked")),
         }
     }
+    res?;
+    Ok(Floor {
+        source,
+        histogram: all,
+        threads: p.threads,
+        period_ns: p.period_ns,
+        missed_periods: missed,
+        hop: None,
+    })
 }
 
 #[cfg(test)]
@@ -343,10 +470,37 @@ mod tests {
     }
 
     #[test]
+    fn a_windowed_schedule_is_the_probe_on_windows_in_time() {
+        // 3.5 s at 1 kHz from tick 0 at 10 s: on in seconds 1-2 and 3-3.5.
+        let w = minslip_node::windows::ProbeWindows::for_run(1_000_000, 3.5);
+        let s = Schedule::windowed(&w, 10_000_000_000, 1_000_000);
+        // A run under 5 s: 0.7 s windows, on in the first and third after the warm-up.
+        assert_eq!(w.window_ticks, 700);
+        assert_eq!(
+            s.windows,
+            vec![(10_700_000_000, 700), (12_100_000_000, 700)]
+        );
+        assert_eq!(s.periods(), 1400);
+        let late = s.shifted(500_000);
+        assert_eq!(late.windows[1], (12_100_500_000, 700));
+        let w = minslip_node::windows::ProbeWindows::for_run(1_000_000, 6.5);
+        let s = Schedule::windowed(&w, 0, 1_000_000);
+        assert_eq!(
+            s.windows,
+            vec![
+                (1_000_000_000, 1000),
+                (3_000_000_000, 1000),
+                (5_000_000_000, 1000)
+            ]
+        );
+    }
+
+    #[test]
     fn the_builtin_probe_counts_the_periods_it_sleeps_through() {
         // One thread, 300 periods of 1 ms: it runs until its timer has counted them all, and
         // every period is either a wake-up (in the histogram) or one it slept through.
-        let p = start(0.3, &[0], None, 1_000_000, false).unwrap_or_else(|e| panic!("{e}"));
+        let s = Schedule::whole(0.3, 1_000_000);
+        let p = start(&s, &[0], None, false).unwrap_or_else(|e| panic!("{e}"));
         let f = finish(p).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(
             (f.source, f.threads, f.period_ns),

@@ -44,12 +44,15 @@ pub struct ConfigReport {
     pub figures: LoopFigures,
     /// The platform floors in the same window (timer wake-ups, and `hop_us`: one wake-up).
     pub floor: FloorReport,
-    /// e2e p99 over the timer floor's p99.
+    /// e2e p99 over the timer floor's p99 (of the probe-on windows).
     pub e2e_over_floor_p99: f64,
     /// Each hop's p50 over the wake-up floor's p50.
     pub hop_over_floor_p50: BTreeMap<String, f64>,
     /// The chain's p50 over five wake-up floors plus the chain's computation.
     pub chain_over_floor_p50: Option<f64>,
+    /// The loop's figures in the probe-on and the probe-off windows (the floors, and the
+    /// ratios to them, are of the probe-on windows; the top-level figures the whole run's).
+    pub windows: Option<crate::run::windows::WindowsReport>,
     /// Heap allocations per loop iteration after start-up, per service.
     pub allocs_per_tick: BTreeMap<String, Option<f64>>,
     /// Processing time per sample, per service.
@@ -235,14 +238,19 @@ fn run_config(
         config: c.clone(),
         duration_s: p.duration_s,
         figures: r.figures,
+        // The floor ran in the probe-on windows: their e2e is what it is set beside.
         e2e_over_floor_p99: if floor.wakeup_us.p99 > 0.0 {
-            r.figures.e2e_us.p99 / floor.wakeup_us.p99
+            r.windows
+                .as_ref()
+                .map_or(r.figures.e2e_us.p99, |w| w.probes_on.figures.e2e_us.p99)
+                / floor.wakeup_us.p99
         } else {
             f64::NAN
         },
         floor,
         hop_over_floor_p50: r.hop_over_floor_p50.clone(),
         chain_over_floor_p50: r.chain_over_floor_p50,
+        windows: r.windows.clone(),
         allocs_per_tick: r.allocs_per_tick.clone(),
         busy_us: r.busy_us.clone(),
         warnings: r.warnings.clone(),

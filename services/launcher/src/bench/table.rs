@@ -68,6 +68,7 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
             opt(c.chain_over_floor_p50)
         )?;
     }
+    windows(w, r)?;
     if let Some(p) = &r.payload {
         payload(w, p)?;
     }
@@ -106,10 +107,52 @@ pub fn table(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
     )?;
     writeln!(
         w,
-        "latency in us. Periods: misses = the loop's deadline misses, overrun = those the tick itself slept through, chain = those the chain itself was late for, flrP/thr = periods one floor-probe thread slept through. Wake-ups: events = the loop's wake-ups with a miss (a stall of N periods counts once), floor> = the probe's wake-ups later than the deadline (all threads), flr>/thr = per thread. wake50 = one wake-up between two processes (p50), hop/wk = the worst hop's p50 over it, chn/wk = the chain's p50 over five wake-ups and the computation. Same window."
+        "latency in us. Periods: misses = the loop's deadline misses, overrun = those the tick itself slept through, chain = those the chain itself was late for, flrP/thr = periods one floor-probe thread slept through. Wake-ups: events = the loop's wake-ups with a miss (a stall of N periods counts once), floor> = the probe's wake-ups later than the deadline (all threads), flr>/thr = per thread. wake50 = one wake-up between two processes (p50), hop/wk = the worst hop's p50 over it, chn/wk = the chain's p50 over five wake-ups and the computation. The floors are measured in the probe-on windows, and the ratios set them beside those windows' figures; p50 to max and the misses are the whole run's."
     )?;
     writeln!(w, "report: {} (plot {})", r.report_json, r.plot_svg)?;
     Ok(())
+}
+
+/// Every configuration's probe-on and probe-off windows side by side.
+fn windows(w: &mut impl Write, r: &BenchReport) -> std::io::Result<()> {
+    writeln!(w)?;
+    writeln!(
+        w,
+        "{:<48} {:>15} {:>17} {:>15} {:>17} {:>13} {:>11} {:>13}",
+        "probe windows: on | off",
+        "e2e p50",
+        "e2e p99",
+        "chain p50",
+        "chain p99",
+        "jitter p50",
+        "misses",
+        "ticks"
+    )?;
+    let pair = |a: f64, b: f64| format!("{a:.1} | {b:.1}");
+    for c in &r.configs {
+        let Some(ws) = &c.windows else { continue };
+        let (on, off) = (&ws.probes_on.figures, &ws.probes_off.figures);
+        writeln!(
+            w,
+            "{:<48} {:>15} {:>17} {:>15} {:>17} {:>13} {:>11} {:>13}",
+            c.config.name,
+            pair(on.e2e_us.p50, off.e2e_us.p50),
+            pair(on.e2e_us.p99, off.e2e_us.p99),
+            pair(on.chain_us.p50, off.chain_us.p50),
+            pair(on.chain_us.p99, off.chain_us.p99),
+            pair(ws.probes_on.jitter_us.p50, ws.probes_off.jitter_us.p50),
+            format!("{} | {}", on.deadline_misses, off.deadline_misses),
+            format!("{} | {}", on.ticks, off.ticks),
+        )?;
+    }
+    writeln!(
+        w,
+        "the same runs split by window: the floor probes run in every other {} s window and sleep in the others (what a plain run gets); the first window and each window's first 0.1 s are in neither.",
+        r.configs
+            .iter()
+            .find_map(|c| c.windows.as_ref())
+            .map_or(1.0, |ws| ws.window_s)
+    )
 }
 
 /// The payload benchmark's table: one-way latency per size and transport, beside memcpy.

@@ -11,6 +11,7 @@
 //! microsecond earlier, is warmer and would flatter the floor: it is not the one measured).
 //! The hops of the loop are set beside this figure (`floor.hop_us`, `hop_over_floor_p50`).
 
+use super::floor::Schedule;
 use crate::child::ChildArgs;
 use crate::cli::WakeProbeArgs;
 use anyhow::{Context, Result, bail};
@@ -73,16 +74,9 @@ pub struct WakeProbe {
     stop: Arc<AtomicBool>,
 }
 
-/// Starts the probe on `cpu` for `duration_s`, one ping per `period_ns` at `phase_ns` past
-/// `origin_ns` (+ k periods), both processes at SCHED_FIFO `priority` (None: SCHED_OTHER).
-pub fn start(
-    duration_s: f64,
-    cpu: Option<usize>,
-    priority: Option<i32>,
-    origin_ns: u64,
-    period_ns: u64,
-    phase_ns: u64,
-) -> Result<WakeProbe> {
+/// Starts the probe on `cpu`, one ping per period in each window of `schedule` (asleep
+/// between them), both processes at SCHED_FIFO `priority` (None: SCHED_OTHER).
+pub fn start(schedule: &Schedule, cpu: Option<usize>, priority: Option<i32>) -> Result<WakeProbe> {
     let (ping, pong) = (eventfd()?, eventfd()?);
     let exe = std::env::current_exe().context("locating the minslip executable")?;
     let mut cmd = WakeProbeArgs {
@@ -98,7 +92,7 @@ pub fn start(
     let child = cmd.spawn().context("starting the wake-up probe")?;
     let stop = Arc::new(AtomicBool::new(false));
     let s = stop.clone();
-    let periods = (duration_s * 1e9) as u64 / period_ns.max(1);
+    let (windows, period_ns) = (schedule.windows.clone(), schedule.period_ns.max(1));
     let thread = std::thread::spawn(move || -> Result<Histogram<u64>> {
         if let Some(c) = cpu {
             let _ = rt::set_affinity(&[c]);
@@ -108,27 +102,31 @@ pub fn start(
         }
         let _ = rt::no_timer_slack();
         let mut h = new_histogram()?;
-        let first = origin_ns + phase_ns;
-        let t = TickTimer::new(first.max(monotonic_ns() + period_ns), period_ns)?;
-        let (mut k, mut answers) = (0u64, 0u64);
-        while !s.load(Ordering::Relaxed) && k < periods {
-            k += t.wait()?;
-            put(ping.as_raw_fd(), monotonic_ns().max(2))?;
-            // A child that died must not hang the run: give up after 100 ms, or, for the
-            // first ping, after the 5 s a child may take to start on a loaded machine (the
-            // ping waits in the eventfd meanwhile; that first one-way time is start-up, not a
-            // wake-up, and is not recorded).
-            let limit = Duration::from_millis(if answers == 0 { 5_000 } else { 100 });
-            let answered = wait_readable(pong.as_raw_fd(), limit)
-                .context("waiting for the wake-up probe's answer")?;
-            if !answered {
-                bail!("the wake-up probe's child did not answer");
+        let mut answers = 0u64;
+        for (first_ns, periods) in windows {
+            let t = TickTimer::new(first_ns.max(monotonic_ns() + period_ns), period_ns)?;
+            let mut k = 0u64;
+            while !s.load(Ordering::Relaxed) && k < periods {
+                k += t.wait()?;
+                put(ping.as_raw_fd(), monotonic_ns().max(2))?;
+                // A child that died must not hang the run: give up after 100 ms, or, for
+                // the first ping, after the 5 s a child may take to start on a loaded
+                // machine (the ping waits in the eventfd meanwhile; that first one-way time
+                // is start-up, not a wake-up, and is not recorded). Each window's first ping
+                // finds the child asleep since the last window, not since the last period:
+                // not recorded either.
+                let limit = Duration::from_millis(if answers == 0 { 5_000 } else { 100 });
+                let answered = wait_readable(pong.as_raw_fd(), limit)
+                    .context("waiting for the wake-up probe's answer")?;
+                if !answered {
+                    bail!("the wake-up probe's child did not answer");
+                }
+                let one_way = take(pong.as_raw_fd())?.saturating_sub(1);
+                if answers > 0 && k > 1 {
+                    h.saturating_record(one_way.max(1));
+                }
+                answers += 1;
             }
-            let one_way = take(pong.as_raw_fd())?.saturating_sub(1);
-            if answers > 0 {
-                h.saturating_record(one_way.max(1));
-            }
-            answers += 1;
         }
         let _ = put(ping.as_raw_fd(), STOP);
         Ok(h)

@@ -28,6 +28,8 @@ pub struct Spawner {
     pub transport: TransportKind,
     /// Where the services write their statistics and logs.
     pub report_dir: PathBuf,
+    /// The actuator side splits its figures by these probe windows (`run --floor`).
+    pub probe_windows: Option<minslip_node::windows::ProbeWindows>,
 }
 
 impl Spawner {
@@ -59,6 +61,7 @@ impl Spawner {
             prefix: prefix.to_string(),
             transport,
             report_dir: report_dir.to_path_buf(),
+            probe_windows: None,
         })
     }
 
@@ -86,6 +89,8 @@ impl Spawner {
             report_dir: self.report_dir.clone(),
             transport: Some(self.transport),
             autostart: false,
+            probe_window_ticks: self.probe_windows.map(|w| w.window_ticks),
+            probe_run_ticks: self.probe_windows.map(|w| w.run_ticks),
         }
         .command(&self.exe);
         cmd.stdin(Stdio::null())

@@ -13,6 +13,7 @@ pub mod report;
 pub mod summary;
 pub mod terrain;
 pub mod timeline;
+pub mod windows;
 use player::Player;
 
 pub use options::RunOptions;
@@ -297,7 +298,7 @@ fn start_group(
     rules: &Rules,
 ) -> Result<GroupRun> {
     let dir = &opts.report_dir;
-    let spawner = Spawner::new(
+    let mut spawner = Spawner::new(
         &opts.rig,
         prefix,
         opts.transport,
@@ -305,6 +306,9 @@ fn start_group(
         &opts.rig.group(),
         rules,
     )?;
+    // With the floor probes, which run in every other window, the loop's figures are split by
+    // window.
+    spawner.probe_windows = opts.probe_windows();
     // The actuator side appends its windows to it, every incarnation: made here, once.
     rules.stream(&dir.join(minslip_node::hlog::FILE))?;
     on_transport!(
@@ -506,10 +510,9 @@ fn run_group<T: Connect>(
             &opts.foxglove_limits,
         )
     });
-    let probes = if opts.floor {
-        Some(Probes::start(rig, opts.duration_s, start_ns)?)
-    } else {
-        None
+    let probes = match opts.probe_windows() {
+        Some(w) => Some(Probes::start(rig, &w, start_ns)?),
+        None => None,
     };
     let mut player = Player {
         t,

@@ -97,6 +97,17 @@ pub fn transport_flag(flag: Option<TransportKind>, rig: &Rig) -> TransportKind {
 }
 
 impl RunOptions {
+    /// With `--floor`, the probe windows the probes keep and the actuator side files its
+    /// figures by.
+    pub fn probe_windows(&self) -> Option<minslip_node::windows::ProbeWindows> {
+        self.floor.then(|| {
+            minslip_node::windows::ProbeWindows::for_run(
+                self.rig.deploy.control_loop.period_ns(),
+                self.duration_s,
+            )
+        })
+    }
+
     /// Checks the flags.
     pub fn from_args(a: &RunArgs) -> Result<Self> {
         let rig = match &a.rig {

@@ -133,6 +133,15 @@ pub struct RunReport {
     pub jitter_us: Percentiles,
     /// Per-service processing time per sample.
     pub busy_us: BTreeMap<String, Percentiles>,
+    /// Each chain stage's receive stamp to its publish stamp, read at the actuator side from
+    /// the setpoints' stamps: the same samples as `chain_us` (a stage's own `busy_us` counts
+    /// all it handled).
+    pub recv_to_pub_us: BTreeMap<String, Percentiles>,
+    /// The chain against its parts (the hops and `recv_to_pub_us`).
+    pub chain_parts: Option<super::windows::ChainParts>,
+    /// Where each chain stage's time per sample goes, by part (`wake_to_recv`, `compute`,
+    /// `loan`, `write`, `send_notify`, `stats`: the stage loop's clock at each boundary).
+    pub stage_parts_us: BTreeMap<String, BTreeMap<String, Percentiles>>,
     /// Heap allocations per loop iteration (tick, or sample) after start-up, per service.
     pub allocs_per_tick: BTreeMap<String, Option<f64>>,
     /// Page faults the loop thread took after its warm-up, per service (memory is locked as
@@ -196,6 +205,10 @@ pub struct RunReport {
     /// (the four stages' `busy_us` p50s): how close the chain is to what it must cost.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub chain_over_floor_p50: Option<f64>,
+    /// With `--floor`: the loop's figures in the probe-on and the probe-off windows (the
+    /// top-level figures stay the whole run's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub windows: Option<super::windows::WindowsReport>,
     /// The floor's wake-up latencies, ns (written as `floor.hgrm`, not part of the JSON).
     #[serde(skip)]
     pub floor_histogram: Option<Histogram<u64>>,
@@ -316,6 +329,8 @@ impl RunReport {
             for (h, v) in Hop::CHAIN.iter().zip(&a.histograms.hops) {
                 r.hops.insert(h.name().into(), Percentiles::of(&v.0));
             }
+            r.recv_to_pub_us = super::windows::recv_to_pub(&a.histograms);
+            r.chain_parts = super::windows::ChainParts::of(&a.histograms);
             if let Some(u) = &a.histograms.udp {
                 r.hops.insert(Hop::Udp.name().into(), Percentiles::of(&u.0));
             }
@@ -329,6 +344,14 @@ impl RunReport {
             };
             if let Some(b) = busy {
                 r.busy_us.insert(name.clone(), Percentiles::of(&b.0));
+            }
+            if let Some(parts) = &s.parts {
+                let by_part = minslip_node::stage::StagePart::ALL
+                    .iter()
+                    .zip(parts)
+                    .map(|(p, h)| (p.name().to_string(), Percentiles::of(&h.0)))
+                    .collect();
+                r.stage_parts_us.insert(name.clone(), by_part);
             }
             r.allocs_per_tick
                 .insert(name.clone(), s.allocs.per_iteration());
@@ -370,6 +393,10 @@ impl RunReport {
                 minslip_node::counters::merge(last.as_ref(), &dead, &names, &gauges),
             );
         }
+        r.windows = a.and_then(|a| a.windows.as_ref()).map(|w| {
+            let c = &rig.deploy.control_loop;
+            super::windows::WindowsReport::of(w, c.period_ns(), c.deadline_us, r.figures.ticks)
+        });
         r.leveling(rig, stats, a);
         r.terrain_map = super::terrain::MapReport::of(stats);
         r
@@ -432,7 +459,8 @@ impl RunReport {
             .collect();
     }
 
-    /// The ratios to the wake-up floor (after `floor` is set).
+    /// The ratios to the wake-up floor (after `floor` is set): with probe windows, of the
+    /// probe-on windows (the floor is measured in them alone), at the top level too.
     pub fn floor_ratios(&mut self) {
         let Some(hop) = self
             .floor
@@ -442,20 +470,26 @@ impl RunReport {
         else {
             return;
         };
-        for h in Hop::CHAIN {
-            if let Some(p) = self.hops.get(h.name()) {
-                self.hop_over_floor_p50
-                    .insert(h.name().into(), p.p50 / hop.p50);
+        let (per_hop, chain) = match &mut self.windows {
+            Some(w) => {
+                let on = &mut w.probes_on;
+                (on.hop_over_floor_p50, on.chain_over_floor_p50) = super::windows::floor_ratios(
+                    &on.hops,
+                    &on.figures.chain_us,
+                    &self.busy_us,
+                    hop.p50,
+                );
+                (on.hop_over_floor_p50.clone(), on.chain_over_floor_p50)
             }
-        }
-        let busy: f64 = ServiceId::CHAIN
-            .iter()
-            .filter_map(|s| self.busy_us.get(s.name()))
-            .map(|b| b.p50)
-            .sum();
-        let floor = 5.0 * hop.p50 + busy;
-        self.chain_over_floor_p50 =
-            (self.figures.chain_us.count > 0).then(|| self.figures.chain_us.p50 / floor);
+            None => super::windows::floor_ratios(
+                &self.hops,
+                &self.figures.chain_us,
+                &self.busy_us,
+                hop.p50,
+            ),
+        };
+        self.hop_over_floor_p50 = per_hop;
+        self.chain_over_floor_p50 = chain;
     }
 
     /// Whether the run did what was asked: no failure, and the command in force reached (or

@@ -53,6 +53,41 @@ fn latency(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     row(w, "tick jitter", &r.jitter_us)
 }
 
+/// Where the chain's time goes: the chain against its parts, and each stage's parts.
+fn chain_parts(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    let Some(c) = &r.chain_parts else {
+        return Ok(());
+    };
+    writeln!(
+        w,
+        "chain: p50 {:.1} us against its parts' p50s summed {:.1} us (x {:.2}); mean {:.1} us = hops {:.1} + stages' receive to publish {:.1}",
+        c.chain_p50_us,
+        c.parts_p50_sum_us,
+        c.chain_over_parts_p50,
+        c.chain_mean_us,
+        c.hops_mean_sum_us,
+        c.stages_mean_sum_us
+    )?;
+    let parts = minslip_node::stage::StagePart::ALL;
+    write!(w, "  {:<16}", "p50 (us)")?;
+    for p in parts {
+        write!(w, " {:>12}", p.name())?;
+    }
+    writeln!(w, " {:>12}", "recv_to_pub")?;
+    for s in minslip_messages::ServiceId::CHAIN {
+        let Some(by) = r.stage_parts_us.get(s.name()) else {
+            continue;
+        };
+        write!(w, "  {:<16}", s.name())?;
+        for p in parts {
+            write!(w, " {:>12.2}", by.get(p.name()).map_or(f64::NAN, |x| x.p50))?;
+        }
+        let rp = r.recv_to_pub_us.get(s.name()).map_or(f64::NAN, |x| x.p50);
+        writeln!(w, " {rp:>12.2}")?;
+    }
+    Ok(())
+}
+
 fn deadlines(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     let f = &r.figures;
     let accounted = f.on_time + f.deadline_misses;
@@ -85,8 +120,13 @@ fn deadlines(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     if let Some(fl) = &r.floor {
         writeln!(
             w,
-            "floor ({}, same window, {} thread(s) every {:.0} us): p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; per thread {:.1} wake-ups > deadline (loop: {} miss events), {:.1} periods slept through (loop: {} misses, {} overrun)",
+            "floor ({}, {}, {} thread(s) every {:.0} us): p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} us; per thread {:.1} wake-ups > deadline (loop: {} miss events), {:.1} periods slept through (loop: {} misses, {} overrun)",
             fl.source,
+            if r.windows.is_some() {
+                "probe-on windows"
+            } else {
+                "same window"
+            },
             fl.threads,
             fl.period_us,
             fl.wakeup_us.p50,
@@ -110,7 +150,12 @@ fn deadlines(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
                 .collect();
             writeln!(
                 w,
-                "wake-up floor (eventfd ping-pong on the loop's core, same window): p50 {:.1}, p99 {:.1}, max {:.1} us; hop p50 / floor p50: {}; chain p50 / (5 floors + computation) {}",
+                "wake-up floor (eventfd ping-pong on the loop's core, {}): p50 {:.1}, p99 {:.1}, max {:.1} us; hop p50 / floor p50: {}; chain p50 / (5 floors + computation) {}",
+                if r.windows.is_some() {
+                    "probe-on windows, beside their hops"
+                } else {
+                    "same window"
+                },
                 h.p50,
                 h.p99,
                 h.max,
@@ -121,6 +166,59 @@ fn deadlines(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The probe-on and probe-off windows side by side.
+fn windows(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
+    let Some(ws) = &r.windows else {
+        return Ok(());
+    };
+    let (on, off) = (&ws.probes_on, &ws.probes_off);
+    writeln!(
+        w,
+        "probe windows ({:.0} s each after a warm-up window, the first {:.2} s of each not counted; {} ticks in neither):",
+        ws.window_s, ws.switch_s, ws.unmeasured_ticks
+    )?;
+    writeln!(
+        w,
+        "  {:<18} {:>23} {:>23}",
+        "p50 / p99 (us)", "probes on", "probes off"
+    )?;
+    let pair = |p: &Percentiles| format!("{:.1} / {:.1}", p.p50, p.p99);
+    let mut line = |name: &str, a: String, b: String| writeln!(w, "  {name:<18} {a:>23} {b:>23}");
+    line("windows", on.windows.to_string(), off.windows.to_string())?;
+    line(
+        "ticks",
+        on.figures.ticks.to_string(),
+        off.figures.ticks.to_string(),
+    )?;
+    line(
+        "end-to-end",
+        pair(&on.figures.e2e_us),
+        pair(&off.figures.e2e_us),
+    )?;
+    line(
+        "chain (no wake)",
+        pair(&on.figures.chain_us),
+        pair(&off.figures.chain_us),
+    )?;
+    for h in Hop::CHAIN {
+        let get = |f: &super::windows::WindowFigures| {
+            f.hops.get(h.name()).map_or_else(|| "-".into(), pair)
+        };
+        line(h.name(), get(on), get(off))?;
+    }
+    line("tick jitter", pair(&on.jitter_us), pair(&off.jitter_us))?;
+    line(
+        "deadline misses",
+        on.figures.deadline_misses.to_string(),
+        off.figures.deadline_misses.to_string(),
+    )?;
+    line(
+        "  of them chain's",
+        on.figures.chain_misses().to_string(),
+        off.figures.chain_misses().to_string(),
+    )
 }
 
 fn supervision(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
@@ -169,8 +267,10 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     leveling(w, r)?;
     writeln!(w)?;
     latency(w, r)?;
+    chain_parts(w, r)?;
     writeln!(w)?;
     deadlines(w, r)?;
+    windows(w, r)?;
     if let Some(m) = &r.terrain_map {
         m.summary(w)?;
     }

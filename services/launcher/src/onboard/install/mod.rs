@@ -250,6 +250,8 @@ pub fn service_unit(rig: &Rig, index: usize, exe: &Path, env_file: &Path) -> Res
             report_dir: "${MINSLIP_STATE_DIR}".into(),
             transport: None,
             autostart: true,
+            probe_window_ticks: None,
+            probe_run_ticks: None,
         }
         .unit_line(exe)?,
         restart: match sv.restart {
