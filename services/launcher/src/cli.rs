@@ -29,6 +29,8 @@ pub enum Command {
     Bench(BenchArgs),
     /// Compare SZA, IAZA, MSZA and msza-exact over a terrain set and maneuvers (in-process).
     Compare(CompareArgs),
+    /// Draw a rig's terrain, or a seeded generator's: a height-map CSV and a shaded relief.
+    Terrain(TerrainArgs),
     /// Re-run estimator, solver and trajectory offline on a recorded log; check byte identity.
     Replay(ReplayArgs),
     /// Summarize a recorded log, or export one topic to CSV.
@@ -203,6 +205,39 @@ pub struct CompareArgs {
     #[arg(long)]
     pub force: bool,
     /// Print the JSON report instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `minslip terrain`.
+#[derive(Debug, Args, Clone, PartialEq)]
+pub struct TerrainArgs {
+    /// Rig file or shipped rig name whose terrain to draw (default: the default rig).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Draw a generator's terrain instead, with its default parameters and `--param`s.
+    #[arg(long, value_parser = named::<minslip_math::generate::GeneratorKind>())]
+    pub generator: Option<minslip_math::generate::GeneratorKind>,
+    /// The generator's seed (default 0, or the rig's when its terrain is generated).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// One of the generator's parameters, KEY=VALUE (repeatable; keys as in a rig file's
+    /// `[terrain]`).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// The area drawn, m: XMIN,XMAX,YMIN,YMAX (default -5,5,-5,25; the walker walks +y).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub extent_m: Option<Vec<f64>>,
+    /// The grid's spacing, m.
+    #[arg(long, default_value_t = 0.05)]
+    pub spacing_m: f64,
+    /// Where to write `terrain.csv`, `terrain.png` and `terrain.json` (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace those files where they exist (regular files only).
+    #[arg(long)]
+    pub force: bool,
+    /// Print the JSON report instead of the summary.
     #[arg(long)]
     pub json: bool,
 }

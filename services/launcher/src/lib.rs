@@ -9,7 +9,7 @@
 //! - [`replay`]: `replay` (offline byte identity, and `--live`) and `log` (summary, CSV,
 //!   exports);
 //! - [`onboard`]: `install` (systemd units), `top`, `zenoh-bridge`, `ground`;
-//! - [`maneuver`], [`compare`], [`hardware`]: the in-process commands;
+//! - [`maneuver`], [`compare`], [`hardware`], [`terrain`]: the in-process commands;
 //! - [`host`]: `minslip service NAME`, how each process of the group starts.
 
 pub mod bench;
@@ -24,6 +24,7 @@ pub mod onboard;
 pub mod output;
 pub mod replay;
 pub mod run;
+pub mod terrain;
 
 use anyhow::Result;
 use cli::{Cli, Command};
@@ -65,6 +66,7 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Evaluate(a)) => maneuver::evaluate_main(&a),
         Some(Command::Bench(a)) => bench::main(&a),
         Some(Command::Compare(a)) => compare::main(&a),
+        Some(Command::Terrain(a)) => terrain::main(&a),
         Some(Command::Replay(a)) => replay::main(&a),
         Some(Command::Log(a)) => replay::log::main(&a),
         Some(Command::EmulateHardware(a)) => hardware::main(&a),

@@ -177,7 +177,8 @@ pub fn surface_plane(t: &Terrain, x: f64, y: f64) -> Plane {
 /// The distance along unit direction `dir` from `origin` (above the ground) at which the ray
 /// first meets the terrain's surface ([`surface_plane`]), if within `max_range_m`. Planes and
 /// per-foot patches are intersected exactly; a height map is marched in steps of half its
-/// finest cell (bounded by the height gap) and the crossing bisected.
+/// finest cell, a generated terrain in steps of a quarter of its finest feature (both longer
+/// while the height gap is large) and the crossing bisected.
 pub fn ray_hit(
     t: &Terrain,
     origin: Vector3<f64>,
@@ -202,35 +203,85 @@ pub fn ray_hit(
             best
         }
         Terrain::HeightMap(m) => {
-            let gap = |d: f64| {
-                let q = origin + dir * d;
-                q.z - m.height_at(q.x, q.y)
-            };
-            let step = 0.5 * m.cell_min_m();
-            let (mut d0, mut g0) = (0.0, gap(0.0));
-            if g0 <= 0.0 {
-                return None;
-            }
-            while d0 < max_range_m {
-                let d1 = (d0 + step.max(0.5 * g0 * dir.z.abs().max(0.05))).min(max_range_m);
-                let g1 = gap(d1);
-                if g1 <= 0.0 {
-                    let (mut lo, mut hi) = (d0, d1);
-                    for _ in 0..24 {
-                        let mid = 0.5 * (lo + hi);
-                        if gap(mid) > 0.0 {
-                            lo = mid;
-                        } else {
-                            hi = mid;
-                        }
-                    }
-                    return Some(0.5 * (lo + hi));
+            let gap = gap_of(|x, y| m.height_at(x, y), origin, dir);
+            let (mut lo, _, mut hi, _) = bracket(&gap, 0.5 * m.cell_min_m(), dir, max_range_m)?;
+            for _ in 0..24 {
+                let mid = 0.5 * (lo + hi);
+                if gap(mid) > 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
                 }
-                (d0, g0) = (d1, g1);
             }
-            None
+            Some(0.5 * (lo + hi))
+        }
+        // A smooth field: the crossing refined by the Illinois method (regula falsi that
+        // halves the stale end's weight), a few evaluations to well under a micrometre where
+        // bisection takes twenty.
+        Terrain::Generated(g) => {
+            let gap = gap_of(|x, y| g.height_at(x, y), origin, dir);
+            let step = 0.25 * g.generator().finest_m();
+            let (mut a, mut fa, mut b, mut fb) = bracket(&gap, step, dir, max_range_m)?;
+            let mut side = 0i8;
+            for _ in 0..30 {
+                let c = (a * fb - b * fa) / (fb - fa);
+                let fc = gap(c);
+                if fc.abs() < 1e-7 || (b - a).abs() < 1e-9 {
+                    return Some(c);
+                }
+                if fc > 0.0 {
+                    (a, fa) = (c, fc);
+                    if side == 1 {
+                        fb *= 0.5;
+                    }
+                    side = 1;
+                } else {
+                    (b, fb) = (c, fc);
+                    if side == -1 {
+                        fa *= 0.5;
+                    }
+                    side = -1;
+                }
+            }
+            Some(0.5 * (a + b))
         }
     }
+}
+
+/// The ray's height above a height field at distance `d`.
+fn gap_of(
+    height: impl Fn(f64, f64) -> f64,
+    origin: Vector3<f64>,
+    dir: Vector3<f64>,
+) -> impl Fn(f64) -> f64 {
+    move |d: f64| {
+        let q = origin + dir * d;
+        q.z - height(q.x, q.y)
+    }
+}
+
+/// The first stretch of the ray in which it crosses the field, `(d0, gap0, d1, gap1)` with
+/// `gap0 > 0 >= gap1`: marched in steps of `step` (longer while the gap is large), up to
+/// `max_range_m`.
+fn bracket(
+    gap: &impl Fn(f64) -> f64,
+    step: f64,
+    dir: Vector3<f64>,
+    max_range_m: f64,
+) -> Option<(f64, f64, f64, f64)> {
+    let (mut d0, mut g0) = (0.0, gap(0.0));
+    if g0 <= 0.0 {
+        return None;
+    }
+    while d0 < max_range_m {
+        let d1 = (d0 + step.max(0.5 * g0 * dir.z.abs().max(0.05))).min(max_range_m);
+        let g1 = gap(d1);
+        if g1 <= 0.0 {
+            return Some((d0, g0, d1, g1));
+        }
+        (d0, g0) = (d1, g1);
+    }
+    None
 }
 
 fn plane_hit(p: &Plane, origin: Vector3<f64>, dir: Vector3<f64>, max_range_m: f64) -> Option<f64> {
@@ -357,5 +408,25 @@ mod tests {
         let d = ray_hit(&Terrain::HeightMap(m), o, down, 10.0).unwrap_or_else(|| panic!("miss"));
         let q = o + down * d;
         assert!((q.z - plane.height_at(q.x, q.y)).abs() < 1e-6, "{q:?}");
+    }
+
+    #[test]
+    fn a_ray_meets_generated_ground_where_the_generator_puts_it() {
+        use crate::generate::{Generated, Generator, GeneratorKind};
+        for &kind in GeneratorKind::ALL {
+            let g = Generated::new(Generator::defaults(kind), 3).unwrap_or_else(|e| panic!("{e}"));
+            let t = Terrain::Generated(g);
+            for k in 0..50 {
+                let (x, y) = (0.37 * k as f64 - 9.0, 0.53 * k as f64 - 4.0);
+                let origin = Vector3::new(x, y, g.height_at(x, y) + 2.0);
+                let dir = Vector3::new(0.3, -0.2, -1.0).normalize();
+                let d = ray_hit(&t, origin, dir, 10.0).unwrap_or_else(|| panic!("{kind}: miss"));
+                let q = origin + dir * d;
+                assert!(
+                    (q.z - g.height_at(q.x, q.y)).abs() < 1e-6,
+                    "{kind} at {q:?}"
+                );
+            }
+        }
     }
 }

@@ -27,6 +27,7 @@
 
 pub mod altitude;
 pub mod elevation;
+pub mod generate;
 pub mod geometry;
 pub mod methods;
 pub mod nonslip;

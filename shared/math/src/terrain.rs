@@ -177,6 +177,8 @@ pub enum Terrain {
     PerFoot(Vec<Plane>),
     /// A height-map grid.
     HeightMap(HeightMap),
+    /// A seeded generator's ground, heights and normals analytic.
+    Generated(crate::generate::Generated),
 }
 
 impl Terrain {
@@ -188,6 +190,10 @@ impl Terrain {
             Terrain::HeightMap(m) => Plane {
                 point: Vector3::new(x, y, m.height_at(x, y)),
                 normal: m.normal_at(x, y),
+            },
+            Terrain::Generated(g) => Plane {
+                point: Vector3::new(x, y, g.height_at(x, y)),
+                normal: g.normal_at(x, y),
             },
         }
     }
@@ -201,6 +207,7 @@ impl Terrain {
     pub fn height_at(&self, foot: usize, x: f64, y: f64) -> f64 {
         match self {
             Terrain::HeightMap(m) => m.height_at(x, y),
+            Terrain::Generated(g) => g.height_at(x, y),
             _ => self.plane_at(foot, x, y).height_at(x, y),
         }
     }

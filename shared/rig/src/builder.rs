@@ -157,6 +157,20 @@ impl RigBuilder {
         self
     }
 
+    /// A seeded generator's ground (its parameters as the builder writes them: every one).
+    pub fn terrain_generated(mut self, g: &minslip_math::generate::Generator, seed: u64) -> Self {
+        self.raw.terrain = RawTerrain::Generated(crate::raw::RawGenerated {
+            generator: g.kind(),
+            seed,
+            params: g
+                .params()
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+        });
+        self
+    }
+
     /// The initial attitude (deg) and body height (m; `None`: mid-stroke over the ground).
     pub fn initial(mut self, pitch_deg: f64, roll_deg: f64, body_height_m: Option<f64>) -> Self {
         self.raw.initial.pitch_deg = pitch_deg;

@@ -1,10 +1,11 @@
-//! The terrain table and the starting state: planes, per-foot planes or a height map (whose
-//! CSV the loader reads and hands in: parsing does no IO), and the initial leg lengths that
-//! put every foot on the terrain.
+//! The terrain table and the starting state: planes, per-foot planes, a height map (whose
+//! CSV the loader reads and hands in: parsing does no IO) or a seeded generator's ground, and
+//! the initial leg lengths that put every foot on the terrain.
 
-use crate::check::Ctx;
+use crate::check::{Ctx, Num};
 use crate::walker::Initial;
 use crate::{Attachments, RigError, raw};
+use minslip_math::generate::{Generated, Generator};
 use minslip_math::terrain::{HeightMap, Plane};
 use minslip_math::{Attitude, Geometry, Terrain, rotation};
 use nalgebra::Vector3;
@@ -89,6 +90,28 @@ pub(crate) fn terrain(
             )
         }
         raw::RawTerrain::HeightMap(m) => Terrain::HeightMap(height_map(c, m, files)?),
+        raw::RawTerrain::Generated(g) => Terrain::Generated(generated(c, g)?),
+    })
+}
+
+/// A generated terrain: the generator's defaults, the file's parameters over them, each
+/// checked (a key not of the generator, a value out of its range: refused by name).
+fn generated(c: &Ctx<'_>, g: &raw::RawGenerated) -> Result<Generated, RigError> {
+    let mut generator = Generator::defaults(g.generator);
+    for (key, v) in &g.params {
+        generator
+            .set(key, *v)
+            .map_err(|e| c.err(format!("terrain.{key}"), Num(*v), e.to_string()))?;
+    }
+    Generated::new(generator, g.seed).map_err(|e| {
+        c.err(
+            format!("terrain.{}", e.name),
+            Num(e.value),
+            format!(
+                "must be within {} ..= {} for generator {}",
+                e.lo, e.hi, g.generator
+            ),
+        )
     })
 }
 

@@ -299,7 +299,13 @@ impl Rig {
             geometry: legs.geometry,
         };
         let deploy = deploy::deployment(&c, &r, walker.mapper.enabled)?;
-        cost::check(&c, &walker.mapper, &deploy, walker.geometry.len())?;
+        cost::check(
+            &c,
+            &walker.mapper,
+            &walker.terrain,
+            &deploy,
+            walker.geometry.len(),
+        )?;
         let files = names
             .into_iter()
             .filter_map(|n| match files.get(&n) {

@@ -89,10 +89,14 @@ impl Mapper {
     }
 }
 
+/// `mapper.resolution_deg`'s default on a generated terrain (13,689 rays over the default
+/// 140 deg field of view: 27 ms a scan measured on rough ground).
+pub const GENERATED_RESOLUTION_DEG: f64 = 1.2;
+
 fn uneven(t: &Terrain) -> bool {
     match t {
         Terrain::Plane(p) => p.normal.z < 1.0 - 1e-12,
-        Terrain::PerFoot(_) | Terrain::HeightMap(_) => true,
+        Terrain::PerFoot(_) | Terrain::HeightMap(_) | Terrain::Generated(_) => true,
     }
 }
 
@@ -115,7 +119,19 @@ pub(crate) fn mapper(c: &Ctx<'_>, m: &RawMapper, terrain: &Terrain) -> Result<Ma
         c.within(key, v.unwrap_or(default), lo, hi)
     };
     let fov_deg = val("mapper.fov_deg", m.fov_deg, 140.0, 1.0, 170.0)?;
-    let resolution_deg = val("mapper.resolution_deg", m.resolution_deg, 0.5, 0.05, 10.0)?;
+    // A ray on a generated terrain marches an analytic field (`cost::GENERATED_RAY_NS`): the
+    // default scanner there is coarser, so that its scan fits its period.
+    let default_resolution = match terrain {
+        Terrain::Generated(_) => GENERATED_RESOLUTION_DEG,
+        _ => 0.5,
+    };
+    let resolution_deg = val(
+        "mapper.resolution_deg",
+        m.resolution_deg,
+        default_resolution,
+        0.05,
+        10.0,
+    )?;
     if fov_deg / resolution_deg > 2000.0 {
         return Err(c.err(
             "mapper.resolution_deg",

@@ -136,6 +136,18 @@ pub(crate) enum RawTerrain {
     Plane(RawPlane),
     PerFoot { feet: Vec<RawPlane> },
     HeightMap(RawHeightMap),
+    Generated(RawGenerated),
+}
+
+/// `kind = "generated"`: the generator, its seed, and its parameters by key (every other key
+/// of the table; each checked against the generator's own, `minslip_math::generate`).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+pub(crate) struct RawGenerated {
+    pub generator: minslip_math::generate::GeneratorKind,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(flatten)]
+    pub params: std::collections::BTreeMap<String, f64>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]

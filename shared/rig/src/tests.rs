@@ -785,3 +785,26 @@ fn settings_are_checked_by_what_they_cost() {
         "{e}"
     );
 }
+
+#[test]
+fn a_generated_terrain_round_trips_through_rig_text_and_the_snapshot() {
+    use minslip_math::generate::{Generated, Generator, GeneratorKind};
+    let base = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+    let mut g = Generator::defaults(GeneratorKind::CraterRim);
+    g.set("climb_deg", 28.0).unwrap_or_else(|e| panic!("{e}"));
+    let b = crate::builder::RigBuilder::from_rig(&base)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .terrain_generated(&g, 5)
+        .initial(0.0, 0.0, None)
+        .initial_lengths_from_terrain();
+    let text = b.text().unwrap_or_else(|e| panic!("{e}"));
+    assert!(text.contains("kind = \"generated\"") && text.contains("generator = \"crater-rim\""));
+    let rig = Rig::parse(&text, Path::new("crater.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let want = Generated::new(g, 5).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(rig.walker.terrain, Terrain::Generated(want));
+    let bytes = rig.to_snapshot().unwrap_or_else(|e| panic!("{e}"));
+    let back =
+        Rig::from_snapshot(&bytes, Path::new("rig.snapshot")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back.walker.terrain, rig.walker.terrain);
+    assert_eq!(back.walker.initial, rig.walker.initial);
+}
