@@ -5,8 +5,7 @@
 //! like-for-like figure for the loop's deadline misses (a stall of N periods is N misses of the
 //! loop and one late wake-up of the probe).
 //!
-//! A probe runs in the windows of a [`Schedule`]: one window for a standalone measurement, the
-//! probe-on windows of a run ([`minslip_node::windows`]) beside the loop, asleep (no process
+//! A probe runs in the windows of a [`Schedule`]: the probe-on windows of a run ([`minslip_node::windows`]) beside the loop, asleep (no process
 //! at all, for cyclictest) in the windows between, so the probe-off windows see the loop alone.
 
 use crate::output::Percentiles;
@@ -32,8 +31,9 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    /// One window of `duration_s` from the period after now.
-    pub fn whole(duration_s: f64, period_ns: u64) -> Self {
+    /// One window of `duration_s` from the period after now (a standalone measurement).
+    #[cfg(test)]
+    fn whole(duration_s: f64, period_ns: u64) -> Self {
         let period_ns = period_ns.max(1_000);
         Self {
             period_ns,

@@ -1,6 +1,7 @@
 //! The generators against their definitions: ranges, determinism by seed, gradients against
 //! finite differences, and each shape's own figures.
 
+use super::noise::{hash, unit};
 use super::*;
 
 const ROUGH: Rough = Rough {
