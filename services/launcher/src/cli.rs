@@ -33,6 +33,9 @@ pub enum Command {
     Compare(CompareArgs),
     /// Draw a rig's terrain, or a seeded generator's: a height-map CSV and a shaded relief.
     Terrain(TerrainArgs),
+    /// Walk a frame walker over seeded terrains with each method leveling after every step
+    /// (in-process): cumulative slip, attitude error, internal force, per step.
+    Traverse(TraverseArgs),
     /// Re-run estimator, solver and trajectory offline on a recorded log; check byte identity.
     Replay(ReplayArgs),
     /// Summarize a recorded log, or export one topic to CSV.
@@ -184,6 +187,10 @@ pub struct TerrainArgs {
     /// The grid's spacing, m.
     #[arg(long, default_value_t = 0.05)]
     pub spacing_m: f64,
+    /// A `traverse.json` (`minslip traverse`): draw the footholds of its walk on this terrain
+    /// (the first method's; the inner frame's feet blue, the outer's red).
+    #[arg(long)]
+    pub traverse: Option<PathBuf>,
     /// Where to write `terrain.csv`, `terrain.png` and `terrain.json` (created).
     #[arg(long)]
     pub out: PathBuf,
@@ -191,6 +198,73 @@ pub struct TerrainArgs {
     #[arg(long)]
     pub force: bool,
     /// Print the JSON report instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Which methods `minslip traverse` walks.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum MethodChoice {
+    /// Every method.
+    #[default]
+    All,
+    /// One.
+    One(minslip_math::Method),
+}
+
+impl MethodChoice {
+    /// The methods chosen.
+    pub fn methods(self) -> Vec<minslip_math::Method> {
+        match self {
+            Self::All => minslip_math::Method::ALL.to_vec(),
+            Self::One(m) => vec![m],
+        }
+    }
+}
+
+/// `--method`: a method's name or `all`.
+pub fn method_choice(s: &str) -> Result<MethodChoice, String> {
+    if s == "all" {
+        return Ok(MethodChoice::All);
+    }
+    minslip_math::Method::parse_or_err(s)
+        .map(MethodChoice::One)
+        .map_err(|e| format!("{e} (or all)"))
+}
+
+/// `minslip traverse`.
+#[derive(Debug, Args, Clone, PartialEq)]
+pub struct TraverseArgs {
+    /// Rig file or shipped rig name: a frame walker (default: dante-walk).
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Terrain generators walked, comma-separated (default: rough). The rig's own generator
+    /// keeps the rig's parameters; the others have their defaults; `--param` sets one.
+    #[arg(long, value_delimiter = ',', value_parser = named::<minslip_math::generate::GeneratorKind>())]
+    pub generator: Vec<minslip_math::generate::GeneratorKind>,
+    /// Seeds 0..K-1 of every generator.
+    #[arg(long, conflicts_with = "seed", value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub seeds: Option<u64>,
+    /// One seed (default: the rig's, or 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// A generator parameter, KEY=VALUE (repeatable; every generator walked must have it).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// Steps per traverse (a step: one frame's lift, slide, lowering and the leveling after).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub steps: u32,
+    /// The leveling methods: sza, iaza, msza, msza-exact or all.
+    #[arg(long, default_value = "all", value_parser = method_choice)]
+    pub method: MethodChoice,
+    /// Where to write traverse.json, traverse.csv, timing.json and the plots (default:
+    /// minslip-reports/traverse-<time>-<pid>).
+    #[arg(long)]
+    pub report_dir: Option<PathBuf>,
+    /// Replace those files where they exist (regular files only).
+    #[arg(long)]
+    pub force: bool,
+    /// Print the JSON report instead of the table.
     #[arg(long)]
     pub json: bool,
 }

@@ -9,7 +9,8 @@
 //! - [`replay`]: `replay` (offline byte identity, and `--live`) and `log` (summary, CSV,
 //!   exports);
 //! - [`onboard`]: `install` (systemd units), `top`, `zenoh-bridge`, `ground`;
-//! - [`maneuver`], [`compare`], [`hardware`], [`terrain`]: the in-process commands;
+//! - [`maneuver`], [`compare`], [`hardware`], [`terrain`], [`traverse`]: the in-process
+//!   commands;
 //! - [`host`]: `minslip service NAME`, how each process of the group starts.
 
 pub mod bench;
@@ -25,6 +26,7 @@ pub mod output;
 pub mod replay;
 pub mod run;
 pub mod terrain;
+pub mod traverse;
 
 use anyhow::Result;
 use cli::{Cli, Command};
@@ -67,6 +69,7 @@ pub fn dispatch(cli: Cli) -> Result<u8> {
         Some(Command::Bench(a)) => bench::main(&a),
         Some(Command::Compare(a)) => compare::main(&a),
         Some(Command::Terrain(a)) => terrain::main(&a),
+        Some(Command::Traverse(a)) => traverse::main(&a),
         Some(Command::Replay(a)) => replay::main(&a),
         Some(Command::Log(a)) => replay::log::main(&a),
         Some(Command::EmulateHardware(a)) => hardware::main(&a),

@@ -1,7 +1,8 @@
 //! `minslip terrain`: what the walker walks on, drawn. The rig's terrain (or a generator's,
 //! from the command line) sampled on a grid and written as a height-map CSV (the rig's own
 //! `kind = "height-map"` format: it loads back as a terrain), a shaded-relief PNG (north, +y,
-//! up; lit from the north-west; coloured by height) and `terrain.json` with the figures.
+//! up; lit from the north-west; coloured by height; with `--traverse`, the footholds of a
+//! walk over it) and `terrain.json` with the figures.
 
 use crate::cli::TerrainArgs;
 use anyhow::{Context, Result, bail};
@@ -44,12 +45,95 @@ pub struct TerrainReport {
     pub slope_max_deg: f64,
     /// The share of the grid points steeper than 30 deg (Dante's limit).
     pub steeper_than_30_deg: f64,
+    /// Footholds drawn from `--traverse` (and how many fell outside the picture).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub footholds: Option<Footholds>,
     /// Files written.
     pub csv: String,
     /// The picture.
     pub png: String,
     /// This report.
     pub json: String,
+}
+
+/// The footholds `--traverse` drew.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Footholds {
+    /// The traverse file.
+    pub file: String,
+    /// The method whose walk they are.
+    pub method: String,
+    /// Footholds drawn.
+    pub drawn: usize,
+    /// Footholds outside the picture's extent.
+    pub outside: usize,
+}
+
+/// A foothold: frame, world x, y.
+type Foot = (String, f64, f64);
+
+/// The footholds of the first walk in a `traverse.json` over `t` (its generator and seed):
+/// the method and every foothold.
+fn footholds_of(path: &std::path::Path, t: &Terrain) -> Result<(String, Vec<Foot>)> {
+    let file = path.display();
+    let Terrain::Generated(g) = t else {
+        bail!("--traverse {file}: a traverse walks a generated terrain; this one is not");
+    };
+    let text = minslip_rig::read_bounded(path, minslip_rig::MAX_ATTACHMENT_BYTES)
+        .with_context(|| format!("--traverse {file}"))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("--traverse {file}: not JSON"))?;
+    let ts = v["traverses"].as_array().with_context(|| {
+        format!("--traverse {file}: no traverses array: not a minslip traverse.json")
+    })?;
+    let (name, seed) = (g.generator().name(), g.seed());
+    let walk = ts
+        .iter()
+        .find(|w| w["generator"] == name && w["seed"] == seed)
+        .with_context(|| {
+            format!("--traverse {file}: no walk over {name} seed {seed} (pick the terrain with --generator and --seed)")
+        })?;
+    let method = walk["method"].as_str().unwrap_or("?").to_string();
+    let mut feet = Vec::new();
+    for (k, step) in walk["steps"].as_array().into_iter().flatten().enumerate() {
+        let frame = step["frame"].as_str().unwrap_or("").to_string();
+        for f in step["footholds"].as_array().into_iter().flatten() {
+            let at = |i: usize| f["at_m"][i].as_f64();
+            let (Some(x), Some(y)) = (at(0), at(1)) else {
+                bail!(
+                    "--traverse {file}: traverses[..].steps[{k}].footholds: at_m is not [x, y, z]"
+                );
+            };
+            feet.push((frame.clone(), x, y));
+        }
+    }
+    Ok((method, feet))
+}
+
+/// Marks each foothold on the picture (RGB, `nx` x `ny`, the first row the grid's last): a
+/// 5-pixel square, blue for the inner frame, red for the outer. Returns how many fell outside.
+fn mark(px: &mut [u8], nx: usize, ny: usize, origin: [f64; 2], d: f64, feet: &[Foot]) -> usize {
+    let mut outside = 0;
+    for (frame, x, y) in feet {
+        let (fx, fy) = ((x - origin[0]) / d, (y - origin[1]) / d);
+        if !(fx >= 0.0 && fy >= 0.0 && fx <= (nx - 1) as f64 && fy <= (ny - 1) as f64) {
+            outside += 1;
+            continue;
+        }
+        let (cx, cy) = (fx.round() as i64, (ny - 1) as i64 - fy.round() as i64);
+        let colour = if frame == "inner" {
+            [30, 60, 230]
+        } else {
+            [220, 30, 30]
+        };
+        for row in (cy - 2).max(0)..=(cy + 2).min(ny as i64 - 1) {
+            for col in (cx - 2).max(0)..=(cx + 2).min(nx as i64 - 1) {
+                let i = (row as usize * nx + col as usize) * 3;
+                px[i..i + 3].copy_from_slice(&colour);
+            }
+        }
+    }
+    outside
 }
 
 /// The terrain the arguments name: the rig's, or a generator's (`--generator`), or the rig's
@@ -68,7 +152,13 @@ fn terrain_of(a: &TerrainArgs, rig: &minslip_rig::Rig) -> Result<Terrain> {
     if let Some(s) = a.seed {
         seed = s;
     }
-    for p in &a.params {
+    generator = with_params(generator, &a.params)?;
+    Ok(Terrain::Generated(Generated::new(generator, seed)?))
+}
+
+/// `generator` with every `--param KEY=VALUE` set, checked against its ranges.
+pub(crate) fn with_params(mut generator: Generator, params: &[String]) -> Result<Generator> {
+    for p in params {
         let Some((key, value)) = p.split_once('=') else {
             bail!("--param {p}: give KEY=VALUE");
         };
@@ -80,7 +170,7 @@ fn terrain_of(a: &TerrainArgs, rig: &minslip_rig::Rig) -> Result<Terrain> {
             .set(key.trim(), v)
             .with_context(|| format!("--param {p}"))?;
     }
-    let g = Generated::new(generator, seed).map_err(|e| {
+    generator.checked().map_err(|e| {
         anyhow::anyhow!(
             "--param {}={}: must be within {} ..= {} for generator {}",
             e.name,
@@ -89,8 +179,7 @@ fn terrain_of(a: &TerrainArgs, rig: &minslip_rig::Rig) -> Result<Terrain> {
             e.hi,
             generator.name()
         )
-    })?;
-    Ok(Terrain::Generated(g))
+    })
 }
 
 /// The grid: origin, spacing, points across and along.
@@ -209,8 +298,15 @@ pub fn terrain(a: &TerrainArgs) -> Result<TerrainReport> {
     let rig = crate::bench::base_rig(a.rig.as_deref())?;
     let t = terrain_of(a, &rig)?;
     let (origin, d, nx, ny) = grid(a)?;
+    let walk = match &a.traverse {
+        Some(p) => Some((p, footholds_of(p, &t)?)),
+        None => None,
+    };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let rules = Rules::force(a.force);
+    let mut rules = Rules::force(a.force);
+    if let Some(p) = &a.traverse {
+        rules = rules.input(p);
+    }
     let (csv, png_path, json) = (
         a.out.join("terrain.csv"),
         a.out.join("terrain.png"),
@@ -244,10 +340,17 @@ pub fn terrain(a: &TerrainArgs) -> Result<TerrainReport> {
         text.push('\n');
     }
     rules.write(&csv, text.as_bytes())?;
-    rules.write(
-        &png_path,
-        &png_bytes(&relief(&s.heights, &s.normals, nx), nx, ny)?,
-    )?;
+    let mut px = relief(&s.heights, &s.normals, nx);
+    let footholds = walk.map(|(p, (method, feet))| {
+        let outside = mark(&mut px, nx, ny, origin, d, &feet);
+        Footholds {
+            file: p.display().to_string(),
+            method,
+            drawn: feet.len() - outside,
+            outside,
+        }
+    });
+    rules.write(&png_path, &png_bytes(&px, nx, ny)?)?;
     let slope = |n: &nalgebra::Vector3<f64>| n.z.clamp(-1.0, 1.0).acos().to_degrees();
     let steep = s.normals.iter().filter(|n| slope(n) > 30.0).count();
     let report = TerrainReport {
@@ -263,6 +366,7 @@ pub fn terrain(a: &TerrainArgs) -> Result<TerrainReport> {
         height_max_m: s.heights.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         slope_max_deg: s.normals.iter().map(slope).fold(0.0, f64::max),
         steeper_than_30_deg: steep as f64 / s.normals.len().max(1) as f64,
+        footholds,
         csv: csv.display().to_string(),
         png: png_path.display().to_string(),
         json: json.display().to_string(),
@@ -301,6 +405,20 @@ pub fn main(a: &TerrainArgs) -> Result<u8> {
             r.slope_max_deg,
             100.0 * r.steeper_than_30_deg
         )?;
+        if let Some(f) = &r.footholds {
+            writeln!(
+                w,
+                "  {} footholds of {}'s walk in {} drawn (inner frame blue, outer red){}",
+                f.drawn,
+                f.method,
+                f.file,
+                if f.outside > 0 {
+                    format!(", {} outside the picture", f.outside)
+                } else {
+                    String::new()
+                }
+            )?;
+        }
         writeln!(w, "  {} (height map), {} (shaded relief)", r.csv, r.png)
     })?;
     Ok(0)

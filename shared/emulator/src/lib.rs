@@ -9,12 +9,35 @@
 //! moves, and that motion is the foot's slip. Feet therefore slip where friction gives out,
 //! not where a leveling method predicted.
 //!
+//! A frame walker (`minslip_rig::frames`: legs on two frames, a drive sliding one frame along
+//! the body's +y) walks on the same model. What it assumes and what it checks:
+//! - a foot above the terrain carries nothing and has no anchor; one lowered onto it makes
+//!   contact at the terrain's height under it (within the normal spring's penetration) and
+//!   its anchor is set where it touched (`touch_down`), on any terrain kind;
+//! - the drive is an actuator like a leg (stroke, speed limit): it moves the hips of the
+//!   frame it drives, and the centre of gravity by `moving_mass_fraction` of its travel; with
+//!   that frame in the air it slides it over the ground, with it planted it moves the body;
+//!   the planted feet stay where they are (the pose solve keeps their anchors);
+//! - the motion is quasi-static: the body is always in static balance, so its stability
+//!   margin (the centre of gravity's distance inside the support polygon of the feet in
+//!   contact, [`Emulator::stability_margin_m`]) is never negative at a solved tick. A tick
+//!   that would need otherwise (no pose converges while the centre of gravity is outside the
+//!   polygon of the feet that held it, the body would turn by more than [`TIP_TURN_RAD`] onto
+//!   other feet, or fewer feet than surround it carry it) is a tip-over,
+//!   [`EmulatorError::TipOver`], and the emulator keeps the pose it had: never a wrong pose
+//!   solved in silence;
+//! - no dynamics: a tip-over ends the walk; what the body would do after it is not modelled.
+//!
+//! [`traverse`] walks a frame walker over its rig's terrain in-process with the gait planner
+//! (`minslip_gait`) and a leveling method after every step (`minslip traverse`).
+//!
 //! Pure and allocation-free per tick: no IO, no clock (time is the tick count), a seeded RNG.
 #![warn(missing_docs)]
 
 mod contact;
 pub mod evaluate;
 mod pose;
+pub mod traverse;
 
 pub use contact::ContactState;
 
@@ -47,6 +70,49 @@ pub enum EmulatorError {
         /// Feet in contact.
         contacts: usize,
     },
+    /// The centre of gravity left the support polygon of the feet in contact: the walker
+    /// tips over. No static pose holds it, so the emulator keeps the last one it had.
+    #[error(
+        "tip-over: the centre of gravity left the support polygon of the {contacts} feet in contact (margin {margin_m:.4} m; the body would turn {turn_deg:.2} deg in one tick)"
+    )]
+    TipOver {
+        /// Stability margin of the feet that held the body, m (negative outside; about 0 when
+        /// the tick that crossed the edge is the one that tipped).
+        margin_m: f64,
+        /// Feet that held the body.
+        contacts: usize,
+        /// How far the body would have turned in the tick, deg.
+        turn_deg: f64,
+    },
+}
+
+/// A turn larger than this in one tick is no quasi-static motion: an actuator step of
+/// `v_max dt` (0.08 mm at Dante's 0.08 m/s and 1 kHz) turns a body with feet 0.9 m apart by
+/// about 0.005 deg; a body that turns by half a degree is falling onto other feet.
+pub const TIP_TURN_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
+
+/// What a tick changes, kept to undo one that tipped over.
+#[derive(Debug, Clone, Copy)]
+struct Saved {
+    position: Vector3<f64>,
+    rotation: Matrix3<f64>,
+    contacts: [ContactState; MAX_LEGS],
+    length: LegBuf,
+    hips: [Vector3<f64>; MAX_LEGS],
+    cog_m: Vector3<f64>,
+    drive: Option<Drive>,
+}
+
+/// The frame walker's drive in the emulator (`minslip_rig::frames`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Drive {
+    /// Legs on the frame the drive moves.
+    moves: [bool; MAX_LEGS],
+    stroke_m: [f64; 2],
+    v_max_mps: f64,
+    moving_mass_fraction: f64,
+    position_m: f64,
+    setpoint_m: f64,
 }
 
 /// A raw sensor frame as hardware gives it (before ingest's validation).
@@ -66,6 +132,8 @@ pub struct Frame {
     pub pitch_rad: f64,
     /// IMU roll, rad.
     pub roll_rad: f64,
+    /// Frame drive encoder position, m (0 on a walker without frames).
+    pub drive_m: f64,
 }
 
 impl Frame {
@@ -79,6 +147,7 @@ impl Frame {
         }
         out.extend_from_slice(&self.pitch_rad.to_le_bytes());
         out.extend_from_slice(&self.roll_rad.to_le_bytes());
+        out.extend_from_slice(&self.drive_m.to_le_bytes());
     }
 }
 
@@ -89,8 +158,10 @@ pub struct TickInfo {
     pub iterations: u32,
     /// Force residual relative to the weight.
     pub residual: f64,
-    /// Legs that hit a stroke end this tick.
+    /// Legs (and the frame drive) that hit a stroke end this tick.
     pub stroke_stops: u32,
+    /// Stability margin of the feet in contact at the solved pose, m.
+    pub margin_m: f64,
 }
 
 /// Injected faults (`emulator-model.md`: stuck actuator, lost setpoints; dropped or
@@ -114,13 +185,20 @@ pub struct Faults {
 pub struct Emulator {
     n: usize,
     dt_s: f64,
+    /// Hips as the rig writes them (drive at 0).
+    hips0: [Vector3<f64>; MAX_LEGS],
+    /// Hips where the drive puts them now.
     hips: [Vector3<f64>; MAX_LEGS],
     l_min: LegBuf,
     l_max: LegBuf,
     v_max: LegBuf,
     lag_s: f64,
     mass_kg: f64,
+    /// Centre of gravity with the drive at 0.
+    cog0_m: Vector3<f64>,
+    /// Centre of gravity where the drive puts it now.
     cog_m: Vector3<f64>,
+    drive: Option<Drive>,
     terrain: Terrain,
     planar: Option<PlanarMode>,
     max_iterations: u32,
@@ -135,6 +213,7 @@ pub struct Emulator {
     length: LegBuf,
     setpoint: LegBuf,
     contacts: [ContactState; MAX_LEGS],
+    margin_m: f64,
     faults: Faults,
 }
 
@@ -164,16 +243,33 @@ impl Emulator {
         let weight = rig.walker.body.mass_kg * GRAVITY;
         // Start a little sunk in, so the feet carry the weight from the first iteration.
         let sink = weight / (n as f64 * contact_params.k_n);
+        let drive = rig.walker.frames.as_ref().map(|f| {
+            let mut moves = [false; MAX_LEGS];
+            for (i, m) in moves.iter_mut().enumerate().take(n) {
+                *m = f.moves_with_drive(i);
+            }
+            Drive {
+                moves,
+                stroke_m: f.drive.stroke_m,
+                v_max_mps: f.drive.v_max_mps,
+                moving_mass_fraction: f.drive.moving_mass_fraction,
+                position_m: 0.0,
+                setpoint_m: 0.0,
+            }
+        });
         let mut e = Emulator {
             n,
             dt_s: rig.deploy.control_loop.period_s(),
+            hips0: hips,
             hips,
             l_min,
             l_max,
             v_max,
             lag_s: rig.walker.actuators.lag_s,
             mass_kg: rig.walker.body.mass_kg,
+            cog0_m: rig.walker.body.cog_m,
             cog_m: rig.walker.body.cog_m,
+            drive,
             terrain: rig.walker.terrain.clone(),
             planar: rig.walker.emulator.planar,
             max_iterations: rig.walker.emulator.max_iterations,
@@ -187,6 +283,7 @@ impl Emulator {
             length,
             setpoint: length,
             contacts: [ContactState::default(); MAX_LEGS],
+            margin_m: f64::NEG_INFINITY,
             faults: Faults::default(),
         };
         // Settle: anchors where the feet stand, solve, let any overloaded foot slide, repeat;
@@ -199,6 +296,7 @@ impl Emulator {
         for c in e.contacts.iter_mut() {
             c.reset_slip();
         }
+        e.margin_m = e.support_margin();
         Ok(e)
     }
 
@@ -236,9 +334,126 @@ impl Emulator {
         &self.setpoint
     }
 
-    /// Holds every actuator where it is (setpoint := current length).
+    /// Holds every actuator where it is (setpoint := current length), the drive too.
     pub fn hold(&mut self) {
         self.setpoint = self.length;
+        if let Some(d) = &mut self.drive {
+            d.setpoint_m = d.position_m;
+        }
+    }
+
+    /// Whether the walker has a frame drive.
+    pub fn has_drive(&self) -> bool {
+        self.drive.is_some()
+    }
+
+    /// Sets the frame drive's setpoint, m; refused (false) when not finite or when the walker
+    /// has no drive. The stroke limits it as it moves, like a leg's.
+    pub fn set_drive_setpoint(&mut self, d: f64) -> bool {
+        match &mut self.drive {
+            Some(dr) if d.is_finite() => {
+                if !self.faults.ignore_setpoints {
+                    dr.setpoint_m = d;
+                }
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// True frame drive position, m (0 without a drive).
+    pub fn drive_m(&self) -> f64 {
+        self.drive.map_or(0.0, |d| d.position_m)
+    }
+
+    /// Frame drive setpoint, m (0 without a drive).
+    pub fn drive_setpoint_m(&self) -> f64 {
+        self.drive.map_or(0.0, |d| d.setpoint_m)
+    }
+
+    /// Body-frame hip of leg `i` where the drive puts it now.
+    pub fn hip(&self, i: usize) -> Vector3<f64> {
+        self.hips[i]
+    }
+
+    /// World position of the centre of gravity, m.
+    pub fn cog_world(&self) -> Vector3<f64> {
+        self.position + self.rotation * self.cog_m
+    }
+
+    /// Stability margin at the last solved pose: the centre of gravity's distance inside the
+    /// support polygon of the feet in contact, m (negative outside; `-inf` under fewer than
+    /// three feet off one line).
+    pub fn stability_margin_m(&self) -> f64 {
+        self.margin_m
+    }
+
+    /// The margin of the feet carrying force now.
+    fn support_margin(&self) -> f64 {
+        self.margin_of(&self.position, &self.rotation, &self.contacts)
+    }
+
+    /// The margin of the feet that carry force in `contacts` at the pose `(p, r)`, against
+    /// the centre of gravity the drive puts at `cog_m` now.
+    fn margin_of(
+        &self,
+        p: &Vector3<f64>,
+        r: &Matrix3<f64>,
+        contacts: &[ContactState; MAX_LEGS],
+    ) -> f64 {
+        let mut pts = [(0.0, 0.0); MAX_LEGS];
+        let mut k = 0;
+        for i in 0..self.n {
+            if contacts[i].force.normal_n > self.contact_params.threshold_n {
+                let f = p + r * (self.hips[i] - Vector3::new(0.0, 0.0, self.length[i]));
+                pts[k] = (f.x, f.y);
+                k += 1;
+            }
+        }
+        let c = p + r * self.cog_m;
+        match self.planar {
+            None => minslip_math::support::margin(&pts[..k], (c.x, c.y)),
+            // Along the plane: the centre of gravity between the outermost feet.
+            Some(mode) => {
+                let along = |q: (f64, f64)| match mode {
+                    PlanarMode::Yz => q.1,
+                    PlanarMode::Xz => q.0,
+                };
+                let (lo, hi) = pts[..k]
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, q| {
+                        (a.0.min(along(*q)), a.1.max(along(*q)))
+                    });
+                let cc = along((c.x, c.y));
+                if k < 2 || hi - lo < 1e-9 {
+                    f64::NEG_INFINITY
+                } else {
+                    (cc - lo).min(hi - cc)
+                }
+            }
+        }
+    }
+
+    fn move_drive(&mut self) -> u32 {
+        let Some(d) = &mut self.drive else { return 0 };
+        let step = d.v_max_mps * self.dt_s;
+        let mut p = d.position_m + (d.setpoint_m - d.position_m).clamp(-step, step);
+        let mut stops = 0;
+        if p < d.stroke_m[0] || p > d.stroke_m[1] {
+            p = p.clamp(d.stroke_m[0], d.stroke_m[1]);
+            stops = 1;
+        }
+        d.position_m = p;
+        let shift = Vector3::new(0.0, p, 0.0);
+        for i in 0..self.n {
+            self.hips[i] = if d.moves[i] {
+                self.hips0[i] + shift
+            } else {
+                self.hips0[i]
+            };
+        }
+        self.cog_m = self.cog0_m + shift * d.moving_mass_fraction;
+        stops
     }
 
     /// The fault hooks in force.
@@ -325,17 +540,87 @@ impl Emulator {
         stops
     }
 
-    /// Advances one tick: actuators, static pose, anchors.
+    fn save(&self) -> Saved {
+        Saved {
+            position: self.position,
+            rotation: self.rotation,
+            contacts: self.contacts,
+            length: self.length,
+            hips: self.hips,
+            cog_m: self.cog_m,
+            drive: self.drive,
+        }
+    }
+
+    fn restore(&mut self, s: &Saved) {
+        self.position = s.position;
+        self.rotation = s.rotation;
+        self.contacts = s.contacts;
+        self.length = s.length;
+        self.hips = s.hips;
+        self.cog_m = s.cog_m;
+        self.drive = s.drive;
+    }
+
+    /// Advances one tick: actuators and the drive, static pose, anchors, stability margin.
+    ///
+    /// A tick whose static pose would leave the support polygon (no pose converges while the
+    /// centre of gravity is outside it, or the body turns by more than [`TIP_TURN_RAD`] onto
+    /// other feet) is a [`EmulatorError::TipOver`]: the pose, the contacts and the actuators
+    /// stay as they were before the tick.
     pub fn tick(&mut self) -> Result<TickInfo, EmulatorError> {
-        let stroke_stops = self.move_actuators();
+        let before = self.save();
+        let mut stroke_stops = self.move_actuators();
+        stroke_stops += self.move_drive();
         self.touch_down();
-        let (iterations, residual) = self.solve_pose()?;
+        let solved = self.solve_pose();
+        let turn = (before.rotation.transpose() * self.rotation).trace();
+        let turn_rad = ((turn - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+        // The feet that held the body before the tick, against the centre of gravity where
+        // this tick's actuators put it: worked out only when the tick looks like a fall.
+        // A solved pose whose feet in contact do not surround the centre of gravity (two feet
+        // carrying it at the instant it passes over their line) is one too.
+        let solved_margin = if solved.is_ok() {
+            self.support_margin()
+        } else {
+            f64::NEG_INFINITY
+        };
+        let suspect = solved.is_err() || turn_rad > TIP_TURN_RAD || solved_margin < -1e-9;
+        let held_margin = if suspect {
+            self.margin_of(&before.position, &before.rotation, &before.contacts)
+        } else {
+            f64::INFINITY
+        };
+        let tipped = match solved {
+            Ok(_) => suspect,
+            Err(_) => held_margin < 0.0,
+        };
+        if tipped {
+            let held = before.contacts[..self.n]
+                .iter()
+                .filter(|b| b.force.normal_n > self.contact_params.threshold_n)
+                .count();
+            self.restore(&before);
+            return Err(EmulatorError::TipOver {
+                margin_m: if solved_margin.is_finite() {
+                    solved_margin.min(held_margin)
+                } else {
+                    held_margin
+                },
+                contacts: held,
+                turn_deg: turn_rad.to_degrees(),
+            });
+        }
+        let (iterations, residual) = solved?;
         self.update_anchors();
+        let margin = solved_margin;
+        self.margin_m = margin;
         self.tick += 1;
         Ok(TickInfo {
             iterations,
             residual,
             stroke_stops,
+            margin_m: margin,
         })
     }
 
@@ -368,6 +653,7 @@ impl Emulator {
             contact: [false; MAX_LEGS],
             pitch_rad: 0.0,
             roll_rad: 0.0,
+            drive_m: self.drive_m(),
         };
         for i in 0..self.n {
             let nf = self.contacts[i].force.normal_n;
@@ -424,3 +710,5 @@ fn sense(rng: &mut ChaCha8Rng, v: f64, sigma: f64, quantum: f64) -> f64 {
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod walk_tests;

@@ -579,6 +579,12 @@ impl Generated {
         (gx, gy)
     }
 
+    /// Height and unit upward normal at (x, y), from one evaluation of the field.
+    pub fn height_normal_at(&self, x: f64, y: f64) -> (f64, nalgebra::Vector3<f64>) {
+        let (h, gx, gy) = self.generator.eval(self.seed, x, y);
+        (h, nalgebra::Vector3::new(-gx, -gy, 1.0).normalize())
+    }
+
     /// Unit upward normal at (x, y).
     pub fn normal_at(&self, x: f64, y: f64) -> nalgebra::Vector3<f64> {
         let (gx, gy) = self.gradient_at(x, y);

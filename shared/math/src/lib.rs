@@ -18,7 +18,8 @@
 //! - [`slip`]: predicted slip (Eq 20, vector form), rigid planar outcome (Eq 60) and slip
 //!   limits (Eq 54-59 and the exact bound);
 //! - [`plan`]: the whole pipeline, and splitting a maneuver into steps under a slip limit;
-//! - [`trajectory`]: synchronized leg motion (end of section 4.4.2).
+//! - [`trajectory`]: synchronized leg motion (end of section 4.4.2);
+//! - [`support`]: the support polygon of the feet in contact and the stability margin.
 //!
 //! The crate is pure: no IO, no clock, no IPC, and no heap allocation on any per-tick path
 //! (fixed arrays of [`MAX_LEGS`]). No NaN leaves it: every entry point validates its inputs
@@ -34,6 +35,7 @@ pub mod nonslip;
 pub mod plan;
 pub mod slip;
 pub mod slopes;
+pub mod support;
 pub mod terrain;
 pub mod trajectory;
 

@@ -148,6 +148,15 @@ impl HeightMap {
         (c, u, v)
     }
 
+    /// Whether (x, y) lies on the grid (outside it the heights are the edge's, clamped).
+    pub fn covers(&self, x: f64, y: f64) -> bool {
+        let (ex, ey) = (
+            self.origin_x + (self.nx - 1) as f64 * self.dx,
+            self.origin_y + (self.ny - 1) as f64 * self.dy,
+        );
+        (self.origin_x..=ex).contains(&x) && (self.origin_y..=ey).contains(&y)
+    }
+
     /// The finer of the two grid spacings, m.
     pub fn cell_min_m(&self) -> f64 {
         self.dx.min(self.dy)
@@ -191,10 +200,13 @@ impl Terrain {
                 point: Vector3::new(x, y, m.height_at(x, y)),
                 normal: m.normal_at(x, y),
             },
-            Terrain::Generated(g) => Plane {
-                point: Vector3::new(x, y, g.height_at(x, y)),
-                normal: g.normal_at(x, y),
-            },
+            Terrain::Generated(g) => {
+                let (h, normal) = g.height_normal_at(x, y);
+                Plane {
+                    point: Vector3::new(x, y, h),
+                    normal,
+                }
+            }
         }
     }
 
@@ -209,6 +221,14 @@ impl Terrain {
             Terrain::HeightMap(m) => m.height_at(x, y),
             Terrain::Generated(g) => g.height_at(x, y),
             _ => self.plane_at(foot, x, y).height_at(x, y),
+        }
+    }
+
+    /// Whether the terrain is known at (x, y): everywhere but off a height map's grid.
+    pub fn covers(&self, x: f64, y: f64) -> bool {
+        match self {
+            Terrain::HeightMap(m) => m.covers(x, y),
+            _ => x.is_finite() && y.is_finite(),
         }
     }
 

@@ -110,8 +110,11 @@ impl RigBuilder {
         self
     }
 
-    /// A new set of legs (their initial lengths worked out from the terrain).
+    /// A new set of legs (their initial lengths worked out from the terrain), on no frames:
+    /// the frame walker's drive and gait go with the old legs.
     pub fn legs(mut self, legs: &[LegSpec]) -> Self {
+        self.raw.frame_drive = None;
+        self.raw.gait = None;
         self.raw.legs = legs
             .iter()
             .map(|l| RawLeg {
@@ -121,6 +124,7 @@ impl RigBuilder {
                 initial_length_m: None,
                 mu: None,
                 v_max_mps: None,
+                frame: None,
             })
             .collect();
         self

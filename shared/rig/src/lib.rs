@@ -14,6 +14,7 @@ pub mod builder;
 mod check;
 pub mod cost;
 pub mod deploy;
+pub mod frames;
 pub mod ground;
 pub mod mapper;
 mod raw;
@@ -25,6 +26,7 @@ pub use deploy::{
     Backend, Deployment, Hardware, Loop, Process, Processes, Restart, Sched, Supervision,
     TransportKind,
 };
+pub use frames::{BodyAttitude, FrameDrive, FrameName, FrameWalker, Gait};
 pub use minslip_messages::{MAX_LEGS, ServiceId};
 pub use walker::{
     ActuatorParams, Body, ContactParams, EmulatorParams, Initial, PlanarMode, SensorParams,
@@ -39,7 +41,7 @@ use std::path::{Path, PathBuf};
 const _: () = assert!(MAX_LEGS <= minslip_math::MAX_LEGS);
 
 /// The rigs shipped in `rigs/`, embedded: (name, file name, text).
-pub const EMBEDDED: [(&str, &str, &str); 4] = [
+pub const EMBEDDED: [(&str, &str, &str); 5] = [
     (
         "dante",
         "dante.toml",
@@ -59,6 +61,11 @@ pub const EMBEDDED: [(&str, &str, &str); 4] = [
         "ambler",
         "ambler.toml",
         include_str!("../../../rigs/ambler.toml"),
+    ),
+    (
+        "dante-walk",
+        "dante-walk.toml",
+        include_str!("../../../rigs/dante-walk.toml"),
     ),
 ];
 
@@ -286,7 +293,9 @@ impl Rig {
         walker::stability(&c, &legs.geometry, body.cog_m, emulator.planar)?;
         let terrain = ground::terrain(&c, &r.terrain, legs.geometry.len(), files)?;
         let initial = ground::initial(&c, &r, &legs.geometry, &terrain)?;
+        let frames = frames::frames(&c, &r, &legs.geometry, emulator.planar)?;
         let walker = Walker {
+            frames,
             body,
             initial,
             contact: walker::contact(&c, &r.contact, legs.mu)?,

@@ -41,6 +41,8 @@ pub(crate) struct RawRig {
     pub hardware: RawHardware,
     #[serde(default)]
     pub mapper: crate::mapper::RawMapper,
+    pub frame_drive: Option<crate::frames::RawFrameDrive>,
+    pub gait: Option<crate::frames::RawGait>,
 }
 
 #[derive(Debug, Clone, Deserialize, Serialize)]
@@ -104,6 +106,7 @@ pub(crate) struct RawLeg {
     pub initial_length_m: Option<f64>,
     pub mu: Option<f64>,
     pub v_max_mps: Option<f64>,
+    pub frame: Option<crate::frames::FrameName>,
 }
 
 fn d_xyz() -> Vec<f64> {

@@ -2,6 +2,7 @@
 //! file, key and value.
 
 use super::*;
+use crate::frames::FrameName;
 use minslip_math::{Method, Terrain, rotation};
 use nalgebra::Vector3;
 
@@ -807,4 +808,135 @@ fn a_generated_terrain_round_trips_through_rig_text_and_the_snapshot() {
         Rig::from_snapshot(&bytes, Path::new("rig.snapshot")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(back.walker.terrain, rig.walker.terrain);
     assert_eq!(back.walker.initial, rig.walker.initial);
+}
+
+#[test]
+fn the_frame_walker_is_read_and_its_keys_checked() {
+    let text = crate::EMBEDDED
+        .iter()
+        .find(|e| e.0 == "dante-walk")
+        .map(|e| e.2)
+        .unwrap_or_else(|| panic!("dante-walk is not shipped"));
+    let r = Rig::parse(text, Path::new("rigs/dante-walk.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let f = r
+        .walker
+        .frames
+        .as_ref()
+        .unwrap_or_else(|| panic!("no frames"));
+    assert_eq!(
+        f.legs_of(FrameName::Outer).collect::<Vec<_>>(),
+        [0, 1, 2, 3]
+    );
+    assert_eq!(
+        f.legs_of(FrameName::Inner).collect::<Vec<_>>(),
+        [4, 5, 6, 7]
+    );
+    assert!(f.moves_with_drive(4) && !f.moves_with_drive(0));
+    assert_eq!(f.drive.stroke_m, [-0.3, 0.3]);
+    assert_eq!((f.gait.stride_m, f.gait.clearance_m), (0.5, 0.06));
+    assert_eq!(f.gait.first, FrameName::Inner);
+    assert!((f.gait.max_foothold_slope_rad.to_degrees() - 30.0).abs() < 1e-12);
+    // A standing rig has none.
+    assert!(
+        Rig::default_rig()
+            .map(|d| d.walker.frames.is_none())
+            .unwrap_or(false)
+    );
+    let bad = |name: &str, from: &str, to: &str, want: &[&str]| {
+        let edited = text.replacen(from, to, 1);
+        assert_ne!(edited, text, "{name}: edit did nothing");
+        let msg = match Rig::parse(&edited, Path::new("rigs/bad.toml")) {
+            Ok(_) => panic!("{name}: accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(msg.starts_with("rigs/bad.toml: "), "{name}: {msg}");
+        for w in want {
+            assert!(msg.contains(w), "{name}: '{msg}' lacks '{w}'");
+        }
+    };
+    bad(
+        "a leg without a frame",
+        "stroke_m = [0.5, 1.7]\nframe = \"outer\"\n\n[[legs]]\nname = \"fr-outer\"",
+        "stroke_m = [0.5, 1.7]\n\n[[legs]]\nname = \"fr-outer\"",
+        &["legs[0].frame", "give every leg a frame or none"],
+    );
+    bad(
+        "a frame name that is none",
+        "frame = \"outer\"",
+        "frame = \"middle\"",
+        &["middle", "inner", "outer"],
+    );
+    bad(
+        "a stride beyond the drive's stroke",
+        "stride_m = 0.5",
+        "stride_m = 0.8",
+        &[
+            "gait.stride_m = 0.8",
+            "beyond the drive's stroke",
+            "[-0.3, 0.3]",
+        ],
+    );
+    bad(
+        "a drive stroke without 0",
+        "stroke_m = [-0.3, 0.3]",
+        "stroke_m = [0.1, 0.3]",
+        &["frame_drive.stroke_m", "0 (the hips as written) inside"],
+    );
+    bad(
+        "a mass fraction over 1",
+        "moving_mass_fraction = 0.3",
+        "moving_mass_fraction = 1.5",
+        &["frame_drive.moving_mass_fraction = 1.5"],
+    );
+    bad(
+        "an unknown gait key",
+        "clearance_m = 0.06",
+        "clearance_m = 0.06\nstep_height_m = 0.1",
+        &["step_height_m"],
+    );
+    bad(
+        "a clearance past the stroke",
+        "clearance_m = 0.06",
+        "clearance_m = 1.5",
+        &["gait.clearance_m = 1.5", "shortest leg stroke"],
+    );
+    bad(
+        "a shortest stride over the stride",
+        "min_stride_m = 0.1",
+        "min_stride_m = 0.6",
+        &["gait.min_stride_m = 0.6", "must not exceed gait.stride_m"],
+    );
+    // Two inner legs moved to the outer frame leave it two: it cannot stand alone.
+    let two = text.replacen("frame = \"inner\"", "frame = \"outer\"", 2);
+    match Rig::parse(&two, Path::new("rigs/bad.toml")) {
+        Err(e) => assert!(
+            e.to_string()
+                .contains("the inner frame's 2 hip(s) lie on one line or fewer than three"),
+            "{e}"
+        ),
+        Ok(_) => panic!("a two-legged frame accepted"),
+    }
+    bad(
+        "no drive",
+        "[frame_drive]",
+        "[unused_drive]",
+        &["unused_drive"],
+    );
+    // Frames with no drive, and a drive or a gait with no frames.
+    let no_drive = text.replacen("[frame_drive]\nstroke_m = [-0.3, 0.3]\nv_max_mps = 0.2\nmoves = \"inner\"\nmoving_mass_fraction = 0.3\n", "", 1);
+    assert_ne!(no_drive, text);
+    match Rig::parse(&no_drive, Path::new("rigs/bad.toml")) {
+        Err(e) => assert!(e.to_string().contains("frame_drive"), "{e}"),
+        Ok(_) => panic!("frames without a drive accepted"),
+    }
+    let no_frames = text
+        .replace("frame = \"outer\"\n", "")
+        .replace("frame = \"inner\"\n", "");
+    match Rig::parse(&no_frames, Path::new("rigs/bad.toml")) {
+        Err(e) => assert!(
+            e.to_string().contains("needs legs[].frame on every leg"),
+            "{e}"
+        ),
+        Ok(_) => panic!("a drive without frames accepted"),
+    }
 }

@@ -145,6 +145,8 @@ pub struct Walker {
     pub emulator: EmulatorParams,
     /// The terrain mapper (`[mapper]`).
     pub mapper: crate::mapper::Mapper,
+    /// The frame walker's frames, drive and gait (`None`: a walker that only stands).
+    pub frames: Option<crate::frames::FrameWalker>,
 }
 
 /// What the leg tables give beyond the geometry: per-leg friction and speed.
@@ -417,47 +419,12 @@ fn support_problem(pts: &[(f64, f64)], cx: f64, cy: f64) -> Option<String> {
             pts.len()
         ));
     }
-    let hull = convex_hull(pts);
-    if hull.len() < 3 {
+    let m = minslip_math::support::margin(pts, (cx, cy));
+    if m == f64::NEG_INFINITY {
         return Some("the hips lie on one line: the body turns freely about it".into());
     }
-    // Inside (or on) a counter-clockwise hull: left of (or on) every edge.
-    let inside = (0..hull.len()).all(|i| {
-        let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
-        (b.0 - a.0) * (cy - a.1) - (b.1 - a.1) * (cx - a.0) >= -1e-9
-    });
-    (!inside).then(|| {
+    (m < -1e-9).then(|| {
         "the centre of gravity is outside the support polygon of the hips: the walker would tip over"
             .to_string()
     })
-}
-
-/// Counter-clockwise convex hull (monotone chain); collinear points dropped.
-fn convex_hull(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    let mut p = pts.to_vec();
-    p.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    p.dedup();
-    if p.len() < 3 {
-        return p;
-    }
-    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
-        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
-    };
-    let mut h: Vec<(f64, f64)> = Vec::with_capacity(2 * p.len());
-    for pass in 0..2 {
-        let start = h.len();
-        let it: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
-            Box::new(p.iter())
-        } else {
-            Box::new(p.iter().rev())
-        };
-        for &q in it {
-            while h.len() >= start + 2 && cross(h[h.len() - 2], h[h.len() - 1], q) <= 1e-12 {
-                h.pop();
-            }
-            h.push(q);
-        }
-        h.pop();
-    }
-    h
 }

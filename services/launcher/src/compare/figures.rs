@@ -47,7 +47,7 @@ pub(super) fn curves(f: impl Fn(Method, f64) -> Option<f64>, xs: &[f64]) -> Vec<
         .collect()
 }
 
-pub(super) fn plot_curves(
+pub(crate) fn plot_curves(
     path: &Path,
     title: &str,
     x_desc: &str,

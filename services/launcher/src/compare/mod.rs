@@ -27,8 +27,9 @@ use std::io::Write;
 use std::path::Path;
 
 mod figures;
+use figures::curves;
 pub use figures::planar_slip_cm;
-use figures::{curves, plot_curves};
+pub(crate) use figures::plot_curves;
 
 /// Terrains of the set.
 pub const TERRAINS: [&str; 5] = ["flat", "slope", "mixed", "step", "low-friction"];

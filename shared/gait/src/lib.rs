@@ -1,0 +1,872 @@
+//! The gait planner of a frame walker (Dante: two frames of four legs and a drive between
+//! them, `minslip_rig::frames`): the step cycle, per frame, and the checks before each step.
+//!
+//! A step of frame F (the other frame S stands):
+//! 1. **lift**: any foot of S that bears nothing extends until it touches; then F's legs
+//!    retract until their feet are `gait.clearance_m` over the ground their path's profile
+//!    asks for (the highest ground ahead that they could not rise over in time otherwise);
+//! 2. **slide**: the drive moves F by the stride; F's feet in the air keep their distance
+//!    from the terrain under them (the report's n-leg procedure, section 6: feet not in ground
+//!    contact are moved so as to keep their distance from the terrain surface), rising ahead
+//!    of an obstacle at [`RISE_SHARE`] of their legs' speed;
+//! 3. **lower**: each of F's legs extends until its load cell reports contact, and holds;
+//! 4. **altitude**: a common leg change brings the mean length back to the nominal one;
+//! 5. **level**: with every foot down, the caller levels the body with the method under test
+//!    (the solver in the live loop, `minslip traverse` in-process), then calls
+//!    [`Planner::leveled`]; the next step is the other frame's.
+//!
+//! Before each step [`Planner::begin_step`] checks the next footholds against the legs'
+//! stroke (the report's altitude section leaves that check to the gait planner), the terrain
+//! under them, the clearance the slide needs and the stability margin S leaves the centre of
+//! gravity over the whole slide. Where a leg's stroke is what fails, it first tries the step
+//! with the body raised (or lowered) by a common leg change, as far as every leg's stroke
+//! allows (the step then starts with that change, [`Phase::Altitude`]); else it shortens the
+//! stride until the step passes, down to `gait.min_stride_m`, or stops the traverse with the
+//! reason ([`StopReason`]). After the lowering a common change brings the mean leg length
+//! back to the nominal one (the report's altitude selection, Eq 49, for every method alike).
+//!
+//! Pure: no IO, no clock (time is ticks of the rig's period), no allocation per tick. What it
+//! knows of the world is an [`Observation`] (the sensors and the body's position estimate) and
+//! a [`Ground`] (the rig's terrain, or the live terrain map).
+#![warn(missing_docs)]
+
+use minslip_math::slopes::contact_plane;
+use minslip_math::{Attitude, LegBuf, MAX_LEGS, Stance, Terrain, support};
+use minslip_rig::{BodyAttitude, FrameName, FrameWalker, Rig};
+use nalgebra::{Matrix3, Vector3};
+
+minslip_names::named! {
+    /// Where a step is.
+    pub enum Phase: "gait phase" {
+        /// The stepping frame's legs retract.
+        Lift = "lift",
+        /// The drive moves the stepping frame.
+        Slide = "slide",
+        /// The stepping frame's legs extend to contact.
+        Lower = "lower",
+        /// Every leg moves by the same length, so the mean is at the nominal length: the
+        /// body's altitude over its feet, for every method alike (a common change moves the
+        /// body straight up or down and slips no foot).
+        Altitude = "altitude",
+        /// Every foot is down: the body is leveled.
+        Level = "level",
+    }
+}
+
+/// What the planner reads each tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    /// Leg lengths, m.
+    pub lengths_m: LegBuf,
+    /// Load-cell contact per foot.
+    pub contact: [bool; MAX_LEGS],
+    /// Frame drive position, m.
+    pub drive_m: f64,
+    /// World position of the body reference point, m.
+    pub position_m: Vector3<f64>,
+    /// Body rotation (body to world).
+    pub rotation: Matrix3<f64>,
+}
+
+/// Terrain heights the planner may look up.
+pub trait Ground {
+    /// Height under foot `foot` at world (x, y), m; `None` where the ground is not known.
+    fn height_at(&self, foot: usize, x: f64, y: f64) -> Option<f64>;
+
+    /// The ground's inclination under foot `foot` at world (x, y), rad (0: level).
+    fn slope_at(&self, foot: usize, x: f64, y: f64) -> Option<f64>;
+}
+
+impl Ground for Terrain {
+    fn height_at(&self, foot: usize, x: f64, y: f64) -> Option<f64> {
+        self.covers(x, y)
+            .then(|| Terrain::height_at(self, foot, x, y))
+    }
+
+    fn slope_at(&self, foot: usize, x: f64, y: f64) -> Option<f64> {
+        self.covers(x, y)
+            .then(|| self.normal_at(foot, x, y).z.clamp(-1.0, 1.0).acos())
+    }
+}
+
+/// Why the walk cannot go on.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum StopReason {
+    /// A leg cannot reach its next foothold, or cannot lift its foot clear of the terrain.
+    #[error("leg {leg} would need {need_m:.3} m to {what}, outside its stroke [{min_m}, {max_m}]")]
+    Stroke {
+        /// Leg index.
+        leg: usize,
+        /// The length it would need, m.
+        need_m: f64,
+        /// Stroke minimum, m.
+        min_m: f64,
+        /// Stroke maximum, m.
+        max_m: f64,
+        /// What for.
+        what: &'static str,
+    },
+    /// Lifting the frame (or sliding it) would leave too small a stability margin.
+    #[error(
+        "lifting the {frame} frame leaves a stability margin of {margin_m:.3} m, below gait.min_margin_m ({min_m} m)"
+    )]
+    Stability {
+        /// The frame that would lift.
+        frame: FrameName,
+        /// The smallest margin over the slide, m.
+        margin_m: f64,
+        /// The gait's minimum, m.
+        min_m: f64,
+    },
+    /// A foothold is steeper than the gait allows (the edge of a step, the flank of a
+    /// boulder): the foot would slide off it.
+    #[error(
+        "leg {leg}'s next foothold ({x_m:.3}, {y_m:.3}) is inclined {slope_deg:.1} deg, steeper than gait.max_foothold_slope_deg ({max_deg:.1} deg)"
+    )]
+    Foothold {
+        /// Leg index.
+        leg: usize,
+        /// World x, m.
+        x_m: f64,
+        /// World y, m.
+        y_m: f64,
+        /// The ground's inclination there, deg.
+        slope_deg: f64,
+        /// The gait's limit, deg.
+        max_deg: f64,
+    },
+    /// A foothold (or the path to it) is where the ground is not known.
+    #[error("leg {leg}'s path to its next foothold crosses ({x_m:.3}, {y_m:.3}), off the terrain")]
+    OffTerrain {
+        /// Leg index.
+        leg: usize,
+        /// World x, m.
+        x_m: f64,
+        /// World y, m.
+        y_m: f64,
+    },
+    /// A lowered leg reached its stroke's end without touching the ground.
+    #[error("leg {leg} reached the end of its stroke ({max_m} m) without touching the ground")]
+    NoGround {
+        /// Leg index.
+        leg: usize,
+        /// Stroke maximum, m.
+        max_m: f64,
+    },
+    /// The feet in contact do not span a plane to level the body parallel to.
+    #[error("the feet in contact do not span a plane (gait.body = \"terrain\")")]
+    NoPlane,
+    /// A phase did not finish in time (an actuator that does not move, say).
+    #[error("the {phase} phase did not finish in {limit_s} s")]
+    Stalled {
+        /// The phase.
+        phase: Phase,
+        /// The limit, s.
+        limit_s: f64,
+    },
+}
+
+impl StopReason {
+    /// The leg it is about, if one.
+    pub fn leg(&self) -> Option<usize> {
+        match *self {
+            Self::Stroke { leg, .. }
+            | Self::Foothold { leg, .. }
+            | Self::OffTerrain { leg, .. }
+            | Self::NoGround { leg, .. } => Some(leg),
+            Self::Stability { .. } | Self::NoPlane | Self::Stalled { .. } => None,
+        }
+    }
+}
+
+/// One planned step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// Step number, from 0.
+    pub index: u32,
+    /// The frame that steps.
+    pub frame: FrameName,
+    /// Drive position at the start, m.
+    pub drive_from_m: f64,
+    /// Drive position at the end, m.
+    pub drive_to_m: f64,
+    /// The stride taken, m (`|to - from|`).
+    pub stride_m: f64,
+    /// The stride the gait asked for, m.
+    pub stride_planned_m: f64,
+    /// Whether the checks shortened it.
+    pub shortened: bool,
+    /// The common leg change the step starts with, m (positive raises the body): where a
+    /// leg's stroke would not reach the next foothold or lift its foot clear otherwise.
+    pub raise_m: f64,
+    /// The smallest stability margin the standing frame leaves over the slide, m.
+    pub margin_m: f64,
+}
+
+/// The planner's setpoints for one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Leg setpoints, m.
+    pub setpoints_m: LegBuf,
+    /// Frame drive setpoint, m.
+    pub drive_m: f64,
+}
+
+/// Longest a phase may take, s.
+pub const PHASE_LIMIT_S: f64 = 120.0;
+
+/// Spacing of the terrain samples along a lifted foot's path, m (coarser when the path is
+/// longer than [`PROFILE_LEN`] of them).
+const PATH_STEP_M: f64 = 0.02;
+
+/// Samples of a lifted foot's path profile.
+pub const PROFILE_LEN: usize = 160;
+
+/// Share of the legs' speed limit the profile plans a lifted foot to rise at while the drive
+/// slides it (the rest is margin for the actuators' lag).
+pub const RISE_SHARE: f64 = 0.8;
+
+/// A lifted foot's path: where it starts and comes down (world x, y), the sample spacing, and
+/// the height it must keep at each sample (`need`, clearance included).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Profile {
+    from: (f64, f64),
+    to: (f64, f64),
+    /// Samples from `from` to `to` (the rest, up to `len`, look ahead past `to`).
+    to_k: usize,
+    len: usize,
+    need: [f64; PROFILE_LEN],
+}
+
+impl Default for Profile {
+    fn default() -> Self {
+        Self {
+            from: (0.0, 0.0),
+            to: (0.0, 0.0),
+            to_k: 0,
+            len: 0,
+            need: [0.0; PROFILE_LEN],
+        }
+    }
+}
+
+/// Shortened strides tried between the full and the shortest.
+const SHORTEN_TRIES: u32 = 8;
+
+/// Body raises tried for one stride (each from the last one's shortfall).
+const RAISE_TRIES: u32 = 4;
+
+/// The gait planner.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    n: usize,
+    frames: FrameWalker,
+    hips0: [Vector3<f64>; MAX_LEGS],
+    moves: [bool; MAX_LEGS],
+    l_min: LegBuf,
+    l_max: LegBuf,
+    v_max: LegBuf,
+    nominal_m: f64,
+    cog0: Vector3<f64>,
+    dt_s: f64,
+    // Step state.
+    next: FrameName,
+    steps: u32,
+    step: Option<Step>,
+    phase: Phase,
+    phase_ticks: u64,
+    hold: LegBuf,
+    lowered: [bool; MAX_LEGS],
+    /// Whether the standing frame's feet all bear (checked at the start of the lift).
+    seated: bool,
+    /// The stepping frame's feet's path profiles.
+    profile: [Profile; MAX_LEGS],
+    /// The altitude phase's common length change, m, and where it starts.
+    altitude_m: f64,
+    altitude_from: LegBuf,
+    /// Whether the altitude phase in progress is the step's raise (the lift follows), not the
+    /// one after the lowering.
+    raising: bool,
+}
+
+impl Planner {
+    /// The planner of `rig`'s frame walker; `None` for a rig without frames.
+    pub fn new(rig: &Rig) -> Option<Self> {
+        let frames = rig.walker.frames.clone()?;
+        let n = rig.legs();
+        let g = &rig.walker.geometry;
+        let mut p = Planner {
+            n,
+            hips0: [Vector3::zeros(); MAX_LEGS],
+            moves: [false; MAX_LEGS],
+            l_min: [0.0; MAX_LEGS],
+            l_max: [0.0; MAX_LEGS],
+            v_max: [0.0; MAX_LEGS],
+            nominal_m: rig
+                .walker
+                .solver
+                .config
+                .nominal_length_m
+                .unwrap_or_else(|| g.mid_stroke_m()),
+            cog0: rig.walker.body.cog_m,
+            dt_s: rig.deploy.control_loop.period_s(),
+            next: frames.gait.first,
+            steps: 0,
+            step: None,
+            phase: Phase::Level,
+            phase_ticks: 0,
+            hold: [0.0; MAX_LEGS],
+            lowered: [false; MAX_LEGS],
+            seated: false,
+            profile: [Profile::default(); MAX_LEGS],
+            altitude_m: 0.0,
+            altitude_from: [0.0; MAX_LEGS],
+            raising: false,
+            frames,
+        };
+        for i in 0..n {
+            p.hips0[i] = g.hip(i);
+            p.moves[i] = p.frames.moves_with_drive(i);
+            p.l_min[i] = g.legs()[i].l_min_m;
+            p.l_max[i] = g.legs()[i].l_max_m;
+            p.v_max[i] = rig.walker.actuators.v_max_mps[i];
+        }
+        Some(p)
+    }
+
+    /// The frame walker it plans for.
+    pub fn frames(&self) -> &FrameWalker {
+        &self.frames
+    }
+
+    /// Steps finished (leveled).
+    pub fn steps_done(&self) -> u32 {
+        self.steps
+    }
+
+    /// The step in progress.
+    pub fn step(&self) -> Option<&Step> {
+        self.step.as_ref()
+    }
+
+    /// The phase of the step in progress ([`Phase::Level`] between steps).
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Body-frame hip of leg `i` with the drive at `d`.
+    pub fn hip(&self, i: usize, d: f64) -> Vector3<f64> {
+        if self.moves[i] {
+            self.hips0[i] + Vector3::new(0.0, d, 0.0)
+        } else {
+            self.hips0[i]
+        }
+    }
+
+    fn frame_of(&self, i: usize) -> FrameName {
+        self.frames.leg_frame[i]
+    }
+
+    /// Plans the next step from where the walker stands: the stride the checks allow and the
+    /// margin it leaves. The phase becomes [`Phase::Lift`].
+    pub fn begin_step(
+        &mut self,
+        obs: &Observation,
+        ground: &dyn Ground,
+    ) -> Result<Step, StopReason> {
+        let f = self.next;
+        let half = self.frames.gait.stride_m / 2.0;
+        let target = if f == self.frames.drive.moves {
+            half
+        } else {
+            -half
+        };
+        let from = obs.drive_m;
+        let full = (target - from).abs();
+        let dir = if target >= from { 1.0 } else { -1.0 };
+        let min = self.frames.gait.min_stride_m.min(full);
+        let mut last = None;
+        for k in 0..=SHORTEN_TRIES {
+            let s = full - f64::from(k) * (full - min) / f64::from(SHORTEN_TRIES);
+            match self.check_raised(obs, ground, f, from, from + dir * s) {
+                Ok((margin_m, raise_m)) => {
+                    let step = Step {
+                        index: self.steps,
+                        frame: f,
+                        drive_from_m: from,
+                        drive_to_m: from + dir * s,
+                        stride_m: s,
+                        stride_planned_m: full,
+                        shortened: k > 0,
+                        raise_m,
+                        margin_m,
+                    };
+                    self.step = Some(step);
+                    self.phase_ticks = 0;
+                    self.hold = obs.lengths_m;
+                    self.lowered = [false; MAX_LEGS];
+                    self.seated = false;
+                    self.phase = Phase::Lift;
+                    if raise_m != 0.0 {
+                        self.altitude_from = obs.lengths_m;
+                        self.altitude_m = raise_m;
+                        self.raising = true;
+                        self.phase = Phase::Altitude;
+                    }
+                    return Ok(step);
+                }
+                Err(e) => last = Some(e),
+            }
+            if full - min < 1e-9 {
+                break;
+            }
+        }
+        Err(last.unwrap_or(StopReason::Stalled {
+            phase: Phase::Lift,
+            limit_s: 0.0,
+        }))
+    }
+
+    /// [`Planner::check`], and where a leg's stroke is what fails it, again with the body
+    /// raised (or lowered) by the common leg change that would make room, as far as every
+    /// leg's stroke allows: `(margin, raise)`. The step then starts with that change (a pure
+    /// vertical move of the body, slipping no foot).
+    fn check_raised(
+        &mut self,
+        obs: &Observation,
+        ground: &dyn Ground,
+        f: FrameName,
+        from: f64,
+        to: f64,
+    ) -> Result<(f64, f64), StopReason> {
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for i in 0..self.n {
+            lo = lo.max(self.l_min[i] - obs.lengths_m[i]);
+            hi = hi.min(self.l_max[i] - obs.lengths_m[i]);
+        }
+        let mut raise = 0.0;
+        let mut err = None;
+        for _ in 0..RAISE_TRIES {
+            let mut o = *obs;
+            for l in &mut o.lengths_m[..self.n] {
+                *l += raise;
+            }
+            o.position_m += obs.rotation * Vector3::new(0.0, 0.0, raise);
+            match self.check(&o, ground, f, from, to) {
+                Ok(m) => return Ok((m, raise)),
+                Err(
+                    e @ StopReason::Stroke {
+                        need_m,
+                        min_m,
+                        max_m,
+                        ..
+                    },
+                ) => {
+                    // A longer leg is needed where it is short, a shorter one where it is
+                    // long; a millimetre beyond, so the next check passes.
+                    let next = if need_m < min_m {
+                        raise + (min_m - need_m) + 1e-3
+                    } else {
+                        raise - (need_m - max_m) - 1e-3
+                    };
+                    if !(lo..=hi).contains(&next) {
+                        return Err(e);
+                    }
+                    raise = next;
+                    err = Some(e);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Err(err.unwrap_or(StopReason::NoPlane))
+    }
+
+    /// The length that puts foot `i` at world height `z` with the body at `(p, r)` and the
+    /// drive at `d`.
+    fn length_for(&self, p: &Vector3<f64>, r: &Matrix3<f64>, i: usize, d: f64, z: f64) -> f64 {
+        ((p + r * self.hip(i, d)).z - z) / r[(2, 2)]
+    }
+
+    fn foot(&self, p: &Vector3<f64>, r: &Matrix3<f64>, i: usize, d: f64, l: f64) -> Vector3<f64> {
+        p + r * (self.hip(i, d) - Vector3::new(0.0, 0.0, l))
+    }
+
+    /// The profile of a lifted foot's path from `a` to `b` (world x, y) and `lookahead_m`
+    /// past it: at each sample the height the foot must keep, so that rising at
+    /// [`RISE_SHARE`] of its leg's speed while the drive slides it at full speed it clears
+    /// every later sample by `clearance_m` (worked backwards from the end).
+    fn profile(
+        &self,
+        ground: &dyn Ground,
+        i: usize,
+        a: (f64, f64),
+        b: (f64, f64),
+        fwd: (f64, f64),
+    ) -> Result<Profile, StopReason> {
+        let gait = &self.frames.gait;
+        let span = (b.0 - a.0).hypot(b.1 - a.1);
+        let dir = if span > 1e-9 {
+            ((b.0 - a.0) / span, (b.1 - a.1) / span)
+        } else {
+            fwd
+        };
+        let total = span + gait.lookahead_m;
+        let ds = PATH_STEP_M.max(total / (PROFILE_LEN - 1) as f64);
+        let len = ((total / ds).floor() as usize + 1).min(PROFILE_LEN);
+        let mut pr = Profile {
+            from: a,
+            to: b,
+            to_k: ((span / ds).round() as usize).min(len - 1),
+            len,
+            need: [0.0; PROFILE_LEN],
+        };
+        for k in 0..len {
+            let d = k as f64 * ds;
+            let (x, y) = (a.0 + dir.0 * d, a.1 + dir.1 * d);
+            pr.need[k] = ground.height_at(i, x, y).ok_or(StopReason::OffTerrain {
+                leg: i,
+                x_m: x,
+                y_m: y,
+            })?;
+        }
+        let rate = RISE_SHARE * self.v_max[i] / self.frames.drive.v_max_mps;
+        let ground_m = pr.need;
+        let mut next = f64::NEG_INFINITY;
+        for k in (0..len).rev() {
+            // A sample's neighbour too: the ground between two samples can be higher.
+            let h = ground_m[k].max(ground_m[(k + 1).min(len - 1)]);
+            let need = (h + gait.clearance_m).max(next - ds * rate);
+            pr.need[k] = need;
+            next = need;
+        }
+        Ok(pr)
+    }
+
+    /// The walking direction in the world's ground plane (the body's +y), unit.
+    fn forward(r: &Matrix3<f64>) -> (f64, f64) {
+        let y = r * Vector3::y();
+        let len = y.x.hypot(y.y).max(1e-12);
+        (y.x / len, y.y / len)
+    }
+
+    /// The step of frame `f` from drive `from` to `to`: footholds against the stroke and the
+    /// terrain, the slide's clearance, the standing frame's margin. Returns the margin.
+    fn check(
+        &mut self,
+        obs: &Observation,
+        ground: &dyn Ground,
+        f: FrameName,
+        from: f64,
+        to: f64,
+    ) -> Result<f64, StopReason> {
+        let (p, r) = (obs.position_m, obs.rotation);
+        // The frame the drive moves slides over the ground; the body's own frame moves the
+        // body (the other frame's feet stay planted).
+        let body_shift = if f == self.frames.drive.moves {
+            0.0
+        } else {
+            from - to
+        };
+        let p_new = p + r * Vector3::new(0.0, body_shift, 0.0);
+        let fwd = Self::forward(&r);
+        let max_slope = self.frames.gait.max_foothold_slope_rad;
+        for i in 0..self.n {
+            if self.frame_of(i) != f {
+                continue;
+            }
+            let l = obs.lengths_m[i];
+            let now = self.foot(&p, &r, i, from, l);
+            let next = self.foot(&p_new, &r, i, to, l);
+            let off = StopReason::OffTerrain {
+                leg: i,
+                x_m: next.x,
+                y_m: next.y,
+            };
+            let h_next = ground.height_at(i, next.x, next.y).ok_or(off)?;
+            let slope = ground.slope_at(i, next.x, next.y).ok_or(off)?;
+            if slope > max_slope {
+                return Err(StopReason::Foothold {
+                    leg: i,
+                    x_m: next.x,
+                    y_m: next.y,
+                    slope_deg: slope.to_degrees(),
+                    max_deg: max_slope.to_degrees(),
+                });
+            }
+            let need = self.length_for(&p_new, &r, i, to, h_next);
+            if !(self.l_min[i]..=self.l_max[i]).contains(&need) {
+                return Err(StopReason::Stroke {
+                    leg: i,
+                    need_m: need,
+                    min_m: self.l_min[i],
+                    max_m: self.l_max[i],
+                    what: "reach its next foothold",
+                });
+            }
+            let pr = self.profile(ground, i, (now.x, now.y), (next.x, next.y), fwd)?;
+            let top = pr.need[..pr.len]
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+            let lift = self
+                .length_for(&p, &r, i, from, top)
+                .min(self.length_for(&p_new, &r, i, to, top));
+            if lift < self.l_min[i] {
+                return Err(StopReason::Stroke {
+                    leg: i,
+                    need_m: lift,
+                    min_m: self.l_min[i],
+                    max_m: self.l_max[i],
+                    what: "clear the terrain on its way",
+                });
+            }
+            self.profile[i] = pr;
+        }
+        let (p, r) = (&p, &r);
+        // The standing frame's feet (each seated before the lift) against the centre of
+        // gravity at both ends of the slide (it moves on a line, the polygon is convex: the
+        // ends bound the margin).
+        let mut pts = [(0.0, 0.0); MAX_LEGS];
+        let mut k = 0;
+        for j in (0..self.n).filter(|&j| self.frame_of(j) != f) {
+            let q = self.foot(p, r, j, from, obs.lengths_m[j]);
+            pts[k] = (q.x, q.y);
+            k += 1;
+        }
+        let mf = self.frames.drive.moving_mass_fraction;
+        let cog = |pp: &Vector3<f64>, d: f64| pp + r * (self.cog0 + Vector3::new(0.0, mf * d, 0.0));
+        let (c0, c1) = (cog(p, from), cog(&p_new, to));
+        let margin =
+            support::margin(&pts[..k], (c0.x, c0.y)).min(support::margin(&pts[..k], (c1.x, c1.y)));
+        if margin < self.frames.gait.min_margin_m {
+            return Err(StopReason::Stability {
+                frame: f,
+                margin_m: margin,
+                min_m: self.frames.gait.min_margin_m,
+            });
+        }
+        Ok(margin)
+    }
+
+    /// The length a lifted foot `i` keeps: its profile's height where the slide has got to.
+    fn lifted_length(&self, obs: &Observation, step: &Step, i: usize) -> f64 {
+        let pr = &self.profile[i];
+        let span = step.drive_to_m - step.drive_from_m;
+        let u = if span.abs() < 1e-12 {
+            1.0
+        } else {
+            ((obs.drive_m - step.drive_from_m) / span).clamp(0.0, 1.0)
+        };
+        let k = ((u * pr.to_k as f64).floor() as usize).min(pr.len.saturating_sub(1));
+        let l = self.length_for(&obs.position_m, &obs.rotation, i, obs.drive_m, pr.need[k]);
+        l.clamp(self.l_min[i], self.l_max[i])
+    }
+
+    /// One tick of the step in progress: the setpoints for the legs and the drive, and the
+    /// phase after this tick. At [`Phase::Level`] the caller levels, then calls
+    /// [`Planner::leveled`].
+    pub fn tick(&mut self, obs: &Observation, cmd: &mut Command) -> Result<Phase, StopReason> {
+        let Some(step) = self.step else {
+            cmd.setpoints_m = obs.lengths_m;
+            cmd.drive_m = obs.drive_m;
+            return Ok(Phase::Level);
+        };
+        self.phase_ticks += 1;
+        if self.phase != Phase::Level && self.phase_ticks as f64 * self.dt_s > PHASE_LIMIT_S {
+            return Err(StopReason::Stalled {
+                phase: self.phase,
+                limit_s: PHASE_LIMIT_S,
+            });
+        }
+        cmd.setpoints_m = self.hold;
+        cmd.drive_m = step.drive_from_m;
+        let f = step.frame;
+        match self.phase {
+            Phase::Lift => {
+                if !self.seated {
+                    // First the standing frame's feet all bear: one a leveling left unloaded
+                    // extends until it touches, as in the lowering.
+                    // The holds only grow: a foot that touches and so rocks another off the
+                    // ground keeps its length, and the other extends in turn.
+                    let mut seated = true;
+                    for j in 0..self.n {
+                        if self.frame_of(j) == f {
+                            continue;
+                        }
+                        self.hold[j] = self.hold[j].max(obs.lengths_m[j]);
+                        cmd.setpoints_m[j] = self.hold[j];
+                        if !obs.contact[j] {
+                            seated = false;
+                            cmd.setpoints_m[j] = self.extend(obs, j)?;
+                        }
+                    }
+                    if !seated {
+                        return Ok(self.phase);
+                    }
+                    self.seated = true;
+                }
+                let mut up = true;
+                for i in (0..self.n).filter(|&i| self.frame_of(i) == f) {
+                    let l = self.lifted_length(obs, &step, i);
+                    cmd.setpoints_m[i] = l;
+                    up &= !obs.contact[i] && (obs.lengths_m[i] - l).abs() < 1e-3;
+                }
+                if up {
+                    self.enter(Phase::Slide);
+                }
+            }
+            Phase::Slide => {
+                cmd.drive_m = step.drive_to_m;
+                for i in (0..self.n).filter(|&i| self.frame_of(i) == f) {
+                    cmd.setpoints_m[i] = self.lifted_length(obs, &step, i);
+                }
+                if (obs.drive_m - step.drive_to_m).abs() < 1e-4 {
+                    self.enter(Phase::Lower);
+                }
+            }
+            Phase::Lower => {
+                cmd.drive_m = step.drive_to_m;
+                let mut down = true;
+                for i in 0..self.n {
+                    if self.frame_of(i) != f {
+                        continue;
+                    }
+                    if !self.lowered[i] && obs.contact[i] {
+                        self.lowered[i] = true;
+                        self.hold[i] = obs.lengths_m[i];
+                    }
+                    if self.lowered[i] {
+                        cmd.setpoints_m[i] = self.hold[i];
+                        continue;
+                    }
+                    down = false;
+                    cmd.setpoints_m[i] = self.extend(obs, i)?;
+                }
+                if down {
+                    self.begin_altitude(obs);
+                }
+            }
+            Phase::Altitude => {
+                cmd.drive_m = if self.raising {
+                    step.drive_from_m
+                } else {
+                    step.drive_to_m
+                };
+                let dl = self.altitude_m;
+                let v = (0..self.n)
+                    .map(|i| self.v_max[i])
+                    .fold(f64::INFINITY, f64::min);
+                let frac = (self.phase_ticks as f64 * self.dt_s * v / dl.abs()).min(1.0);
+                let mut there = frac >= 1.0;
+                for i in 0..self.n {
+                    cmd.setpoints_m[i] = self.altitude_from[i] + dl * frac;
+                    there &= (obs.lengths_m[i] - cmd.setpoints_m[i]).abs() < 5e-4;
+                }
+                if there {
+                    self.hold = cmd.setpoints_m;
+                    if self.raising {
+                        self.raising = false;
+                        self.enter(Phase::Lift);
+                    } else {
+                        self.enter(Phase::Level);
+                    }
+                }
+            }
+            Phase::Level => {
+                cmd.setpoints_m = obs.lengths_m;
+                cmd.drive_m = step.drive_to_m;
+            }
+        }
+        Ok(self.phase)
+    }
+
+    /// Starts the altitude phase: the common change that brings the mean leg length to the
+    /// nominal one, as far as every leg's stroke allows (none below 1 mm).
+    fn begin_altitude(&mut self, obs: &Observation) {
+        let n = self.n as f64;
+        let mean = obs.lengths_m[..self.n].iter().sum::<f64>() / n;
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for i in 0..self.n {
+            lo = lo.max(self.l_min[i] - obs.lengths_m[i]);
+            hi = hi.min(self.l_max[i] - obs.lengths_m[i]);
+        }
+        let dl = if lo <= hi {
+            (self.nominal_m - mean).clamp(lo, hi)
+        } else {
+            0.0
+        };
+        self.altitude_from = obs.lengths_m;
+        self.altitude_m = dl;
+        if dl.abs() < 1e-3 {
+            self.hold = obs.lengths_m;
+            self.enter(Phase::Level);
+        } else {
+            self.enter(Phase::Altitude);
+        }
+    }
+
+    /// The setpoint that extends leg `i` towards the ground at its speed limit.
+    fn extend(&self, obs: &Observation, i: usize) -> Result<f64, StopReason> {
+        if obs.lengths_m[i] >= self.l_max[i] - 1e-6 {
+            return Err(StopReason::NoGround {
+                leg: i,
+                max_m: self.l_max[i],
+            });
+        }
+        Ok((obs.lengths_m[i] + 2.0 * self.v_max[i] * self.dt_s).min(self.l_max[i]))
+    }
+
+    fn enter(&mut self, phase: Phase) {
+        self.phase = phase;
+        self.phase_ticks = 0;
+    }
+
+    /// The attitude to level to after a step (`gait.body`): level, or parallel to the plane
+    /// fitted through the feet in contact (`None` when they do not span one).
+    ///
+    /// With the plane `z = a x + b y + c`, the body's z axis along its normal `(-a, -b, 1)`:
+    /// `R e_z = (sin g, -sin t cos g, cos t cos g)` for `R = Rx(t) Ry(g)`, so `t = atan b`
+    /// and `g = asin(-a / |n|)`.
+    pub fn target(&self, obs: &Observation) -> Option<Attitude> {
+        match self.frames.gait.body {
+            BodyAttitude::Level => Some(Attitude::default()),
+            BodyAttitude::Terrain => {
+                let mut feet = [Vector3::zeros(); MAX_LEGS];
+                for (i, f) in feet.iter_mut().enumerate().take(self.n) {
+                    *f = self.foot(
+                        &obs.position_m,
+                        &obs.rotation,
+                        i,
+                        obs.drive_m,
+                        obs.lengths_m[i],
+                    );
+                }
+                let st = Stance {
+                    n: self.n,
+                    length_m: obs.lengths_m,
+                    contact: obs.contact,
+                    normal_force_n: [0.0; MAX_LEGS],
+                    attitude: Attitude::default(),
+                };
+                let (a, b) = contact_plane(&feet, &st)?;
+                let norm = (1.0 + a * a + b * b).sqrt();
+                Some(Attitude {
+                    pitch_rad: b.atan(),
+                    roll_rad: (-a / norm).asin(),
+                })
+            }
+        }
+    }
+
+    /// The caller has leveled after the step: the step is done, the next is the other frame's.
+    pub fn leveled(&mut self) {
+        if let Some(s) = self.step.take() {
+            self.steps += 1;
+            self.next = s.frame.other();
+        }
+        self.phase = Phase::Level;
+    }
+}
+
+#[cfg(test)]
+mod tests;
