@@ -26,17 +26,21 @@ fn traverse(dir: &Path, args: &[&str]) -> Result<(i32, String, String)> {
 fn a_traverse_is_deterministic_and_its_files_agree() -> Result<()> {
     let dir = scratch("traverse-det")?;
     let args = ["--steps", "3", "--seeds", "2", "--generator", "rough,slope"];
-    let (code, table, err) = traverse(&dir.join("a"), &args)?;
+    // On one thread and on two: the same bytes.
+    let one = [&args[..], &["--jobs", "1"]].concat();
+    let two = [&args[..], &["--jobs", "2"]].concat();
+    let (code, table, err) = traverse(&dir.join("a"), &one)?;
     ensure!(code == 0, "exit {code}: {err}");
-    let (code, _, err) = traverse(&dir.join("b"), &args)?;
+    let (code, _, err) = traverse(&dir.join("b"), &two)?;
     ensure!(code == 0, "exit {code}: {err}");
     for f in ["traverse.json", "traverse.csv"] {
         let (a, b) = (
             std::fs::read(dir.join("a").join(f))?,
             std::fs::read(dir.join("b").join(f))?,
         );
-        ensure!(a == b, "{f} differs between two runs of the same arguments");
+        ensure!(a == b, "{f} differs between --jobs 1 and --jobs 2");
     }
+    ensure!(num(&json(&dir.join("b/timing.json"))?, "/jobs")? == 2.0);
     let r = json(&dir.join("a/traverse.json"))?;
     let ts = r["traverses"].as_array().context("traverses")?;
     // Four methods over two generators of two seeds each.
@@ -158,6 +162,24 @@ fn a_traverse_is_deterministic_and_its_files_agree() -> Result<()> {
     for m in ["sza", "iaza", "msza", "msza-exact"] {
         ensure!(svg.contains(m), "slip-slope.svg lacks {m}");
     }
+    // The profile: a marker for each left foothold of the first walk (two a step), and the
+    // legend's two.
+    let profile = std::fs::read_to_string(dir.join("a/profile-slope.svg"))?;
+    let first = ts
+        .iter()
+        .find(|t| t["generator"] == "slope")
+        .context("a slope walk")?;
+    let left = first["steps"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .flat_map(|s| s["footholds"].as_array().into_iter().flatten())
+        .filter(|f| f["at_m"][0].as_f64().is_some_and(|x| x < 0.0))
+        .count();
+    ensure!(
+        left == 6 && profile.matches("<circle").count() == left + 2,
+        "{left}"
+    );
     let t = json(&dir.join("a/timing.json"))?;
     let emulated: f64 = ts
         .iter()
@@ -170,7 +192,7 @@ fn a_traverse_is_deterministic_and_its_files_agree() -> Result<()> {
     );
     // The same directory again is refused, the files kept.
     let before = std::fs::read(dir.join("a/traverse.json"))?;
-    let (code, _, err) = traverse(&dir.join("a"), &args)?;
+    let (code, _, err) = traverse(&dir.join("a"), &one)?;
     ensure!(code == 1 && err.contains("already exists"), "{code}: {err}");
     ensure!(std::fs::read(dir.join("a/traverse.json"))? == before);
     Ok(())
@@ -259,7 +281,15 @@ fn bad_traverse_arguments_are_refused_before_anything_is_written() -> Result<()>
     let dir = scratch("traverse-bad")?;
     let out = dir.join("out");
     let o = out.to_string_lossy().into_owned();
-    let cases: [(&[&str], i32, &str); 7] = [
+    let cases: [(&[&str], i32, &str); 11] = [
+        (
+            &["--shard", "3/2"],
+            2,
+            "the shard must be 1 to N of N >= 1 (got 3 of 2)",
+        ),
+        (&["--shard", "0/2"], 2, "got 0 of 2"),
+        (&["--shard", "two"], 2, "give I/N"),
+        (&["--jobs", "0"], 2, "0 is not in 1..=1024"),
         (&["--steps", "0"], 2, "0 is not in 1..=100000"),
         (&["--seeds", "2", "--seed", "1"], 2, "cannot be used with"),
         (&["--generator", "lava"], 2, "lava"),
@@ -372,5 +402,106 @@ fn the_terrain_picture_shows_where_the_walk_put_its_feet() -> Result<()> {
         "{code}: {err}"
     );
     ensure!(!dir.join("pic2").exists());
+    Ok(())
+}
+
+#[test]
+fn shards_merge_into_the_unsharded_campaign_and_refuse_to_mix() -> Result<()> {
+    let dir = scratch("traverse-shards")?;
+    let args = ["--steps", "2", "--seeds", "2", "--generator", "rough,steps"];
+    let (code, _, err) = traverse(&dir.join("whole"), &args)?;
+    ensure!(code == 0, "exit {code}: {err}");
+    // Three shards of the 16 traverses, each on one thread.
+    let mut shard_dirs = Vec::new();
+    for i in 1..=3 {
+        let d = dir.join(format!("s{i}"));
+        let s = format!("{i}/3");
+        let a = [&args[..], &["--shard", &s, "--jobs", "1"]].concat();
+        let (code, _, err) = traverse(&d, &a)?;
+        ensure!(code == 0, "shard {s}: exit {code}: {err}");
+        let r = json(&d.join("traverse.json"))?;
+        ensure!(r["shard"] == s.as_str(), "{}", r["shard"]);
+        // Every third traverse from the i-th: 6, 5 and 5 of them.
+        let n = r["traverses"].as_array().map_or(0, Vec::len);
+        ensure!(n == [6, 5, 5][i - 1], "shard {s} holds {n}");
+        ensure!(r["ratios"].as_array().is_some_and(Vec::is_empty));
+        shard_dirs.push(d);
+    }
+    // Joined (in any order) they are the whole campaign, byte for byte.
+    let merged = dir.join("merged");
+    let m = merged.to_string_lossy().into_owned();
+    let (s1, s2, s3) = (
+        shard_dirs[0].to_string_lossy().into_owned(),
+        shard_dirs[1].to_string_lossy().into_owned(),
+        shard_dirs[2].to_string_lossy().into_owned(),
+    );
+    let (code, _, err) = minslip_out(&["traverse", "--merge", &s3, &s1, &s2, "--report-dir", &m])?;
+    ensure!(code == 0, "merge: exit {code}: {err}");
+    for f in ["traverse.json", "traverse.csv"] {
+        ensure!(
+            std::fs::read(merged.join(f))? == std::fs::read(dir.join("whole").join(f))?,
+            "the merged {f} is not the unsharded one"
+        );
+    }
+    let t = json(&merged.join("timing.json"))?;
+    ensure!(t["merged_from"].as_array().map(Vec::len) == Some(3));
+    // A missing shard, one given twice, a whole campaign, a shard of other arguments.
+    let other = dir.join("other");
+    let (code, _, err) = traverse(
+        &other,
+        &[
+            "--steps",
+            "3",
+            "--seeds",
+            "2",
+            "--generator",
+            "rough,steps",
+            "--shard",
+            "2/3",
+        ],
+    )?;
+    ensure!(code == 0, "exit {code}: {err}");
+    let o = other.to_string_lossy().into_owned();
+    let whole = dir.join("whole").to_string_lossy().into_owned();
+    let refusals: [(&[&str], &str); 4] = [
+        (&[&s1, &s2], "shard(s) 3/3 missing"),
+        (&[&s1, &s2, &s2, &s3], "shard 2/3 given twice"),
+        (&[&whole], "a whole campaign, not a shard"),
+        (
+            &[&s1, &o, &s3],
+            "--steps is 2 in the first and 3 in the second",
+        ),
+    ];
+    for (k, (dirs, says)) in refusals.iter().enumerate() {
+        let out = dir.join(format!("bad{k}"));
+        let mut all = vec!["traverse", "--merge"];
+        all.extend_from_slice(dirs);
+        let od = out.to_string_lossy().into_owned();
+        all.extend_from_slice(&["--report-dir", &od]);
+        let (code, _, err) = minslip_out(&all)?;
+        ensure!(
+            code == 1 && err.contains(says),
+            "{dirs:?}: exit {code}: {err}"
+        );
+        ensure!(
+            !out.exists(),
+            "{dirs:?}: a refused merge created {}",
+            out.display()
+        );
+    }
+    // A merge takes no campaign arguments.
+    let (code, _, err) = minslip_out(&[
+        "traverse",
+        "--merge",
+        &s1,
+        "--steps",
+        "2",
+        "--rig",
+        "dante-walk",
+    ])?;
+    ensure!(
+        code == 2 && err.contains("cannot be used with"),
+        "{code}: {err}"
+    );
     Ok(())
 }

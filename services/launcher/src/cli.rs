@@ -234,6 +234,7 @@ pub fn method_choice(s: &str) -> Result<MethodChoice, String> {
 
 /// `minslip traverse`.
 #[derive(Debug, Args, Clone, PartialEq)]
+#[command(group(clap::ArgGroup::new("campaign").multiple(true).args(["rig", "generator", "seeds", "seed", "params", "steps", "method", "jobs", "shard"]).conflicts_with("merge")))]
 pub struct TraverseArgs {
     /// Rig file or shipped rig name: a frame walker (default: dante-walk).
     #[arg(long)]
@@ -257,6 +258,17 @@ pub struct TraverseArgs {
     /// The leveling methods: sza, iaza, msza, msza-exact or all.
     #[arg(long, default_value = "all", value_parser = method_choice)]
     pub method: MethodChoice,
+    /// Threads the traverses run on (default: the cores there are).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    pub jobs: Option<u16>,
+    /// Run only the I-th of N shards of the campaign (1 <= I <= N): every N-th traverse from
+    /// the I-th; `--merge` joins the shards' report directories into the campaign's.
+    #[arg(long, value_name = "I/N", value_parser = crate::traverse::parse_shard)]
+    pub shard: Option<(u32, u32)>,
+    /// Join the report directories of a campaign's shards (each of `--shard I/N`) into its
+    /// report, byte for byte the unsharded run's.
+    #[arg(long, num_args = 1.., value_name = "DIR")]
+    pub merge: Vec<PathBuf>,
     /// Where to write traverse.json, traverse.csv, timing.json and the plots (default:
     /// minslip-reports/traverse-<time>-<pid>).
     #[arg(long)]

@@ -37,6 +37,9 @@ pub fn planar_slip_cm(method: Method, l1: f64, l2: f64, w: f64, deg: f64) -> Opt
     Some(o.slip_m.abs() * 100.0)
 }
 
+/// Curves this close (relative) are the same curve.
+pub(crate) const SAME: f64 = 1e-9;
+
 pub(super) fn curves(f: impl Fn(Method, f64) -> Option<f64>, xs: &[f64]) -> Vec<Curve> {
     [Method::Sza, Method::Iaza, Method::Msza]
         .into_iter()
@@ -47,15 +50,18 @@ pub(super) fn curves(f: impl Fn(Method, f64) -> Option<f64>, xs: &[f64]) -> Vec<
         .collect()
 }
 
+/// Plots `cs`: a curve within `same` (relative) of a later one at every point is drawn wider
+/// beneath it, and its legend says so.
 pub(crate) fn plot_curves(
     path: &Path,
     title: &str,
     x_desc: &str,
     cs: &[Curve],
+    same: f64,
     rules: &Rules,
 ) -> Result<()> {
     crate::output::svg_file(path, (900, 560), rules, |root| {
-        draw_curves(root, title, x_desc, cs)
+        draw_curves(root, title, x_desc, cs, same)
     })
 }
 
@@ -64,6 +70,7 @@ fn draw_curves(
     title: &str,
     x_desc: &str,
     cs: &[Curve],
+    tol: f64,
 ) -> Result<()> {
     let x_max = cs
         .iter()
@@ -92,8 +99,8 @@ fn draw_curves(
     let same = |a: &Curve, b: &Curve| {
         a.points.len() == b.points.len()
             && a.points.iter().zip(&b.points).all(|(p, q)| {
-                (p.0 - q.0).abs() <= 1e-9 * p.0.abs().max(1.0)
-                    && (p.1 - q.1).abs() <= 1e-9 * p.1.abs().max(1.0)
+                (p.0 - q.0).abs() <= tol * p.0.abs().max(1.0)
+                    && (p.1 - q.1).abs() <= tol * p.1.abs().max(1.0)
             })
     };
     for (k, c) in cs.iter().enumerate() {
@@ -107,7 +114,16 @@ fn draw_curves(
         let label = if covered_by.is_empty() {
             c.method.to_string()
         } else {
-            format!("{} (same as {}, under it)", c.method, covered_by.join(", "))
+            if tol <= SAME {
+                format!("{} (same as {}, under it)", c.method, covered_by.join(", "))
+            } else {
+                format!(
+                    "{} (within {}% of {}, under it)",
+                    c.method,
+                    100.0 * tol,
+                    covered_by.join(", ")
+                )
+            }
         };
         let width = if covered_by.is_empty() && !covers {
             2

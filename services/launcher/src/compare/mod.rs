@@ -265,6 +265,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
         "Figure 15 set-up: 15 deg tilt, legs 20 and 120 cm",
         "walker width (cm)",
         &figure15,
+        figures::SAME,
         &rules,
     )?;
     plot_curves(
@@ -272,6 +273,7 @@ pub fn compare(a: &CompareArgs) -> Result<CompareReport> {
         "Table 1 walker: slip against commanded tilt",
         "commanded tilt (deg)",
         &slip_vs_tilt,
+        figures::SAME,
         &rules,
     )?;
     write_csv(&csv, &cases, &rules)?;

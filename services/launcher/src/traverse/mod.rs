@@ -6,8 +6,10 @@
 //!
 //! Writes `traverse.json` (a function of the arguments only: the same arguments give the same
 //! bytes), `traverse.csv` (one row per method, terrain and step), `timing.json` (wall times,
-//! the files, the date: everything that differs from run to run) and one plot per generator
-//! of the cumulative slip against the distance walked.
+//! the files, the date: everything that differs from run to run) and, per generator, a plot
+//! of the cumulative slip against the distance walked and the terrain profile with the
+//! footholds. The traverses run on a thread pool (`--jobs`); a campaign may be split into
+//! shards (`--shard I/N`) and joined again (`--merge`, [`merge`]) into the same bytes.
 
 use crate::cli::TraverseArgs;
 use anyhow::{Context, Result, bail};
@@ -18,16 +20,19 @@ use minslip_names::Named;
 use minslip_outfile::Rules;
 use minslip_rig::Rig;
 use minslip_rig::builder::RigBuilder;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::PathBuf;
+
+mod files;
+mod merge;
 use std::time::Instant;
 
 /// The rig `minslip traverse` walks without `--rig`.
 pub const DEFAULT_RIG: &str = "dante-walk";
 
 /// One terrain walked: a generator with its parameters and a seed.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TerrainCase {
     /// The generator.
     pub generator: GeneratorKind,
@@ -38,7 +43,7 @@ pub struct TerrainCase {
 }
 
 /// Where and why a walk stopped.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct StopRow {
     /// The step it could not do (0-based).
     pub step: u32,
@@ -50,7 +55,7 @@ pub struct StopRow {
 }
 
 /// One foothold.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Foothold {
     /// Leg name.
     pub leg: String,
@@ -59,7 +64,7 @@ pub struct Foothold {
 }
 
 /// One step of one traverse.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct StepRow {
     /// Step number, from 0.
     pub step: u32,
@@ -98,7 +103,7 @@ pub struct StepRow {
 }
 
 /// One method over one terrain.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TraverseRow {
     /// The method.
     pub method: Method,
@@ -135,7 +140,7 @@ pub struct TraverseRow {
 }
 
 /// MSZA's cumulative slip against another method's, over the seeds both walked to the end.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Ratio {
     /// The generator.
     pub generator: GeneratorKind,
@@ -153,9 +158,33 @@ pub struct Ratio {
     pub max: f64,
 }
 
+/// The arguments that make a campaign: its shards merge only with each other.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Campaign {
+    /// The rig's name.
+    pub rig: String,
+    /// CRC-32 of the checked rig's text: two rigs of one name but different contents differ.
+    pub rig_crc32: u32,
+    /// The generators walked.
+    pub generators: Vec<GeneratorKind>,
+    /// The seeds of each.
+    pub seeds: Vec<u64>,
+    /// The `--param`s as given.
+    pub params: Vec<String>,
+    /// Steps of each traverse.
+    pub steps: u32,
+    /// The methods.
+    pub methods: Vec<Method>,
+}
+
 /// `traverse.json`.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TraverseReport {
+    /// What was asked: the same in every shard of one campaign.
+    pub campaign: Campaign,
+    /// This file's shard of the campaign, `I/N` (none: the whole campaign).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<String>,
     /// The rig.
     pub rig: String,
     /// Steps asked of each traverse.
@@ -166,9 +195,9 @@ pub struct TraverseReport {
     pub goal_deg: Vec<(Method, f64)>,
     /// The terrains.
     pub terrains: Vec<TerrainCase>,
-    /// Every traverse, method-major within each terrain.
+    /// Every traverse (of the shard), method-major within each terrain.
     pub traverses: Vec<TraverseRow>,
-    /// Cumulative slip ratios.
+    /// Cumulative slip ratios (of the whole campaign: none in a shard).
     pub ratios: Vec<Ratio>,
 }
 
@@ -187,6 +216,9 @@ pub struct Timing {
     pub emulated_per_wall_s_per_core: f64,
     /// Threads the traverses ran on.
     pub jobs: usize,
+    /// The shard directories a merge joined (none for a run).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub merged_from: Vec<String>,
     /// Each traverse's wall time, s, in the report's order.
     pub traverse_wall_s: Vec<f64>,
     /// Files written.
@@ -410,13 +442,17 @@ fn ratios(rows: &[TraverseRow], steps: u32, kinds: &[GeneratorKind]) -> Vec<Rati
     out
 }
 
-/// What the arguments ask for, checked: the rig, the terrains, the methods.
+/// What the arguments ask for, checked: the rig, the terrains, the methods, the shard.
 #[derive(Debug)]
 pub struct Plan {
     rig: Rig,
+    campaign: Campaign,
     cases: Vec<(TerrainCase, Generator)>,
     methods: Vec<Method>,
     steps: u32,
+    /// `(index from 1, count)`.
+    shard: Option<(u32, u32)>,
+    jobs: usize,
 }
 
 /// Checks the arguments (before anything is written).
@@ -433,60 +469,152 @@ pub fn plan(a: &TraverseArgs) -> Result<Plan> {
         );
     }
     let cases = terrain_cases(a, &rig)?;
+    let methods = a.method.methods();
+    let mut generators = Vec::new();
+    let mut seeds = Vec::new();
+    for (c, _) in &cases {
+        if !generators.contains(&c.generator) {
+            generators.push(c.generator);
+        }
+        if !seeds.contains(&c.seed) {
+            seeds.push(c.seed);
+        }
+    }
+    let campaign = Campaign {
+        rig: rig.name.clone(),
+        rig_crc32: crc32fast::hash(rig.text()?.as_bytes()),
+        generators,
+        seeds,
+        params: a.params.clone(),
+        steps: a.steps,
+        methods: methods.clone(),
+    };
+    let jobs = match a.jobs {
+        Some(j) => usize::from(j),
+        None => std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+    };
     Ok(Plan {
         rig,
+        campaign,
         cases,
-        methods: a.method.methods(),
+        methods,
         steps: a.steps,
+        shard: a.shard,
+        jobs,
     })
 }
 
-/// Runs the traverses; the report and the wall time of each.
-pub fn run(p: &Plan) -> Result<(TraverseReport, Vec<f64>)> {
-    let Plan {
-        rig,
-        cases,
-        methods,
-        steps,
-    } = p;
-    let steps = *steps;
-    let mut rows = Vec::with_capacity(cases.len() * methods.len());
-    let mut walls = Vec::with_capacity(rows.capacity());
-    for (case, g) in cases {
-        let walked = RigBuilder::from_rig(rig)
-            .and_then(|b| {
-                b.terrain_generated(g, case.seed)
-                    .initial_lengths_from_terrain()
-                    .build()
-            })
-            .map_err(|e| e.to_string());
-        for &m in methods {
-            let t0 = Instant::now();
-            let r = match &walked {
-                Ok(wr) => {
-                    let o = traverse(wr, &Request { method: m, steps })?;
-                    row(m, case, wr, &o)
-                }
-                Err(why) => unstarted(m, case, why.clone()),
-            };
-            walls.push(t0.elapsed().as_secs_f64());
-            rows.push(r);
+/// `--shard I/N`: the I-th (from 1) of N shards.
+pub fn parse_shard(s: &str) -> std::result::Result<(u32, u32), String> {
+    let (i, n) = s
+        .split_once('/')
+        .ok_or_else(|| format!("{s}: give I/N, the I-th of N shards (1 <= I <= N)"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("{s}: {v} is not a whole number (give I/N, 1 <= I <= N)"))
+    };
+    let (i, n) = (num(i)?, num(n)?);
+    if n == 0 || i == 0 || i > n {
+        return Err(format!(
+            "{s}: the shard must be 1 to N of N >= 1 (got {i} of {n})"
+        ));
+    }
+    Ok((i, n))
+}
+
+/// The campaign's cases in order (terrain-major, then method) with their index: the order of
+/// `traverse.json`, and what a shard `I/N` takes (the indices `k` with `k % N = I - 1`).
+fn cases(p: &Plan) -> Vec<(usize, &TerrainCase, &Generator, Method)> {
+    let mut out = Vec::with_capacity(p.cases.len() * p.methods.len());
+    for (case, g) in &p.cases {
+        for &m in &p.methods {
+            out.push((out.len(), case, g, m));
         }
     }
-    let kinds: Vec<GeneratorKind> =
-        cases
-            .iter()
-            .map(|(c, _)| c.generator)
-            .fold(Vec::new(), |mut v, k| {
-                if !v.contains(&k) {
-                    v.push(k);
-                }
-                v
-            });
-    let report = TraverseReport {
-        rig: rig.name.clone(),
-        steps,
-        goal_deg: methods
+    match p.shard {
+        Some((i, n)) => out
+            .into_iter()
+            .filter(|(k, ..)| *k as u64 % u64::from(n) == u64::from(i - 1))
+            .collect(),
+        None => out,
+    }
+}
+
+/// One traverse: the rig on its terrain, walked with `m`; the row and its wall time.
+fn walk(rig: &Rig, case: &TerrainCase, g: &Generator, m: Method, steps: u32) -> (TraverseRow, f64) {
+    let t0 = Instant::now();
+    let walked = RigBuilder::from_rig(rig).and_then(|b| {
+        b.terrain_generated(g, case.seed)
+            .initial_lengths_from_terrain()
+            .build()
+    });
+    let r = match walked {
+        Ok(wr) => match traverse(&wr, &Request { method: m, steps }) {
+            Ok(o) => row(m, case, &wr, &o),
+            Err(e) => unstarted(m, case, e.to_string()),
+        },
+        Err(e) => unstarted(m, case, e.to_string()),
+    };
+    (r, t0.elapsed().as_secs_f64())
+}
+
+/// A progress bar on standard error when it is a terminal; hidden otherwise.
+fn progress(n: usize) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(n as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{prefix} [{bar:30}] {pos}/{len} traverses, {elapsed} (eta {eta}) {msg}",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix("minslip traverse");
+    bar
+}
+
+/// Runs the plan's traverses (its shard's) on `jobs` threads; the report and the wall time of
+/// each. The rows come in the campaign's order whatever the threads do.
+pub fn run(p: &Plan) -> Result<(TraverseReport, Vec<f64>)> {
+    use rayon::prelude::*;
+    let todo = cases(p);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(p.jobs)
+        .build()
+        .context("starting the traverses' threads")?;
+    let bar = progress(todo.len());
+    let done: Vec<(TraverseRow, f64)> = pool.install(|| {
+        todo.par_iter()
+            .map(|(_, case, g, m)| {
+                let out = walk(&p.rig, case, g, *m, p.steps);
+                bar.set_message(format!(
+                    "{} {} seed {}",
+                    m.as_str(),
+                    case.generator,
+                    case.seed
+                ));
+                bar.inc(1);
+                out
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let (rows, walls): (Vec<TraverseRow>, Vec<f64>) = done.into_iter().unzip();
+    let report = report(p, rows);
+    Ok((report, walls))
+}
+
+/// The report of the plan over `rows` (the ratios only over a whole campaign).
+fn report(p: &Plan, rows: Vec<TraverseRow>) -> TraverseReport {
+    TraverseReport {
+        campaign: p.campaign.clone(),
+        shard: p.shard.map(|(i, n)| format!("{i}/{n}")),
+        rig: p.rig.name.clone(),
+        steps: p.steps,
+        goal_deg: p
+            .methods
             .iter()
             .map(|&m| {
                 (
@@ -495,165 +623,137 @@ pub fn run(p: &Plan) -> Result<(TraverseReport, Vec<f64>)> {
                         method: m,
                         steps: 0,
                     }
-                    .goal_rad(rig)
+                    .goal_rad(&p.rig)
                     .to_degrees(),
                 )
             })
             .collect(),
-        methods: methods.clone(),
-        terrains: cases.iter().map(|(c, _)| c.clone()).collect(),
-        ratios: ratios(&rows, steps, &kinds),
+        methods: p.methods.clone(),
+        terrains: p.cases.iter().map(|(c, _)| c.clone()).collect(),
+        ratios: if p.shard.is_none() {
+            ratios(&rows, p.steps, &p.campaign.generators)
+        } else {
+            Vec::new()
+        },
         traverses: rows,
-    };
-    Ok((report, walls))
+    }
 }
 
-fn write_csv(path: &std::path::Path, r: &TraverseReport, rules: &Rules) -> Result<()> {
-    let mut w = rules.create(path)?;
-    let rows = |w: &mut minslip_outfile::OutFile| -> std::io::Result<()> {
-        writeln!(
-            w,
-            "method,generator,seed,step,frame,stride_m,shortened,raise_m,distance_m,target_pitch_deg,target_roll_deg,attitude_error_deg,within_goal,levelings,slip_step_m,slip_cumulative_m,internal_force_n_max,margin_min_m,ticks,stopped"
-        )?;
-        for t in &r.traverses {
-            for s in &t.steps {
-                writeln!(
-                    w,
-                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},",
-                    t.method,
-                    t.generator,
-                    t.seed,
-                    s.step,
-                    s.frame,
-                    s.stride_m,
-                    s.shortened,
-                    s.raise_m,
-                    s.distance_m,
-                    s.target_deg[0],
-                    s.target_deg[1],
-                    s.attitude_error_deg,
-                    s.within_goal,
-                    s.levelings,
-                    s.slip_step_m,
-                    s.slip_cumulative_m,
-                    s.internal_force_n_max,
-                    s.margin_min_m,
-                    s.ticks
-                )?;
-            }
-            if let Some(st) = &t.stopped {
-                writeln!(
-                    w,
-                    "{},{},{},{},,,,,,,,,,,,,,,,{}: {}",
-                    t.method,
-                    t.generator,
-                    t.seed,
-                    st.step,
-                    st.phase,
-                    st.reason.replace(',', ";")
-                )?;
-            }
+/// The files of a traverse report in `dir`: the JSON, the CSV, the timing, per generator the
+/// slip plot and the terrain profile with the footholds.
+struct Files {
+    json: PathBuf,
+    csv: PathBuf,
+    timing: PathBuf,
+    plots: Vec<(GeneratorKind, PathBuf)>,
+    profiles: Vec<(GeneratorKind, PathBuf)>,
+}
+
+impl Files {
+    fn in_dir(dir: &std::path::Path, generators: &[GeneratorKind]) -> Self {
+        Files {
+            json: dir.join("traverse.json"),
+            csv: dir.join("traverse.csv"),
+            timing: dir.join("timing.json"),
+            plots: generators
+                .iter()
+                .map(|k| (*k, dir.join(format!("slip-{k}.svg"))))
+                .collect(),
+            profiles: generators
+                .iter()
+                .map(|k| (*k, dir.join(format!("profile-{k}.svg"))))
+                .collect(),
+        }
+    }
+
+    fn all(&self) -> impl Iterator<Item = &PathBuf> {
+        [&self.json, &self.csv, &self.timing]
+            .into_iter()
+            .chain(self.plots.iter().map(|(_, p)| p))
+            .chain(self.profiles.iter().map(|(_, p)| p))
+    }
+
+    /// Refuses a directory that holds a traverse before the work, not after it.
+    fn check(&self, rules: &Rules) -> Result<()> {
+        for p in self.all() {
+            rules.check(p)?;
         }
         Ok(())
-    };
-    rows(&mut w).with_context(|| format!("writing {}", path.display()))?;
-    w.commit()?;
-    Ok(())
+    }
+
+    /// Writes the report, the CSV and the plots, then the timing (its `files` filled in).
+    fn write(&self, r: &TraverseReport, t: &mut Timing, rules: &Rules) -> Result<()> {
+        let mut body = serde_json::to_vec_pretty(r)?;
+        body.push(b'\n');
+        rules.write(&self.json, &body)?;
+        files::write_csv(&self.csv, r, rules)?;
+        for (k, p) in &self.plots {
+            crate::compare::plot_curves(
+                p,
+                &format!(
+                    "{}: cumulative slip of all feet, {k} (mean over seeds)",
+                    r.rig
+                ),
+                "distance walked (m)",
+                &files::slip_curves(r, *k),
+                // Methods whose slips agree to 0.1 % would hide each other.
+                1e-3,
+                rules,
+            )?;
+        }
+        for (k, p) in &self.profiles {
+            files::plot_profile(p, r, *k, rules)?;
+        }
+        t.files = self.all().map(|p| p.display().to_string()).collect();
+        let mut body = serde_json::to_vec_pretty(t)?;
+        body.push(b'\n');
+        rules.write(&self.timing, &body)?;
+        Ok(())
+    }
 }
 
-/// Per generator: each method's cumulative slip (cm, mean over the seeds that walked that
-/// far) against the distance (mean likewise), step by step.
-fn slip_curves(r: &TraverseReport, g: GeneratorKind) -> Vec<crate::compare::Curve> {
-    r.methods
-        .iter()
-        .map(|&m| {
-            let ts: Vec<&TraverseRow> = r
-                .traverses
-                .iter()
-                .filter(|t| t.method == m && t.generator == g)
-                .collect();
-            let most = ts.iter().map(|t| t.steps.len()).max().unwrap_or(0);
-            let mut points = vec![(0.0, 0.0)];
-            for k in 0..most {
-                let at: Vec<&StepRow> = ts.iter().filter_map(|t| t.steps.get(k)).collect();
-                let n = at.len() as f64;
-                points.push((
-                    at.iter().map(|s| s.distance_m).sum::<f64>() / n,
-                    100.0 * at.iter().map(|s| s.slip_cumulative_m).sum::<f64>() / n,
-                ));
-            }
-            crate::compare::Curve {
-                method: m.as_str(),
-                points,
-            }
-        })
-        .collect()
-}
-
-/// Runs `minslip traverse` and writes its files; the report and the timing.
-pub fn traverse_cmd(a: &TraverseArgs) -> Result<(TraverseReport, Timing)> {
-    let started = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let plan = plan(a)?;
-    let dir = crate::run::options::report_dir(a.report_dir.as_deref(), "traverse")?;
-    let rules = Rules::force(a.force);
-    let kinds: Vec<GeneratorKind> = if a.generator.is_empty() {
-        vec![GeneratorKind::Rough]
-    } else {
-        a.generator.clone()
-    };
-    let (json, csv, timing) = (
-        dir.join("traverse.json"),
-        dir.join("traverse.csv"),
-        dir.join("timing.json"),
-    );
-    let plots: Vec<PathBuf> = kinds
-        .iter()
-        .map(|k| dir.join(format!("slip-{k}.svg")))
-        .collect();
-    // A directory that holds a traverse is refused before the work, not after it.
-    for p in [&json, &csv, &timing].into_iter().chain(&plots) {
-        rules.check(p)?;
-    }
-    let t0 = Instant::now();
-    let (report, walls) = run(&plan)?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    let mut body = serde_json::to_vec_pretty(&report)?;
-    body.push(b'\n');
-    rules.write(&json, &body)?;
-    write_csv(&csv, &report, &rules)?;
-    for (k, p) in kinds.iter().zip(&plots) {
-        crate::compare::plot_curves(
-            p,
-            &format!(
-                "{}: cumulative slip of all feet, {k} (mean over seeds)",
-                report.rig
-            ),
-            "distance walked (m)",
-            &slip_curves(&report, *k),
-            &rules,
-        )?;
-    }
-    let emulated_s: f64 = report.traverses.iter().map(|t| t.emulated_s).sum();
-    let jobs = 1;
-    let t = Timing {
+fn timing(started: u64, wall_s: f64, emulated_s: f64, jobs: usize, walls: Vec<f64>) -> Timing {
+    Timing {
         started_unix_s: started,
         wall_s,
         emulated_s,
         emulated_per_wall_s: emulated_s / wall_s.max(1e-9),
-        emulated_per_wall_s_per_core: emulated_s / wall_s.max(1e-9) / jobs as f64,
+        emulated_per_wall_s_per_core: emulated_s / wall_s.max(1e-9) / jobs.max(1) as f64,
         jobs,
+        merged_from: Vec::new(),
         traverse_wall_s: walls,
-        files: [&json, &csv, &timing]
-            .into_iter()
-            .chain(&plots)
-            .map(|p| p.display().to_string())
-            .collect(),
-    };
-    let mut body = serde_json::to_vec_pretty(&t)?;
-    body.push(b'\n');
-    rules.write(&timing, &body)?;
+        files: Vec::new(),
+    }
+}
+
+fn unix_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
+}
+
+/// Runs `minslip traverse` (or `--merge`) and writes its files; the report and the timing.
+pub fn traverse_cmd(a: &TraverseArgs) -> Result<(TraverseReport, Timing)> {
+    let started = unix_now();
+    if !a.merge.is_empty() {
+        return merge::merge_cmd(a, started);
+    }
+    let plan = plan(a)?;
+    let dir = crate::run::options::report_dir(a.report_dir.as_deref(), "traverse")?;
+    let rules = Rules::force(a.force);
+    let files = Files::in_dir(&dir, &plan.campaign.generators);
+    files.check(&rules)?;
+    let t0 = Instant::now();
+    let (report, walls) = run(&plan)?;
+    let emulated_s: f64 = report.traverses.iter().map(|t| t.emulated_s).sum();
+    let mut t = timing(
+        started,
+        t0.elapsed().as_secs_f64(),
+        emulated_s,
+        plan.jobs,
+        walls,
+    );
+    files.write(&report, &mut t, &rules)?;
     Ok((report, t))
 }
 
@@ -661,7 +761,7 @@ pub fn traverse_cmd(a: &TraverseArgs) -> Result<(TraverseReport, Timing)> {
 pub fn main(a: &TraverseArgs) -> Result<u8> {
     let (r, t) = traverse_cmd(a)?;
     let stopped = r.traverses.iter().filter(|t| t.stopped.is_some()).count();
-    crate::output::emit(a.json, &r, |w, r| print_table(w, r, &t))?;
+    crate::output::emit(a.json, &r, |w, r| files::print_table(w, r, &t))?;
     if stopped > 0 {
         let _ = writeln!(
             std::io::stderr(),
@@ -672,70 +772,4 @@ pub fn main(a: &TraverseArgs) -> Result<u8> {
         return Ok(crate::run::EXIT_GOAL);
     }
     Ok(0)
-}
-
-/// The traverses as a table.
-fn print_table(out: &mut impl Write, r: &TraverseReport, t: &Timing) -> std::io::Result<()> {
-    writeln!(
-        out,
-        "minslip traverse: rig {}, {} terrain(s) x {} method(s), {} steps each (emulated, in-process)",
-        r.rig,
-        r.terrains.len(),
-        r.methods.len(),
-        r.steps
-    )?;
-    writeln!(
-        out,
-        "{:<11} {:<10} {:>5} {:>6} {:>7} {:>10} {:>11} {:>10} {:>10} {:>10} {:>6} {:>8}  stopped",
-        "method",
-        "terrain",
-        "seed",
-        "steps",
-        "dist_m",
-        "slip_cm",
-        "step_max_cm",
-        "err_mean",
-        "err_max",
-        "internal_N",
-        "short",
-        "margin_m"
-    )?;
-    for x in &r.traverses {
-        writeln!(
-            out,
-            "{:<11} {:<10} {:>5} {:>6} {:>7.2} {:>10.4} {:>11.4} {:>10.5} {:>10.5} {:>10.0} {:>6} {:>8.3}  {}",
-            x.method.as_str(),
-            x.generator.as_str(),
-            x.seed,
-            x.steps_done,
-            x.distance_m,
-            100.0 * x.slip_total_m,
-            100.0 * x.slip_step_max_m,
-            x.attitude_error_deg_mean,
-            x.attitude_error_deg_max,
-            x.internal_force_n_max,
-            x.steps_shortened,
-            x.margin_min_m,
-            x.stopped.as_ref().map_or_else(String::new, |s| format!(
-                "step {} ({}): {}",
-                s.step, s.phase, s.reason
-            ))
-        )?;
-    }
-    for q in &r.ratios {
-        writeln!(
-            out,
-            "{} slip / {} slip on {}: median {:.3} (range {:.3} to {:.3}, {} seeds)",
-            q.method, q.against, q.generator, q.median, q.min, q.max, q.seeds
-        )?;
-    }
-    writeln!(
-        out,
-        "{:.1} s emulated in {:.2} s wall ({:.0}x real time on {} core); files: {}",
-        t.emulated_s,
-        t.wall_s,
-        t.emulated_per_wall_s,
-        t.jobs,
-        t.files.join(", ")
-    )
 }
