@@ -1,7 +1,7 @@
 //! `minslip traverse`: the experiment the report's conclusion proposes, a frame walker walking
 //! over a variety of terrains with the conventional and the minimum-slip methods leveling it
 //! after every step. Every method walks the same seeded terrains from the same start, in
-//! process (`minslip_emulator::traverse`: the gait planner and the emulator of the live loop,
+//! process (`minslip_emulator::traverse`: the gait planner, the emulator the live loop runs,
 //! the true terrain at the footholds, no sensor noise).
 //!
 //! Writes `traverse.json` (a function of the arguments only: the same arguments give the same
@@ -23,10 +23,10 @@ use minslip_rig::builder::RigBuilder;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::PathBuf;
+use std::time::Instant;
 
 mod files;
 mod merge;
-use std::time::Instant;
 
 /// The rig `minslip traverse` walks without `--rig`.
 pub const DEFAULT_RIG: &str = "dante-walk";
