@@ -116,6 +116,13 @@ fn a_traverse_is_deterministic_and_its_files_agree() -> Result<()> {
                 .is_some_and(Vec::is_empty),
             "{t}"
         );
+        // The leg odometry drifts in the ground plane by no more than the feet slipped (it
+        // averages the planted feet, each off by its own slip), to the springs' 50 um.
+        let odo = num(t, "/odometry_error_xy_m_max")?;
+        ensure!(
+            odo <= total + 5e-5,
+            "{m} {g} {seed}: odometry off by {odo} m, slip {total} m"
+        );
     }
     // The table says the same: one line per traverse, the ratios of MSZA's slip.
     ensure!(

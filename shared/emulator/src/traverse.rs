@@ -9,7 +9,7 @@
 //! figures bit for bit.
 
 use crate::{Emulator, EmulatorError};
-use minslip_gait::{Command, Observation, Phase, Planner, StopReason};
+use minslip_gait::{Command, Observation, Odometry, Phase, Planner, StopReason};
 use minslip_math::plan::PlanError;
 use minslip_math::slopes::SlopeContext;
 use minslip_math::{
@@ -124,6 +124,12 @@ pub struct StepRecord {
     pub body_m: [f64; 3],
     /// Where the stepping frame's feet came down: (leg, world x, y, z).
     pub footholds_m: Vec<(usize, [f64; 3])>,
+    /// How far the leg odometry's body position (`minslip_gait::Odometry`, from lengths,
+    /// contacts, attitude and drive alone) is from the true one at the end of the step, m.
+    pub odometry_error_m: f64,
+    /// The same, in the ground plane only, m (the rest is the contacts' compliance, which the
+    /// odometry cannot see).
+    pub odometry_error_xy_m: f64,
 }
 
 /// A whole traverse.
@@ -164,19 +170,26 @@ impl Request {
     }
 }
 
-/// Per-step accumulators.
-struct Acc {
+/// Per-step accumulators, and the odometry that runs beside the walk.
+struct Acc<'o> {
     internal_max: f64,
     margin_min: f64,
+    odometry: &'o mut Odometry,
 }
 
-impl Acc {
+impl Acc<'_> {
     fn tick(&mut self, emu: &mut Emulator) -> Result<(), EmulatorError> {
         let info = emu.tick()?;
         self.internal_max = self.internal_max.max(emu.internal_force_n());
         self.margin_min = self.margin_min.min(info.margin_m);
+        self.odometry.update(&observe(emu));
         Ok(())
     }
+}
+
+#[cfg(test)]
+pub(crate) fn observe_for_tests(emu: &Emulator) -> Observation {
+    observe(emu)
 }
 
 fn observe(emu: &Emulator) -> Observation {
@@ -197,6 +210,7 @@ pub fn traverse(rig: &Rig, req: &Request) -> Result<Outcome, TraverseError> {
     })?;
     let mut emu = Emulator::new(rig).map_err(TraverseError::Emulator)?;
     let start = emu.position();
+    let mut odometry = Odometry::new(&planner, &observe(&emu), start);
     let goal = req.goal_rad(rig);
     let mut out = Outcome {
         steps: Vec::with_capacity(req.steps as usize),
@@ -207,7 +221,15 @@ pub fn traverse(rig: &Rig, req: &Request) -> Result<Outcome, TraverseError> {
         start_m: start.into(),
     };
     for k in 0..req.steps {
-        match step(rig, req, goal, &mut planner, &mut emu, start.y) {
+        match step(
+            rig,
+            req,
+            goal,
+            &mut planner,
+            &mut odometry,
+            &mut emu,
+            start.y,
+        ) {
             Ok(rec) => out.steps.push(rec),
             Err((phase, halt)) => {
                 emu.hold();
@@ -232,6 +254,7 @@ fn step(
     req: &Request,
     goal: f64,
     planner: &mut Planner,
+    odometry: &mut Odometry,
     emu: &mut Emulator,
     start_y: f64,
 ) -> Result<StepRecord, StepFail> {
@@ -246,6 +269,7 @@ fn step(
     let mut acc = Acc {
         internal_max: 0.0,
         margin_min: f64::INFINITY,
+        odometry,
     };
     let mut cmd = Command {
         setpoints_m: [0.0; MAX_LEGS],
@@ -289,6 +313,8 @@ fn step(
         .map(|i| emu.contact(i).slip_path_m - slip0[i])
         .collect();
     let p = emu.position();
+    let odometry_error_m = (acc.odometry.position() - p).norm();
+    let odometry_error_xy_m = (acc.odometry.position() - p).xy().norm();
     Ok(StepRecord {
         index: planned.index,
         frame,
@@ -310,6 +336,8 @@ fn step(
         ticks: emu.ticks() - t0,
         body_m: p.into(),
         footholds_m: footholds,
+        odometry_error_m,
+        odometry_error_xy_m,
     })
 }
 

@@ -251,3 +251,40 @@ fn a_traverse_is_deterministic_and_steps_where_the_gait_says() {
         }
     }
 }
+
+#[test]
+fn the_leg_odometry_follows_the_body_to_the_contacts_compliance() {
+    // Lift the inner frame: the outer feet take its load and sink 0.28 mm more (450 kg on
+    // four feet of 2 MN/m instead of eight); the odometry, which sees leg lengths and
+    // contacts only, keeps the body where it was over the ground, so it is that much high.
+    let rig = Rig::embedded("dante-walk").unwrap_or_else(|e| panic!("{e}"));
+    let planner = minslip_gait::Planner::new(&rig).unwrap_or_else(|| panic!("no frames"));
+    let mut emu = Emulator::new(&rig).unwrap_or_else(|e| panic!("{e}"));
+    let mut odo = minslip_gait::Odometry::new(
+        &planner,
+        &crate::traverse::observe_for_tests(&emu),
+        emu.position(),
+    );
+    let mut sp = *emu.setpoints();
+    for l in &mut sp[4..8] {
+        *l -= 0.05;
+    }
+    for _ in 0..1500 {
+        emu.set_setpoints(&sp);
+        emu.tick().unwrap_or_else(|e| panic!("{e}"));
+        odo.update(&crate::traverse::observe_for_tests(&emu));
+    }
+    let err = odo.position() - emu.position();
+    assert!(err.xy().norm() < 5e-5, "{err:?}");
+    let sink = 450.0 * GRAVITY / 2e6 * (1.0 / 4.0 - 1.0 / 8.0);
+    assert!((err.z - sink).abs() < 0.2 * sink, "{err:?} against {sink}");
+    // Slide it 0.25 m and put it down: the body estimate moves with the planted feet only.
+    assert!(emu.set_drive_setpoint(0.25));
+    for _ in 0..1500 {
+        emu.set_setpoints(&sp);
+        emu.tick().unwrap_or_else(|e| panic!("{e}"));
+        odo.update(&crate::traverse::observe_for_tests(&emu));
+    }
+    let err = odo.position() - emu.position();
+    assert!(err.xy().norm() < 1e-4, "{err:?}");
+}

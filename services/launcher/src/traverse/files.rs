@@ -12,13 +12,13 @@ pub(super) fn write_csv(path: &std::path::Path, r: &TraverseReport, rules: &Rule
     let rows = |w: &mut minslip_outfile::OutFile| -> std::io::Result<()> {
         writeln!(
             w,
-            "method,generator,seed,step,frame,stride_m,shortened,raise_m,distance_m,target_pitch_deg,target_roll_deg,attitude_error_deg,within_goal,levelings,slip_step_m,slip_cumulative_m,internal_force_n_max,margin_min_m,ticks,stopped"
+            "method,generator,seed,step,frame,stride_m,shortened,raise_m,distance_m,target_pitch_deg,target_roll_deg,attitude_error_deg,within_goal,levelings,slip_step_m,slip_cumulative_m,internal_force_n_max,margin_min_m,ticks,odometry_error_m,odometry_error_xy_m,stopped"
         )?;
         for t in &r.traverses {
             for s in &t.steps {
                 writeln!(
                     w,
-                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},",
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},",
                     t.method,
                     t.generator,
                     t.seed,
@@ -37,13 +37,15 @@ pub(super) fn write_csv(path: &std::path::Path, r: &TraverseReport, rules: &Rule
                     s.slip_cumulative_m,
                     s.internal_force_n_max,
                     s.margin_min_m,
-                    s.ticks
+                    s.ticks,
+                    s.odometry_error_m,
+                    s.odometry_error_xy_m
                 )?;
             }
             if let Some(st) = &t.stopped {
                 writeln!(
                     w,
-                    "{},{},{},{},,,,,,,,,,,,,,,,{}: {}",
+                    "{},{},{},{},,,,,,,,,,,,,,,,,,{}: {}",
                     t.method,
                     t.generator,
                     t.seed,

@@ -100,6 +100,10 @@ pub struct StepRow {
     pub ticks: u64,
     /// Where the stepping frame's feet came down.
     pub footholds: Vec<Foothold>,
+    /// The leg odometry's distance from the true body position at the end of the step, m.
+    pub odometry_error_m: f64,
+    /// The same in the ground plane, m.
+    pub odometry_error_xy_m: f64,
 }
 
 /// One method over one terrain.
@@ -131,6 +135,10 @@ pub struct TraverseRow {
     pub steps_shortened: u32,
     /// Smallest stability margin, m.
     pub margin_min_m: f64,
+    /// The leg odometry's largest distance from the true body position after a step, m.
+    pub odometry_error_m_max: f64,
+    /// The same in the ground plane, m.
+    pub odometry_error_xy_m_max: f64,
     /// Emulated time, s.
     pub emulated_s: f64,
     /// Where it stopped early, if it did.
@@ -296,6 +304,8 @@ fn step_row(rig: &Rig, s: &StepRecord, cumulative: f64) -> StepRow {
         internal_force_n_max: s.internal_force_n_max,
         margin_min_m: s.margin_min_m,
         ticks: s.ticks,
+        odometry_error_m: s.odometry_error_m,
+        odometry_error_xy_m: s.odometry_error_xy_m,
         footholds: s
             .footholds_m
             .iter()
@@ -344,6 +354,8 @@ fn row(method: Method, case: &TerrainCase, rig: &Rig, o: &Outcome) -> TraverseRo
             .collect(),
         steps_shortened: o.steps.iter().filter(|s| s.shortened).count() as u32,
         margin_min_m: fold(|s| s.margin_min_m, f64::INFINITY, f64::min),
+        odometry_error_m_max: fold(|s| s.odometry_error_m, 0.0, f64::max),
+        odometry_error_xy_m_max: fold(|s| s.odometry_error_xy_m, 0.0, f64::max),
         emulated_s: o.emulated_s,
         stopped: o.stopped.as_ref().map(|s| StopRow {
             step: s.step,
@@ -384,6 +396,8 @@ fn unstarted(method: Method, case: &TerrainCase, why: String) -> TraverseRow {
         steps_outside_goal: Vec::new(),
         steps_shortened: 0,
         margin_min_m: 0.0,
+        odometry_error_m_max: 0.0,
+        odometry_error_xy_m_max: 0.0,
         emulated_s: 0.0,
         stopped: Some(StopRow {
             step: 0,
