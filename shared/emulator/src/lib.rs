@@ -36,10 +36,12 @@
 
 mod contact;
 pub mod evaluate;
+mod frames;
 mod pose;
 pub mod traverse;
 
 pub use contact::ContactState;
+use frames::Drive;
 
 use minslip_math::{Attitude, LegBuf, MAX_LEGS, Terrain};
 use minslip_rig::{PlanarMode, Rig};
@@ -90,30 +92,6 @@ pub enum EmulatorError {
 /// `v_max dt` (0.08 mm at Dante's 0.08 m/s and 1 kHz) turns a body with feet 0.9 m apart by
 /// about 0.005 deg; a body that turns by half a degree is falling onto other feet.
 pub const TIP_TURN_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
-
-/// What a tick changes, kept to undo one that tipped over.
-#[derive(Debug, Clone, Copy)]
-struct Saved {
-    position: Vector3<f64>,
-    rotation: Matrix3<f64>,
-    contacts: [ContactState; MAX_LEGS],
-    length: LegBuf,
-    hips: [Vector3<f64>; MAX_LEGS],
-    cog_m: Vector3<f64>,
-    drive: Option<Drive>,
-}
-
-/// The frame walker's drive in the emulator (`minslip_rig::frames`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Drive {
-    /// Legs on the frame the drive moves.
-    moves: [bool; MAX_LEGS],
-    stroke_m: [f64; 2],
-    v_max_mps: f64,
-    moving_mass_fraction: f64,
-    position_m: f64,
-    setpoint_m: f64,
-}
 
 /// A raw sensor frame as hardware gives it (before ingest's validation).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -342,120 +320,6 @@ impl Emulator {
         }
     }
 
-    /// Whether the walker has a frame drive.
-    pub fn has_drive(&self) -> bool {
-        self.drive.is_some()
-    }
-
-    /// Sets the frame drive's setpoint, m; refused (false) when not finite or when the walker
-    /// has no drive. The stroke limits it as it moves, like a leg's.
-    pub fn set_drive_setpoint(&mut self, d: f64) -> bool {
-        match &mut self.drive {
-            Some(dr) if d.is_finite() => {
-                if !self.faults.ignore_setpoints {
-                    dr.setpoint_m = d;
-                }
-                true
-            }
-            _ => false,
-        }
-    }
-
-    /// True frame drive position, m (0 without a drive).
-    pub fn drive_m(&self) -> f64 {
-        self.drive.map_or(0.0, |d| d.position_m)
-    }
-
-    /// Frame drive setpoint, m (0 without a drive).
-    pub fn drive_setpoint_m(&self) -> f64 {
-        self.drive.map_or(0.0, |d| d.setpoint_m)
-    }
-
-    /// Body-frame hip of leg `i` where the drive puts it now.
-    pub fn hip(&self, i: usize) -> Vector3<f64> {
-        self.hips[i]
-    }
-
-    /// World position of the centre of gravity, m.
-    pub fn cog_world(&self) -> Vector3<f64> {
-        self.position + self.rotation * self.cog_m
-    }
-
-    /// Stability margin at the last solved pose: the centre of gravity's distance inside the
-    /// support polygon of the feet in contact, m (negative outside; `-inf` under fewer than
-    /// three feet off one line).
-    pub fn stability_margin_m(&self) -> f64 {
-        self.margin_m
-    }
-
-    /// The margin of the feet carrying force now.
-    fn support_margin(&self) -> f64 {
-        self.margin_of(&self.position, &self.rotation, &self.contacts)
-    }
-
-    /// The margin of the feet that carry force in `contacts` at the pose `(p, r)`, against
-    /// the centre of gravity the drive puts at `cog_m` now.
-    fn margin_of(
-        &self,
-        p: &Vector3<f64>,
-        r: &Matrix3<f64>,
-        contacts: &[ContactState; MAX_LEGS],
-    ) -> f64 {
-        let mut pts = [(0.0, 0.0); MAX_LEGS];
-        let mut k = 0;
-        for i in 0..self.n {
-            if contacts[i].force.normal_n > self.contact_params.threshold_n {
-                let f = p + r * (self.hips[i] - Vector3::new(0.0, 0.0, self.length[i]));
-                pts[k] = (f.x, f.y);
-                k += 1;
-            }
-        }
-        let c = p + r * self.cog_m;
-        match self.planar {
-            None => minslip_math::support::margin(&pts[..k], (c.x, c.y)),
-            // Along the plane: the centre of gravity between the outermost feet.
-            Some(mode) => {
-                let along = |q: (f64, f64)| match mode {
-                    PlanarMode::Yz => q.1,
-                    PlanarMode::Xz => q.0,
-                };
-                let (lo, hi) = pts[..k]
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |a, q| {
-                        (a.0.min(along(*q)), a.1.max(along(*q)))
-                    });
-                let cc = along((c.x, c.y));
-                if k < 2 || hi - lo < 1e-9 {
-                    f64::NEG_INFINITY
-                } else {
-                    (cc - lo).min(hi - cc)
-                }
-            }
-        }
-    }
-
-    fn move_drive(&mut self) -> u32 {
-        let Some(d) = &mut self.drive else { return 0 };
-        let step = d.v_max_mps * self.dt_s;
-        let mut p = d.position_m + (d.setpoint_m - d.position_m).clamp(-step, step);
-        let mut stops = 0;
-        if p < d.stroke_m[0] || p > d.stroke_m[1] {
-            p = p.clamp(d.stroke_m[0], d.stroke_m[1]);
-            stops = 1;
-        }
-        d.position_m = p;
-        let shift = Vector3::new(0.0, p, 0.0);
-        for i in 0..self.n {
-            self.hips[i] = if d.moves[i] {
-                self.hips0[i] + shift
-            } else {
-                self.hips0[i]
-            };
-        }
-        self.cog_m = self.cog0_m + shift * d.moving_mass_fraction;
-        stops
-    }
-
     /// The fault hooks in force.
     pub fn faults(&self) -> &Faults {
         &self.faults
@@ -538,28 +402,6 @@ impl Emulator {
             self.length[i] = l;
         }
         stops
-    }
-
-    fn save(&self) -> Saved {
-        Saved {
-            position: self.position,
-            rotation: self.rotation,
-            contacts: self.contacts,
-            length: self.length,
-            hips: self.hips,
-            cog_m: self.cog_m,
-            drive: self.drive,
-        }
-    }
-
-    fn restore(&mut self, s: &Saved) {
-        self.position = s.position;
-        self.rotation = s.rotation;
-        self.contacts = s.contacts;
-        self.length = s.length;
-        self.hips = s.hips;
-        self.cog_m = s.cog_m;
-        self.drive = s.drive;
     }
 
     /// Advances one tick: actuators and the drive, static pose, anchors, stability margin.
