@@ -292,7 +292,7 @@ pub fn station_command(n: u64, pitch_deg: f64, ahead_ns: u64) -> AttitudeCommand
         pitch_rad: pitch_deg.to_radians(),
         roll_rad: 0.0,
         source: minslip_messages::attitude_command::source::GROUND,
-        _pad: 0,
+        steps: 0,
     }
 }
 

@@ -12,6 +12,7 @@
 //! finite, or for another leg count, are refused (counted) and never reach the physics.
 
 pub mod controller;
+mod walk;
 
 use minslip_emulator::Emulator;
 use minslip_math::MAX_LEGS;
@@ -51,6 +52,10 @@ minslip_node::counters! {
         stalled_ticks,
         /// Faults refused: aimed at a leg the walker does not have, or of an unknown kind.
         refused_faults,
+        /// Tip-overs: the walker holds for the rest of the run (the statistics say why).
+        tip_overs,
+        /// Frame drive setpoints refused (not finite, or a walker without a drive).
+        refused_drive_setpoints,
     }
 }
 
@@ -109,6 +114,12 @@ pub struct Actuators {
     pub emu_counters: EmulatorCounters,
     /// Peak internal force, N.
     pub internal_force_max_n: f64,
+    /// The applied setpoints' walk phase and step.
+    walk_at: (u8, u32),
+    /// The walk's steps as they happened.
+    walk: walk::WalkTruth,
+    /// The tip-over that ended the walk, if one did: from it on, every actuator holds.
+    tipped: Option<minslip_emulator::EmulatorError>,
 }
 
 impl Actuators {
@@ -120,6 +131,9 @@ impl Actuators {
         })?;
         Ok(Self {
             n: rig.legs(),
+            walk: walk::WalkTruth::new(&emu, rig.legs()),
+            walk_at: (0, 0),
+            tipped: None,
             emu,
             deadline_ns: rig.deploy.control_loop.deadline_ns(),
             last_published: None,
@@ -243,12 +257,22 @@ impl Actuators {
         if self.emu.faults().stuck[..self.n].contains(&true) {
             self.emu_counters.stalled_ticks += 1;
         }
+        if self.tipped.is_some() {
+            self.emu.hold();
+        }
         for _ in 0..expirations.clamp(1, 1000) {
             let t0 = clock.now_ns();
-            if self.emu.tick().is_err() {
-                self.emu_counters.physics_failures += 1;
+            match self.emu.tick() {
+                Ok(_) => {}
+                Err(e @ minslip_emulator::EmulatorError::TipOver { .. }) => {
+                    self.emu_counters.tip_overs += 1;
+                    self.emu.hold();
+                    self.tipped.get_or_insert(e);
+                }
+                Err(_) => self.emu_counters.physics_failures += 1,
             }
             self.acc.record_physics(clock.now_ns().saturating_sub(t0));
+            self.walk.on_tick(&self.emu, self.walk_at.0, self.walk_at.1);
         }
         if safe_hold {
             self.acc.counters.safe_hold_ticks += 1;
@@ -277,6 +301,8 @@ impl Actuators {
         }
         out.pitch_rad = f.pitch_rad;
         out.roll_rad = f.roll_rad;
+        out.drive_m = self.emu.drive_m();
+        out.has_drive = u8::from(self.emu.has_drive());
         true
     }
 
@@ -302,9 +328,12 @@ impl Actuators {
         self.misses_in_row = 0;
         let mut buf = [0.0; MAX_LEGS];
         buf[..self.n].copy_from_slice(&sp.length_m[..self.n]);
+        self.walk_at = (sp.walk, sp.step);
         if sp.valid == 0 || !self.emu.set_setpoints(&buf) {
             c.hold_commanded += 1;
             self.emu.hold();
+        } else if sp.has_drive != 0 && !self.emu.set_drive_setpoint(sp.drive_m) {
+            self.emu_counters.refused_drive_setpoints += 1;
         }
         false
     }
@@ -352,6 +381,8 @@ impl Actuators {
                 .collect(),
             duration_s: self.emu.ticks() as f64 * self.emu.dt_s(),
             windows: self.acc.windows(),
+            walk: self.walk.steps(),
+            tip_over: self.tipped.as_ref().map(|e| e.to_string()),
         }
     }
 

@@ -14,7 +14,7 @@ use minslip_math::elevation::{FitError, GridView, PlaneFit};
 use minslip_math::nonslip::Choice;
 use minslip_math::plan::{Problem, non_slip_foot};
 use minslip_math::slopes::{Dir, FootSlope, SlopeContext, SlopeOrigin, SlopeSource, ground_feet};
-use minslip_math::{Attitude, MAX_LEGS, SolverConfig};
+use minslip_math::{Attitude, Geometry, MAX_LEGS, SolverConfig};
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::{FootEstimate, map_fallback, origin};
 use minslip_messages::sensor_sample::SensorSample;
@@ -81,6 +81,10 @@ impl EstimatorCounters {
 #[derive(Debug, Clone)]
 pub struct Estimator {
     rig: Rig,
+    /// The rig's geometry with the hips where the sample's drive puts them (a frame walker's).
+    geometry: Geometry,
+    /// The body's position of the sample being handled (its odometry), m.
+    body_m: Vector3<f64>,
     cfg: SolverConfig,
     /// The command in force (its target is the tilt axis' end).
     command: AttitudeCommand,
@@ -127,6 +131,8 @@ impl Estimator {
     pub fn new(rig: &Rig) -> Self {
         Self {
             rig: rig.clone(),
+            geometry: rig.walker.geometry.clone(),
+            body_m: rig.walker.initial.body_position_m,
             cfg: rig.walker.solver.config,
             command: AttitudeCommand::default(),
             slopes: [FootSlope::default(); MAX_LEGS],
@@ -182,14 +188,14 @@ impl Estimator {
             return SlopeContext {
                 source: SlopeSource::FootLine,
                 terrain: None,
-                body_position_m: self.rig.walker.initial.body_position_m,
+                body_position_m: self.body_m,
                 degenerate_tol_m: self.cfg.degenerate_tol_m,
             };
         }
         SlopeContext {
             source: self.cfg.slope_source,
             terrain: Some(&self.rig.walker.terrain),
-            body_position_m: self.rig.walker.initial.body_position_m,
+            body_position_m: self.body_m,
             degenerate_tol_m: self.cfg.degenerate_tol_m,
         }
     }
@@ -281,6 +287,27 @@ impl Estimator {
         fit
     }
 
+    /// Takes sample `s`'s drive and body position: the hips where the drive puts them, the
+    /// body where its odometry does (the rig's initial position where it carries none);
+    /// false when the drive's position is not finite.
+    fn place(&mut self, s: &SensorSample) -> bool {
+        self.body_m = if s.position_valid != 0 {
+            s.body_position_m.into()
+        } else {
+            self.rig.walker.initial.body_position_m
+        };
+        match &self.rig.walker.frames {
+            Some(f) => minslip_gait::place_hips(
+                f,
+                &self.rig.walker.geometry,
+                s.drive_m,
+                &mut self.geometry,
+            )
+            .is_ok(),
+            None => true,
+        }
+    }
+
     /// Estimates for sample `s` into `out` (its envelope is the runtime's), with the newest
     /// terrain map when there is one. Allocation-free.
     pub fn on_sample(
@@ -298,26 +325,24 @@ impl Estimator {
         out.contact[..n].copy_from_slice(&s.contact[..n]);
         out.pitch_rad = s.pitch_rad;
         out.roll_rad = s.roll_rad;
-        if s.valid == 0 || s.n_legs as usize != self.rig.legs() {
+        out.drive_m = s.drive_m;
+        out.has_drive = s.has_drive;
+        out.position_valid = s.position_valid;
+        out.body_position_m = s.body_position_m;
+        if s.valid == 0 || s.n_legs as usize != self.rig.legs() || !self.place(s) {
             self.counters.estimate_failures += 1;
             return;
         }
         let st = stance(s);
         let ctx = self.ctx();
-        let problem = Problem::new(
-            &self.rig.walker.geometry,
-            &st,
-            self.target(),
-            &self.cfg,
-            &ctx,
-        );
+        let problem = Problem::new(&self.geometry, &st, self.target(), &self.cfg, &ctx);
         let Ok(choice): Result<Choice, _> = non_slip_foot(&problem, None) else {
             self.counters.estimate_failures += 1;
             return;
         };
         // The feet in the ground frame, once: for the slopes and for the map's look-ups.
         let mut feet = [Vector3::zeros(); MAX_LEGS];
-        ground_feet(&self.rig.walker.geometry, &st, &mut feet);
+        ground_feet(&self.geometry, &st, &mut feet);
         self.slopes = problem.slopes_at(&feet, choice.foot);
         if self.reads_map {
             self.slopes_from_map(&feet, st.n, s.env.seq, map, out);

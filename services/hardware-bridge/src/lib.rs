@@ -347,6 +347,8 @@ impl Bridge {
                 .collect(),
             duration_s: 0.0,
             windows: self.acc.windows(),
+            walk: Vec::new(),
+            tip_over: None,
         };
         let beat: BridgeBeat = (self.acc.counters, self.counters);
         ServiceStats::new(

@@ -71,10 +71,10 @@ pub enum Command {
 /// `minslip run`.
 #[derive(Debug, Args, Default, Clone)]
 pub struct RunArgs {
-    /// Rig file, or the name of a shipped rig (dante, planar2, planar3-slope, ambler).
+    /// Rig file, or the name of a shipped rig (dante, planar2, planar3-slope, ambler, dante-walk).
     #[arg(long)]
     pub rig: Option<PathBuf>,
-    /// Scenario file, or a shipped scenario name (level-then-tilt, table1).
+    /// Scenario file, or a shipped scenario name (level-then-tilt, table1, traverse).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
     /// Run length in seconds (default: the scenario's, else 20).
@@ -546,5 +546,45 @@ impl GroupArgs {
     /// The transport, iceoryx2 when not given.
     pub fn transport(&self) -> TransportKind {
         self.transport.unwrap_or(TransportKind::Iceoryx2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// A subcommand's `--rig` or `--scenario` help that lists shipped ones lists them all.
+    #[test]
+    fn help_names_every_shipped_rig_and_scenario() {
+        let cli = Cli::command();
+        let mut seen = 0;
+        for sub in cli.get_subcommands() {
+            for arg in sub.get_arguments() {
+                let (table, id): (&[(&str, &str, &str)], _) = match arg.get_id().as_str() {
+                    "rig" => (&minslip_rig::EMBEDDED, "rig"),
+                    "scenario" => (&minslip_rig::scenario::EMBEDDED, "scenario"),
+                    _ => continue,
+                };
+                let help = arg.get_help().map(ToString::to_string).unwrap_or_default();
+                // A list: two names or more (a default alone is not one).
+                let words: Vec<&str> = help
+                    .split(|c: char| !(c.is_ascii_alphanumeric() || c == '-'))
+                    .collect();
+                let named = table.iter().filter(|(n, _, _)| words.contains(n)).count();
+                if named < 2 {
+                    continue;
+                }
+                seen += 1;
+                for (name, _, _) in table {
+                    assert!(
+                        words.contains(name),
+                        "{} --{id}: '{help}' lacks {name}",
+                        sub.get_name()
+                    );
+                }
+            }
+        }
+        assert!(seen >= 2, "{seen}");
     }
 }

@@ -12,11 +12,18 @@
 //! motion (from its last setpoints, at the actuators' speed). A maneuver is over when the
 //! measured legs have been at their targets for the settle time, or when they have stopped
 //! getting closer for a second (a leg that never arrives: stalled, at its stroke, in the air).
+//!
+//! A frame walker walks under a command with `steps > 0` (`walk`: the gait planner in this
+//! stage). It plans with the hips where the estimate's drive puts them.
+
+mod walk;
+
+pub use walk::{Halt, phase_code};
 
 use minslip_math::nonslip::Choice;
 use minslip_math::plan::{MAX_STEPS, Problem, Steps, split_given};
 use minslip_math::slopes::{Dir, FootSlope, SlopeContext};
-use minslip_math::{Attitude, MAX_LEGS, Plan, PlanError, Stance, solve_given};
+use minslip_math::{Attitude, Geometry, MAX_LEGS, Plan, PlanError, Stance, solve_given};
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
@@ -50,6 +57,8 @@ minslip_node::counters! {
         refused_stale,
         /// Refused ticks: no command yet.
         refused_no_command,
+        /// Walks that stopped before their last step (the statistics say where and why).
+        walk_stops,
     }
 }
 
@@ -106,6 +115,10 @@ impl Progress {
 #[derive(Debug, Clone)]
 pub struct Solver {
     rig: Rig,
+    /// The rig's geometry with the hips where the estimate's drive puts them.
+    geometry: Geometry,
+    /// A frame walker's walk (`None`: the rig has no frames).
+    walk: Option<walk::Walk>,
     settle_ticks: u64,
     give_up_ticks: u64,
     max_age_ns: u64,
@@ -139,6 +152,8 @@ impl Solver {
     pub fn new(rig: &Rig) -> Self {
         Self {
             rig: rig.clone(),
+            geometry: rig.walker.geometry.clone(),
+            walk: minslip_gait::Planner::new(rig).map(walk::Walk::new),
             settle_ticks: (0.2 * rig.deploy.control_loop.rate_hz).ceil() as u64,
             give_up_ticks: rig.deploy.control_loop.rate_hz.ceil() as u64,
             max_age_ns: (rig.deploy.control_loop.max_sample_age_us * 1e3) as u64,
@@ -174,11 +189,17 @@ impl Solver {
         self.command = *c;
     }
 
-    fn ctx(&self) -> SlopeContext<'_> {
+    /// The slope context of estimate `e`: the body where its odometry puts it (the rig's
+    /// initial position where it carries none).
+    fn ctx(&self, e: &FootEstimate) -> SlopeContext<'_> {
         SlopeContext {
             source: self.rig.walker.solver.config.slope_source,
             terrain: Some(&self.rig.walker.terrain),
-            body_position_m: self.rig.walker.initial.body_position_m,
+            body_position_m: if e.position_valid != 0 {
+                e.body_position_m.into()
+            } else {
+                self.rig.walker.initial.body_position_m
+            },
             degenerate_tol_m: self.rig.walker.solver.config.degenerate_tol_m,
         }
     }
@@ -215,8 +236,8 @@ impl Solver {
             foot: e.non_slip_foot as usize,
             fallback: e.fallback != 0,
         };
-        let (w, ctx) = (&self.rig.walker, self.ctx());
-        let problem = Problem::new(&w.geometry, &st, end, &w.solver.config, &ctx);
+        let (w, ctx) = (&self.rig.walker, self.ctx(e));
+        let problem = Problem::new(&self.geometry, &st, end, &w.solver.config, &ctx);
         let plan = solve_given(&problem, choice, &slopes)?;
         // What the command was predicted to cost: its plan (and steps); a re-plan only
         // corrects the residual of a motion already counted.
@@ -247,8 +268,9 @@ impl Solver {
         let target = self.target();
         self.steps = None;
         if let Some(c) = self.rig.walker.solver.max_slip_m {
-            let (w, ctx) = (&self.rig.walker, self.ctx());
-            let problem = Problem::new(&w.geometry, &self.stance, target, &w.solver.config, &ctx);
+            let (w, ctx) = (&self.rig.walker, self.ctx(e));
+            let problem =
+                Problem::new(&self.geometry, &self.stance, target, &w.solver.config, &ctx);
             let choice = Choice {
                 foot: e.non_slip_foot as usize,
                 fallback: e.fallback != 0,
@@ -265,11 +287,12 @@ impl Solver {
 
     /// The reason to refuse this tick, if any ([`refusal`] values), counting it.
     fn refuse(&mut self, e: &FootEstimate, now_ns: u64) -> u32 {
+        let placed = self.place_hips(e.drive_m);
         let r = &mut self.counts;
         let tick_ns = e.env.stamps.tick_ns;
         let (why, count) = if e.sample_valid == 0 {
             (refusal::INVALID_SAMPLE, &mut r.refused_invalid_sample)
-        } else if e.valid == 0 || e.n_legs as usize != self.rig.legs() {
+        } else if e.valid == 0 || e.n_legs as usize != self.rig.legs() || !placed {
             (refusal::INVALID_ESTIMATE, &mut r.refused_invalid_estimate)
         } else if tick_ns > 0 && now_ns.saturating_sub(tick_ns) > self.max_age_ns {
             (refusal::STALE, &mut r.refused_stale)
@@ -313,6 +336,15 @@ impl Solver {
                 a.progress.observe(seq, remaining);
             }
         }
+        if let Some(w) = &mut self.walk
+            && self.command.steps > 0
+        {
+            if !w.for_command(cmd) {
+                w.start(cmd, self.command.steps);
+            }
+            self.walk_tick(e, out);
+            return;
+        }
         let (settle, give_up) = (self.settle_ticks, self.give_up_ticks);
         let result = match self.active {
             _ if cmd == self.failed_command => Ok(()),
@@ -351,6 +383,19 @@ impl Solver {
             self.failed_command = cmd;
             self.settled = true;
         }
+        self.fill(out);
+    }
+
+    /// Places the hips where drive position `d` puts them (a frame walker's; every other
+    /// walker's stay the rig's); false when `d` is not finite.
+    fn place_hips(&mut self, d: f64) -> bool {
+        let Some(w) = &self.walk else { return true };
+        minslip_gait::place_hips(w.frames(), &self.rig.walker.geometry, d, &mut self.geometry)
+            .is_ok()
+    }
+
+    /// Fills `out` with the maneuver in force, if there is one.
+    fn fill(&self, out: &mut LegTargets) {
         let Some(a) = &self.active else { return };
         let n = a.plan.n.min(minslip_messages::MAX_LEGS);
         out.valid = 1;
@@ -428,6 +473,11 @@ impl Solver {
                 roll_rad: self.command.roll_rad,
             },
             settled: self.settled,
+            walk: self
+                .walk
+                .as_ref()
+                .filter(|w| w.for_command(self.command.command_id))
+                .map(walk::Walk::stats),
         }
     }
 }

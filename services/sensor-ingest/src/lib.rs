@@ -2,8 +2,11 @@
 //! physical ranges, the tick's order, age), converts it (contact flags, units) and filters the
 //! load cells (first-order low-pass), then publishes the sensor sample. A frame whose tick
 //! repeats or goes back is refused (counted as out of order), never used: it would run the
-//! filter backwards in time.
+//! filter backwards in time. On a frame walker it also tracks the body's position from the
+//! planted feet (leg odometry), which every stage after it places the feet with.
 
+use minslip_gait::{Observation, Odometry, Planner};
+use minslip_math::{Attitude, rotation};
 use minslip_messages::MAX_LEGS;
 use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
@@ -12,6 +15,7 @@ use minslip_node::counters::Counted;
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
 use minslip_rig::Rig;
 use minslip_transport::{Clock, Transport};
+use nalgebra::Vector3;
 
 /// Old ticks in a row after which ingest follows the peer's new count (a restarted actuator
 /// side that numbers from scratch): the refused frames are counted, the loop goes on.
@@ -72,6 +76,12 @@ pub struct Ingest {
     primed: bool,
     ticks: SeqTracker,
     old_in_row: u32,
+    /// The frame walker's gait planner, for its geometry (the odometry's hips and drive).
+    frames: Option<Planner>,
+    /// The body's position estimate once the first valid frame started it.
+    odometry: Option<Odometry>,
+    /// The body's position at the start (the rig's), m.
+    initial_m: Vector3<f64>,
     /// What it counted (the sequence tracker's figures and the stage loop's are filled in by
     /// [`Ingest::counters`]).
     counts: IngestCounters,
@@ -102,6 +112,9 @@ impl Ingest {
             primed: false,
             ticks: SeqTracker::default(),
             old_in_row: 0,
+            frames: Planner::new(rig),
+            odometry: None,
+            initial_m: rig.walker.initial.body_position_m,
             counts: IngestCounters::default(),
         }
     }
@@ -156,6 +169,7 @@ impl Ingest {
         let n = (f.n_legs as usize).min(self.n);
         let finite = f.pitch_rad.is_finite()
             && f.roll_rad.is_finite()
+            && f.drive_m.is_finite()
             && f.length_m[..n]
                 .iter()
                 .chain(&f.normal_force_n[..n])
@@ -203,6 +217,44 @@ impl Ingest {
             self.primed = true;
         }
         out.normal_force_n[..n].copy_from_slice(&self.filtered[..n]);
+        out.drive_m = f.drive_m;
+        out.has_drive = u8::from(f.has_drive != 0);
+        if invalid == 0 {
+            self.odometry_update(out);
+        }
+        let p = self
+            .odometry
+            .as_ref()
+            .map_or(self.initial_m, Odometry::position);
+        out.body_position_m = [p.x, p.y, p.z];
+        out.position_valid = 1;
+    }
+
+    /// The body's position from the planted feet of valid sample `s` (a frame walker's leg
+    /// odometry, `minslip_gait::Odometry`, started from the rig's initial position at the
+    /// first valid sample); a walker without frames stays where the rig puts it.
+    fn odometry_update(&mut self, s: &SensorSample) {
+        let Some(planner) = &self.frames else { return };
+        let mut obs = Observation {
+            lengths_m: [0.0; minslip_math::MAX_LEGS],
+            contact: [false; minslip_math::MAX_LEGS],
+            drive_m: s.drive_m,
+            position_m: self.initial_m,
+            rotation: rotation(Attitude {
+                pitch_rad: s.pitch_rad,
+                roll_rad: s.roll_rad,
+            }),
+        };
+        obs.lengths_m[..self.n].copy_from_slice(&s.length_m[..self.n]);
+        for i in 0..self.n {
+            obs.contact[i] = s.contact[i] != 0;
+        }
+        match &mut self.odometry {
+            Some(o) => {
+                o.update(&obs);
+            }
+            None => self.odometry = Some(Odometry::new(planner, &obs, self.initial_m)),
+        }
     }
 }
 
@@ -269,6 +321,13 @@ mod tests {
         check(
             "inf pitch",
             |f| f.pitch_rad = f64::INFINITY,
+            1_200_000,
+            false,
+            reject::NOT_FINITE,
+        );
+        check(
+            "nan drive",
+            |f| f.drive_m = f64::NAN,
             1_200_000,
             false,
             reject::NOT_FINITE,
@@ -368,5 +427,52 @@ mod tests {
         // First-order filter: moves part of the way from 500 N towards 1500 N.
         assert!(out.normal_force_n[0] > 500.0 && out.normal_force_n[0] < 1500.0);
         assert_eq!(out.normal_force_n[1], 500.0);
+    }
+
+    #[test]
+    fn the_body_moves_with_the_drive_over_the_planted_frame() {
+        // dante-walk: the drive slides the inner frame's hips along the body's +y. With only
+        // the inner feet down, at unchanged lengths and attitude, the body moves against the
+        // drive: feet fixed, hip = body + hip0 + drive, so the body's y falls by the drive's rise.
+        let rig = Rig::load(std::path::Path::new("dante-walk")).unwrap_or_else(|e| panic!("{e}"));
+        let frames = rig
+            .walker
+            .frames
+            .clone()
+            .unwrap_or_else(|| panic!("no frames"));
+        let mut ing = Ingest::new(&rig);
+        let mut out = SensorSample::default();
+        let b0 = rig.walker.initial.body_position_m;
+        let mut f = frame(&rig, 1);
+        f.has_drive = 1;
+        ing.on_frame(&f, 1_100_000, &mut out);
+        assert_eq!(out.position_valid, 1);
+        assert_eq!(out.body_position_m, [b0.x, b0.y, b0.z]);
+        for i in 0..rig.legs() {
+            f.contact[i] = u8::from(frames.moves_with_drive(i));
+        }
+        for k in 1..=250u64 {
+            f.env.seq = 1 + k;
+            f.env.stamps.tick_ns = 1_000_000 * (1 + k);
+            f.drive_m = -0.001 * k as f64;
+            ing.on_frame(&f, f.env.stamps.tick_ns + 100_000, &mut out);
+            assert_eq!(out.valid, 1, "tick {k}: {:#x}", out.reject);
+        }
+        assert_eq!((out.drive_m, out.has_drive), (-0.25, 1));
+        let p = out.body_position_m;
+        assert!((p[1] - (b0.y + 0.25)).abs() < 1e-9, "{p:?}");
+        assert!(
+            (p[0] - b0.x).abs() < 1e-9 && (p[2] - b0.z).abs() < 1e-9,
+            "{p:?}"
+        );
+        // A walker without frames stays where its rig puts it.
+        let dante = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let mut ing = Ingest::new(&dante);
+        ing.on_frame(&frame(&dante, 1), 1_100_000, &mut out);
+        let b = dante.walker.initial.body_position_m;
+        assert_eq!(
+            (out.position_valid, out.body_position_m),
+            (1, [b.x, b.y, b.z])
+        );
     }
 }

@@ -3,11 +3,13 @@
 //! grid written into a [`TerrainMap`] where it lies.
 //!
 //! Pose: the attitude is the sample's (the IMU's); the body's height puts the contact feet,
-//! at the sample's leg lengths, on the terrain; its horizontal position is the rig's initial
-//! one (the walker levels in place). The emulated scanner casts from that pose, so its
-//! returns carry the sensors' noise as a real scanner's would carry the pose estimate's.
+//! at the sample's leg lengths (the hips where its drive puts them on a frame walker), on the
+//! terrain; its horizontal position is the sample's leg odometry where it carries one, the
+//! rig's initial one otherwise. The emulated scanner casts from that pose, so its returns carry
+//! the sensors' noise as a real scanner's would carry the pose estimate's.
 //!
-//! Grid: world-aligned cells around the initial body position. A cell keeps a running mean
+//! Grid: world-aligned cells around the initial body position; it does not scroll, so a
+//! walker that traverses off it maps only what its scanner still sees inside it. A cell keeps a running mean
 //! and variance of its returns' heights over its last [`CELL_MEMORY`] returns; a cell never
 //! hit stays unknown (NaN in the map). Each scan's ray pattern is shifted by a random
 //! fraction of the angular step (a dither), so repeated scans from a still body land on new
@@ -19,8 +21,8 @@ use minslip_math::{Geometry, MAX_LEGS, Terrain, rotation};
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::terrain_map::{MAX_CELLS, TerrainMap};
 use minslip_node::convert::stance;
-use minslip_rig::Rig;
 use minslip_rig::mapper::Mapper;
+use minslip_rig::{FrameWalker, Rig};
 use nalgebra::{Matrix3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -79,7 +81,11 @@ pub enum ScannerError {
 pub struct Scanner {
     cfg: Mapper,
     terrain: Terrain,
+    /// The rig's geometry (the drive at 0).
+    base: Geometry,
+    /// The geometry with the hips where the newest sample's drive puts them.
     geometry: Geometry,
+    frames: Option<FrameWalker>,
     body_xy: [f64; 2],
     nx: usize,
     ny: usize,
@@ -107,7 +113,9 @@ impl Scanner {
         let side = cfg.rays_per_side();
         Ok(Self {
             terrain: rig.walker.terrain.clone(),
+            base: rig.walker.geometry.clone(),
             geometry: rig.walker.geometry.clone(),
+            frames: rig.walker.frames.clone(),
             body_xy: [b.x, b.y],
             corner: [
                 b.x - nx as f64 * cfg.cell_m / 2.0,
@@ -128,17 +136,25 @@ impl Scanner {
     }
 
     /// The body's pose a sample implies, if it has a foot in contact and valid readings.
-    pub fn pose(&self, s: &SensorSample) -> Option<Pose> {
+    pub fn pose(&mut self, s: &SensorSample) -> Option<Pose> {
         if s.valid == 0 || s.n_legs as usize != self.geometry.len() {
             return None;
         }
+        if let Some(f) = &self.frames {
+            minslip_gait::place_hips(f, &self.base, s.drive_m, &mut self.geometry).ok()?;
+        }
+        let [bx, by] = if s.position_valid != 0 {
+            [s.body_position_m[0], s.body_position_m[1]]
+        } else {
+            self.body_xy
+        };
         let st = stance(s);
         let mut feet = [Vector3::zeros(); MAX_LEGS];
         ground_feet(&self.geometry, &st, &mut feet);
         let (mut z, mut n) = (0.0, 0.0);
         for i in 0..st.n {
             if st.contact[i] {
-                let (x, y) = (self.body_xy[0] + feet[i].x, self.body_xy[1] + feet[i].y);
+                let (x, y) = (bx + feet[i].x, by + feet[i].y);
                 z += self.terrain.height_at(i, x, y) - feet[i].z;
                 n += 1.0;
             }
@@ -147,7 +163,7 @@ impl Scanner {
         (n > 0.0 && z.is_finite()).then(|| Pose {
             seq: s.env.seq,
             rotation: rotation(st.attitude),
-            position_m: Vector3::new(self.body_xy[0], self.body_xy[1], z),
+            position_m: Vector3::new(bx, by, z),
         })
     }
 
@@ -396,5 +412,66 @@ mod tests {
         let mut blank = map.clone();
         blank.height_m.fill(f32::NAN);
         check(Some(&blank), 1000, map_fallback::TOO_FEW_CELLS);
+    }
+
+    #[test]
+    fn pose_follows_the_samples_odometry_and_drive() {
+        // A walker moved 0.4 m along +x, its drive out 0.25 m: the pose is where the sample's
+        // odometry puts the body, and its height puts the drive-placed feet on the terrain.
+        let rig = Rig::load(std::path::Path::new("dante-walk")).unwrap_or_else(|e| panic!("{e}"));
+        let mut sc = Scanner::new(&rig).unwrap_or_else(|e| panic!("{e}"));
+        let still = sc
+            .pose(&initial_sample(&rig, 1))
+            .unwrap_or_else(|| panic!("no pose"));
+        let b = rig.walker.initial.body_position_m;
+        assert_eq!([still.position_m.x, still.position_m.y], [b.x, b.y]);
+        let mut s = initial_sample(&rig, 2);
+        s.position_valid = 1;
+        s.body_position_m = [b.x + 0.4, b.y, b.z];
+        s.drive_m = 0.25;
+        s.has_drive = 1;
+        let moved = sc.pose(&s).unwrap_or_else(|| panic!("no pose"));
+        assert_eq!([moved.position_m.x, moved.position_m.y], [b.x + 0.4, b.y]);
+        // The height: the mean over the contact feet of terrain minus the foot's depth, with the
+        // hips the drive moved.
+        let frames = rig
+            .walker
+            .frames
+            .clone()
+            .unwrap_or_else(|| panic!("no frames"));
+        let mut g = rig.walker.geometry.clone();
+        minslip_gait::place_hips(&frames, &rig.walker.geometry, 0.25, &mut g)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let moved_legs = (0..rig.legs())
+            .filter(|&i| frames.moves_with_drive(i))
+            .count();
+        assert!(moved_legs > 0 && moved_legs < rig.legs());
+        for i in 0..rig.legs() {
+            let dy = g.hip(i).y - rig.walker.geometry.hip(i).y;
+            let want = if frames.moves_with_drive(i) {
+                0.25
+            } else {
+                0.0
+            };
+            assert!((dy - want).abs() < 1e-12, "leg {i}: {dy}");
+        }
+        let st = stance(&s);
+        let mut feet = [Vector3::zeros(); MAX_LEGS];
+        ground_feet(&g, &st, &mut feet);
+        let n = rig.legs() as f64;
+        let z: f64 = (0..rig.legs())
+            .map(|i| {
+                rig.walker
+                    .terrain
+                    .height_at(i, b.x + 0.4 + feet[i].x, b.y + feet[i].y)
+                    - feet[i].z
+            })
+            .sum::<f64>()
+            / n;
+        assert!(
+            (moved.position_m.z - z).abs() < 1e-12,
+            "{} vs {z}",
+            moved.position_m.z
+        );
     }
 }

@@ -1,9 +1,13 @@
 //! Trajectory: turns the maneuver in force (leg targets) into this tick's actuator setpoints,
 //! all legs synchronized (report end of section 4.4.2): a new plan starts from the last
 //! setpoints sent, so the commanded motion never jumps. Invalid targets give "hold" setpoints.
+//! A walking frame walker's step phases (`LegTargets::walk`: lift, slide, lower, altitude,
+//! or stopped) are already this tick's lengths, moved at the legs' speed by the gait planner:
+//! they pass on as they are, and the next leveling starts from them. The frame drive's
+//! setpoint and the walk's phase and step always pass on.
 
 use minslip_math::{LegBuf, MAX_LEGS, Profile, Trajectory};
-use minslip_messages::leg_targets::LegTargets;
+use minslip_messages::leg_targets::{LegTargets, walk};
 use minslip_messages::setpoints::Setpoints;
 use minslip_node::counters::Counted;
 use minslip_node::{Detail, ServiceCtx, ServiceResult, StageCounts, StageLogic, run_stage};
@@ -24,6 +28,8 @@ minslip_node::counters! {
         holds,
         /// Trajectories that could not be built.
         failures,
+        /// Ticks of a walk's step phases passed on as they came.
+        walk_ticks,
     }
 }
 
@@ -58,6 +64,21 @@ impl Generator {
     pub fn on_targets(&mut self, t: &LegTargets, out: &mut Setpoints) {
         out.n_legs = self.n as u32;
         out.valid = 0;
+        out.walk = t.walk;
+        out.step = t.step;
+        out.has_drive = t.has_drive;
+        out.drive_m = t.drive_m;
+        if t.valid != 0 && t.n_legs as usize == self.n && passes_on(t.walk) {
+            // The gait planner's lengths for this tick.
+            let mut sp = [0.0; MAX_LEGS];
+            sp[..self.n].copy_from_slice(&t.target_m[..self.n]);
+            out.length_m[..self.n].copy_from_slice(&sp[..self.n]);
+            out.valid = 1;
+            self.current = None;
+            self.last = Some(sp);
+            self.counts.walk_ticks += 1;
+            return;
+        }
         if t.valid == 0 || t.plan_id == 0 || t.n_legs as usize != self.n {
             // Hold: and resynchronize from the last setpoints when targets come back.
             self.current = None;
@@ -99,6 +120,15 @@ impl Generator {
         out.valid = 1;
         self.last = Some(sp);
     }
+}
+
+/// Whether leg targets in walk phase `w` are this tick's lengths (the gait planner's step
+/// phases, or a stopped walk's hold).
+fn passes_on(w: u8) -> bool {
+    matches!(
+        w,
+        walk::LIFT | walk::SLIDE | walk::LOWER | walk::ALTITUDE | walk::STOPPED
+    )
 }
 
 impl Generator {
@@ -161,5 +191,58 @@ mod tests {
         t.valid = 0;
         g.on_targets(&t, &mut out);
         assert_eq!((out.valid, g.counts.holds), (0, 1));
+    }
+
+    #[test]
+    fn step_phases_pass_on_and_the_leveling_after_starts_from_them() {
+        let rig = Rig::embedded("planar2").unwrap_or_else(|e| panic!("{e}"));
+        let mut g = Generator::new(&rig);
+        let mut out = Setpoints::default();
+        // A lift tick: its lengths and drive setpoint go out as they came.
+        let mut t = LegTargets {
+            n_legs: 2,
+            valid: 1,
+            walk: walk::LIFT,
+            step: 3,
+            has_drive: 1,
+            drive_m: 0.125,
+            ..Default::default()
+        };
+        t.target_m[..2].copy_from_slice(&[0.48, 0.5]);
+        g.on_targets(&t, &mut out);
+        assert_eq!(out.valid, 1);
+        assert_eq!(&out.length_m[..2], &[0.48, 0.5]);
+        assert_eq!(
+            (out.walk, out.step, out.has_drive, out.drive_m),
+            (walk::LIFT, 3, 1, 0.125)
+        );
+        assert_eq!(g.counts.walk_ticks, 1);
+        // Then the leveling: a plan from 0.48 to 0.47 on leg 0 starts at the lift's lengths
+        // (the setpoints never jump), one tick at the legs' speed.
+        let mut lv = LegTargets {
+            n_legs: 2,
+            valid: 1,
+            plan_id: 7,
+            walk: walk::LEVEL,
+            step: 3,
+            has_drive: 1,
+            drive_m: 0.125,
+            ..Default::default()
+        };
+        lv.start_m[..2].copy_from_slice(&[0.48, 0.5]);
+        lv.target_m[..2].copy_from_slice(&[0.47, 0.5]);
+        lv.env.seq = 100;
+        g.on_targets(&lv, &mut out);
+        assert_eq!((out.valid, out.walk, out.drive_m), (1, walk::LEVEL, 0.125));
+        assert!(
+            (out.length_m[0] - (0.48 - 0.05e-3)).abs() < 1e-12,
+            "{}",
+            out.length_m[0]
+        );
+        assert_eq!(out.length_m[1], 0.5);
+        assert_eq!(g.counts.walk_ticks, 1);
+        // A leveling phase is not passed on: it needs a plan.
+        assert!(!passes_on(walk::LEVEL) && !passes_on(walk::DONE) && !passes_on(walk::NONE));
+        assert!(passes_on(walk::STOPPED));
     }
 }

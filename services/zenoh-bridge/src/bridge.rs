@@ -188,7 +188,7 @@ impl<C: Clock> Bridge<'_, C> {
                     pitch_rad: c.pitch_deg.to_radians(),
                     roll_rad: c.roll_deg.to_radians(),
                     source: source::GROUND,
-                    _pad: 0,
+                    steps: 0,
                 })?;
                 self.stats.commands_in += 1;
                 Ok(CommandReply::accepted(&c, command_id))

@@ -33,7 +33,7 @@
 #![warn(missing_docs)]
 
 use minslip_math::slopes::contact_plane;
-use minslip_math::{Attitude, LegBuf, MAX_LEGS, Stance, Terrain, support};
+use minslip_math::{Attitude, Geometry, GeometryError, LegBuf, MAX_LEGS, Stance, Terrain, support};
 use minslip_rig::{BodyAttitude, FrameName, FrameWalker, Rig};
 use nalgebra::{Matrix3, Vector3};
 
@@ -206,6 +206,16 @@ impl Planner {
             p.v_max[i] = rig.walker.actuators.v_max_mps[i];
         }
         Some(p)
+    }
+
+    /// Back to the start of a walk: no step done, the rig's `gait.first` frame next (nothing
+    /// allocated: a live stage keeps one planner for every walk it is asked for).
+    pub fn reset(&mut self) {
+        self.next = self.frames.gait.first;
+        self.steps = 0;
+        self.step = None;
+        self.phase = Phase::Level;
+        self.phase_ticks = 0;
     }
 
     /// The frame walker it plans for.
@@ -529,6 +539,27 @@ impl Planner {
         }
         self.phase = Phase::Level;
     }
+}
+
+/// The walker's geometry with the drive at `drive_m`: `base` (the rig's, the drive at 0) with
+/// the hips of the frame the drive moves shifted along the body's +y, written into `out` (the
+/// same legs; nothing allocated): what a stage plans and places the feet with while the
+/// frames are apart.
+pub fn place_hips(
+    frames: &FrameWalker,
+    base: &Geometry,
+    drive_m: f64,
+    out: &mut Geometry,
+) -> Result<(), GeometryError> {
+    for (i, leg) in base.legs().iter().enumerate() {
+        let d = if frames.moves_with_drive(i) {
+            drive_m
+        } else {
+            0.0
+        };
+        out.set_hip(i, (leg.x_m, leg.y_m + d))?;
+    }
+    Ok(())
 }
 
 mod checks;

@@ -142,6 +142,24 @@ impl Geometry {
         &self.legs
     }
 
+    /// Moves leg `i`'s hip to `(x_m, y_m)` in the body frame (a frame walker's drive moves
+    /// the hips of the frame it slides); refused, the hip unchanged, when not finite.
+    pub fn set_hip(&mut self, i: usize, (x_m, y_m): (f64, f64)) -> Result<(), GeometryError> {
+        for (field, value) in [("x_m", x_m), ("y_m", y_m)] {
+            if !value.is_finite() {
+                return Err(GeometryError::NotFinite {
+                    leg: i,
+                    field,
+                    value,
+                });
+            }
+        }
+        if let Some(l) = self.legs.get_mut(i) {
+            (l.x_m, l.y_m) = (x_m, y_m);
+        }
+        Ok(())
+    }
+
     /// Hip of leg `i` as a body-frame vector.
     pub fn hip(&self, i: usize) -> Vector3<f64> {
         let l = &self.legs[i];

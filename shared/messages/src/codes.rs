@@ -97,6 +97,29 @@ codes! {
     }
 }
 
+codes! {
+    /// Where a frame walker's walk is ([`crate::leg_targets::LegTargets::walk`]): the gait
+    /// planner's phases (`minslip_gait::Phase`, by the same names), then the walk's end.
+    pub mod walk: u8, other = "unknown" {
+        /// Not walking (a standing command, or no frames).
+        NONE = 0 => "none",
+        /// The stepping frame's legs retract.
+        LIFT = 1 => "lift",
+        /// The drive moves the stepping frame.
+        SLIDE = 2 => "slide",
+        /// The stepping frame's legs extend to contact.
+        LOWER = 3 => "lower",
+        /// A common leg change.
+        ALTITUDE = 4 => "altitude",
+        /// Every foot down; the body levels.
+        LEVEL = 5 => "level",
+        /// Every step asked for is done.
+        DONE = 6 => "done",
+        /// The walk stopped before its last step (the solver's statistics say why).
+        STOPPED = 7 => "stopped",
+    }
+}
+
 // sensor_sample
 codes! {
     /// Why ingest marked a sample invalid (bit flags in [`crate::sensor_sample::SensorSample::reject`]).

@@ -282,6 +282,39 @@ pub trait Topic: Copy + Default + core::fmt::Debug + ZeroCopySend + Send + 'stat
     /// consumer the platform stalls for 256 periods; a large topic whose newest sample is all
     /// that matters asks for fewer, or its shared memory grows with every queued sample.
     const BUFFER: usize = 256;
+    /// The sizes of this sample's earlier layouts, bytes: each a prefix of today's (fields
+    /// are only ever appended, each earlier size the `offset_of!` of the first field appended
+    /// after it), read by [`Topic::upgrade`] (a log written by an earlier minslip).
+    const OLDER: &'static [usize] = &[];
+
+    /// Fills, in a sample read from an earlier layout of `len` bytes, the fields appended
+    /// since that do not mean what their `Default` means (worked out from the older fields).
+    fn upgraded(&mut self, _len: usize) {}
+
+    /// A sample from the bytes of an earlier layout ([`Topic::OLDER`]): its fields as
+    /// written, those appended since at their `Default` (then [`Topic::upgraded`]). `None` for
+    /// any other length.
+    fn upgrade(b: &[u8]) -> Option<Self> {
+        if b.len() >= size_of::<Self>() || !Self::OLDER.contains(&b.len()) {
+            return None;
+        }
+        let mut v = Self::default();
+        // SAFETY: an earlier layout is this one's prefix (fields are only appended), the
+        // destination is a valid sample longer than `b`, and every bit pattern of a message's
+        // integer and float fields is valid (the wire rules).
+        unsafe {
+            std::ptr::copy_nonoverlapping(b.as_ptr(), (&raw mut v).cast::<u8>(), b.len());
+        }
+        v.upgraded(b.len());
+        Some(v)
+    }
+}
+
+/// The bytes of a plain-data sample.
+pub fn bytes_of<T: Topic>(v: &T) -> &[u8] {
+    // SAFETY: minslip messages are #[repr(C)] plain data with explicit padding fields; the
+    // slice covers exactly the value and lives no longer than the borrow.
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
 }
 
 /// Per-hop CLOCK_MONOTONIC timestamps of one tick's journey round the loop, ns (0: not yet).

@@ -7,7 +7,10 @@
 /// [`crate::Topic`] impl with [`crate::TopicId`]`::$ty`. A topic whose newest sample is all
 /// that matters gives its subscriber queue with `buffer = N`.
 macro_rules! topic {
-    ($ty:ident, $name:literal $(, buffer = $buffer:expr)?) => {
+    (
+        $ty:ident, $name:literal $(, buffer = $buffer:expr)?
+        $(, older = [$($older:expr),+] $(, upgraded = $upgraded:path)?)?
+    ) => {
         /// Short name.
         pub const NAME: &str = $name;
         /// Service name (also the event service's).
@@ -16,6 +19,14 @@ macro_rules! topic {
         impl Topic for $ty {
             const ID: TopicId = TopicId::$ty;
             $(const BUFFER: usize = $buffer;)?
+            $(
+                const OLDER: &'static [usize] = &[$($older),+];
+                $(
+                    fn upgraded(&mut self, len: usize) {
+                        $upgraded(self, len)
+                    }
+                )?
+            )?
         }
     };
 }
@@ -84,6 +95,19 @@ macro_rules! topic_ids {
             pub const fn size(self) -> usize {
                 match self {
                     $(TopicId::$id => size_of::<$module::$id>(),)+
+                }
+            }
+
+            /// The bytes of today's sample from those of an earlier layout of this topic's
+            /// ([`Topic::upgrade`]); `None` for any other length.
+            pub fn upgrade(self, b: &[u8]) -> Option<Vec<u8>> {
+                match self {
+                    $(TopicId::$id => {
+                        if <$module::$id as Topic>::OLDER.is_empty() {
+                            return None;
+                        }
+                        <$module::$id as Topic>::upgrade(b).map(|v| crate::bytes_of(&v).to_vec())
+                    })+
                 }
             }
         }

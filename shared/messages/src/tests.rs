@@ -132,6 +132,7 @@ fn every_code_has_its_own_name_and_others_get_the_default() {
 /// fields as written, the (cos, sin) of its angles; other lengths are refused.
 #[test]
 fn an_older_foot_estimate_reads_with_its_slopes_worked_out() {
+    use crate::Topic;
     use crate::foot_estimate::{FootEstimate, SIZE_WITHOUT_COS_SIN};
     let mut e = FootEstimate {
         n_legs: 4,
@@ -151,7 +152,7 @@ fn an_older_foot_estimate_reads_with_its_slopes_worked_out() {
         )
     };
     assert!(SIZE_WITHOUT_COS_SIN < bytes.len());
-    let old = FootEstimate::from_older(&bytes[..SIZE_WITHOUT_COS_SIN]);
+    let old = <FootEstimate as Topic>::upgrade(&bytes[..SIZE_WITHOUT_COS_SIN]);
     let old = old.unwrap_or_else(|| panic!("the older layout did not read"));
     assert_eq!(
         (
@@ -168,6 +169,83 @@ fn an_older_foot_estimate_reads_with_its_slopes_worked_out() {
         [(-0.1f64).cos(), (-0.1f64).sin()]
     );
     assert_eq!(old.pitch_slope_cos_sin[0], [1.0, 0.0]);
-    assert!(FootEstimate::from_older(&bytes[..SIZE_WITHOUT_COS_SIN - 1]).is_none());
-    assert!(FootEstimate::from_older(bytes).is_none());
+    assert!(<FootEstimate as Topic>::upgrade(&bytes[..SIZE_WITHOUT_COS_SIN - 1]).is_none());
+    assert!(<FootEstimate as Topic>::upgrade(bytes).is_none());
+}
+
+/// Every earlier layout of every topic reads as today's sample: its fields as written, the
+/// walk's fields (appended since) at their meaning for a log without them (no drive, the
+/// body's position not estimated, not walking); a length that is no layout's is refused.
+#[test]
+fn the_samples_of_earlier_layouts_read_with_the_fields_appended_since_at_default() {
+    use crate::leg_targets::LegTargets;
+    use crate::raw_frame::RawFrame;
+    use crate::sensor_sample::SensorSample;
+    use crate::setpoints::Setpoints;
+    fn check<T: Topic + PartialEq>(mut v: T, set: impl Fn(&mut T), old: &dyn Fn(&T) -> bool) {
+        set(&mut v);
+        let bytes = crate::bytes_of(&v).to_vec();
+        let older = T::OLDER;
+        assert!(!older.is_empty(), "{}", T::NAME);
+        for &len in older {
+            let up = T::ID.upgrade(&bytes[..len]);
+            let up = up.unwrap_or_else(|| panic!("{} of {len} bytes did not read", T::NAME));
+            let back = T::upgrade(&bytes[..len])
+                .unwrap_or_else(|| panic!("{} of {len} bytes did not upgrade", T::NAME));
+            // The wire's upgrade (by topic id, as the log reader does it) is the same bytes.
+            assert_eq!(crate::bytes_of(&back), &up[..], "{}", T::NAME);
+            assert!(old(&back), "{} from {len} bytes: {back:?}", T::NAME);
+            assert_ne!(back, v, "{}: the appended fields came through", T::NAME);
+            assert!(T::ID.upgrade(&bytes[..len - 1]).is_none());
+        }
+        assert!(
+            T::ID.upgrade(&bytes).is_none(),
+            "today's layout is no upgrade"
+        );
+    }
+    check(
+        RawFrame::default(),
+        |f| {
+            f.n_legs = 8;
+            f.roll_rad = 0.25;
+            f.drive_m = 0.1;
+            f.has_drive = 1;
+        },
+        &|f| f.n_legs == 8 && f.roll_rad == 0.25 && f.drive_m == 0.0 && f.has_drive == 0,
+    );
+    check(
+        SensorSample::default(),
+        |s| {
+            s.lost = 3;
+            s.roll_rad = -0.5;
+            s.position_valid = 1;
+            s.body_position_m = [1.0, 2.0, 3.0];
+        },
+        &|s| {
+            s.lost == 3
+                && s.roll_rad == -0.5
+                && s.position_valid == 0
+                && s.body_position_m == [0.0; 3]
+        },
+    );
+    check(
+        LegTargets::default(),
+        |t| {
+            t.plan_id = 9;
+            t.refusal = 2;
+            t.walk = crate::codes::walk::SLIDE;
+            t.step = 4;
+        },
+        &|t| t.plan_id == 9 && t.refusal == 2 && t.walk == crate::codes::walk::NONE && t.step == 0,
+    );
+    check(
+        Setpoints::default(),
+        |s| {
+            s.valid = 1;
+            s.length_m[15] = 1.5;
+            s.drive_m = -0.2;
+            s.has_drive = 1;
+        },
+        &|s| s.valid == 1 && s.length_m[15] == 1.5 && s.drive_m == 0.0 && s.has_drive == 0,
+    );
 }

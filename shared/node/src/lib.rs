@@ -38,6 +38,7 @@ pub mod hlog;
 pub mod map_stats;
 pub mod stage;
 pub mod stats;
+pub mod walk_stats;
 pub mod windows;
 
 pub use accounting::{LoopAccounting, LoopWindow};

@@ -17,7 +17,7 @@ pub use crate::hist::{Allocs, Hist, new_histogram, new_histograms};
 pub use crate::map_stats::{EstimatorStats, MapperStats};
 
 /// Version of the statistics record; a reader refuses any other.
-pub const STATS_VERSION: u32 = 6;
+pub const STATS_VERSION: u32 = 7;
 
 /// Largest statistics file read, bytes.
 pub const MAX_STATS_BYTES: u64 = 64 << 20;
@@ -47,6 +47,8 @@ pub struct SolverStats {
     /// Whether its maneuver (steps and re-plans included) was over at the end: the legs
     /// arrived, or gave up arriving, and nothing more was planned.
     pub settled: bool,
+    /// The walk of a frame walker (`None`: the command in force asked for no steps).
+    pub walk: Option<crate::walk_stats::WalkStats>,
 }
 
 crate::counters! {
@@ -137,6 +139,10 @@ pub struct ActuatorStats {
     pub duration_s: f64,
     /// In a run with probe windows, the figures of each kind of window.
     pub windows: Option<crate::windows::WindowStats>,
+    /// A frame walker's steps as the emulator saw them (empty: no walk).
+    pub walk: Vec<crate::walk_stats::StepTruth>,
+    /// The tip-over that put the walker in safe hold for the rest of the run, in words.
+    pub tip_over: Option<String>,
 }
 
 /// What a service reports beyond the common part.

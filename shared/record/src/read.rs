@@ -4,7 +4,6 @@ use crate::{
     CHUNK_HEADER, CHUNK_MAGIC, Damage, Header, LogError, MAGIC, MAGIC_V1, Record, VERSION,
     from_bytes, limits, record_crc,
 };
-use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::{Topic, TopicId};
 use std::collections::VecDeque;
 use std::io::{BufReader, ErrorKind, Read};
@@ -33,9 +32,10 @@ pub struct LogReader<R: Read> {
     pub torn_bytes: u64,
     /// Records of a topic this minslip does not know (kept, counted).
     pub unknown_topics: u64,
-    /// Records written in an older layout of their sample, read as today's (foot estimates
-    /// from before they carried their slopes as (cos, sin)): a replay of such a log is one of
-    /// another version's.
+    /// Records written in an older layout of their sample, read as today's (`Topic::OLDER`:
+    /// foot estimates from before they carried their slopes as (cos, sin), loop samples from
+    /// before they carried the frame drive and the body's position): a replay of such a log
+    /// is one of another version's.
     pub upgraded: u64,
 }
 
@@ -210,10 +210,8 @@ impl<R: Read> LogReader<R> {
             self.pending.push_back(r);
             return;
         };
-        if t == TopicId::FootEstimate
-            && let Some(e) = FootEstimate::from_older(&r.payload)
-        {
-            r.payload = crate::bytes_of(&e).to_vec();
+        if let Some(b) = t.upgrade(&r.payload) {
+            r.payload = b;
             self.upgraded += 1;
             self.pending.push_back(r);
             return;

@@ -15,7 +15,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// The scenarios shipped in `rigs/`, embedded: (name, file name, text).
-pub const EMBEDDED: [(&str, &str, &str); 2] = [
+pub const EMBEDDED: [(&str, &str, &str); 3] = [
     (
         "level-then-tilt",
         "level-then-tilt.scenario.toml",
@@ -25,6 +25,11 @@ pub const EMBEDDED: [(&str, &str, &str); 2] = [
         "table1",
         "table1.scenario.toml",
         include_str!("../../../rigs/table1.scenario.toml"),
+    ),
+    (
+        "traverse",
+        "traverse.scenario.toml",
+        include_str!("../../../rigs/traverse.scenario.toml"),
     ),
 ];
 
@@ -62,6 +67,8 @@ struct RawCommand {
     at_s: f64,
     pitch_deg: f64,
     roll_deg: f64,
+    #[serde(default)]
+    steps: u32,
 }
 
 /// One absolute attitude command.
@@ -73,7 +80,13 @@ pub struct Command {
     pub pitch_rad: f64,
     /// Target roll, rad.
     pub roll_rad: f64,
+    /// Steps to walk (a frame walker; 0: stand), leveling to the rig's `gait.body` after
+    /// each.
+    pub steps: u32,
 }
+
+/// Most steps one command walks.
+pub const MAX_STEPS: u32 = 10_000;
 
 /// An injected fault (scenario `[[faults]]`).
 #[derive(Debug, Clone, PartialEq)]
@@ -251,6 +264,7 @@ impl Scenario {
                 at_s: 0.5,
                 pitch_rad: 0.0,
                 roll_rad: 0.0,
+                steps: 0,
             }],
             faults: Vec::new(),
         }
@@ -290,6 +304,18 @@ impl Scenario {
     /// rig's group and at one of its legs.
     pub fn check_against(&self, rig: &Rig) -> Result<(), RigError> {
         let bad = Bad(&self.source);
+        if let Some(i) = self.commands.iter().position(|c| c.steps > 0)
+            && rig.walker.frames.is_none()
+        {
+            return Err(bad.at(
+                format!("commands[{i}].steps"),
+                self.commands[i].steps,
+                &format!(
+                    "rig {} is no frame walker (legs[].frame, [frame_drive]): it cannot walk",
+                    rig.name
+                ),
+            ));
+        }
         let group = rig.group();
         for (i, f) in self.faults.iter().enumerate() {
             if let Some(s) = f.kind.service()
@@ -332,10 +358,18 @@ fn command(bad: &Bad<'_>, i: usize, c: &RawCommand, last: &mut f64) -> Result<Co
             ));
         }
     }
+    if c.steps > MAX_STEPS {
+        return Err(bad.at(
+            format!("commands[{i}].steps"),
+            c.steps,
+            &format!("at most {MAX_STEPS} steps"),
+        ));
+    }
     Ok(Command {
         at_s,
         pitch_rad: c.pitch_deg.to_radians(),
         roll_rad: c.roll_deg.to_radians(),
+        steps: c.steps,
     })
 }
 

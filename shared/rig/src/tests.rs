@@ -659,7 +659,41 @@ const BAD_SCENARIOS: &[(&str, &str)] = &[
         "[[faults]]\nat_s = 1.0\nkind = \"kill\"\nservice = \"msza-solver\"\nwhen = 3\n",
         "unknown field `when`",
     ),
+    (
+        "[[commands]]\nat_s = 0.5\npitch_deg = 0.0\nroll_deg = 0.0\nsteps = 10001\n",
+        "commands[0].steps = 10001: at most 10000 steps",
+    ),
+    (
+        "[[commands]]\nat_s = 0.5\npitch_deg = 0.0\nroll_deg = 0.0\nsteps = -1\n",
+        "commands[0].steps",
+    ),
 ];
+
+#[test]
+fn a_walking_command_needs_a_frame_walker() {
+    use crate::scenario::Scenario;
+    let s = Scenario::load(Path::new("traverse")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(s.commands.iter().map(|c| c.steps).sum::<u32>(), 6);
+    let walker = Rig::load(Path::new("dante-walk")).unwrap_or_else(|e| panic!("{e}"));
+    s.check_against(&walker).unwrap_or_else(|e| panic!("{e}"));
+    let dante = Rig::load(Path::new("dante")).unwrap_or_else(|e| panic!("{e}"));
+    let msg = s
+        .check_against(&dante)
+        .map(|()| String::new())
+        .unwrap_or_else(|e| e.to_string());
+    assert!(
+        msg.contains("traverse")
+            && msg.contains("commands[0].steps = 6")
+            && msg.contains("no frame walker"),
+        "{msg}"
+    );
+    // A standing command is fine on both.
+    let stand = Scenario::load(Path::new("level-then-tilt")).unwrap_or_else(|e| panic!("{e}"));
+    assert!(stand.commands.iter().all(|c| c.steps == 0));
+    stand
+        .check_against(&dante)
+        .unwrap_or_else(|e| panic!("{e}"));
+}
 
 #[test]
 fn malformed_scenarios_name_file_key_and_value() {

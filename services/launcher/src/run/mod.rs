@@ -13,6 +13,7 @@ pub mod report;
 pub mod summary;
 pub mod terrain;
 pub mod timeline;
+pub mod walk;
 pub mod windows;
 use player::Player;
 
@@ -90,6 +91,10 @@ pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
             report.final_attitude_error_deg,
             report.goal.tolerance_deg
         );
+        return Ok(EXIT_GOAL);
+    }
+    if let Some(why) = report.walk.as_ref().and_then(walk::WalkReport::unfinished) {
+        let _ = writeln!(std::io::stderr(), "minslip: the walk was not done: {why}");
         return Ok(EXIT_GOAL);
     }
     Ok(0)

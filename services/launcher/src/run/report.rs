@@ -225,6 +225,9 @@ pub struct RunReport {
     /// sampled once 10 s in (half-way through a shorter run).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory: Option<super::memory::GroupMemory>,
+    /// A live traverse (a command with `steps`): its steps, planned and true.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub walk: Option<super::walk::WalkReport>,
     /// Records written to the log.
     pub records: u64,
     /// With `--foxglove`: what the live view served (its URL, most clients, messages per
@@ -398,6 +401,15 @@ impl RunReport {
             super::windows::WindowsReport::of(w, c.period_ns(), c.deadline_us, r.figures.ticks)
         });
         r.leveling(rig, stats, a);
+        r.walk = super::walk::WalkReport::of(
+            rig,
+            stats
+                .get(&ServiceId::MszaSolver)
+                .and_then(ServiceStats::solver)
+                .and_then(|s| s.walk.as_ref()),
+            a.map_or(&[][..], |a| a.walk.as_slice()),
+            a.and_then(|a| a.tip_over.as_deref()),
+        );
         r.terrain_map = super::terrain::MapReport::of(stats);
         r
     }

@@ -265,6 +265,9 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         };
     }
     leveling(w, r)?;
+    if let Some(walk) = &r.walk {
+        walk.summary(w)?;
+    }
     writeln!(w)?;
     latency(w, r)?;
     chain_parts(w, r)?;

@@ -60,7 +60,7 @@ impl<'a> Timeline<'a> {
                 pitch_rad: c.pitch_rad,
                 roll_rad: c.roll_rad,
                 source: source::SCENARIO,
-                _pad: 0,
+                steps: c.steps,
             };
             self.last_command = Some(cmd);
             return Some((Due::Command(cmd), None));

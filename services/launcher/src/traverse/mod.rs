@@ -27,6 +27,7 @@ mod files;
 mod merge;
 mod report;
 
+pub(crate) use report::with_leg_name;
 pub use report::{
     Campaign, Foothold, Ratio, StepRow, StopRow, TerrainCase, Timing, TraverseReport, TraverseRow,
 };

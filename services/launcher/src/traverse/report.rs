@@ -297,7 +297,7 @@ pub(super) fn row(method: Method, case: &TerrainCase, rig: &Rig, o: &Outcome) ->
 }
 
 /// `reason` with leg `leg`'s name beside its number (`leg 0 (fl-outer)`).
-fn with_leg_name(reason: &str, leg: Option<usize>, rig: &Rig) -> String {
+pub(crate) fn with_leg_name(reason: &str, leg: Option<usize>, rig: &Rig) -> String {
     match leg {
         Some(i) if i < rig.legs() => reason.replacen(
             &format!("leg {i}"),

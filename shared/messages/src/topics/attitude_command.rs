@@ -22,6 +22,7 @@ pub struct AttitudeCommand {
     pub roll_rad: f64,
     /// Who issued it ([`source`] code).
     pub source: u32,
-    /// Padding.
-    pub _pad: u32,
+    /// Steps to walk under this command (a frame walker; 0: stand). After each step the
+    /// body levels to the rig's `gait.body`; the attitude above is held before and after.
+    pub steps: u32,
 }

@@ -6,7 +6,12 @@ use super::prelude::*;
 
 pub use crate::codes::{map_fallback, origin};
 
-topic!(FootEstimate, "foot_estimate");
+topic!(
+    FootEstimate,
+    "foot_estimate",
+    older = [SIZE_WITHOUT_COS_SIN, SIZE_WITHOUT_DRIVE],
+    upgraded = FootEstimate::upgraded_from
+);
 
 /// Slopes and the predicted non-slip foot for one sensor sample.
 #[repr(C)]
@@ -71,33 +76,41 @@ pub struct FootEstimate {
     pub pitch_slope_cos_sin: [[f64; 2]; MAX_LEGS],
     /// Per foot, the roll-plane slope likewise: (cos, sin) of `roll_slope_rad`.
     pub roll_slope_cos_sin: [[f64; 2]; MAX_LEGS],
+    /// The stance's drive and body position (the sensor sample's): the frame drive's
+    /// position, m (0 without a drive).
+    pub drive_m: f64,
+    /// 1 when the walker has a frame drive (`drive_m` is a reading).
+    pub has_drive: u8,
+    /// 1 when `body_position_m` is ingest's estimate (0, in a log written before it was:
+    /// the rig's initial position).
+    pub position_valid: u8,
+    /// Padding.
+    pub _pad_walk: [u8; 6],
+    /// The body's position estimate, world frame, m: leg odometry from the planted feet,
+    /// the leg lengths, the attitude and the drive (`minslip_gait::Odometry`), from the rig's
+    /// initial position; every stage places the feet with it.
+    pub body_position_m: [f64; 3],
 }
 
 /// The size of a foot estimate before it carried its slopes as (cos, sin), bytes: what logs
-/// written before hold (read by [`FootEstimate::from_older`]).
+/// written before hold (the (cos, sin) are worked out from the angles when read).
 pub const SIZE_WITHOUT_COS_SIN: usize = std::mem::offset_of!(FootEstimate, pitch_slope_cos_sin);
 
+/// The size of a foot estimate before it carried the drive and the body position, bytes.
+pub const SIZE_WITHOUT_DRIVE: usize = std::mem::offset_of!(FootEstimate, drive_m);
+
 impl FootEstimate {
-    /// A foot estimate from the bytes of one written before it carried its slopes as (cos,
-    /// sin) ([`SIZE_WITHOUT_COS_SIN`] of them): its fields as written, the (cos, sin) worked
-    /// out from the angles. `None` for any other length.
-    pub fn from_older(b: &[u8]) -> Option<Self> {
-        if b.len() != SIZE_WITHOUT_COS_SIN {
-            return None;
-        }
-        let mut e = Self::default();
-        // SAFETY: the older layout is this one's prefix (the new fields were appended), the
-        // destination is a valid FootEstimate at least `b.len()` bytes long, and every bit
-        // pattern of its integer and float fields is valid.
-        unsafe {
-            std::ptr::copy_nonoverlapping(b.as_ptr(), (&raw mut e).cast::<u8>(), b.len());
+    /// Fills what a foot estimate of an earlier layout (`len` bytes) lacks: the (cos, sin)
+    /// of its slope angles when it was written before it carried them.
+    fn upgraded_from(&mut self, len: usize) {
+        if len > SIZE_WITHOUT_COS_SIN {
+            return;
         }
         for i in 0..MAX_LEGS {
-            let (ps, pc) = e.pitch_slope_rad[i].sin_cos();
-            let (rs, rc) = e.roll_slope_rad[i].sin_cos();
-            e.pitch_slope_cos_sin[i] = [pc, ps];
-            e.roll_slope_cos_sin[i] = [rc, rs];
+            let (ps, pc) = self.pitch_slope_rad[i].sin_cos();
+            let (rs, rc) = self.roll_slope_rad[i].sin_cos();
+            self.pitch_slope_cos_sin[i] = [pc, ps];
+            self.roll_slope_cos_sin[i] = [rc, rs];
         }
-        Some(e)
     }
 }

@@ -2,9 +2,13 @@
 
 use super::prelude::*;
 
-pub use crate::codes::refusal;
+pub use crate::codes::{refusal, walk};
 
-topic!(LegTargets, "leg_targets");
+topic!(
+    LegTargets,
+    "leg_targets",
+    older = [std::mem::offset_of!(LegTargets, walk)]
+);
 
 /// The maneuver in force.
 #[repr(C)]
@@ -41,4 +45,16 @@ pub struct LegTargets {
     pub refusal: u32,
     /// Padding.
     pub _pad3: u32,
+    /// Where the walk is ([`walk`] code; 0: not walking). In the lift, slide, lower and
+    /// altitude phases the lengths are this tick's setpoints (the gait planner moves the
+    /// legs at their speed), passed on as they are.
+    pub walk: u8,
+    /// 1 when `drive_m` is a setpoint (a walker with a frame drive).
+    pub has_drive: u8,
+    /// Padding.
+    pub _pad_walk: [u8; 2],
+    /// The step in progress, from 0 (the steps done, once the walk is over).
+    pub step: u32,
+    /// The frame drive's setpoint, m.
+    pub drive_m: f64,
 }

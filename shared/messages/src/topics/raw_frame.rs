@@ -3,7 +3,11 @@
 
 use super::prelude::*;
 
-topic!(RawFrame, "raw_frame");
+topic!(
+    RawFrame,
+    "raw_frame",
+    older = [std::mem::offset_of!(RawFrame, drive_m)]
+);
 
 /// Raw sensor frame as the hardware reports it.
 #[repr(C)]
@@ -28,4 +32,10 @@ pub struct RawFrame {
     pub pitch_rad: f64,
     /// IMU roll, rad.
     pub roll_rad: f64,
+    /// The frame drive's encoder, m (0 without a drive).
+    pub drive_m: f64,
+    /// 1 when the walker has a frame drive (`drive_m` is a reading).
+    pub has_drive: u8,
+    /// Padding.
+    pub _pad2: [u8; 7],
 }
