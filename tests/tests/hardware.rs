@@ -363,3 +363,47 @@ fn the_loop_closes_across_a_network_between_two_hosts() -> Result<()> {
     );
     Ok(())
 }
+
+/// A frame walker walks through the bridge: the drive's setpoints go out in version-2
+/// setpoint frames and its encoder comes back in the sensor frames, so the odometry, fed
+/// from the wire, puts the body where the in-process walk does.
+#[test]
+fn a_frame_walker_walks_through_the_hardware_bridge() -> Result<()> {
+    let dir = scratch("hw-walk")?;
+    let ctl = Controllers::start_rig(&dir, None, "127.0.0.1:0", "dante-walk")?;
+    let rig = dir.join("hw-walk.toml");
+    std::fs::write(
+        &rig,
+        format!(
+            "{}\n[hardware]\nbackend = \"hardware\"\ncontroller = \"{}\"\n",
+            include_str!("../../rigs/dante-walk.toml"),
+            ctl.addr
+        ),
+    )?;
+    let scn = dir.join("walk2.scenario.toml");
+    std::fs::write(
+        &scn,
+        "name = \"walk2\"\n[[commands]]\nat_s = 0.5\npitch_deg = 0.0\nroll_deg = 0.0\nsteps = 2\n",
+    )?;
+    let r = run(&dir, &rig.display().to_string(), &scn, 11.0, "run")?;
+    let w = &r["walk"];
+    ensure!(
+        num(w, "/steps_done")? == 2.0 && w["stopped"].is_null(),
+        "{w}"
+    );
+    // The second step (the outer frame's full stride) moves the body half a metre.
+    ensure!((num(w, "/distance_m")? - 0.5).abs() < 5e-3, "{w}");
+    // No truth from hardware: the emulator behind the wire is the walker, not the report's.
+    ensure!(
+        w["true_distance_m"].is_null() && w["slip_total_m"].is_null(),
+        "{w}"
+    );
+    for s in w["steps"].as_array().context("steps")? {
+        ensure!(
+            s["within_goal"] == true && s["slip_m"] == serde_json::json!([]),
+            "{s}"
+        );
+    }
+    ctl.stop(&dir)?;
+    Ok(())
+}

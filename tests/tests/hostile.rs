@@ -118,6 +118,7 @@ impl FakeBridge {
             tick,
             residence_ns: 1000,
             length_m,
+            drive_m: 0.0,
         }
     }
 }
@@ -164,7 +165,7 @@ fn hostile_setpoint_frames_are_refused_and_counted_sanely() -> Result<()> {
     b.sock.send_to(&b.buf[..n], to)?;
     let t0 = Instant::now();
     let mut k = 0u64;
-    while t0.elapsed() < Duration::from_millis(2500) {
+    while t0.elapsed() < Duration::from_millis(3000) {
         let (tick, lengths) = b.sensor()?;
         k += 1;
         // The hostile frame first, then the good one (with the next frame count).
@@ -195,6 +196,22 @@ fn hostile_setpoint_frames_are_refused_and_counted_sanely() -> Result<()> {
                 f.seq = f.seq.wrapping_sub(50);
                 b.send(&f)?;
             }
+            // A NaN drive setpoint (version 2, CRC-valid): refused at the wire.
+            1500 => {
+                let mut f = b.setpoint(tick, lengths);
+                f.flags |= hw::flags::DRIVE;
+                f.drive_m = f64::NAN;
+                b.send(&f)?;
+            }
+            // A drive setpoint to a walker without a drive: the legs move, the drive is
+            // refused and counted.
+            1800 => {
+                let mut f = b.setpoint(tick, lengths);
+                f.flags |= hw::flags::DRIVE;
+                f.drive_m = 0.25;
+                b.send(&f)?;
+                continue;
+            }
             _ => {}
         }
         let good = b.setpoint(tick, lengths);
@@ -205,7 +222,8 @@ fn hostile_setpoint_frames_are_refused_and_counted_sanely() -> Result<()> {
     let r: Value = serde_json::from_slice(&out.stdout)?;
     let c = &r["counters"];
     let get = |k: &str| c[k].as_u64().with_context(|| format!("counter {k}: {c}"));
-    ensure!(get("refused_not_finite")? == 1, "{c}");
+    ensure!(get("refused_not_finite")? == 2, "{c}");
+    ensure!(get("refused_drive_setpoints")? == 1, "{c}");
     ensure!(get("setpoint_duplicates")? >= 199, "{c}");
     ensure!(get("sequence_jumps")? >= 1, "{c}");
     ensure!(get("setpoint_reordered")? == 1, "{c}");

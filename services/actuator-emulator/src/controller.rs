@@ -126,6 +126,10 @@ impl Controller {
                 };
                 sp.env.seq = s.tick;
                 sp.length_m[..self.n].copy_from_slice(&s.length_m[..self.n]);
+                if s.flags & flags::DRIVE != 0 {
+                    sp.has_drive = 1;
+                    sp.drive_m = s.drive_m;
+                }
                 let due = t.due_ns(s.tick);
                 sp.env.stamps.tick_ns = due;
                 let late_before = self.act.acc.counters.late_setpoints;
@@ -176,6 +180,10 @@ impl Controller {
         };
         if self.act.safe_holding() {
             f.flags |= flags::SAFE_HOLD;
+        }
+        if raw.has_drive != 0 {
+            f.flags |= flags::DRIVE;
+            f.drive_m = raw.drive_m;
         }
         if let Some((tick, e2e, tx)) = self.answer {
             f.answered_tick = tick;

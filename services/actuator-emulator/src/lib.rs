@@ -349,6 +349,9 @@ impl Actuators {
             &lengths[..self.n],
             out,
         );
+        (out.walk, out.step) = self.walk_at;
+        out.has_drive = u8::from(self.emu.has_drive());
+        out.drive_m = self.emu.drive_m();
     }
 
     /// The loop's counters so far, with the losses in transport: sequence gaps that injected

@@ -9,13 +9,13 @@ use crate::msgs::{
     AttitudeCommandMsg, FaultMsg, FootEstimateMsg, LegTargetsMsg, LoopStatusMsg, RawFrameMsg,
     SensorSampleMsg, SetpointsMsg, StatusMsg,
 };
-use crate::scene::{Pose3, Scene, stamp};
+use crate::scene::{Body, Pose3, Scene, stamp};
 use foxglove::messages::{
     FrameTransform, Grid, Log, PackedElementField, Pose, Quaternion, SceneUpdate, Vector2, Vector3,
     log::Level, packed_element_field::NumericType,
 };
 use foxglove::{Channel, Context, Encode};
-use minslip_math::{Attitude, Geometry};
+use minslip_math::Attitude;
 use minslip_messages::attitude_command::{AttitudeCommand, source};
 use minslip_messages::fault::{Fault, kind};
 use minslip_messages::foot_estimate::FootEstimate;
@@ -81,6 +81,10 @@ pub struct Channels {
     /// The body's height in the scene's world frame, last drawn (the map's heights are the
     /// body's).
     body_z_m: f64,
+    /// The body's position in the ground plane from its start, by the newest sample's
+    /// odometry, m.
+    body_xy_m: [f64; 2],
+    start_xy_m: [f64; 2],
     drawer: Scene,
     last_scene_ns: Option<u64>,
     held: bool,
@@ -95,8 +99,8 @@ impl std::fmt::Debug for Channels {
 }
 
 impl Channels {
-    /// The channels of a walker `g` on `ctx`.
-    pub fn new(ctx: &Arc<Context>, g: Geometry) -> Self {
+    /// The channels of walker `body` on `ctx`.
+    pub fn new(ctx: &Arc<Context>, body: Body) -> Self {
         let t = topic_channel;
         Self {
             raw_frame: Counted::new(ctx, t(TopicId::RawFrame)),
@@ -113,7 +117,9 @@ impl Channels {
             events: Counted::new(ctx, EVENTS.into()),
             terrain_map: Counted::new(ctx, t(TopicId::TerrainMap)),
             body_z_m: 0.0,
-            drawer: Scene::new(g),
+            body_xy_m: [0.0; 2],
+            start_xy_m: body.start_xy_m,
+            drawer: Scene::new(body),
             last_scene_ns: None,
             held: false,
         }
@@ -190,6 +196,8 @@ impl Channels {
                     pitch_rad: f.pitch_rad,
                     roll_rad: f.roll_rad,
                 },
+                drive_m: if f.has_drive != 0 { f.drive_m } else { 0.0 },
+                body_xy_m: self.body_xy_m,
             },
             unix_ns,
         );
@@ -215,9 +223,11 @@ impl Channels {
             timestamp: Some(stamp(unix_ns)),
             frame_id: "world".into(),
             pose: Some(Pose {
+                // The map's origin is relative to the body in the ground plane; the world
+                // frame's origin is under the body's start.
                 position: Some(Vector3 {
-                    x: m.origin_x_m,
-                    y: m.origin_y_m,
+                    x: m.origin_x_m + self.body_xy_m[0],
+                    y: m.origin_y_m + self.body_xy_m[1],
                     z: self.body_z_m,
                 }),
                 orientation: Some(Quaternion {
@@ -242,6 +252,12 @@ impl Channels {
 
     /// A sensor sample.
     pub fn sensor_sample(&mut self, s: &SensorSample, unix_ns: u64) {
+        if s.position_valid != 0 && s.body_position_m.iter().all(|v| v.is_finite()) {
+            self.body_xy_m = [
+                s.body_position_m[0] - self.start_xy_m[0],
+                s.body_position_m[1] - self.start_xy_m[1],
+            ];
+        }
         self.sensor_sample.log(&SensorSampleMsg::from(s), unix_ns);
     }
 

@@ -6,7 +6,6 @@ use crate::FoxgloveError;
 use crate::channels::Channels;
 use foxglove::messages::log::Level;
 use foxglove::{Context, McapAttachment, McapCompression, McapWriteOptions};
-use minslip_math::Geometry;
 use minslip_messages::TopicId;
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::fault::Fault;
@@ -75,11 +74,11 @@ fn sample_ns(r: &Record) -> u64 {
     .map_or(r.recorded_ns, tick)
 }
 
-/// Writes `log` (of walker `g`; its monotonic times mapped to dates by `anchor`) and
+/// Writes `log` (of walker `body`; its monotonic times mapped to dates by `anchor`) and
 /// `events` as MCAP into `out` (the file named `path`); gives `out` back, finished.
 pub fn export<W: Write + Seek + Send + 'static>(
     log: &Log,
-    g: Geometry,
+    body: crate::scene::Body,
     anchor: WallAnchor,
     events: &[Event],
     path: &Path,
@@ -110,7 +109,7 @@ pub fn export<W: Write + Seek + Send + 'static>(
         media_type: "application/toml".into(),
         data: Cow::Borrowed(h.rig_text.as_bytes()),
     })?;
-    let mut ch = Channels::new(&ctx, g);
+    let mut ch = Channels::new(&ctx, body);
     let mut skipped = 0;
     let mut seen_commands = BTreeSet::new();
     for r in &log.records {

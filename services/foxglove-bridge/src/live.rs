@@ -6,7 +6,6 @@
 use crate::FoxgloveError;
 use crate::channels::Channels;
 use foxglove::{Context, WebSocketServer};
-use minslip_math::Geometry;
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::fault::Fault;
 use minslip_messages::foot_estimate::FootEstimate;
@@ -71,11 +70,11 @@ pub struct LiveStats {
     pub server: foxglove::websocket::ServerStats,
 }
 
-/// Serves group `t` (walker `g`) to Foxglove on `host:port` (0: any free port) until `stop`,
+/// Serves group `t` (walker `body`) to Foxglove on `host:port` (0: any free port) until `stop`,
 /// within `limits`; `on_start` hears the port once the server listens.
 pub fn serve<T: Transport>(
     t: &T,
-    g: Geometry,
+    body: crate::scene::Body,
     host: &str,
     port: u16,
     limits: ClientLimits,
@@ -93,7 +92,7 @@ pub fn serve<T: Transport>(
     let mut status = t.side_subscriber::<Status>()?;
     let mut maps = t.side_subscriber::<TerrainMap>()?;
     let ctx = Context::new();
-    let mut ch = Channels::new(&ctx, g);
+    let mut ch = Channels::new(&ctx, body);
     let server = WebSocketServer::new()
         .name("minslip")
         .context(&ctx)

@@ -1,8 +1,10 @@
 //! The walker as a 3-D scene: `/tf` (world -> body: the body's attitude at its starting
-//! height) and `/minslip/scene` (the body, each leg from hip to foot, the feet, the terrain
-//! plane under each foot as the foot estimate gives it, and each foot's slip since the first
-//! frame as an arrow). Frames: `world` (z up, at the ground under the body's start) and
-//! `body` (the rig's body frame: x forward, y left, z up; hips at z = 0).
+//! height, where its leg odometry puts it in the ground plane) and `/minslip/scene` (the body,
+//! each leg from hip to foot, the feet, green in contact and orange in the air, the terrain
+//! plane under each foot as the foot estimate gives it, each planted foot's foothold (where it
+//! touched down) and its slip since as an arrow; a frame walker's moving frame where its drive
+//! puts it). Frames: `world` (z up, at the ground under the body's start) and `body` (the
+//! rig's body frame: x forward, y left, z up; hips at z = 0).
 
 use foxglove::messages::{
     ArrowPrimitive, Color, CubePrimitive, FrameTransform, LinePrimitive, Point3, Pose, Quaternion,
@@ -10,6 +12,7 @@ use foxglove::messages::{
 };
 use minslip_math::{Attitude, Geometry, rotation};
 use minslip_messages::MAX_LEGS;
+use minslip_rig::FrameWalker;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3 as V3};
 
 /// A Foxglove timestamp of `unix_ns`.
@@ -61,27 +64,56 @@ pub struct Pose3 {
     pub contact: [bool; MAX_LEGS],
     /// Attitude.
     pub attitude: Attitude,
+    /// The frame drive's position, m (0 without a drive).
+    pub drive_m: f64,
+    /// The body's position in the ground plane from its start (its odometry), m.
+    pub body_xy_m: [f64; 2],
+}
+
+/// What the scene draws: the walker's legs and, for a frame walker, its frames.
+#[derive(Debug, Clone)]
+pub struct Body {
+    /// The legs (the drive at 0).
+    pub geometry: Geometry,
+    /// The frames and the drive, for a frame walker.
+    pub frames: Option<FrameWalker>,
+    /// The body's initial position in the ground plane (the world frame's origin), m.
+    pub start_xy_m: [f64; 2],
+}
+
+impl Body {
+    /// The body of a rig's walker.
+    pub fn of(w: &minslip_rig::Walker) -> Self {
+        Self {
+            geometry: w.geometry.clone(),
+            frames: w.frames.clone(),
+            start_xy_m: [w.initial.body_position_m.x, w.initial.body_position_m.y],
+        }
+    }
 }
 
 /// Draws the walker of one rig.
 #[derive(Debug, Clone)]
 pub struct Scene {
+    body: Body,
+    /// The legs with the hips where the latest drive puts them.
     g: Geometry,
     /// The body's height over the world origin: its first frame's mean leg length.
     height_m: Option<f64>,
-    /// Each foot's world position in the first frame.
-    start: Option<[V3<f64>; MAX_LEGS]>,
+    /// Each planted foot's world position when it touched down (or in the first frame).
+    anchor: [Option<V3<f64>>; MAX_LEGS],
     /// Pitch and roll slope per foot, rad (the latest estimate).
     slopes: [(f64, f64); MAX_LEGS],
 }
 
 impl Scene {
-    /// The scene of walker `g`.
-    pub fn new(g: Geometry) -> Self {
+    /// The scene of walker `body`.
+    pub fn new(body: Body) -> Self {
         Self {
-            g,
+            g: body.geometry.clone(),
+            body,
             height_m: None,
-            start: None,
+            anchor: [None; MAX_LEGS],
             slopes: [(0.0, 0.0); MAX_LEGS],
         }
     }
@@ -96,31 +128,43 @@ impl Scene {
         }
     }
 
-    fn feet(&self, p: &Pose3, h: f64) -> [V3<f64>; MAX_LEGS] {
+    fn feet(&self, p: &Pose3, at: V3<f64>) -> [V3<f64>; MAX_LEGS] {
         let r = rotation(p.attitude);
         let mut out = [V3::zeros(); MAX_LEGS];
         for (i, o) in out.iter_mut().enumerate().take(p.n.min(self.g.len())) {
             let hip = self.g.hip(i);
-            *o = r * V3::new(hip.x, hip.y, -p.length_m[i]) + V3::new(0.0, 0.0, h);
+            *o = r * V3::new(hip.x, hip.y, -p.length_m[i]) + at;
         }
         out
     }
 
     /// The transform and the scene of `p` at `unix_ns`.
     pub fn draw(&mut self, p: &Pose3, unix_ns: u64) -> (FrameTransform, SceneUpdate) {
+        if let Some(f) = &self.body.frames {
+            // A drive that is not finite leaves the hips where the last one put them.
+            let _ = minslip_gait::place_hips(f, &self.body.geometry, p.drive_m, &mut self.g);
+        }
         let n = p.n.min(self.g.len());
         let h = *self
             .height_m
             .get_or_insert_with(|| p.length_m[..n].iter().sum::<f64>() / n.max(1) as f64);
-        let feet = self.feet(p, h);
-        let start = *self.start.get_or_insert(feet);
+        let at = V3::new(p.body_xy_m[0], p.body_xy_m[1], h);
+        let feet = self.feet(p, at);
+        for i in 0..n {
+            // A foot's foothold: where it touched down; none while it is in the air.
+            self.anchor[i] = match (p.contact[i], self.anchor[i]) {
+                (true, Some(a)) => Some(a),
+                (true, None) => Some(feet[i]),
+                (false, _) => None,
+            };
+        }
         let r = rotation(p.attitude);
         let ts = Some(stamp(unix_ns));
         let tf = FrameTransform {
             timestamp: ts,
             parent_frame_id: "world".into(),
             child_frame_id: "body".into(),
-            translation: Some(v3(V3::new(0.0, 0.0, h))),
+            translation: Some(v3(at)),
             rotation: Some(quat(&r)),
         };
         let (span_x, span_y) = (0..n).fold((0.2f64, 0.2f64), |(x, y), i| {
@@ -193,15 +237,23 @@ impl Scene {
                 size: Some(v3(V3::new(0.35, 0.35, 0.01))),
                 color: rgba(0.55, 0.45, 0.3, 0.5),
             });
-            // Slip since the first frame, along the ground.
-            let d = V3::new(f.x - start[i].x, f.y - start[i].y, 0.0);
+            let Some(start) = self.anchor[i] else {
+                continue;
+            };
+            // The foothold, and the slip since touchdown along the ground.
+            ground.cubes.push(CubePrimitive {
+                pose: pose(start - V3::new(0.0, 0.0, 0.005), &eye),
+                size: Some(v3(V3::new(0.12, 0.12, 0.005))),
+                color: rgba(0.2, 0.2, 0.2, 0.8),
+            });
+            let d = V3::new(f.x - start.x, f.y - start.y, 0.0);
             let len = d.norm();
             if len > 1e-4 {
                 let dir = UnitQuaternion::rotation_between(&V3::x(), &d)
                     .unwrap_or_else(UnitQuaternion::identity);
                 ground.arrows.push(ArrowPrimitive {
                     pose: Some(Pose {
-                        position: Some(v3(start[i])),
+                        position: Some(v3(start)),
                         orientation: Some(Quaternion {
                             x: dir.i,
                             y: dir.j,
@@ -217,13 +269,45 @@ impl Scene {
                 });
             }
         }
+        let mut entities = vec![body, ground];
+        if let Some(fw) = &self.body.frames {
+            entities.push(self.moving_frame(fw, n, ts));
+        }
         (
             tf,
             SceneUpdate {
                 deletions: Vec::new(),
-                entities: vec![body, ground],
+                entities,
             },
         )
+    }
+
+    /// The frame the drive moves, in the body frame: a plate over its hips, where the drive
+    /// puts them.
+    fn moving_frame(&self, fw: &FrameWalker, n: usize, ts: Option<Timestamp>) -> SceneEntity {
+        let hips: Vec<V3<f64>> = (0..n)
+            .filter(|&i| fw.moves_with_drive(i))
+            .map(|i| self.g.hip(i))
+            .collect();
+        let k = hips.len().max(1) as f64;
+        let c = hips.iter().fold(V3::zeros(), |a, h| a + h) / k;
+        let (sx, sy) = hips.iter().fold((0.1f64, 0.1f64), |(x, y), h| {
+            (
+                x.max(2.0 * (h.x - c.x).abs()),
+                y.max(2.0 * (h.y - c.y).abs()),
+            )
+        });
+        SceneEntity {
+            timestamp: ts,
+            frame_id: "body".into(),
+            id: "drive".into(),
+            cubes: vec![CubePrimitive {
+                pose: pose(V3::new(c.x, c.y, 0.12), &Matrix3::identity()),
+                size: Some(v3(V3::new(sx, sy, 0.04))),
+                color: rgba(0.85, 0.6, 0.1, 0.7),
+            }],
+            ..Default::default()
+        }
     }
 }
 
@@ -251,12 +335,18 @@ mod tests {
 
     #[test]
     fn a_level_walker_stands_on_its_feet_and_a_moved_foot_shows_its_slip() {
-        let mut s = Scene::new(square());
+        let mut s = Scene::new(Body {
+            geometry: square(),
+            frames: None,
+            start_xy_m: [0.0; 2],
+        });
         let mut p = Pose3 {
             n: 4,
             length_m: [1.0; MAX_LEGS],
             contact: [true; MAX_LEGS],
             attitude: Attitude::default(),
+            drive_m: 0.0,
+            body_xy_m: [0.0; 2],
         };
         let (tf, sc) = s.draw(&p, 1_700_000_000_123_000_000);
         let t = tf.translation.unwrap_or_default();
@@ -275,5 +365,83 @@ mod tests {
         assert!(!sc.entities[1].arrows.is_empty());
         let ts = sc.entities[1].timestamp.unwrap_or_default();
         assert_eq!((ts.sec(), ts.nsec()), (1_700_000_000, 124_000_000));
+    }
+
+    fn at(p: &Option<Pose>) -> V3<f64> {
+        p.and_then(|p| p.position)
+            .map_or(V3::repeat(f64::NAN), |v| V3::new(v.x, v.y, v.z))
+    }
+
+    #[test]
+    fn a_walking_frame_walker_shows_its_drive_footholds_and_feet_in_the_air() {
+        let rig = minslip_rig::Rig::load(std::path::Path::new("dante-walk"))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let fw = rig
+            .walker
+            .frames
+            .clone()
+            .unwrap_or_else(|| panic!("no frames"));
+        let n = rig.legs();
+        let mut s = Scene::new(Body::of(&rig.walker));
+        let mut p = Pose3 {
+            n,
+            length_m: [0.0; MAX_LEGS],
+            contact: [true; MAX_LEGS],
+            attitude: Attitude::default(),
+            drive_m: 0.0,
+            body_xy_m: [0.0; 2],
+        };
+        p.length_m[..n].copy_from_slice(&rig.walker.initial.lengths_m[..n]);
+        let (_, sc) = s.draw(&p, 1);
+        assert_eq!(sc.entities.len(), 3, "body, feet, drive");
+        let feet0: Vec<V3<f64>> = sc.entities[1].spheres.iter().map(|f| at(&f.pose)).collect();
+        let plate0 = at(&sc.entities[2].cubes[0].pose);
+        // The moving frame lifts and the drive slides it 0.25 m: its feet are in the air (no
+        // foothold), its plate and its feet moved by the drive; the planted ones stay.
+        let moving: Vec<usize> = (0..n).filter(|&i| fw.moves_with_drive(i)).collect();
+        assert!(!moving.is_empty() && moving.len() < n);
+        for &i in &moving {
+            p.contact[i] = false;
+            p.length_m[i] -= 0.05;
+        }
+        p.drive_m = 0.25;
+        let (_, sc) = s.draw(&p, 2);
+        let plate = at(&sc.entities[2].cubes[0].pose);
+        assert!(
+            (plate.y - plate0.y - 0.25).abs() < 1e-12,
+            "{plate} vs {plate0}"
+        );
+        let footholds = sc.entities[1].cubes.len() - n; // one terrain plane per foot besides
+        assert_eq!(footholds, n - moving.len());
+        for i in 0..n {
+            let f = at(&sc.entities[1].spheres[i].pose);
+            if moving.contains(&i) {
+                assert!(
+                    (f.y - feet0[i].y - 0.25).abs() < 1e-12
+                        && (f.z - feet0[i].z - 0.05).abs() < 1e-12,
+                    "{i}: {f}"
+                );
+            } else {
+                assert!((f - feet0[i]).norm() < 1e-12, "{i}: {f}");
+            }
+        }
+        // Lowered where they are: new footholds there, no slip arrow; then the body moves by
+        // its odometry: the transform follows, and the feet with it.
+        for &i in &moving {
+            p.contact[i] = true;
+            p.length_m[i] += 0.05;
+        }
+        let (_, sc) = s.draw(&p, 3);
+        assert_eq!(sc.entities[1].cubes.len() - n, n);
+        assert!(sc.entities[1].arrows.is_empty());
+        p.body_xy_m = [0.0, 0.1];
+        let (tf, sc) = s.draw(&p, 4);
+        let t = tf.translation.unwrap_or_default();
+        assert!((t.y - 0.1).abs() < 1e-12 && t.x.abs() < 1e-12);
+        // Without walking the feet, the body's move shows as every foot slipping 0.1 m.
+        assert_eq!(sc.entities[1].arrows.len(), n);
+        for a in &sc.entities[1].arrows {
+            assert!((a.shaft_length + a.head_length - 0.1).abs() < 1e-9);
+        }
     }
 }

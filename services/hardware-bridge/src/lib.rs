@@ -99,6 +99,10 @@ pub struct Bridge {
     pub attitude_rad: (f64, f64),
     /// Last frame's leg lengths, m.
     pub length_m: [f64; hw::MAX_LEGS],
+    /// Last frame's drive position, m, if the controllers have a drive.
+    pub drive_m: Option<f64>,
+    /// The walk's phase and step the last setpoints sent named.
+    walk_at: (u8, u32),
     /// The loop's accounting.
     pub acc: LoopAccounting,
     /// The bridge's own counters.
@@ -127,6 +131,8 @@ impl Bridge {
             link_up: false,
             attitude_rad: (f64::NAN, f64::NAN),
             length_m: [f64::NAN; hw::MAX_LEGS],
+            drive_m: None,
+            walk_at: (0, 0),
             acc: LoopAccounting::new(session, true, false)?,
             counters: BridgeCounters::default(),
         })
@@ -220,6 +226,8 @@ impl Bridge {
             held: u8::from(f.flags & flags::HELD != 0),
             pitch_rad: f.pitch_rad,
             roll_rad: f.roll_rad,
+            has_drive: u8::from(f.flags & flags::DRIVE != 0),
+            drive_m: f.drive_m,
             ..RawFrame::default()
         };
         for i in 0..self.n {
@@ -229,6 +237,7 @@ impl Bridge {
         }
         self.attitude_rad = (f.pitch_rad, f.roll_rad);
         self.length_m = f.length_m;
+        self.drive_m = (f.flags & flags::DRIVE != 0).then_some(f.drive_m);
         Some(loop_tick)
     }
 
@@ -259,7 +268,8 @@ impl Bridge {
         }
         self.acc.record_hops(stamps, now_ns);
         let n = self.n.min(hw::MAX_LEGS);
-        let finite = sp.length_m[..n].iter().all(|v| v.is_finite());
+        let finite = sp.length_m[..n].iter().all(|v| v.is_finite())
+            && (sp.has_drive == 0 || sp.drive_m.is_finite());
         let deadline = self.deadline_ns;
         let Some(l) = self
             .latest
@@ -285,8 +295,14 @@ impl Bridge {
             residence_ns: now_ns - l.at_ns,
             ..SetpointFrame::default()
         };
+        self.walk_at = (sp.walk, sp.step);
         if move_ {
             f.length_m[..n].copy_from_slice(&sp.length_m[..n]);
+            if sp.has_drive != 0 {
+                // The frame drive moves with the legs (a frame walker's walk).
+                f.flags |= flags::DRIVE;
+                f.drive_m = sp.drive_m;
+            }
         }
         self.tx_seq = self.tx_seq.wrapping_add(1);
         self.residence[(l.tick % RING as u64) as usize] = (l.tick, f.residence_ns);
@@ -327,6 +343,9 @@ impl Bridge {
             &lengths[..self.n],
             out,
         );
+        (out.walk, out.step) = self.walk_at;
+        out.has_drive = u8::from(self.drive_m.is_some());
+        out.drive_m = self.drive_m.unwrap_or(0.0);
     }
 
     /// Statistics for the launcher.

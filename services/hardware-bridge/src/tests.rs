@@ -202,3 +202,59 @@ fn hostile_frame_counters_are_classified_and_the_loop_tick_stays_monotonic() {
     assert_eq!((f.tick, f.flags), (5, 0));
     assert_eq!(b.acc.counters.refused_setpoints, 1);
 }
+
+#[test]
+fn the_frame_drive_crosses_the_wire_both_ways() {
+    let rig = rig();
+    let mut b = Bridge::new(&rig, 1).unwrap_or_else(|e| panic!("{e}"));
+    let ms = 1_000_000;
+    let mut raw = RawFrame::default();
+    // A controller with a drive: its position reaches the raw frame.
+    let mut f = SensorFrame {
+        n_legs: b.n as u8,
+        tick: 10,
+        answered_tick: hw::NONE,
+        flags: flags::DRIVE,
+        drive_m: 0.125,
+        ..SensorFrame::default()
+    };
+    let d = encoded(&mut f);
+    assert_eq!(b.on_datagram(&d, 200 * ms, &mut raw), Some(0));
+    assert_eq!((raw.has_drive, raw.drive_m), (1, 0.125));
+    // Setpoints with the drive: it goes out with the legs, version 2.
+    let mut sp = Setpoints {
+        n_legs: b.n as u32,
+        valid: 1,
+        has_drive: 1,
+        drive_m: 0.25,
+        ..Setpoints::default()
+    };
+    sp.length_m[..b.n].fill(0.7);
+    let out = b
+        .on_setpoints(&sp, 200 * ms + 300_000)
+        .unwrap_or_else(|| panic!("setpoints not sent"));
+    assert_eq!((out.flags, out.drive_m), (flags::MOVE | flags::DRIVE, 0.25));
+    let mut buf = [0; hw::MAX_FRAME];
+    let n = out.encode(&mut buf);
+    assert_eq!(buf[4], hw::VERSION);
+    // A drive setpoint that is not finite: the whole tick holds, counted as refused.
+    let mut f = SensorFrame {
+        seq: 1,
+        n_legs: b.n as u8,
+        tick: 11,
+        answered_tick: hw::NONE,
+        ..SensorFrame::default()
+    };
+    let d = encoded(&mut f);
+    assert_eq!(b.on_datagram(&d, 201 * ms, &mut raw), Some(1));
+    assert_eq!(raw.has_drive, 0);
+    sp.env.seq = 1;
+    sp.drive_m = f64::INFINITY;
+    let refused = b.acc.counters.refused_setpoints;
+    let out = b
+        .on_setpoints(&sp, 201 * ms + 300_000)
+        .unwrap_or_else(|| panic!("no frame"));
+    assert_eq!((out.flags, out.drive_m), (0, 0.0));
+    assert_eq!(b.acc.counters.refused_setpoints, refused + 1);
+    assert!(n > 0);
+}

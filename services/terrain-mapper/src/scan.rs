@@ -8,8 +8,11 @@
 //! rig's initial one otherwise. The emulated scanner casts from that pose, so its returns carry
 //! the sensors' noise as a real scanner's would carry the pose estimate's.
 //!
-//! Grid: world-aligned cells around the initial body position; it does not scroll, so a
-//! walker that traverses off it maps only what its scanner still sees inside it. A cell keeps a running mean
+//! Grid: world-aligned cells, first around the initial body position; it scrolls with the
+//! walker by whole cells ([`Scanner::follow`]) once the body is more than a quarter of the
+//! grid from its centre, the cells it keeps staying where they lie in the world and those
+//! that come in unknown, so a traverse of any length is mapped around the body at the same
+//! memory (the rig's `mapper.cells`, no second grid). A cell keeps a running mean
 //! and variance of its returns' heights over its last [`CELL_MEMORY`] returns; a cell never
 //! hit stays unknown (NaN in the map). Each scan's ray pattern is shifted by a random
 //! fraction of the angular step (a dither), so repeated scans from a still body land on new
@@ -42,6 +45,10 @@ minslip_node::counters! {
         no_pose,
         /// Known cells of the last map.
         known_cells,
+        /// Times the grid scrolled to follow the walker.
+        scrolls,
+        /// Known cells the scrolls let go (they fell off the grid's trailing edge).
+        cells_dropped,
     }
     gauges: [known_cells]
 }
@@ -178,6 +185,7 @@ impl Scanner {
         for (k, t) in self.tan_v.iter_mut().enumerate() {
             *t = (-half + (k as f64 + dv) * res).min(half).tan();
         }
+        self.follow(pose.position_m.x, pose.position_m.y);
         let origin = pose.position_m + pose.rotation * self.cfg.mount_m;
         let (mut rays, mut hits) = (0u32, 0u32);
         for iu in 0..self.tan_u.len() {
@@ -195,6 +203,62 @@ impl Scanner {
         self.counters.rays += u64::from(rays);
         self.counters.hits += u64::from(hits);
         (rays, hits)
+    }
+
+    /// Scrolls the grid so the body at `(x, y)` is within a quarter of the grid of its centre
+    /// along each axis: by whole cells, every kept cell at its world place, the cells coming
+    /// in unknown (allocation-free: the cells move in place). True when it scrolled.
+    pub fn follow(&mut self, x: f64, y: f64) -> bool {
+        let c = self.cfg.cell_m;
+        let shift = |body: f64, corner: f64, n: usize| -> i64 {
+            let off = body - (corner + n as f64 * c / 2.0);
+            if off.abs() > n as f64 * c / 4.0 && off.is_finite() {
+                (off / c).round() as i64
+            } else {
+                0
+            }
+        };
+        let (dx, dy) = (
+            shift(x, self.corner[0], self.nx),
+            shift(y, self.corner[1], self.ny),
+        );
+        if dx == 0 && dy == 0 {
+            return false;
+        }
+        let (nx, ny) = (self.nx as i64, self.ny as i64);
+        let mut dropped = 0u64;
+        // Cells that leave the grid: counted before the move overwrites them.
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let keeps = (0..nx).contains(&(ix - dx)) && (0..ny).contains(&(iy - dy));
+                if !keeps && self.count[(iy * nx + ix) as usize] > 0 {
+                    dropped += 1;
+                }
+            }
+        }
+        // New cell (ix, iy) is old cell (ix + dx, iy + dy); walking in the shift's direction
+        // reads every source before it is written.
+        for jy in 0..ny {
+            let iy = if dy >= 0 { jy } else { ny - 1 - jy };
+            for jx in 0..nx {
+                let ix = if dx >= 0 { jx } else { nx - 1 - jx };
+                let k = (iy * nx + ix) as usize;
+                let (sx, sy) = (ix + dx, iy + dy);
+                if (0..nx).contains(&sx) && (0..ny).contains(&sy) {
+                    let src = (sy * nx + sx) as usize;
+                    self.mean[k] = self.mean[src];
+                    self.var[k] = self.var[src];
+                    self.count[k] = self.count[src];
+                } else {
+                    self.count[k] = 0;
+                }
+            }
+        }
+        self.corner[0] += dx as f64 * c;
+        self.corner[1] += dy as f64 * c;
+        self.counters.scrolls += 1;
+        self.counters.cells_dropped += dropped;
+        true
     }
 
     /// Fuses one return at world point `p`; false when it falls outside the grid.
@@ -473,5 +537,62 @@ mod tests {
             "{} vs {z}",
             moved.position_m.z
         );
+    }
+
+    #[test]
+    fn the_grid_scrolls_with_the_walker_keeping_what_it_knew_in_place() {
+        let rig = rig("dante-walk");
+        let mut sc = Scanner::new(&rig).unwrap_or_else(|e| panic!("{e}"));
+        let pose = sc
+            .pose(&initial_sample(&rig, 1))
+            .unwrap_or_else(|| panic!("no pose"));
+        let _ = sc.scan(&pose);
+        let (c, [nx, ny]) = (rig.walker.mapper.cell_m, rig.walker.mapper.cells);
+        let corner0 = sc.corner;
+        // Inside a quarter of the grid from its centre: no scroll.
+        let b = pose.position_m;
+        assert!(!sc.follow(b.x, b.y + ny as f64 * c / 4.0 - c));
+        assert_eq!(sc.corner, corner0);
+        // A known cell near the body, by its world centre.
+        let k = (0..nx * ny)
+            .filter(|&k| sc.count[k] > 0 && (k / nx) > ny / 2)
+            .max_by_key(|&k| k / nx)
+            .unwrap_or_else(|| panic!("nothing known"));
+        let world = |sc: &Scanner, k: usize| {
+            (
+                sc.corner[0] + ((k % nx) as f64 + 0.5) * c,
+                sc.corner[1] + ((k / nx) as f64 + 0.5) * c,
+            )
+        };
+        let (wx, wy) = world(&sc, k);
+        let (mean, count) = (sc.mean[k], sc.count[k]);
+        let known = sc.count.iter().filter(|&&n| n > 0).count() as u64;
+        // The body 2 m along +y: the grid follows by whole cells to centre it.
+        assert!(sc.follow(b.x, b.y + 2.0));
+        let dy = ((sc.corner[1] - corner0[1]) / c).round();
+        assert_eq!(dy, (2.0 / c).round());
+        assert_eq!(sc.corner[0], corner0[0]);
+        let centre = sc.corner[1] + ny as f64 * c / 2.0;
+        assert!((centre - (b.y + 2.0)).abs() <= c / 2.0 + 1e-9, "{centre}");
+        // The cell keeps its height at its world place.
+        let kx = ((wx - sc.corner[0]) / c) as usize;
+        let ky = ((wy - sc.corner[1]) / c) as usize;
+        let k2 = ky * nx + kx;
+        assert_eq!((sc.mean[k2], sc.count[k2]), (mean, count));
+        // What fell off is counted; what came in is unknown.
+        let still = sc.count.iter().filter(|&&n| n > 0).count() as u64;
+        assert_eq!(still + sc.counters.cells_dropped, known);
+        assert!(sc.counters.cells_dropped > 0);
+        let top = (ny - dy as usize)..ny;
+        assert!(
+            top.clone()
+                .all(|iy| (0..nx).all(|ix| sc.count[iy * nx + ix] == 0))
+        );
+        assert_eq!(sc.counters.scrolls, 1);
+        // Back by 3 m along -y and 0.5 m along -x: both axes scroll, the other way.
+        assert!(sc.follow(b.x - 1.5, b.y - 1.0));
+        assert_eq!(sc.counters.scrolls, 2);
+        let cx = sc.corner[0] + nx as f64 * c / 2.0;
+        assert!((cx - (b.x - 1.5)).abs() <= c / 2.0 + 1e-9, "{cx}");
     }
 }

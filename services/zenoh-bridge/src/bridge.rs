@@ -130,6 +130,9 @@ impl<C: Clock> Bridge<'_, C> {
             pitch_deg: l.pitch_rad.to_degrees(),
             roll_deg: l.roll_rad.to_degrees(),
             length_m: l.length_m[..n].to_vec(),
+            drive_m: (l.has_drive != 0).then_some(l.drive_m),
+            walk: minslip_messages::codes::walk::name(l.walk).to_string(),
+            step: l.step,
             ground_command_id: if self.in_force >= GROUND_COMMAND_BASE {
                 self.in_force
             } else {

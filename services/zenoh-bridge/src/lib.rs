@@ -84,6 +84,15 @@ pub struct LoopMsg {
     pub roll_deg: f64,
     /// Leg lengths, m.
     pub length_m: Vec<f64>,
+    /// The frame drive's position, m (null: no drive; absent from a bridge before the walk).
+    #[serde(default)]
+    pub drive_m: Option<f64>,
+    /// The walk's phase (`codes::walk`'s names: `none` standing).
+    #[serde(default)]
+    pub walk: String,
+    /// The step it is in (the steps done once over).
+    #[serde(default)]
+    pub step: u32,
     /// The ground's command in force at the solver, as its leg targets show it (0: the
     /// command in force is not a ground command).
     pub ground_command_id: u64,

@@ -1,14 +1,20 @@
 //! The UDP frame protocol between the hardware bridge (onboard computer) and the walker's
 //! motor/sensor controllers: setpoints out, encoder, load-cell and IMU readings in.
 //!
-//! # Wire format, version 1
+//! # Wire format, versions 1 and 2
 //!
-//! One frame per UDP datagram, little-endian, no padding:
+//! One frame per UDP datagram, little-endian, no padding. Version 2 is version 1 with the
+//! frame drive of a frame walker: a sensor or setpoint frame with [`flags::DRIVE`] set is a
+//! version-2 frame whose payload ends with `drive_m` f64 (the drive's encoder position, or its
+//! setpoint). A frame without it is a version-1 frame, byte for byte, so controllers of a
+//! walker without a drive speak version 1 as before; a version-1 frame with the flag set is
+//! refused (bad version).
+//!
 //!
 //! | offset | size | field | |
 //! |---|---|---|---|
 //! | 0 | 4 | magic | `b"MSHW"` |
-//! | 4 | 1 | version | [`VERSION`] |
+//! | 4 | 1 | version | 1, or [`VERSION`] (2) with the drive |
 //! | 5 | 1 | kind | [`Kind`]: 1 sensor, 2 setpoint, 3 hello |
 //! | 6 | 1 | n_legs | 1 to [`MAX_LEGS`] |
 //! | 7 | 1 | flags | per kind, see [`flags`] |
@@ -24,11 +30,13 @@
 //! controller applied, [`NONE`] if none), `answer_e2e_ns` u64 (the controller's own measure
 //! of that tick: due -> its setpoints received), `answer_tx_ns` u64 (that tick: due -> its
 //! sensor frame sent), `pitch_rad` f64, `roll_rad` f64, `contact_mask` u32 (bit i: foot i in
-//! contact), reserved u32, then per leg `length_m` f64 and `normal_force_n` f64.
+//! contact), reserved u32, then per leg `length_m` f64 and `normal_force_n` f64; with
+//! [`flags::DRIVE`], then `drive_m` f64 (8 bytes more).
 //!
 //! Setpoint payload (bridge -> controller), 16 + 8 n bytes: `tick` u64 (the sensor tick these
 //! setpoints answer), `residence_ns` u64 (bridge: that sensor frame received -> this frame
-//! sent), then per leg `length_m` f64.
+//! sent), then per leg `length_m` f64; with [`flags::DRIVE`], then `drive_m` f64 (the drive
+//! moves there with the legs under [`flags::MOVE`], and holds with them without it).
 //!
 //! Hello payload (bridge -> controller), 8 bytes: `session` u64 (changes when the bridge
 //! restarts). The bridge says hello while it hears no sensor frames; the controller sends its
@@ -49,16 +57,18 @@
 //!   not agree.
 #![warn(missing_docs)]
 
-/// Protocol version.
-pub const VERSION: u8 = 1;
+/// Protocol version: frames with the drive ([`flags::DRIVE`]); those without are version 1.
+pub const VERSION: u8 = 2;
+/// The version of frames without the drive.
+pub const VERSION_NO_DRIVE: u8 = 1;
 /// First bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"MSHW";
 /// Most legs a frame carries: the project's one limit.
 pub use minslip_messages::MAX_LEGS;
 /// Header size, bytes.
 pub const HEADER: usize = 16;
-/// Largest frame, bytes (a sensor frame of [`MAX_LEGS`] legs).
-pub const MAX_FRAME: usize = HEADER + 64 + 16 * MAX_LEGS + 4;
+/// Largest frame, bytes (a sensor frame of [`MAX_LEGS`] legs, with the drive).
+pub const MAX_FRAME: usize = HEADER + 64 + 16 * MAX_LEGS + 8 + 4;
 /// "None" for tick fields.
 pub const NONE: u64 = u64::MAX;
 
@@ -81,6 +91,9 @@ pub mod flags {
     pub const SAFE_HOLD: u8 = 2;
     /// Setpoint: move to these lengths (clear: hold the current lengths).
     pub const MOVE: u8 = 1;
+    /// Sensor and setpoint: the walker has a frame drive, and the payload ends with its
+    /// position (sensor) or setpoint (setpoint), `drive_m` (version 2).
+    pub const DRIVE: u8 = 4;
 }
 
 /// Controller -> bridge readings of one tick.
@@ -112,6 +125,8 @@ pub struct SensorFrame {
     pub length_m: [f64; MAX_LEGS],
     /// Load-cell normal forces, N.
     pub normal_force_n: [f64; MAX_LEGS],
+    /// The frame drive's encoder position, m (with [`flags::DRIVE`]).
+    pub drive_m: f64,
 }
 
 /// Bridge -> controller setpoints for one tick.
@@ -129,6 +144,8 @@ pub struct SetpointFrame {
     pub residence_ns: u64,
     /// Setpoints, m.
     pub length_m: [f64; MAX_LEGS],
+    /// The frame drive's setpoint, m (with [`flags::DRIVE`]).
+    pub drive_m: f64,
 }
 
 /// Bridge -> controller greeting.
@@ -245,13 +262,19 @@ impl DecodeError {
     }
 }
 
-/// Payload length of a frame of `kind` with `n` legs.
-pub fn payload_len(kind: Kind, n: usize) -> usize {
+/// Payload length of a frame of `kind` with `n` legs, with the drive's 8 bytes or not.
+pub fn payload_len(kind: Kind, n: usize, drive: bool) -> usize {
+    let d = if drive { 8 } else { 0 };
     match kind {
-        Kind::Sensor => 64 + 16 * n,
-        Kind::Setpoint => 16 + 8 * n,
+        Kind::Sensor => 64 + 16 * n + d,
+        Kind::Setpoint => 16 + 8 * n + d,
         Kind::Hello => 8,
     }
+}
+
+/// Whether a frame of `kind` with `flags` carries the drive.
+fn has_drive(kind: Kind, flags: u8) -> bool {
+    kind != Kind::Hello && flags & flags::DRIVE != 0
 }
 
 struct Writer<'a> {
@@ -281,10 +304,12 @@ fn encode_with(
     body: impl FnOnce(&mut Writer<'_>),
 ) -> usize {
     let n = (n_legs as usize).min(MAX_LEGS);
-    let len = payload_len(kind, n);
+    let drive = has_drive(kind, flags);
+    let len = payload_len(kind, n, drive);
+    let version = if drive { VERSION } else { VERSION_NO_DRIVE };
     let mut w = Writer { buf, at: 0 };
     w.put(&MAGIC);
-    w.put(&[VERSION, kind as u8, n as u8, flags]);
+    w.put(&[version, kind as u8, n as u8, flags]);
     w.put(&seq.to_le_bytes());
     w.put(&(len as u16).to_le_bytes());
     w.put(&[0, 0]);
@@ -313,6 +338,9 @@ impl SensorFrame {
                 w.f64(self.length_m[i]);
                 w.f64(self.normal_force_n[i]);
             }
+            if self.flags & flags::DRIVE != 0 {
+                w.f64(self.drive_m);
+            }
         })
     }
 }
@@ -332,6 +360,9 @@ impl SetpointFrame {
                 w.u64(self.residence_ns);
                 for i in 0..n {
                     w.f64(self.length_m[i]);
+                }
+                if self.flags & flags::DRIVE != 0 {
+                    w.f64(self.drive_m);
                 }
             },
         )
@@ -382,7 +413,7 @@ pub fn decode(b: &[u8]) -> Result<Frame, DecodeError> {
     if magic != MAGIC {
         return Err(DecodeError::BadMagic { got: magic });
     }
-    if b[4] != VERSION {
+    if b[4] != VERSION && b[4] != VERSION_NO_DRIVE {
         return Err(DecodeError::BadVersion { got: b[4] });
     }
     let kind = match b[5] {
@@ -397,9 +428,14 @@ pub fn decode(b: &[u8]) -> Result<Frame, DecodeError> {
         return Err(DecodeError::BadLegs { got: n_legs });
     }
     let flags = b[7];
+    let drive = has_drive(kind, flags);
+    if drive && b[4] != VERSION {
+        // The drive's bytes are version 2's: a version-1 peer never sets the flag.
+        return Err(DecodeError::BadVersion { got: b[4] });
+    }
     let seq = u32::from_le_bytes([b[8], b[9], b[10], b[11]]);
     let len = u16::from_le_bytes([b[12], b[13]]) as usize;
-    let want = payload_len(kind, n);
+    let want = payload_len(kind, n, drive);
     if len != want {
         return Err(DecodeError::BadLength { got: len, want });
     }
@@ -447,6 +483,9 @@ pub fn decode(b: &[u8]) -> Result<Frame, DecodeError> {
                 f.length_m[i] = r.f64();
                 f.normal_force_n[i] = r.f64();
             }
+            if drive {
+                f.drive_m = r.f64();
+            }
             Frame::Sensor(f)
         }
         Kind::Setpoint => {
@@ -460,6 +499,9 @@ pub fn decode(b: &[u8]) -> Result<Frame, DecodeError> {
             };
             for i in 0..n {
                 f.length_m[i] = r.f64();
+            }
+            if drive {
+                f.drive_m = r.f64();
             }
             Frame::Setpoint(f)
         }

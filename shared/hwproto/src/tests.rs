@@ -51,6 +51,66 @@ fn frames_round_trip() {
     assert_eq!(decode(&buf[..n]), Ok(Frame::Hello(h)));
 }
 
+#[test]
+fn the_drive_rides_in_version_2_and_frames_without_it_stay_version_1() {
+    let mut buf = [0; MAX_FRAME];
+    // Without the drive: version 1, the same bytes as before the drive existed.
+    let plain = sensor();
+    let n = plain.encode(&mut buf);
+    assert_eq!((buf[4], n), (VERSION_NO_DRIVE, HEADER + 64 + 48 + 4));
+    // With it: version 2, 8 bytes more, the position read back.
+    let mut s = sensor();
+    s.flags |= flags::DRIVE;
+    s.drive_m = -0.375;
+    let n = s.encode(&mut buf);
+    assert_eq!((buf[4], n), (VERSION, HEADER + 64 + 48 + 8 + 4));
+    assert_eq!(decode(&buf[..n]), Ok(Frame::Sensor(s)));
+    assert_eq!(
+        f64::from_le_bytes(buf[n - 12..n - 4].try_into().unwrap_or_default()),
+        -0.375
+    );
+    // A setpoint frame of the most legs with the drive: the largest setpoint frame.
+    let mut sp = SetpointFrame {
+        flags: flags::MOVE | flags::DRIVE,
+        n_legs: 16,
+        tick: 9,
+        drive_m: 0.5,
+        ..SetpointFrame::default()
+    };
+    sp.length_m[..16].fill(0.7);
+    let n = sp.encode(&mut buf);
+    assert_eq!((buf[4], n), (VERSION, HEADER + 16 + 128 + 8 + 4));
+    assert_eq!(decode(&buf[..n]), Ok(Frame::Setpoint(sp)));
+    // A drive that is not finite is refused like a length.
+    sp.drive_m = f64::NAN;
+    let n = sp.encode(&mut buf);
+    assert_eq!(decode(&buf[..n]), Err(DecodeError::NotFinite));
+    // A version-1 frame claiming the drive is refused, whatever its length says.
+    let n = s.encode(&mut buf);
+    let mut b = buf[..n].to_vec();
+    b[4] = VERSION_NO_DRIVE;
+    fix_crc(&mut b);
+    assert_eq!(decode(&b), Err(DecodeError::BadVersion { got: 1 }));
+    // The drive flag without its bytes: the length is wrong.
+    let n = plain.encode(&mut buf);
+    let mut b = buf[..n].to_vec();
+    b[4] = VERSION;
+    b[7] |= flags::DRIVE;
+    fix_crc(&mut b);
+    assert_eq!(
+        decode(&b),
+        Err(DecodeError::BadLength {
+            got: 64 + 48,
+            want: 64 + 48 + 8
+        })
+    );
+    // The largest frame fits the buffer: a sensor frame of the most legs with the drive.
+    let mut big = sensor();
+    big.n_legs = 16;
+    big.flags |= flags::DRIVE;
+    assert_eq!(big.encode(&mut buf), MAX_FRAME);
+}
+
 /// Corrupts a valid sensor frame with `f` and checks the error `decode` gives.
 fn check(f: impl Fn(&mut Vec<u8>), want: DecodeError) {
     let mut buf = [0; MAX_FRAME];
@@ -74,7 +134,8 @@ fn bad_frames_are_refused_with_their_reason() {
         DecodeError::Truncated { len: 10, need: 20 },
     );
     check(|b| b[0] = b'X', DecodeError::BadMagic { got: *b"XSHW" });
-    check(|b| b[4] = 2, DecodeError::BadVersion { got: 2 });
+    check(|b| b[4] = 3, DecodeError::BadVersion { got: 3 });
+    check(|b| b[4] = 0, DecodeError::BadVersion { got: 0 });
     check(|b| b[5] = 9, DecodeError::BadKind { got: 9 });
     check(|b| b[6] = 0, DecodeError::BadLegs { got: 0 });
     check(|b| b[6] = 17, DecodeError::BadLegs { got: 17 });

@@ -10,7 +10,6 @@ use crate::cli::{FoxgloveArgs, FoxgloveLimitArgs, GroupArgs};
 use crate::on_transport;
 use anyhow::{Context, Result, anyhow, bail};
 use minslip_foxglove_bridge::live::{self, ClientLimits, LiveStats};
-use minslip_math::Geometry;
 use minslip_outfile::Rules;
 use minslip_rig::{Rig, TransportKind};
 use minslip_transport::Connect;
@@ -200,7 +199,7 @@ pub fn main(a: &FoxgloveArgs) -> Result<u8> {
         }
     }
     let group = wait_for_group("foxglove", a.target.group.as_deref(), &stop)?;
-    let g = rig.walker.geometry.clone();
+    let g = minslip_foxglove_bridge::scene::Body::of(&rig.walker);
     let st = on_transport!(kind, view_on(&group, g, &host, port, limits, &stop))?;
     let r = ViewReport::of(url(&host, st.port), st);
     crate::output::write_json(&mut std::io::stdout().lock(), &r)?;
@@ -217,7 +216,7 @@ fn url(host: &str, port: u16) -> String {
 
 fn view_on<T: Connect>(
     group: &str,
-    g: Geometry,
+    g: minslip_foxglove_bridge::scene::Body,
     host: &str,
     port: u16,
     limits: ClientLimits,

@@ -90,6 +90,13 @@ pub struct LoopView {
     pub roll_deg: f64,
     /// Leg lengths, m.
     pub length_m: Vec<f64>,
+    /// The frame drive's position, m (null: no drive).
+    pub drive_m: Option<f64>,
+    /// The walk's phase (`none` standing, `lift`, `slide`, `lower`, `altitude`, `level`,
+    /// `done`, `stopped`).
+    pub walk: String,
+    /// The step it is in (the steps done once over).
+    pub step: u32,
 }
 
 /// A snapshot (`minslip top --once --json`; keys documented in README.md).
@@ -260,6 +267,9 @@ impl Monitor {
                 pitch_deg: l.pitch_rad.to_degrees(),
                 roll_deg: l.roll_rad.to_degrees(),
                 length_m: l.length_m[..n].to_vec(),
+                drive_m: (l.has_drive != 0).then_some(l.drive_m),
+                walk: minslip_messages::codes::walk::name(l.walk).to_string(),
+                step: l.step,
             }
         });
         Snapshot {
@@ -322,7 +332,11 @@ pub fn render(w: &mut impl Write, s: &Snapshot) -> std::io::Result<()> {
         l.pitch_deg, l.roll_deg
     )?;
     let legs: Vec<String> = l.length_m.iter().map(|x| format!("{x:.4}")).collect();
-    writeln!(w, "legs (m): {}", legs.join(" "))
+    writeln!(w, "legs (m): {}", legs.join(" "))?;
+    if let Some(d) = l.drive_m {
+        writeln!(w, "walk: {} (step {}), drive {d:.4} m", l.walk, l.step)?;
+    }
+    Ok(())
 }
 
 /// `minslip top`.

@@ -39,7 +39,7 @@ pub fn write(
     let file = rules.create(out)?;
     let (s, file) = export(
         log,
-        rig.walker.geometry.clone(),
+        minslip_foxglove_bridge::scene::Body::of(&rig.walker),
         anchor(log, log_path),
         events,
         out,

@@ -93,6 +93,10 @@ pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
         );
         return Ok(EXIT_GOAL);
     }
+    if let Some(t) = report.tip_over.as_ref().filter(|_| report.walk.is_none()) {
+        let _ = writeln!(std::io::stderr(), "minslip: the walker tipped over: {t}");
+        return Ok(EXIT_GOAL);
+    }
     if let Some(why) = report.walk.as_ref().and_then(walk::WalkReport::unfinished) {
         let _ = writeln!(std::io::stderr(), "minslip: the walk was not done: {why}");
         return Ok(EXIT_GOAL);

@@ -225,6 +225,10 @@ pub struct RunReport {
     /// sampled once 10 s in (half-way through a shorter run).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub memory: Option<super::memory::GroupMemory>,
+    /// The tip-over that put the emulated walker in safe hold for the rest of the run, if one
+    /// did (the centre of gravity left the support polygon), in words.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tip_over: Option<String>,
     /// A live traverse (a command with `steps`): its steps, planned and true.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub walk: Option<super::walk::WalkReport>,
@@ -401,6 +405,7 @@ impl RunReport {
             super::windows::WindowsReport::of(w, c.period_ns(), c.deadline_us, r.figures.ticks)
         });
         r.leveling(rig, stats, a);
+        r.tip_over = a.and_then(|a| a.tip_over.clone());
         r.walk = super::walk::WalkReport::of(
             rig,
             stats

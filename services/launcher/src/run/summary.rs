@@ -267,6 +267,8 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
     leveling(w, r)?;
     if let Some(walk) = &r.walk {
         walk.summary(w)?;
+    } else if let Some(t) = &r.tip_over {
+        writeln!(w, "TIPPED OVER: {t}")?;
     }
     writeln!(w)?;
     latency(w, r)?;

@@ -35,6 +35,10 @@ pub struct MapReport {
     pub fallbacks: BTreeMap<String, u64>,
     /// Known cells of the last map.
     pub known_cells: u64,
+    /// Times the grid moved with the walker (by whole cells, keeping what it knew).
+    pub scrolls: u64,
+    /// Known cells those moves let go off the grid's trailing edge.
+    pub cells_dropped: u64,
 }
 
 impl MapReport {
@@ -63,6 +67,8 @@ impl MapReport {
         if let Some((m, mc)) = mapper {
             r.maps_published = mc.maps;
             r.known_cells = mc.known_cells;
+            r.scrolls = mc.scrolls;
+            r.cells_dropped = mc.cells_dropped;
             r.scan_us = m
                 .scan
                 .as_ref()
@@ -106,6 +112,13 @@ impl MapReport {
             self.age_us.p50 / 1e3,
             self.scan_us.p50 / 1e3,
         )?;
+        if self.scrolls > 0 {
+            writeln!(
+                w,
+                "  the grid moved with the walker {} times, letting {} known cells go",
+                self.scrolls, self.cells_dropped
+            )?;
+        }
         let why: Vec<String> = self
             .fallbacks
             .iter()

@@ -58,6 +58,16 @@ pub struct LoopStatus {
     pub length_m: [f64; MAX_LEGS],
     /// The attitude command in force at the solver, as the last leg targets showed it.
     pub command_id: u64,
+    /// The frame drive's position, m (0 without a drive).
+    pub drive_m: f64,
+    /// 1 when the walker has a frame drive.
+    pub has_drive: u8,
+    /// The walk's phase the last applied setpoints named (`codes::walk`).
+    pub walk: u8,
+    /// Padding.
+    pub _pad_walk: [u8; 2],
+    /// The step they named (0-based; the steps done once the walk is over).
+    pub step: u32,
 }
 
 impl LoopStatus {
