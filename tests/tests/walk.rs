@@ -109,6 +109,18 @@ fn a_live_walk_matches_the_in_process_traverse_and_replays() -> Result<()> {
         r["counters"]
     );
     ensure!(num(&r, "/counters/msza-solver/walk_stops")? == 0.0);
+    // The rig runs the mapper: the steps were checked on the live map the estimates named
+    // (a step begun while the mapper was starved past its age limit falls back, counted).
+    let c = &r["counters"]["msza-solver"];
+    let (on_map, without) = (
+        num(c, "/walk_steps_on_map")?,
+        num(c, "/walk_steps_without_map")?,
+    );
+    ensure!(on_map + without == STEPS as f64 && on_map >= 1.0, "{c}");
+    ensure!(
+        num(c, "/walk_map_lookups")? > 10.0 * num(c, "/walk_map_fallbacks")?,
+        "{c}"
+    );
     ensure!(num(&r, "/counters/actuator-emulator/tip_overs")? == 0.0);
     for (svc, a) in r["allocs_per_tick"]
         .as_object()

@@ -14,7 +14,9 @@
 //! getting closer for a second (a leg that never arrives: stalled, at its stroke, in the air).
 //!
 //! A frame walker walks under a command with `steps > 0` (`walk`: the gait planner in this
-//! stage). It plans with the hips where the estimate's drive puts them.
+//! stage). It plans with the hips where the estimate's drive puts them, and, where the rig
+//! runs the terrain mapper, checks each step's footholds and clearance on the live map (the
+//! one the estimate names, held here as the estimator holds it), else on the rig's terrain.
 
 mod walk;
 
@@ -27,6 +29,7 @@ use minslip_math::{Attitude, Geometry, MAX_LEGS, Plan, PlanError, Stance, solve_
 use minslip_messages::attitude_command::AttitudeCommand;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, refusal};
+use minslip_messages::terrain_map::TerrainMap;
 use minslip_node::command::Offer;
 use minslip_node::counters::Counted;
 use minslip_node::stats::{CommandInForce, SolverStats};
@@ -59,6 +62,16 @@ minslip_node::counters! {
         refused_no_command,
         /// Walks that stopped before their last step (the statistics say where and why).
         walk_stops,
+        /// Steps planned on the live terrain map (the rig runs the mapper).
+        walk_steps_on_map,
+        /// Steps planned on the rig's terrain although the rig runs the mapper: the estimate
+        /// named no map, or one this stage did not hold, or one too old.
+        walk_steps_without_map,
+        /// Ground lookups of those steps' checks the map answered.
+        walk_map_lookups,
+        /// Ground lookups the map could not answer (cells unknown, off the grid), answered by
+        /// the rig's terrain.
+        walk_map_fallbacks,
     }
 }
 
@@ -182,6 +195,11 @@ impl Solver {
             Offer::Older => {}
             Offer::Future => self.counts.future_commands += 1,
         }
+    }
+
+    /// Whether it walks on the live terrain map: a frame walker on a rig that runs the mapper.
+    pub fn walks_on_map(&self) -> bool {
+        self.walk.is_some() && self.rig.walker.mapper.enabled
     }
 
     /// Makes `c` the command in force, as a recorded output says it was (replay).
@@ -320,6 +338,18 @@ impl Solver {
     /// Handles the foot estimate of one tick, received at `now_ns`; fills the leg targets to
     /// publish (their envelope is the runtime's).
     pub fn on_estimate(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
+        self.on_estimate_with_map(e, now_ns, None, out);
+    }
+
+    /// [`Solver::on_estimate`] with the terrain map this stage holds (a walk's steps are
+    /// checked on it when it is the one the estimate names).
+    pub fn on_estimate_with_map(
+        &mut self,
+        e: &FootEstimate,
+        now_ns: u64,
+        map: Option<&TerrainMap>,
+        out: &mut LegTargets,
+    ) {
         out.n_legs = self.rig.legs() as u32;
         out.valid = 0;
         out.command_id = self.command.command_id;
@@ -342,7 +372,7 @@ impl Solver {
             if !w.for_command(cmd) {
                 w.start(cmd, self.command.steps);
             }
-            self.walk_tick(e, out);
+            self.walk_tick(e, map, out);
             return;
         }
         let (settle, give_up) = (self.settle_ticks, self.give_up_ticks);
@@ -421,15 +451,44 @@ impl StageLogic<FootEstimate, LegTargets> for Solver {
     }
 }
 
-/// The solver with its side input, the attitude command.
-struct WithCommands<'a, C, S> {
+/// The solver with the maps a log holds, by the publish time the estimates name them by:
+/// the replay's stage logic.
+#[derive(Debug)]
+pub struct WithMaps<'a> {
+    /// The solver.
+    pub solver: Solver,
+    /// The recorded maps.
+    pub maps: &'a std::collections::BTreeMap<u64, Box<TerrainMap>>,
+}
+
+impl StageLogic<FootEstimate, LegTargets> for WithMaps<'_> {
+    type Counters = SolverCounters;
+
+    fn counters(&self, counts: &StageCounts) -> SolverCounters {
+        self.solver.counters(counts)
+    }
+
+    fn on_input(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
+        let map = self.maps.get(&e.map_published_ns).map(|m| &**m);
+        self.solver.on_estimate_with_map(e, now_ns, map, out);
+    }
+}
+
+/// The solver with its side inputs: the attitude command and (a frame walker's, where the
+/// rig runs the mapper) the two newest terrain maps, held in place: the estimate names the
+/// map the estimator used, which a map published between the two stages' reads would
+/// otherwise have taken from this one.
+struct WithCommands<'a, C, S, M: Subscribe<TerrainMap>> {
     solver: &'a mut Solver,
     clock: &'a C,
     commands: S,
+    maps: Option<M>,
+    map: Option<M::Held>,
+    previous: Option<M::Held>,
 }
 
-impl<C: Clock, S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTargets>
-    for WithCommands<'_, C, S>
+impl<C: Clock, S: Subscribe<AttitudeCommand>, M: Subscribe<TerrainMap>>
+    StageLogic<FootEstimate, LegTargets> for WithCommands<'_, C, S, M>
 {
     type Counters = SolverCounters;
 
@@ -442,11 +501,23 @@ impl<C: Clock, S: Subscribe<AttitudeCommand>> StageLogic<FootEstimate, LegTarget
             let now = self.clock.now_ns();
             self.solver.on_command(&c, now);
         }
+        if let Some(maps) = &mut self.maps
+            && let Some(m) = maps.take_latest()?
+        {
+            // The one before the previous goes back to the mapper's pool here.
+            self.previous = self.map.replace(m);
+        }
         Ok(())
     }
 
     fn on_input(&mut self, e: &FootEstimate, now_ns: u64, out: &mut LegTargets) {
-        self.solver.on_estimate(e, now_ns, out);
+        let named = |m: &&TerrainMap| m.published_ns == e.map_published_ns;
+        let map = self
+            .map
+            .as_deref()
+            .filter(named)
+            .or(self.previous.as_deref().filter(named));
+        self.solver.on_estimate_with_map(e, now_ns, map, out);
     }
 }
 
@@ -485,12 +556,21 @@ impl Solver {
 /// Runs the solver service until stopped.
 pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx) -> ServiceResult {
     let mut solver = Solver::new(rig);
+    let maps = if solver.walks_on_map() {
+        Some(t.side_subscriber::<TerrainMap>()?)
+    } else {
+        None
+    };
     let mut logic = WithCommands {
         solver: &mut solver,
         clock,
         commands: t.side_subscriber::<AttitudeCommand>()?,
+        maps,
+        map: None,
+        previous: None,
     };
     let st = run_stage(t, clock, ctx, &mut logic)?;
+    drop((logic.map, logic.previous));
     let (counts, detail) = (st.counts(), Detail::Solver(solver.stats()));
     let mut stats = st.into_stats(ctx, Counted::of(&solver.counters(&counts)), detail);
     if let Some(e) = solver.last_error {

@@ -153,3 +153,95 @@ fn a_maneuver_ends_when_the_measured_legs_arrive_not_on_a_modelled_clock() {
     assert!(solver.settled);
     assert_eq!((solver.counts.plans, solver.counts.replans), (1, 0));
 }
+
+/// A walk's step is checked on the live map where the rig runs the mapper: the map the
+/// estimate names, placed by its scan's body position; another map, or none, leaves the rig's
+/// terrain to answer.
+#[test]
+fn a_walks_steps_are_checked_on_the_map_the_estimate_names() {
+    let mut rig = Rig::load(std::path::Path::new("dante-walk")).unwrap_or_else(|e| panic!("{e}"));
+    rig.walker.mapper.enabled = true;
+    let body = rig.walker.initial.body_position_m;
+    let mut e = estimate(&rig, 10);
+    e.has_drive = 1;
+    e.position_valid = 1;
+    e.body_position_m = body.into();
+    e.map_published_ns = 77;
+    let feet: Vec<(f64, f64)> = (0..rig.legs())
+        .map(|i| {
+            let l = &rig.walker.geometry.legs()[i];
+            (body.x + l.x_m, body.y + l.y_m)
+        })
+        .collect();
+    // A map of the rig's own terrain, and one with a 1.5 m wall everywhere but 0.1 m round
+    // each foot (no leg can lift over it), both scanned from the body's position.
+    let map_of = |wall: bool| {
+        let mut m = Box::<TerrainMap>::default();
+        let (n, c) = (256usize, 0.02);
+        (m.nx, m.ny, m.cell_m) = (n as u32, n as u32, c);
+        (m.origin_x_m, m.origin_y_m) = (-(n as f64) * c / 2.0, -(n as f64) * c / 2.0);
+        m.published_ns = 77;
+        m.seq = 10;
+        m.body_position_m = body.into();
+        m.pose_valid = 1;
+        for iy in 0..n {
+            for ix in 0..n {
+                let x = body.x + m.origin_x_m + (ix as f64 + 0.5) * c;
+                let y = body.y + m.origin_y_m + (iy as f64 + 0.5) * c;
+                let near = feet.iter().any(|&(fx, fy)| (fx - x).hypot(fy - y) < 0.1);
+                let rise = if wall && !near { 1.5 } else { 0.0 };
+                let h = rig.walker.terrain.height_at(0, x, y) + rise - body.z;
+                m.height_m[iy * n + ix] = h as f32;
+            }
+        }
+        m
+    };
+    let walk = |map: Option<&TerrainMap>, e: &FootEstimate| {
+        let mut s = Solver::new(&rig);
+        s.on_command(
+            &AttitudeCommand {
+                command_id: 1,
+                steps: 1,
+                ..Default::default()
+            },
+            1_000_000,
+        );
+        let mut out = LegTargets::default();
+        s.on_estimate_with_map(e, 1_100_000, map, &mut out);
+        (s.counters(&StageCounts::default()), out)
+    };
+    // The true ground on the map: the step begins (the legs lift), every lookup answered.
+    let truth = map_of(false);
+    let (c, out) = walk(Some(&truth), &e);
+    assert_eq!(out.walk, walk::phase_code(minslip_gait::Phase::Lift));
+    assert_eq!((c.walk_steps_on_map, c.walk_steps_without_map), (1, 0));
+    // At least the four footholds, their slopes and ten path samples per stepping leg.
+    assert!(c.walk_map_lookups >= 4 * 12, "{c:?}");
+    assert_eq!(c.walk_map_fallbacks, 0);
+    // The wall on the map: the step is refused (the walk stops); the rig's terrain alone
+    // would have walked.
+    let wall = map_of(true);
+    let (c, out) = walk(Some(&wall), &e);
+    assert_eq!(
+        (c.walk_stops, out.walk),
+        (1, minslip_messages::leg_targets::walk::STOPPED)
+    );
+    // A map the estimate does not name, or an old one: the rig's terrain, counted.
+    let mut other = e;
+    other.map_published_ns = 78;
+    let (c, out) = walk(Some(&wall), &other);
+    assert_eq!(
+        (c.walk_steps_on_map, c.walk_steps_without_map, c.walk_stops),
+        (0, 1, 0)
+    );
+    assert_eq!(out.walk, walk::phase_code(minslip_gait::Phase::Lift));
+    let mut late = e;
+    late.env.seq = 10
+        + rig
+            .walker
+            .mapper
+            .max_age_ticks(rig.deploy.control_loop.rate_hz)
+        + 1;
+    let (c, _) = walk(Some(&wall), &late);
+    assert_eq!((c.walk_steps_on_map, c.walk_steps_without_map), (0, 1));
+}

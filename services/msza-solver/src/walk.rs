@@ -5,13 +5,20 @@
 //! solver levels the body to the planner's target with the rig's method, re-planning up to
 //! `gait.max_relevels` times until within `solver.replan_tolerance_deg`, and the next step
 //! begins. Time is the tick count and the inputs are the foot estimate's (the stance, the
-//! drive, the body's odometry), so a replay walks the same walk.
+//! drive, the body's odometry) and the terrain map it names, so a replay walks the same walk.
+//!
+//! Where the rig runs the mapper, a step's checks (footholds against the strokes, the
+//! slide's clearance) look the ground up on the live map ([`MapGround`]: the cells the
+//! scanner saw, placed in the world by the scan's body position) and on the rig's terrain only
+//! where the map saw nothing; the counters say how many lookups each answered.
 
 use crate::Solver;
-use minslip_gait::{Command, Observation, Phase, Planner, StopReason};
+use minslip_gait::{Command, MapGround, Observation, Phase, Planner, StopReason};
+use minslip_math::elevation::GridView;
 use minslip_math::{Attitude, MAX_LEGS, PlanError, rotation};
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::{LegTargets, walk as code};
+use minslip_messages::terrain_map::{MAX_SIDE, TerrainMap};
 use minslip_node::walk_stats::{PlannedStep, STEPS_KEPT, WalkStats, WalkStop};
 
 /// The wire code of a gait phase (`leg_targets::walk`, by the same names).
@@ -155,7 +162,12 @@ fn observe(e: &FootEstimate, n: usize, initial: nalgebra::Vector3<f64>) -> Obser
 
 impl Solver {
     /// One tick of the walk for estimate `e` (inputs checked, stance taken): fills `out`.
-    pub(crate) fn walk_tick(&mut self, e: &FootEstimate, out: &mut LegTargets) {
+    pub(crate) fn walk_tick(
+        &mut self,
+        e: &FootEstimate,
+        map: Option<&TerrainMap>,
+        out: &mut LegTargets,
+    ) {
         let Some(mut w) = self.walk.take() else {
             return;
         };
@@ -165,7 +177,39 @@ impl Solver {
             self.walk_leveling(&mut w, e, &obs);
         }
         if w.state == State::Begin {
-            match w.planner.begin_step(&obs, &self.rig.walker.terrain) {
+            let begun = match self.map_for(e, map) {
+                Some(m) => {
+                    let cfg = &self.rig.walker.mapper;
+                    let grid = GridView {
+                        nx: (m.nx as usize).min(MAX_SIDE),
+                        ny: (m.ny as usize).min(MAX_SIDE),
+                        cell_m: m.cell_m,
+                        origin_x_m: m.origin_x_m,
+                        origin_y_m: m.origin_y_m,
+                        height_m: &m.height_m[..m.cells()],
+                    };
+                    let ground = MapGround::new(
+                        grid,
+                        m.body_position_m.into(),
+                        cfg.fit_radius_m,
+                        cfg.min_cells,
+                        &self.rig.walker.terrain,
+                    );
+                    let r = w.planner.begin_step(&obs, &ground);
+                    let (on_map, fell) = ground.lookups();
+                    self.counts.walk_steps_on_map += 1;
+                    self.counts.walk_map_lookups += on_map;
+                    self.counts.walk_map_fallbacks += fell;
+                    r
+                }
+                None => {
+                    if self.rig.walker.mapper.enabled {
+                        self.counts.walk_steps_without_map += 1;
+                    }
+                    w.planner.begin_step(&obs, &self.rig.walker.terrain)
+                }
+            };
+            match begun {
                 Ok(_) => {
                     w.state = State::Stepping;
                     w.began_seq = seq;
@@ -293,6 +337,23 @@ impl Solver {
         w.cmd.setpoints_m = obs.lengths_m;
         w.cmd.drive_m = obs.drive_m;
         self.counts.walk_stops += 1;
+    }
+}
+
+impl Solver {
+    /// The map a walker's step is checked on: `map`, where the rig runs the mapper, it is the one
+    /// estimate `e` names (so a replay, given the maps the estimates name, checks on the same),
+    /// not older than the estimator would use, and placed in the world by its scan.
+    fn map_for<'m>(&self, e: &FootEstimate, map: Option<&'m TerrainMap>) -> Option<&'m TerrainMap> {
+        let cfg = &self.rig.walker.mapper;
+        let max_age = cfg.max_age_ticks(self.rig.deploy.control_loop.rate_hz);
+        map.filter(|m| {
+            cfg.enabled
+                && e.map_published_ns != 0
+                && m.published_ns == e.map_published_ns
+                && m.pose_valid != 0
+                && e.env.seq.saturating_sub(m.seq) <= max_age
+        })
     }
 }
 

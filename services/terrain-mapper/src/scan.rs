@@ -293,6 +293,8 @@ impl Scanner {
         out.cell_m = self.cfg.cell_m;
         out.origin_x_m = self.corner[0] - pose.position_m.x;
         out.origin_y_m = self.corner[1] - pose.position_m.y;
+        out.body_position_m = pose.position_m.into();
+        out.pose_valid = 1;
         let floor = (self.cfg.noise_m * self.cfg.noise_m) as f32;
         let bz = pose.position_m.z as f32;
         let mut known = 0u32;

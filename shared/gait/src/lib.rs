@@ -33,7 +33,7 @@
 #![warn(missing_docs)]
 
 use minslip_math::slopes::contact_plane;
-use minslip_math::{Attitude, Geometry, GeometryError, LegBuf, MAX_LEGS, Stance, Terrain, support};
+use minslip_math::{Attitude, Geometry, GeometryError, LegBuf, MAX_LEGS, Stance, support};
 use minslip_rig::{BodyAttitude, FrameName, FrameWalker, Rig};
 use nalgebra::{Matrix3, Vector3};
 
@@ -68,27 +68,6 @@ pub struct Observation {
     pub position_m: Vector3<f64>,
     /// Body rotation (body to world).
     pub rotation: Matrix3<f64>,
-}
-
-/// Terrain heights the planner may look up.
-pub trait Ground {
-    /// Height under foot `foot` at world (x, y), m; `None` where the ground is not known.
-    fn height_at(&self, foot: usize, x: f64, y: f64) -> Option<f64>;
-
-    /// The ground's inclination under foot `foot` at world (x, y), rad (0: level).
-    fn slope_at(&self, foot: usize, x: f64, y: f64) -> Option<f64>;
-}
-
-impl Ground for Terrain {
-    fn height_at(&self, foot: usize, x: f64, y: f64) -> Option<f64> {
-        self.covers(x, y)
-            .then(|| Terrain::height_at(self, foot, x, y))
-    }
-
-    fn slope_at(&self, foot: usize, x: f64, y: f64) -> Option<f64> {
-        self.covers(x, y)
-            .then(|| self.normal_at(foot, x, y).z.clamp(-1.0, 1.0).acos())
-    }
 }
 
 /// One planned step.
@@ -563,11 +542,13 @@ pub fn place_hips(
 }
 
 mod checks;
+mod ground;
 mod odometry;
 mod stop;
 
 use checks::Profile;
 pub use checks::{PROFILE_LEN, RISE_SHARE};
+pub use ground::{Ground, MapGround};
 pub use odometry::Odometry;
 pub use stop::StopReason;
 

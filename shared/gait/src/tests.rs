@@ -2,6 +2,7 @@
 //! the standing frame's margin, the phases on a flat ground.
 
 use super::*;
+use minslip_math::Terrain;
 use minslip_math::terrain::Plane;
 use minslip_rig::builder::PlaneSpec;
 use minslip_rig::builder::RigBuilder;

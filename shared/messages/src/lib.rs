@@ -282,6 +282,9 @@ pub trait Topic: Copy + Default + core::fmt::Debug + ZeroCopySend + Send + 'stat
     /// consumer the platform stalls for 256 periods; a large topic whose newest sample is all
     /// that matters asks for fewer, or its shared memory grows with every queued sample.
     const BUFFER: usize = 256;
+    /// Samples a subscriber may hold at once, the one it is receiving included (iceoryx2's
+    /// default, 2: a reader that keeps the newest while it takes the next).
+    const BORROWS: usize = 2;
     /// The sizes of this sample's earlier layouts, bytes: each a prefix of today's (fields
     /// are only ever appended, each earlier size the `offset_of!` of the first field appended
     /// after it), read by [`Topic::upgrade`] (a log written by an earlier minslip).

@@ -5,10 +5,11 @@
 /// Declares the topic whose sample type is `$ty` and whose short name is `$name`: the
 /// module's `NAME`, its iceoryx2 service name `SERVICE` (`minslip/<name>`) and the type's
 /// [`crate::Topic`] impl with [`crate::TopicId`]`::$ty`. A topic whose newest sample is all
-/// that matters gives its subscriber queue with `buffer = N`.
+/// that matters gives its subscriber queue with `buffer = N`; one whose readers hold more
+/// than one sample at a time says how many with `borrows = N`.
 macro_rules! topic {
     (
-        $ty:ident, $name:literal $(, buffer = $buffer:expr)?
+        $ty:ident, $name:literal $(, buffer = $buffer:expr)? $(, borrows = $borrows:expr)?
         $(, older = [$($older:expr),+] $(, upgraded = $upgraded:path)?)?
     ) => {
         /// Short name.
@@ -19,6 +20,7 @@ macro_rules! topic {
         impl Topic for $ty {
             const ID: TopicId = TopicId::$ty;
             $(const BUFFER: usize = $buffer;)?
+            $(const BORROWS: usize = $borrows;)?
             $(
                 const OLDER: &'static [usize] = &[$($older),+];
                 $(

@@ -23,7 +23,7 @@ use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::terrain_map::TerrainMap;
 use minslip_messages::{LoopSample, Stamps, Topic};
-use minslip_msza_solver::Solver;
+use minslip_msza_solver::{Solver, WithMaps};
 use minslip_node::{StageLogic, stage_output};
 use minslip_record::{Log, bytes_of, read};
 use minslip_rig::Rig;
@@ -264,7 +264,8 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
             );
         }
     }
-    // The maps the estimator saw, by the publish time its estimates name them by.
+    // The maps the estimator saw (and the solver checked a walk's steps on), by the publish
+    // time the estimates name them by.
     let maps: BTreeMap<u64, Box<TerrainMap>> = log
         .boxed_samples::<TerrainMap>()
         .into_iter()
@@ -281,12 +282,15 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         est.map = maps.get(&want.map_published_ns).map(|m| &**m);
         want.map_published_ns == 0 || est.map.is_some()
     });
-    let mut solver = Solver::new(&rig);
-    let st_s = replay_stage(&mut solver, &estimates, &targets, |solver, want| {
-        if want.command_id != solver.command().command_id
+    let mut solver = WithMaps {
+        solver: Solver::new(&rig),
+        maps: &maps,
+    };
+    let st_s = replay_stage(&mut solver, &estimates, &targets, |s, want| {
+        if want.command_id != s.solver.command().command_id
             && let Some(c) = commands.get(&want.command_id)
         {
-            solver.set_command(c);
+            s.solver.set_command(c);
         }
         true
     });

@@ -6,12 +6,20 @@
 //!
 //! Frame: the body's ground frame at the scan (gravity-aligned, yaw-aligned with the body,
 //! origin at the body reference point), so heights are relative to the body and a foot's
-//! ground-frame position indexes the grid directly.
+//! ground-frame position indexes the grid directly; `body_position_m`, the body's world
+//! position at the scan, places it in the world (the gait planner's clearance, the views).
 
 use super::prelude::*;
 
-// Only the newest map matters: two queued, not 256 (each is 0.5 MB).
-topic!(TerrainMap, "terrain_map", buffer = 2);
+// Only the newest map matters: two queued, not 256 (each is 0.5 MB). The solver of a
+// walker holds two (the one the estimate names and the newest) while it takes a third.
+topic!(
+    TerrainMap,
+    "terrain_map",
+    buffer = 2,
+    borrows = 3,
+    older = [core::mem::offset_of!(TerrainMap, body_position_m)]
+);
 
 /// Cells per side at most.
 pub const MAX_SIDE: usize = 256;
@@ -55,6 +63,13 @@ pub struct TerrainMap {
     pub height_m: [f32; MAX_CELLS],
     /// Variance of each cell's height estimate, m^2; NaN: unknown.
     pub variance_m2: [f32; MAX_CELLS],
+    /// World position of the body reference point the scan was cast from, m (with
+    /// `pose_valid`): a reader places the grid in the world by it (grid point + this).
+    pub body_position_m: [f64; 3],
+    /// 1 when `body_position_m` holds the scan's position (0 in a map from before it did).
+    pub pose_valid: u8,
+    /// Padding.
+    pub _pad_pose: [u8; 7],
 }
 
 impl Default for TerrainMap {
@@ -75,6 +90,9 @@ impl Default for TerrainMap {
             _pad: 0,
             height_m: [f32::NAN; MAX_CELLS],
             variance_m2: [f32::NAN; MAX_CELLS],
+            body_position_m: [0.0; 3],
+            pose_valid: 0,
+            _pad_pose: [0; 7],
         }
     }
 }
@@ -92,6 +110,7 @@ impl core::fmt::Debug for TerrainMap {
             .field("origin_x_m", &self.origin_x_m)
             .field("origin_y_m", &self.origin_y_m)
             .field("known_cells", &self.known_cells)
+            .field("body_position_m", &self.body_position_m)
             .finish_non_exhaustive()
     }
 }

@@ -216,6 +216,7 @@ impl<S: IoxService> Iox<S> {
             .service_builder(&Self::service_name::<T>()?)
             .publish_subscribe::<T>()
             .subscriber_max_buffer_size(T::BUFFER)
+            .subscriber_max_borrowed_samples(T::BORROWS)
             .history_size(sizing::HISTORY)
             .max_publishers(sizing::PUBLISHERS)
             .max_subscribers(sizing::SUBSCRIBERS)
