@@ -27,6 +27,7 @@ async def main(url: str, seconds: float, subprotocol: str) -> dict:
     async with ws:
         out["subprotocol"] = ws.subprotocol
         subs = {}
+        last = {}
         while time.monotonic() < deadline:
             try:
                 m = await asyncio.wait_for(ws.recv(), 0.2)
@@ -47,8 +48,13 @@ async def main(url: str, seconds: float, subprotocol: str) -> dict:
                         new.append({"id": sid, "channelId": c["id"]})
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
             elif m[0] == 1:
-                sid, _t = struct.unpack_from("<IQ", m, 1)
+                sid, t = struct.unpack_from("<IQ", m, 1)
                 topic = subs.get(sid, "?")
+                # Each channel's log times go forward (one clock a channel).
+                if t < last.get(topic, 0):
+                    back = out.setdefault("out_of_order", {})
+                    back[topic] = back.get(topic, 0) + 1
+                last[topic] = t
                 out["messages"][topic] = out["messages"].get(topic, 0) + 1
                 out["bytes"][topic] = out["bytes"].get(topic, 0) + len(m) - 13
     return out

@@ -94,7 +94,9 @@ fn check_live(live: &Value, r: &Value, url: &str) -> Result<()> {
     for ch in [
         "/tf",
         "/minslip/scene",
-        "/minslip/status",
+        "/minslip/status/sensor-ingest",
+        "/minslip/status/msza-solver",
+        "/minslip/status/actuator-emulator",
         "/minslip/loop_status",
     ] {
         ensure!(
@@ -104,6 +106,13 @@ fn check_live(live: &Value, r: &Value, url: &str) -> Result<()> {
     }
     ensure!(live["channels"]["/tf"][1] == "foxglove.FrameTransform");
     ensure!(live["channels"]["/minslip/scene"][1] == "foxglove.SceneUpdate");
+    // One clock a channel: no channel's log time goes back (heartbeats have one channel per
+    // service).
+    ensure!(
+        live.get("out_of_order").is_none(),
+        "log times go back: {}",
+        live["out_of_order"]
+    );
     ensure!(r["foxglove"]["url"] == url, "{}", r["foxglove"]);
     ensure!(r["foxglove"]["clients_max"] == 1, "{}", r["foxglove"]);
 
@@ -122,11 +131,54 @@ fn check_mcap(dir: &Path, r: &Value) -> Result<()> {
     }
     ensure!(m["decoded"] == m["message_count"], "not all decoded: {m}");
     ensure!(m["schemas"]["/minslip/events"][0] == "foxglove.Log");
-    ensure!(m["schemas"]["/minslip/sensor_sample"][1] == "protobuf");
-    let sensor = m["first"]["/minslip/sensor_sample"]["text"]
-        .as_str()
-        .context("sensor text")?;
-    ensure!(sensor.contains("pitch_deg:") && sensor.contains("length_m:"));
+    // minslip's own messages: JSON, each schema named and saying its fields' units.
+    ensure!(
+        m["schemas"]["/minslip/sensor_sample"]
+            == serde_json::json!(["minslip.SensorSample", "jsonschema", "json"]),
+        "{}",
+        m["schemas"]
+    );
+    let sensor: Value = serde_json::from_str(
+        m["first"]["/minslip/sensor_sample"]["text"]
+            .as_str()
+            .context("sensor text")?,
+    )?;
+    ensure!(sensor["pitch_deg"].is_f64() && sensor["length_m"].as_array().map(Vec::len) == Some(8));
+    let said = &m["descriptions"];
+    ensure!(
+        said["/minslip/sensor_sample"]["pitch_deg"] == "Pitch, deg.",
+        "{said}"
+    );
+    ensure!(
+        said["/minslip/setpoints"]["hop_us"]
+            .as_str()
+            .is_some_and(|d| d.contains("us")),
+        "{said}"
+    );
+    for (topic, fields) in said.as_object().context("descriptions")? {
+        for (field, d) in fields.as_object().context("fields")? {
+            ensure!(
+                d.as_str().is_some_and(|d| !d.is_empty()),
+                "{topic}.{field}: no description"
+            );
+        }
+    }
+    // Every deadline-miss event is an event: each recorded frame that held or followed an
+    // overrun stall (the report counts them all, recorded or not).
+    let misses = strings(&m, "events")?
+        .iter()
+        .filter(|e| e.contains(": deadline miss: "))
+        .count() as f64;
+    let frames = m["miss_frames"].as_f64().unwrap_or(0.0);
+    ensure!(
+        misses == frames,
+        "{misses} miss events, {frames} frames with a miss"
+    );
+    ensure!(
+        misses <= num(r, "/deadline_miss_events")?,
+        "{misses} miss events in the MCAP, {} in the report",
+        r["deadline_miss_events"]
+    );
     // Dates: the samples' clocks through the wall anchor, so within this run's minutes.
     let now_ns = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)?
@@ -145,6 +197,29 @@ fn check_mcap(dir: &Path, r: &Value) -> Result<()> {
             .iter()
             .any(|e| e.starts_with("command 1 from scenario")),
         "{events:?}"
+    );
+    // The scene is the truth: each foot's drawn slip is the report's, the body at the
+    // emulator's height (the world frame's origin under the body's start).
+    let scene = &m["last_scene"];
+    ensure!(scene["source"]["pose"] == "emulator truth", "{scene}");
+    let feet = r["feet"].as_array().context("feet")?;
+    ensure!(feet.len() == 8, "{}", r["feet"]);
+    for (i, f) in feet.iter().enumerate() {
+        let want = num(f, "/slip_m")?;
+        let drawn: f64 = scene["feet"][format!("slip_m/{i}")]
+            .as_str()
+            .context("a foot's slip in the scene")?
+            .parse()?;
+        ensure!(
+            (drawn - want).abs() < 1e-3,
+            "foot {i}: drawn {drawn} m, report {want} m"
+        );
+    }
+    let tf_z = num(&m, "/last_tf/2")?;
+    let body_z = num(&r, "/final_body_position_m/2")?;
+    ensure!(
+        (tf_z - body_z).abs() < 1e-3,
+        "scene body at z {tf_z}, emulator {body_z}"
     );
     ensure!(m["metadata"]["minslip"]["rig"] == "dante");
     ensure!(m["attachments"][0][0] == "rig.toml");

@@ -292,6 +292,7 @@ impl Actuators {
         *out = RawFrame {
             n_legs: self.n as u32,
             held: u8::from(held),
+            overran_periods: u32::try_from(missed).unwrap_or(u32::MAX),
             ..RawFrame::default()
         };
         for i in 0..self.n {
@@ -303,6 +304,18 @@ impl Actuators {
         out.roll_rad = f.roll_rad;
         out.drive_m = self.emu.drive_m();
         out.has_drive = u8::from(self.emu.has_drive());
+        // What really happened, for the views and the report (no stage reads it).
+        let (a, p) = (self.emu.attitude(), self.emu.position());
+        out.truth_valid = 1;
+        out.truth_body_position_m = p.into();
+        out.truth_pitch_rad = a.pitch_rad;
+        out.truth_roll_rad = a.roll_rad;
+        for i in 0..self.n {
+            out.truth_foot_m[i] = self.emu.foot(i).into();
+            let c = self.emu.contact(i);
+            out.truth_slip_m[i] = c.slip_vector().into();
+            out.truth_contact[i] = u8::from(c.anchor.is_some());
+        }
         true
     }
 
@@ -374,6 +387,7 @@ impl Actuators {
             last_tick: self.acc.last_tick,
             final_pitch_rad: a.pitch_rad,
             final_roll_rad: a.roll_rad,
+            final_body_position_m: Some(self.emu.position().into()),
             internal_force_n_max: Some(self.internal_force_max_n),
             feet: (0..self.n)
                 .map(|i| FootEnd {

@@ -1,5 +1,7 @@
 //! The channels a run shows in Foxglove, on one SDK context: one per recorded topic
-//! (`/minslip/<topic>`), the live-only `/minslip/loop_status` and `/minslip/status`, the
+//! (`/minslip/<topic>`), the live-only `/minslip/loop_status` and `/minslip/status/<service>`
+//! (each service's heartbeats on a channel of its own, so each channel's log time is that
+//! service's clock and never goes back), the
 //! scene (`/tf`, `/minslip/scene`, decimated to [`SCENE_EVERY_NS`]), `/minslip/events`
 //! (`foxglove.Log`: deadline misses, commands, faults, supervision events) and the terrain map
 //! (`/minslip/terrain_map`, `foxglove.Grid`: fields `elevation` and `variance`, float32, in
@@ -9,7 +11,7 @@ use crate::msgs::{
     AttitudeCommandMsg, FaultMsg, FootEstimateMsg, LegTargetsMsg, LoopStatusMsg, RawFrameMsg,
     SensorSampleMsg, SetpointsMsg, StatusMsg,
 };
-use crate::scene::{Body, Pose3, Scene, stamp};
+use crate::scene::{Body, Pose3, Scene, Truth, stamp};
 use foxglove::messages::{
     FrameTransform, Grid, Log, PackedElementField, Pose, Quaternion, SceneUpdate, Vector2, Vector3,
     log::Level, packed_element_field::NumericType,
@@ -26,7 +28,7 @@ use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::Status;
 use minslip_messages::terrain_map::TerrainMap;
-use minslip_messages::{MAX_LEGS, TopicId};
+use minslip_messages::{MAX_LEGS, ServiceCode, ServiceId, TopicId};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -36,6 +38,11 @@ pub const SCENE_EVERY_NS: u64 = 20_000_000;
 /// The channel of topic `t`.
 pub fn topic_channel(t: TopicId) -> String {
     format!("/minslip/{}", t.name())
+}
+
+/// The heartbeat channel of service `id`.
+pub fn status_channel(id: ServiceId) -> String {
+    format!("/minslip/status/{}", id.name())
 }
 
 /// The transform channel.
@@ -63,6 +70,35 @@ impl<T: Encode> Counted<T> {
     }
 }
 
+/// A frame's true state, where it carries one that is finite.
+fn truth(f: &RawFrame, n: usize) -> Option<Truth> {
+    let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
+    if f.truth_valid == 0
+        || !(f.truth_pitch_rad.is_finite() && f.truth_roll_rad.is_finite())
+        || !finite(&f.truth_body_position_m)
+        || !f.truth_foot_m[..n].iter().all(finite)
+        || !f.truth_slip_m[..n].iter().all(finite)
+    {
+        return None;
+    }
+    let mut t = Truth {
+        body_m: f.truth_body_position_m.into(),
+        attitude: Attitude {
+            pitch_rad: f.truth_pitch_rad,
+            roll_rad: f.truth_roll_rad,
+        },
+        foot_m: [nalgebra::Vector3::zeros(); MAX_LEGS],
+        slip_m: [nalgebra::Vector3::zeros(); MAX_LEGS],
+        contact: [false; MAX_LEGS],
+    };
+    for i in 0..n {
+        t.foot_m[i] = f.truth_foot_m[i].into();
+        t.slip_m[i] = f.truth_slip_m[i].into();
+        t.contact[i] = f.truth_contact[i] != 0;
+    }
+    Some(t)
+}
+
 /// Every channel, and the scene drawn on them.
 pub struct Channels {
     raw_frame: Counted<RawFrameMsg>,
@@ -73,21 +109,20 @@ pub struct Channels {
     attitude_command: Counted<AttitudeCommandMsg>,
     fault: Counted<FaultMsg>,
     loop_status: Counted<LoopStatusMsg>,
-    status: Counted<StatusMsg>,
+    /// Each service's heartbeats, in [`ServiceId::ALL`] order.
+    status: Vec<Counted<StatusMsg>>,
     tf: Counted<FrameTransform>,
     scene: Counted<SceneUpdate>,
     events: Counted<Log>,
     terrain_map: Counted<Grid>,
-    /// The body's height in the scene's world frame, last drawn (the map's heights are the
-    /// body's).
-    body_z_m: f64,
-    /// The body's position in the ground plane from its start, by the newest sample's
-    /// odometry, m.
-    body_xy_m: [f64; 2],
-    start_xy_m: [f64; 2],
+    /// The body's position in the scene's world frame, last drawn (a map from before maps
+    /// carried their scan's position is placed by it).
+    body_at_m: nalgebra::Vector3<f64>,
+    /// The body's world position by the newest sensor sample's odometry, m.
+    odometry_m: Option<nalgebra::Vector3<f64>>,
     drawer: Scene,
     last_scene_ns: Option<u64>,
-    held: bool,
+    actuator: ServiceId,
 }
 
 impl std::fmt::Debug for Channels {
@@ -111,17 +146,19 @@ impl Channels {
             attitude_command: Counted::new(ctx, t(TopicId::AttitudeCommand)),
             fault: Counted::new(ctx, t(TopicId::Fault)),
             loop_status: Counted::new(ctx, t(TopicId::LoopStatus)),
-            status: Counted::new(ctx, t(TopicId::Status)),
+            status: ServiceId::ALL
+                .iter()
+                .map(|&id| Counted::new(ctx, status_channel(id)))
+                .collect(),
             tf: Counted::new(ctx, TF.into()),
             scene: Counted::new(ctx, SCENE.into()),
             events: Counted::new(ctx, EVENTS.into()),
             terrain_map: Counted::new(ctx, t(TopicId::TerrainMap)),
-            body_z_m: 0.0,
-            body_xy_m: [0.0; 2],
-            start_xy_m: body.start_xy_m,
+            body_at_m: nalgebra::Vector3::zeros(),
+            odometry_m: None,
+            actuator: body.actuator,
             drawer: Scene::new(body),
             last_scene_ns: None,
-            held: false,
         }
     }
 
@@ -137,13 +174,18 @@ impl Channels {
             (t(TopicId::AttitudeCommand), self.attitude_command.n),
             (t(TopicId::Fault), self.fault.n),
             (t(TopicId::LoopStatus), self.loop_status.n),
-            (t(TopicId::Status), self.status.n),
             (TF.into(), self.tf.n),
             (SCENE.into(), self.scene.n),
             (EVENTS.into(), self.events.n),
             (t(TopicId::TerrainMap), self.terrain_map.n),
         ]
         .into_iter()
+        .chain(
+            ServiceId::ALL
+                .iter()
+                .zip(&self.status)
+                .map(|(&id, c)| (status_channel(id), c.n)),
+        )
         .collect()
     }
 
@@ -162,19 +204,30 @@ impl Channels {
         );
     }
 
-    /// A raw frame (and, when due, the scene); a run of held ticks starts an event.
+    /// A raw frame (and, when due, the scene). Every deadline-miss event is an event: a frame
+    /// whose tick held (no setpoints in time), or that follows periods its tick slept through
+    /// (an overrun stall, with its length), as the actuator side counts them
+    /// (`deadline_miss_events`).
     pub fn raw_frame(&mut self, f: &RawFrame, unix_ns: u64, sample_ns: u64) {
         self.raw_frame.log(&RawFrameMsg::from(f), unix_ns);
         let held = f.held != 0;
-        if held && !self.held {
+        if held || f.overran_periods > 0 {
+            let what = match (f.overran_periods, held) {
+                (0, _) => "no setpoints in time, held".to_string(),
+                (n, held) => format!(
+                    "the tick overran {n} period{} ({n} deadline miss{}){}",
+                    if n == 1 { "" } else { "s" },
+                    if n == 1 { "" } else { "es" },
+                    if held { ", then held" } else { "" }
+                ),
+            };
             self.event(
                 Level::Warning,
-                "actuator",
-                format!("tick {}: held (deadline miss)", f.env.seq),
+                self.actuator.name(),
+                format!("tick {}: deadline miss: {what}", f.env.seq),
                 unix_ns,
             );
         }
-        self.held = held;
         if self
             .last_scene_ns
             .is_some_and(|t| sample_ns < t.saturating_add(SCENE_EVERY_NS))
@@ -197,11 +250,17 @@ impl Channels {
                     roll_rad: f.roll_rad,
                 },
                 drive_m: if f.has_drive != 0 { f.drive_m } else { 0.0 },
-                body_xy_m: self.body_xy_m,
+                odometry_m: self.odometry_m,
+                truth: truth(f, n),
             },
             unix_ns,
         );
-        self.body_z_m = tf.translation.as_ref().map_or(0.0, |t| t.z);
+        self.body_at_m = tf
+            .translation
+            .as_ref()
+            .map_or(nalgebra::Vector3::zeros(), |t| {
+                nalgebra::Vector3::new(t.x, t.y, t.z)
+            });
         self.tf.log(&tf, unix_ns);
         self.scene.log(&scene, unix_ns);
     }
@@ -219,16 +278,21 @@ impl Channels {
             offset,
             r#type: NumericType::Float32 as i32,
         };
+        // The grid's origin and heights are relative to the body at the scan: placed where
+        // the scan was cast from, each cell is drawn at its world height.
+        let scan = if m.pose_valid != 0 && m.body_position_m.iter().all(|v| v.is_finite()) {
+            self.drawer.world(m.body_position_m.into())
+        } else {
+            self.body_at_m
+        };
         let grid = Grid {
             timestamp: Some(stamp(unix_ns)),
             frame_id: "world".into(),
             pose: Some(Pose {
-                // The map's origin is relative to the body in the ground plane; the world
-                // frame's origin is under the body's start.
                 position: Some(Vector3 {
-                    x: m.origin_x_m + self.body_xy_m[0],
-                    y: m.origin_y_m + self.body_xy_m[1],
-                    z: self.body_z_m,
+                    x: m.origin_x_m + scan.x,
+                    y: m.origin_y_m + scan.y,
+                    z: scan.z,
                 }),
                 orientation: Some(Quaternion {
                     x: 0.0,
@@ -253,10 +317,7 @@ impl Channels {
     /// A sensor sample.
     pub fn sensor_sample(&mut self, s: &SensorSample, unix_ns: u64) {
         if s.position_valid != 0 && s.body_position_m.iter().all(|v| v.is_finite()) {
-            self.body_xy_m = [
-                s.body_position_m[0] - self.start_xy_m[0],
-                s.body_position_m[1] - self.start_xy_m[1],
-            ];
+            self.odometry_m = Some(s.body_position_m.into());
         }
         self.sensor_sample.log(&SensorSampleMsg::from(s), unix_ns);
     }
@@ -266,6 +327,8 @@ impl Channels {
         let n = (e.n_legs as usize).min(MAX_LEGS);
         self.drawer
             .set_slopes(&e.pitch_slope_rad[..n], &e.roll_slope_rad[..n]);
+        self.drawer
+            .set_non_slip(((e.non_slip_foot as usize) < n).then_some(e.non_slip_foot as usize));
         self.foot_estimate.log(&FootEstimateMsg::from(e), unix_ns);
     }
 
@@ -302,9 +365,16 @@ impl Channels {
     /// A fault (and its event).
     pub fn fault(&mut self, f: &Fault, unix_ns: u64) {
         self.fault.log(&FaultMsg::from(f), unix_ns);
+        // The node that applies it: the service a delay names, else the actuator side.
+        let node = match f.kind {
+            kind::DELAY => ServiceCode(f.target)
+                .id()
+                .map_or("unknown", ServiceId::name),
+            _ => self.actuator.name(),
+        };
         self.event(
             Level::Warning,
-            "fault",
+            node,
             format!(
                 "fault {}: {} (target {}, count {})",
                 f.fault_id,
@@ -323,6 +393,13 @@ impl Channels {
 
     /// A heartbeat (live).
     pub fn status(&mut self, s: &Status, unix_ns: u64) {
-        self.status.log(&StatusMsg::from(s), unix_ns);
+        let ch = s
+            .service
+            .id()
+            .and_then(|id| ServiceId::ALL.iter().position(|&k| k == id))
+            .and_then(|k| self.status.get_mut(k));
+        if let Some(ch) = ch {
+            ch.log(&StatusMsg::from(s), unix_ns);
+        }
     }
 }

@@ -1,7 +1,9 @@
 //! The loop's samples as Foxglove messages: one message type per recorded topic, with the
-//! sample's fields (units in the names, angles in degrees, codes beside their names), so
-//! Foxglove's Plot and Raw Messages panels read them without a schema of their own. Encoded
-//! as protobuf by the SDK's derive; the schema travels with the channel.
+//! sample's fields (units in the names, angles in degrees, codes beside their names, each hop
+//! by name), so Foxglove's Plot and Raw Messages panels read them without a schema of their
+//! own. Encoded as JSON with a JSON Schema made from these types' doc comments (`schemars`),
+//! so the schema a channel carries says each field's units and meaning; each schema is named
+//! `minslip.<Topic>`.
 
 use minslip_messages::attitude_command::{AttitudeCommand, source};
 use minslip_messages::fault::{Fault, kind as fault_kind};
@@ -13,6 +15,68 @@ use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::{Status, state};
 use minslip_messages::{Hop, MAX_LEGS};
+use schemars::JsonSchema;
+use serde::Serialize;
+
+/// Makes `$ty` a Foxglove message: JSON, with its JSON Schema (draft 7, subschemas inlined:
+/// Foxglove follows no references) titled and named `$name`.
+macro_rules! json_message {
+    ($ty:ty, $name:literal) => {
+        impl foxglove::Encode for $ty {
+            type Error = serde_json::Error;
+
+            fn get_schema() -> Option<foxglove::Schema> {
+                let mut schema = schemars::generate::SchemaSettings::draft07()
+                    .with(|o| o.inline_subschemas = true)
+                    .into_generator()
+                    .into_root_schema_for::<$ty>();
+                schema.insert("title".into(), $name.into());
+                let data = serde_json::to_vec(&schema).ok()?;
+                Some(foxglove::Schema::new($name, "jsonschema", data))
+            }
+
+            fn get_message_encoding() -> String {
+                "json".into()
+            }
+
+            fn encode(&self, buf: &mut impl bytes::BufMut) -> Result<(), Self::Error> {
+                serde_json::to_writer(bytes::BufMut::writer(buf), self)
+            }
+        }
+    };
+}
+
+/// One figure per hop of the loop, us, each by the topic it carries (`null`: none for this
+/// hop here).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, JsonSchema)]
+pub struct HopsUs {
+    /// Actuator side -> sensor ingest (`raw_frame`), us.
+    pub raw_frame_us: Option<f64>,
+    /// Sensor ingest -> foot estimator (`sensor_sample`), us.
+    pub sensor_sample_us: Option<f64>,
+    /// Foot estimator -> solver (`foot_estimate`), us.
+    pub foot_estimate_us: Option<f64>,
+    /// Solver -> trajectory (`leg_targets`), us.
+    pub leg_targets_us: Option<f64>,
+    /// Trajectory -> actuator side (`setpoints`), us.
+    pub setpoints_us: Option<f64>,
+    /// The UDP round trip to the walker's controllers (hardware backend only), us.
+    pub udp_us: Option<f64>,
+}
+
+impl HopsUs {
+    /// Each hop's figure by `of`.
+    pub fn by(of: impl Fn(Hop) -> Option<f64>) -> Self {
+        Self {
+            raw_frame_us: of(Hop::RawFrame),
+            sensor_sample_us: of(Hop::SensorSample),
+            foot_estimate_us: of(Hop::FootEstimate),
+            leg_targets_us: of(Hop::LegTargets),
+            setpoints_us: of(Hop::Setpoints),
+            udp_us: of(Hop::Udp),
+        }
+    }
+}
 
 fn legs<T: Copy>(v: &[T], n: u32) -> Vec<T> {
     v[..(n as usize).min(MAX_LEGS)].to_vec()
@@ -27,7 +91,7 @@ fn flags(v: &[u8], n: u32) -> Vec<bool> {
 }
 
 /// `/minslip/raw_frame`: the actuator side's readings.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct RawFrameMsg {
     /// Tick.
     pub seq: u64,
@@ -43,6 +107,16 @@ pub struct RawFrameMsg {
     pub normal_force_n: Vec<f64>,
     /// Contact switches.
     pub contact: Vec<bool>,
+    /// Periods the actuator side's tick slept through before this one (each a deadline miss).
+    pub overran_periods: u32,
+    /// The frame drive's encoder, m (`null`: no drive).
+    pub drive_m: Option<f64>,
+    /// The emulated body's true world position, m (`null` from hardware).
+    pub truth_body_position_m: Option<[f64; 3]>,
+    /// The emulated body's true pitch, deg (`null` from hardware).
+    pub truth_pitch_deg: Option<f64>,
+    /// The emulated body's true roll, deg (`null` from hardware).
+    pub truth_roll_deg: Option<f64>,
 }
 
 impl From<&RawFrame> for RawFrameMsg {
@@ -55,12 +129,17 @@ impl From<&RawFrame> for RawFrameMsg {
             length_m: legs(&f.length_m, f.n_legs),
             normal_force_n: legs(&f.normal_force_n, f.n_legs),
             contact: flags(&f.contact, f.n_legs),
+            overran_periods: f.overran_periods,
+            drive_m: (f.has_drive != 0).then_some(f.drive_m),
+            truth_body_position_m: (f.truth_valid != 0).then_some(f.truth_body_position_m),
+            truth_pitch_deg: (f.truth_valid != 0).then_some(f.truth_pitch_rad.to_degrees()),
+            truth_roll_deg: (f.truth_valid != 0).then_some(f.truth_roll_rad.to_degrees()),
         }
     }
 }
 
 /// `/minslip/sensor_sample`: ingest's checked readings.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct SensorSampleMsg {
     /// Tick.
     pub seq: u64,
@@ -104,7 +183,7 @@ impl From<&SensorSample> for SensorSampleMsg {
 }
 
 /// `/minslip/foot_estimate`: slopes at the feet and the non-slipping foot.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct FootEstimateMsg {
     /// Tick.
     pub seq: u64,
@@ -149,7 +228,7 @@ impl From<&FootEstimate> for FootEstimateMsg {
 }
 
 /// `/minslip/leg_targets`: the maneuver the solver planned.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct LegTargetsMsg {
     /// Tick.
     pub seq: u64,
@@ -194,7 +273,7 @@ impl From<&LegTargets> for LegTargetsMsg {
 }
 
 /// `/minslip/setpoints`: the tick's leg setpoints.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct SetpointsMsg {
     /// Tick.
     pub seq: u64,
@@ -202,29 +281,31 @@ pub struct SetpointsMsg {
     pub valid: bool,
     /// Setpoints, m.
     pub length_m: Vec<f64>,
-    /// The hops so far, us ([`Hop::CHAIN`] order, up to the trajectory's publish; the last
-    /// hop's end is the actuator's).
-    pub hop_us: Vec<f64>,
+    /// The hops so far, us: up to the trajectory's publish (the `setpoints` hop ends at the
+    /// actuator side, after this sample was made).
+    pub hop_us: HopsUs,
 }
 
 impl From<&Setpoints> for SetpointsMsg {
     fn from(s: &Setpoints) -> Self {
+        // No actuator receive time yet: the `setpoints` hop comes out `null`.
         let hops = s.env.stamps.hops(0);
         Self {
             seq: s.env.seq,
             valid: s.valid != 0,
             length_m: legs(&s.length_m, s.n_legs),
-            hop_us: hops
-                .iter()
-                .take(Hop::CHAIN.len() - 1)
-                .map(|h| h.map_or(f64::NAN, |ns| ns as f64 / 1e3))
-                .collect(),
+            hop_us: HopsUs::by(|h| {
+                hops.get(h.index())
+                    .copied()
+                    .flatten()
+                    .map(|ns| ns as f64 / 1e3)
+            }),
         }
     }
 }
 
 /// `/minslip/attitude_command`: a command, and who gave it.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct AttitudeCommandMsg {
     /// Its id.
     pub command_id: u64,
@@ -248,7 +329,7 @@ impl From<&AttitudeCommand> for AttitudeCommandMsg {
 }
 
 /// `/minslip/fault`: an injected fault.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct FaultMsg {
     /// Its id.
     pub fault_id: u64,
@@ -275,7 +356,7 @@ impl From<&Fault> for FaultMsg {
 }
 
 /// `/minslip/loop_status` (live only): the actuator side's window.
-#[derive(Debug, Clone, foxglove::Encode)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct LoopStatusMsg {
     /// Ticks so far.
     pub ticks: u64,
@@ -291,8 +372,9 @@ pub struct LoopStatusMsg {
     pub e2e_p99_us: f64,
     /// Largest.
     pub e2e_max_us: f64,
-    /// Per hop p50 over the window, us ([`Hop::ALL`] order).
-    pub hop_p50_us: Vec<f64>,
+    /// Each hop's p50 over the window, us (`null`: no sample of it in the window; `udp_us`
+    /// with the hardware backend only).
+    pub hop_p50_us: HopsUs,
     /// Pitch, deg.
     pub pitch_deg: f64,
     /// Roll, deg.
@@ -309,15 +391,20 @@ impl From<&LoopStatus> for LoopStatusMsg {
             e2e_p50_us: l.e2e_ns.p50_ns as f64 / 1e3,
             e2e_p99_us: l.e2e_ns.p99_ns as f64 / 1e3,
             e2e_max_us: l.e2e_ns.max_ns as f64 / 1e3,
-            hop_p50_us: l.hop_ns.iter().map(|q| q.p50_ns as f64 / 1e3).collect(),
+            hop_p50_us: HopsUs::by(|h| {
+                l.hop_ns
+                    .get(h.index())
+                    .filter(|q| q.count > 0)
+                    .map(|q| q.p50_ns as f64 / 1e3)
+            }),
             pitch_deg: l.pitch_rad.to_degrees(),
             roll_deg: l.roll_rad.to_degrees(),
         }
     }
 }
 
-/// `/minslip/status` (live only): a heartbeat.
-#[derive(Debug, Clone, foxglove::Encode)]
+/// `/minslip/status/<service>` (live only): a heartbeat.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct StatusMsg {
     /// The service, by name.
     pub service: String,
@@ -342,3 +429,13 @@ impl From<&Status> for StatusMsg {
         }
     }
 }
+
+json_message!(RawFrameMsg, "minslip.RawFrame");
+json_message!(SensorSampleMsg, "minslip.SensorSample");
+json_message!(FootEstimateMsg, "minslip.FootEstimate");
+json_message!(LegTargetsMsg, "minslip.LegTargets");
+json_message!(SetpointsMsg, "minslip.Setpoints");
+json_message!(AttitudeCommandMsg, "minslip.AttitudeCommand");
+json_message!(FaultMsg, "minslip.Fault");
+json_message!(LoopStatusMsg, "minslip.LoopStatus");
+json_message!(StatusMsg, "minslip.Status");

@@ -1,14 +1,21 @@
-//! The walker as a 3-D scene: `/tf` (world -> body: the body's attitude at its starting
-//! height, where its leg odometry puts it in the ground plane) and `/minslip/scene` (the body,
-//! each leg from hip to foot, the feet, green in contact and orange in the air, the terrain
-//! plane under each foot as the foot estimate gives it, each planted foot's foothold (where it
-//! touched down) and its slip since as an arrow; a frame walker's moving frame where its drive
-//! puts it). Frames: `world` (z up, at the ground under the body's start) and `body` (the
-//! rig's body frame: x forward, y left, z up; hips at z = 0).
+//! The walker as a 3-D scene: `/tf` (world -> body) and `/minslip/scene` (the body, each leg
+//! from hip to foot, the feet, green in contact and orange in the air, the non-slipping foot
+//! ringed in blue, the terrain plane under each foot as the foot estimate gives it, each
+//! planted foot's slip as an arrow from where it stood to where it stands, labelled in mm; a
+//! frame walker's moving frame where its drive puts it).
+//!
+//! What it is drawn from: the emulated walker's true state where the frames carry it
+//! (`raw_frame.truth_*`: the body's pose, every foot, every foot's net slip since slip counting
+//! began, the run's start or its touchdown, so an arrow is the report's `slip_m`); from
+//! hardware, which has no truth, the estimate (the attitude the IMU reads, the position the leg
+//! odometry gives, the feet where the leg lengths put them, slip since each touchdown),
+//! labelled so in the scene (entity `source`). Frames: `world` (the rig's world frame, z up,
+//! moved in the ground plane so its origin is under the body's start) and `body` (the rig's
+//! body frame: x forward, y left, z up; hips at z = 0).
 
 use foxglove::messages::{
-    ArrowPrimitive, Color, CubePrimitive, FrameTransform, LinePrimitive, Point3, Pose, Quaternion,
-    SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+    ArrowPrimitive, Color, CubePrimitive, FrameTransform, KeyValuePair, LinePrimitive, Point3,
+    Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector3,
 };
 use minslip_math::{Attitude, Geometry, rotation};
 use minslip_messages::MAX_LEGS;
@@ -48,12 +55,46 @@ fn pose(at: V3<f64>, r: &Matrix3<f64>) -> Option<Pose> {
     })
 }
 
+fn point(v: V3<f64>) -> Point3 {
+    Point3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+/// Where [`Scene::draw`] puts the walker.
+struct Placed {
+    at: V3<f64>,
+    r: Matrix3<f64>,
+    feet: [V3<f64>; MAX_LEGS],
+    slip: [Option<V3<f64>>; MAX_LEGS],
+    /// Which feet stand (the truth's, else the contact switches).
+    contact: [bool; MAX_LEGS],
+    source: &'static str,
+}
+
 fn rgba(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
     Some(Color { r, g, b, a })
 }
 
-/// The state the scene is drawn from: one sensor reading and, when there is one, the latest
-/// foot estimate's slopes.
+/// The emulated walker's true state (a frame's `truth_*`), world frame of the rig.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Truth {
+    /// The body reference point, m.
+    pub body_m: V3<f64>,
+    /// The body's attitude.
+    pub attitude: Attitude,
+    /// Each foot, m.
+    pub foot_m: [V3<f64>; MAX_LEGS],
+    /// Each foot's net slip since slip counting began, m (zero in the air).
+    pub slip_m: [V3<f64>; MAX_LEGS],
+    /// Whether each foot stands on the ground.
+    pub contact: [bool; MAX_LEGS],
+}
+
+/// The state the scene is drawn from: one frame (its sensor readings and, from the emulator,
+/// the truth) and the newest estimates.
 #[derive(Debug, Clone, Copy)]
 pub struct Pose3 {
     /// Legs in use.
@@ -62,12 +103,14 @@ pub struct Pose3 {
     pub length_m: [f64; MAX_LEGS],
     /// Contacts.
     pub contact: [bool; MAX_LEGS],
-    /// Attitude.
+    /// Attitude, as the IMU reads it.
     pub attitude: Attitude,
     /// The frame drive's position, m (0 without a drive).
     pub drive_m: f64,
-    /// The body's position in the ground plane from its start (its odometry), m.
-    pub body_xy_m: [f64; 2],
+    /// The body's world position by its odometry (the newest sensor sample's), m.
+    pub odometry_m: Option<V3<f64>>,
+    /// The true state, where the frame carries it.
+    pub truth: Option<Truth>,
 }
 
 /// What the scene draws: the walker's legs and, for a frame walker, its frames.
@@ -79,15 +122,20 @@ pub struct Body {
     pub frames: Option<FrameWalker>,
     /// The body's initial position in the ground plane (the world frame's origin), m.
     pub start_xy_m: [f64; 2],
+    /// The service at the actuator end (the emulator, or the bridge to the hardware): the
+    /// node the frames' events are about.
+    pub actuator: minslip_messages::ServiceId,
 }
 
 impl Body {
-    /// The body of a rig's walker.
-    pub fn of(w: &minslip_rig::Walker) -> Self {
+    /// The walker of a rig.
+    pub fn of(rig: &minslip_rig::Rig) -> Self {
+        let w = &rig.walker;
         Self {
             geometry: w.geometry.clone(),
             frames: w.frames.clone(),
             start_xy_m: [w.initial.body_position_m.x, w.initial.body_position_m.y],
+            actuator: rig.actuator(),
         }
     }
 }
@@ -98,12 +146,14 @@ pub struct Scene {
     body: Body,
     /// The legs with the hips where the latest drive puts them.
     g: Geometry,
-    /// The body's height over the world origin: its first frame's mean leg length.
+    /// Without truth or odometry: the body's height, its first frame's mean leg length.
     height_m: Option<f64>,
-    /// Each planted foot's world position when it touched down (or in the first frame).
+    /// Without truth: each planted foot's world position when it touched down.
     anchor: [Option<V3<f64>>; MAX_LEGS],
     /// Pitch and roll slope per foot, rad (the latest estimate).
     slopes: [(f64, f64); MAX_LEGS],
+    /// The foot the latest estimate presumes not to slip.
+    non_slip: Option<usize>,
 }
 
 impl Scene {
@@ -115,7 +165,18 @@ impl Scene {
             height_m: None,
             anchor: [None; MAX_LEGS],
             slopes: [(0.0, 0.0); MAX_LEGS],
+            non_slip: None,
         }
+    }
+
+    /// The rig's world position `p` in the scene's `world` frame.
+    pub fn world(&self, p: V3<f64>) -> V3<f64> {
+        p - V3::new(self.body.start_xy_m[0], self.body.start_xy_m[1], 0.0)
+    }
+
+    /// Takes the latest estimate's non-slipping foot.
+    pub fn set_non_slip(&mut self, foot: Option<usize>) {
+        self.non_slip = foot;
     }
 
     /// Takes the latest estimate's slopes (pitch, roll per foot, rad).
@@ -128,14 +189,68 @@ impl Scene {
         }
     }
 
-    fn feet(&self, p: &Pose3, at: V3<f64>) -> [V3<f64>; MAX_LEGS] {
-        let r = rotation(p.attitude);
+    fn feet(&self, p: &Pose3, at: V3<f64>, r: &Matrix3<f64>) -> [V3<f64>; MAX_LEGS] {
         let mut out = [V3::zeros(); MAX_LEGS];
         for (i, o) in out.iter_mut().enumerate().take(p.n.min(self.g.len())) {
             let hip = self.g.hip(i);
             *o = r * V3::new(hip.x, hip.y, -p.length_m[i]) + at;
         }
         out
+    }
+
+    /// Where the body is (scene world frame), its rotation, each foot, each planted foot's
+    /// slip vector, and what they were taken from.
+    fn placed(&mut self, p: &Pose3, n: usize) -> Placed {
+        if let Some(t) = &p.truth {
+            let mut feet = [V3::zeros(); MAX_LEGS];
+            let mut slip = [None; MAX_LEGS];
+            for i in 0..n {
+                feet[i] = self.world(t.foot_m[i]);
+                slip[i] = t.contact[i].then_some(t.slip_m[i]);
+            }
+            return Placed {
+                at: self.world(t.body_m),
+                r: rotation(t.attitude),
+                feet,
+                slip,
+                contact: t.contact,
+                source: "emulator truth",
+            };
+        }
+        let r = rotation(p.attitude);
+        let (at, source) = match p.odometry_m {
+            Some(o) => (self.world(o), "estimate: IMU attitude, leg odometry"),
+            None => {
+                let h = *self
+                    .height_m
+                    .get_or_insert_with(|| p.length_m[..n].iter().sum::<f64>() / n.max(1) as f64);
+                (V3::new(0.0, 0.0, h), "estimate: IMU attitude, no odometry")
+            }
+        };
+        let feet = self.feet(p, at, &r);
+        let mut slip = [None; MAX_LEGS];
+        for i in 0..n {
+            // A foot's foothold: where it touched down; none while it is in the air.
+            self.anchor[i] = match (p.contact[i], self.anchor[i]) {
+                (true, Some(a)) => Some(a),
+                (true, None) => Some(feet[i]),
+                (false, _) => None,
+            };
+            slip[i] = self
+                .anchor
+                .get(i)
+                .copied()
+                .flatten()
+                .map(|a| V3::new(feet[i].x - a.x, feet[i].y - a.y, 0.0));
+        }
+        Placed {
+            at,
+            r,
+            feet,
+            slip,
+            contact: p.contact,
+            source,
+        }
     }
 
     /// The transform and the scene of `p` at `unix_ns`.
@@ -145,20 +260,14 @@ impl Scene {
             let _ = minslip_gait::place_hips(f, &self.body.geometry, p.drive_m, &mut self.g);
         }
         let n = p.n.min(self.g.len());
-        let h = *self
-            .height_m
-            .get_or_insert_with(|| p.length_m[..n].iter().sum::<f64>() / n.max(1) as f64);
-        let at = V3::new(p.body_xy_m[0], p.body_xy_m[1], h);
-        let feet = self.feet(p, at);
-        for i in 0..n {
-            // A foot's foothold: where it touched down; none while it is in the air.
-            self.anchor[i] = match (p.contact[i], self.anchor[i]) {
-                (true, Some(a)) => Some(a),
-                (true, None) => Some(feet[i]),
-                (false, _) => None,
-            };
-        }
-        let r = rotation(p.attitude);
+        let Placed {
+            at,
+            r,
+            feet,
+            slip,
+            contact,
+            source,
+        } = self.placed(p, n);
         let ts = Some(stamp(unix_ns));
         let tf = FrameTransform {
             timestamp: ts,
@@ -172,6 +281,9 @@ impl Scene {
             (x.max(2.0 * hip.x.abs()), y.max(2.0 * hip.y.abs()))
         });
         let eye = Matrix3::identity();
+        // Each leg from its hip to its foot (the body frame: the foot's world position taken
+        // back through the body's pose, so a true foot is drawn where it is).
+        let r_inv = r.transpose();
         let body = SceneEntity {
             timestamp: ts,
             frame_id: "body".into(),
@@ -189,18 +301,8 @@ impl Scene {
                 points: (0..n)
                     .flat_map(|i| {
                         let hip = self.g.hip(i);
-                        [
-                            Point3 {
-                                x: hip.x,
-                                y: hip.y,
-                                z: 0.0,
-                            },
-                            Point3 {
-                                x: hip.x,
-                                y: hip.y,
-                                z: -p.length_m[i],
-                            },
-                        ]
+                        let foot = r_inv * (feet[i] - at);
+                        [point(hip), point(foot)]
                     })
                     .collect(),
                 color: rgba(0.1, 0.1, 0.1, 1.0),
@@ -216,7 +318,7 @@ impl Scene {
         };
         for i in 0..n {
             let f = feet[i];
-            let color = if p.contact[i] {
+            let color = if contact[i] {
                 rgba(0.1, 0.6, 0.1, 1.0)
             } else {
                 rgba(0.8, 0.3, 0.1, 1.0)
@@ -237,18 +339,31 @@ impl Scene {
                 size: Some(v3(V3::new(0.35, 0.35, 0.01))),
                 color: rgba(0.55, 0.45, 0.3, 0.5),
             });
-            let Some(start) = self.anchor[i] else {
+            // Each foot's slip as the report gives it (0 in the air, where nothing anchors it).
+            let len = slip[i].map_or(0.0, |d| d.norm());
+            ground.metadata.push(KeyValuePair {
+                key: format!("slip_m/{i}"),
+                value: format!("{len:.6}"),
+            });
+            let Some(d) = slip[i] else {
                 continue;
             };
-            // The foothold, and the slip since touchdown along the ground.
+            ground.texts.push(TextPrimitive {
+                pose: pose(f + V3::new(0.0, 0.0, 0.12), &eye),
+                billboard: true,
+                font_size: 12.0,
+                scale_invariant: true,
+                color: rgba(0.9, 0.1, 0.1, 1.0),
+                text: format!("{} slip {:.2} mm", self.g.name(i), len * 1e3),
+            });
+            // The foothold it slipped from, and the slip as an arrow to where it stands.
+            let start = f - d;
             ground.cubes.push(CubePrimitive {
                 pose: pose(start - V3::new(0.0, 0.0, 0.005), &eye),
                 size: Some(v3(V3::new(0.12, 0.12, 0.005))),
                 color: rgba(0.2, 0.2, 0.2, 0.8),
             });
-            let d = V3::new(f.x - start.x, f.y - start.y, 0.0);
-            let len = d.norm();
-            if len > 1e-4 {
+            if len > 1e-5 {
                 let dir = UnitQuaternion::rotation_between(&V3::x(), &d)
                     .unwrap_or_else(UnitQuaternion::identity);
                 ground.arrows.push(ArrowPrimitive {
@@ -269,7 +384,36 @@ impl Scene {
                 });
             }
         }
-        let mut entities = vec![body, ground];
+        if let Some(k) = self.non_slip.filter(|&k| k < n) {
+            ground.metadata.push(KeyValuePair {
+                key: "non_slip_foot".into(),
+                value: k.to_string(),
+            });
+            ground.spheres.push(SpherePrimitive {
+                pose: pose(feet[k], &eye),
+                size: Some(v3(V3::new(0.16, 0.16, 0.16))),
+                color: rgba(0.1, 0.3, 0.9, 0.35),
+            });
+        }
+        let label = SceneEntity {
+            timestamp: ts,
+            frame_id: "body".into(),
+            id: "source".into(),
+            metadata: vec![KeyValuePair {
+                key: "pose".into(),
+                value: source.into(),
+            }],
+            texts: vec![TextPrimitive {
+                pose: pose(V3::new(0.0, 0.0, 0.4), &eye),
+                billboard: true,
+                font_size: 12.0,
+                scale_invariant: true,
+                color: rgba(0.1, 0.1, 0.1, 1.0),
+                text: format!("pose: {source}"),
+            }],
+            ..Default::default()
+        };
+        let mut entities = vec![body, ground, label];
         if let Some(fw) = &self.body.frames {
             entities.push(self.moving_frame(fw, n, ts));
         }
@@ -339,6 +483,7 @@ mod tests {
             geometry: square(),
             frames: None,
             start_xy_m: [0.0; 2],
+            actuator: minslip_messages::ServiceId::ActuatorEmulator,
         });
         let mut p = Pose3 {
             n: 4,
@@ -346,7 +491,8 @@ mod tests {
             contact: [true; MAX_LEGS],
             attitude: Attitude::default(),
             drive_m: 0.0,
-            body_xy_m: [0.0; 2],
+            odometry_m: None,
+            truth: None,
         };
         let (tf, sc) = s.draw(&p, 1_700_000_000_123_000_000);
         let t = tf.translation.unwrap_or_default();
@@ -359,6 +505,10 @@ mod tests {
         }
         assert!(feet.arrows.is_empty());
         assert_eq!(sc.entities[0].lines[0].points.len(), 8);
+        assert_eq!(
+            sc.entities[2].metadata[0].value,
+            "estimate: IMU attitude, no odometry"
+        );
         // Pitched: the feet move; each slip is an arrow.
         p.attitude = Attitude::from_deg(5.0, 0.0);
         let (_, sc) = s.draw(&p, 1_700_000_000_124_000_000);
@@ -382,20 +532,21 @@ mod tests {
             .clone()
             .unwrap_or_else(|| panic!("no frames"));
         let n = rig.legs();
-        let mut s = Scene::new(Body::of(&rig.walker));
+        let mut s = Scene::new(Body::of(&rig));
         let mut p = Pose3 {
             n,
             length_m: [0.0; MAX_LEGS],
             contact: [true; MAX_LEGS],
             attitude: Attitude::default(),
             drive_m: 0.0,
-            body_xy_m: [0.0; 2],
+            odometry_m: Some(rig.walker.initial.body_position_m),
+            truth: None,
         };
         p.length_m[..n].copy_from_slice(&rig.walker.initial.lengths_m[..n]);
         let (_, sc) = s.draw(&p, 1);
-        assert_eq!(sc.entities.len(), 3, "body, feet, drive");
+        assert_eq!(sc.entities.len(), 4, "body, feet, source, drive");
         let feet0: Vec<V3<f64>> = sc.entities[1].spheres.iter().map(|f| at(&f.pose)).collect();
-        let plate0 = at(&sc.entities[2].cubes[0].pose);
+        let plate0 = at(&sc.entities[3].cubes[0].pose);
         // The moving frame lifts and the drive slides it 0.25 m: its feet are in the air (no
         // foothold), its plate and its feet moved by the drive; the planted ones stay.
         let moving: Vec<usize> = (0..n).filter(|&i| fw.moves_with_drive(i)).collect();
@@ -406,7 +557,7 @@ mod tests {
         }
         p.drive_m = 0.25;
         let (_, sc) = s.draw(&p, 2);
-        let plate = at(&sc.entities[2].cubes[0].pose);
+        let plate = at(&sc.entities[3].cubes[0].pose);
         assert!(
             (plate.y - plate0.y - 0.25).abs() < 1e-12,
             "{plate} vs {plate0}"
@@ -434,14 +585,117 @@ mod tests {
         let (_, sc) = s.draw(&p, 3);
         assert_eq!(sc.entities[1].cubes.len() - n, n);
         assert!(sc.entities[1].arrows.is_empty());
-        p.body_xy_m = [0.0, 0.1];
+        p.odometry_m = p.odometry_m.map(|o| o + V3::new(0.0, 0.1, 0.0));
         let (tf, sc) = s.draw(&p, 4);
         let t = tf.translation.unwrap_or_default();
         assert!((t.y - 0.1).abs() < 1e-12 && t.x.abs() < 1e-12);
+        assert!(
+            (t.z - rig.walker.initial.body_position_m.z).abs() < 1e-12,
+            "{t:?}"
+        );
         // Without walking the feet, the body's move shows as every foot slipping 0.1 m.
         assert_eq!(sc.entities[1].arrows.len(), n);
         for a in &sc.entities[1].arrows {
             assert!((a.shaft_length + a.head_length - 0.1).abs() < 1e-9);
         }
+    }
+
+    /// With the emulator's truth the scene is the truth: the body where it is (its height
+    /// too), each foot where it is, each planted foot's arrow and label its net slip (the
+    /// report's `slip_m`), whatever the IMU and the odometry say; the non-slipping foot ringed.
+    #[test]
+    fn the_scene_draws_the_true_pose_and_each_feet_true_slip() {
+        let mut s = Scene::new(Body {
+            geometry: square(),
+            frames: None,
+            start_xy_m: [10.0, 20.0],
+            actuator: minslip_messages::ServiceId::ActuatorEmulator,
+        });
+        s.set_non_slip(Some(2));
+        let body = V3::new(10.5, 20.0, 1.25);
+        let attitude = Attitude::from_deg(2.0, -1.0);
+        let r = rotation(attitude);
+        let mut truth = Truth {
+            body_m: body,
+            attitude,
+            foot_m: [V3::zeros(); MAX_LEGS],
+            slip_m: [V3::zeros(); MAX_LEGS],
+            contact: [true; MAX_LEGS],
+        };
+        let g = square();
+        for i in 0..4 {
+            truth.foot_m[i] = body + r * (g.hip(i) - V3::new(0.0, 0.0, 1.2));
+        }
+        truth.slip_m[1] = V3::new(0.003, -0.004, 0.0);
+        truth.slip_m[3] = V3::new(0.0, 0.0009, 0.0);
+        let mut p = Pose3 {
+            n: 4,
+            length_m: [1.0; MAX_LEGS],
+            contact: [true; MAX_LEGS],
+            // What the sensors say is not what is drawn.
+            attitude: Attitude::default(),
+            drive_m: 0.0,
+            odometry_m: Some(V3::new(0.0, 0.0, 9.0)),
+            truth: Some(truth),
+        };
+        // The switch of foot 2 reads no contact; it stands all the same. Foot 0 is in the air.
+        p.contact[2] = false;
+        if let Some(t) = &mut p.truth {
+            t.contact[0] = false;
+        }
+        let (tf, sc) = s.draw(&p, 5);
+        let t = tf.translation.unwrap_or_default();
+        assert!(
+            (V3::new(t.x, t.y, t.z) - V3::new(0.5, 0.0, 1.25)).norm() < 1e-12,
+            "{t:?}"
+        );
+        let q = tf.rotation.unwrap_or_default();
+        let want = UnitQuaternion::from_matrix(&r);
+        assert!((q.w - want.w).abs() < 1e-9 && (q.x - want.i).abs() < 1e-9);
+        let feet = &sc.entities[1];
+        for i in 0..4 {
+            let f = at(&feet.spheres[i].pose);
+            assert!((f - s.world(truth.foot_m[i])).norm() < 1e-12, "{i}: {f}");
+        }
+        // Each planted foot's slip in the metadata and the label; arrows only where it moved.
+        let slip = |i: usize| {
+            feet.metadata
+                .iter()
+                .find(|kv| kv.key == format!("slip_m/{i}"))
+                .map_or(f64::NAN, |kv| kv.value.parse().unwrap_or(f64::NAN))
+        };
+        assert!((slip(1) - 0.005).abs() < 1e-9 && (slip(3) - 0.0009).abs() < 1e-9);
+        assert_eq!((slip(0), slip(2)), (0.0, 0.0));
+        assert_eq!(feet.arrows.len(), 2);
+        let lens: Vec<f64> = feet
+            .arrows
+            .iter()
+            .map(|a| a.shaft_length + a.head_length)
+            .collect();
+        assert!((lens[0] - 0.005).abs() < 1e-12 && (lens[1] - 0.0009).abs() < 1e-12);
+        // The arrow ends at the foot: it starts where the foot stood.
+        let start = at(&feet.arrows[0].pose);
+        assert!((start + truth.slip_m[1] - s.world(truth.foot_m[1])).norm() < 1e-12);
+        assert!(
+            feet.texts.iter().any(|t| t.text == "b slip 5.00 mm"),
+            "{:?}",
+            feet.texts
+        );
+        assert!(
+            !feet.texts.iter().any(|t| t.text.starts_with("a ")),
+            "{:?}",
+            feet.texts
+        );
+        assert_eq!(feet.texts.len(), 3);
+        assert!(
+            feet.metadata
+                .iter()
+                .any(|kv| kv.key == "non_slip_foot" && kv.value == "2")
+        );
+        assert_eq!(sc.entities[2].metadata[0].value, "emulator truth");
+        // Each leg ends at its true foot (drawn in the body frame).
+        let pts = &sc.entities[0].lines[0].points;
+        let foot1 = r * V3::new(pts[3].x, pts[3].y, pts[3].z) + body;
+        assert!((foot1 - truth.foot_m[1]).norm() < 1e-12);
     }
 }

@@ -355,6 +355,7 @@ impl Bridge {
             last_tick: self.acc.last_tick,
             final_pitch_rad: self.attitude_rad.0,
             final_roll_rad: self.attitude_rad.1,
+            final_body_position_m: None,
             internal_force_n_max: None,
             feet: self.length_m[..self.n]
                 .iter()

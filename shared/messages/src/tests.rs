@@ -210,9 +210,43 @@ fn the_samples_of_earlier_layouts_read_with_the_fields_appended_since_at_default
             f.roll_rad = 0.25;
             f.drive_m = 0.1;
             f.has_drive = 1;
+            f.truth_valid = 1;
+            f.truth_body_position_m = [1.0, 2.0, 3.0];
+            f.truth_slip_m[7] = [0.001, 0.0, 0.0];
         },
-        &|f| f.n_legs == 8 && f.roll_rad == 0.25 && f.drive_m == 0.0 && f.has_drive == 0,
+        // The layout before the drive has neither; the one before the truth has the drive.
+        &|f| {
+            let drive = (f.drive_m, f.has_drive);
+            f.n_legs == 8
+                && f.roll_rad == 0.25
+                && (drive == (0.0, 0) || drive == (0.1, 1))
+                && f.truth_valid == 0
+                && f.truth_body_position_m == [0.0; 3]
+                && f.truth_slip_m == [[0.0; 3]; crate::MAX_LEGS]
+        },
     );
+    // A map is 0.5 MB, and the check holds a few on its stack.
+    let map = std::thread::Builder::new()
+        .stack_size(64 << 20)
+        .spawn(|| {
+            check(
+                crate::terrain_map::TerrainMap::default(),
+                |m| {
+                    m.nx = 4;
+                    m.height_m[3] = 0.5;
+                    m.body_position_m = [1.0, 2.0, 3.0];
+                    m.pose_valid = 1;
+                },
+                &|m| {
+                    m.nx == 4
+                        && m.height_m[3] == 0.5
+                        && m.pose_valid == 0
+                        && m.body_position_m == [0.0; 3]
+                },
+            )
+        })
+        .map(std::thread::JoinHandle::join);
+    assert!(matches!(map, Ok(Ok(()))), "the terrain map's check failed");
     check(
         SensorSample::default(),
         |s| {

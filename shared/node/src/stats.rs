@@ -131,6 +131,8 @@ pub struct ActuatorStats {
     pub final_pitch_rad: f64,
     /// Final body roll, rad.
     pub final_roll_rad: f64,
+    /// The body reference point's true world position at the end, m (emulated walkers only).
+    pub final_body_position_m: Option<[f64; 3]>,
     /// Peak internal force, N (emulated walkers only).
     pub internal_force_n_max: Option<f64>,
     /// Each foot at the end.

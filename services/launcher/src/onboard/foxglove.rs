@@ -199,7 +199,7 @@ pub fn main(a: &FoxgloveArgs) -> Result<u8> {
         }
     }
     let group = wait_for_group("foxglove", a.target.group.as_deref(), &stop)?;
-    let g = minslip_foxglove_bridge::scene::Body::of(&rig.walker);
+    let g = minslip_foxglove_bridge::scene::Body::of(&rig);
     let st = on_transport!(kind, view_on(&group, g, &host, port, limits, &stop))?;
     let r = ViewReport::of(url(&host, st.port), st);
     crate::output::write_json(&mut std::io::stdout().lock(), &r)?;

@@ -39,7 +39,7 @@ pub fn write(
     let file = rules.create(out)?;
     let (s, file) = export(
         log,
-        minslip_foxglove_bridge::scene::Body::of(&rig.walker),
+        minslip_foxglove_bridge::scene::Body::of(&rig),
         anchor(log, log_path),
         events,
         out,

@@ -157,6 +157,8 @@ pub struct RunReport {
     pub final_pitch_deg: f64,
     /// Final body roll, deg.
     pub final_roll_deg: f64,
+    /// The body reference point's true world position at the end, m (null with hardware).
+    pub final_body_position_m: Option<[f64; 3]>,
     /// The command in force at the end: pitch, deg.
     pub target_pitch_deg: f64,
     /// The command in force at the end: roll, deg.
@@ -440,6 +442,7 @@ impl RunReport {
         });
         self.final_pitch_deg = fp.to_degrees();
         self.final_roll_deg = fr.to_degrees();
+        self.final_body_position_m = a.and_then(|a| a.final_body_position_m);
         self.target_pitch_deg = tp.to_degrees();
         self.target_roll_deg = tr.to_degrees();
         self.target_source = cmd.map_or("initial", |c| source::name(c.source)).into();
