@@ -1,6 +1,9 @@
 """A Foxglove WebSocket client (protocol ARGV[3], default `foxglove.sdk.v1`, the one Foxglove
 speaks) for ARGV[2] seconds: subscribes to every advertised channel and counts the binary message
-data frames (op 0x01: u8 op, u32 subscription id, u64 log time, payload) per topic."""
+data frames (op 0x01: u8 op, u32 subscription id, u64 log time, payload) per topic. With ARGV[4],
+a JSON list of attitude commands, it advertises a JSON client channel on
+/minslip/command/attitude and publishes each (op 0x01: u8 op, u32 channel id, payload); the
+server's status messages (its replies) are kept."""
 import asyncio
 import json
 import struct
@@ -10,8 +13,8 @@ import time
 import websockets
 
 
-async def main(url: str, seconds: float, subprotocol: str) -> dict:
-    out = {"server": None, "channels": {}, "messages": {}, "bytes": {}}
+async def main(url: str, seconds: float, subprotocol: str, commands: list) -> dict:
+    out = {"server": None, "channels": {}, "messages": {}, "bytes": {}, "status": []}
     deadline = time.monotonic() + seconds
     # The server may start after us: retry the connection until the deadline.
     while True:
@@ -39,6 +42,15 @@ async def main(url: str, seconds: float, subprotocol: str) -> dict:
                 j = json.loads(m)
                 if j["op"] == "serverInfo":
                     out["server"] = j["name"]
+                    out["capabilities"] = j.get("capabilities", [])
+                    if commands:
+                        await ws.send(json.dumps({"op": "advertise", "channels": [{
+                            "id": 1, "topic": "/minslip/command/attitude", "encoding": "json",
+                            "schemaName": "minslip.AttitudeCommandRequest"}]}))
+                        for c in commands:
+                            await ws.send(struct.pack("<BI", 1, 1) + json.dumps(c).encode())
+                elif j["op"] == "status":
+                    out["status"].append({"level": j["level"], "message": j["message"]})
                 elif j["op"] == "advertise":
                     new = []
                     for c in j["channels"]:
@@ -61,4 +73,5 @@ async def main(url: str, seconds: float, subprotocol: str) -> dict:
 
 
 subprotocol = sys.argv[3] if len(sys.argv) > 3 else "foxglove.sdk.v1"
-json.dump(asyncio.run(main(sys.argv[1], float(sys.argv[2]), subprotocol)), sys.stdout)
+commands = json.loads(sys.argv[4]) if len(sys.argv) > 4 else []
+json.dump(asyncio.run(main(sys.argv[1], float(sys.argv[2]), subprotocol, commands)), sys.stdout)

@@ -246,6 +246,43 @@ pub fn python() -> Result<PathBuf> {
     Ok(py)
 }
 
+/// A `node_modules` with the third-party JavaScript clients of `tests/node/package.json`
+/// (`@foxglove/ws-protocol`): `target/minslip-nodeenv`, installed (once, from the npm
+/// registry) when missing; `node` and `npm` from the system (`.ci/run` installs them).
+pub fn node_env() -> Result<PathBuf> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _held = LOCK
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let pkg = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("node")
+        .join("package.json");
+    let env = minslip()?
+        .parent()
+        .and_then(Path::parent)
+        .context("no target dir")?
+        .join("minslip-nodeenv");
+    let stamp = env.join("package.json");
+    let want = std::fs::read_to_string(&pkg).with_context(|| format!("{}", pkg.display()))?;
+    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(want.as_str())
+        && env.join("node_modules").join("@foxglove").exists()
+    {
+        return Ok(env);
+    }
+    std::fs::create_dir_all(&env)?;
+    std::fs::write(&stamp, &want)?;
+    let o = Command::new("npm")
+        .args(["install", "--no-audit", "--no-fund", "--prefix"])
+        .arg(&env)
+        .output()
+        .context("npm install (install nodejs and npm)")?;
+    if !o.status.success() {
+        let _ = std::fs::remove_file(&stamp);
+        bail!("npm install failed: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    Ok(env)
+}
+
 /// Runs `tests/python/<script>` with [`python`], returning its JSON output.
 pub fn python_json(script: &str, args: &[&std::ffi::OsStr]) -> Result<serde_json::Value> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -216,7 +216,7 @@ fn check_mcap(dir: &Path, r: &Value) -> Result<()> {
         );
     }
     let tf_z = num(&m, "/last_tf/2")?;
-    let body_z = num(&r, "/final_body_position_m/2")?;
+    let body_z = num(r, "/final_body_position_m/2")?;
     ensure!(
         (tf_z - body_z).abs() < 1e-3,
         "scene body at z {tf_z}, emulator {body_z}"
@@ -236,14 +236,20 @@ fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
         .port();
     let listen = format!("127.0.0.1:{port}");
     let url = format!("ws://{listen}");
-    // The client connects while the run starts, stays 3 s, and counts what it got.
+    // The client connects while the run starts, stays 3 s, and counts what it got; the
+    // command it tries is not taken (no `--foxglove-commands`).
     let client = std::thread::spawn({
         let url = url.clone();
         let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/foxglove_client.py");
         move || {
             Command::new(py)
                 .arg(script)
-                .args([url.as_str(), "4"])
+                .args([
+                    url.as_str(),
+                    "4",
+                    "foxglove.sdk.v1",
+                    r#"[{"pitch_deg": 3.0, "roll_deg": 0.0, "request_id": 9}]"#,
+                ])
                 .output()
         }
     });
@@ -261,6 +267,16 @@ fn a_run_opens_in_foxglove_mcap_hdrhistogram_and_iox2_tools() -> Result<()> {
         String::from_utf8_lossy(&out.stderr)
     );
     let live: Value = serde_json::from_slice(&out.stdout)?;
+    ensure!(
+        !strings(&live, "capabilities")?.contains(&"clientPublish"),
+        "{live}"
+    );
+    ensure!(r["target_source"] == "scenario", "{}", r["target_source"]);
+    ensure!(
+        num(&r, "/foxglove/commands_in")? == 0.0,
+        "{}",
+        r["foxglove"]
+    );
 
     check_live(&live, &r, &url)?;
     check_mcap(&dir, &r)?;
@@ -363,6 +379,142 @@ fn a_busy_foxglove_port_is_refused_before_the_run() -> Result<()> {
     ensure!(
         r["started"] == false && r["ticks"] == 0,
         "a run started: {r}"
+    );
+    Ok(())
+}
+
+/// With `--foxglove-commands`, a Foxglove client commands the walker: `@foxglove/ws-protocol`'s
+/// own client at its defaults (subprotocol `foxglove.websocket.v1`) and the Python client on
+/// `foxglove.sdk.v1`; every command is answered with a status message naming the client's
+/// `request_id`, the bad ones refused with the zenoh bridge's reasons, and the last one taken
+/// is in force at the end.
+#[test]
+fn foxglove_clients_command_the_walker_on_either_subprotocol() -> Result<()> {
+    let py = python()?;
+    let node_modules = minslip_tests::node_env()?.join("node_modules");
+    let dir = scratch("foxglove-commands")?;
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let url = format!("ws://{listen}");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let python_client = std::thread::spawn({
+        let (url, script) = (url.clone(), root.join("python/foxglove_client.py"));
+        move || {
+            Command::new(py)
+                .arg(script)
+                .args([
+                    url.as_str(),
+                    "3",
+                    "foxglove.sdk.v1",
+                    r#"[{"pitch_deg": 2.0, "roll_deg": -1.0, "request_id": 41},
+                        {"pitch_deg": 90.0, "roll_deg": 0.0, "request_id": 42}, [1, 2]]"#,
+                ])
+                .output()
+        }
+    });
+    // The Node client commands last: 3.5 s after it connects.
+    let node_client = std::thread::spawn({
+        let (url, script) = (url.clone(), root.join("node/foxglove_command.js"));
+        move || {
+            Command::new("node")
+                .arg(script)
+                .args([
+                    url.as_str(),
+                    "3.5",
+                    r#"[{"pitch_deg": 1.5, "roll_deg": 0.5, "request_id": 43}]"#,
+                    "4.5",
+                ])
+                .env("NODE_PATH", node_modules)
+                .output()
+        }
+    });
+    let mut cmd = Command::new(minslip()?);
+    cmd.args([
+        "run",
+        // Before the default scenario's second command (at 8 s).
+        "--duration-s",
+        "7",
+        "--foxglove",
+        &listen,
+        "--foxglove-commands",
+    ])
+    .arg("--report-dir")
+    .arg(&dir);
+    let r = run_report(&mut cmd, &dir)?;
+    let output = |h: std::thread::JoinHandle<std::io::Result<std::process::Output>>,
+                  who: &str|
+     -> Result<Value> {
+        let o = h.join().map_err(|_| anyhow::anyhow!("{who} thread"))??;
+        ensure!(
+            o.status.success(),
+            "{who}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        Ok(serde_json::from_slice(&o.stdout)?)
+    };
+    let py_out = output(python_client, "python client")?;
+    let node_out = output(node_client, "node client")?;
+    let replies = |v: &Value| -> Result<Vec<Value>> {
+        v["status"]
+            .as_array()
+            .context("status")?
+            .iter()
+            .map(|s| {
+                Ok(serde_json::from_str(
+                    s["message"].as_str().context("status message")?,
+                )?)
+            })
+            .collect()
+    };
+    // Node: its defaults, told of client publishing, its command taken.
+    ensure!(
+        node_out["subprotocol"] == "foxglove.websocket.v1",
+        "{node_out}"
+    );
+    ensure!(
+        strings(&node_out, "capabilities")?.contains(&"clientPublish"),
+        "{node_out}"
+    );
+    let node_replies = replies(&node_out)?;
+    ensure!(node_replies.len() == 1, "{node_out}");
+    let taken = &node_replies[0];
+    ensure!(
+        taken["accepted"] == true && taken["request_id"] == 43,
+        "{taken}"
+    );
+    // Python: one taken, two refused with their reasons (the array names no request); the
+    // replies are matched by the client's `request_id`, as a client would.
+    let py_replies = replies(&py_out)?;
+    ensure!(py_replies.len() == 3, "{py_out}");
+    let by_request = |id: Value| py_replies.iter().find(|r| r["request_id"] == id);
+    let r41 = by_request(41.into()).context("no reply to request 41")?;
+    ensure!(r41["accepted"] == true && r41["pitch_deg"] == 2.0, "{r41}");
+    let r42 = by_request(42.into()).context("no reply to request 42")?;
+    ensure!(
+        r42["accepted"] == false && r42["refusal"] == "out-of-range",
+        "{r42}"
+    );
+    let rnull = by_request(Value::Null).context("no reply to the array")?;
+    ensure!(rnull["refusal"] == "not-an-object", "{rnull}");
+    // The Node client's command is the one in force at the end, from `foxglove`, reached.
+    ensure!(r["target_source"] == "foxglove", "{}", r["target_source"]);
+    ensure!(r["target_command_id"] == taken["command_id"], "{r}");
+    ensure!(
+        (num(&r, "/target_pitch_deg")? - 1.5).abs() < 1e-9
+            && (num(&r, "/target_roll_deg")? - 0.5).abs() < 1e-9
+    );
+    ensure!(r["goal"]["status"] == "reached", "{}", r["goal"]);
+    ensure!(
+        num(&r, "/foxglove/commands_in")? == 2.0,
+        "{}",
+        r["foxglove"]
+    );
+    ensure!(
+        num(&r, "/foxglove/commands_refused")? == 2.0,
+        "{}",
+        r["foxglove"]
     );
     Ok(())
 }

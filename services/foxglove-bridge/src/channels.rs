@@ -73,12 +73,13 @@ impl<T: Encode> Counted<T> {
 /// A frame's true state, where it carries one that is finite.
 fn truth(f: &RawFrame, n: usize) -> Option<Truth> {
     let finite = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
-    if f.truth_valid == 0
-        || !(f.truth_pitch_rad.is_finite() && f.truth_roll_rad.is_finite())
-        || !finite(&f.truth_body_position_m)
-        || !f.truth_foot_m[..n].iter().all(finite)
-        || !f.truth_slip_m[..n].iter().all(finite)
-    {
+    let usable = f.truth_valid != 0
+        && f.truth_pitch_rad.is_finite()
+        && f.truth_roll_rad.is_finite()
+        && finite(&f.truth_body_position_m)
+        && f.truth_foot_m[..n].iter().all(finite)
+        && f.truth_slip_m[..n].iter().all(finite);
+    if !usable {
         return None;
     }
     let mut t = Truth {

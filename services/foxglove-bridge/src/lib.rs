@@ -5,11 +5,12 @@
 //!
 //! | channel | schema | what |
 //! |---|---|---|
-//! | `/minslip/<topic>` for each recorded topic | [`msgs`] (protobuf) | every sample: `raw_frame`, `sensor_sample`, `foot_estimate`, `leg_targets`, `setpoints`, `attitude_command`, `fault` |
-//! | `/minslip/loop_status`, `/minslip/status` | [`msgs`] | live only: the actuator side's window, heartbeats |
-//! | `/tf` | `foxglove.FrameTransform` | world -> body, every 20 ms of sample time |
-//! | `/minslip/scene` | `foxglove.SceneUpdate` | body, legs, feet, terrain planes, slip arrows, every 20 ms |
-//! | `/minslip/events` | `foxglove.Log` | deadline misses, commands, faults, supervision events |
+//! | `/minslip/<topic>` for each recorded topic | [`msgs`] (JSON, described JSON Schemas `minslip.<Topic>`) | every sample: `raw_frame`, `sensor_sample`, `foot_estimate`, `leg_targets`, `setpoints`, `attitude_command`, `fault` |
+//! | `/minslip/loop_status`, `/minslip/status/<service>` | [`msgs`] | live only: the actuator side's window, each service's heartbeats |
+//! | `/tf` | `foxglove.FrameTransform` | world -> body (the emulator's true pose, else the estimate), every 20 ms of sample time |
+//! | `/minslip/scene` | `foxglove.SceneUpdate` | body, legs, feet, terrain planes, each foot's true slip as an arrow, the non-slipping foot, every 20 ms |
+//! | `/minslip/terrain_map` | `foxglove.Grid` | the live map at its world height |
+//! | `/minslip/events` | `foxglove.Log` | every deadline-miss event, commands, faults (by node), supervision events |
 //!
 //! Log times are the samples' own clocks (the tick's due time; a command's issue time)
 //! mapped to dates through the log's wall-clock anchor. The live view reads the group as the

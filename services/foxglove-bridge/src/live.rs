@@ -2,11 +2,24 @@
 //! side subscribers (no listener: nothing in the loop waits for it or wakes it), on the same
 //! channels as the MCAP export. It drains every topic every [`POLL`], so it may lag the loop
 //! by that much; it never delays it. Run it on CPUs the loop does not use.
+//!
+//! With [`ClientLimits::commands`] (`--foxglove-commands`) a client may command an attitude:
+//! the server advertises client publishing (JSON), and a message on [`COMMAND_TOPIC`] is a
+//! command under the rules a zenoh ground station's are ([`minslip_node::ground`]: exactly
+//! `pitch_deg`, `roll_deg`, optionally `request_id`; within +-45 deg; 1 KiB at most; 100 a
+//! second), sent to the group as from `foxglove`; every command gets a status message back
+//! whose text is the reply (`accepted`, `command_id`, the client's own `request_id`,
+//! `refusal`, `reason`). The launcher takes commands only on a loopback address (the view
+//! has no TLS), and browsers only from the allowed origins.
 
 use crate::FoxgloveError;
 use crate::channels::Channels;
+use foxglove::websocket::{
+    Capability, Client, ClientChannel, ServerListener, Status as ClientStatus, StatusLevel,
+};
 use foxglove::{Context, WebSocketServer};
 use minslip_messages::attitude_command::AttitudeCommand;
+use minslip_messages::attitude_command::source;
 use minslip_messages::fault::Fault;
 use minslip_messages::foot_estimate::FootEstimate;
 use minslip_messages::leg_targets::LegTargets;
@@ -16,10 +29,16 @@ use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::Status;
 use minslip_messages::terrain_map::TerrainMap;
+use minslip_node::ground::{
+    CommandError, CommandMsg, CommandReply, FOXGLOVE_COMMAND_BASE, MAX_PAYLOAD, RateLimit,
+};
 use minslip_record::WallAnchor;
+use minslip_transport::Publish;
 use minslip_transport::{Subscribe, Transport};
 use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::time::Duration;
 
 /// How often the view drains the group's topics.
@@ -41,6 +60,105 @@ pub struct ClientLimits {
     pub idle_timeout: Duration,
     /// Web origins a browser may connect from, besides this machine's.
     pub allowed_origins: Vec<String>,
+    /// Whether clients may command an attitude (on [`COMMAND_TOPIC`]).
+    pub commands: bool,
+}
+
+/// The topic a Foxglove client publishes attitude commands on (JSON).
+pub const COMMAND_TOPIC: &str = "/minslip/command/attitude";
+
+/// Commands waiting for the view's next drain at most; more are refused for the rate.
+const COMMAND_QUEUE: usize = 256;
+
+/// Takes the clients' messages off the server's threads to the view's loop (which owns the
+/// group's publisher); what can be refused without it is refused here.
+struct CommandListener {
+    tx: SyncSender<(Client, Vec<u8>)>,
+}
+
+/// The reply to a command, as the status message a client gets.
+fn send_reply(client: &Client, reply: &CommandReply) {
+    let level = if reply.accepted {
+        StatusLevel::Info
+    } else {
+        StatusLevel::Warning
+    };
+    let text = serde_json::to_string(reply).unwrap_or_else(|e| e.to_string());
+    client.send_status(ClientStatus::new(level, text));
+}
+
+impl ServerListener for CommandListener {
+    fn on_message_data(&self, client: Client, channel: &ClientChannel, payload: &[u8]) {
+        let refuse = |e: CommandError| {
+            let mut r = CommandReply::refused(&e);
+            r.request_id = CommandMsg::request_id_of(payload);
+            send_reply(&client, &r);
+        };
+        if channel.topic != COMMAND_TOPIC {
+            return refuse(CommandError::Json(format!(
+                "topic {}: minslip takes attitude commands on {COMMAND_TOPIC} only",
+                channel.topic
+            )));
+        }
+        if channel.encoding != "json" {
+            return refuse(CommandError::Json(format!(
+                "encoding {}: commands are JSON",
+                channel.encoding
+            )));
+        }
+        if payload.len() > MAX_PAYLOAD {
+            return refuse(CommandError::TooLarge(payload.len()));
+        }
+        if let Err(TrySendError::Full((c, _)) | TrySendError::Disconnected((c, _))) =
+            self.tx.try_send((client.clone(), payload.to_vec()))
+        {
+            send_reply(&c, &CommandReply::refused(&CommandError::Rate));
+        }
+    }
+}
+
+/// The commands of the view's clients: checked, rate-limited, sent to the group, replied to.
+struct Commands<P> {
+    rx: Receiver<(Client, Vec<u8>)>,
+    publisher: P,
+    rate: RateLimit,
+}
+
+impl<P: Publish<AttitudeCommand>> Commands<P> {
+    /// Takes every command queued since the last call.
+    fn drain(&mut self, st: &mut LiveStats) -> Result<(), FoxgloveError> {
+        while let Ok((client, payload)) = self.rx.try_recv() {
+            let now = minslip_transport::clock::monotonic_ns();
+            let parsed = if self.rate.take(now) {
+                CommandMsg::parse(&payload)
+            } else {
+                Err(CommandError::Rate)
+            };
+            let reply = match parsed {
+                Ok(c) => {
+                    let command_id = FOXGLOVE_COMMAND_BASE + st.commands_in;
+                    self.publisher.publish(&AttitudeCommand {
+                        command_id,
+                        issued_ns: now,
+                        pitch_rad: c.pitch_deg.to_radians(),
+                        roll_rad: c.roll_deg.to_radians(),
+                        source: source::FOXGLOVE,
+                        steps: 0,
+                    })?;
+                    st.commands_in += 1;
+                    CommandReply::accepted(&c, command_id)
+                }
+                Err(e) => {
+                    st.commands_refused += 1;
+                    let mut r = CommandReply::refused(&e);
+                    r.request_id = CommandMsg::request_id_of(&payload);
+                    r
+                }
+            };
+            send_reply(&client, &reply);
+        }
+        Ok(())
+    }
 }
 
 impl Default for ClientLimits {
@@ -52,6 +170,7 @@ impl Default for ClientLimits {
             handshake_timeout: Duration::from_secs(10),
             idle_timeout: Duration::from_secs(30),
             allowed_origins: Vec::new(),
+            commands: false,
         }
     }
 }
@@ -65,6 +184,10 @@ pub struct LiveStats {
     pub clients_max: usize,
     /// Messages logged per channel (a message with no subscribed client costs nothing).
     pub messages: BTreeMap<String, u64>,
+    /// Clients' attitude commands sent to the group.
+    pub commands_in: u64,
+    /// Clients' attitude commands refused (each was replied to with the reason).
+    pub commands_refused: u64,
     /// What outside clients cost the server: connections refused, failed accepts, timeouts,
     /// messages and bytes dropped for slow clients (each connected one's at the end).
     pub server: foxglove::websocket::ServerStats,
@@ -86,14 +209,14 @@ pub fn serve<T: Transport>(
     let mut feet = t.side_subscriber::<FootEstimate>()?;
     let mut targets = t.side_subscriber::<LegTargets>()?;
     let mut setpoints = t.side_subscriber::<Setpoints>()?;
-    let mut commands = t.side_subscriber::<AttitudeCommand>()?;
+    let mut issued = t.side_subscriber::<AttitudeCommand>()?;
     let mut faults = t.side_subscriber::<Fault>()?;
     let mut loops = t.side_subscriber::<LoopStatus>()?;
     let mut status = t.side_subscriber::<Status>()?;
     let mut maps = t.side_subscriber::<TerrainMap>()?;
     let ctx = Context::new();
     let mut ch = Channels::new(&ctx, body);
-    let server = WebSocketServer::new()
+    let mut server = WebSocketServer::new()
         .name("minslip")
         .context(&ctx)
         .bind(host, port)
@@ -101,8 +224,21 @@ pub fn serve<T: Transport>(
         .max_connections(limits.max_clients)
         .handshake_timeout(limits.handshake_timeout)
         .idle_timeout(limits.idle_timeout)
-        .allowed_origins(limits.allowed_origins.iter().cloned())
-        .start_blocking()?;
+        .allowed_origins(limits.allowed_origins.iter().cloned());
+    let mut commands = None;
+    if limits.commands {
+        let (tx, rx) = sync_channel(COMMAND_QUEUE);
+        server = server
+            .capabilities([Capability::ClientPublish])
+            .supported_encodings(["json"])
+            .listener(Arc::new(CommandListener { tx }));
+        commands = Some(Commands {
+            rx,
+            publisher: t.publisher::<AttitudeCommand>()?,
+            rate: RateLimit::default(),
+        });
+    }
+    let server = server.start_blocking()?;
     let mut st = LiveStats {
         port: server.port(),
         ..LiveStats::default()
@@ -129,7 +265,10 @@ pub fn serve<T: Transport>(
         while let Some(s) = setpoints.try_recv()? {
             ch.setpoints(&s, at(s.env.stamps.tick_ns));
         }
-        while let Some(c) = commands.try_recv()? {
+        if let Some(c) = &mut commands {
+            c.drain(&mut st)?;
+        }
+        while let Some(c) = issued.try_recv()? {
             let first = seen_commands.insert(c.command_id);
             ch.attitude_command(&c, at(c.issued_ns), first);
         }

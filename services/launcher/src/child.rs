@@ -128,7 +128,8 @@ impl FoxgloveLimitArgs {
                 self.foxglove_handshake_timeout_s,
             )
             .opt("--foxglove-idle-timeout-s", self.foxglove_idle_timeout_s)
-            .each("--foxglove-allow-origin", &self.foxglove_allow_origin);
+            .each("--foxglove-allow-origin", &self.foxglove_allow_origin)
+            .switch("--foxglove-commands", self.foxglove_commands);
     }
 }
 
@@ -273,6 +274,7 @@ mod tests {
                 foxglove_handshake_timeout_s: None,
                 foxglove_idle_timeout_s: Some(4.0),
                 foxglove_allow_origin: vec!["https://app.foxglove.dev".into()],
+                foxglove_commands: true,
             },
         };
         match parsed(&f) {

@@ -462,6 +462,12 @@ pub struct FoxgloveLimitArgs {
     /// (403), counted as `origins_refused`; clients that send no `Origin` are taken.
     #[arg(long, value_name = "ORIGIN")]
     pub foxglove_allow_origin: Vec<String>,
+    /// Let Foxglove clients command an attitude: the view advertises client publishing, and
+    /// a JSON `{"pitch_deg", "roll_deg", "request_id"}` on `/minslip/command/attitude` goes to
+    /// the walker under the zenoh bridge's rules, each answered with a status message. Only on
+    /// a loopback address (the view has no TLS).
+    #[arg(long)]
+    pub foxglove_commands: bool,
 }
 
 /// `minslip foxglove`.

@@ -392,6 +392,36 @@ mod tests {
         );
     }
 
+    /// The loop sees what the sensors read: the emulator's truth in a frame changes nothing
+    /// ingest publishes (a NaN there included), so the loop runs the same on hardware.
+    #[test]
+    fn the_truth_in_a_frame_changes_nothing_downstream() {
+        let rig = Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let run = |truth: bool| {
+            let mut ing = Ingest::new(&rig);
+            let mut outs = Vec::new();
+            for seq in 1..=3 {
+                let mut f = frame(&rig, seq);
+                f.length_m[0] += 0.001 * seq as f64;
+                if truth {
+                    f.truth_valid = 1;
+                    f.truth_body_position_m = [1.0, 2.0, f64::NAN];
+                    f.truth_pitch_rad = 0.3;
+                    f.truth_foot_m[0] = [5.0; 3];
+                    f.truth_slip_m[1] = [0.01, 0.0, 0.0];
+                    f.truth_contact[2] = 1;
+                }
+                let mut out = SensorSample::default();
+                ing.on_frame(&f, 1_000_000 + seq * 100_000, &mut out);
+                outs.push(minslip_messages::bytes_of(&out).to_vec());
+            }
+            outs
+        };
+        let (with, without) = (run(true), run(false));
+        assert!(with.iter().all(|b| !b.is_empty()));
+        assert_eq!(with, without);
+    }
+
     #[test]
     fn each_reject_flag_counts_its_own_reason() {
         let mut r = IngestCounters::default();

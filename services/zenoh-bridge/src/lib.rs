@@ -20,8 +20,10 @@
 //! of every service, the latest loop status and foot estimate.
 
 pub mod bridge;
-pub mod command;
 pub mod security;
+
+/// The command rules, shared with the Foxglove view's.
+pub use minslip_node::ground as command;
 
 pub use bridge::{BridgeStats, run};
 pub use command::{CommandError, CommandMsg, CommandReply, MAX_COMMAND_DEG};
@@ -34,8 +36,7 @@ use zenoh::Wait;
 pub const STATUS_EVERY_NS: u64 = 100_000_000;
 /// Foot estimates forwarded at most this often, ns.
 pub const FOOT_EVERY_NS: u64 = 100_000_000;
-/// Command ids from the ground start here (the launcher's scenario ids are small).
-pub const GROUND_COMMAND_BASE: u64 = 1 << 32;
+pub use minslip_node::ground::GROUND_COMMAND_BASE;
 
 /// The first chunk of every key.
 pub const ROOT: &str = "minslip";

@@ -13,6 +13,8 @@ codes! {
         GROUND = 2 => "ground",
         /// A live replay re-injecting a recorded command.
         REPLAY = 3 => "replay",
+        /// A Foxglove client, through the live view (`--foxglove-commands`).
+        FOXGLOVE = 4 => "foxglove",
     }
 }
 

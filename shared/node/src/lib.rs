@@ -32,6 +32,7 @@ pub mod convert;
 pub mod counters;
 pub mod ctx;
 pub mod faults;
+pub mod ground;
 pub mod heartbeat;
 pub mod hist;
 pub mod hlog;

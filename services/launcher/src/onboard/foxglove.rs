@@ -44,6 +44,10 @@ pub struct ViewReport {
     pub dropped_messages: u64,
     /// Their bytes.
     pub dropped_bytes: u64,
+    /// Clients' attitude commands sent to the walker (`--foxglove-commands`).
+    pub commands_in: u64,
+    /// Clients' attitude commands refused, each answered with the reason.
+    pub commands_refused: u64,
     /// Each client connected at the end: `{addr, queued_bytes, dropped_messages,
     /// dropped_bytes}`.
     pub clients: Vec<ClientReport>,
@@ -75,6 +79,8 @@ impl ViewReport {
             idle_timeouts: s.idle_timeouts,
             dropped_messages: s.dropped_messages,
             dropped_bytes: s.dropped_bytes,
+            commands_in: st.commands_in,
+            commands_refused: st.commands_refused,
             clients: s
                 .per_client
                 .iter()
@@ -130,7 +136,20 @@ pub fn limits(a: &FoxgloveLimitArgs) -> Result<ClientLimits> {
             .iter()
             .map(|o| check_origin(o).map(|()| o.clone()))
             .collect::<Result<_>>()?,
+        commands: a.foxglove_commands,
     })
+}
+
+/// Refuses clients' commands on a view that serves more than this machine (`flag listen`,
+/// host `host`): the view has no TLS or authentication, so anyone who reached it could
+/// move the walker.
+pub fn check_commands(flag: &str, listen: &str, host: &str, commands: bool) -> Result<()> {
+    if commands && listen_warning(flag, listen, host).is_some() {
+        bail!(
+            "--foxglove-commands with {flag} {listen}: commands are taken on a loopback address only (the view has no TLS or authentication); serve 127.0.0.1 and reach it through an SSH tunnel"
+        );
+    }
+    Ok(())
 }
 
 /// Checks `o` is an origin as a browser sends it: `scheme://host[:port]`, nothing after.
@@ -181,6 +200,7 @@ pub fn listen_warning(flag: &str, listen: &str, host: &str) -> Option<String> {
 /// `minslip foxglove`.
 pub fn main(a: &FoxgloveArgs) -> Result<u8> {
     let (host, port) = parse_listen("--listen", &a.listen)?;
+    check_commands("--listen", &a.listen, &host, a.limits.foxglove_commands)?;
     if let Some(w) = listen_warning("--listen", &a.listen, &host) {
         say("foxglove", format_args!("warning: {w}"));
     }
@@ -336,9 +356,22 @@ mod tests {
             foxglove_handshake_timeout_s: None,
             foxglove_idle_timeout_s: Some(4.0),
             foxglove_allow_origin: vec!["https://app.foxglove.dev".into()],
+            foxglove_commands: true,
         };
         let l = limits(&a).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(l.allowed_origins, a.foxglove_allow_origin);
+        assert!(l.commands);
+        // Commands on a view others reach are refused, naming the flag and the address.
+        let e = check_commands("--listen", "0.0.0.0:8765", "0.0.0.0", true)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            e.contains("--foxglove-commands with --listen 0.0.0.0:8765"),
+            "{e}"
+        );
+        assert!(check_commands("--listen", "127.0.0.1:8765", "127.0.0.1", true).is_ok());
+        assert!(check_commands("--listen", "0.0.0.0:8765", "0.0.0.0", false).is_ok());
         assert_eq!(
             (
                 l.max_clients,

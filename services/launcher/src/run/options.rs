@@ -141,6 +141,12 @@ impl RunOptions {
         let foxglove = match a.foxglove.as_deref() {
             Some(f) => {
                 let (host, _) = crate::onboard::foxglove::parse_listen("--foxglove", f)?;
+                crate::onboard::foxglove::check_commands(
+                    "--foxglove",
+                    f,
+                    &host,
+                    a.foxglove_limits.foxglove_commands,
+                )?;
                 if let Some(w) = crate::onboard::foxglove::listen_warning("--foxglove", f, &host) {
                     let _ = writeln!(std::io::stderr(), "minslip run: warning: {w}");
                     notes.push(w);
@@ -150,6 +156,11 @@ impl RunOptions {
             None => None,
         };
         crate::onboard::foxglove::limits(&a.foxglove_limits)?;
+        if a.foxglove_limits.foxglove_commands && foxglove.is_none() {
+            bail!(
+                "--foxglove-commands without --foxglove: the commands come through the live view"
+            );
+        }
         Ok(Self {
             transport,
             rig,

@@ -1,4 +1,5 @@
-//! Attitude commands from the ground: the payload's rules, and the reply every command gets.
+//! Attitude commands from outside the group (a zenoh ground station, a Foxglove client): the
+//! payload's rules, the rate, and the reply every command gets, the same for both.
 //!
 //! A command is a JSON object with exactly `pitch_deg` and `roll_deg` (absolute, degrees,
 //! finite, within ±[`MAX_COMMAND_DEG`]) and optionally `request_id` (an integer the reply
@@ -7,6 +8,13 @@
 //! a missing or unknown key, a value out of range.
 
 use serde::{Deserialize, Serialize};
+
+/// Command ids from a zenoh ground station start here (the launcher's scenario ids are
+/// small).
+pub const GROUND_COMMAND_BASE: u64 = 1 << 32;
+
+/// Command ids from Foxglove clients start here.
+pub const FOXGLOVE_COMMAND_BASE: u64 = 2 << 32;
 
 /// Commands beyond this tilt are refused, deg.
 pub const MAX_COMMAND_DEG: f64 = 45.0;
