@@ -268,6 +268,13 @@ impl Channels {
 
     /// A terrain map, as a grid of elevation and variance in the world frame.
     pub fn terrain_map(&mut self, m: &TerrainMap, unix_ns: u64) {
+        let grid = self.grid(m, unix_ns);
+        self.terrain_map.log(&grid, unix_ns);
+    }
+
+    /// Map `m` as a `foxglove.Grid` in the scene's world frame: placed where its scan was cast
+    /// from, so a cell's elevation plus the grid's height is its world height.
+    pub fn grid(&self, m: &TerrainMap, unix_ns: u64) -> Grid {
         let cells = m.cells();
         let mut data = Vec::with_capacity(cells * 8);
         for k in 0..cells {
@@ -286,7 +293,7 @@ impl Channels {
         } else {
             self.body_at_m
         };
-        let grid = Grid {
+        Grid {
             timestamp: Some(stamp(unix_ns)),
             frame_id: "world".into(),
             pose: Some(Pose {
@@ -311,8 +318,7 @@ impl Channels {
             cell_stride: 8,
             fields: vec![field("elevation", 0), field("variance", 4)],
             data: data.into(),
-        };
-        self.terrain_map.log(&grid, unix_ns);
+        }
     }
 
     /// A sensor sample.
@@ -402,5 +408,44 @@ impl Channels {
         if let Some(ch) = ch {
             ch.log(&StatusMsg::from(s), unix_ns);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The map's grid sits where its scan was cast from: a cell's elevation (relative to the
+    /// body at the scan) plus the grid's height is the ground's height in the world frame
+    /// (the rig's, its origin moved under the body's start).
+    #[test]
+    fn the_terrain_grid_is_drawn_at_its_world_height() {
+        let rig = minslip_rig::Rig::default_rig().unwrap_or_else(|e| panic!("{e}"));
+        let body = Body::of(&rig);
+        let start = body.start_xy_m;
+        let ch = Channels::new(&Context::new(), body);
+        let mut m = Box::<TerrainMap>::default();
+        (m.nx, m.ny, m.cell_m) = (2, 1, 0.5);
+        (m.origin_x_m, m.origin_y_m) = (-0.5, -0.25);
+        m.body_position_m = [start[0] + 2.0, start[1] + 1.0, 1.5];
+        m.pose_valid = 1;
+        // Ground at world heights 0.0 and 0.5 under a body at 1.5.
+        m.height_m[0] = -1.5;
+        m.height_m[1] = -1.0;
+        let g = ch.grid(&m, 7);
+        let at = g.pose.and_then(|p| p.position).unwrap_or_default();
+        assert_eq!((at.x, at.y, at.z), (1.5, 0.75, 1.5));
+        let elevation = |k: usize| {
+            let b = &g.data[k * 8..k * 8 + 4];
+            f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+        };
+        assert_eq!(
+            (
+                at.z + f64::from(elevation(0)),
+                at.z + f64::from(elevation(1))
+            ),
+            (0.0, 0.5)
+        );
+        assert_eq!((g.column_count, g.frame_id.as_str()), (2, "world"));
     }
 }

@@ -477,6 +477,19 @@ mod tests {
         .unwrap_or_else(|e| panic!("{e}"))
     }
 
+    /// Four legs of 1 m, standing level, no odometry, no truth.
+    fn standing4() -> Pose3 {
+        Pose3 {
+            n: 4,
+            length_m: [1.0; MAX_LEGS],
+            contact: [true; MAX_LEGS],
+            attitude: Attitude::default(),
+            drive_m: 0.0,
+            odometry_m: None,
+            truth: None,
+        }
+    }
+
     #[test]
     fn a_level_walker_stands_on_its_feet_and_a_moved_foot_shows_its_slip() {
         let mut s = Scene::new(Body {
@@ -485,15 +498,7 @@ mod tests {
             start_xy_m: [0.0; 2],
             actuator: minslip_messages::ServiceId::ActuatorEmulator,
         });
-        let mut p = Pose3 {
-            n: 4,
-            length_m: [1.0; MAX_LEGS],
-            contact: [true; MAX_LEGS],
-            attitude: Attitude::default(),
-            drive_m: 0.0,
-            odometry_m: None,
-            truth: None,
-        };
+        let mut p = standing4();
         let (tf, sc) = s.draw(&p, 1_700_000_000_123_000_000);
         let t = tf.translation.unwrap_or_default();
         assert!((t.z - 1.0).abs() < 1e-12 && tf.child_frame_id == "body");
@@ -628,15 +633,11 @@ mod tests {
         }
         truth.slip_m[1] = V3::new(0.003, -0.004, 0.0);
         truth.slip_m[3] = V3::new(0.0, 0.0009, 0.0);
+        // What the sensors say is not what is drawn.
         let mut p = Pose3 {
-            n: 4,
-            length_m: [1.0; MAX_LEGS],
-            contact: [true; MAX_LEGS],
-            // What the sensors say is not what is drawn.
-            attitude: Attitude::default(),
-            drive_m: 0.0,
             odometry_m: Some(V3::new(0.0, 0.0, 9.0)),
             truth: Some(truth),
+            ..standing4()
         };
         // The switch of foot 2 reads no contact; it stands all the same. Foot 0 is in the air.
         p.contact[2] = false;
