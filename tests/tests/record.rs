@@ -188,3 +188,97 @@ fn a_log_cut_short_by_kill_9_is_readable() -> Result<()> {
     ensure!(String::from_utf8_lossy(&out.stdout).contains("torn last record ignored"));
     Ok(())
 }
+
+/// CSV as RFC 4180 has it: a leg named `rr,"outer"` is one quoted cell, every row as long as
+/// its header (pandas and the `csv` crate read it as written); `t_s` is the sample's own clock
+/// (ticks exactly a period apart, from the log's first tick), `recorded_ns` the recorder's.
+#[test]
+fn csv_quotes_what_needs_it_and_times_rows_by_their_samples() -> Result<()> {
+    let dir = scratch("csv-rfc4180")?;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let rig_text = std::fs::read_to_string(root.join("rigs/dante.toml"))?;
+    ensure!(rig_text.contains("name = \"rr-outer\""));
+    let rig = dir.join("quoted.toml");
+    std::fs::write(
+        &rig,
+        rig_text.replace("name = \"rr-outer\"", "name = 'rr,\"outer\"'"),
+    )?;
+    // Leg 7 (`rr,"outer"`) stalled and freed: the fault's row names it.
+    let scenario = dir.join("stall.scenario.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"stall\"\n[[commands]]\nat_s = 0.5\npitch_deg = 0.0\nroll_deg = 0.0\n\
+         [[faults]]\nat_s = 0.8\nkind = \"stall-actuator\"\nleg = 7\n\
+         [[faults]]\nat_s = 1.2\nkind = \"unstall-actuator\"\nleg = 7\n",
+    )?;
+    let run_dir = dir.join("run");
+    let r = minslip_tests::run_report(
+        Command::new(minslip()?)
+            .args(["run", "--duration-s", "2"])
+            .arg("--rig")
+            .arg(&rig)
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--report-dir")
+            .arg(&run_dir),
+        &run_dir,
+    )?;
+    let log = r["files"]["log"].as_str().context("log")?;
+    let export = |topic: &str| -> Result<csv::Reader<std::fs::File>> {
+        let path = dir.join(format!("{topic}.csv"));
+        let out = output_within(
+            Command::new(minslip()?)
+                .args(["log", log, "--topic", topic, "--csv"])
+                .arg(&path),
+            Duration::from_secs(60),
+        )?;
+        ensure!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        Ok(csv::Reader::from_path(&path)?)
+    };
+    let mut faults = export("fault")?;
+    let names: Vec<String> = faults
+        .records()
+        .map(|row| Ok(row?.get(6).unwrap_or_default().to_string()))
+        .collect::<Result<_>>()?;
+    ensure!(
+        names == ["rr,\"outer\"", "rr,\"outer\""],
+        "target_name cells: {names:?}"
+    );
+    let text = std::fs::read_to_string(dir.join("fault.csv"))?;
+    ensure!(text.contains(",\"rr,\"\"outer\"\"\","), "{text}");
+    // Raw frames: every row whole (the reader refuses a short or long one), t_s the tick's.
+    let mut raw = export("raw_frame")?;
+    let header = raw.headers()?.clone();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .context(name.to_string())
+    };
+    let (tick, t_s, rec) = (col("tick_ns")?, col("t_s")?, col("recorded_ns")?);
+    let mut first: Option<f64> = None;
+    let mut rows = 0;
+    for row in raw.records() {
+        let row = row?;
+        ensure!(row.len() == header.len());
+        let get = |k: usize| -> Result<f64> { Ok(row.get(k).unwrap_or_default().parse()?) };
+        let (tick_ns, t) = (get(tick)?, get(t_s)?);
+        let t0 = *first.get_or_insert(tick_ns);
+        ensure!(
+            ((tick_ns - t0) / 1e9 - t).abs() < 1e-9,
+            "t_s {t} for tick {tick_ns}"
+        );
+        // A whole number of 1 ms periods from the first tick: the tick's clock, not the
+        // recorder's.
+        let periods = t * 1e3;
+        ensure!((periods - periods.round()).abs() < 1e-6, "t_s {t}");
+        ensure!(get(rec)? >= tick_ns, "recorded before its tick");
+        rows += 1;
+    }
+    ensure!(rows > 1500, "{rows} raw frames");
+    Ok(())
+}

@@ -122,8 +122,9 @@ impl CommandMsg {
     }
 }
 
-/// The answer to one command (on `minslip/<walker>/command/reply` for a put, or as the reply
-/// to a query carrying the command).
+/// The answer to one command: over zenoh on `minslip/<walker>/command/reply` for a put, or as
+/// the reply to a query carrying the command; to a Foxglove client, as the text of a status
+/// message.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct CommandReply {
     /// Whether the command was sent to the group.

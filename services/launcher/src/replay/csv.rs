@@ -1,9 +1,12 @@
 //! One topic of a recorded log as CSV (`minslip log LOG --topic T --csv FILE`).
 //!
-//! Every topic has its tick (`seq`, where it has one), `tick_ns`, `recorded_ns` and `t_s`
-//! (seconds since the log's first record, on the recorder's clock: one time base for every
-//! topic); angles in radians with degrees beside them; codes with their names beside them.
-//! The columns a topic had before are first, in their old order.
+//! Every topic has its tick (`seq`, where it has one), `tick_ns`, `recorded_ns` and `t_s`:
+//! seconds on the sample's own clock (a tick's due time; a command's issue time; a map's
+//! publish time; a fault, which has none, when it was recorded), from the first tick of the
+//! log, so every topic's `t_s` is on the timeline of the MCAP's log times; `recorded_ns` is
+//! the recorder's receive time. Angles in radians with degrees beside them; codes with their
+//! names beside them. The columns a topic had before are first, in their old order. Written
+//! through the `csv` crate (RFC 4180: a leg name with a comma or a quote is quoted).
 
 use anyhow::{Result, bail};
 use minslip_messages::attitude_command::{self, AttitudeCommand};
@@ -18,35 +21,40 @@ use minslip_messages::{ServiceCode, TopicId};
 use minslip_record::{Log, from_bytes, from_bytes_boxed};
 use std::io::Write;
 
-/// Writes one CSV row from its cells.
+/// The CSV writer every topic writes through.
+type Out<W> = csv::Writer<W>;
+
+/// Writes one CSV row, a cell at a time (quoted where RFC 4180 asks).
 struct Row<'a, W: Write> {
-    w: &'a mut W,
-    first: bool,
+    w: &'a mut Out<W>,
+    cell: String,
 }
 
 impl<'a, W: Write> Row<'a, W> {
-    fn new(w: &'a mut W) -> Self {
-        Self { w, first: true }
-    }
-    fn cell(&mut self, v: impl std::fmt::Display) -> std::io::Result<&mut Self> {
-        if !self.first {
-            self.w.write_all(b",")?;
+    fn new(w: &'a mut Out<W>) -> Self {
+        Self {
+            w,
+            cell: String::new(),
         }
-        self.first = false;
-        write!(self.w, "{v}")?;
+    }
+    fn cell(&mut self, v: impl std::fmt::Display) -> csv::Result<&mut Self> {
+        use std::fmt::Write as _;
+        self.cell.clear();
+        let _ = write!(self.cell, "{v}");
+        self.w.write_field(&self.cell)?;
         Ok(self)
     }
     fn cells<T: std::fmt::Display>(
         &mut self,
         v: impl IntoIterator<Item = T>,
-    ) -> std::io::Result<&mut Self> {
+    ) -> csv::Result<&mut Self> {
         for x in v {
             self.cell(x)?;
         }
         Ok(self)
     }
-    fn end(&mut self) -> std::io::Result<()> {
-        self.w.write_all(b"\n")
+    fn end(&mut self) -> csv::Result<()> {
+        self.w.write_record(None::<&[u8]>)
     }
 }
 
@@ -72,12 +80,14 @@ fn names_of(flags: u32) -> String {
 struct Ctx {
     n: usize,
     legs: Vec<String>,
+    /// The log's first tick (its first raw frame's due time), else its first record's time.
     t0: u64,
 }
 
 impl Ctx {
+    /// Seconds from the time origin to `ns` (a sample's own clock), negative before it.
     fn t_s(&self, ns: u64) -> f64 {
-        ns.saturating_sub(self.t0) as f64 / 1e9
+        (i128::from(ns) - i128::from(self.t0)) as f64 / 1e9
     }
     fn leg(&self, i: u32) -> &str {
         self.legs.get(i as usize).map_or("?", String::as_str)
@@ -104,14 +114,14 @@ struct Line<'a> {
 }
 
 impl Line<'_> {
-    fn write(&self, w: &mut impl Write, c: &Ctx) -> std::io::Result<()> {
+    /// Its cells into row `row` (the caller adds its own and ends it).
+    fn write<W: Write>(&self, row: &mut Row<'_, W>, c: &Ctx) -> csv::Result<()> {
         let n = c.n;
-        Row::new(w)
-            .cells([self.env.seq, self.env.stamps.tick_ns])?
+        row.cells([self.env.seq, self.env.stamps.tick_ns])?
             .cells([self.p, self.r])?
             .cells(&self.l[..n])?
             .cells(&self.f[..n])?
-            .cell(c.t_s(self.rec))?
+            .cell(c.t_s(self.env.stamps.tick_ns))?
             .cell(self.rec)?
             .cells([self.p.to_degrees(), self.r.to_degrees()])?
             .cells(&self.ct[..n])?;
@@ -134,7 +144,7 @@ macro_rules! reading {
     };
 }
 
-fn frames(log: &Log, c: &Ctx, w: &mut impl Write, raw: bool) -> std::io::Result<()> {
+fn frames(log: &Log, c: &Ctx, w: &mut Out<impl Write>, raw: bool) -> csv::Result<()> {
     let n = c.n;
     let mut h = Row::new(w);
     h.cells(["seq", "tick_ns", "pitch_rad", "roll_rad"])?
@@ -150,14 +160,15 @@ fn frames(log: &Log, c: &Ctx, w: &mut impl Write, raw: bool) -> std::io::Result<
     h.end()?;
     if raw {
         for (x, rec) in rows::<RawFrame>(log) {
-            reading!(x, rec).write(w, c)?;
-            Row { w, first: false }.cell(x.held)?.end()?;
+            let mut row = Row::new(w);
+            reading!(x, rec).write(&mut row, c)?;
+            row.cell(x.held)?.end()?;
         }
     } else {
         for (x, rec) in rows::<SensorSample>(log) {
-            reading!(x, rec).write(w, c)?;
-            Row { w, first: false }
-                .cells([u64::from(x.valid), u64::from(x.reject)])?
+            let mut row = Row::new(w);
+            reading!(x, rec).write(&mut row, c)?;
+            row.cells([u64::from(x.valid), u64::from(x.reject)])?
                 .cell(names_of(x.reject))?
                 .cell(x.lost)?
                 .end()?;
@@ -166,7 +177,7 @@ fn frames(log: &Log, c: &Ctx, w: &mut impl Write, raw: bool) -> std::io::Result<
     Ok(())
 }
 
-fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+fn estimates(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     let n = c.n;
     Row::new(w)
         .cells(["seq", "valid", "non_slip_foot", "command_id"])?
@@ -207,7 +218,7 @@ fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
             .cells(&e.pitch_slope_rad[..n])?
             .cells(&e.roll_slope_rad[..n])?
             .cell(e.env.stamps.tick_ns)?
-            .cell(c.t_s(rec))?
+            .cell(c.t_s(e.env.stamps.tick_ns))?
             .cell(rec)?
             .cell(c.leg(e.non_slip_foot))?
             .cells([e.sample_valid, e.fallback])?
@@ -227,7 +238,7 @@ fn estimates(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
 }
 
 /// One row per map: its header and the range of its known heights (not its 131072 cells).
-fn maps(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+fn maps(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Row::new(w)
         .cells([
             "seq",
@@ -264,7 +275,7 @@ fn maps(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
         let med = var.get(var.len() / 2).copied().unwrap_or(f32::NAN);
         Row::new(w)
             .cells([m.seq, m.published_ns])?
-            .cell(c.t_s(r.recorded_ns))?
+            .cell(c.t_s(m.published_ns))?
             .cells([r.recorded_ns, m.scans, u64::from(m.nx), u64::from(m.ny)])?
             .cells([m.cell_m, m.origin_x_m, m.origin_y_m])?
             .cells([m.known_cells, m.rays, m.hits])?
@@ -274,7 +285,7 @@ fn maps(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
     Ok(())
 }
 
-fn targets(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+fn targets(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     let n = c.n;
     Row::new(w)
         .cells([
@@ -308,7 +319,7 @@ fn targets(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
             .cells([l.refusal, l.non_slip_foot])?
             .cells(&l.target_m[..n])?
             .cell(l.env.stamps.tick_ns)?
-            .cell(c.t_s(rec))?
+            .cell(c.t_s(l.env.stamps.tick_ns))?
             .cell(rec)?
             .cell(refusal::name(l.refusal))?
             .cell(c.leg(l.non_slip_foot))?
@@ -321,7 +332,7 @@ fn targets(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
     Ok(())
 }
 
-fn setpoints(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+fn setpoints(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     let n = c.n;
     Row::new(w)
         .cells(["seq", "valid", "tick_ns"])?
@@ -332,14 +343,14 @@ fn setpoints(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
         Row::new(w)
             .cells([s.env.seq, u64::from(s.valid), s.env.stamps.tick_ns])?
             .cells(&s.length_m[..n])?
-            .cell(c.t_s(rec))?
+            .cell(c.t_s(s.env.stamps.tick_ns))?
             .cell(rec)?
             .end()?;
     }
     Ok(())
 }
 
-fn commands(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+fn commands(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Row::new(w)
         .cells(["command_id", "issued_ns", "pitch_rad", "roll_rad"])?
         .cells([
@@ -355,7 +366,7 @@ fn commands(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
         Row::new(w)
             .cells([x.command_id, x.issued_ns])?
             .cells([x.pitch_rad, x.roll_rad])?
-            .cell(c.t_s(rec))?
+            .cell(c.t_s(x.issued_ns))?
             .cell(rec)?
             .cells([x.pitch_rad.to_degrees(), x.roll_rad.to_degrees()])?
             .cell(x.source)?
@@ -365,7 +376,7 @@ fn commands(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
     Ok(())
 }
 
-fn faults(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
+fn faults(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Row::new(w)
         .cells([
             "fault_id",
@@ -407,7 +418,7 @@ fn faults(log: &Log, c: &Ctx, w: &mut impl Write) -> std::io::Result<()> {
 }
 
 /// Writes topic `topic` of `log` as CSV into `w`.
-pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
+pub fn csv(log: &Log, topic: &str, w: impl Write) -> Result<()> {
     let rig = super::rig_of(log, std::path::Path::new("log"))
         .ok()
         .map(|(r, _)| r);
@@ -416,11 +427,16 @@ pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
             .map(|i| r.walker.geometry.name(i).to_string())
             .collect()
     });
+    let first_tick = rows::<RawFrame>(log)
+        .map(|(f, _)| f.env.stamps.tick_ns)
+        .find(|&t| t > 0);
     let c = Ctx {
         n: legs.len().clamp(1, minslip_messages::MAX_LEGS),
         legs,
-        t0: log.records.first().map_or(0, |r| r.recorded_ns),
+        t0: first_tick.unwrap_or_else(|| log.records.first().map_or(0, |r| r.recorded_ns)),
     };
+    let mut out = csv::WriterBuilder::new().from_writer(w);
+    let w = &mut out;
     let id = TopicId::parse(topic).filter(|t| TopicId::RECORDED.contains(t));
     let res = match id {
         Some(TopicId::RawFrame) => frames(log, &c, w, true),
@@ -436,5 +452,7 @@ pub fn csv(log: &Log, topic: &str, w: &mut impl Write) -> Result<()> {
             bail!("--topic '{topic}': expected one of {}", names.join(", "));
         }
     };
-    Ok(res?)
+    res?;
+    out.flush()?;
+    Ok(())
 }

@@ -163,7 +163,8 @@ pub struct RunReport {
     pub target_pitch_deg: f64,
     /// The command in force at the end: roll, deg.
     pub target_roll_deg: f64,
-    /// Who issued it: "scenario", "ground", "replay", or "initial" (no command came).
+    /// Who issued it: "scenario", "ground", "foxglove", "replay", or "initial" (no command
+    /// came).
     pub target_source: String,
     /// Its id (0: none).
     pub target_command_id: u64,
