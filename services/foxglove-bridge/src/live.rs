@@ -109,7 +109,8 @@ impl ServerListener for CommandListener {
         if payload.len() > MAX_PAYLOAD {
             return refuse(CommandError::TooLarge(payload.len()));
         }
-        if let Err(TrySendError::Full((c, _)) | TrySendError::Disconnected((c, _))) =
+        // A full queue is more than the rate lets through; a closed one, a view stopping.
+        if let Err(TrySendError::Full((c, _))) =
             self.tx.try_send((client.clone(), payload.to_vec()))
         {
             send_reply(&c, &CommandReply::refused(&CommandError::Rate));
