@@ -532,7 +532,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         let exp = 1 + (now - due) / period;
         let k = tk.next + exp - 1;
         if act.on_tick(Wake::new(k, tk.due(k), now, exp), clock, &mut frame) {
-            side.publish(clock, k, tk.due(k), &frame)?;
+            side.publish(clock, k, tk.due(k), &frame, &mut act)?;
             in_flight = Some(tk.due(k));
         }
         tk.next = k + 1;

@@ -464,7 +464,7 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
             |d, _| {
                 let at = clock.now_ns();
                 if let Some(k) = b.on_datagram(d, at, &mut frame) {
-                    side.publish(clock, k, at, &frame)?;
+                    side.publish(clock, k, at, &frame, &mut b)?;
                 }
                 Ok(())
             },

@@ -111,20 +111,24 @@ impl<T: Transport> ActuatorSide<T> {
     }
 
     /// Publishes `frame`'s payload as tick `k`'s, due (or sampled) at `tick_ns`, with the
-    /// envelope written here and the publish stamp taken as it leaves.
+    /// envelope written here and the publish stamp taken as it leaves; counted in `logic`'s
+    /// `frames`.
     pub fn publish(
         &mut self,
         clock: &impl Clock,
         k: u64,
         tick_ns: u64,
         frame: &RawFrame,
+        logic: &mut impl ActuatorLogic,
     ) -> Result<(), TransportError> {
         let env = self.envelope.of_tick(k, tick_ns);
         self.frames.publish_with(|f| {
             *f = *frame;
             f.env = env;
             f.env.stamps.emulator_pub_ns = clock.now_ns();
-        })
+        })?;
+        logic.accounting().counters.frames += 1;
+        Ok(())
     }
 
     /// What runs between ticks at `now_ns`: the heartbeat (its state `state`, the logic's

@@ -85,6 +85,8 @@ crate::counters! {
         late_wake_misses,
         /// Ticks in safe hold (from the second deadline miss in a row).
         safe_hold_ticks,
+        /// Raw frames published (what a recording of `raw_frame` holds when nothing is lost).
+        frames,
     }
 }
 

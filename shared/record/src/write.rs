@@ -45,7 +45,19 @@ pub struct LogWriter {
     pub bytes: u64,
     /// Records in written chunks.
     pub records: u64,
+    /// Of those, per topic ([`TopicId::RECORDED`] order).
+    pub topic_records: PerTopic,
+    /// Records per topic in the chunk being filled.
+    pending: PerTopic,
     max_bytes: u64,
+}
+
+/// A count per recorded topic, in [`TopicId::RECORDED`] order.
+pub type PerTopic = [u64; TopicId::RECORDED.len()];
+
+/// The slot of the topic tagged `tag` in a [`PerTopic`].
+pub fn slot_of(tag: u8) -> Option<usize> {
+    TopicId::RECORDED.iter().position(|t| t.tag() == tag)
 }
 
 impl LogWriter {
@@ -97,6 +109,8 @@ impl LogWriter {
             last_chunk_ns: monotonic_ns(),
             bytes: (8 + 4 + hb.len() + 4) as u64,
             records: 0,
+            topic_records: PerTopic::default(),
+            pending: PerTopic::default(),
             max_bytes,
         })
     }
@@ -116,6 +130,9 @@ impl LogWriter {
         let crc = record_crc(r.topic, r.recorded_ns, &r.payload);
         self.chunk.extend_from_slice(&crc.to_le_bytes());
         self.in_chunk += 1;
+        if let Some(i) = slot_of(r.topic) {
+            self.pending[i] += 1;
+        }
         if self.chunk.len() >= CHUNK_BYTES {
             self.write_chunk()?;
         }
@@ -167,6 +184,9 @@ impl LogWriter {
         self.w.flush().map_err(io)?;
         self.bytes += total;
         self.records += u64::from(self.in_chunk);
+        for (r, p) in self.topic_records.iter_mut().zip(&mut self.pending) {
+            *r += std::mem::take(p);
+        }
         self.chunk.clear();
         self.in_chunk = 0;
         Ok(())
@@ -185,6 +205,18 @@ pub struct RecordOutcome {
     /// Records the loop published that the log does not have: after recording stopped, or
     /// when the queue to the writer was full.
     pub dropped: u64,
+    /// Records written per topic ([`TopicId::RECORDED`] order); `records` is their sum.
+    pub topic_records: PerTopic,
+    /// Records received but not written per topic (the queue was full, or recording had
+    /// stopped); `dropped` is their sum. What the recorder never received is not here: the
+    /// publishers' counts against `topic_records` say it.
+    pub topic_dropped: PerTopic,
+    /// Connections between the recorder's subscribers and a publisher that iceoryx2 could
+    /// not make ([`Transport::failed_connections`]).
+    pub failed_connections: u64,
+    /// Times the recorder reopened its subscribers after such a failure, to be connected
+    /// again.
+    pub reopened: u64,
 }
 
 /// A running recorder.
@@ -241,9 +273,39 @@ impl<T: Transport> Subs<T> {
     }
 }
 
+/// The poller's end of the queue to the writer, and what it counts per topic.
 struct Queue {
     tx: crossbeam::channel::Sender<Record>,
-    full: std::cell::Cell<u64>,
+    /// Records the queue had no room for.
+    full: std::cell::Cell<PerTopic>,
+    /// The CRC of each topic's last record, and whether its subscriber was just reopened:
+    /// a reopened subscriber is first handed the topic's last sample again (iceoryx2's
+    /// history for late joiners), which is recorded already.
+    last_crc: std::cell::Cell<[Option<u32>; TopicId::RECORDED.len()]>,
+    reopened: std::cell::Cell<[bool; TopicId::RECORDED.len()]>,
+}
+
+impl Queue {
+    /// Hands `r` to the writer, unless it is a reopened subscriber's copy of the last record.
+    fn offer(&self, r: Record) {
+        let Some(i) = slot_of(r.topic) else {
+            return;
+        };
+        let crc = record_crc(r.topic, 0, &r.payload);
+        let (mut last, mut reopened) = (self.last_crc.get(), self.reopened.get());
+        let again = std::mem::take(&mut reopened[i]) && last[i] == Some(crc);
+        self.reopened.set(reopened);
+        if again {
+            return;
+        }
+        last[i] = Some(crc);
+        self.last_crc.set(last);
+        if self.tx.try_send(r).is_err() {
+            let mut full = self.full.get();
+            full[i] += 1;
+            self.full.set(full);
+        }
+    }
 }
 
 fn drain<T: Topic, S: Subscribe<T>>(
@@ -252,14 +314,11 @@ fn drain<T: Topic, S: Subscribe<T>>(
 ) -> Result<(), minslip_transport::TransportError> {
     // Read in place: a terrain map (0.5 MB) is copied once, into its record.
     while let Some(payload) = sub.recv_with(|v| crate::bytes_of(v).to_vec())? {
-        let r = Record {
+        q.offer(Record {
             topic: T::ID.tag(),
             recorded_ns: monotonic_ns(),
             payload,
-        };
-        if q.tx.try_send(r).is_err() {
-            q.full.set(q.full.get() + 1);
-        }
+        });
     }
     Ok(())
 }
@@ -297,7 +356,9 @@ impl Recorder {
                     Err(crossbeam::channel::RecvTimeoutError::Disconnected) => break,
                 };
                 if out.stopped.is_some() {
-                    out.dropped += u64::from(r.is_some());
+                    if let Some(i) = r.as_ref().and_then(|r| slot_of(r.topic)) {
+                        out.topic_dropped[i] += 1;
+                    }
                     continue;
                 }
                 let res = match &r {
@@ -315,6 +376,7 @@ impl Recorder {
                 out.stopped = Some(e.to_string());
             }
             out.records = w.records;
+            out.topic_records = w.topic_records;
             out.bytes = w.bytes;
             out
         });
@@ -325,19 +387,38 @@ impl Recorder {
             let mut subs = Subs::open(&t).map_err(transport_err)?;
             let q = Queue {
                 tx,
-                full: std::cell::Cell::new(0),
+                full: std::cell::Cell::new(PerTopic::default()),
+                last_crc: std::cell::Cell::new(Default::default()),
+                reopened: std::cell::Cell::new(Default::default()),
             };
             let _ = ready_tx.send(());
+            let (mut failed, mut reopened) = (0, 0);
             loop {
                 let last = s.load(Ordering::SeqCst);
                 subs.drain_all(&q).map_err(transport_err)?;
+                // A connection iceoryx2 could not make stays unmade, without an error, until a
+                // port list changes: new subscribers are new ports, which every publisher
+                // connects to again.
+                let now_failed = t.failed_connections();
+                if now_failed > failed && !last {
+                    failed = now_failed;
+                    drop(subs);
+                    subs = Subs::open(&t).map_err(transport_err)?;
+                    q.reopened.set([true; TopicId::RECORDED.len()]);
+                    reopened += 1;
+                }
                 if last {
                     drop(q.tx);
                     let mut out = writer.join().map_err(|_| LogError::Panicked {
                         path: PathBuf::from("<recorder>"),
                         what: "the recorder's writer",
                     })?;
-                    out.dropped += q.full.get();
+                    for (d, f) in out.topic_dropped.iter_mut().zip(q.full.get()) {
+                        *d += f;
+                    }
+                    out.dropped = out.topic_dropped.iter().sum();
+                    out.failed_connections = t.failed_connections();
+                    out.reopened = reopened;
                     return Ok(out);
                 }
                 std::thread::sleep(POLL);

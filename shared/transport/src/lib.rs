@@ -148,6 +148,15 @@ pub trait Transport {
     /// tick's sample): no listener, so publishers do not signal it and it never needs
     /// draining. Its `wait` only sleeps.
     fn side_subscriber<T: Topic>(&self) -> Result<Self::Subscriber<T>, TransportError>;
+
+    /// Connections between this transport's ports and their peers' that could not be made
+    /// (or were found corrupted) so far. iceoryx2 leaves such a pair unconnected, with no
+    /// error, until one side's port list changes again: every sample between them is lost. A
+    /// side reader (the recorder) that sees this count rise reopens its subscribers. Transports
+    /// without connections count none.
+    fn failed_connections(&self) -> u64 {
+        0
+    }
 }
 
 /// A transport a process can join a group with: by its node name and the group's prefix.

@@ -44,10 +44,16 @@ fn curve_stems() -> Vec<String> {
 
 /// Every file a run of `opts` may write into `dir`.
 pub fn outputs(dir: &Path, opts: &RunOptions) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = ["report.json", "latency.svg", minslip_node::hlog::FILE]
-        .into_iter()
-        .map(|f| dir.join(f))
-        .collect();
+    let mut v: Vec<PathBuf> = [
+        "report.json",
+        "latency.svg",
+        super::pictures::ATTITUDE_SVG,
+        super::pictures::SLIP_SVG,
+        minslip_node::hlog::FILE,
+    ]
+    .into_iter()
+    .map(|f| dir.join(f))
+    .collect();
     v.push(iceoryx2_config_path(dir));
     v.push(dir.join(minslip_rig::snapshot::FILE_NAME));
     v.extend(curve_stems().iter().map(|c| dir.join(format!("{c}.hgrm"))));
@@ -99,7 +105,14 @@ pub fn check_outputs(dir: &Path, opts: &RunOptions, rules: &Rules) -> Result<()>
 /// full disk) is a note in the report, not a reason to lose it; on a nearly full file system
 /// they are left out so the room `report.json` needs stays free. Only `report.json` itself is
 /// an error.
-pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport, rules: &Rules) -> Result<()> {
+pub fn write(
+    dir: &Path,
+    rig: &Rig,
+    stats: &Stats,
+    r: &mut RunReport,
+    rules: &Rules,
+    traces: Option<&super::pictures::Traces>,
+) -> Result<()> {
     let mut curves = curves(rig, stats);
     if let Some(h) = &r.floor_histogram {
         curves.insert("floor".to_string(), h.clone());
@@ -150,10 +163,67 @@ pub fn write(dir: &Path, rig: &Rig, stats: &Stats, r: &mut RunReport, rules: &Ru
             Err(e) => failed.push(format!("plotting {}: {e:#}", svg.display())),
         }
     }
+    if let Some(tr) = traces {
+        pictures(dir, rig, r, tr, rules, &fits, &mut failed);
+    }
     for f in failed {
         r.notes.push(format!("not written: {f}"));
     }
     write_json(dir, r, rules)
+}
+
+/// Draws `attitude.svg` and `slip.svg` from the recording's traces, when `fits` says the
+/// room is there; what is not drawn goes into `failed` with its reason.
+fn pictures(
+    dir: &Path,
+    rig: &Rig,
+    r: &mut RunReport,
+    tr: &super::pictures::Traces,
+    rules: &Rules,
+    fits: &dyn Fn(usize) -> bool,
+    failed: &mut Vec<String>,
+) {
+    use super::pictures::{ATTITUDE_SVG, SLIP_SVG, attitude, slip};
+    if tr.points.is_empty() {
+        failed.push(format!(
+            "{ATTITUDE_SVG}, {SLIP_SVG}: the recording holds no raw frame to draw them from"
+        ));
+        return;
+    }
+    let title = format!("minslip {} on {}", r.scenario, r.rig);
+    let names: Vec<String> = (0..rig.legs())
+        .map(|i| rig.walker.geometry.name(i).to_string())
+        .collect();
+    // A picture is at most about 400 KB (two traces of MAX_POINTS points, or one per leg).
+    let room = 64 * super::pictures::MAX_POINTS * (tr.n_legs + 2);
+    let path = dir.join(ATTITUDE_SVG);
+    if !fits(room) {
+        failed.push(format!(
+            "{}: the room left is kept for report.json",
+            path.display()
+        ));
+    } else {
+        match attitude(&path, &title, tr, r.goal.tolerance_deg, rules) {
+            Ok(()) => r.files.attitude_svg = Some(path.display().to_string()),
+            Err(e) => failed.push(format!("plotting {}: {e:#}", path.display())),
+        }
+    }
+    let path = dir.join(SLIP_SVG);
+    if !tr.truth {
+        r.notes.push(format!(
+            "{SLIP_SVG} not drawn: the raw frames carry no emulator truth (hardware), so no slip"
+        ));
+    } else if !fits(room) {
+        failed.push(format!(
+            "{}: the room left is kept for report.json",
+            path.display()
+        ));
+    } else {
+        match slip(&path, &title, tr, &names, rules) {
+            Ok(()) => r.files.slip_svg = Some(path.display().to_string()),
+            Err(e) => failed.push(format!("plotting {}: {e:#}", path.display())),
+        }
+    }
 }
 
 /// Where iceoryx2's tools find a configuration when started in `dir`: iceoryx2 looks for

@@ -7,8 +7,10 @@
 pub mod files;
 pub mod memory;
 pub mod options;
+pub mod pictures;
 mod player;
 pub mod probes;
+pub mod recording;
 pub mod report;
 pub mod summary;
 pub mod terrain;
@@ -105,34 +107,67 @@ pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
 }
 
 /// The report directory, held for one run: a second run on the same directory is refused.
+/// The lock is `flock` on `<dir>/.lock`, removed when the run ends (while still held, so a
+/// run that opened it meanwhile finds it gone and takes a new one: see [`DirLock::take`]).
 struct DirLock {
-    _file: std::fs::File,
+    file: std::fs::File,
+    path: std::path::PathBuf,
 }
 
 impl DirLock {
     fn take(dir: &Path) -> Result<Self> {
         use std::os::fd::AsRawFd;
+        use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
         let path = dir.join(".lock");
-        let f = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .read(true)
-            .write(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        // SAFETY: flock on a descriptor we own; released when it closes.
-        if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-            let other = std::fs::read_to_string(&path).unwrap_or_default();
-            bail!(
-                "report directory {} is in use by another run ({}): choose another --report-dir",
-                dir.display(),
-                other.trim()
-            );
+        loop {
+            // Not through a link, and only a regular file: the lock is truncated and removed.
+            let f = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .read(true)
+                .write(true)
+                .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
+                .open(&path)
+                .with_context(|| {
+                    format!(
+                        "opening the run's lock {} (it must be a regular file, not a link)",
+                        path.display()
+                    )
+                })?;
+            if !f.metadata().is_ok_and(|m| m.is_file()) {
+                bail!(
+                    "the run's lock {} is not a regular file: remove it or choose another --report-dir",
+                    path.display()
+                );
+            }
+            // SAFETY: flock on a descriptor we own; released when it closes.
+            if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+                let other = std::fs::read_to_string(&path).unwrap_or_default();
+                bail!(
+                    "report directory {} is in use by another run ({}): choose another --report-dir",
+                    dir.display(),
+                    other.trim()
+                );
+            }
+            // The run that held it may have removed it between our open and our lock: then
+            // the lock is on a file no one else will find, and the one to take is the new one.
+            let held = f.metadata().map(|m| m.ino()).ok();
+            if std::fs::metadata(&path).map(|m| m.ino()).ok() != held {
+                continue;
+            }
+            let mut f = f;
+            let _ = f.set_len(0);
+            let _ = writeln!(f, "minslip run, pid {}", std::process::id());
+            return Ok(Self { file: f, path });
         }
-        let mut f = f;
-        let _ = f.set_len(0);
-        let _ = writeln!(f, "minslip run, pid {}", std::process::id());
-        Ok(Self { _file: f })
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        // Removed while held, then released when the descriptor closes.
+        let _ = &self.file;
+        let _ = std::fs::remove_file(&self.path);
     }
 }
 
@@ -239,9 +274,16 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
         .into_iter()
         .map(|s| spawn::log_path(dir, s).display().to_string())
         .collect();
+    match outcome.view.take() {
+        Some(Ok(v)) => r.foxglove = Some(v),
+        Some(Err(e)) => r.notes.push(format!("foxglove live view: {e}")),
+        None => {}
+    }
+    let mut traces = None;
     if let Some(rec) = g.recording {
+        let log = dir.join(LOG_FILE);
         r.records = rec.records;
-        if let Some(why) = rec.stopped {
+        if let Some(why) = &rec.stopped {
             r.notes.push(format!(
                 "recording stopped early: {why} ({} records kept, {} not recorded)",
                 rec.records, rec.dropped
@@ -252,18 +294,48 @@ pub fn run(opts: &RunOptions, stop: &AtomicBool, show_progress: bool) -> Result<
                 rec.dropped
             ));
         }
-        r.files.log = Some(dir.join(LOG_FILE).display().to_string());
+        r.files.log = Some(log.display().to_string());
+        let mut account = recording::RecordingReport::of(
+            &rec,
+            &log,
+            &r,
+            outcome.launcher_published,
+            opts.rig.actuator(),
+        );
+        // Read back once, whole: what the log holds is what was counted, and the pictures.
+        match pictures::read(&log, opts.rig.legs()) {
+            Ok(pass) => {
+                account.verified = Some(pass.damage.is_empty() && pass.records == rec.records);
+                if pass.records != rec.records {
+                    r.notes.push(format!(
+                        "recording {}: {} records read back of {} written",
+                        log.display(),
+                        pass.records,
+                        rec.records
+                    ));
+                }
+                for d in &pass.damage {
+                    r.notes.push(format!("recording {}: {d}", log.display()));
+                }
+                traces = Some(pass.traces);
+            }
+            Err(e) => {
+                account.verified = Some(false);
+                r.notes
+                    .push(format!("recording {} not read back: {e}", log.display()));
+            }
+        }
+        r.warnings.extend(account.warnings());
+        if r.failure.is_none() {
+            r.failure = account.failure();
+        }
+        r.recording = Some(account);
         if opts.mcap {
             mcap(dir, &outcome, &mut r, &rules);
         }
     }
-    match outcome.view.take() {
-        Some(Ok(v)) => r.foxglove = Some(v),
-        Some(Err(e)) => r.notes.push(format!("foxglove live view: {e}")),
-        None => {}
-    }
     // A report that cannot be written (a full disk) is still returned, to be shown.
-    if let Err(e) = files::write(dir, &opts.rig, &stats, &mut r, &rules) {
+    if let Err(e) = files::write(dir, &opts.rig, &stats, &mut r, &rules, traces.as_ref()) {
         r.report_error = Some(format!("{e:#}"));
     }
     Ok(r)

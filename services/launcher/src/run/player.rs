@@ -48,6 +48,7 @@ impl<T: Connect> Player<'_, T> {
                 control.publish(&start)?;
                 if let Some(c) = &timeline.last_command {
                     commands.publish(c)?;
+                    outcome.launcher_published.commands += 1;
                 }
                 next_refresh = now + REFRESH_NS;
             }
@@ -61,8 +62,14 @@ impl<T: Connect> Player<'_, T> {
             }
             while let Some((due, event)) = timeline.next_due(elapsed, now) {
                 match due {
-                    Due::Command(c) => commands.publish(&c)?,
-                    Due::Fault(f) => faults.publish(&f)?,
+                    Due::Command(c) => {
+                        commands.publish(&c)?;
+                        outcome.launcher_published.commands += 1;
+                    }
+                    Due::Fault(f) => {
+                        faults.publish(&f)?;
+                        outcome.launcher_published.faults += 1;
+                    }
                     Due::Signal(s, sig) => sup.signal(s, sig),
                 }
                 if let Some((kind, what)) = event {

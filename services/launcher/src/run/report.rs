@@ -39,6 +39,12 @@ pub struct Files {
     pub report_json: String,
     /// The SVG plot.
     pub plot_svg: String,
+    /// The body's pitch and roll against time with the commands in force and the goal
+    /// tolerance (drawn from the recording; null without one).
+    pub attitude_svg: Option<String>,
+    /// Each foot's net slip against time, the non-slipping foot marked (drawn from the
+    /// recording's emulator truth; null without one, or from hardware).
+    pub slip_svg: Option<String>,
     /// Percentile distributions.
     pub hgrm: Vec<String>,
     /// Service logs.
@@ -241,6 +247,9 @@ pub struct RunReport {
     /// channel).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub foxglove: Option<crate::onboard::foxglove::ViewReport>,
+    /// The recording's account: its file, size and rate, and per topic the samples
+    /// published against those recorded (null with `--no-record`).
+    pub recording: Option<super::recording::RecordingReport>,
     /// Files written.
     pub files: Files,
 }
@@ -265,6 +274,9 @@ pub struct Outcome {
     pub view: Option<Result<crate::onboard::foxglove::ViewReport, String>>,
     /// The services' memory, sampled while the loop ran.
     pub memory: Option<super::memory::GroupMemory>,
+    /// Samples the launcher itself published on the recorded topics: attitude commands
+    /// (the scenario's and their refreshes), faults.
+    pub launcher_published: super::recording::LauncherPublished,
 }
 
 /// The statistics a run gathered, by service.

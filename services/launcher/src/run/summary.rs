@@ -340,11 +340,36 @@ pub fn summary(w: &mut impl Write, r: &RunReport) -> std::io::Result<()> {
         }
     }
     if let Some(l) = &r.files.log {
+        let account = r.recording.as_ref().map_or(String::new(), |a| {
+            let short = a.topics.values().filter(|t| t.dropped > 0).count();
+            let whole = match a.verified {
+                Some(true) => "read back whole",
+                Some(false) => "DAMAGED",
+                None => "not read back",
+            };
+            format!(
+                ", {:.1} MB at {:.2} MB/s, {}, {}",
+                a.bytes as f64 / 1e6,
+                a.bytes_per_s / 1e6,
+                if short == 0 {
+                    "every published sample recorded".to_string()
+                } else {
+                    format!("{short} topic(s) short: see the warnings")
+                },
+                whole
+            )
+        });
         writeln!(
             w,
-            "log: {l} ({} records; `minslip replay {l}` checks it)",
+            "log: {l} ({} records{account}; `minslip replay {l}` checks it)",
             r.records
         )?;
+    }
+    for p in [&r.files.attitude_svg, &r.files.slip_svg]
+        .into_iter()
+        .flatten()
+    {
+        writeln!(w, "picture: {p}")?;
     }
     if let Some(m) = &r.files.mcap {
         writeln!(w, "mcap: {m} (open it in Foxglove)")?;

@@ -9,10 +9,13 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::{DegradationAction, DegradationCause, DegradationInfo};
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service as IoxService;
 use std::fmt::Display;
 use std::os::fd::RawFd;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 pub mod futex;
@@ -127,6 +130,21 @@ pub fn config(prefix: &str) -> Result<Config, TransportError> {
 #[derive(Debug)]
 pub struct Iox<S: IoxService> {
     node: Node<S>,
+    /// Connections between this node's ports and a peer's that iceoryx2 could not make or
+    /// found corrupted (see [`Transport::failed_connections`]).
+    failed: Arc<AtomicU64>,
+}
+
+/// A port's degradation handler: counts into `failed`, and lets the port go on (iceoryx2's
+/// default action, whose warning the launcher's log level hides).
+fn count_degradation(
+    failed: &Arc<AtomicU64>,
+) -> impl Fn(DegradationCause, &DegradationInfo) -> DegradationAction + Send + 'static {
+    let failed = failed.clone();
+    move |_, _| {
+        failed.fetch_add(1, Ordering::Relaxed);
+        DegradationAction::Warn
+    }
 }
 
 impl<S: IoxService> Iox<S> {
@@ -146,7 +164,10 @@ impl<S: IoxService> Iox<S> {
                 node: name.into(),
                 reason: format!("{e}{}", root_hint()),
             })?;
-        Ok(Self { node })
+        Ok(Self {
+            node,
+            failed: Arc::new(AtomicU64::new(0)),
+        })
     }
 
     /// The underlying node.
@@ -182,6 +203,7 @@ impl<S: LoopService> Transport for Iox<S> {
         let publisher = self
             .pubsub::<T>()?
             .publisher_builder()
+            .set_degradation_handler(count_degradation(&self.failed))
             .create()
             .map_err(|e| open_err("publisher", T::SERVICE, e))?;
         let notifier = self
@@ -201,6 +223,10 @@ impl<S: LoopService> Transport for Iox<S> {
 
     fn side_subscriber<T: Topic>(&self) -> Result<IoxSubscriber<S, T>, TransportError> {
         self.open_subscriber(false)
+    }
+
+    fn failed_connections(&self) -> u64 {
+        self.failed.load(Ordering::Relaxed)
     }
 }
 
@@ -246,6 +272,7 @@ impl<S: IoxService> Iox<S> {
         let subscriber = self
             .pubsub::<T>()?
             .subscriber_builder()
+            .set_degradation_handler(count_degradation(&self.failed))
             .create()
             .map_err(|e| open_err("subscriber", T::SERVICE, e))?;
         let listener = if listen {
