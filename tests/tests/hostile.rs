@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, bail, ensure};
 use minslip_hwproto as hw;
 use minslip_tests::{
-    json, level_scenario, minslip, minslip_out, minslip_run, num, ok_within, output_within, scratch,
+    json, level_scenario, minslip, minslip_out, minslip_run, num, output_within, scratch,
 };
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
@@ -270,19 +270,21 @@ impl Drop for Tmpfs {
 #[test]
 fn a_full_disk_stops_recording_cleanly_and_keeps_or_names_the_report() -> Result<()> {
     let dir = scratch("hostile-disk")?;
-    // 200 KB: recording stops at once (the recorder keeps 4 MB free), the report is written.
+    // 200 KB: recording stops at once (the recorder keeps 4 MB free), the report is written,
+    // and a run that recorded nothing is a failed run (exit 1), saying why.
     let small = Tmpfs::mount(&dir.join("small"), "200k")?;
     let report = small.0.join("r");
-    let out = ok_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
+    let out = output_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
     let so = String::from_utf8_lossy(&out.stdout);
-    ensure!(
-        out.status.success(),
-        "{so}{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    ensure!(out.status.code() == Some(1), "{so}{err}");
     ensure!(
         so.contains("recording stopped early") && so.contains("KB free"),
         "{so}"
+    );
+    ensure!(
+        err.contains("holds no record") && err.contains("run.mslog") && err.contains("KB free"),
+        "{err}"
     );
     let r = json(&report.join("report.json"))?;
     ensure!(
@@ -291,6 +293,12 @@ fn a_full_disk_stops_recording_cleanly_and_keeps_or_names_the_report() -> Result
             .is_some_and(|s| s.contains("recording stopped early")))),
         "{}",
         r["notes"]
+    );
+    ensure!(
+        r["recording"]["records"] == 0
+            && r["recording"]["topics"]["raw_frame"]["dropped"].as_f64() > Some(1000.0),
+        "{}",
+        r["recording"]
     );
     ensure!(num(&r, "/ticks")? > 1000.0);
     // The log that was started is still a log: it reads (no records, no damage).
@@ -323,7 +331,7 @@ fn a_full_disk_stops_recording_cleanly_and_keeps_or_names_the_report() -> Result
     // the log's header, report.json of 17 KB), so 96 KB is at the edge of it fitting.
     let mid = Tmpfs::mount(&dir.join("mid"), "112k")?;
     let report = mid.0.join("r");
-    let out = ok_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
+    let out = output_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
     let r = json(&report.join("report.json"))?;
     ensure!(
         r["goal"]["status"] != "no-link" && num(&r, "/ticks")? > 1000.0,

@@ -11,6 +11,93 @@ use minslip_tests::{
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+/// The run's recording account and its pictures against the report: every loop topic's
+/// samples recorded as published (the actuator side's raw frames one a tick it ran), the
+/// log read back whole; `slip.svg`'s legend gives each foot's slip at the end as the report's
+/// `feet.slip_m`, `attitude.svg`'s the final pitch and roll; the run's lock is gone.
+fn account_and_pictures(dir: &std::path::Path, r: &serde_json::Value) -> Result<()> {
+    let a = &r["recording"];
+    ensure!(a["verified"] == true && a["failed_connections"] == 0, "{a}");
+    ensure!(num(a, "/records")? == num(r, "/records")?, "{a}");
+    // A tick the emulator slept through (an overrun) or did not run (an outage) has no frame.
+    let ticks = num(r, "/ticks")? - num(r, "/overrun_misses")? - num(r, "/outage_misses")?;
+    let mut sum = 0.0;
+    for t in TopicId::RECORDED {
+        let t = &a["topics"][t.name()];
+        let (p, rec) = (num(t, "/published")?, num(t, "/recorded")?);
+        sum += rec;
+        ensure!(num(t, "/dropped")? == (p - rec).max(0.0), "{t}");
+    }
+    ensure!(sum == num(a, "/records")?, "{a}");
+    let frames = num(&a["topics"]["raw_frame"], "/published")?;
+    ensure!(frames >= ticks, "{a} ({ticks} ticks run)");
+    for name in [
+        "raw_frame",
+        "sensor_sample",
+        "foot_estimate",
+        "leg_targets",
+        "setpoints",
+    ] {
+        let t = &a["topics"][name];
+        // Each stage answers every input; the last few may be in flight when the group stops.
+        ensure!(
+            num(t, "/published")? <= frames
+                && num(t, "/published")? + 20.0 >= ticks
+                && num(t, "/recorded")? == num(t, "/published")?,
+            "{name}: {t} ({ticks} ticks run, {frames} frames)"
+        );
+    }
+    ensure!(
+        num(&a["topics"]["attitude_command"], "/recorded")? >= 1.0,
+        "{a}"
+    );
+    ensure!(!dir.join(".lock").exists(), "the run's lock is left");
+    let slip = std::fs::read_to_string(dir.join("slip.svg"))?;
+    for f in r["feet"].as_array().context("feet")? {
+        let name = f["name"].as_str().context("name")?;
+        let slip_mm = num(f, "/slip_m")? * 1e3;
+        let at = slip
+            .find(&format!("{name}: "))
+            .with_context(|| format!("{name} not in slip.svg's legend"))?;
+        let rest = &slip[at + name.len() + 2..];
+        if rest.starts_with("in the air") {
+            ensure!(
+                slip_mm == 0.0,
+                "{name} in the air, the report says {slip_mm} mm"
+            );
+        } else {
+            let drawn: f64 = rest
+                .split(' ')
+                .next()
+                .context("value")?
+                .parse()
+                .with_context(|| format!("{name}: {}", &rest[..20.min(rest.len())]))?;
+            ensure!(
+                (drawn - slip_mm).abs() <= 0.0006,
+                "{name}: drawn {drawn} mm, report {slip_mm} mm"
+            );
+        }
+    }
+    let att = std::fs::read_to_string(dir.join("attitude.svg"))?;
+    for (axis, key) in [("pitch", "/final_pitch_deg"), ("roll", "/final_roll_deg")] {
+        let at = att
+            .find(&format!("{axis}: "))
+            .with_context(|| format!("{axis} not in attitude.svg's legend"))?;
+        let drawn: f64 = att[at + axis.len() + 2..]
+            .split(' ')
+            .next()
+            .context("value")?
+            .parse()?;
+        ensure!(
+            (drawn - num(r, key)?).abs() <= 0.0006,
+            "{axis}: drawn {drawn}, report {}",
+            num(r, key)?
+        );
+    }
+    ensure!(att.contains("commanded") && att.contains("goal tolerance"));
+    Ok(())
+}
+
 /// `log` rewritten into `path` under `header` with valid checksums, one bit of record `k`
 /// flipped (inside a setpoints' `length_m[0]`), as a different program would have recorded
 /// it; then replayed: its exit code and JSON report.
@@ -47,6 +134,7 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     let r = json(&dir.join("report.json"))?;
     let log = r["files"]["log"].as_str().context("log path")?.to_string();
     ensure!(num(&r, "/records")? > 10_000.0);
+    account_and_pictures(&dir, &r)?;
     let out = ok_within(
         Command::new(minslip()?).args(["replay", &log, "--json"]),
         Duration::from_secs(120),

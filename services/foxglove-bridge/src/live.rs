@@ -189,6 +189,9 @@ pub struct LiveStats {
     pub commands_in: u64,
     /// Clients' attitude commands refused (each was replied to with the reason).
     pub commands_refused: u64,
+    /// Connections between the view's subscribers and a publisher that could not be made
+    /// (`Transport::failed_connections`): what they carried never reached the view.
+    pub failed_connections: u64,
     /// What outside clients cost the server: connections refused, failed accepts, timeouts,
     /// messages and bytes dropped for slow clients (each connected one's at the end).
     pub server: foxglove::websocket::ServerStats,
@@ -288,6 +291,7 @@ pub fn serve<T: Transport>(
         }
     }
     st.messages = ch.counts();
+    st.failed_connections = t.failed_connections();
     st.server = server.stats();
     st.clients_max = st.clients_max.max(st.server.clients_max);
     server.stop().wait_blocking();

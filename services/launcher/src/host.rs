@@ -58,7 +58,18 @@ pub fn counter_names(id: ServiceId) -> (Vec<&'static str>, Vec<&'static str>) {
 fn join_and_run<T: Connect>(a: &ServiceArgs, rig: &Rig, ctx: &ServiceCtx) -> Result<ServiceStats> {
     let t = T::connect(&format!("minslip-{}", a.name), &a.prefix)
         .with_context(|| format!("service {}: joining group {}", a.name, a.prefix))?;
-    run_service(&t, &Monotonic, rig, ctx).with_context(|| format!("service {}", a.name))
+    let mut stats =
+        run_service(&t, &Monotonic, rig, ctx).with_context(|| format!("service {}", a.name))?;
+    // A connection iceoryx2 could not make loses every sample between the two ports, with no
+    // error on either side: said in the report, with the recorder's account beside it.
+    let failed = t.failed_connections();
+    if failed > 0 {
+        stats.notes.push(format!(
+            "{}: {failed} connection(s) between its ports and a peer's could not be made (the samples between them were lost)",
+            a.name
+        ));
+    }
+    Ok(stats)
 }
 
 /// `minslip service`.

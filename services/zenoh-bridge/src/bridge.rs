@@ -45,6 +45,9 @@ pub struct BridgeStats {
     pub replies_out: u64,
     /// State queries answered (`get` on the walker's keys).
     pub queries_answered: u64,
+    /// Connections between the bridge's ports and the group's that could not be made
+    /// (`Transport::failed_connections`): what they carried was not bridged.
+    pub failed_connections: u64,
 }
 
 /// The latest state, as its JSON, for late joiners' queries.
@@ -346,5 +349,6 @@ pub fn run<T: Transport, C: Clock>(
     if let Some(line) = b.refusals.due(u64::MAX) {
         on_refused(&line);
     }
+    b.stats.failed_connections = t.failed_connections();
     Ok(b.stats)
 }

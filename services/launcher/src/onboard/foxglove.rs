@@ -48,6 +48,10 @@ pub struct ViewReport {
     pub commands_in: u64,
     /// Clients' attitude commands refused, each answered with the reason.
     pub commands_refused: u64,
+    /// Connections between the view and a publisher of the group that could not be made:
+    /// what they carried was not shown.
+    #[serde(default)]
+    pub failed_connections: u64,
     /// Each client connected at the end: `{addr, queued_bytes, dropped_messages,
     /// dropped_bytes}`.
     pub clients: Vec<ClientReport>,
@@ -81,6 +85,7 @@ impl ViewReport {
             dropped_bytes: s.dropped_bytes,
             commands_in: st.commands_in,
             commands_refused: st.commands_refused,
+            failed_connections: st.failed_connections,
             clients: s
                 .per_client
                 .iter()

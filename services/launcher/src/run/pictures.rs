@@ -64,6 +64,7 @@ pub struct Traces {
     t0: Option<u64>,
     stride: u64,
     seen: u64,
+    /// The last sample, when it is not the last point.
     last: Option<Point>,
     last_command: Option<u64>,
     last_plan: Option<u64>,
@@ -160,6 +161,9 @@ impl Traces {
             }
             if self.seen.is_multiple_of(self.stride) {
                 self.points.push(pt);
+                self.seen += 1;
+                self.last = None;
+                return;
             }
         }
         self.seen += 1;
@@ -168,9 +172,7 @@ impl Traces {
 
     /// Ends the traces: the last sample is the last point.
     pub fn finish(mut self) -> Self {
-        if let Some(l) = self.last
-            && self.points.last() != Some(&l)
-        {
+        if let Some(l) = self.last.take() {
             if self.points.len() == MAX_POINTS {
                 self.points.pop();
             }
@@ -239,6 +241,15 @@ fn span(vals: impl Iterator<Item = f64>, min_span: f64) -> (f64, f64) {
     (mid - half, mid + half)
 }
 
+/// One angle of the attitude picture: its name, colour, value in a point and in a command
+/// `(pitch_deg, roll_deg)`.
+type Axis = (
+    &'static str,
+    RGBColor,
+    fn(&Point) -> f64,
+    fn(&(f64, f64)) -> f64,
+);
+
 /// Draws `attitude.svg`: pitch and roll against time, each with the command in force and the
 /// band of `tolerance_deg` around it.
 pub fn attitude(
@@ -279,7 +290,7 @@ pub fn attitude(
             .y_desc("angle (deg)")
             .draw()?;
         let end = tr.points.last();
-        let axes: [(&str, RGBColor, fn(&Point) -> f64, fn(&(f64, f64)) -> f64); 2] = [
+        let axes: [Axis; 2] = [
             ("pitch", RGBColor(31, 119, 180), |p| p.pitch_deg, |c| c.0),
             ("roll", RGBColor(255, 127, 14), |p| p.roll_deg, |c| c.1),
         ];

@@ -216,7 +216,9 @@ mod tests {
                 }
                 ServiceId::MszaSolver => minslip_msza_solver::SolverCounters::NAMES.to_vec(),
                 ServiceId::Trajectory => minslip_trajectory::TrajectoryCounters::NAMES.to_vec(),
-                ServiceId::TerrainMapper => minslip_terrain_mapper::MapperCounters::NAMES.to_vec(),
+                ServiceId::TerrainMapper => {
+                    minslip_terrain_mapper::scan::MapperCounters::NAMES.to_vec()
+                }
             };
             assert!(
                 names.contains(&name),
