@@ -362,11 +362,12 @@ impl Estimator {
     }
 }
 
-/// The estimator with the map it saw for each input: the replay's stage logic.
+/// The estimator with the map it saw for each input: the replay's stage logic (made for each
+/// stretch of a log a streaming replay takes, around the estimator it keeps).
 #[derive(Debug)]
 pub struct WithMap<'a> {
     /// The estimator.
-    pub est: Estimator,
+    pub est: &'a mut Estimator,
     /// The map for the next input (a replay sets it from the recorded estimate).
     pub map: Option<&'a TerrainMap>,
 }

@@ -456,7 +456,7 @@ impl StageLogic<FootEstimate, LegTargets> for Solver {
 #[derive(Debug)]
 pub struct WithMaps<'a> {
     /// The solver.
-    pub solver: Solver,
+    pub solver: &'a mut Solver,
     /// The recorded maps.
     pub maps: &'a std::collections::BTreeMap<u64, Box<TerrainMap>>,
 }

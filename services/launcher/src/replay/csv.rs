@@ -419,7 +419,7 @@ fn faults(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
 
 /// Writes topic `topic` of `log` as CSV into `w`.
 pub fn csv(log: &Log, topic: &str, w: impl Write) -> Result<()> {
-    let rig = super::rig_of(log, std::path::Path::new("log"))
+    let rig = super::rig_of(&log.header, std::path::Path::new("log"))
         .ok()
         .map(|(r, _)| r);
     let legs: Vec<String> = rig.as_ref().map_or_else(Vec::new, |r| {

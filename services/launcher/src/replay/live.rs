@@ -54,7 +54,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result
     let log = read(path)?;
     std::fs::create_dir_all(report_dir.join("logs"))
         .with_context(|| format!("creating {}", report_dir.display()))?;
-    let (rig, _) = rig_of(&log, path)?;
+    let (rig, _) = rig_of(&log.header, path)?;
     let mut frames = log.samples::<RawFrame>();
     frames.sort_by_key(|f| f.env.seq);
     let recorded: BTreeMap<u64, Setpoints> = log

@@ -34,7 +34,7 @@ pub fn write(
     events: &[Event],
     rules: &Rules,
 ) -> Result<McapSummary> {
-    let (rig, _) = super::rig_of(log, log_path)
+    let (rig, _) = super::rig_of(&log.header, log_path)
         .with_context(|| format!("{}: the rig it recorded", log_path.display()))?;
     let file = rules.create(out)?;
     let (s, file) = export(
