@@ -98,6 +98,105 @@ fn account_and_pictures(dir: &std::path::Path, r: &serde_json::Value) -> Result<
     Ok(())
 }
 
+/// A log 16 times as long as the run's `log` (its records again and again, ticks, map times
+/// and the maps the estimates name moved on by the run's length each time) replays in about
+/// the memory the run's own log took (`short_mb`): replay streams. A replay that loaded the
+/// log whole would hold 16 times its samples (about 400 MB of maps alone).
+fn long_log_in_bounded_memory(
+    dir: &std::path::Path,
+    log: &std::path::Path,
+    short_mb: f64,
+) -> Result<()> {
+    use minslip_messages::foot_estimate::FootEstimate;
+    use minslip_messages::terrain_map::TerrainMap;
+    use minslip_messages::{LoopSample, Topic};
+    use minslip_record::{bytes_of, from_bytes, from_bytes_boxed};
+    let l = read(log)?;
+    let seqs = || {
+        l.records
+            .iter()
+            .filter(|r| r.topic == TopicId::RawFrame.tag())
+            .filter_map(|r| from_bytes::<minslip_messages::raw_frame::RawFrame>(&r.payload))
+            .map(|f| f.env.seq)
+    };
+    let span = seqs().max().context("frames")? - seqs().min().context("frames")? + 1;
+    let span_ns = span * 1_000_000;
+    let long = dir.join("long.mslog");
+    let mut w = LogWriter::create(
+        &long,
+        &l.header,
+        u64::MAX,
+        &minslip_outfile::Rules::default(),
+    )?;
+    let mut maps = 0;
+    for k in 0..16u64 {
+        for r in &l.records {
+            let mut r = r.clone();
+            macro_rules! shift {
+                ($t:ty) => {
+                    if let Some(mut x) = from_bytes::<$t>(&r.payload) {
+                        x.env_mut().seq += k * span;
+                        r.payload = bytes_of(&x).to_vec();
+                    }
+                };
+            }
+            match TopicId::from_tag(r.topic) {
+                Some(TopicId::RawFrame) => shift!(minslip_messages::raw_frame::RawFrame),
+                Some(TopicId::SensorSample) => {
+                    shift!(minslip_messages::sensor_sample::SensorSample)
+                }
+                Some(TopicId::LegTargets) => shift!(minslip_messages::leg_targets::LegTargets),
+                Some(TopicId::Setpoints) => shift!(minslip_messages::setpoints::Setpoints),
+                Some(TopicId::FootEstimate) => {
+                    if let Some(mut x) = from_bytes::<FootEstimate>(&r.payload) {
+                        x.env.seq += k * span;
+                        if x.map_published_ns != 0 {
+                            x.map_published_ns += k * span_ns;
+                        }
+                        r.payload = bytes_of(&x).to_vec();
+                    }
+                }
+                Some(TopicId::TerrainMap) => {
+                    if let Some(mut m) = from_bytes_boxed::<TerrainMap>(&r.payload) {
+                        m.seq += k * span;
+                        m.published_ns += k * span_ns;
+                        r.payload = bytes_of(&*m).to_vec();
+                        maps += 1;
+                    }
+                }
+                _ => {}
+            }
+            w.push(&r)?;
+        }
+    }
+    w.write_chunk()?;
+    drop(w);
+    ensure!(maps > 16 * 20, "{maps} maps");
+    let out = output_within(
+        Command::new(minslip()?)
+            .arg("replay")
+            .arg(&long)
+            .arg("--json"),
+        Duration::from_secs(300),
+    )?;
+    let rep: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let _ = std::fs::remove_file(&long);
+    // Every tick of every copy was taken.
+    for s in rep["stages"].as_array().context("stages")? {
+        ensure!(
+            num(s, "/compared")? + num(s, "/unchecked")? > 15.0 * 2000.0,
+            "{s}"
+        );
+    }
+    let long_mb = num(&rep, "/peak_rss_mb")?;
+    ensure!(
+        long_mb <= short_mb + 48.0 && long_mb <= 256.0,
+        "replaying a log 16 times as long took {long_mb} MB, the run's own {short_mb} MB"
+    );
+    let _ = <TerrainMap as Topic>::NAME;
+    Ok(())
+}
+
 /// `log` rewritten into `path` under `header` with valid checksums, one bit of record `k`
 /// flipped (inside a setpoints' `length_m[0]`), as a different program would have recorded
 /// it; then replayed: its exit code and JSON report.
@@ -146,6 +245,7 @@ fn a_recorded_run_replays_byte_for_byte() -> Result<()> {
     );
     let rep: serde_json::Value = serde_json::from_slice(&out.stdout)?;
     ensure!(rep["identical"] == true, "{rep}");
+    long_log_in_bounded_memory(&dir, std::path::Path::new(&log), num(&rep, "/peak_rss_mb")?)?;
     // The stages were rebuilt from the run's own checked rig, by the version that wrote it.
     ensure!(
         rep["rig_from"] == "snapshot" && rep["recorded_by"] == env!("CARGO_PKG_VERSION"),

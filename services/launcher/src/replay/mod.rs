@@ -138,6 +138,23 @@ pub struct ReplayReport {
     pub rig_from: RigFrom,
     /// What the reader skipped (damaged chunks or records, with their offsets).
     pub damage: Vec<minslip_record::Damage>,
+    /// The replay's peak resident memory, MB (`VmHWM`; null where the kernel does not say):
+    /// bounded whatever the log's length (see the module doc).
+    pub peak_rss_mb: Option<f64>,
+}
+
+/// This process's peak resident set, MB, from `/proc/self/status`.
+pub fn peak_rss_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = s
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb / 1e3)
 }
 
 /// The output without what the runtime measured: the stamps, and the flags (which say, for
@@ -479,6 +496,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport> {
         recorded_by: header.minslip.clone(),
         rig_from,
         damage,
+        peak_rss_mb: peak_rss_mb(),
     })
 }
 
