@@ -15,7 +15,7 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::SensorSample;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::terrain_map::{self, TerrainMap};
-use minslip_record::{Log, Record, WallAnchor, from_bytes, from_bytes_boxed};
+use minslip_record::{Header, Record, WallAnchor, from_bytes, from_bytes_boxed};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{Seek, Write};
@@ -74,10 +74,22 @@ fn sample_ns(r: &Record) -> u64 {
     .map_or(r.recorded_ns, tick)
 }
 
-/// Writes `log` (of walker `body`; its monotonic times mapped to dates by `anchor`) and
-/// `events` as MCAP into `out` (the file named `path`); gives `out` back, finished.
-pub fn export<W: Write + Seek + Send + 'static>(
-    log: &Log,
+/// The log to export: its header, its format version and its records, streamed.
+#[derive(Debug)]
+pub struct Source<'a, I: Iterator<Item = Record>> {
+    /// The header.
+    pub header: &'a Header,
+    /// The format version of the file.
+    pub version: u32,
+    /// The records, in the log's order.
+    pub records: I,
+}
+
+/// Writes the log `src` (of walker `body`; its monotonic times mapped to dates by `anchor`)
+/// and `events` as MCAP into `out` (the file named `path`), record by record; gives `out` back,
+/// finished.
+pub fn export<W: Write + Seek + Send + 'static, I: Iterator<Item = Record>>(
+    src: Source<'_, I>,
     body: crate::scene::Body,
     anchor: WallAnchor,
     events: &[Event],
@@ -87,7 +99,7 @@ pub fn export<W: Write + Seek + Send + 'static>(
     let ctx = Context::new();
     let opts = McapWriteOptions::default().compression(Some(McapCompression::Zstd));
     let mcap = ctx.mcap_writer_with_options(opts).create(out)?;
-    let h = &log.header;
+    let h = src.header;
     mcap.write_metadata(
         "minslip",
         [
@@ -96,7 +108,7 @@ pub fn export<W: Write + Seek + Send + 'static>(
             ("transport", h.transport.to_string()),
             ("prefix", h.prefix.clone()),
             ("minslip", h.minslip.clone()),
-            ("log_format", log.version.to_string()),
+            ("log_format", src.version.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
@@ -112,7 +124,8 @@ pub fn export<W: Write + Seek + Send + 'static>(
     let mut ch = Channels::new(&ctx, body);
     let mut skipped = 0;
     let mut seen_commands = BTreeSet::new();
-    for r in &log.records {
+    for r in src.records {
+        let r = &r;
         let own = sample_ns(r);
         let at = anchor.unix_of(own);
         let ok = match TopicId::from_tag(r.topic) {

@@ -6,7 +6,8 @@
 //! log, so every topic's `t_s` is on the timeline of the MCAP's log times; `recorded_ns` is
 //! the recorder's receive time. Angles in radians with degrees beside them; codes with their
 //! names beside them. The columns a topic had before are first, in their old order. Written
-//! through the `csv` crate (RFC 4180: a leg name with a comma or a quote is quoted).
+//! through the `csv` crate (RFC 4180: a leg name with a comma or a quote is quoted). The log
+//! is streamed from its file, in bounded memory whatever its length.
 
 use anyhow::{Result, bail};
 use minslip_messages::attitude_command::{self, AttitudeCommand};
@@ -17,8 +18,8 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::sensor_sample::{SensorSample, reject};
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::terrain_map::TerrainMap;
-use minslip_messages::{ServiceCode, TopicId};
-use minslip_record::{Log, from_bytes, from_bytes_boxed};
+use minslip_messages::{ServiceCode, Topic, TopicId};
+use minslip_record::{Damage, Header, LogReader, Record, from_bytes, from_bytes_boxed};
 use std::io::Write;
 
 /// The CSV writer every topic writes through.
@@ -94,12 +95,17 @@ impl Ctx {
     }
 }
 
-/// `(sample, recorded_ns)` of every record of `T`.
-fn rows<T: minslip_messages::Topic>(log: &Log) -> impl Iterator<Item = (T, u64)> + '_ {
-    log.records
-        .iter()
-        .filter(|r| r.topic == T::ID.tag())
-        .filter_map(|r| Some((from_bytes::<T>(&r.payload)?, r.recorded_ns)))
+/// A log being streamed from its file.
+type Log = LogReader<std::io::BufReader<std::fs::File>>;
+
+/// The records of topic `T`, read on from `log`.
+fn records<T: minslip_messages::Topic>(log: &mut Log) -> impl Iterator<Item = Record> + '_ {
+    std::iter::from_fn(move || log.next_record()).filter(|r| r.topic == T::ID.tag())
+}
+
+/// `(sample, recorded_ns)` of every record of `T`, read on from `log`.
+fn rows<T: minslip_messages::Topic>(log: &mut Log) -> impl Iterator<Item = (T, u64)> + '_ {
+    records::<T>(log).filter_map(|r| Some((from_bytes::<T>(&r.payload)?, r.recorded_ns)))
 }
 
 /// The columns raw frames and sensor samples share.
@@ -144,7 +150,7 @@ macro_rules! reading {
     };
 }
 
-fn frames(log: &Log, c: &Ctx, w: &mut Out<impl Write>, raw: bool) -> csv::Result<()> {
+fn frames(log: &mut Log, c: &Ctx, w: &mut Out<impl Write>, raw: bool) -> csv::Result<()> {
     let n = c.n;
     let mut h = Row::new(w);
     h.cells(["seq", "tick_ns", "pitch_rad", "roll_rad"])?
@@ -177,7 +183,7 @@ fn frames(log: &Log, c: &Ctx, w: &mut Out<impl Write>, raw: bool) -> csv::Result
     Ok(())
 }
 
-fn estimates(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
+fn estimates(log: &mut Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     let n = c.n;
     Row::new(w)
         .cells(["seq", "valid", "non_slip_foot", "command_id"])?
@@ -238,7 +244,7 @@ fn estimates(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
 }
 
 /// One row per map: its header and the range of its known heights (not its 131072 cells).
-fn maps(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
+fn maps(log: &mut Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Row::new(w)
         .cells([
             "seq",
@@ -259,9 +265,8 @@ fn maps(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
         ])?
         .cells(["height_min_m", "height_max_m", "variance_median_m2"])?
         .end()?;
-    let tag = TopicId::TerrainMap.tag();
     let mut var = Vec::new();
-    for r in log.records.iter().filter(|r| r.topic == tag) {
+    for r in records::<TerrainMap>(log) {
         let Some(m) = from_bytes_boxed::<TerrainMap>(&r.payload) else {
             continue;
         };
@@ -285,7 +290,7 @@ fn maps(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Ok(())
 }
 
-fn targets(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
+fn targets(log: &mut Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     let n = c.n;
     Row::new(w)
         .cells([
@@ -332,7 +337,7 @@ fn targets(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Ok(())
 }
 
-fn setpoints(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
+fn setpoints(log: &mut Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     let n = c.n;
     Row::new(w)
         .cells(["seq", "valid", "tick_ns"])?
@@ -350,7 +355,7 @@ fn setpoints(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Ok(())
 }
 
-fn commands(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
+fn commands(log: &mut Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Row::new(w)
         .cells(["command_id", "issued_ns", "pitch_rad", "roll_rad"])?
         .cells([
@@ -376,7 +381,7 @@ fn commands(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Ok(())
 }
 
-fn faults(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
+fn faults(log: &mut Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Row::new(w)
         .cells([
             "fault_id",
@@ -417,9 +422,37 @@ fn faults(log: &Log, c: &Ctx, w: &mut Out<impl Write>) -> csv::Result<()> {
     Ok(())
 }
 
-/// Writes topic `topic` of `log` as CSV into `w`.
-pub fn csv(log: &Log, topic: &str, w: impl Write) -> Result<()> {
-    let rig = super::rig_of(&log.header, std::path::Path::new("log"))
+/// The log's first tick (its first raw frame's due time), else its first record's time: the
+/// origin of `t_s`. Found by reading `path` from its start, up to the first raw frame.
+fn first_tick(path: &std::path::Path) -> Result<u64> {
+    let (_, mut log) = LogReader::open(path)?;
+    let mut first_record = None;
+    while let Some(r) = log.next_record() {
+        first_record.get_or_insert(r.recorded_ns);
+        if r.topic == RawFrame::ID.tag()
+            && let Some(f) = from_bytes::<RawFrame>(&r.payload)
+            && f.env.stamps.tick_ns > 0
+        {
+            return Ok(f.env.stamps.tick_ns);
+        }
+    }
+    Ok(first_record.unwrap_or(0))
+}
+
+/// Writes topic `topic` of the log `path` (its `header`) as CSV into `w`, streaming it; what
+/// the reader skipped, to be said.
+pub fn csv(
+    path: &std::path::Path,
+    header: &Header,
+    topic: &str,
+    w: impl Write,
+) -> Result<Vec<Damage>> {
+    let id = TopicId::parse(topic).filter(|t| TopicId::RECORDED.contains(t));
+    let Some(id) = id else {
+        let names: Vec<&str> = TopicId::RECORDED.iter().map(|t| t.name()).collect();
+        bail!("--topic '{topic}': expected one of {}", names.join(", "));
+    };
+    let rig = super::rig_of(header, std::path::Path::new("log"))
         .ok()
         .map(|(r, _)| r);
     let legs: Vec<String> = rig.as_ref().map_or_else(Vec::new, |r| {
@@ -427,32 +460,27 @@ pub fn csv(log: &Log, topic: &str, w: impl Write) -> Result<()> {
             .map(|i| r.walker.geometry.name(i).to_string())
             .collect()
     });
-    let first_tick = rows::<RawFrame>(log)
-        .map(|(f, _)| f.env.stamps.tick_ns)
-        .find(|&t| t > 0);
     let c = Ctx {
         n: legs.len().clamp(1, minslip_messages::MAX_LEGS),
         legs,
-        t0: first_tick.unwrap_or_else(|| log.records.first().map_or(0, |r| r.recorded_ns)),
+        t0: first_tick(path)?,
     };
+    let (_, mut log) = LogReader::open(path)?;
+    let log = &mut log;
     let mut out = csv::WriterBuilder::new().from_writer(w);
     let w = &mut out;
-    let id = TopicId::parse(topic).filter(|t| TopicId::RECORDED.contains(t));
-    let res = match id {
-        Some(TopicId::RawFrame) => frames(log, &c, w, true),
-        Some(TopicId::SensorSample) => frames(log, &c, w, false),
-        Some(TopicId::FootEstimate) => estimates(log, &c, w),
-        Some(TopicId::LegTargets) => targets(log, &c, w),
-        Some(TopicId::Setpoints) => setpoints(log, &c, w),
-        Some(TopicId::AttitudeCommand) => commands(log, &c, w),
-        Some(TopicId::Fault) => faults(log, &c, w),
-        Some(TopicId::TerrainMap) => maps(log, &c, w),
-        _ => {
-            let names: Vec<&str> = TopicId::RECORDED.iter().map(|t| t.name()).collect();
-            bail!("--topic '{topic}': expected one of {}", names.join(", "));
-        }
-    };
-    res?;
+    match id {
+        TopicId::RawFrame => frames(log, &c, w, true),
+        TopicId::SensorSample => frames(log, &c, w, false),
+        TopicId::FootEstimate => estimates(log, &c, w),
+        TopicId::LegTargets => targets(log, &c, w),
+        TopicId::Setpoints => setpoints(log, &c, w),
+        TopicId::AttitudeCommand => commands(log, &c, w),
+        TopicId::Fault => faults(log, &c, w),
+        _ => maps(log, &c, w),
+    }?;
     out.flush()?;
-    Ok(())
+    // Read to its end, so everything it skipped is known.
+    while log.next_record().is_some() {}
+    Ok(std::mem::take(&mut log.damage))
 }

@@ -1,7 +1,9 @@
 //! `minslip replay LOG --live`: the recorded raw frames (and commands and terrain maps)
 //! re-injected into a live group of the four chain services, at the recorded pace divided by
 //! `--speed`, in the actuator side's and the mapper's place; the setpoints the group answers with are compared with the
-//! recorded ones. The group is started and watched by the same supervisor as `run`'s.
+//! recorded ones. The group is started and watched by the same supervisor as `run`'s. The log
+//! is streamed, [`super::WINDOW`] ticks ahead of the frame being injected: memory is bounded
+//! whatever its length.
 
 use super::{rig_of, same_output};
 use crate::cli::ReplayArgs;
@@ -13,9 +15,9 @@ use minslip_messages::raw_frame::RawFrame;
 use minslip_messages::setpoints::Setpoints;
 use minslip_messages::status::Status;
 use minslip_messages::terrain_map::TerrainMap;
-use minslip_messages::{ServiceId, Stamps};
+use minslip_messages::{ServiceId, Stamps, Topic};
 use minslip_outfile::Rules;
-use minslip_record::read;
+use minslip_record::{LogReader, Record, from_bytes, from_bytes_boxed};
 use minslip_rig::TransportKind;
 use minslip_transport::clock::monotonic_ns;
 use minslip_transport::iox::{Iox, LoopIpc};
@@ -46,29 +48,101 @@ pub struct LiveReport {
     pub duration_s: f64,
 }
 
+/// The log read ahead of the injection: its raw frames by tick, the recorded setpoints by
+/// tick, the commands by issue time (each once) and the maps by publish time, up to
+/// [`super::WINDOW`] ticks past the next frame.
+struct Ahead {
+    reader: LogReader<std::io::BufReader<std::fs::File>>,
+    frames: BTreeMap<u64, RawFrame>,
+    setpoints: BTreeMap<u64, Setpoints>,
+    commands: BTreeMap<(u64, u64), AttitudeCommand>,
+    seen_commands: std::collections::BTreeSet<u64>,
+    maps: BTreeMap<u64, Box<TerrainMap>>,
+    done: bool,
+}
+
+impl Ahead {
+    fn new(reader: LogReader<std::io::BufReader<std::fs::File>>) -> Self {
+        Self {
+            reader,
+            frames: BTreeMap::new(),
+            setpoints: BTreeMap::new(),
+            commands: BTreeMap::new(),
+            seen_commands: std::collections::BTreeSet::new(),
+            maps: BTreeMap::new(),
+            done: false,
+        }
+    }
+
+    /// Reads on until the frames reach [`super::WINDOW`] ticks past the next one, or the end.
+    fn fill(&mut self) {
+        while !self.done {
+            let ahead = match (self.frames.first_key_value(), self.frames.last_key_value()) {
+                (Some((a, _)), Some((b, _))) => b - a,
+                _ => 0,
+            };
+            if ahead >= super::WINDOW {
+                return;
+            }
+            match self.reader.next_record() {
+                Some(r) => self.take(&r),
+                None => self.done = true,
+            }
+        }
+    }
+
+    fn take(&mut self, r: &Record) {
+        if r.topic == RawFrame::ID.tag() {
+            if let Some(f) = from_bytes::<RawFrame>(&r.payload) {
+                self.frames.insert(f.env.seq, f);
+            }
+        } else if r.topic == Setpoints::ID.tag() {
+            if let Some(s) = from_bytes::<Setpoints>(&r.payload) {
+                self.setpoints.insert(s.env.seq, s);
+            }
+        } else if r.topic == AttitudeCommand::ID.tag() {
+            if let Some(c) = from_bytes::<AttitudeCommand>(&r.payload)
+                && self.seen_commands.insert(c.command_id)
+            {
+                self.commands.insert((c.issued_ns, c.command_id), c);
+                while self.seen_commands.len() > super::MAX_COMMANDS {
+                    self.seen_commands.pop_first();
+                }
+            }
+        } else if r.topic == TerrainMap::ID.tag()
+            && let Some(m) = from_bytes_boxed::<TerrainMap>(&r.payload)
+        {
+            self.maps.insert(m.published_ns, m);
+        }
+    }
+
+    /// Lets go of the recorded setpoints of ticks before `seq` (their answers are in).
+    fn forget_before(&mut self, seq: u64) {
+        while self
+            .setpoints
+            .first_key_value()
+            .is_some_and(|(&k, _)| k < seq)
+        {
+            self.setpoints.pop_first();
+        }
+    }
+}
+
 /// Re-injects the log at `path` into a live group; see the module doc.
 pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result<LiveReport> {
     if !(speed.is_finite() && speed > 0.0 && speed <= 100.0) {
         bail!("--speed {speed}: must be a finite factor in (0, 100]");
     }
-    let log = read(path)?;
+    let (header, reader) = LogReader::open(path)?;
     std::fs::create_dir_all(report_dir.join("logs"))
         .with_context(|| format!("creating {}", report_dir.display()))?;
-    let (rig, _) = rig_of(&log.header, path)?;
-    let mut frames = log.samples::<RawFrame>();
-    frames.sort_by_key(|f| f.env.seq);
-    let recorded: BTreeMap<u64, Setpoints> = log
-        .samples::<Setpoints>()
-        .into_iter()
-        .map(|s| (s.env.seq, s))
-        .collect();
-    let mut maps = log.boxed_samples::<TerrainMap>();
-    maps.sort_by_key(|m| m.published_ns);
-    let mut commands = log.samples::<AttitudeCommand>();
-    commands.sort_by_key(|c| c.command_id);
-    commands.dedup_by_key(|c| c.command_id);
-    let first_tick = frames
-        .first()
+    let (rig, _) = rig_of(&header, path)?;
+    let mut ahead = Ahead::new(reader);
+    ahead.fill();
+    let first_tick = ahead
+        .frames
+        .values()
+        .next()
         .map(|f| f.env.stamps.tick_ns)
         .context("the log has no raw frames")?;
     let prefix = cleanup::run_prefix(crate::run::PREFIX_TAG, std::process::id(), monotonic_ns());
@@ -105,8 +179,7 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result
         };
         let start = monotonic_ns() + 20_000_000;
         let at = |ns: u64| start + ((ns.saturating_sub(first_tick)) as f64 / speed) as u64;
-        let (mut next_cmd, mut next_map) = (0, 0);
-        let check = |sp: &Setpoints, rep: &mut LiveReport| {
+        let check = |sp: &Setpoints, rep: &mut LiveReport, recorded: &BTreeMap<u64, Setpoints>| {
             rep.setpoints += 1;
             if let Some(want) = recorded.get(&sp.env.seq) {
                 if same_output(*sp, *want).is_none() {
@@ -116,25 +189,30 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result
                 }
             }
         };
-        for f in &frames {
+        while let Some((_, f)) = ahead.frames.pop_first() {
             let due = at(f.env.stamps.tick_ns);
-            while next_cmd < commands.len() && at(commands[next_cmd].issued_ns) <= due {
-                let mut c = commands[next_cmd];
+            while let Some(e) = ahead.commands.first_entry() {
+                if at(e.key().0) > due {
+                    break;
+                }
+                let mut c = e.remove();
                 c.source = source::REPLAY;
                 cmd_pub.publish(&c)?;
-                next_cmd += 1;
             }
             // Each map when it was published, as it was (its publish time is its name).
-            while next_map < maps.len() && at(maps[next_map].published_ns) <= due {
-                map_pub.publish_in_place(|m| *m = *maps[next_map])?;
-                next_map += 1;
+            while let Some(e) = ahead.maps.first_entry() {
+                if at(*e.key()) > due {
+                    break;
+                }
+                let m = e.remove();
+                map_pub.publish_in_place(|x| *x = *m)?;
             }
             let now = monotonic_ns();
             if due > now {
                 std::thread::sleep(Duration::from_nanos(due - now));
             }
             frames_pub.publish_with(|x| {
-                *x = *f;
+                *x = f;
                 x.env.stamps = Stamps {
                     tick_ns: due,
                     emulator_pub_ns: monotonic_ns(),
@@ -143,12 +221,14 @@ pub fn live(path: &Path, speed: f64, report_dir: &Path, rules: &Rules) -> Result
             })?;
             rep.frames += 1;
             while let Some(sp) = sp_sub.try_recv()? {
-                check(&sp, &mut rep);
+                check(&sp, &mut rep, &ahead.setpoints);
             }
+            ahead.forget_before(f.env.seq.saturating_sub(super::WINDOW));
+            ahead.fill();
         }
         std::thread::sleep(Duration::from_millis(50));
         while let Some(sp) = sp_sub.try_recv()? {
-            check(&sp, &mut rep);
+            check(&sp, &mut rep, &ahead.setpoints);
         }
         rep.duration_s = monotonic_ns().saturating_sub(start) as f64 / 1e9;
         sup.stop();

@@ -402,10 +402,10 @@ fn start_group(
 fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport, rules: &Rules) {
     let log_path = dir.join(LOG_FILE);
     let out = dir.join(MCAP_FILE);
-    let written = minslip_record::read(&log_path)
+    let written = minslip_record::LogReader::open(&log_path)
         .with_context(|| format!("reading {}", log_path.display()))
-        .and_then(|log| {
-            let anchor = log.header.wall_anchor;
+        .and_then(|(header, _)| {
+            let anchor = header.wall_anchor;
             let events = outcome
                 .supervision
                 .events
@@ -420,13 +420,7 @@ fn mcap(dir: &Path, outcome: &Outcome, r: &mut RunReport, rules: &Rules) {
                     }
                 })
                 .collect::<Vec<_>>();
-            crate::replay::mcap::write(
-                &log,
-                &log_path,
-                &out,
-                &events,
-                &rules.clone().input(&log_path),
-            )
+            crate::replay::mcap::write(&log_path, &out, &events, &rules.clone().input(&log_path))
         });
     match written {
         Ok(_) => r.files.mcap = Some(out.display().to_string()),
