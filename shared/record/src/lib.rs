@@ -1,18 +1,27 @@
 //! The run log: every sample of every recorded topic, with the time it was recorded.
 //!
-//! # Format, version 2
+//! # Format, version 3
 //!
 //! Little-endian throughout. CRC-32 is IEEE (`crc32fast`).
 //!
 //! ```text
 //! file   = magic header chunk*
-//! magic  = "MSLOG\0\0" 0x02                                  8 bytes
+//! magic  = "MSLOG\0\0" 0x03                                  8 bytes
 //! header = len:u32 bincode(Header)[len] crc:u32              crc of the bincode bytes
 //! chunk  = "MSCK" raw_len:u32 comp_len:u32 records:u32 comp_crc:u32 head_crc:u32 zstd[comp_len]
 //!          head_crc covers the 20 bytes before it; comp_crc the compressed bytes
 //! raw    = record*                                           the zstd frame's content
 //! record = tag:u8 recorded_ns:u64 len:u32 payload[len] crc:u32   crc of tag..payload
 //! ```
+//!
+//! A terrain map's payload is stored in byte planes ([`shuffle4`]); with its tag's [`DELTA`]
+//! bit set, its bytes were first XOR-ed with the previous terrain map's of the log (same
+//! length). From one scan to the next a cell's height moves in its low mantissa bits, so the
+//! XOR's high planes are all but zero, which zstd all but removes (the maps were most of a
+//! run's log). Every [`KEY_EVERY`]th map is stored whole, and a reader that
+//! meets damage forgets the previous map, so what a damaged chunk takes with it is at most the
+//! maps up to the next whole one, counted as damage. Version 2 logs (the same without
+//! deltas) are still read.
 //!
 //! `Header` (bincode, standard config, serde): format version, minslip version, rig name and
 //! its full TOML text, scenario, transport, prefix, placement. A record's `tag` is its
@@ -45,14 +54,51 @@ use minslip_rig::{Sched, TransportKind};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// The magic of a version-2 log.
-pub const MAGIC: [u8; 8] = *b"MSLOG\0\0\x02";
+/// The magic of a version-3 log.
+pub const MAGIC: [u8; 8] = *b"MSLOG\0\0\x03";
+
+/// The magic of a version-2 log (no map deltas).
+pub const MAGIC_V2: [u8; 8] = *b"MSLOG\0\0\x02";
+
+/// A record tag's bit for a terrain map stored as a change from the previous one.
+pub const DELTA: u8 = 0x80;
+
+/// One terrain map in this many is stored whole (one a second at the mapper's 10 Hz).
+pub const KEY_EVERY: u64 = 10;
+
+/// Byte planes of 4-byte words: `out[p * n + i] = b[4 * i + p]` for the `n` whole words of
+/// `b`, its tail bytes after them. A map's cells are `f32`s: their sign, exponent and high
+/// mantissa bytes (what stays the same from scan to scan) come together, for zstd.
+pub fn shuffle4(b: &[u8], out: &mut Vec<u8>) {
+    let n = b.len() / 4;
+    out.clear();
+    out.resize(b.len(), 0);
+    for p in 0..4 {
+        for i in 0..n {
+            out[p * n + i] = b[4 * i + p];
+        }
+    }
+    out[4 * n..].copy_from_slice(&b[4 * n..]);
+}
+
+/// The inverse of [`shuffle4`].
+pub fn unshuffle4(b: &[u8], out: &mut Vec<u8>) {
+    let n = b.len() / 4;
+    out.clear();
+    out.resize(b.len(), 0);
+    for p in 0..4 {
+        for i in 0..n {
+            out[4 * i + p] = b[p * n + i];
+        }
+    }
+    out[4 * n..].copy_from_slice(&b[4 * n..]);
+}
 
 /// The magic of a version-1 log.
 pub const MAGIC_V1: [u8; 8] = *b"MSLOG\0\0\x01";
 
 /// The format version written.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 
 /// The magic of a chunk.
 pub const CHUNK_MAGIC: [u8; 4] = *b"MSCK";

@@ -1,8 +1,8 @@
 //! Reading a log: streamed, bounded, damage counted and skipped.
 
 use crate::{
-    CHUNK_HEADER, CHUNK_MAGIC, Damage, Header, LogError, MAGIC, MAGIC_V1, Record, VERSION,
-    from_bytes, limits, record_crc,
+    CHUNK_HEADER, CHUNK_MAGIC, DELTA, Damage, Header, LogError, MAGIC, MAGIC_V1, MAGIC_V2, Record,
+    VERSION, from_bytes, limits, record_crc,
 };
 use minslip_messages::{Topic, TopicId};
 use std::collections::VecDeque;
@@ -37,6 +37,9 @@ pub struct LogReader<R: Read> {
     /// before they carried the frame drive and the body's position): a replay of such a log
     /// is one of another version's.
     pub upgraded: u64,
+    /// The last terrain map read, which the next may be stored as a change from ([`DELTA`]);
+    /// forgotten at any damage.
+    last_map: Option<Vec<u8>>,
 }
 
 /// Reads into `buf` until full or the end; returns the bytes read.
@@ -103,11 +106,12 @@ impl<R: Read> LogReader<R> {
         let mut magic = [0u8; 8];
         let n = fill(&mut r, &mut magic).map_err(io)?;
         let version = match magic {
-            m if n == 8 && m == MAGIC => 2,
+            m if n == 8 && m == MAGIC => 3,
+            m if n == 8 && m == MAGIC_V2 => 2,
             m if n == 8 && m == MAGIC_V1 => 1,
             m if n == 8 && m[..7] == MAGIC[..7] => {
                 return Err(bad(format!(
-                    "log format version {} (this minslip reads 1 and {VERSION})",
+                    "log format version {} (this minslip reads 1 to {VERSION})",
                     m[7]
                 )));
             }
@@ -131,7 +135,7 @@ impl<R: Read> LogReader<R> {
             return Err(bad("truncated header".into()));
         }
         let mut offset = 12 + len as u64;
-        if version == 2 {
+        if version >= 2 {
             let mut crc = [0u8; 4];
             if fill(&mut r, &mut crc).map_err(io)? < 4 {
                 return Err(bad("truncated header".into()));
@@ -184,6 +188,7 @@ impl<R: Read> LogReader<R> {
                 torn_bytes: 0,
                 unknown_topics: 0,
                 upgraded: 0,
+                last_map: None,
             },
         ))
     }
@@ -194,6 +199,8 @@ impl<R: Read> LogReader<R> {
     }
 
     fn damaged(&mut self, offset: u64, what: impl Into<String>, lost: Option<u64>) {
+        // What was lost may hold the map the next one is a change from.
+        self.last_map = None;
         self.damage.push(Damage {
             offset,
             what: what.into(),
@@ -206,6 +213,43 @@ impl<R: Read> LogReader<R> {
     /// so every reader of the log (its summary, CSV, MCAP, replay) leaves out the same
     /// records and says so.
     fn take(&mut self, at: u64, mut r: Record) {
+        let map = TopicId::TerrainMap.tag();
+        if self.version >= 3 && r.topic & !DELTA == map {
+            let mut plain = Vec::new();
+            crate::unshuffle4(&r.payload, &mut plain);
+            r.payload = plain;
+        }
+        if self.version >= 3 && r.topic == map | DELTA {
+            match self
+                .last_map
+                .as_ref()
+                .filter(|m| m.len() == r.payload.len())
+            {
+                Some(last) => {
+                    for (b, l) in r.payload.iter_mut().zip(last) {
+                        *b ^= l;
+                    }
+                    r.topic = map;
+                }
+                None => {
+                    let head = "terrain maps stored as changes from one that was lost";
+                    match self.damage.iter_mut().find(|d| d.what.starts_with(head)) {
+                        Some(d) => d.records_lost = Some(d.records_lost.unwrap_or(0) + 1),
+                        None => self.damage.push(Damage {
+                            offset: at,
+                            what: format!("{head} (up to the next whole map), from here on"),
+                            records_lost: Some(1),
+                        }),
+                    }
+                    return;
+                }
+            }
+        }
+        if r.topic == map {
+            let last = self.last_map.get_or_insert_with(Vec::new);
+            last.clear();
+            last.extend_from_slice(&r.payload);
+        }
         let Some(t) = TopicId::from_tag(r.topic).filter(|t| r.payload.len() != t.size()) else {
             self.pending.push_back(r);
             return;

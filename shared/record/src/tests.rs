@@ -347,3 +347,152 @@ fn a_sample_read_onto_the_heap_is_the_sample_read_onto_the_stack() {
     assert_eq!(from_bytes::<LegTargets>(&bytes), Some(t));
     assert!(from_bytes_boxed::<LegTargets>(&bytes[1..]).is_none());
 }
+
+/// Map `k` of a series as a mapper makes them: cell heights that move in their low bits from
+/// scan to scan (noise), some unknown (NaN) cells.
+fn map_rec(k: u64) -> Record {
+    let len = TopicId::TerrainMap.size();
+    let mut payload = vec![0u8; len];
+    for (i, c) in payload.chunks_exact_mut(4).enumerate() {
+        let v = if i % 17 == 0 {
+            f32::NAN
+        } else {
+            let noise = ((i as u64 * 2_654_435_761 + k * 40_503) % 1_000) as f32;
+            1.0 + (i % 97) as f32 * 0.01 + noise * 1e-7
+        };
+        c.copy_from_slice(&v.to_le_bytes());
+    }
+    Record {
+        topic: TopicId::TerrainMap.tag(),
+        recorded_ns: 10_000 + k,
+        payload,
+    }
+}
+
+/// Terrain maps are stored as their changes from the previous one (a whole one every
+/// KEY_EVERY) in byte planes, and read back byte for byte, smaller than stored whole.
+#[test]
+fn maps_stored_as_changes_read_back_whole() {
+    let d = dir("delta");
+    let p = d.join("a.mslog");
+    let mut w = LogWriter::create(&p, &header(), u64::MAX, &Rules::force(true))
+        .unwrap_or_else(|e| panic!("{e}"));
+    for k in 0..25 {
+        w.push(&map_rec(k)).unwrap_or_else(|e| panic!("{e}"));
+        w.push(&rec(k)).unwrap_or_else(|e| panic!("{e}"));
+    }
+    w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
+    drop(w);
+    let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
+    assert!(l.damage.is_empty(), "{:?}", l.damage);
+    let maps: Vec<&Record> = l
+        .records
+        .iter()
+        .filter(|r| r.topic == TopicId::TerrainMap.tag())
+        .collect();
+    assert_eq!(maps.len(), 25);
+    for (k, m) in maps.iter().enumerate() {
+        assert!(**m == map_rec(k as u64), "map {k} differs");
+    }
+    // The bytes as stored: 22 of the 25 maps are changes, each mostly zero.
+    let raw = std::fs::read(&p).unwrap_or_default();
+    let mut deltas = 0;
+    let mut at = raw
+        .windows(4)
+        .position(|w| w == CHUNK_MAGIC)
+        .unwrap_or(raw.len());
+    while at + CHUNK_HEADER <= raw.len() {
+        let u = |o: usize| {
+            u32::from_le_bytes([
+                raw[at + o],
+                raw[at + o + 1],
+                raw[at + o + 2],
+                raw[at + o + 3],
+            ]) as usize
+        };
+        let (raw_len, comp_len) = (u(4), u(8));
+        let body = &raw[at + CHUNK_HEADER..at + CHUNK_HEADER + comp_len];
+        let content = zstd::bulk::decompress(body, raw_len).unwrap_or_default();
+        // Walk the records: tag, time, length, payload, crc.
+        let mut i = 0;
+        while i + 13 <= content.len() {
+            let len = u32::from_le_bytes([
+                content[i + 9],
+                content[i + 10],
+                content[i + 11],
+                content[i + 12],
+            ]) as usize;
+            deltas += usize::from(content[i] == TopicId::TerrainMap.tag() | DELTA);
+            i += 13 + len + 4;
+        }
+        at += CHUNK_HEADER + comp_len;
+    }
+    assert!(deltas >= 22, "{deltas} delta tags");
+    let whole = {
+        let mut v = Vec::new();
+        for k in 0..25 {
+            v.extend_from_slice(&map_rec(k).payload);
+        }
+        zstd::bulk::compress(&v, crate::write::LEVEL).map_or(0, |c| c.len())
+    };
+    let stored = std::fs::metadata(&p).map_or(0, |m| m.len()) as usize;
+    assert!(
+        stored < whole * 3 / 4,
+        "stored as changes: {stored} bytes, whole maps {whole}"
+    );
+}
+
+/// A damaged chunk takes the maps stored as changes from what it held with it, up to the next
+/// whole map: counted as damage, never a wrong map.
+#[test]
+fn a_lost_map_costs_the_changes_from_it_and_no_more() {
+    let d = dir("delta-dmg");
+    let p = d.join("a.mslog");
+    let mut w = LogWriter::create(&p, &header(), u64::MAX, &Rules::force(true))
+        .unwrap_or_else(|e| panic!("{e}"));
+    // One map per chunk.
+    for k in 0..25 {
+        w.push(&map_rec(k)).unwrap_or_else(|e| panic!("{e}"));
+        w.write_chunk().unwrap_or_else(|e| panic!("{e}"));
+    }
+    drop(w);
+    let mut bytes = std::fs::read(&p).unwrap_or_default();
+    let starts: Vec<usize> = bytes
+        .windows(4)
+        .enumerate()
+        .filter(|(_, w)| *w == CHUNK_MAGIC)
+        .map(|(i, _)| i)
+        .collect();
+    // Break the fourth chunk's compressed bytes (map 3, a change from map 2).
+    let at = starts[3] + CHUNK_HEADER + 8;
+    bytes[at] ^= 0xFF;
+    std::fs::write(&p, &bytes).unwrap_or_else(|e| panic!("{e}"));
+    let l = read(&p).unwrap_or_else(|e| panic!("{e}"));
+    let got: Vec<u64> = l.records.iter().map(|r| r.recorded_ns - 10_000).collect();
+    // Maps 4..9 were changes from map 3: lost with it; 10 is whole again.
+    let want: Vec<u64> = (0..3).chain(10..25).collect();
+    assert_eq!(got, want);
+    for r in &l.records {
+        assert!(*r == map_rec(r.recorded_ns - 10_000));
+    }
+    let lost: u64 = l.damage.iter().filter_map(|d| d.records_lost).sum();
+    assert_eq!(lost, 7, "{:?}", l.damage);
+    assert!(
+        l.damage.iter().any(|d| d
+            .what
+            .starts_with("terrain maps stored as changes from one that was lost")),
+        "{:?}",
+        l.damage
+    );
+}
+
+proptest! {
+    /// Byte planes are undone exactly, whatever the length.
+    #[test]
+    fn byte_planes_round_trip(b in proptest::collection::vec(any::<u8>(), 0..200)) {
+        let (mut s, mut u) = (Vec::new(), Vec::new());
+        shuffle4(&b, &mut s);
+        unshuffle4(&s, &mut u);
+        prop_assert_eq!(u, b);
+    }
+}

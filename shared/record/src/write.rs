@@ -7,7 +7,10 @@
 //! every chunk written, the reason (with the path and the OS error) is reported once, and
 //! the run goes on.
 
-use crate::{CHUNK_HEADER, CHUNK_MAGIC, Header, LogError, MAGIC, Record, record_crc};
+use crate::{
+    CHUNK_HEADER, CHUNK_MAGIC, DELTA, Header, KEY_EVERY, LogError, MAGIC, Record, record_crc,
+    shuffle4,
+};
 use minslip_messages::{Topic, TopicId};
 use minslip_outfile::Rules;
 use minslip_transport::clock::monotonic_ns;
@@ -49,6 +52,13 @@ pub struct LogWriter {
     pub topic_records: PerTopic,
     /// Records per topic in the chunk being filled.
     pending: PerTopic,
+    /// The last terrain map written, and how many were written: the next is stored as its
+    /// change from it ([`DELTA`]) unless it is a whole one's turn ([`KEY_EVERY`]).
+    last_map: Vec<u8>,
+    maps: u64,
+    /// Where a map's change is made, and its byte planes.
+    delta: Vec<u8>,
+    planes: Vec<u8>,
     max_bytes: u64,
 }
 
@@ -111,6 +121,10 @@ impl LogWriter {
             records: 0,
             topic_records: PerTopic::default(),
             pending: PerTopic::default(),
+            last_map: Vec::new(),
+            maps: 0,
+            delta: Vec::new(),
+            planes: Vec::new(),
             max_bytes,
         })
     }
@@ -120,14 +134,33 @@ impl LogWriter {
         &self.path
     }
 
-    /// Adds one record (a chunk is written when it is full).
+    /// Adds one record (a chunk is written when it is full); a terrain map as its change from
+    /// the last one, unless it is a whole one's turn.
     pub fn push(&mut self, r: &Record) -> Result<(), LogError> {
-        self.chunk.push(r.topic);
+        let (tag, payload) = if r.topic == TopicId::TerrainMap.tag() {
+            let delta =
+                !self.maps.is_multiple_of(KEY_EVERY) && self.last_map.len() == r.payload.len();
+            self.maps += 1;
+            self.delta.clear();
+            if delta {
+                self.delta
+                    .extend(r.payload.iter().zip(&self.last_map).map(|(a, b)| a ^ b));
+            } else {
+                self.delta.extend_from_slice(&r.payload);
+            }
+            shuffle4(&self.delta, &mut self.planes);
+            self.last_map.clear();
+            self.last_map.extend_from_slice(&r.payload);
+            (r.topic | if delta { DELTA } else { 0 }, &self.planes[..])
+        } else {
+            (r.topic, &r.payload[..])
+        };
+        self.chunk.push(tag);
         self.chunk.extend_from_slice(&r.recorded_ns.to_le_bytes());
         self.chunk
-            .extend_from_slice(&(r.payload.len() as u32).to_le_bytes());
-        self.chunk.extend_from_slice(&r.payload);
-        let crc = record_crc(r.topic, r.recorded_ns, &r.payload);
+            .extend_from_slice(&(payload.len() as u32).to_le_bytes());
+        self.chunk.extend_from_slice(payload);
+        let crc = record_crc(tag, r.recorded_ns, payload);
         self.chunk.extend_from_slice(&crc.to_le_bytes());
         self.in_chunk += 1;
         if let Some(i) = slot_of(r.topic) {
