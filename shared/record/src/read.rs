@@ -201,6 +201,11 @@ impl<R: Read> LogReader<R> {
     fn damaged(&mut self, offset: u64, what: impl Into<String>, lost: Option<u64>) {
         // What was lost may hold the map the next one is a change from.
         self.last_map = None;
+        self.noted(offset, what, lost);
+    }
+
+    /// Damage in records read whole (a wrong size): nothing between them was lost.
+    fn noted(&mut self, offset: u64, what: impl Into<String>, lost: Option<u64>) {
         self.damage.push(Damage {
             offset,
             what: what.into(),
@@ -271,7 +276,7 @@ impl<R: Read> LogReader<R> {
             t.size(),
             r.payload.len()
         );
-        self.damaged(at, what, Some(1));
+        self.noted(at, what, Some(1));
     }
 
     /// The next record; `None` at the end (see [`LogReader::damage`] and
