@@ -165,8 +165,7 @@ impl DirLock {
 
 impl Drop for DirLock {
     fn drop(&mut self) {
-        // Removed while held, then released when the descriptor closes.
-        let _ = &self.file;
+        // Removed while held; `file`, dropped after this, then releases the lock.
         let _ = std::fs::remove_file(&self.path);
     }
 }
