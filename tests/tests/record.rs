@@ -52,6 +52,13 @@ fn account_and_pictures(dir: &std::path::Path, r: &serde_json::Value) -> Result<
         "{a}"
     );
     ensure!(!dir.join(".lock").exists(), "the run's lock is left");
+    // The default rig's hybrid tick wait spun before ticks, and its cost is a share of a core.
+    let share = num(r, "/tick_spin_cpu_share")?;
+    let spun = num(r, "/counters/actuator-emulator/spun_ticks")?;
+    ensure!(
+        share > 0.0 && share < 1.0 && spun > 0.0 && spun <= num(r, "/ticks")? + 1.0,
+        "tick_spin_cpu_share {share}, spun_ticks {spun}"
+    );
     let slip = std::fs::read_to_string(dir.join("slip.svg"))?;
     for f in r["feet"].as_array().context("feet")? {
         let name = f["name"].as_str().context("name")?;

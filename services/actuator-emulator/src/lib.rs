@@ -56,6 +56,11 @@ minslip_node::counters! {
         tip_overs,
         /// Frame drive setpoints refused (not finite, or a walker without a drive).
         refused_drive_setpoints,
+        /// Nanoseconds the hybrid tick wait spun on the clock (`loop.tick_spin_us`): its CPU
+        /// cost.
+        tick_spin_ns,
+        /// Ticks it spun before.
+        spun_ticks,
     }
 }
 
@@ -489,6 +494,8 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
     // emulator has the highest priority on the loop's core), unless they are overdue.
     let mut in_flight: Option<u64> = None;
     let half_deadline = rig.deploy.control_loop.deadline_ns() / 2;
+    let deadline = rig.deploy.control_loop.deadline_ns();
+    let spin = rig.deploy.control_loop.tick_spin_ns();
     while !ctx.stopping() {
         let now = clock.now_ns();
         if in_flight.is_none_or(|due| now >= due + half_deadline) {
@@ -513,10 +520,37 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         };
         let due = tk.due(tk.next);
         let now = clock.now_ns();
+        // The hybrid wait spins the last `spin` before the tick, but never while the chain is
+        // answering the last frame within its deadline: a late chain is not preempted by it.
+        let may_spin = spin > 0 && in_flight.is_none_or(|d| now >= d + deadline);
+        let wake_at = if may_spin {
+            due.saturating_sub(spin)
+        } else {
+            due
+        };
+        if now >= wake_at && now < due {
+            let t0 = now;
+            while clock.now_ns() < due {
+                std::hint::spin_loop();
+            }
+            act.emu_counters.tick_spin_ns += clock.now_ns().saturating_sub(t0);
+            act.emu_counters.spun_ticks += 1;
+            // Overdue setpoints that came while it spun count before the tick, as in a wait.
+            while side
+                .setpoints
+                .recv_with(|s| act.on_setpoints(s, clock.now_ns()))?
+                .is_some()
+            {}
+            if act.answered() {
+                in_flight = None;
+            }
+            continue;
+        }
         if now < due {
-            // Sleep in the listener until the tick is due (or setpoints come).
+            // Sleep in the listener until the tick (or the spin before it) is due, or
+            // setpoints come.
             side.setpoints.wait(Duration::from_nanos(
-                (due - now).min(MAX_WAIT.as_nanos() as u64),
+                (wake_at - now).min(MAX_WAIT.as_nanos() as u64),
             ))?;
             while side
                 .setpoints

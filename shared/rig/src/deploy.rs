@@ -27,6 +27,11 @@ pub struct Loop {
     pub rate_hz: f64,
     /// Deadline for tick k's setpoints to reach the emulator, microseconds (default: one period).
     pub deadline_us: f64,
+    /// The emulator's hybrid tick wait: it sleeps on the clock until this long before the tick
+    /// is due, then spins the rest, so the tick is on time whatever the timer's wake-up
+    /// lateness; only once the last tick's setpoints are in or overdue. Microseconds, 0: sleep
+    /// all the way (at most half a period).
+    pub tick_spin_us: f64,
     /// Transport.
     pub transport: TransportKind,
     /// Oldest sensor sample the solver acts on, microseconds.
@@ -50,6 +55,11 @@ impl Loop {
     /// Deadline, nanoseconds.
     pub fn deadline_ns(&self) -> u64 {
         (self.deadline_us * 1e3) as u64
+    }
+
+    /// The hybrid tick wait's spin, nanoseconds ([`Loop::tick_spin_us`]).
+    pub fn tick_spin_ns(&self) -> u64 {
+        (self.tick_spin_us * 1e3) as u64
     }
 }
 
@@ -276,9 +286,11 @@ fn control_loop(c: &Ctx<'_>, lp: &raw::RawLoop) -> Result<Loop, RigError> {
         None => 1e6 / rate_hz,
     };
     let transport = lp.transport;
+    let tick_spin_us = c.within("loop.tick_spin_us", lp.tick_spin_us, 0.0, 0.5e6 / rate_hz)?;
     Ok(Loop {
         rate_hz,
         deadline_us,
+        tick_spin_us,
         transport,
         max_sample_age_us: c.within("loop.max_sample_age_us", lp.max_sample_age_us, 1.0, 1e7)?,
         force_filter_hz: c.positive("loop.force_filter_hz", lp.force_filter_hz)?,

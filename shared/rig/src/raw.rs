@@ -294,6 +294,7 @@ impl Default for RawEmulator {
 pub(crate) struct RawLoop {
     pub rate_hz: f64,
     pub deadline_us: Option<f64>,
+    pub tick_spin_us: f64,
     pub transport: TransportKind,
     pub max_sample_age_us: f64,
     pub force_filter_hz: f64,
@@ -304,6 +305,9 @@ impl Default for RawLoop {
         Self {
             rate_hz: 1000.0,
             deadline_us: None,
+            // Covers the timer's wake-up lateness at p99 on the project's VM at 4 % of a core
+            // (rigs/README.md has the measurements).
+            tick_spin_us: 100.0,
             transport: TransportKind::Iceoryx2,
             max_sample_age_us: 5000.0,
             force_filter_hz: 50.0,

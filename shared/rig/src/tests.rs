@@ -75,6 +75,7 @@ fn defaults_apply() {
     let rig = Rig::parse(GOOD, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(rig.deploy.control_loop.rate_hz, 1000.0);
     assert_eq!(rig.deploy.control_loop.deadline_us, 1000.0);
+    assert_eq!(rig.deploy.control_loop.tick_spin_ns(), 100_000);
     assert_eq!(rig.walker.solver.config.method, Method::Msza);
     assert_eq!(rig.walker.contact.mu, vec![0.6; 3]);
     // A level plane: no terrain mapper unless asked for.
@@ -233,6 +234,18 @@ const BAD_RIGS: &[(&str, &str, &str, &[&str])] = &[
         "",
         "[loop]\nrate_hz = 1e6\n",
         &["loop.rate_hz = 1000000"],
+    ),
+    (
+        "a tick spin longer than half a period",
+        "",
+        "[loop]\ntick_spin_us = 600.0\n",
+        &["loop.tick_spin_us = 600", "[0, 500]"],
+    ),
+    (
+        "a negative tick spin",
+        "",
+        "[loop]\ntick_spin_us = -1.0\n",
+        &["loop.tick_spin_us = -1"],
     ),
     (
         "bad transport",

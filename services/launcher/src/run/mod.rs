@@ -110,7 +110,8 @@ pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
 /// The lock is `flock` on `<dir>/.lock`, removed when the run ends (while still held, so a
 /// run that opened it meanwhile finds it gone and takes a new one: see [`DirLock::take`]).
 struct DirLock {
-    file: std::fs::File,
+    /// Held open for the run: the lock.
+    _file: std::fs::File,
     path: std::path::PathBuf,
 }
 
@@ -158,14 +159,14 @@ impl DirLock {
             let mut f = f;
             let _ = f.set_len(0);
             let _ = writeln!(f, "minslip run, pid {}", std::process::id());
-            return Ok(Self { file: f, path });
+            return Ok(Self { _file: f, path });
         }
     }
 }
 
 impl Drop for DirLock {
     fn drop(&mut self) {
-        // Removed while held; `file`, dropped after this, then releases the lock.
+        // Removed while held; `_file`, dropped after this, then releases the lock.
         let _ = std::fs::remove_file(&self.path);
     }
 }

@@ -159,6 +159,10 @@ pub struct RunReport {
     /// The loop's services' CPU per tick summed, over the tick period: the share of one core
     /// the loop takes (the terrain mapper, off the loop, not counted).
     pub loop_cpu_share: Option<f64>,
+    /// The share of one core the emulator's hybrid tick wait spent spinning
+    /// (`loop.tick_spin_us`; its `tick_spin_ns` counter over the run's length), between 0 and
+    /// 1; null without the emulator.
+    pub tick_spin_cpu_share: Option<f64>,
     /// Final body pitch, deg.
     pub final_pitch_deg: f64,
     /// Final body roll, deg.
@@ -415,6 +419,12 @@ impl RunReport {
                 minslip_node::counters::merge(last.as_ref(), &dead, &names, &gauges),
             );
         }
+        r.tick_spin_cpu_share = r
+            .counters
+            .get(ServiceId::ActuatorEmulator.name())
+            .and_then(|c| c.get("tick_spin_ns"))
+            .filter(|_| r.duration_s > 0.0)
+            .map(|&ns| ns as f64 / (r.duration_s * 1e9));
         r.windows = a.and_then(|a| a.windows.as_ref()).map(|w| {
             let c = &rig.deploy.control_loop;
             super::windows::WindowsReport::of(w, c.period_ns(), c.deadline_us, r.figures.ticks)
