@@ -528,30 +528,23 @@ pub fn run<T: Transport, C: Clock>(t: &T, clock: &C, rig: &Rig, ctx: &ServiceCtx
         } else {
             due
         };
-        if now >= wake_at && now < due {
-            let t0 = now;
-            while clock.now_ns() < due {
-                std::hint::spin_loop();
-            }
-            act.emu_counters.tick_spin_ns += clock.now_ns().saturating_sub(t0);
-            act.emu_counters.spun_ticks += 1;
-            // Overdue setpoints that came while it spun count before the tick, as in a wait.
-            while side
-                .setpoints
-                .recv_with(|s| act.on_setpoints(s, clock.now_ns()))?
-                .is_some()
-            {}
-            if act.answered() {
-                in_flight = None;
-            }
-            continue;
-        }
         if now < due {
-            // Sleep in the listener until the tick (or the spin before it) is due, or
-            // setpoints come.
-            side.setpoints.wait(Duration::from_nanos(
-                (wake_at - now).min(MAX_WAIT.as_nanos() as u64),
-            ))?;
+            if now >= wake_at {
+                let t0 = now;
+                while clock.now_ns() < due {
+                    std::hint::spin_loop();
+                }
+                act.emu_counters.tick_spin_ns += clock.now_ns().saturating_sub(t0);
+                act.emu_counters.spun_ticks += 1;
+            } else {
+                // Sleep in the listener until the tick (or the spin before it) is due, or
+                // setpoints come.
+                side.setpoints.wait(Duration::from_nanos(
+                    (wake_at - now).min(MAX_WAIT.as_nanos() as u64),
+                ))?;
+            }
+            // What came meanwhile (overdue setpoints during a spin count before the tick, as
+            // in a wait).
             while side
                 .setpoints
                 .recv_with(|s| act.on_setpoints(s, clock.now_ns()))?

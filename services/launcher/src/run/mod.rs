@@ -5,6 +5,7 @@
 //! ends a run, a failed one included.
 
 pub mod files;
+mod lock;
 pub mod memory;
 pub mod options;
 pub mod pictures;
@@ -17,6 +18,7 @@ pub mod terrain;
 pub mod timeline;
 pub mod walk;
 pub mod windows;
+use lock::DirLock;
 use player::Player;
 
 pub use options::RunOptions;
@@ -104,71 +106,6 @@ pub fn main(a: &crate::cli::RunArgs) -> Result<u8> {
         return Ok(EXIT_GOAL);
     }
     Ok(0)
-}
-
-/// The report directory, held for one run: a second run on the same directory is refused.
-/// The lock is `flock` on `<dir>/.lock`, removed when the run ends (while still held, so a
-/// run that opened it meanwhile finds it gone and takes a new one: see [`DirLock::take`]).
-struct DirLock {
-    /// Held open for the run: the lock.
-    _file: std::fs::File,
-    path: std::path::PathBuf,
-}
-
-impl DirLock {
-    fn take(dir: &Path) -> Result<Self> {
-        use std::os::fd::AsRawFd;
-        use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
-        let path = dir.join(".lock");
-        loop {
-            // Not through a link, and only a regular file: the lock is truncated and removed.
-            let f = std::fs::OpenOptions::new()
-                .create(true)
-                .truncate(false)
-                .read(true)
-                .write(true)
-                .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
-                .open(&path)
-                .with_context(|| {
-                    format!(
-                        "opening the run's lock {} (it must be a regular file, not a link)",
-                        path.display()
-                    )
-                })?;
-            if !f.metadata().is_ok_and(|m| m.is_file()) {
-                bail!(
-                    "the run's lock {} is not a regular file: remove it or choose another --report-dir",
-                    path.display()
-                );
-            }
-            // SAFETY: flock on a descriptor we own; released when it closes.
-            if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-                let other = std::fs::read_to_string(&path).unwrap_or_default();
-                bail!(
-                    "report directory {} is in use by another run ({}): choose another --report-dir",
-                    dir.display(),
-                    other.trim()
-                );
-            }
-            // The run that held it may have removed it between our open and our lock: then
-            // the lock is on a file no one else will find, and the one to take is the new one.
-            let held = f.metadata().map(|m| m.ino()).ok();
-            if std::fs::metadata(&path).map(|m| m.ino()).ok() != held {
-                continue;
-            }
-            let mut f = f;
-            let _ = f.set_len(0);
-            let _ = writeln!(f, "minslip run, pid {}", std::process::id());
-            return Ok(Self { _file: f, path });
-        }
-    }
-}
-
-impl Drop for DirLock {
-    fn drop(&mut self) {
-        // Removed while held; `_file`, dropped after this, then releases the lock.
-        let _ = std::fs::remove_file(&self.path);
-    }
 }
 
 fn log_header(opts: &RunOptions, prefix: &str) -> Result<Header> {
