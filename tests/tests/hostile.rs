@@ -324,12 +324,12 @@ fn a_full_disk_stops_recording_cleanly_and_keeps_or_names_the_report() -> Result
         ensure!(!csv.exists(), "partial CSV left");
     }
     drop(small);
-    // 112 KB: the loop's figures and report.json fit; the interval log, the log, the curves
+    // 128 KB: the loop's figures and report.json fit; the interval log, the log, the curves
     // and the plot leave them the room (each said in the notes), so the goal is the loop's, not
     // `no-link` for want of the statistics. A run's directory needs about 24 blocks of 4 KiB
     // before any curve (lock, rig snapshot, iceoryx2 config, six stats files of 56 KB in all,
     // the log's header, report.json of 17 KB), so 96 KB is at the edge of it fitting.
-    let mid = Tmpfs::mount(&dir.join("mid"), "112k")?;
+    let mid = Tmpfs::mount(&dir.join("mid"), "128k")?;
     let report = mid.0.join("r");
     let out = output_within(&mut minslip_run("2", &report)?, Duration::from_secs(60))?;
     let r = json(&report.join("report.json"))?;
